@@ -1,0 +1,144 @@
+"""The clip interface every source (folder, video, glob, synthetic) implements.
+
+A clip streams its frames: only the frames asked for are decoded, so a long clip is never held in memory
+whole. Frames come out as float32 RGB tensors in [0, 1], shape ``(3, H, W)`` one at a time or ``(B, 3, H, W)``
+as a batch, already resized to the clip's ``max_side``. Ground truth is a ``(T, 4)`` float32 tensor of
+``(x, y, w, h)`` boxes in 0-based pixels of the resized frames, a row of NaN where the target is absent.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Iterator
+
+import cv2
+import numpy as np
+import torch
+
+from saltorch.errors import ClipError
+
+
+def resized_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
+    """The ``(H, W)`` a frame of ``height x width`` gets when its long side is capped at ``max_side``.
+
+    Frames are only ever shrunk; ``None`` or a cap above the long side keeps the size.
+    """
+    if max_side is None or max(height, width) <= max_side:
+        return height, width
+    scale = max_side / max(height, width)
+    return max(1, round(height * scale)), max(1, round(width * scale))
+
+
+class Clip(abc.ABC):
+    """A sequence of frames with optional ground-truth boxes and masks.
+
+    Subclasses implement :meth:`__len__`, :meth:`_read` (native-size uint8 RGB frames) and set
+    ``name``, ``native_size`` (H, W before resizing) and ``_native_groundtruth`` (``(T, 4)`` float array in
+    0-based native pixels, NaN rows absent, or ``None``). Resizing and conversion happen here, once.
+
+    Args:
+        max_side: cap on the long side of the frames; boxes are scaled by the same factors.
+    """
+
+    name: str
+    native_size: tuple[int, int]
+    _native_groundtruth: np.ndarray | None = None
+
+    def __init__(self, max_side: int | None = None) -> None:
+        if max_side is not None and max_side < 16:
+            raise ClipError(f"max_side must be at least 16 pixels, got {max_side}")
+        self.max_side = max_side
+
+    # -- what a subclass provides ------------------------------------------------------------------------
+    @abc.abstractmethod
+    def __len__(self) -> int: ...
+
+    @abc.abstractmethod
+    def _read(self, start: int, stop: int) -> Iterator[np.ndarray]:
+        """Yield frames ``start .. stop - 1`` as ``(H, W, 3)`` uint8 RGB arrays at native size."""
+
+    def _read_mask(self, index: int) -> np.ndarray | None:
+        """The ``(H, W)`` bool mask of frame ``index`` at native size, or ``None`` when the clip has none."""
+        return None
+
+    # -- derived, shared by every source -----------------------------------------------------------------
+    @property
+    def frame_size(self) -> tuple[int, int]:
+        """``(H, W)`` of the frames this clip yields (after ``max_side``)."""
+        return resized_size(*self.native_size, self.max_side)
+
+    @property
+    def scale(self) -> tuple[float, float]:
+        """``(sx, sy)``: yielded size over native size."""
+        (h0, w0), (h, w) = self.native_size, self.frame_size
+        return w / w0, h / h0
+
+    @property
+    def groundtruth(self) -> torch.Tensor | None:
+        """``(T, 4)`` float32 boxes ``(x, y, w, h)``, 0-based pixels of the yielded frames; NaN rows absent."""
+        if self._native_groundtruth is None:
+            return None
+        sx, sy = self.scale
+        factors = np.array([sx, sy, sx, sy], dtype=np.float64)
+        return torch.from_numpy((self._native_groundtruth * factors).astype(np.float32))
+
+    @property
+    def has_masks(self) -> bool:
+        return False
+
+    def _to_tensor(self, frame: np.ndarray) -> torch.Tensor:
+        height, width = self.frame_size
+        if frame.shape[:2] != (height, width):
+            frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
+        return torch.from_numpy(np.ascontiguousarray(frame)).permute(2, 0, 1).float().div_(255.0)
+
+    def _check_range(self, start: int, stop: int | None) -> tuple[int, int]:
+        n = len(self)
+        stop = n if stop is None else stop
+        if not 0 <= start <= stop <= n:
+            raise ClipError(f"{self.name}: frame range {start}:{stop} is outside 0:{n}")
+        return start, stop
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[torch.Tensor]:
+        """Stream frames ``start .. stop - 1``, each ``(3, H, W)`` float32 in [0, 1]."""
+        start, stop = self._check_range(start, stop)
+        for frame in self._read(start, stop):
+            yield self._to_tensor(frame)
+
+    def __iter__(self) -> Iterator[torch.Tensor]:
+        return self.frames()
+
+    def frame(self, index: int) -> torch.Tensor:
+        """Frame ``index`` as ``(3, H, W)`` float32 in [0, 1]."""
+        return next(self.frames(index, index + 1))
+
+    def batch(self, start: int = 0, stop: int | None = None) -> torch.Tensor:
+        """Frames ``start .. stop - 1`` stacked as ``(B, 3, H, W)`` float32 in [0, 1]."""
+        start, stop = self._check_range(start, stop)
+        height, width = self.frame_size
+        out = torch.empty(stop - start, 3, height, width)
+        for i, frame in enumerate(self.frames(start, stop)):
+            out[i] = frame
+        return out
+
+    def batches(self, batch_size: int) -> Iterator[torch.Tensor]:
+        """Stream the whole clip as consecutive ``(B, 3, H, W)`` batches of at most ``batch_size`` frames."""
+        if batch_size < 1:
+            raise ClipError(f"batch_size must be positive, got {batch_size}")
+        for start in range(0, len(self), batch_size):
+            yield self.batch(start, min(start + batch_size, len(self)))
+
+    def mask(self, index: int) -> torch.Tensor | None:
+        """``(1, H, W)`` bool mask of frame ``index`` at the yielded size, or ``None`` without masks."""
+        mask = self._read_mask(index)
+        if mask is None:
+            return None
+        height, width = self.frame_size
+        if mask.shape != (height, width):
+            mask = cv2.resize(mask.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0
+        return torch.from_numpy(np.ascontiguousarray(mask)).unsqueeze(0)
+
+    def __repr__(self) -> str:
+        height, width = self.frame_size
+        gt = "with" if self._native_groundtruth is not None else "without"
+        return f"{type(self).__name__}({self.name!r}, {len(self)} frames, {width}x{height}, {gt} ground truth)"
