@@ -1,0 +1,313 @@
+"""Typed configuration: YAML in, dotted ``key.sub=value`` overrides, errors that name the bad key.
+
+Every value the method leaves open is a field here, so an ablation can flip it. A field's type hint says
+what it accepts (``int``, ``float``, ``bool``, ``str``, ``Literal[...]``, ``list[float]``, ``X | None``);
+``field(metadata={"min": ..., "max": ...})`` bounds a number. Loading checks every key against the
+dataclasses and stops at the first problem with a :class:`~saltorch.errors.ConfigError` such as::
+
+    configs/default.yaml: tracker.particles: got -3, allowed: an integer >= 1
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from saltorch.errors import ConfigError
+
+
+def _bounded(default: Any, minimum: float | None = None, maximum: float | None = None, **kwargs: Any) -> Any:
+    metadata = {"min": minimum, "max": maximum}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=metadata, **kwargs)
+    return field(default=default, metadata=metadata, **kwargs)
+
+
+@dataclass
+class SyntheticConfig:
+    """The built-in procedurally rendered clip, used when ``data.path`` is empty."""
+
+    scenario: Literal[
+        "moving_object",
+        "camera_pan",
+        "illumination_ramp",
+        "partial_occlusion",
+        "shape_scale_change",
+        "attention_shift",
+        "multi_object",
+    ] = "moving_object"
+    frames: int = _bounded(60, 2, 100_000)
+    height: int = _bounded(240, 32, 4096)
+    width: int = _bounded(320, 32, 4096)
+
+
+@dataclass
+class DataConfig:
+    path: str = ""  # a clip folder, a video file or an image glob; empty: the built-in synthetic clip
+    groundtruth: str = ""  # ground truth for a video or a glob (a folder finds its own)
+    max_side: int | None = _bounded(320, 16, 8192)  # frames larger than this are shrunk, boxes scaled
+    synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
+
+
+@dataclass
+class ContrastConfig:
+    """Multi-scale contrast (eq. 4)."""
+
+    levels: int = _bounded(6, 1, 12)  # Gaussian pyramid levels, the original included ([Liu07]: 6)
+    window: int = _bounded(3, 3, 31)  # square neighbourhood side: 3 is the paper's 8-neighbourhood
+    color_space: Literal["rgb", "lab"] = "rgb"
+
+
+@dataclass
+class FeaturesConfig:
+    contrast: ContrastConfig = field(default_factory=ContrastConfig)
+
+
+@dataclass
+class FusionConfig:
+    """Which feature maps make the fused map F, and with which fixed weights."""
+
+    features: list[Literal["contrast"]] = field(default_factory=lambda: ["contrast"])
+    weights: list[float] = field(default_factory=lambda: [1.0])
+
+
+@dataclass
+class DetectionConfig:
+    """Attention establishing from a saliency map: threshold, then the box holding most salient pixels."""
+
+    threshold: float | None = _bounded(None, 0.0, 1.0)  # on the [0, 1] map; None: Otsu's threshold
+    box_fraction: float = _bounded(0.95, 0.5, 1.0)  # [Liu07]: the smallest box with 95 % of them
+
+
+@dataclass
+class TrackerConfig:
+    init: Literal["groundtruth", "saliency"] = "groundtruth"
+    particles: int = _bounded(100, 1, 100_000)
+    object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a in w ~ exp(a F(X)): sharpens eq. 12's score
+    # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
+    motion_noise: list[float] = _bounded([0.08, 0.08, 0.02, 0.02], 0.0, 1.0)
+    min_size: float = _bounded(4.0, 1.0, 4096.0)  # smallest box side, pixels
+    resample: Literal["systematic", "multinomial", "stratified", "residual"] = "systematic"
+    ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)
+    estimate: Literal["mean", "best"] = "mean"
+    batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch
+
+
+@dataclass
+class OutputConfig:
+    dir: str = "results"
+    video: bool = True  # overlay.mp4
+    plots: bool = True  # curves.png
+
+
+@dataclass
+class Config:
+    seed: int = _bounded(0, 0, 2**63 - 1)
+    device: str = "cpu"
+    data: DataConfig = field(default_factory=DataConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+    def __post_init__(self) -> None:
+        if len(self.fusion.features) != len(self.fusion.weights):
+            raise ConfigError(
+                f"fusion.weights: got {len(self.fusion.weights)} weights for {len(self.fusion.features)} "
+                f"features {self.fusion.features}, allowed: one weight per feature"
+            )
+        if len(self.tracker.motion_noise) != 4:
+            raise ConfigError(
+                f"tracker.motion_noise: got {self.tracker.motion_noise}, allowed: 4 numbers (x, y, w, h)"
+            )
+
+
+# --------------------------------------------------------------------------------------------------------
+# checking values against type hints
+
+
+def _describe(hint: Any, meta: dict[str, Any]) -> str:
+    """What a field allows, in words, for error messages."""
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(hint))
+    if origin in (typing.Union, types.UnionType):
+        parts = [_describe(a, meta) for a in typing.get_args(hint) if a is not type(None)]
+        return " or ".join(parts) + " or null"
+    if origin is list:
+        return "a list of " + _describe(typing.get_args(hint)[0], meta).replace("an ", "").replace("a ", "")
+    name = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}.get(hint, str(hint))
+    lo, hi = meta.get("min"), meta.get("max")
+    if lo is not None and hi is not None:
+        return f"{name} in [{lo}, {hi}]"
+    if lo is not None:
+        return f"{name} >= {lo}"
+    if hi is not None:
+        return f"{name} <= {hi}"
+    return name
+
+
+def _coerce(value: Any, hint: Any, meta: dict[str, Any], key: str) -> Any:
+    def fail() -> typing.NoReturn:
+        raise ConfigError(f"{key}: got {value!r}, allowed: {_describe(hint, meta)}")
+
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            return None
+        (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
+        try:
+            return _coerce(value, inner, meta, key)
+        except ConfigError:
+            fail()
+    if origin is Literal:
+        if value not in typing.get_args(hint):
+            fail()
+        return value
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            fail()
+        (inner,) = typing.get_args(hint)
+        try:
+            return [_coerce(v, inner, meta, key) for v in value]
+        except ConfigError:
+            fail()
+    if hint is bool:
+        if not isinstance(value, bool):
+            fail()
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            fail()
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail()
+    elif hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+            fail()
+        value = float(value)
+    lo, hi = meta.get("min"), meta.get("max")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        fail()
+    return value
+
+
+def _build(cls: type, values: Any, prefix: str) -> Any:
+    if values is None:
+        values = {}
+    if not isinstance(values, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'}: got {values!r}, allowed: a mapping of keys")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{prefix}{unknown[0]}: unknown key, allowed keys here: {', '.join(sorted(fields))}"
+        )
+    kwargs = {}
+    for name, value in values.items():
+        hint, key = hints[name], prefix + name
+        if dataclasses.is_dataclass(hint):
+            kwargs[name] = _build(hint, value, key + ".")
+        else:
+            kwargs[name] = _coerce(value, hint, dict(fields[name].metadata), key)
+    return cls(**kwargs)
+
+
+def _set_dotted(tree: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = tree
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"{key}: {part} is a value, not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def _field_hint(key: str) -> Any:
+    """The type hint of a dotted key, or None where the key does not exist (reported later, by _build)."""
+    cls: Any = Config
+    hint: Any = None
+    for part in key.split("."):
+        if not dataclasses.is_dataclass(cls):
+            return None
+        hints = typing.get_type_hints(cls)
+        if part not in hints:
+            return None
+        hint = cls = hints[part]
+    return hint
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``key.sub=value``; the value is read as YAML (``0.3``, ``true``, ``[1, 2]``, ``null``).
+
+    A string field keeps the text as written, so ``data.path=2024`` stays the string ``"2024"``.
+    """
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"override {text!r}: expected key.sub=value")
+    hint = _field_hint(key)
+    if hint is str:
+        return key, raw
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        value = raw
+    return key, value
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
+    """Read a YAML config (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides.
+
+    Raises:
+        ConfigError: a missing or malformed file, an unknown key, a wrong type or an out-of-range value; the
+            message starts with the file and names the key, the value given and what is allowed.
+    """
+    tree: dict[str, Any] = {}
+    source = "config"
+    if path is not None:
+        source = str(path)
+        try:
+            text = Path(path).read_text()
+        except FileNotFoundError:
+            raise ConfigError(f"{source}: config file does not exist") from None
+        except OSError as error:
+            raise ConfigError(f"{source}: cannot read config file ({error.strerror})") from None
+        try:
+            loaded = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            mark = getattr(error, "problem_mark", None)
+            where = f" line {mark.line + 1}" if mark is not None else ""
+            raise ConfigError(f"{source}:{where} not valid YAML ({getattr(error, 'problem', error)})") from None
+        if loaded is not None and not isinstance(loaded, dict):
+            raise ConfigError(f"{source}: expected a mapping of keys at the top level")
+        tree = loaded or {}
+    for text in overrides:
+        key, value = parse_override(text)
+        _set_dotted(tree, key, value)
+    try:
+        return _build(Config, tree, "")
+    except ConfigError as error:
+        raise ConfigError(f"{source}: {error}") from None
+
+
+def config_to_dict(config: Config) -> dict[str, Any]:
+    return dataclasses.asdict(config)
+
+
+def dump_config(config: Config) -> str:
+    """The resolved config as YAML; :func:`load_config` reads it back to an equal config."""
+    stream = io.StringIO()
+    yaml.safe_dump(config_to_dict(config), stream, sort_keys=False, default_flow_style=None)
+    return stream.getvalue()

@@ -1,0 +1,21 @@
+"""Colour spaces the static features can work in."""
+
+from __future__ import annotations
+
+import torch
+from kornia.color import rgb_to_lab
+
+COLOR_SPACES = ("rgb", "lab")
+
+
+def to_color_space(image: torch.Tensor, space: str) -> torch.Tensor:
+    """Convert ``(B, 3, H, W)`` RGB in [0, 1] to ``space``.
+
+    Lab is scaled by 1/100 (L in [0, 1], a and b about [-1.3, 1.3]) so that squared differences are of the
+    same order as in RGB and one set of gains serves both.
+    """
+    if space == "rgb":
+        return image
+    if space == "lab":
+        return rgb_to_lab(image) / 100.0
+    raise ValueError(f"color space: expected one of {COLOR_SPACES}, got {space!r}")

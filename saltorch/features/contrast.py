@@ -1,0 +1,94 @@
+"""Multi-scale contrast, the local feature of [Liu07] (eq. 4 of PAPER.md), on any field.
+
+    f_c(p) = sum_{l=1..L} sum_{p' in N(p)} || I_l(p) - I_l(p') ||^2
+
+``I_l`` is level ``l`` of a Gaussian pyramid of the field (kornia's ``build_pyramid``), ``N(p)`` a square
+window around ``p`` (side 3: the paper's 8-neighbourhood; side 9: [Liu07]'s window). Each level's map is
+resized back to full size before the sum. The same operator takes the colour image (static feature) or the
+dense motion field (eq. 7).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from kornia.geometry.transform import build_pyramid
+from torch import nn
+
+from saltorch.features.utils import check_field, min_max_normalize
+
+# pyramid levels stop before a side would drop under this: a 3x3 neighbourhood needs some pixels
+_MIN_LEVEL_SIDE = 4
+
+
+def neighbourhood_contrast(field: torch.Tensor, window: int = 3) -> torch.Tensor:
+    """Sum of squared differences between each pixel and every pixel of its ``window x window`` neighbourhood.
+
+    Computed in O(1) per pixel from two box sums,
+    ``sum_d ||I(p) - I(p+d)||^2 = n ||I(p)||^2 - 2 I(p) . S1(p) + S2(p)`` with ``S1``, ``S2`` the window sums
+    of ``I`` and ``I^2`` and ``n = window^2``; borders are replicated.
+
+    Args:
+        field: ``(B, C, H, W)`` float.
+        window: odd side of the square neighbourhood, >= 3.
+
+    Returns:
+        ``(B, 1, H, W)``, summed over channels, >= 0.
+    """
+    if window < 3 or window % 2 == 0:
+        raise ValueError(f"window: expected an odd side >= 3, got {window}")
+    radius = window // 2
+    padded = F.pad(field, (radius, radius, radius, radius), mode="replicate")
+    count = float(window * window)
+    window_sum = F.avg_pool2d(padded, window, stride=1) * count
+    window_sum_sq = F.avg_pool2d(padded * padded, window, stride=1) * count
+    contrast = count * field * field - 2.0 * field * window_sum + window_sum_sq
+    # the expansion can dip a rounding error below zero where the neighbourhood is flat
+    return contrast.sum(dim=1, keepdim=True).clamp(min=0.0)
+
+
+def multi_scale_contrast(
+    field: torch.Tensor, levels: int = 6, window: int = 3, normalize: bool = True
+) -> torch.Tensor:
+    """Multi-scale contrast (eq. 4) of a field.
+
+    Args:
+        field: ``(B, C, H, W)`` float: an image (any colour space) or a motion field.
+        levels: pyramid levels including the original ([Liu07]: 6); capped where a level would get a side
+            under 4 pixels.
+        window: odd side of the neighbourhood; 3 is the 8-neighbourhood of the paper.
+        normalize: min-max normalise each frame's map to [0, 1] (PAPER.md's convention for feature maps).
+
+    Returns:
+        ``(B, 1, H, W)`` contrast map, same dtype and device as ``field``.
+
+    Example:
+        >>> image = torch.zeros(1, 3, 32, 32); image[..., 12:20, 12:20] = 1.0
+        >>> contrast = multi_scale_contrast(image, levels=3)
+        >>> contrast.shape, float(contrast[0, 0, 12, 12]) > float(contrast[0, 0, 0, 0])
+        (torch.Size([1, 1, 32, 32]), True)
+    """
+    check_field(field)
+    if levels < 1:
+        raise ValueError(f"levels: expected >= 1, got {levels}")
+    height, width = field.shape[-2:]
+    usable = 1
+    while usable < levels and min(height, width) >> usable >= _MIN_LEVEL_SIDE:
+        usable += 1
+    pyramid = build_pyramid(field, usable) if usable > 1 else [field]
+    total = neighbourhood_contrast(pyramid[0], window)
+    for level in pyramid[1:]:
+        level_map = neighbourhood_contrast(level, window)
+        total = total + F.interpolate(level_map, size=(height, width), mode="bilinear", align_corners=False)
+    return min_max_normalize(total) if normalize else total
+
+
+class MultiScaleContrast(nn.Module):
+    """Module form of :func:`multi_scale_contrast`: ``(B, C, H, W) -> (B, 1, H, W)``."""
+
+    def __init__(self, levels: int = 6, window: int = 3, normalize: bool = True) -> None:
+        super().__init__()
+        self.levels, self.window, self.normalize = levels, window, normalize
+
+    def forward(self, field: torch.Tensor) -> torch.Tensor:
+        return multi_scale_contrast(field, self.levels, self.window, self.normalize)

@@ -1,0 +1,35 @@
+"""Helpers every feature operator shares: input checks and per-frame min-max normalisation."""
+
+from __future__ import annotations
+
+import torch
+
+
+def check_field(field: torch.Tensor, name: str = "field") -> None:
+    """Raise a ValueError unless ``field`` is a floating ``(B, C, H, W)`` tensor with finite values."""
+    if not isinstance(field, torch.Tensor):
+        raise ValueError(f"{name}: expected a tensor (B, C, H, W), got {type(field).__name__}")
+    if field.dim() != 4:
+        raise ValueError(f"{name}: expected shape (B, C, H, W), got {tuple(field.shape)}")
+    if not field.is_floating_point():
+        raise ValueError(f"{name}: expected a floating dtype, got {field.dtype}")
+    if field.numel() and not torch.isfinite(field).all():
+        raise ValueError(f"{name}: contains NaN or inf")
+
+
+def min_max_normalize(maps: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
+    """Scale each frame's map to [0, 1] by its own minimum and maximum.
+
+    A flat map (max - min <= eps) becomes all zeros rather than NaN: nothing in it is salient.
+
+    Args:
+        maps: ``(B, C, H, W)``; each (frame, channel) is normalised on its own.
+
+    Returns:
+        ``(B, C, H, W)`` in [0, 1], same dtype and device.
+    """
+    flat = maps.flatten(2)
+    low = flat.min(dim=-1, keepdim=True).values
+    span = flat.max(dim=-1, keepdim=True).values - low
+    scaled = (flat - low) / span.clamp(min=eps)
+    return torch.where(span > eps, scaled, torch.zeros_like(scaled)).view_as(maps)

@@ -1,0 +1,210 @@
+"""A particle filter over boxes (Condensation, PAPER.md section 5), batched over B independent filters.
+
+The filter knows nothing of saliency: :meth:`ParticleFilter.step` takes a function that scores particles.
+Resampling schemes and estimators are plain, interchangeable functions (as in filterpy and particles); every
+resampler draws its positions and maps them through one inverse CDF. Resampling indices are not
+differentiable.
+
+Shapes: particles ``(B, N, 4)`` boxes ``(x, y, w, h)``; weights ``(B, N)`` normalised over N.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+
+Resampler = Callable[[torch.Tensor, torch.Generator | None], torch.Tensor]
+Estimator = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def _inverse_cdf(weights: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
+    """Indices ``i`` with ``cdf[i-1] <= position < cdf[i]``: ``(B, N) x (B, M) -> (B, M)`` long."""
+    cdf = weights.cumsum(dim=-1)
+    cdf = cdf / cdf[..., -1:]
+    return torch.searchsorted(cdf.contiguous(), positions.contiguous(), right=True).clamp(max=weights.shape[-1] - 1)
+
+
+def _uniform(weights: torch.Tensor, shape: tuple[int, ...], generator: torch.Generator | None) -> torch.Tensor:
+    return torch.rand(shape, generator=generator, device=weights.device, dtype=weights.dtype)
+
+
+def multinomial_resample(weights: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """N independent draws from the weights. ``(B, N) -> (B, N)`` indices."""
+    return _inverse_cdf(weights, _uniform(weights, weights.shape, generator))
+
+
+def stratified_resample(weights: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """One draw in each of N equal strata: positions ``(rand(N) + arange(N)) / N``."""
+    n = weights.shape[-1]
+    offsets = torch.arange(n, device=weights.device, dtype=weights.dtype)
+    return _inverse_cdf(weights, (_uniform(weights, weights.shape, generator) + offsets) / n)
+
+
+def systematic_resample(weights: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """One random offset shared by N evenly spaced positions ``(rand(1) + arange(N)) / N`` (lowest variance
+    of the four in practice; the paper's default)."""
+    n = weights.shape[-1]
+    offsets = torch.arange(n, device=weights.device, dtype=weights.dtype)
+    return _inverse_cdf(weights, (_uniform(weights, (weights.shape[0], 1), generator) + offsets) / n)
+
+
+def residual_resample(weights: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """``floor(N w_i)`` copies of each particle, the remaining draws multinomial on the residual weights."""
+    n = weights.shape[-1]
+    scaled = weights / weights.sum(dim=-1, keepdim=True) * n
+    copies = scaled.floor()
+    kept = copies.sum(dim=-1, keepdim=True)  # (B, 1) deterministic copies
+    # position j < kept takes the particle whose copy range holds j; the rest come from the residuals
+    slots = torch.arange(n, device=weights.device, dtype=weights.dtype).expand_as(weights)
+    deterministic = torch.searchsorted(copies.cumsum(dim=-1).contiguous(), slots.contiguous(), right=True)
+    residual = scaled - copies
+    # where nothing is left over (every N w_i an integer) any draw is unused: keep the CDF well defined
+    residual = torch.where(residual.sum(-1, keepdim=True) > 0, residual, torch.ones_like(residual))
+    drawn = multinomial_resample(residual, generator)
+    return torch.where(slots < kept, deterministic.clamp(max=n - 1), drawn)
+
+
+RESAMPLERS: dict[str, Resampler] = {
+    "multinomial": multinomial_resample,
+    "stratified": stratified_resample,
+    "systematic": systematic_resample,
+    "residual": residual_resample,
+}
+
+
+def effective_sample_size(weights: torch.Tensor) -> torch.Tensor:
+    """``1 / sum(w^2)`` of normalised weights ``(B, N) -> (B,)``: N for uniform weights, 1 for one particle."""
+    return 1.0 / (weights * weights).sum(dim=-1)
+
+
+def weighted_mean(particles: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Weighted mean box ``(B, 4)``."""
+    return (particles * weights.unsqueeze(-1).to(particles.dtype)).sum(dim=1)
+
+
+def best_particle(particles: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """The particle of largest weight ``(B, 4)``."""
+    index = weights.argmax(dim=-1)
+    return particles[torch.arange(particles.shape[0], device=particles.device), index]
+
+
+ESTIMATORS: dict[str, Estimator] = {"mean": weighted_mean, "best": best_particle}
+
+
+def clamp_boxes(boxes: torch.Tensor, frame_size: tuple[int, int], min_size: float) -> torch.Tensor:
+    """Keep boxes at least ``min_size`` and at most the frame on each side, their centres inside the frame."""
+    height, width = frame_size
+    w = boxes[..., 2].clamp(min=min_size, max=max(width, min_size))
+    h = boxes[..., 3].clamp(min=min_size, max=max(height, min_size))
+    x = torch.maximum(torch.minimum(boxes[..., 0], width - w / 2), -w / 2)
+    y = torch.maximum(torch.minimum(boxes[..., 1], height - h / 2), -h / 2)
+    return torch.stack([x, y, w, h], dim=-1)
+
+
+def random_walk(
+    particles: torch.Tensor,
+    noise: torch.Tensor,
+    frame_size: tuple[int, int],
+    min_size: float = 4.0,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Eq. 15: ``X_t = X_{t-1} + v``, ``v ~ N(0, Sigma)``, Sigma scaled to each box.
+
+    Args:
+        particles: ``(B, N, 4)``.
+        noise: ``(4,)`` standard deviations of x, y, w, h as fractions of each particle's (w, h, w, h).
+        frame_size: ``(H, W)``: boxes are clamped by :func:`clamp_boxes`.
+
+    Returns:
+        ``(B, N, 4)`` moved particles.
+    """
+    scale = particles[..., [2, 3, 2, 3]] * noise.to(particles)
+    step = torch.randn(particles.shape, generator=generator, device=particles.device, dtype=particles.dtype)
+    return clamp_boxes(particles + step * scale, frame_size, min_size)
+
+
+class ParticleFilter:
+    """B independent particle filters over boxes: predict, update, resample, estimate.
+
+    Args:
+        boxes: ``(B, 4)`` initial boxes; every particle starts there, spread by one random-walk step.
+        num_particles: N (the paper uses 100).
+        noise: ``(4,)`` random-walk standard deviations as fractions of (w, h, w, h).
+        frame_size: ``(H, W)`` that boxes are clamped to.
+        min_size: smallest box side in pixels.
+        resampler: one of :data:`RESAMPLERS` or any function ``(weights, generator) -> indices``.
+        estimator: one of :data:`ESTIMATORS` or any function ``(particles, weights) -> (B, 4)``.
+        ess_fraction: resample when the effective sample size is under ``ess_fraction * N`` (1: always).
+        generator: the source of every random draw (same seed, same track).
+    """
+
+    def __init__(
+        self,
+        boxes: torch.Tensor,
+        num_particles: int,
+        noise: torch.Tensor,
+        frame_size: tuple[int, int],
+        min_size: float = 4.0,
+        resampler: Resampler = systematic_resample,
+        estimator: Estimator = weighted_mean,
+        ess_fraction: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        if boxes.dim() != 2 or boxes.shape[-1] != 4:
+            raise ValueError(f"boxes: expected (B, 4), got {tuple(boxes.shape)}")
+        if num_particles < 1:
+            raise ValueError(f"num_particles: expected >= 1, got {num_particles}")
+        if not torch.isfinite(boxes).all() or (boxes[:, 2:] <= 0).any():
+            raise ValueError(f"boxes: expected finite boxes with positive size, got {boxes.tolist()}")
+        self.noise = torch.as_tensor(noise, dtype=boxes.dtype, device=boxes.device)
+        self.frame_size, self.min_size = frame_size, min_size
+        self.resampler, self.estimator, self.ess_fraction = resampler, estimator, ess_fraction
+        self.generator = generator
+        start = clamp_boxes(boxes, frame_size, min_size)
+        self.particles = start.unsqueeze(1).expand(-1, num_particles, -1).contiguous()
+        self.particles = self.predict()
+        self.weights = torch.full(self.particles.shape[:2], 1.0 / num_particles, device=boxes.device, dtype=boxes.dtype)
+
+    @property
+    def num_particles(self) -> int:
+        return self.particles.shape[1]
+
+    def predict(self) -> torch.Tensor:
+        """The particles moved by one random-walk step (does not change the filter)."""
+        return random_walk(self.particles, self.noise, self.frame_size, self.min_size, self.generator)
+
+    def update(self, log_likelihood: torch.Tensor) -> None:
+        """Multiply the weights by ``exp(log_likelihood)`` ``(B, N)`` and normalise (in log space)."""
+        if log_likelihood.shape != self.weights.shape:
+            raise ValueError(f"log_likelihood: expected {tuple(self.weights.shape)}, got {tuple(log_likelihood.shape)}")
+        log_w = self.weights.log() + log_likelihood.to(self.weights.dtype)
+        # a particle scored NaN is a bug upstream; dropping it silently would hide it
+        if torch.isnan(log_w).any():
+            raise ValueError("log_likelihood contains NaN")
+        self.weights = torch.softmax(log_w, dim=-1)
+
+    def resample(self, force: bool = False) -> torch.Tensor:
+        """Resample the filters whose ESS fell under ``ess_fraction * N`` (all with ``force``): ``(B,)`` mask."""
+        needed = effective_sample_size(self.weights) < self.ess_fraction * self.num_particles
+        if force:
+            needed = torch.ones_like(needed)
+        if self.ess_fraction >= 1.0:
+            needed = torch.ones_like(needed)
+        indices = self.resampler(self.weights, self.generator)
+        chosen = self.particles.gather(1, indices.unsqueeze(-1).expand(-1, -1, 4))
+        self.particles = torch.where(needed[:, None, None], chosen, self.particles)
+        uniform = torch.full_like(self.weights, 1.0 / self.num_particles)
+        self.weights = torch.where(needed[:, None], uniform, self.weights)
+        return needed
+
+    def estimate(self) -> torch.Tensor:
+        return self.estimator(self.particles, self.weights)
+
+    def step(self, score: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+        """One frame: resample (where needed), predict, weigh by ``score(particles) -> (B, N)`` log-likelihoods,
+        and return the estimate ``(B, 4)``."""
+        self.resample()
+        self.particles = self.predict()
+        self.update(score(self.particles))
+        return self.estimate()

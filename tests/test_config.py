@@ -1,0 +1,85 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from saltorch.config import Config, dump_config, load_config, parse_override
+from saltorch.errors import ConfigError
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT = REPO / "configs" / "default.yaml"
+
+
+def test_default_yaml_equals_dataclass_defaults():
+    assert load_config(DEFAULT) == Config()
+
+
+def test_every_config_under_configs_loads():
+    for path in sorted((REPO / "configs").glob("*.yaml")):
+        load_config(path)
+
+
+def test_overrides_are_typed():
+    config = load_config(DEFAULT, ["tracker.particles=250", "fusion.weights=[2]", "data.max_side=null",
+                                   "tracker.object_gain=7", "output.video=false", "data.path=2024"])
+    assert config.tracker.particles == 250
+    assert config.fusion.weights == [2.0]
+    assert config.data.max_side is None
+    assert config.tracker.object_gain == 7.0 and isinstance(config.tracker.object_gain, float)
+    assert config.output.video is False
+    assert config.data.path == "2024"  # a string field keeps the text as written
+
+
+def test_override_with_equals_in_value():
+    assert parse_override("data.path=a=b.mp4") == ("data.path", "a=b.mp4")
+
+
+def test_dump_round_trip(tmp_path):
+    config = load_config(DEFAULT, ["tracker.particles=33", "features.contrast.color_space=lab"])
+    path = tmp_path / "resolved.yaml"
+    path.write_text(dump_config(config))
+    assert load_config(path) == config
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("tracker.particles=-3", r"tracker\.particles: got -3, allowed: an integer in \[1, 100000\]"),
+        ("tracker.partcles=3", r"tracker\.partcles: unknown key, allowed keys here: .*particles"),
+        ("tracker.init=foo", r"tracker\.init: got 'foo', allowed: one of 'groundtruth', 'saliency'"),
+        ("tracker.particles=abc", r"tracker\.particles: got 'abc'"),
+        ("tracker.particles=2.5", r"tracker\.particles: got 2\.5"),
+        ("output.video=1", r"output\.video: got 1, allowed: true or false"),
+        ("data.max_side=5", r"data\.max_side: got 5, allowed: an integer in \[16, 8192\] or null"),
+        ("tracker.motion_noise=[0.1]", r"tracker\.motion_noise: got \[0\.1\], allowed: 4 numbers"),
+        ("fusion.weights=[1, 2]", r"fusion\.weights: got 2 weights for 1 features"),
+        ("fusion.features=[nope]", r"fusion\.features: got \['nope'\], allowed: a list of one of 'contrast'"),
+        ("tracker=3", r"tracker: got 3, allowed: a mapping"),
+        ("nokey=1", r"nokey: unknown key"),
+        ("tracker.ess_fraction=1.5", r"tracker\.ess_fraction: got 1\.5, allowed: a number in \[0\.0, 1\.0\]"),
+    ],
+)
+def test_bad_values_name_key_value_and_allowed(override, message):
+    with pytest.raises(ConfigError, match=message) as raised:
+        load_config(DEFAULT, [override])
+    assert str(raised.value).startswith(str(DEFAULT))
+    assert "\n" not in str(raised.value)
+
+
+def test_override_without_equals_sign():
+    with pytest.raises(ConfigError, match=r"override 'tracker\.particles': expected key\.sub=value"):
+        load_config(DEFAULT, ["tracker.particles"])
+
+
+def test_missing_and_malformed_files(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tracker:\n  particles: [1,\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: line \d+ not valid YAML"):
+        load_config(bad)
+    scalar = tmp_path / "scalar.yaml"
+    scalar.write_text("3\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(scalar)
