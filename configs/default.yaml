@@ -8,6 +8,7 @@ data:
   path: ""                       # clip folder (OTB style), video file or image glob; "" = built-in synthetic clip
   groundtruth: ""                # ground truth for a video or a glob (OTB text, 1-based x,y,w,h per line)
   max_side: 320                  # frames with a longer side are shrunk (boxes scaled); null keeps the size
+  max_frames: null               # track only the first N frames; null = all
   synthetic:
     scenario: moving_object      # moving_object | camera_pan | illumination_ramp | partial_occlusion |
                                  # shape_scale_change | attention_shift | multi_object
@@ -33,7 +34,7 @@ tracker:
   init: groundtruth              # groundtruth | saliency
   particles: 100
   object_gain: 40.0              # a in w ~ exp(a * F(X))
-  motion_noise: [0.08, 0.08, 0.02, 0.02]   # random-walk std of x, y, w, h as fractions of box w, h
+  motion_noise: [0.08, 0.08, 0.005, 0.005]   # random-walk std of x, y, w, h as fractions of box w, h
   min_size: 4.0
   resample: systematic           # systematic | multinomial | stratified | residual
   ess_fraction: 1.0              # resample when ESS < fraction * N (1.0: every frame)

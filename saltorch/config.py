@@ -53,6 +53,7 @@ class DataConfig:
     path: str = ""  # a clip folder, a video file or an image glob; empty: the built-in synthetic clip
     groundtruth: str = ""  # ground truth for a video or a glob (a folder finds its own)
     max_side: int | None = _bounded(320, 16, 8192)  # frames larger than this are shrunk, boxes scaled
+    max_frames: int | None = _bounded(None, 1, 10_000_000)  # track only the first frames; None: all
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
 
@@ -92,7 +93,7 @@ class TrackerConfig:
     particles: int = _bounded(100, 1, 100_000)
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a in w ~ exp(a F(X)): sharpens eq. 12's score
     # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
-    motion_noise: list[float] = _bounded([0.08, 0.08, 0.02, 0.02], 0.0, 1.0)
+    motion_noise: list[float] = _bounded([0.08, 0.08, 0.005, 0.005], 0.0, 1.0)
     min_size: float = _bounded(4.0, 1.0, 4096.0)  # smallest box side, pixels
     resample: Literal["systematic", "multinomial", "stratified", "residual"] = "systematic"
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)

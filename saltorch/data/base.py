@@ -90,7 +90,10 @@ class Clip(abc.ABC):
         height, width = self.frame_size
         if frame.shape[:2] != (height, width):
             frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
-        return torch.from_numpy(np.ascontiguousarray(frame)).permute(2, 0, 1).float().div_(255.0)
+        # converted in numpy: torch would spread this small copy over its threads for no gain
+        chw = np.ascontiguousarray(frame.transpose(2, 0, 1), dtype=np.float32)
+        chw /= np.float32(255.0)
+        return torch.from_numpy(chw)
 
     def _check_range(self, start: int, stop: int | None) -> tuple[int, int]:
         n = len(self)
@@ -138,7 +141,39 @@ class Clip(abc.ABC):
             mask = cv2.resize(mask.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0
         return torch.from_numpy(np.ascontiguousarray(mask)).unsqueeze(0)
 
+    def slice(self, start: int = 0, stop: int | None = None) -> "Clip":
+        """Frames ``start .. stop - 1`` of this clip as a clip of their own (ground truth and masks sliced to
+        match); nothing is decoded until its frames are asked for."""
+        start, stop = self._check_range(start, stop)
+        return ClipSlice(self, start, stop)
+
     def __repr__(self) -> str:
         height, width = self.frame_size
         gt = "with" if self._native_groundtruth is not None else "without"
         return f"{type(self).__name__}({self.name!r}, {len(self)} frames, {width}x{height}, {gt} ground truth)"
+
+
+class ClipSlice(Clip):
+    """A contiguous run of another clip's frames; see :meth:`Clip.slice`."""
+
+    def __init__(self, parent: Clip, start: int, stop: int) -> None:
+        super().__init__(parent.max_side)
+        self.parent, self.start, self.stop = parent, start, stop
+        self.name = parent.name if (start, stop) == (0, len(parent)) else f"{parent.name}_{start}-{stop}"
+        self.native_size = parent.native_size
+        if parent._native_groundtruth is not None:
+            self._native_groundtruth = parent._native_groundtruth[start:stop]
+        self.fps = getattr(parent, "fps", None)
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+    def _read(self, start: int, stop: int) -> Iterator[np.ndarray]:
+        return self.parent._read(self.start + start, self.start + stop)
+
+    @property
+    def has_masks(self) -> bool:
+        return self.parent.has_masks
+
+    def _read_mask(self, index: int) -> np.ndarray | None:
+        return self.parent._read_mask(self.start + index)

@@ -1,0 +1,96 @@
+import pytest
+import torch
+
+from saltorch.config import load_config
+from saltorch.data import SyntheticClip, open_clip
+from saltorch.errors import ConfigError
+from saltorch.metrics import iou, success_auc
+from saltorch.tracker import ESTABLISHING, FOLLOWING, SalientTracker
+
+
+def config(*overrides: str):
+    return load_config(None, list(overrides))
+
+
+@pytest.fixture(scope="module")
+def moving_clip():
+    return SyntheticClip("moving_object", seed=3, frames=40)
+
+
+def test_tracks_the_synthetic_object(moving_clip):
+    result = SalientTracker(config()).run(moving_clip)
+    assert result.boxes.shape == (40, 4)
+    assert result.phases[0] == ESTABLISHING and set(result.phases[1:]) == {FOLLOWING}
+    assert success_auc(result.boxes, moving_clip.groundtruth) > 0.6
+
+
+def test_streaming_equals_batched_run(moving_clip):
+    tracker = SalientTracker(config("tracker.batch_frames=7"))
+    batched = tracker.run(moving_clip)
+    streamed = [tracker.init(moving_clip.frame(0), moving_clip.groundtruth[0]).box]
+    streamed += [tracker.step(frame).box for frame in moving_clip.frames(1)]
+    assert torch.allclose(torch.stack(streamed), batched.boxes, atol=1e-5)
+
+
+def test_same_seed_same_track_other_seed_other_track(moving_clip):
+    first = SalientTracker(config("seed=5")).run(moving_clip).boxes
+    assert torch.equal(first, SalientTracker(config("seed=5")).run(moving_clip).boxes)
+    assert not torch.equal(first, SalientTracker(config("seed=6")).run(moving_clip).boxes)
+
+
+@pytest.mark.parametrize("resample", ["multinomial", "stratified", "residual"])
+def test_every_resampler_tracks(moving_clip, resample):
+    result = SalientTracker(config(f"tracker.resample={resample}", "tracker.estimate=best")).run(moving_clip)
+    assert success_auc(result.boxes, moving_clip.groundtruth) > 0.5
+
+
+def test_init_from_saliency_finds_the_object(moving_clip):
+    tracker = SalientTracker(config("tracker.init=saliency"))
+    first = tracker.init(moving_clip.frame(0))
+    assert first.phase == ESTABLISHING
+    assert iou(first.box, moving_clip.groundtruth[0]).item() > 0.5
+    result = tracker.run(moving_clip)
+    assert success_auc(result.boxes, moving_clip.groundtruth) > 0.5
+
+
+def test_flat_frame_keeps_searching_then_establishes(moving_clip):
+    tracker = SalientTracker(config("tracker.init=saliency"))
+    flat = torch.full((3, 240, 320), 0.5)
+    searching = tracker.init(flat)
+    assert searching.phase == "searching" and torch.isnan(searching.box).all()
+    found = tracker.step(moving_clip.frame(0))
+    assert found.phase == ESTABLISHING and iou(found.box, moving_clip.groundtruth[0]).item() > 0.5
+
+
+def test_groundtruth_init_without_groundtruth_is_a_config_error(tmp_path):
+    import cv2
+    import numpy as np
+
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"{i:04d}.png"), np.full((40, 40, 3), 90, np.uint8))
+    clip = open_clip(str(tmp_path))
+    with pytest.raises(ConfigError, match="tracker.init: got 'groundtruth'"):
+        SalientTracker(config()).run(clip)
+
+
+def test_step_errors(moving_clip):
+    tracker = SalientTracker(config())
+    with pytest.raises(RuntimeError, match="before init"):
+        tracker.step(moving_clip.frame(0))
+    tracker.init(moving_clip.frame(0), moving_clip.groundtruth[0])
+    with pytest.raises(ValueError, match="expected size"):
+        tracker.step(torch.rand(3, 100, 100))
+
+
+def test_cuda_device_without_cuda_is_a_config_error():
+    if torch.cuda.is_available():
+        pytest.skip("CUDA is available here")
+    with pytest.raises(ConfigError, match="device: got 'cuda'"):
+        SalientTracker(config("device=cuda"))
+
+
+def test_real_clip_reaches_its_measured_auc(shared_data):
+    # RedTeam (OTB), first 150 frames: the contrast-only first tracker follows the van (measured AUC 0.74)
+    clip = open_clip(str(shared_data / "tracking" / "RedTeam"))
+    result = SalientTracker(config()).run(clip.slice(0, 150))
+    assert success_auc(result.boxes, clip.groundtruth[:150]) > 0.6
