@@ -138,3 +138,88 @@ def evaluate(
         "frames": int(predicted.shape[0]),
         "frames_scored": int(present.sum()),
     }
+
+
+# --------------------------------------------------------------------------------------------------------
+# saliency maps against ground-truth masks ([Liu07], the salient-object benchmarks)
+
+SALIENCY_LEVELS = 256  # maps are scored as the 8-bit images they are saved as
+
+
+def _check_map_and_mask(saliency: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    saliency, mask = torch.as_tensor(saliency), torch.as_tensor(mask)
+    if saliency.shape != mask.shape:
+        raise ValueError(f"saliency map {tuple(saliency.shape)} and mask {tuple(mask.shape)} differ in shape")
+    if saliency.numel() == 0:
+        raise ValueError("saliency map is empty")
+    if not torch.isfinite(saliency.double()).all() or saliency.min() < 0 or saliency.max() > 1:
+        raise ValueError("saliency map: expected finite values in [0, 1]")
+    return saliency.double().flatten(), mask.bool().flatten()
+
+
+def _levels(saliency: torch.Tensor) -> torch.Tensor:
+    return (saliency * (SALIENCY_LEVELS - 1)).round().long()
+
+
+def mean_absolute_error(saliency: torch.Tensor, mask: torch.Tensor) -> float:
+    """MAE between a map in [0, 1] and a binary mask of the same shape."""
+    saliency, mask = _check_map_and_mask(saliency, mask)
+    return (saliency - mask.double()).abs().mean().item()
+
+
+def precision_recall_curve(saliency: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Precision and recall of the map binarised at each 8-bit level ``t`` (salient where ``level >= t``),
+    ``t = 0 .. 255``: two ``(256,)`` float64 tensors. Precision is 1 where nothing is predicted salient."""
+    saliency, mask = _check_map_and_mask(saliency, mask)
+    levels = _levels(saliency)
+    positives = torch.bincount(levels[mask], minlength=SALIENCY_LEVELS).double()
+    negatives = torch.bincount(levels[~mask], minlength=SALIENCY_LEVELS).double()
+    # pixels at or above each level: reversed cumulative sums
+    true_positive = positives.flip(0).cumsum(0).flip(0)
+    predicted = true_positive + negatives.flip(0).cumsum(0).flip(0)
+    precision = torch.where(predicted > 0, true_positive / predicted.clamp(min=1), torch.ones_like(predicted))
+    recall = true_positive / max(float(mask.sum()), 1.0)
+    return precision, recall
+
+
+def f_measure(precision: torch.Tensor | float, recall: torch.Tensor | float, beta2: float = 0.3):
+    """``(1 + beta^2) P R / (beta^2 P + R)``, 0 where P and R are both 0 (beta^2 = 0.3 as [Liu07])."""
+    precision, recall = torch.as_tensor(precision, dtype=torch.float64), torch.as_tensor(recall, dtype=torch.float64)
+    denominator = beta2 * precision + recall
+    value = torch.where(denominator > 0, (1 + beta2) * precision * recall / denominator.clamp(min=1e-300), torch.zeros_like(denominator))
+    return value if value.dim() else value.item()
+
+
+def max_f_measure(saliency: torch.Tensor, mask: torch.Tensor, beta2: float = 0.3) -> float:
+    """The largest F-measure over the 256 thresholds of the 8-bit map (0 for an empty mask)."""
+    precision, recall = precision_recall_curve(saliency, mask)
+    return f_measure(precision, recall, beta2).max().item()
+
+
+def roc_auc(saliency: torch.Tensor, mask: torch.Tensor) -> float:
+    """Area under the ROC curve of the 8-bit map: the probability that a salient pixel scores above a background
+    pixel, ties counting one half (exact Mann-Whitney statistic). NaN-free: 0.5 when either class is empty."""
+    saliency, mask = _check_map_and_mask(saliency, mask)
+    levels = _levels(saliency)
+    positives = torch.bincount(levels[mask], minlength=SALIENCY_LEVELS).double()
+    negatives = torch.bincount(levels[~mask], minlength=SALIENCY_LEVELS).double()
+    n_pos, n_neg = positives.sum(), negatives.sum()
+    if n_pos == 0 or n_neg == 0:
+        return 0.5
+    below = torch.cat([torch.zeros(1, dtype=torch.float64), negatives.cumsum(0)[:-1]])  # negatives under each level
+    return ((positives * (below + 0.5 * negatives)).sum() / (n_pos * n_neg)).item()
+
+
+def box_pixel_scores(predicted: torch.Tensor, truth: torch.Tensor, beta2: float = 0.3) -> dict[str, float]:
+    """Precision, recall and F-measure of the pixels of a predicted box against a true box ([Liu07]):
+    precision = overlap / predicted area, recall = overlap / true area. A NaN prediction scores 0."""
+    predicted, truth = _as_boxes(predicted, "predicted"), _as_boxes(truth, "truth")
+    if torch.isnan(predicted).any() or torch.isnan(truth).any():
+        return {"box_precision": 0.0, "box_recall": 0.0, "box_f": 0.0}
+    left, top = torch.maximum(predicted[0], truth[0]), torch.maximum(predicted[1], truth[1])
+    right = torch.minimum(predicted[0] + predicted[2], truth[0] + truth[2])
+    bottom = torch.minimum(predicted[1] + predicted[3], truth[1] + truth[3])
+    overlap = ((right - left).clamp(min=0) * (bottom - top).clamp(min=0)).item()
+    precision = overlap / max((predicted[2] * predicted[3]).item(), 1e-12)
+    recall = overlap / max((truth[2] * truth[3]).item(), 1e-12)
+    return {"box_precision": precision, "box_recall": recall, "box_f": f_measure(precision, recall, beta2)}

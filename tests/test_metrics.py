@@ -82,3 +82,57 @@ def test_shape_errors():
         success_curve(torch.zeros(3, 4), torch.zeros(2, 4))
     with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
         iou(torch.zeros(3), torch.zeros(3))
+
+
+# -- saliency map scores -----------------------------------------------------------------------------------
+
+from saltorch.metrics import (  # noqa: E402
+    box_pixel_scores,
+    f_measure,
+    max_f_measure,
+    mean_absolute_error,
+    precision_recall_curve,
+    roc_auc,
+)
+
+
+def test_mae_by_hand():
+    saliency = torch.tensor([[1.0, 0.5], [0.0, 0.25]])
+    mask = torch.tensor([[1, 1], [0, 0]], dtype=torch.bool)
+    assert mean_absolute_error(saliency, mask) == pytest.approx((0 + 0.5 + 0 + 0.25) / 4)
+
+
+def test_precision_recall_and_max_f_by_hand():
+    saliency = torch.tensor([1.0, 1.0, 0.6, 0.2, 0.0, 0.6])
+    mask = torch.tensor([1, 1, 1, 0, 0, 0], dtype=torch.bool)
+    precision, recall = precision_recall_curve(saliency, mask)
+    level = round(0.6 * 255)  # pixels >= 0.6: 3 salient of 4 predicted
+    assert precision[level].item() == pytest.approx(3 / 4) and recall[level].item() == pytest.approx(1.0)
+    assert precision[255].item() == pytest.approx(1.0) and recall[255].item() == pytest.approx(2 / 3)
+    assert precision[0].item() == pytest.approx(0.5) and recall[0].item() == pytest.approx(1.0)
+    best = max(f_measure(0.75, 1.0), f_measure(1.0, 2 / 3), f_measure(0.6, 1.0))
+    assert max_f_measure(saliency, mask) == pytest.approx(best)
+    assert f_measure(0.75, 1.0) == pytest.approx(1.3 * 0.75 / (0.3 * 0.75 + 1))
+
+
+def test_roc_auc_against_pairwise_brute_force():
+    generator = torch.Generator().manual_seed(0)
+    saliency = (torch.rand(200, generator=generator) * 20).round() / 20  # many ties
+    mask = torch.rand(200, generator=generator) < 0.3
+    pos, neg = saliency[mask], saliency[~mask]
+    wins = (pos[:, None] > neg[None, :]).double() + 0.5 * (pos[:, None] == neg[None, :]).double()
+    assert roc_auc(saliency, mask) == pytest.approx(wins.mean().item(), abs=1e-12)
+    assert roc_auc(mask.double(), mask) == 1.0 and roc_auc(torch.zeros(5), torch.zeros(5, dtype=torch.bool)) == 0.5
+
+
+def test_box_pixel_scores_by_hand():
+    scores = box_pixel_scores(torch.tensor([0.0, 0, 4, 4]), torch.tensor([2.0, 0, 4, 2]))
+    assert scores["box_precision"] == pytest.approx(4 / 16) and scores["box_recall"] == pytest.approx(4 / 8)
+    assert box_pixel_scores(torch.tensor([NAN] * 4), torch.tensor([0.0, 0, 1, 1]))["box_f"] == 0.0
+
+
+def test_saliency_score_input_errors():
+    with pytest.raises(ValueError, match="differ in shape"):
+        max_f_measure(torch.zeros(3, 3), torch.zeros(3, 4, dtype=torch.bool))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        roc_auc(torch.full((2, 2), 2.0), torch.zeros(2, 2, dtype=torch.bool))
