@@ -1,0 +1,59 @@
+import pytest
+import torch
+
+from saltorch.features.integral import box_sum, integral_image
+
+
+def test_integral_image_by_hand():
+    maps = torch.arange(6, dtype=torch.float64).view(1, 1, 2, 3)  # [[0, 1, 2], [3, 4, 5]]
+    expected = torch.tensor([[0, 0, 0, 0], [0, 0, 1, 3], [0, 3, 8, 15]], dtype=torch.float64)
+    assert torch.equal(integral_image(maps)[0, 0], expected)
+
+
+def test_integer_boxes_match_direct_sum():
+    generator = torch.Generator().manual_seed(0)
+    maps = torch.rand(3, 2, 31, 45, dtype=torch.float64, generator=generator)
+    x = torch.randint(0, 40, (3, 50), generator=generator)
+    y = torch.randint(0, 28, (3, 50), generator=generator)
+    w = torch.randint(1, 20, (3, 50), generator=generator)
+    h = torch.randint(1, 20, (3, 50), generator=generator)
+    boxes = torch.stack([x, y, w, h], dim=-1).double()
+    sums = box_sum(integral_image(maps), boxes)
+    for b in range(3):
+        for n in range(50):
+            xi, yi, wi, hi = (int(v) for v in boxes[b, n])
+            direct = maps[b, :, yi : yi + hi, xi : xi + wi].sum(dim=(-2, -1))  # slicing clips at the border
+            assert torch.allclose(sums[b, n], direct, atol=1e-9)
+
+
+def test_fractional_boxes_count_partial_pixels_by_area():
+    # upsampling by 4 turns quarter-pixel boxes into integer ones: the brute force is a plain sum / 16
+    generator = torch.Generator().manual_seed(1)
+    maps = torch.rand(1, 1, 10, 12, dtype=torch.float64, generator=generator)
+    fine = maps.repeat_interleave(4, dim=-2).repeat_interleave(4, dim=-1)
+    quarters = torch.randint(0, 36, (1, 40, 2), generator=generator)
+    sizes = torch.randint(1, 20, (1, 40, 2), generator=generator)
+    boxes = torch.cat([quarters, sizes], dim=-1).double() / 4
+    sums = box_sum(integral_image(maps), boxes)[0, :, 0]
+    for n in range(40):
+        x, y, w, h = (int(v) for v in (boxes[0, n] * 4))
+        assert sums[n].item() == pytest.approx(fine[0, 0, y : y + h, x : x + w].sum().item() / 16, abs=1e-9)
+
+
+def test_boxes_outside_the_map_add_nothing():
+    maps = torch.ones(1, 1, 10, 10, dtype=torch.float64)
+    boxes = torch.tensor([[[-5.0, -5.0, 10.0, 10.0], [20.0, 0.0, 5.0, 5.0], [8.0, 8.0, 10.0, 10.0]]])
+    assert torch.allclose(box_sum(integral_image(maps), boxes)[0, :, 0], torch.tensor([25.0, 0.0, 4.0], dtype=torch.float64))
+
+
+def test_gradcheck_map_and_boxes():
+    maps = torch.rand(1, 1, 8, 9, dtype=torch.float64, requires_grad=True)
+    # corners kept off the pixel grid, where the bilinear look-up is smooth
+    boxes = torch.tensor([[[1.3, 2.2, 3.4, 4.1], [0.6, 0.7, 6.2, 5.1]]], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda m, b: box_sum(integral_image(m), b), (maps, boxes))
+
+
+def test_shape_errors():
+    integral = integral_image(torch.rand(2, 1, 5, 5))
+    with pytest.raises(ValueError, match=r"boxes: expected \(B=2, N, 4\)"):
+        box_sum(integral, torch.zeros(1, 3, 4))
