@@ -38,11 +38,11 @@ def main() -> None:
             print(f"| saliency maps (fused) | {width}x{height} | {batch} | {ms:.2f} |")
     clip = SyntheticClip("moving_object", seed=0, frames=2)
     frame = clip.frame(1)
-    saliency = tracker.saliency_maps(frame[None])
+    analysis = tracker.analyse(frame[None])
     for particles in (100, 1000):
         tracker = SalientTracker(load_config(None, [f"tracker.particles={particles}"]))
         tracker.init(clip.frame(0), clip.groundtruth[0])
-        ms = median_ms("tracker.step(frame, saliency=saliency)", tracker=tracker, frame=frame, saliency=saliency)
+        ms = median_ms("tracker.step(frame, analysis=analysis)", tracker=tracker, frame=frame, analysis=analysis)
         print(f"| filter step ({particles} particles, scoring included) | 320x240 | 1 | {ms:.2f} |")
     clip = SyntheticClip("moving_object", seed=0, frames=120)
     tracker = SalientTracker(load_config(None))

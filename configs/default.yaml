@@ -17,17 +17,48 @@ data:
     width: 320
 
 features:
-  contrast:                      # multi-scale contrast, eq. 4
+  contrast:                      # multi-scale contrast, eq. 4 (local)
     levels: 6                    # Gaussian pyramid levels, original included ([Liu07]: 6)
     window: 3                    # neighbourhood side: 3 = the paper's 8-neighbourhood, 9 = [Liu07]
     color_space: rgb             # rgb | lab
+  center_surround:               # center-surround histogram, eq. 5 (regional)
+    color_space: lab
+    bins: 4                      # per channel
+    mode: joint                  # joint (bins^3 colour bins) | per_channel
+    working_side: 64             # long side of the internal resolution; null = full size
+    stride: 2                    # grid step of the rectangle centres (working pixels)
+    sizes: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]   # rectangle sides, fractions of min(H, W)
+    aspect_ratios: [0.5, 0.75, 1.0, 1.5, 2.0]
+  distribution:                  # colour spatial distribution (global)
+    method: segmentation         # segmentation (eq. 6, the paper) | gmm ([Liu07])
+    segmentation:
+      sigma: 0.5                 # Felzenszwalb-Huttenlocher smoothing, scale k, smallest segment
+      k: 300.0
+      min_size: 100
+      per_channel: true          # segment R, G, B apart and merge, as the paper
+      palette_levels: 8          # quantisation of segment mean colours into indexed colours
+      working_side: 96
+      spread: mean               # mean | sum (the printed formula)
+      score: complement          # complement (1 - normalised spread) | inverse (1 / spread)
+      center_weighting: true
+    gmm:
+      color_space: lab
+      components: 8
+      iterations: 10
+      working_side: 64
+      center_weighting: true
 
-fusion:
-  features: [contrast]
-  weights: [1.0]
+fusion:                          # F = sum_k w_k f_k (eq. 10), fixed weights; also the CRF's lambda_k
+  features: [contrast, center_surround, distribution]
+  weights: [0.3, 0.45, 0.25]     # the paper's local / regional / global
 
-detection:                       # init: saliency
-  threshold: null                # on the [0, 1] map; null = Otsu
+detection:                       # attention establishing (tracker.init: saliency), section 6
+  method: crf                    # crf | threshold (the fused map, Otsu or detection.threshold)
+  solver: min_cut                # min_cut (exact, PyMaxflow) | mean_field (differentiable)
+  pairwise_weight: 1.0
+  iterations: 10                 # mean field only
+  temperature: 0.5               # mean field only
+  threshold: null
   box_fraction: 0.95             # smallest box holding this fraction of the salient pixels ([Liu07])
 
 tracker:

@@ -67,23 +67,84 @@ class ContrastConfig:
 
 
 @dataclass
+class CenterSurroundConfig:
+    """Center-surround histogram (eq. 5), computed on integral histograms at a reduced resolution."""
+
+    color_space: Literal["rgb", "lab"] = "lab"  # Lab: +0.04 max-F on ECSSD (benchmarks/center_surround_tradeoff.py)
+    bins: int = _bounded(4, 2, 16)  # per channel
+    mode: Literal["joint", "per_channel"] = "joint"  # joint: bins ** 3 colour bins
+    working_side: int | None = _bounded(64, 8, 4096)  # long side the field is resized to; None: full size
+    stride: int = _bounded(2, 1, 64)  # grid step of the rectangle centres, working pixels
+    sizes: list[float] = _bounded([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], 0.01, 1.0)  # of min(H, W) ([Liu07])
+    aspect_ratios: list[float] = _bounded([0.5, 0.75, 1.0, 1.5, 2.0], 0.1, 10.0)
+
+
+@dataclass
+class SegmentationDistributionConfig:
+    """Colour spatial distribution on a Felzenszwalb-Huttenlocher segmentation (eq. 6, the paper's)."""
+
+    sigma: float = _bounded(0.5, 0.0, 10.0)  # Gaussian smoothing before segmenting
+    k: float = _bounded(300.0, 1.0, 1e6)  # the segmenter's scale: larger k, larger segments
+    min_size: int = _bounded(100, 1, 1_000_000)  # smallest segment, pixels at working_side
+    per_channel: bool = True  # segment R, G, B apart and merge (the paper); false: the colour image at once
+    palette_levels: int = _bounded(8, 2, 256)  # quantisation of segment mean colours into indexed colours
+    working_side: int | None = _bounded(96, 16, 4096)  # long side segmented; None: full size
+    spread: Literal["mean", "sum"] = "mean"  # mean absolute deviation per colour, or the printed sum
+    score: Literal["complement", "inverse"] = "complement"  # 1 - normalised spread, or 1 / spread
+    center_weighting: bool = True  # times (1 - D(c)), the distance to the centre ([Liu07])
+
+
+@dataclass
+class GmmDistributionConfig:
+    """Colour spatial distribution on a Gaussian mixture ([Liu07]); differentiable."""
+
+    color_space: Literal["rgb", "lab"] = "lab"
+    components: int = _bounded(8, 1, 64)
+    iterations: int = _bounded(10, 0, 1000)  # EM iterations
+    working_side: int | None = _bounded(64, 8, 4096)
+    center_weighting: bool = True
+
+
+@dataclass
+class DistributionConfig:
+    """The global feature. ``method`` is what the feature name ``distribution`` in fusion.features means."""
+
+    method: Literal["segmentation", "gmm"] = "segmentation"
+    segmentation: SegmentationDistributionConfig = field(default_factory=SegmentationDistributionConfig)
+    gmm: GmmDistributionConfig = field(default_factory=GmmDistributionConfig)
+
+
+@dataclass
 class FeaturesConfig:
     contrast: ContrastConfig = field(default_factory=ContrastConfig)
+    center_surround: CenterSurroundConfig = field(default_factory=CenterSurroundConfig)
+    distribution: DistributionConfig = field(default_factory=DistributionConfig)
+
+
+FeatureName = Literal["contrast", "center_surround", "distribution", "distribution_segmentation", "distribution_gmm"]
 
 
 @dataclass
 class FusionConfig:
-    """Which feature maps make the fused map F, and with which fixed weights."""
+    """Which feature maps make the fused map F, and with which fixed weights (the paper: local / regional /
+    global = 0.3 / 0.45 / 0.25)."""
 
-    features: list[Literal["contrast"]] = field(default_factory=lambda: ["contrast"])
-    weights: list[float] = field(default_factory=lambda: [1.0])
+    features: list[FeatureName] = field(default_factory=lambda: ["contrast", "center_surround", "distribution"])
+    weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
 
 
 @dataclass
 class DetectionConfig:
-    """Attention establishing from a saliency map: threshold, then the box holding most salient pixels."""
+    """Attention establishing (section 6): the CRF over the feature maps, then the box holding most of the
+    salient pixels. The CRF's lambda_k are ``fusion.weights`` (the paper's manual 0.3 / 0.45 / 0.25 serve both).
+    ``method: threshold`` thresholds the fused map instead (a baseline)."""
 
-    threshold: float | None = _bounded(None, 0.0, 1.0)  # on the [0, 1] map; None: Otsu's threshold
+    method: Literal["crf", "threshold"] = "crf"
+    solver: Literal["min_cut", "mean_field"] = "min_cut"  # exact min-cut, or the differentiable mean field
+    pairwise_weight: float = _bounded(1.0, 0.0, 1e6)  # scale of the contrast-sensitive smoothness term
+    iterations: int = _bounded(10, 0, 1000)  # mean-field iterations
+    temperature: float = _bounded(0.5, 1e-3, 100.0)  # mean-field temperature
+    threshold: float | None = _bounded(None, 0.0, 1.0)  # method threshold: on the [0, 1] map; None: Otsu
     box_fraction: float = _bounded(0.95, 0.5, 1.0)  # [Liu07]: the smallest box with 95 % of them
 
 

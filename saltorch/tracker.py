@@ -16,17 +16,29 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import torch
 
 from saltorch.config import Config
-from saltorch.detection import detect_salient_box
+from saltorch.detection import detect_salient_box, detect_salient_object
 from saltorch.errors import ConfigError
 from saltorch.filter import ESTIMATORS, RESAMPLERS, ParticleFilter
 from saltorch.fusion import StaticSaliency
 from saltorch.likelihood import integral_image, object_description
 
 ESTABLISHING, FOLLOWING, SEARCHING = "establishing", "following", "searching"
+
+
+class FrameSaliency(NamedTuple):
+    """The saliency of a batch of frames: feature ``maps`` ``(B, K, H, W)`` and the ``fused`` map
+    ``(B, 1, H, W)``."""
+
+    maps: torch.Tensor
+    fused: torch.Tensor
+
+    def frame(self, index: int) -> FrameSaliency:
+        return FrameSaliency(self.maps[index : index + 1], self.fused[index : index + 1])
 
 
 @dataclass
@@ -61,17 +73,37 @@ class SalientTracker:
     def __init__(self, config: Config) -> None:
         self.config = config
         self.device = _resolve_device(config.device)
-        contrast = vars(config.features.contrast).copy()
-        self.saliency = StaticSaliency(config.fusion.features, config.fusion.weights, contrast).to(self.device)
+        self.saliency = StaticSaliency(config.features, config.fusion.features, config.fusion.weights).to(self.device)
         self.filter: ParticleFilter | None = None
         self._frame_size: tuple[int, int] | None = None
         self._generator: torch.Generator | None = None
 
     # -- the two pieces every frame goes through ---------------------------------------------------------
+    def analyse(self, frames: torch.Tensor) -> FrameSaliency:
+        """The feature maps ``(B, K, H, W)`` and the fused map ``(B, 1, H, W)`` of frames ``(B, 3, H, W)``."""
+        with torch.no_grad():
+            return FrameSaliency(*self.saliency(frames.to(self.device)))
+
     def saliency_maps(self, frames: torch.Tensor) -> torch.Tensor:
         """The fused saliency map ``(B, 1, H, W)`` of frames ``(B, 3, H, W)`` in [0, 1]."""
-        with torch.no_grad():
-            return self.saliency(frames.to(self.device))[1]
+        return self.analyse(frames).fused
+
+    def detect(self, frame: torch.Tensor, analysis: FrameSaliency) -> torch.Tensor:
+        """Attention establishing on one frame ``(1, 3, H, W)``: the detected box ``(4,)``, NaN if none."""
+        settings = self.config.detection
+        if settings.method == "threshold":
+            return detect_salient_box(analysis.fused, settings.threshold, settings.box_fraction)[0]
+        _, boxes = detect_salient_object(
+            analysis.maps,
+            frame.to(self.device),
+            self.config.fusion.weights,
+            solver=settings.solver,
+            pairwise_weight=settings.pairwise_weight,
+            box_fraction=settings.box_fraction,
+            iterations=settings.iterations,
+            temperature=settings.temperature,
+        )
+        return boxes[0]
 
     def _score_function(self, saliency: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
         squared_integral = integral_image(saliency * saliency)
@@ -79,23 +111,25 @@ class SalientTracker:
         return lambda particles: gain * object_description(squared_integral, particles)
 
     # -- streaming API -----------------------------------------------------------------------------------
-    def init(self, frame: torch.Tensor, box: torch.Tensor | None = None, saliency: torch.Tensor | None = None) -> TrackStep:
+    def init(
+        self, frame: torch.Tensor, box: torch.Tensor | None = None, analysis: FrameSaliency | None = None
+    ) -> TrackStep:
         """Start on ``frame`` ``(3, H, W)``: from ``box`` ``(4,)`` when given (``init: groundtruth``), else from
-        the detection on the frame's saliency map. Resets the random generator to the config's seed."""
+        the detection (:meth:`detect`). ``analysis`` passes the frame's maps when already computed. Resets the
+        random generator to the config's seed."""
         frame = _as_batch(frame)
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self.filter = None
-        if saliency is None:
-            saliency = self.saliency_maps(frame)
+        if analysis is None:
+            analysis = self.analyse(frame)
         if box is None:
-            detection = self.config.detection
-            box = detect_salient_box(saliency, detection.threshold, detection.box_fraction)[0]
+            box = self.detect(frame, analysis)
         box = torch.as_tensor(box, dtype=torch.float32, device=self.device).reshape(4)
         if torch.isnan(box).any():
             return TrackStep(box.cpu(), math.nan, SEARCHING)
         self._start_filter(box)
-        score = object_description(integral_image(saliency * saliency), box.view(1, 1, 4)).item()
+        score = object_description(integral_image(analysis.fused**2), box.view(1, 1, 4)).item()
         return TrackStep(box.cpu(), score, ESTABLISHING)
 
     def _start_filter(self, box: torch.Tensor) -> None:
@@ -112,20 +146,20 @@ class SalientTracker:
             generator=self._generator,
         )
 
-    def step(self, frame: torch.Tensor, saliency: torch.Tensor | None = None) -> TrackStep:
-        """Track one more frame ``(3, H, W)``; ``saliency`` ``(1, 1, H, W)`` may be passed if already computed."""
+    def step(self, frame: torch.Tensor, analysis: FrameSaliency | None = None) -> TrackStep:
+        """Track one more frame ``(3, H, W)``; ``analysis`` passes its maps when already computed."""
         if self._frame_size is None:
             raise RuntimeError("SalientTracker.step called before init")
         frame = _as_batch(frame)
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
-        if saliency is None:
-            saliency = self.saliency_maps(frame)
+        if analysis is None:
+            analysis = self.analyse(frame)
         if self.filter is None:  # still searching: try the detection again
-            return self.init(frame, saliency=saliency)
-        score = self._score_function(saliency)
+            return self.init(frame, analysis=analysis)
+        score = self._score_function(analysis.fused)
         box = self.filter.step(score)
-        value = object_description(integral_image(saliency * saliency), box.view(1, 1, 4)).item()
+        value = object_description(integral_image(analysis.fused**2), box.view(1, 1, 4)).item()
         return TrackStep(box[0].cpu(), value, FOLLOWING)
 
     # -- batched API -------------------------------------------------------------------------------------
@@ -157,14 +191,15 @@ class SalientTracker:
         steps, seconds = [], []
         for frames in _batches(clip, self.config.tracker.batch_frames):
             started = time.perf_counter()
-            maps = self.saliency_maps(frames)
+            batch = self.analyse(frames)
             per_frame_features = (time.perf_counter() - started) / len(frames)
-            for frame, saliency in zip(frames, maps):
+            for index, frame in enumerate(frames):
                 started = time.perf_counter()
+                analysis = batch.frame(index)
                 if not steps:
-                    result = self.init(frame, init_box, saliency=saliency[None])
+                    result = self.init(frame, init_box, analysis=analysis)
                 else:
-                    result = self.step(frame, saliency=saliency[None])
+                    result = self.step(frame, analysis=analysis)
                 steps.append(result)
                 seconds.append(per_frame_features + time.perf_counter() - started)
                 if progress is not None:

@@ -21,10 +21,10 @@ def test_every_config_under_configs_loads():
 
 
 def test_overrides_are_typed():
-    config = load_config(DEFAULT, ["tracker.particles=250", "fusion.weights=[2]", "data.max_side=null",
+    config = load_config(DEFAULT, ["tracker.particles=250", "fusion.weights=[2, 1, 1]", "data.max_side=null",
                                    "tracker.object_gain=7", "output.video=false", "data.path=2024"])
     assert config.tracker.particles == 250
-    assert config.fusion.weights == [2.0]
+    assert config.fusion.weights == [2.0, 1.0, 1.0]
     assert config.data.max_side is None
     assert config.tracker.object_gain == 7.0 and isinstance(config.tracker.object_gain, float)
     assert config.output.video is False
@@ -53,7 +53,7 @@ def test_dump_round_trip(tmp_path):
         ("output.video=1", r"output\.video: got 1, allowed: true or false"),
         ("data.max_side=5", r"data\.max_side: got 5, allowed: an integer in \[16, 8192\] or null"),
         ("tracker.motion_noise=[0.1]", r"tracker\.motion_noise: got \[0\.1\], allowed: 4 numbers"),
-        ("fusion.weights=[1, 2]", r"fusion\.weights: got 2 weights for 1 features"),
+        ("fusion.weights=[1, 2]", r"fusion\.weights: got 2 weights for 3 features"),
         ("fusion.features=[nope]", r"fusion\.features: got \['nope'\], allowed: a list of one of 'contrast'"),
         ("tracker=3", r"tracker: got 3, allowed: a mapping"),
         ("nokey=1", r"nokey: unknown key"),
