@@ -56,6 +56,7 @@ detection:                       # attention establishing (tracker.init: salienc
   method: crf                    # crf | threshold (the fused map, Otsu or detection.threshold)
   solver: min_cut                # min_cut (exact, PyMaxflow) | mean_field (differentiable)
   pairwise_weight: 1.0
+  unit_peak: true                # scale the maps so their weighted sum peaks at 1 (hand-set lambdas)
   iterations: 10                 # mean field only
   temperature: 0.5               # mean field only
   threshold: null

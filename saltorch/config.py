@@ -142,6 +142,7 @@ class DetectionConfig:
     method: Literal["crf", "threshold"] = "crf"
     solver: Literal["min_cut", "mean_field"] = "min_cut"  # exact min-cut, or the differentiable mean field
     pairwise_weight: float = _bounded(1.0, 0.0, 1e6)  # scale of the contrast-sensitive smoothness term
+    unit_peak: bool = True  # scale the maps so the weighted sum peaks at 1 (detection.scale_to_unit_peak)
     iterations: int = _bounded(10, 0, 1000)  # mean-field iterations
     temperature: float = _bounded(0.5, 1e-3, 100.0)  # mean-field temperature
     threshold: float | None = _bounded(None, 0.0, 1.0)  # method threshold: on the [0, 1] map; None: Otsu

@@ -133,7 +133,7 @@ class StaticSaliency(torch.nn.Module):
         if len(weights) != len(names):
             raise ValueError(f"weights: expected {len(names)}, one per feature, got {len(weights)}")
         self.names = list(names)
-        self._operators = {name: STATIC_FEATURES[name](features) for name in self.names}
+        self.operators = {name: STATIC_FEATURES[name](features) for name in self.names}
         self.register_buffer("weights", torch.tensor(list(weights), dtype=torch.float32))
 
     def feature_maps(self, frames: torch.Tensor) -> torch.Tensor:
@@ -141,7 +141,7 @@ class StaticSaliency(torch.nn.Module):
         check_field(frames, "frames")
         if frames.shape[1] != 3:
             raise ValueError(f"frames: expected RGB (B, 3, H, W), got {tuple(frames.shape)}")
-        return torch.cat([self._operators[name](frames) for name in self.names], dim=1)
+        return torch.cat([self.operators[name](frames) for name in self.names], dim=1)
 
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         maps = self.feature_maps(frames)

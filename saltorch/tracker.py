@@ -102,6 +102,7 @@ class SalientTracker:
             box_fraction=settings.box_fraction,
             iterations=settings.iterations,
             temperature=settings.temperature,
+            unit_peak=settings.unit_peak,
         )
         return boxes[0]
 

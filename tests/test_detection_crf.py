@@ -200,7 +200,8 @@ def test_detect_salient_object_box_of_a_blob(solver):
 def test_one_pixel_images(solver):
     image = torch.rand(2, 3, 1, 1)
     maps = torch.tensor([0.9, 0.1]).view(2, 1, 1, 1).repeat(1, 3, 1, 1)
-    mask, boxes = detect_salient_object(maps, image, solver=solver)
+    # unit_peak would lift the faint frame's only pixel to full saliency: test the CRF itself
+    mask, boxes = detect_salient_object(maps, image, solver=solver, unit_peak=False)
     assert mask.flatten().tolist() == [True, False]
     assert boxes[0].tolist() == [0.0, 0.0, 1.0, 1.0] and torch.isnan(boxes[1]).all()
 
@@ -239,3 +240,26 @@ def test_bad_input():
         detect_salient_object(maps, image, solver="graph_cut")
     with pytest.raises(ValueError, match="box_fraction"):
         detect_salient_object(maps, image, box_fraction=1.5)
+
+
+def test_scale_to_unit_peak_by_hand():
+    from saltorch.detection import scale_to_unit_peak
+
+    maps = torch.zeros(1, 2, 2, 2)
+    maps[0, 0, 0, 0], maps[0, 1, 0, 0] = 0.2, 0.3  # weighted sum 0.5 * 0.2 + 0.5 * 0.3 = 0.25 at the peak
+    maps[0, 1, 1, 1] = 0.1
+    scaled = scale_to_unit_peak(maps, [1.0, 1.0])
+    assert torch.allclose(scaled[0, :, 0, 0], torch.tensor([0.8, 1.0]))  # 0.3 / 0.25 = 1.2 is clamped to 1
+    assert torch.allclose(scaled[0, 1, 1, 1], torch.tensor(0.4))
+    assert torch.equal(scale_to_unit_peak(torch.zeros(1, 2, 3, 3), [0.5, 0.5]), torch.zeros(1, 2, 3, 3))
+
+
+def test_unit_peak_grows_a_faint_blob_into_the_mask():
+    from saltorch.detection import detect_salient_object
+
+    maps = torch.zeros(1, 3, 30, 30)
+    maps[:, :, 10:20, 10:20] = 0.4  # weighted sum 0.4 < 1/2: the raw CRF sees nothing salient
+    image = torch.full((1, 3, 30, 30), 0.5)
+    image[:, 0, 10:20, 10:20] = 0.9
+    assert torch.isnan(detect_salient_object(maps, image, unit_peak=False)[1]).all()
+    assert detect_salient_object(maps, image)[1].tolist() == [[10.0, 10.0, 10.0, 10.0]]

@@ -1,0 +1,367 @@
+"""Score the static saliency maps and the detection on images with ground-truth masks.
+
+    python -m saltorch.saliency_eval --images DIR --masks DIR --out DIR [--config YAML] [--save-maps]
+                                     [--max-side 320] [--limit N] [--resume] [--skip-bad] [key=value ...]
+
+For every image (and the mask with the same stem) it computes, at ``--max-side``, the maps ``contrast``,
+``center_surround``, ``distribution_segmentation``, ``distribution_gmm``, ``fused`` (the config's fusion),
+``crf`` (the detection's mask) and OpenCV's ``opencv_spectral_residual`` as a baseline, brings them back to
+the image's size and scores each against the mask: MAE, maximum F-measure (beta^2 = 0.3) and ROC AUC, and
+the detected box against the mask's box (precision, recall, F of box pixels, [Liu07]).
+
+Out: ``per_image.csv`` (a row per image and map, appended as each image finishes, so an interrupted run
+keeps what it did and ``--resume`` goes on from there), ``table.csv`` and ``table.md`` (means over images),
+``figure.png`` (image / maps / mask rows) and, with ``--save-maps``, ``maps/<map>/<stem>.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from saltorch.config import Config, load_config
+from saltorch.detection import detect_salient_object, salient_box
+from saltorch.errors import SaltorchError
+from saltorch.fusion import StaticSaliency, fuse_maps
+from saltorch.metrics import box_pixel_scores, max_f_measure, mean_absolute_error, roc_auc
+
+FEATURE_MAPS = ("contrast", "center_surround", "distribution_segmentation", "distribution_gmm")
+ALL_MAPS = FEATURE_MAPS + ("fused", "crf", "opencv_spectral_residual")
+SCORES = ("mae", "max_f", "roc_auc")
+BOX_SCORES = ("box_precision", "box_recall", "box_f")
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
+
+
+class EvalError(SaltorchError):
+    """A problem with one input file; the message names it."""
+
+
+# -- inputs -----------------------------------------------------------------------------------------------
+
+
+def find_pairs(images: Path, masks: Path) -> list[tuple[Path, Path | None]]:
+    """Every image in ``images`` with the mask of the same stem in ``masks`` (None where it is missing)."""
+    for folder, what in ((images, "--images"), (masks, "--masks")):
+        if not folder.is_dir():
+            raise EvalError(f"{what} {folder}: not a folder")
+    files = sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS and not p.name.startswith("."))
+    if not files:
+        raise EvalError(f"--images {images}: no images ({', '.join(IMAGE_EXTENSIONS)})")
+    by_stem = {p.stem: p for p in masks.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS}
+    return [(image, by_stem.get(image.stem)) for image in files]
+
+
+def read_pair(image_path: Path, mask_path: Path | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(H, W, 3)`` uint8 RGB image and ``(H, W)`` bool mask; EvalError naming the file on any problem."""
+    if mask_path is None:
+        raise EvalError(f"{image_path}: no mask with this stem")
+    image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise EvalError(f"{image_path}: cannot read the image")
+    mask = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
+    if mask is None:
+        raise EvalError(f"{mask_path}: cannot read the mask")
+    if mask.shape != image.shape[:2]:
+        raise EvalError(
+            f"{mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, image {image_path.name} is "
+            f"{image.shape[1]}x{image.shape[0]}"
+        )
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB), mask > 127
+
+
+def mask_box(mask: np.ndarray) -> torch.Tensor:
+    """The tight box ``(x, y, w, h)`` of a mask (NaN for an empty mask)."""
+    return salient_box(torch.from_numpy(mask)[None, None], 1.0)[0].double()
+
+
+# -- maps -------------------------------------------------------------------------------------------------
+
+
+class SaliencyEvaluator:
+    """Computes every map of :data:`ALL_MAPS` for one image, at a working size, back at the image's size."""
+
+    def __init__(self, config: Config, max_side: int | None = 320, maps: Sequence[str] = ALL_MAPS) -> None:
+        unknown = sorted(set(maps) - set(ALL_MAPS))
+        if unknown:
+            raise EvalError(f"maps: unknown {unknown}, known: {', '.join(ALL_MAPS)}")
+        self.config, self.max_side, self.maps = config, max_side, list(maps)
+        method = config.features.distribution.method
+        # fusion names "distribution" after the configured method; the table shows both methods apart
+        self.fusion_names = [f"distribution_{method}" if n == "distribution" else n for n in config.fusion.features]
+        needed = [n for n in FEATURE_MAPS if n in self.maps or n in self.fusion_names and {"fused", "crf"} & set(self.maps)]
+        self.saliency = StaticSaliency(config.features, needed, [1.0] * len(needed)) if needed else None
+        self.spectral_residual = cv2.saliency.StaticSaliencySpectralResidual_create()
+
+    def __call__(self, image: np.ndarray) -> tuple[dict[str, torch.Tensor], torch.Tensor | None, dict[str, float]]:
+        """Maps ``{name: (H, W) float in [0, 1]}`` at the image's size, the detected box (image pixels) and the
+        milliseconds each map took."""
+        height, width = image.shape[:2]
+        working = image
+        scale = 1.0
+        if self.max_side is not None and max(height, width) > self.max_side:
+            scale = self.max_side / max(height, width)
+            working = cv2.resize(image, (round(width * scale), round(height * scale)), interpolation=cv2.INTER_AREA)
+        frame = torch.from_numpy(working).permute(2, 0, 1).float().div(255)[None]
+        out: dict[str, torch.Tensor] = {}
+        millis: dict[str, float] = {}
+        features: dict[str, torch.Tensor] = {}
+        if self.saliency is not None:
+            for name, operator in self.saliency.operators.items():
+                started = time.perf_counter()
+                features[name] = operator(frame)
+                millis[name] = (time.perf_counter() - started) * 1000
+        out.update({name: features[name] for name in FEATURE_MAPS if name in self.maps})
+        box = None
+        if {"fused", "crf"} & set(self.maps):
+            stack = torch.cat([features[name] for name in self.fusion_names], dim=1)
+            started = time.perf_counter()
+            fused = fuse_maps(stack, torch.tensor(self.config.fusion.weights))
+            millis["fused"] = (time.perf_counter() - started) * 1000
+            if "fused" in self.maps:
+                out["fused"] = fused
+            if "crf" in self.maps:
+                detection = self.config.detection
+                started = time.perf_counter()
+                mask, boxes = detect_salient_object(
+                    stack, frame, self.config.fusion.weights, solver=detection.solver,
+                    pairwise_weight=detection.pairwise_weight, box_fraction=detection.box_fraction,
+                    iterations=detection.iterations, temperature=detection.temperature,
+                    unit_peak=detection.unit_peak,
+                )
+                millis["crf"] = (time.perf_counter() - started) * 1000
+                out["crf"] = mask.float()
+                box = boxes[0].double() / scale
+        if "opencv_spectral_residual" in self.maps:
+            started = time.perf_counter()
+            ok, residual = self.spectral_residual.computeSaliency(cv2.cvtColor(working, cv2.COLOR_RGB2BGR))
+            millis["opencv_spectral_residual"] = (time.perf_counter() - started) * 1000
+            residual = torch.from_numpy(np.asarray(residual, dtype=np.float32)) if ok else torch.zeros(working.shape[:2])
+            low, high = residual.min(), residual.max()
+            residual = (residual - low) / (high - low) if high > low else torch.zeros_like(residual)
+            out["opencv_spectral_residual"] = residual[None, None]
+        full = {}
+        for name, value in out.items():
+            mode = "nearest" if name == "crf" else "bilinear"
+            resized = F.interpolate(value.float(), size=(height, width), mode=mode, **({} if mode == "nearest" else {"align_corners": False}))
+            full[name] = resized[0, 0].clamp(0, 1)
+        return full, box, millis
+
+
+def score_maps(maps: dict[str, torch.Tensor], mask: np.ndarray, box: torch.Tensor | None) -> dict[str, dict[str, float]]:
+    """Scores of each map (and of the detected box, on the ``crf`` row) against the mask."""
+    truth = torch.from_numpy(mask)
+    rows = {}
+    for name, value in maps.items():
+        # maps are scored as the 8-bit images they are saved as
+        quantised = (value * 255).round() / 255
+        rows[name] = {
+            "mae": mean_absolute_error(quantised, truth),
+            "max_f": max_f_measure(quantised, truth),
+            "roc_auc": roc_auc(quantised, truth),
+        }
+    if box is not None and "crf" in rows:
+        rows["crf"].update(box_pixel_scores(box, mask_box(mask)))
+    return rows
+
+
+# -- outputs ----------------------------------------------------------------------------------------------
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    temporary = path.with_name(f".{path.name}.partial")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def _save_png(path: Path, value: torch.Tensor) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.stem}.partial.png")
+    cv2.imwrite(str(temporary), (value.numpy() * 255).round().astype(np.uint8))
+    os.replace(temporary, path)
+
+
+def summarise(per_image: list[dict], maps: Sequence[str]) -> list[dict]:
+    """Mean of every score over images, one row per map in ``maps`` order."""
+    grouped: dict[str, list[dict]] = defaultdict(list)
+    for row in per_image:
+        grouped[row["map"]].append(row)
+    table = []
+    for name in maps:
+        rows = grouped.get(name, [])
+        if not rows:
+            continue
+        summary = {"map": name, "images": len(rows)}
+        for key in SCORES + BOX_SCORES:
+            values = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
+            summary[key] = sum(values) / len(values) if values else None
+        table.append(summary)
+    return table
+
+
+def table_csv(table: list[dict]) -> str:
+    lines = ["map,mae,max_f,roc_auc,box_precision,box_recall,box_f,images"]
+    for row in table:
+        cells = [row["map"]] + ["" if row[k] is None else f"{row[k]:.4f}" for k in SCORES + BOX_SCORES]
+        lines.append(",".join(cells + [str(row["images"])]))
+    return "\n".join(lines) + "\n"
+
+
+def table_markdown(table: list[dict], title: str, millis: dict[str, float] | None = None) -> str:
+    header = "| map | MAE | max F | ROC AUC | box P | box R | box F | ms per image |"
+    lines = [f"### {title}", "", header, "|---|---|---|---|---|---|---|---|"]
+    for row in table:
+        cells = ["" if row[k] is None else f"{row[k]:.3f}" for k in SCORES + BOX_SCORES]
+        ms = "" if not millis or row["map"] not in millis else f"{millis[row['map']]:.1f}"
+        lines.append(f"| {row['map']} | " + " | ".join(cells) + f" | {ms} |")
+    return "\n".join(lines) + "\n"
+
+
+def save_figure(path: Path, examples: list[tuple[str, np.ndarray, dict[str, torch.Tensor], np.ndarray]]) -> None:
+    """Rows of image / each map / mask for the first images."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(examples[0][2])
+    columns = 2 + len(names)
+    figure, axes = plt.subplots(len(examples), columns, figsize=(1.6 * columns, 1.3 * len(examples)), squeeze=False)
+    for row, (stem, image, maps, mask) in enumerate(examples):
+        panels = [("image", image)] + [(n, maps[n].numpy()) for n in names] + [("mask", mask)]
+        for column, (label, panel) in enumerate(panels):
+            axis = axes[row, column]
+            axis.imshow(panel, cmap=None if panel.ndim == 3 else "gray", vmin=0, vmax=1)
+            axis.set_xticks([]), axis.set_yticks([])
+            if row == 0:
+                axis.set_title(label.replace("distribution_", "dist. ").replace("opencv_spectral_residual", "spectral res."), fontsize=7)
+        axes[row, 0].set_ylabel(stem, fontsize=7)
+    figure.tight_layout()
+    temporary = path.with_name(f".{path.stem}.partial.png")
+    figure.savefig(temporary, dpi=110)
+    plt.close(figure)
+    os.replace(temporary, path)
+
+
+def evaluate_folder(
+    images: Path,
+    masks: Path,
+    out: Path,
+    config: Config,
+    maps: Sequence[str] = ALL_MAPS,
+    max_side: int | None = 320,
+    limit: int | None = None,
+    save_maps: bool = False,
+    resume: bool = False,
+    skip_bad: bool = False,
+    figure_rows: int = 6,
+    show_progress: bool = True,
+) -> tuple[list[dict], dict[str, float]]:
+    """Score every map on every image of ``images``; write the outputs into ``out``.
+
+    Returns:
+        The summary table (a dict per map) and the median milliseconds per image of each map.
+    """
+    pairs = find_pairs(images, masks)[:limit]
+    out.mkdir(parents=True, exist_ok=True)
+    evaluator = SaliencyEvaluator(config, max_side, maps)
+    per_image_path = out / "per_image.csv"
+    fields = ["image", "map"] + list(SCORES + BOX_SCORES)
+    done: list[dict] = []
+    if resume and per_image_path.exists():
+        with open(per_image_path) as handle:
+            done = list(csv.DictReader(handle))
+    finished = {row["image"] for row in done}
+    timings: dict[str, list[float]] = defaultdict(list)
+    examples = []
+    mode = "a" if resume and per_image_path.exists() else "w"
+    with open(per_image_path, mode, newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        if mode == "w":
+            writer.writeheader()
+        for image_path, mask_path in tqdm(pairs, desc="saliency", unit="image", disable=not show_progress, leave=False):
+            if image_path.name in finished and len(examples) >= figure_rows:
+                continue
+            try:
+                image, mask = read_pair(image_path, mask_path)
+            except EvalError as error:
+                if not skip_bad:
+                    raise
+                print(f"saltorch: skipped: {error}", file=sys.stderr)
+                continue
+            full, box, millis = evaluator(image)
+            if len(examples) < figure_rows:
+                examples.append((image_path.stem, image / 255.0, full, mask))
+            if image_path.name in finished:
+                continue
+            for name, value in millis.items():
+                timings[name].append(value)
+            rows = score_maps(full, mask, box)
+            for name in evaluator.maps:
+                row = {"image": image_path.name, "map": name, **{k: rows[name].get(k, "") for k in SCORES + BOX_SCORES}}
+                writer.writerow(row)
+                done.append(row)
+            handle.flush()
+            if save_maps:
+                for name, value in full.items():
+                    _save_png(out / "maps" / name / f"{image_path.stem}.png", value)
+    if not done:
+        raise EvalError(f"--images {images}: no image could be scored")
+    table = summarise(done, evaluator.maps)
+    millis = {name: float(np.median(values)) for name, values in timings.items()}
+    _write_atomic(out / "table.csv", table_csv(table))
+    title = f"{images} ({len({r['image'] for r in done})} images, long side {max_side})"
+    _write_atomic(out / "table.md", table_markdown(table, title, millis))
+    if examples:
+        save_figure(out / "figure.png", examples)
+    return table, millis
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m saltorch.saliency_eval", description=__doc__.splitlines()[0])
+    parser.add_argument("--images", required=True, type=Path)
+    parser.add_argument("--masks", required=True, type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--config", default=None, help="YAML config (default: the built-in defaults)")
+    parser.add_argument("--max-side", type=int, default=320, help="long side the maps are computed at")
+    parser.add_argument("--limit", type=int, default=None, help="score only the first N images")
+    parser.add_argument("--save-maps", action="store_true", help="write every map as an 8-bit PNG")
+    parser.add_argument("--resume", action="store_true", help="keep the images per_image.csv already holds")
+    parser.add_argument("--skip-bad", action="store_true", help="skip unreadable or unmatched files with a warning")
+    parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("overrides", nargs="*", metavar="key.sub=value")
+    args = parser.parse_intermixed_args(argv)
+    try:
+        if args.max_side is not None and args.max_side < 16:
+            raise EvalError(f"--max-side: got {args.max_side}, allowed: an integer >= 16")
+        config = load_config(args.config, args.overrides)
+        table, _ = evaluate_folder(
+            args.images, args.masks, args.out, config, max_side=args.max_side, limit=args.limit,
+            save_maps=args.save_maps, resume=args.resume, skip_bad=args.skip_bad, show_progress=not args.quiet,
+        )
+    except SaltorchError as error:
+        print(f"saltorch: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("saltorch: interrupted; per_image.csv keeps the images that finished (--resume goes on)", file=sys.stderr)
+        return 130
+    for row in table:
+        print(f"{row['map']:>26}: max F {row['max_f']:.3f}  MAE {row['mae']:.3f}  ROC AUC {row['roc_auc']:.3f}"
+              + (f"  box F {row['box_f']:.3f}" if row["box_f"] is not None else ""))
+    print(f"-> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
