@@ -95,3 +95,11 @@ def test_module_and_errors():
         neighbourhood_contrast(image, 4)
     with pytest.raises(ValueError, match="floating"):
         multi_scale_contrast(torch.zeros(1, 3, 8, 8, dtype=torch.uint8))
+
+
+def test_gaussian_pyramid_is_kornias():
+    from saltorch.features.contrast import gaussian_pyramid
+
+    field = torch.rand(2, 3, 37, 50, dtype=torch.float64)
+    for ours, theirs in zip(gaussian_pyramid(field, 4), build_pyramid(field, 4), strict=True):
+        assert torch.allclose(ours, theirs, atol=1e-12)

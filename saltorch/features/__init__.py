@@ -1,7 +1,40 @@
-"""Saliency feature operators. Each takes a *field* (the colour image, or later the motion field) so one
+"""Saliency feature operators. Each takes a *field* (the colour image, or the dense motion field), so one
 operator serves both the static and the motion version of a feature."""
 
-from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast
+from saltorch.features.color import to_color_space
+from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast, neighbourhood_contrast
+from saltorch.features.distribution import (
+    ColorSpatialDistribution,
+    GmmSpatialDistribution,
+    color_spatial_distribution,
+    gmm_spatial_distribution,
+)
+from saltorch.features.flow import motion_field, pyramidal_lucas_kanade, shi_tomasi_points, splat_flow, track_points
+from saltorch.features.histogram import CenterSurroundHistogram, center_surround_histogram, integral_histogram
+from saltorch.features.integral import box_sum, integral_image
+from saltorch.features.segmentation import graph_segmentation, segment_mean_colours
 from saltorch.features.utils import min_max_normalize
 
-__all__ = ["MultiScaleContrast", "min_max_normalize", "multi_scale_contrast"]
+__all__ = [
+    "CenterSurroundHistogram",
+    "ColorSpatialDistribution",
+    "GmmSpatialDistribution",
+    "MultiScaleContrast",
+    "box_sum",
+    "center_surround_histogram",
+    "color_spatial_distribution",
+    "gmm_spatial_distribution",
+    "graph_segmentation",
+    "integral_histogram",
+    "integral_image",
+    "min_max_normalize",
+    "motion_field",
+    "multi_scale_contrast",
+    "neighbourhood_contrast",
+    "pyramidal_lucas_kanade",
+    "segment_mean_colours",
+    "shi_tomasi_points",
+    "splat_flow",
+    "to_color_space",
+    "track_points",
+]

@@ -1,0 +1,71 @@
+"""The paper's Fig. 3: colour spatial distribution from a graph segmentation (eq. 6) against [Liu07]'s GMM.
+
+    python experiments/fig3_distribution.py [--images DIR --masks DIR] --out DIR [--limit N] [key=value ...]
+
+The paper shows the two maps side by side on Berkeley images and prints no numbers; this scores both maps on
+images with ground-truth masks (default ../shared/data/saliency/ECSSD) with saltorch.saliency_eval, and
+writes ``table.csv`` / ``table.md`` (MAE, max F, ROC AUC of each), ``figure.png`` (image / segmentation map /
+GMM map / mask rows, as Fig. 3) and ``scatter.png`` (per-image max F, segmentation against GMM), plus a
+paired comparison: on how many images each method is better.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from saltorch.config import load_config  # noqa: E402
+from saltorch.errors import SaltorchError  # noqa: E402
+from saltorch.saliency_eval import evaluate_folder  # noqa: E402
+
+ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD"
+MAPS = ("distribution_segmentation", "distribution_gmm")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--images", type=Path, default=ECSSD / "images")
+    parser.add_argument("--masks", type=Path, default=ECSSD / "masks")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--limit", type=int, default=None)
+    parser.add_argument("--max-side", type=int, default=320)
+    parser.add_argument("overrides", nargs="*", metavar="key.sub=value")
+    args = parser.parse_intermixed_args(argv)
+    try:
+        config = load_config(None, args.overrides)
+        table, millis = evaluate_folder(args.images, args.masks, args.out, config, maps=MAPS,
+                                        max_side=args.max_side, limit=args.limit)
+    except SaltorchError as error:
+        print(f"saltorch: error: {error}", file=sys.stderr)
+        return 2
+    with open(args.out / "per_image.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    by_image: dict[str, dict[str, float]] = {}
+    for row in rows:
+        by_image.setdefault(row["image"], {})[row["map"]] = float(row["max_f"])
+    pairs = [(v[MAPS[0]], v[MAPS[1]]) for v in by_image.values() if len(v) == 2]
+    segmentation_wins = sum(s > g for s, g in pairs)
+    figure, axis = plt.subplots(figsize=(4, 4))
+    axis.scatter([g for _, g in pairs], [s for s, _ in pairs], s=10)
+    axis.plot([0, 1], [0, 1], color="grey", lw=0.8)
+    axis.set(xlabel="GMM max F", ylabel="segmentation max F", xlim=(0, 1), ylim=(0, 1),
+             title=f"segmentation better on {segmentation_wins} / {len(pairs)}")
+    figure.tight_layout()
+    figure.savefig(args.out / "scatter.png", dpi=110)
+    plt.close(figure)
+    for row in table:
+        print(f"{row['map']:>26}: max F {row['max_f']:.3f}  MAE {row['mae']:.3f}  ROC AUC {row['roc_auc']:.3f}  "
+              f"{millis.get(row['map'], float('nan')):.1f} ms/image")
+    print(f"segmentation better on {segmentation_wins} of {len(pairs)} images -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+import csv
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from saltorch.saliency_eval import ALL_MAPS, main
+
+ROWS = ["contrast", "center_surround", "distribution_segmentation", "distribution_gmm", "fused", "crf",
+        "opencv_spectral_residual"]
+
+
+def read_table(path: Path) -> dict[str, dict[str, str]]:
+    with open(path) as handle:
+        return {row["map"]: row for row in csv.DictReader(handle)}
+
+
+def test_scores_every_map_on_blobs(tmp_path, capsys, blob_images):
+    images, masks = blob_images(tmp_path)
+    out = tmp_path / "out"
+    assert main(["--images", str(images), "--masks", str(masks), "--out", str(out), "--save-maps", "--quiet"]) == 0
+    table = read_table(out / "table.csv")
+    assert list(table) == ROWS == list(ALL_MAPS)
+    assert set(next(iter(table.values()))) >= {"map", "mae", "max_f", "roc_auc", "box_precision", "box_recall", "box_f"}
+    assert float(table["fused"]["max_f"]) > 0.8 and float(table["fused"]["roc_auc"]) > 0.9
+    assert float(table["crf"]["box_f"]) > 0.8  # the detected box is the ellipse's box
+    assert table["fused"]["box_f"] == ""
+    for name in ROWS:
+        saved = cv2.imread(str(out / "maps" / name / "0001.png"), cv2.IMREAD_UNCHANGED)
+        assert saved.dtype == np.uint8 and saved.shape == (72, 96)
+    assert (out / "table.md").read_text().count("\n| ") == len(ROWS) + 1
+    assert cv2.imread(str(out / "figure.png")) is not None
+    assert "max F" in capsys.readouterr().out
+
+
+def test_resume_keeps_finished_images(tmp_path, blob_images):
+    images, masks = blob_images(tmp_path)
+    out = tmp_path / "out"
+    args = ["--images", str(images), "--masks", str(masks), "--out", str(out), "--quiet"]
+    assert main(args + ["--limit", "2"]) == 0
+    first = (out / "per_image.csv").read_text().splitlines()
+    assert main(args + ["--resume"]) == 0
+    lines = (out / "per_image.csv").read_text().splitlines()
+    assert lines[: len(first)] == first and len(lines) == 1 + 3 * len(ROWS)
+    assert read_table(out / "table.csv")["fused"]["images"] == "3"
+
+
+@pytest.mark.parametrize("case", ["missing mask", "size mismatch", "unreadable image", "no folder"])
+def test_bad_files_are_one_line_naming_the_file(tmp_path, capsys, case, blob_images):
+    images, masks = blob_images(tmp_path, 2)
+    if case == "missing mask":
+        (masks / "0001.png").unlink()
+        expected = r"0001\.jpg: no mask with this stem"
+    elif case == "size mismatch":
+        cv2.imwrite(str(masks / "0001.png"), np.zeros((10, 10), np.uint8))
+        expected = r"0001\.png: mask is 10x10, image 0001\.jpg is 96x72"
+    elif case == "unreadable image":
+        (images / "0001.jpg").write_text("not an image")
+        expected = r"0001\.jpg: cannot read the image"
+    else:
+        images = tmp_path / "nowhere"
+        expected = r"--images .*nowhere: not a folder"
+    args = ["--images", str(images), "--masks", str(masks), "--out", str(tmp_path / "out"), "--quiet"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(expected, err), err
+    if case != "no folder":
+        assert main(args + ["--skip-bad"]) == 0  # the other image is still scored
+        assert "saltorch: skipped:" in capsys.readouterr().err
+
+
+def test_real_images_beat_spectral_residual(tmp_path, shared_data):
+    root = shared_data / "saliency" / "ECSSD"
+    out = tmp_path / "out"
+    assert main(["--images", str(root / "images"), "--masks", str(root / "masks"), "--out", str(out),
+                 "--limit", "4", "--quiet"]) == 0
+    table = read_table(out / "table.csv")
+    assert float(table["fused"]["max_f"]) > float(table["opencv_spectral_residual"]["max_f"])
+    assert 0 <= float(table["crf"]["box_f"]) <= 1
