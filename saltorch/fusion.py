@@ -1,21 +1,37 @@
-"""From frames to the saliency map F: the feature maps (PAPER.md section 1) and their fusion (eq. 10).
+"""From frames to the saliency map F: the feature maps (PAPER.md sections 1, 2), the choice between the
+static and the motion set, and their fusion (section 3, eqs. 10 and 11).
 
-:data:`STATIC_FEATURES` names every static feature the config can ask for and builds its operator from the
-features config; :class:`StaticSaliency` computes the chosen maps for a batch of frames and fuses them with
-fixed weights (the paper's 0.3 / 0.45 / 0.25 for local / regional / global).
+* Static features: :data:`STATIC_FEATURES` names every static feature the config can ask for and builds its
+  operator from the features config; :class:`StaticSaliency` computes the chosen maps for a batch of frames
+  and fuses them with fixed weights (the paper's 0.3 / 0.45 / 0.25 for local / regional / global).
+* Motion features (eqs. 7-9): :data:`MOTION_FEATURES` builds the same three operators (contrast,
+  center-surround histogram, GMM spatial distribution) for the dense motion field ``(B, 2, H, W)``, from a
+  :class:`MotionFeatureSettings`; :class:`MotionSaliency` goes from frame pairs to the field and its maps.
+* Selection (section 3): :func:`frame_difference_motion` measures the smoothed frame difference over the
+  border band and the whole image; :func:`select_features` turns it into static / motion codes.
+* Weights (eqs. 10, 11): :func:`saliency_ratio_weights` (the saliency ratio of each map inside the enlarged
+  previous box) and :func:`adaptive_fuse`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import partial
+from typing import Literal
 
 import torch
+import torch.nn.functional as F
+from kornia.color import rgb_to_grayscale
+from kornia.filters import gaussian_blur2d
 
 from saltorch.features.color import to_color_space
 from saltorch.features.contrast import multi_scale_contrast
 from saltorch.features.distribution import color_spatial_distribution, gmm_spatial_distribution
-from saltorch.features.histogram import center_surround_histogram
+from saltorch.features.flow import motion_field
+from saltorch.features.histogram import DEFAULT_ASPECT_RATIOS, DEFAULT_SIZES, center_surround_histogram
+from saltorch.features.integral import box_sum, integral_image
 from saltorch.features.utils import check_field, min_max_normalize
 
 FeatureOperator = Callable[[torch.Tensor], torch.Tensor]
@@ -146,3 +162,627 @@ class StaticSaliency(torch.nn.Module):
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         maps = self.feature_maps(frames)
         return maps, fuse_maps(maps, self.weights.to(maps))
+
+
+# --------------------------------------------------------------------------------------------------------
+# motion features (PAPER.md section 2, eqs. 7-9): the static operators on the dense motion field
+
+
+@dataclass(frozen=True)
+class MotionFeatureSettings:
+    """Settings of the motion field and of the three motion feature maps (one flat, frozen record).
+
+    The motion field (:func:`saltorch.features.flow.motion_field`):
+
+    * ``points``: ``'shi_tomasi'`` (``max_points`` corners of the previous frame) or ``'grid'`` (``spacing``
+      pixels apart); ``margin``: their least distance to the border, pixels.
+    * ``backend``: Lucas-Kanade in ``'torch'`` (batched) or ``'opencv'`` (``cv2.calcOpticalFlowPyrLK``).
+    * ``win_size``, ``lk_levels``: the LK window side and the pyramid levels above the original.
+    * ``sigma``, ``min_weight``: the "lighting" splat (Gaussian spot std in pixels, weight floor).
+
+    Every motion map:
+
+    * ``min_relative_motion``: pixels. A frame whose field nowhere differs from its own mean by more than this
+      (``max_p ||M(p) - mean M||``: nothing moves against anything else: a still scene, no trackable point, or
+      a pure pan) gets all-zero motion maps instead of its min-max normalised noise.
+
+    Eq. (7), multi-scale motion contrast (:func:`~saltorch.features.contrast.multi_scale_contrast`):
+    ``contrast_levels`` (pyramid levels, the working field included), ``contrast_window`` (odd neighbourhood
+    side: 3 is the 8-neighbourhood), ``contrast_working_side`` (long side the field is shrunk to first, area
+    average, map resized back bilinearly; ``None``: full size). The splatted field is smooth over ``sigma``
+    pixels: at 160 for a 320x240 field the map differs from the full-size one by 0.0014 on average (0.06 at
+    most) and costs 7 ms instead of 12.
+
+    Eq. (8), center-surround motion histogram (:func:`~saltorch.features.histogram.center_surround_histogram`):
+    ``histogram_range`` ``r`` (displacements binned over ``(-r, r)`` pixels per channel, larger ones clamped
+    into the end bins), ``histogram_bins`` per channel (odd, so zero motion sits in the middle of a bin rather
+    than on an edge where LK noise would split a still background into two bins), ``histogram_mode``
+    (``'joint'``: ``bins ** 2`` 2-D bins of the vectors), ``histogram_working_side``, ``histogram_stride``,
+    ``histogram_sizes``, ``histogram_aspect_ratios`` (as the static feature).
+
+    Eq. (9), motion spatial distribution (:func:`~saltorch.features.distribution.gmm_spatial_distribution`):
+    ``gmm_components``, ``gmm_iterations`` (EM), ``gmm_working_side`` (long side of the fit),
+    ``gmm_center_weighting`` (False: eq. 9 has no centre term).
+
+    The defaults meet the team's budget, all three maps under 25 ms per 320x240 frame at batch 1 on one CPU
+    thread (``benchmarks/motion_speed.py``: about 21 ms; 7 bins over +-6 px instead of 9 over +-8 px and 5 EM
+    iterations instead of 10 save about 4 ms and gave the same maps, judged by the mean map inside the
+    ground-truth box over the mean map, on synthetic ``moving_object`` and on the still-camera clips
+    vot_ball1 and Crossing). Bins of 1.7 px put motion under 0.86 px in the "still" bin.
+    """
+
+    # the dense motion field
+    points: Literal["shi_tomasi", "grid"] = "shi_tomasi"
+    backend: Literal["torch", "opencv"] = "torch"
+    max_points: int = 500
+    spacing: float = 8.0
+    margin: int = 10
+    win_size: int = 21
+    lk_levels: int = 3
+    sigma: float = 8.0
+    min_weight: float = 0.1
+    # every motion map
+    min_relative_motion: float = 0.5
+    # eq. 7
+    contrast_levels: int = 6
+    contrast_window: int = 3
+    contrast_working_side: int | None = 160
+    # eq. 8
+    histogram_range: float = 6.0
+    histogram_bins: int = 7
+    histogram_mode: Literal["joint", "per_channel"] = "joint"
+    histogram_working_side: int | None = 64
+    histogram_stride: int = 2
+    histogram_sizes: tuple[float, ...] = DEFAULT_SIZES
+    histogram_aspect_ratios: tuple[float, ...] = DEFAULT_ASPECT_RATIOS
+    # eq. 9
+    gmm_components: int = 5
+    gmm_iterations: int = 5
+    gmm_working_side: int | None = 64
+    gmm_center_weighting: bool = False
+
+    def __post_init__(self) -> None:
+        def positive_int(name: str, minimum: int = 1, optional: bool = False) -> None:
+            value = getattr(self, name)
+            if optional and value is None:
+                return
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                allowed = f"an integer >= {minimum}" + (" or None" if optional else "")
+                raise ValueError(f"MotionFeatureSettings.{name}: expected {allowed}, got {value!r}")
+
+        def positive(name: str, allow_zero: bool = False) -> None:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not (
+                value >= 0 if allow_zero else value > 0
+            ):
+                relation = ">=" if allow_zero else ">"
+                raise ValueError(f"MotionFeatureSettings.{name}: expected a finite number {relation} 0, got {value!r}")
+
+        def one_of(name: str, allowed: tuple[str, ...]) -> None:
+            if getattr(self, name) not in allowed:
+                got = getattr(self, name)
+                raise ValueError(f"MotionFeatureSettings.{name}: expected one of {allowed}, got {got!r}")
+
+        one_of("points", ("shi_tomasi", "grid"))
+        one_of("backend", ("torch", "opencv"))
+        one_of("histogram_mode", ("joint", "per_channel"))
+        for name in ("max_points", "contrast_levels", "gmm_components", "gmm_iterations", "histogram_stride"):
+            positive_int(name)
+        positive_int("margin", 0)
+        positive_int("win_size", 3)
+        positive_int("lk_levels", 0)
+        positive_int("histogram_bins", 2)
+        for name in ("contrast_working_side", "histogram_working_side", "gmm_working_side"):
+            positive_int(name, 4, optional=True)
+        for name in ("spacing", "sigma", "min_weight", "histogram_range"):
+            positive(name)
+        positive("min_relative_motion", allow_zero=True)
+        if self.contrast_window % 2 == 0 or self.contrast_window < 3:
+            got = self.contrast_window
+            raise ValueError(f"MotionFeatureSettings.contrast_window: expected an odd side >= 3, got {got!r}")
+        # lists from a YAML config become tuples: the record stays hashable and the histogram's cache keys work
+        object.__setattr__(self, "histogram_sizes", tuple(float(s) for s in self.histogram_sizes))
+        object.__setattr__(self, "histogram_aspect_ratios", tuple(float(a) for a in self.histogram_aspect_ratios))
+
+
+def _check_motion_field(field: torch.Tensor) -> None:
+    if not isinstance(field, torch.Tensor) or field.dim() != 4 or field.shape[1] != 2:
+        got = tuple(field.shape) if isinstance(field, torch.Tensor) else type(field).__name__
+        raise ValueError(f"field: expected a motion field (B, 2, H, W) of (dx, dy) pixels, got {got}")
+    if not field.is_floating_point():
+        raise ValueError(f"field: expected a floating dtype, got {field.dtype}")
+    if field.numel():
+        low, high = torch.aminmax(field)  # one pass; NaN propagates (isfinite(field).all() takes three)
+        if not bool(torch.isfinite(low) & torch.isfinite(high)):
+            raise ValueError("field: contains NaN or inf")
+
+
+def relative_motion(field: torch.Tensor) -> torch.Tensor:
+    """How much anything in the field moves against the rest: ``max_p ||M(p) - mean_q M(q)||`` per frame.
+
+    Args:
+        field: ``(B, 2, H, W)`` displacements in pixels.
+
+    Returns:
+        ``(B,)`` pixels, >= 0: 0 for a zero or uniform field (still scene, pure translation of the view).
+        Not differentiated (it only gates the maps).
+
+    Example:
+        >>> field = torch.zeros(1, 2, 8, 8); field[0, 0, 2:4, 2:4] = 3.0
+        >>> round(float(relative_motion(field)), 4)  # the patch against the mean motion 3 * 4 / 64
+        2.8125
+    """
+    _check_motion_field(field)
+    return _relative_motion(field)
+
+
+def _relative_motion(field: torch.Tensor) -> torch.Tensor:
+    with torch.no_grad():
+        deviation = field - field.mean(dim=(-2, -1), keepdim=True)
+        return deviation.square_().sum(dim=1).flatten(1).amax(dim=1).sqrt_()
+
+
+class _GatedOperator:
+    """A motion feature operator: ``operator`` on the frames whose field moves (see
+    :attr:`MotionFeatureSettings.min_relative_motion`), all-zero maps on the others."""
+
+    def __init__(self, operator: FeatureOperator, min_relative_motion: float) -> None:
+        self.operator, self.min_relative_motion = operator, float(min_relative_motion)
+
+    def __call__(self, field: torch.Tensor) -> torch.Tensor:
+        _check_motion_field(field)
+        return self.apply(field, self.moving(field))
+
+    def moving(self, field: torch.Tensor) -> torch.Tensor:
+        """``(B,)`` bool: the frames whose field moves by more than ``min_relative_motion`` (unchecked field)."""
+        return _relative_motion(field) > self.min_relative_motion
+
+    def apply(self, field: torch.Tensor, moving: torch.Tensor) -> torch.Tensor:
+        """The maps ``(B, 1, H, W)`` of a checked field, given :meth:`moving`; only moving frames are computed."""
+        batch, _, height, width = field.shape
+        if field.numel() == 0 or not bool(moving.any()):
+            return field.new_zeros(batch, 1, height, width)
+        if bool(moving.all()):
+            return self.operator(field)
+        index = moving.nonzero().squeeze(1)
+        maps = self.operator(field.index_select(0, index))
+        return maps.new_zeros(batch, 1, height, width).index_copy(0, index, maps)
+
+
+def _shrink(field: torch.Tensor, working_side: int | None) -> torch.Tensor:
+    """Area-average ``field`` so its long side is ``working_side``; never enlarges; differentiable."""
+    height, width = field.shape[-2:]
+    if working_side is None or max(height, width) <= working_side:
+        return field
+    scale = working_side / max(height, width)
+    size = (max(1, round(height * scale)), max(1, round(width * scale)))
+    factor = height // size[0]
+    if size[0] * factor == height and size[1] * factor == width:  # integer factor: the same mean, ~10x faster
+        return F.avg_pool2d(field, factor)
+    return F.interpolate(field, size=size, mode="area")
+
+
+def _motion_contrast(settings) -> FeatureOperator:
+    levels, window, side = settings.contrast_levels, settings.contrast_window, settings.contrast_working_side
+
+    def operator(field: torch.Tensor) -> torch.Tensor:
+        maps = multi_scale_contrast(_shrink(field, side), levels=levels, window=window)
+        if maps.shape[-2:] != field.shape[-2:]:
+            maps = F.interpolate(maps, size=field.shape[-2:], mode="bilinear", align_corners=False)
+        return maps
+
+    return _GatedOperator(operator, settings.min_relative_motion)
+
+
+def _motion_center_surround(settings) -> FeatureOperator:
+    reach = float(settings.histogram_range)
+    operator = partial(
+        center_surround_histogram,
+        value_range=(-reach, reach),
+        bins=settings.histogram_bins,
+        mode=settings.histogram_mode,
+        sizes=tuple(settings.histogram_sizes),
+        aspect_ratios=tuple(settings.histogram_aspect_ratios),
+        stride=settings.histogram_stride,
+        working_side=settings.histogram_working_side,
+    )
+    return _GatedOperator(operator, settings.min_relative_motion)
+
+
+def _motion_distribution(settings) -> FeatureOperator:
+    operator = partial(
+        gmm_spatial_distribution,
+        components=settings.gmm_components,
+        iterations=settings.gmm_iterations,
+        center_weighting=getattr(settings, "gmm_center_weighting", False),
+        working_side=settings.gmm_working_side,
+    )
+    return _GatedOperator(operator, settings.min_relative_motion)
+
+
+MOTION_FEATURES: dict[str, Callable[..., FeatureOperator]] = {
+    "motion_contrast": _motion_contrast,  # eq. 7, local
+    "motion_center_surround": _motion_center_surround,  # eq. 8, regional
+    "motion_distribution": _motion_distribution,  # eq. 9, global
+}
+"""Motion feature builders, ``builder(settings) -> operator(field (B, 2, H, W)) -> (B, 1, H, W) in [0, 1]``.
+
+``settings`` is a :class:`MotionFeatureSettings` or any object with the same attributes (a config section).
+Each operator is the static one of :data:`STATIC_FEATURES` applied to the field, gated by
+``min_relative_motion``; a zero or uniform field gives an all-zero map, never NaN."""
+
+
+def _check_frame_pair(prev: torch.Tensor, frames: torch.Tensor | None, channels: tuple[int, ...]) -> None:
+    if frames is None:
+        raise ValueError("frames: a frame pair is needed (prev_frames I_{t-1}, frames I_t); got a single batch")
+    check_field(prev, "prev_frames")
+    check_field(frames, "frames")
+    for name, tensor in (("prev_frames", prev), ("frames", frames)):
+        if tensor.shape[1] not in channels:
+            wanted = " or ".join(f"(B, {c}, H, W)" for c in channels)
+            raise ValueError(f"{name}: expected {wanted}, got {tuple(tensor.shape)}")
+    if prev.shape != frames.shape:
+        raise ValueError(
+            f"prev_frames and frames: expected the same shape (one previous frame per frame), got "
+            f"{tuple(prev.shape)} and {tuple(frames.shape)}"
+        )
+    if prev.dtype != frames.dtype or prev.device != frames.device:
+        raise ValueError(
+            f"prev_frames and frames: expected the same dtype and device, got {prev.dtype} on {prev.device} "
+            f"and {frames.dtype} on {frames.device}"
+        )
+    if prev.shape[0] < 1:
+        raise ValueError(f"frames: expected at least one frame pair, got {tuple(frames.shape)}")
+
+
+class MotionSaliency(torch.nn.Module):
+    """The dense motion field of frame pairs and its motion feature maps (eqs. 7-9).
+
+    Args:
+        settings: a :class:`MotionFeatureSettings` (or an object with its attributes); default settings when
+            ``None``.
+        names: the maps to compute, keys of :data:`MOTION_FEATURES`, in order (default: all three, local /
+            regional / global).
+
+    Shapes: ``forward(prev_frames (B, 3, H, W), frames (B, 3, H, W)) -> (maps (B, K, H, W), field (B, 2, H, W))``;
+    RGB in [0, 1], ``prev_frames[b]`` the frame before ``frames[b]``. The field lives on ``frames`` (the splat
+    is centred on the tracked positions, :func:`~saltorch.features.flow.motion_field`'s default), in pixels.
+    Lucas-Kanade is not differentiable; the maps are, in the field (:meth:`feature_maps`).
+
+    Example:
+        >>> prev = torch.rand(1, 3, 64, 64); module = MotionSaliency(MotionFeatureSettings(max_points=50))
+        >>> maps, field = module(prev, prev)  # a still pair: zero motion, zero maps
+        >>> maps.shape, field.shape, float(maps.abs().max())
+        (torch.Size([1, 3, 64, 64]), torch.Size([1, 2, 64, 64]), 0.0)
+    """
+
+    def __init__(self, settings=None, names: Sequence[str] = tuple(MOTION_FEATURES)) -> None:
+        super().__init__()
+        self.settings = MotionFeatureSettings() if settings is None else settings
+        unknown = [name for name in names if name not in MOTION_FEATURES]
+        if unknown or not names:
+            raise ValueError(f"names: expected one or more of {sorted(MOTION_FEATURES)}, got {list(names)}")
+        self.names = list(names)
+        self.operators = {name: MOTION_FEATURES[name](self.settings) for name in self.names}
+
+    def motion_field(self, prev_frames: torch.Tensor, frames: torch.Tensor | None = None) -> torch.Tensor:
+        """``(B, 2, H, W)``: the dense motion field from ``prev_frames`` to ``frames``, in pixels."""
+        _check_frame_pair(prev_frames, frames, (3,))
+        s = self.settings
+        field, _, _, _ = motion_field(
+            rgb_to_grayscale(prev_frames),
+            rgb_to_grayscale(frames),
+            points=s.points,
+            backend=s.backend,
+            sigma=s.sigma,
+            min_weight=s.min_weight,
+            max_points=s.max_points,
+            spacing=s.spacing,
+            margin=s.margin,
+            win_size=s.win_size,
+            levels=s.lk_levels,
+        )
+        return field
+
+    def feature_maps(self, field: torch.Tensor) -> torch.Tensor:
+        """``(B, K, H, W)``: the maps of :attr:`names` of a motion field ``(B, 2, H, W)``, each in [0, 1]."""
+        _check_motion_field(field)
+        moving = _relative_motion(field) > self.settings.min_relative_motion  # once for every map
+        maps = []
+        for name in self.names:
+            operator = self.operators[name]
+            maps.append(operator.apply(field, moving) if isinstance(operator, _GatedOperator) else operator(field))
+        return torch.cat(maps, dim=1)
+
+    def forward(
+        self, prev_frames: torch.Tensor, frames: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        field = self.motion_field(prev_frames, frames)
+        return self.feature_maps(field), field
+
+
+# --------------------------------------------------------------------------------------------------------
+# selection (section 3): static or motion features
+
+
+STATIC, MOTION, BOTH = 0, 1, 2
+"""Codes of :func:`select_features`."""
+FEATURE_SETS = ("static", "motion", "both")
+"""``FEATURE_SETS[code]`` names a code of :func:`select_features`."""
+
+DEFAULT_BAND = 0.1
+DEFAULT_SMOOTHING = 2.0
+# measured with `benchmarks/motion_speed.py --selection` (median border difference per clip): still cameras
+# 0 (synthetic, no sensor noise), 0.0004 (vot_ball1), 0.0023 (Crossing: JPEG noise, cars crossing the band);
+# moving cameras 0.0045 to 0.005 (synthetic camera_pan, the low-texture aerial tlp_CarChase2 and uav_boat1),
+# 0.012 to 0.07 (the hand-held OTB clips); see select_features
+DEFAULT_BORDER_THRESHOLD = 0.003
+DEFAULT_WHOLE_THRESHOLD = 0.0001
+
+
+def frame_difference_motion(
+    prev_frames: torch.Tensor,
+    frames: torch.Tensor | None = None,
+    band: float = DEFAULT_BAND,
+    sigma: float = DEFAULT_SMOOTHING,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean absolute difference of the Gaussian-smoothed grey frames over the border band and the whole image.
+
+    ``D = |G_sigma * I_{t-1} - G_sigma * I_t|`` (grey levels in [0, 1], kornia's ``rgb_to_grayscale``; the blur
+    is linear, so it is applied once, to the difference, with a reflected border). The border band ("margin",
+    standing for the background) is every pixel less than ``round(band * min(H, W))`` pixels (at least 1) from
+    an edge of the frame.
+
+    Args:
+        prev_frames: ``(B, 3, H, W)`` RGB (or ``(B, 1, H, W)`` grey) ``I_{t-1}`` in [0, 1].
+        frames: ``(B, 3, H, W)`` (or grey) ``I_t``, the same shape.
+        band: width of the border band as a fraction of the short side, in (0, 0.5] (0.5: the whole frame).
+        sigma: standard deviation of the Gaussian smoothing in pixels (kernel side ``2 ceil(3 sigma) + 1``);
+            0: no smoothing.
+
+    Returns:
+        ``border`` ``(B,)`` and ``whole`` ``(B,)``: mean ``D`` over the band and over the image, in [0, 1].
+
+    Example:
+        >>> prev = torch.zeros(1, 3, 40, 40); frames = prev.clone(); frames[..., 15:25, 15:25] = 1.0
+        >>> border, whole = frame_difference_motion(prev, frames, band=0.1, sigma=0.0)
+        >>> float(border), float(whole)
+        (0.0, 0.0625)
+    """
+    _check_frame_pair(prev_frames, frames, (1, 3))
+    if isinstance(band, bool) or not isinstance(band, (int, float)) or not 0 < band <= 0.5:
+        raise ValueError(f"band: expected a fraction of the short side in (0, 0.5], got {band!r}")
+    if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not (math.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma: expected a finite number >= 0 (pixels), got {sigma!r}")
+    if frames.shape[1] == 3:
+        difference = rgb_to_grayscale(prev_frames) - rgb_to_grayscale(frames)
+    else:
+        difference = prev_frames - frames
+    height, width = difference.shape[-2:]
+    if sigma > 0:
+        side = 2 * math.ceil(3.0 * sigma) + 1
+        # a kernel wider than the frame cannot reflect: replicate instead
+        border_type = "reflect" if side <= min(height, width) else "replicate"
+        difference = gaussian_blur2d(difference, (side, side), (float(sigma), float(sigma)), border_type=border_type)
+    difference = difference.abs()[:, 0]
+    reach = max(1, round(band * min(height, width)))
+    rows = torch.arange(height, device=difference.device).view(-1, 1)
+    cols = torch.arange(width, device=difference.device).view(1, -1)
+    in_band = (rows < reach) | (rows >= height - reach) | (cols < reach) | (cols >= width - reach)
+    in_band = in_band.to(difference.dtype)
+    border = (difference * in_band).sum(dim=(-2, -1)) / in_band.sum()
+    return border, difference.mean(dim=(-2, -1))
+
+
+def select_features(
+    border: torch.Tensor,
+    whole: torch.Tensor,
+    border_threshold: float = DEFAULT_BORDER_THRESHOLD,
+    whole_threshold: float = DEFAULT_WHOLE_THRESHOLD,
+    mode: Literal["auto", "static", "motion", "both"] = "auto",
+) -> torch.Tensor:
+    """Which feature set each frame uses (section 3): :data:`STATIC`, :data:`MOTION` or :data:`BOTH` codes.
+
+    ``mode='auto'``: the motion set where the background is still and the scene moves,
+    ``border < border_threshold`` and ``whole > whole_threshold``; the static set otherwise (both still: nothing
+    to see in motion; both moving: the camera moves and the motion field is mostly the camera's).
+    ``'static'``, ``'motion'``, ``'both'`` force that set for every frame. ``FEATURE_SETS[code]`` names a code.
+
+    Default thresholds (smoothing 2 px, band 0.1 of the short side, grey levels in [0, 1]), chosen on the
+    statistics of ``benchmarks/motion_speed.py --selection`` (share of frames choosing motion in brackets):
+
+    * synthetic, still camera: ``border`` is 0 exactly and ``whole`` 2e-4 to 1.3e-3 (5-95 %) while the object
+      moves: ``moving_object`` [1.00], ``shape_scale_change``, ``multi_object`` [1.00], ``attention_shift``
+      [0.92] (no object in view: ``whole`` 0, static); ``whole_threshold`` 1e-4 sits under them (3e-4 would
+      miss 8 % of the moving_object frames) and above the exact 0 of a still synthetic pair. Real frames never
+      go under it (JPEG and sensor noise: ``whole`` above 0.001 on 95 % of the frames), so there the border
+      test alone decides;
+    * synthetic ``camera_pan``: ``border`` 0.005 median, under 0.003 only at the slow start and end of the eased
+      pan (under ~1 px per frame) [0.27, 0.31: static on 69-73 % of the frames];
+    * synthetic ``illumination_ramp``: the global brightness change moves every pixel, the border included
+      (``border`` ~0.011 while the light changes), so the static set is chosen (the features that are robust to
+      the light) except on the frames at the ends of the ramp, where the light is steady [0.20];
+    * real still cameras: vot_ball1 (``border`` 0.0004) [1.00], Crossing (0.0023; cars entering the band push it
+      to 0.004) [0.79]; real moving cameras: Couple, David, MotorRolling, RedTeam, Woman, uav_car14 [0.00],
+      DragonBaby [0.18], and the low-texture aerial clips tlp_CarChase2 [0.09] and uav_boat1 [0.28], where
+      water and road leave the mean difference low under camera motion. 0.002 would lose Crossing (0.10);
+      0.005 would send most of the aerial and pan frames to motion (0.51 to 0.61).
+
+    Args:
+        border: ``(B,)`` mean smoothed frame difference over the border band (:func:`frame_difference_motion`).
+        whole: ``(B,)`` the same over the whole image.
+        border_threshold: the border is still below this.
+        whole_threshold: the scene moves above this.
+        mode: ``'auto'``, ``'static'``, ``'motion'`` or ``'both'``.
+
+    Returns:
+        ``(B,)`` long codes on ``border``'s device.
+
+    Example:
+        >>> codes = select_features(torch.tensor([0.0, 0.02, 0.0]), torch.tensor([0.003, 0.03, 0.0]))
+        >>> [FEATURE_SETS[c] for c in codes.tolist()]
+        ['motion', 'static', 'static']
+    """
+    border, whole = torch.as_tensor(border), torch.as_tensor(whole)
+    if border.dim() != 1 or border.shape != whole.shape:
+        shapes = f"{tuple(border.shape)} and {tuple(whole.shape)}"
+        raise ValueError(f"border, whole: expected two (B,) tensors, got {shapes}")
+    for name, value in (("border_threshold", border_threshold), ("whole_threshold", whole_threshold)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+    forced = {"static": STATIC, "motion": MOTION, "both": BOTH}
+    if mode in forced:
+        return torch.full(border.shape, forced[mode], dtype=torch.long, device=border.device)
+    if mode != "auto":
+        raise ValueError(f"mode: expected 'auto', 'static', 'motion' or 'both', got {mode!r}")
+    motion = (border < border_threshold) & (whole.to(border.device) > whole_threshold)
+    return motion.long() * MOTION + (~motion).long() * STATIC
+
+
+# --------------------------------------------------------------------------------------------------------
+# saliency-ratio weights (eqs. 10, 11)
+
+# a map whose saliency lies all inside the box has SR = inside / (this * H * W): large but finite
+_OUTSIDE_FLOOR = 1e-6
+
+
+def enlarge_boxes(boxes: torch.Tensor, enlarge: float, size: tuple[int, int]) -> torch.Tensor:
+    """Boxes scaled by ``enlarge`` about their centres (width and height each), clipped to the frame.
+
+    Args:
+        boxes: ``(..., 4)`` ``(x, y, w, h)`` pixels, 0-based, continuous (pixel ``i`` covers ``[i, i + 1)``).
+        enlarge: scale factor, > 0 (1: the box itself).
+        size: ``(H, W)`` of the frame.
+
+    Returns:
+        ``(..., 4)`` boxes inside ``[0, W] x [0, H]`` (a box wholly outside the frame gets a zero width or height).
+
+    Example:
+        >>> enlarge_boxes(torch.tensor([[2.0, 2.0, 4.0, 4.0], [0.0, 0.0, 4.0, 2.0]]), 1.5, (10, 10)).tolist()
+        [[1.0, 1.0, 6.0, 6.0], [0.0, 0.0, 5.0, 2.5]]
+    """
+    number = isinstance(enlarge, (int, float)) and not isinstance(enlarge, bool)
+    if not number or not (math.isfinite(enlarge) and enlarge > 0):
+        raise ValueError(f"enlarge: expected a finite factor > 0, got {enlarge!r}")
+    height, width = size
+    x, y, w, h = boxes.unbind(-1)
+    cx, cy = x + 0.5 * w, y + 0.5 * h
+    half_w, half_h = 0.5 * enlarge * w, 0.5 * enlarge * h
+    x0, x1 = (cx - half_w).clamp(0, width), (cx + half_w).clamp(0, width)
+    y0, y1 = (cy - half_h).clamp(0, height), (cy + half_h).clamp(0, height)
+    return torch.stack([x0, y0, x1 - x0, y1 - y0], dim=-1)
+
+
+def _check_boxes(boxes: torch.Tensor, batch: int, allow_nan: bool = False) -> torch.Tensor:
+    if not isinstance(boxes, torch.Tensor):
+        raise ValueError(f"boxes: expected a tensor (B, 4) as x, y, w, h, got {type(boxes).__name__}")
+    if boxes.shape != (batch, 4):
+        got = tuple(boxes.shape)
+        raise ValueError(f"boxes: expected (B={batch}, 4) as x, y, w, h (one previous box per frame), got {got}")
+    finite = torch.isfinite(boxes)
+    if not allow_nan and not finite.all():
+        raise ValueError(f"boxes: expected finite boxes, got {boxes[~finite.all(-1)].tolist()}")
+    rows = finite.all(-1)
+    if (boxes[rows][:, 2:] < 0).any():
+        raise ValueError(f"boxes: expected non-negative widths and heights, got {boxes[rows].tolist()}")
+    return boxes if boxes.is_floating_point() else boxes.float()
+
+
+def _saliency_ratios(maps: torch.Tensor, boxes: torch.Tensor, enlarge: float) -> torch.Tensor:
+    """``SR_k`` (B, K) in float64 for checked maps and finite boxes."""
+    height, width = maps.shape[-2:]
+    region = enlarge_boxes(boxes.to(device=maps.device, dtype=torch.float64), enlarge, (height, width))
+    integral = integral_image(maps)  # float64
+    inside = box_sum(integral, region.unsqueeze(1)).squeeze(1)  # (B, K)
+    total = integral[..., -1, -1]  # (B, K)
+    outside = (total - inside).clamp(min=_OUTSIDE_FLOOR * height * width)
+    return inside.clamp(min=0.0) / outside
+
+
+def _normalised_or(ratios: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """Rows of ``ratios`` (B, K) normalised to sum 1; rows that sum to 0 take ``fallback`` (B, K)."""
+    total = ratios.sum(dim=-1, keepdim=True)
+    return torch.where(total > 0, ratios / total.clamp(min=1e-300), fallback)
+
+
+def saliency_ratio_weights(maps: torch.Tensor, boxes: torch.Tensor, enlarge: float = 1.5) -> torch.Tensor:
+    """Fusion weights from the saliency ratio of each map about the previous box (eqs. 10, 11).
+
+    ``SR_k = sum_{p in X~} f_k(p) / sum_{p not in X~} f_k(p)``, ``X~`` the box enlarged by ``enlarge`` about its
+    centre and clipped to the frame (continuous box: partial pixels count by their covered area, from integral
+    images), ``w_k = SR_k / sum_j SR_j``. Guards: the outside sum is floored at ``1e-6 H W``, so a map with no
+    saliency outside ``X~`` gets a large finite ratio (and nearly all the weight); an all-zero map has
+    ``SR = 0`` (weight 0); a frame where every ``SR`` is 0 gets uniform weights ``1 / K``.
+
+    Args:
+        maps: ``(B, K, H, W)`` non-negative feature maps (each in [0, 1]).
+        boxes: ``(B, 4)`` previous boxes ``X_{t-1}`` as ``(x, y, w, h)`` pixels, 0-based, finite.
+        enlarge: scale of ``X~`` over the box, > 0.
+
+    Returns:
+        ``(B, K)`` weights >= 0 summing to 1 per frame, in ``maps``' dtype and device; differentiable in ``maps``.
+
+    Example:
+        >>> maps = torch.zeros(1, 2, 10, 10); maps[0, 0, 3:5, 3:5] = 1.0; maps[0, 1] = 1.0
+        >>> saliency_ratio_weights(maps, torch.tensor([[3.0, 3.0, 2.0, 2.0]]), enlarge=1.0)  # SR: 4 / 1e-4, 4 / 96
+        tensor([[1.0000e+00, 1.0417e-06]])
+    """
+    check_field(maps, "maps")
+    boxes = _check_boxes(boxes, maps.shape[0])
+    ratios = _saliency_ratios(maps, boxes, enlarge)
+    uniform = torch.full_like(ratios, 1.0 / max(ratios.shape[1], 1))
+    return _normalised_or(ratios, uniform).to(maps.dtype)
+
+
+def adaptive_fuse(
+    maps: torch.Tensor,
+    boxes: torch.Tensor | None,
+    enlarge: float = 1.5,
+    fixed_weights: torch.Tensor | Sequence[float] | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The fused map ``F_t = sum_k w_tk f_tk`` with saliency-ratio weights (eqs. 10, 11), via :func:`fuse_maps`.
+
+    Args:
+        maps: ``(B, K, H, W)`` the selected feature maps, each in [0, 1].
+        boxes: ``(B, 4)`` previous boxes ``X_{t-1}``; ``None`` (detection, the first frame) or a NaN row (no
+            previous box for that frame) uses ``fixed_weights``.
+        enlarge: scale of ``X~`` (see :func:`saliency_ratio_weights`).
+        fixed_weights: ``(K,)`` or ``(B, K)`` non-negative weights for frames without a box and for frames
+            where every saliency ratio is 0 (the paper: 0.3 / 0.45 / 0.25); ``None``: uniform.
+
+    Returns:
+        ``fused`` ``(B, 1, H, W)`` in [0, 1] and ``weights`` ``(B, K)`` (each row sums to 1), differentiable in
+        ``maps``.
+
+    Example:
+        >>> maps = torch.rand(2, 3, 24, 32)
+        >>> fused, weights = adaptive_fuse(maps, torch.tensor([[4.0, 4.0, 8.0, 8.0], [float("nan")] * 4]),
+        ...                                fixed_weights=[0.3, 0.45, 0.25])
+        >>> fused.shape, torch.allclose(weights[1], torch.tensor([0.3, 0.45, 0.25]))
+        (torch.Size([2, 1, 24, 32]), True)
+    """
+    check_field(maps, "maps")
+    batch, count = maps.shape[:2]
+    if fixed_weights is None:
+        fallback = maps.new_full((batch, count), 1.0 / max(count, 1), dtype=torch.float64)
+    else:
+        fallback = torch.as_tensor(fixed_weights, dtype=torch.float64, device=maps.device)
+        if fallback.dim() == 1:
+            fallback = fallback.expand(batch, -1)
+        if fallback.shape != (batch, count):
+            raise ValueError(f"fixed_weights: expected (K={count},) or (B={batch}, K), got {tuple(fallback.shape)}")
+        if not torch.isfinite(fallback).all() or (fallback < 0).any() or (fallback.sum(-1) <= 0).any():
+            got = fallback.tolist()
+            raise ValueError(f"fixed_weights: expected non-negative weights with a positive sum, got {got}")
+        fallback = fallback / fallback.sum(dim=-1, keepdim=True)
+    if boxes is None:
+        weights = fallback
+    else:
+        boxes = _check_boxes(boxes, batch, allow_nan=True).to(maps.device)
+        known = torch.isfinite(boxes).all(dim=-1)
+        safe = torch.where(known.unsqueeze(-1), boxes, torch.zeros_like(boxes))
+        ratios = _saliency_ratios(maps, safe, enlarge)
+        ratios = torch.where(known.unsqueeze(-1), ratios, torch.zeros_like(ratios))
+        weights = _normalised_or(ratios, fallback)
+    weights = weights.to(maps.dtype)
+    return fuse_maps(maps, weights), weights
