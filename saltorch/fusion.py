@@ -63,8 +63,22 @@ def fuse_maps(maps: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return min_max_normalize(fused)
 
 
-def _in_color_space(operator: FeatureOperator, space: str) -> FeatureOperator:
-    return lambda frames: operator(to_color_space(frames, space))
+class ColourFeature:
+    """A static feature operator that reads the frames in one colour space.
+
+    Calling it converts and computes; :class:`StaticSaliency` instead converts a batch once per colour space
+    and hands the converted field to :attr:`operator` (Lab conversion costs as much as a feature map).
+    """
+
+    def __init__(self, operator: FeatureOperator, space: str) -> None:
+        self.operator, self.space = operator, space
+
+    def __call__(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.operator(to_color_space(frames, self.space))
+
+
+def _in_color_space(operator: FeatureOperator, space: str) -> ColourFeature:
+    return ColourFeature(operator, space)
 
 
 def _contrast(features) -> FeatureOperator:
@@ -90,7 +104,7 @@ def _center_surround(features) -> FeatureOperator:
 
 def _distribution_segmentation(features) -> FeatureOperator:
     settings = features.distribution.segmentation
-    return partial(
+    operator = partial(
         color_spatial_distribution,
         sigma=settings.sigma,
         k=settings.k,
@@ -102,6 +116,7 @@ def _distribution_segmentation(features) -> FeatureOperator:
         score=settings.score,
         center_weighting=settings.center_weighting,
     )
+    return _in_color_space(operator, "rgb")  # the paper segments the R, G and B channels
 
 
 def _distribution_gmm(features) -> FeatureOperator:
@@ -157,7 +172,14 @@ class StaticSaliency(torch.nn.Module):
         check_field(frames, "frames")
         if frames.shape[1] != 3:
             raise ValueError(f"frames: expected RGB (B, 3, H, W), got {tuple(frames.shape)}")
-        return torch.cat([self.operators[name](frames) for name in self.names], dim=1)
+        converted: dict[str, torch.Tensor] = {}
+        maps = []
+        for name in self.names:
+            feature = self.operators[name]
+            if feature.space not in converted:
+                converted[feature.space] = to_color_space(frames, feature.space)
+            maps.append(feature.operator(converted[feature.space]))
+        return torch.cat(maps, dim=1)
 
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         maps = self.feature_maps(frames)
