@@ -47,10 +47,35 @@ features:
       iterations: 10
       working_side: 64
       center_weighting: true
+  motion:                        # the same operators on the dense motion field (eqs. 7-9)
+    min_relative_motion: 0.5     # px: a field that moves less than this against its mean gives zero maps
+    contrast: {levels: 6, window: 3, working_side: 160}
+    center_surround: {range: 6.0, bins: 7, mode: joint, working_side: 64, stride: 2}
+    distribution: {components: 5, iterations: 5, working_side: 64}
 
-fusion:                          # F = sum_k w_k f_k (eq. 10), fixed weights; also the CRF's lambda_k
+flow:                            # the motion field: pyramidal Lucas-Kanade, then the Gaussian "lighting" splat
+  backend: opencv                # opencv (cv2.calcOpticalFlowPyrLK, the reference) | torch (batched, GPU)
+  points: shi_tomasi             # shi_tomasi | grid
+  max_points: 500
+  spacing: 8.0                   # grid spacing, px
+  margin: 10
+  win_size: 21
+  levels: 3
+  sigma: 8.0                     # splat spot width, px
+  min_weight: 0.1
+
+fusion:                          # F = sum_k w_k f_k (eq. 10)
   features: [contrast, center_surround, distribution]
-  weights: [0.3, 0.45, 0.25]     # the paper's local / regional / global
+  weights: [0.3, 0.45, 0.25]     # fixed: the paper's local / regional / global (detection, weighting: fixed)
+  motion_features: [motion_contrast, motion_center_surround, motion_distribution]
+  motion_weights: [0.3, 0.45, 0.25]
+  weighting: saliency_ratio      # saliency_ratio (eqs. 10, 11) | fixed
+  enlarge: 1.5                   # the previous box is enlarged by this for the saliency ratio
+  selection: auto                # auto | static | motion | both
+  band: 0.1                      # border band, fraction of the short side
+  smoothing: 2.0                 # Gaussian sigma of the frames before the difference, px
+  border_threshold: 0.003        # background still: mean |difference| in the band below this
+  whole_threshold: 0.0001        # scene moving: mean |difference| over the image above this
 
 detection:                       # attention establishing (tracker.init: saliency), section 6
   method: crf                    # crf | threshold (the fused map, Otsu or detection.threshold)

@@ -118,22 +118,95 @@ class DistributionConfig:
 
 
 @dataclass
+class MotionContrastConfig:
+    """Multi-scale motion contrast (eq. 7): eq. 4 on the dense motion field."""
+
+    levels: int = _bounded(6, 1, 12)
+    window: int = _bounded(3, 3, 31)
+    working_side: int | None = _bounded(160, 16, 4096)  # the field is smooth: half size costs nothing
+
+
+@dataclass
+class MotionHistogramConfig:
+    """Center-surround histogram of motion vectors (eq. 8): eq. 5 on the field."""
+
+    range: float = _bounded(6.0, 0.5, 1000.0)  # displacements binned over (-range, range) pixels per axis
+    bins: int = _bounded(7, 2, 64)  # odd: zero motion in the middle of a bin, not on an edge
+    mode: Literal["joint", "per_channel"] = "joint"
+    working_side: int | None = _bounded(64, 8, 4096)
+    stride: int = _bounded(2, 1, 64)
+
+
+@dataclass
+class MotionDistributionConfig:
+    """GMM motion spatial distribution (eq. 9)."""
+
+    components: int = _bounded(5, 1, 64)
+    iterations: int = _bounded(5, 0, 1000)
+    working_side: int | None = _bounded(64, 8, 4096)
+
+
+@dataclass
+class MotionFeaturesConfig:
+    min_relative_motion: float = _bounded(0.5, 0.0, 1000.0)  # px: a field moving less against its mean is still
+    contrast: MotionContrastConfig = field(default_factory=MotionContrastConfig)
+    center_surround: MotionHistogramConfig = field(default_factory=MotionHistogramConfig)
+    distribution: MotionDistributionConfig = field(default_factory=MotionDistributionConfig)
+
+
+@dataclass
 class FeaturesConfig:
     contrast: ContrastConfig = field(default_factory=ContrastConfig)
     center_surround: CenterSurroundConfig = field(default_factory=CenterSurroundConfig)
     distribution: DistributionConfig = field(default_factory=DistributionConfig)
+    motion: MotionFeaturesConfig = field(default_factory=MotionFeaturesConfig)
 
 
-FeatureName = Literal["contrast", "center_surround", "distribution", "distribution_segmentation", "distribution_gmm"]
+@dataclass
+class FlowConfig:
+    """The motion field (section 2): pyramidal Lucas-Kanade on sparse points, splatted into a dense field."""
+
+    backend: Literal["torch", "opencv"] = "opencv"  # opencv: 36 ms per pair on the CPU against 62 for torch
+    points: Literal["shi_tomasi", "grid"] = "shi_tomasi"
+    max_points: int = _bounded(500, 1, 100_000)  # Shi-Tomasi corners per frame
+    spacing: float = _bounded(8.0, 1.0, 1000.0)  # grid spacing, pixels
+    margin: int = _bounded(10, 0, 1000)  # least distance of a point to the border, pixels
+    win_size: int = _bounded(21, 3, 101)  # Lucas-Kanade window side (OpenCV's default)
+    levels: int = _bounded(3, 0, 10)  # pyramid levels above the original (OpenCV's maxLevel)
+    sigma: float = _bounded(8.0, 0.5, 1000.0)  # "lighting": Gaussian spot std of each point's displacement, px
+    min_weight: float = _bounded(0.1, 0.0, 100.0)  # splat weight under which the field is 0 (no point near)
+
+
+StaticFeatureName = Literal[
+    "contrast", "center_surround", "distribution", "distribution_segmentation", "distribution_gmm"
+]
+MotionFeatureName = Literal["motion_contrast", "motion_center_surround", "motion_distribution"]
 
 
 @dataclass
 class FusionConfig:
-    """Which feature maps make the fused map F, and with which fixed weights (the paper: local / regional /
-    global = 0.3 / 0.45 / 0.25)."""
+    """Which feature maps make the fused map F (eq. 10) and how they are weighted.
 
-    features: list[FeatureName] = field(default_factory=lambda: ["contrast", "center_surround", "distribution"])
+    The fixed ``weights`` / ``motion_weights`` (the paper: local / regional / global = 0.3 / 0.45 / 0.25) serve
+    the detection (they are also the CRF's lambda_k) and ``weighting: fixed``; ``saliency_ratio`` weighs each
+    map by its saliency inside the previous box enlarged by ``enlarge`` against outside (eq. 11).
+    ``selection`` picks the static or the motion set per frame from the frame difference over the border band
+    (``band``, a fraction of the short side) and over the whole image, Gaussian-smoothed by ``smoothing`` px.
+    """
+
+    features: list[StaticFeatureName] = field(default_factory=lambda: ["contrast", "center_surround", "distribution"])
     weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
+    motion_features: list[MotionFeatureName] = field(
+        default_factory=lambda: ["motion_contrast", "motion_center_surround", "motion_distribution"]
+    )
+    motion_weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
+    weighting: Literal["saliency_ratio", "fixed"] = "saliency_ratio"
+    enlarge: float = _bounded(1.5, 1.0, 10.0)
+    selection: Literal["auto", "static", "motion", "both"] = "auto"
+    band: float = _bounded(0.1, 0.01, 0.5)
+    smoothing: float = _bounded(2.0, 0.1, 50.0)
+    border_threshold: float = _bounded(0.003, 0.0, 1.0)  # mean |grey difference| in the band: still under it
+    whole_threshold: float = _bounded(0.0001, 0.0, 1.0)  # over the whole image: moving above it
 
 
 @dataclass
@@ -180,6 +253,7 @@ class Config:
     data: DataConfig = field(default_factory=DataConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
+    flow: FlowConfig = field(default_factory=FlowConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
@@ -189,6 +263,12 @@ class Config:
             raise ConfigError(
                 f"fusion.weights: got {len(self.fusion.weights)} weights for {len(self.fusion.features)} "
                 f"features {self.fusion.features}, allowed: one weight per feature"
+            )
+        if len(self.fusion.motion_features) != len(self.fusion.motion_weights):
+            raise ConfigError(
+                f"fusion.motion_weights: got {len(self.fusion.motion_weights)} weights for "
+                f"{len(self.fusion.motion_features)} motion features {self.fusion.motion_features}, allowed: one "
+                "weight per motion feature"
             )
         if len(self.tracker.motion_noise) != 4:
             raise ConfigError(

@@ -1,18 +1,86 @@
-"""Box scores for every particle at once, from integral images.
+"""Box scores for every particle at once, from integral images (PAPER.md eqs. 3, 12-14, 16).
 
 An integral image (:mod:`saltorch.features.integral`) turns the sum of a map over any box into four
-look-ups, so N particles cost N * O(1).
+look-ups, so N particles cost N * O(1) (the colour histograms N * O(bins)). One frame's integral images (of
+F^2, of the edge map, of the quantised colours) are built once and shared by all particles:
+:class:`BoxScorer` holds them and is the score function the particle filter takes.
+
+Terms, for boxes ``(B, N, 4)`` as ``(x, y, w, h)`` (all ``(B, N)``):
+
+* :func:`object_description` (eq. 12): the mean of F^2 over the box;
+* :func:`spatial_coherence` (eq. 13): the mean edge strength over a ring on the box's border;
+* :func:`temporal_coherence` (eq. 14): a cost, the box's displacement from the previous box plus the chi2
+  distance of its colour histogram (:func:`box_histograms`) from the previous box's;
+* :data:`PARTICLE_WEIGHTS` (eqs. 3, 16): the log-weight, ``a F + b Sc - Tc`` (default) or the paper's
+  product ``log(F Sc exp(-Tc))``.
+
+Every term is differentiable in the boxes and in the maps (the colour histograms in the boxes only: the
+quantisation of colours into bins is not differentiable; the Canny edge map is not either, use Sobel).
 """
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Callable
+
+import kornia
 import torch
+import torch.nn.functional as F
 
+from saltorch.features.histogram import chi_square_distance
 from saltorch.features.integral import box_sum, integral_image
+from saltorch.features.utils import check_field, min_max_normalize
 
-__all__ = ["box_sum", "integral_image", "object_description"]
+__all__ = [
+    "PARTICLE_WEIGHTS",
+    "BoxScorer",
+    "band_boxes",
+    "box_histograms",
+    "box_sum",
+    "color_integral_histogram",
+    "displacement",
+    "edge_map",
+    "integral_image",
+    "log_weights_exponential",
+    "log_weights_product",
+    "object_description",
+    "spatial_coherence",
+    "temporal_coherence",
+]
+
+EDGE_METHODS = ("sobel", "canny")
+BAND_UNITS = ("pixels", "fraction")
+DISPLACEMENT_SCALES = ("box", "pixels")
 
 
+def _check_boxes(boxes: torch.Tensor, batch: int, name: str = "boxes") -> None:
+    if not isinstance(boxes, torch.Tensor) or boxes.dim() != 3 or boxes.shape[-1] != 4 or boxes.shape[0] != batch:
+        got = tuple(boxes.shape) if isinstance(boxes, torch.Tensor) else type(boxes).__name__
+        raise ValueError(f"{name}: expected (B={batch}, N, 4) as x, y, w, h, got {got}")
+
+
+def _check_integral(integral: torch.Tensor, name: str, channels: int | None = None) -> None:
+    if not isinstance(integral, torch.Tensor) or integral.dim() != 4 or min(integral.shape[-2:]) < 2:
+        got = tuple(integral.shape) if isinstance(integral, torch.Tensor) else type(integral).__name__
+        raise ValueError(f"{name}: expected (B, C, H + 1, W + 1) with H, W >= 1, got {got}")
+    if channels is not None and integral.shape[1] != channels:
+        raise ValueError(f"{name}: expected (B, {channels}, H + 1, W + 1), got {tuple(integral.shape)}")
+
+
+def _check_number(value: float, name: str, low: float | None = None, low_inclusive: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or value != value or abs(value) == float("inf"):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    if low is not None and (value < low or (not low_inclusive and value == low)):
+        raise ValueError(f"{name}: expected {'>=' if low_inclusive else '>'} {low}, got {value!r}")
+    return float(value)
+
+
+def _check_choice(value: str, name: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
+
+
+# -- eq. 12 ------------------------------------------------------------------------------------------------
 def object_description(squared_integral: torch.Tensor, boxes: torch.Tensor, min_area: float = 1.0) -> torch.Tensor:
     """Eq. 12: ``F(X) = 1 / (w h) * sum_{p in X} F(p)^2`` for every box.
 
@@ -38,3 +106,537 @@ def object_description(squared_integral: torch.Tensor, boxes: torch.Tensor, min_
         )
     area = (boxes[..., 2] * boxes[..., 3]).to(squared_integral.dtype).clamp(min=min_area)
     return box_sum(squared_integral, boxes)[..., 0] / area
+
+
+# -- eq. 13 ------------------------------------------------------------------------------------------------
+def edge_map(
+    frames: torch.Tensor,
+    method: str = "sobel",
+    *,
+    low_threshold: float = 0.1,
+    high_threshold: float = 0.2,
+    kernel_size: int = 5,
+    sigma: float = 1.0,
+    canny_output: str = "edges",
+) -> torch.Tensor:
+    """The edge map E of eq. 13, in [0, 1].
+
+    Args:
+        frames: ``(B, 3, H, W)`` RGB (or ``(B, 1, H, W)`` grey) in [0, 1]; RGB is turned to grey first.
+        method: ``"sobel"``: the Sobel gradient magnitude (``kornia.filters.sobel``), min-max normalised per
+            frame (a flat frame gives all zeros); differentiable. ``"canny"``: ``kornia.filters.canny``
+            (Gaussian ``kernel_size``/``sigma``, hysteresis between ``low_threshold`` and
+            ``high_threshold``); not differentiable.
+        canny_output: for ``"canny"``: ``"edges"`` (default), the thin binary edges after non-maximum
+            suppression and hysteresis, as 0. / 1.; ``"magnitude"``, its smoothed gradient magnitude,
+            min-max normalised per frame.
+
+    Returns:
+        ``(B, 1, H, W)`` in [0, 1], ``frames``' dtype.
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 16, 16); frames[..., 4:12, 4:12] = 1.0
+        >>> edges = edge_map(frames)
+        >>> edges.shape, float(edges[0, 0, 8, 4]) > 0.9, float(edges[0, 0, 8, 8])
+        (torch.Size([1, 1, 16, 16]), True, 0.0)
+    """
+    check_field(frames, "frames")
+    if frames.shape[1] not in (1, 3):
+        raise ValueError(f"frames: expected (B, 3, H, W) RGB or (B, 1, H, W) grey, got {tuple(frames.shape)}")
+    _check_choice(method, "method", EDGE_METHODS)
+    _check_choice(canny_output, "canny_output", ("edges", "magnitude"))
+    grey = kornia.color.rgb_to_grayscale(frames) if frames.shape[1] == 3 else frames
+    if method == "sobel":
+        return min_max_normalize(kornia.filters.sobel(grey))
+    if isinstance(kernel_size, bool) or not isinstance(kernel_size, numbers.Integral) or kernel_size % 2 != 1:
+        raise ValueError(f"kernel_size: expected an odd integer >= 1, got {kernel_size!r}")
+    sigma = _check_number(sigma, "sigma", 0.0, low_inclusive=False)
+    low = _check_number(low_threshold, "low_threshold", 0.0)
+    high = _check_number(high_threshold, "high_threshold", 0.0)
+    if low > high:
+        raise ValueError(f"low_threshold: expected <= high_threshold ({high}), got {low}")
+    magnitude, edges = kornia.filters.canny(grey, low, high, (kernel_size, kernel_size), (sigma, sigma))
+    if canny_output == "edges":
+        return (edges > 0).to(frames.dtype)
+    return min_max_normalize(magnitude).to(frames.dtype)
+
+
+def band_boxes(boxes: torch.Tensor, band: float = 2.0, band_unit: str = "pixels") -> tuple[torch.Tensor, torch.Tensor]:
+    """The outer and inner boxes of the border band of eq. 13: each box grown and shrunk by ``d`` on each side.
+
+    ``d = band`` pixels (``band_unit="pixels"``, the default) or ``d = band * min(w, h)``
+    (``band_unit="fraction"``, ``band <= 0.5``); in pixels ``d`` is capped at ``min(w, h) / 2``, so the inner
+    box never turns inside out (a box thinner than ``2 band`` has an empty inner box). Negative ``w, h`` count
+    as 0. The band is the ring ``outer - inner``, ``2 d`` thick, centred on the box's border.
+
+    Args:
+        boxes: ``(..., 4)``.
+
+    Returns:
+        ``(outer, inner)``, each ``(..., 4)``.
+    """
+    x, y = boxes[..., 0], boxes[..., 1]
+    w, h = boxes[..., 2].clamp(min=0), boxes[..., 3].clamp(min=0)
+    short = torch.minimum(w, h)
+    half = band * short if band_unit == "fraction" else torch.clamp(short * 0.5, max=band)
+    outer = torch.stack([x - half, y - half, w + 2 * half, h + 2 * half], dim=-1)
+    inner = torch.stack([x + half, y + half, w - 2 * half, h - 2 * half], dim=-1)
+    return outer, inner
+
+
+def _area_inside(boxes: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Area of each box ``(..., 4)`` inside the frame ``[0, width] x [0, height]``."""
+    x0, y0 = boxes[..., 0], boxes[..., 1]
+    x1, y1 = x0 + boxes[..., 2].clamp(min=0), y0 + boxes[..., 3].clamp(min=0)
+    inside_w = (x1.clamp(0, width) - x0.clamp(0, width)).clamp(min=0)
+    inside_h = (y1.clamp(0, height) - y0.clamp(0, height)).clamp(min=0)
+    return inside_w * inside_h
+
+
+def spatial_coherence(
+    edge_integral: torch.Tensor,
+    boxes: torch.Tensor,
+    band: float = 2.0,
+    band_unit: str = "pixels",
+    inside_only: bool = False,
+    min_area: float = 1.0,
+) -> torch.Tensor:
+    """Eq. 13 without its gain: ``Sc(X) = 1 / |band| * sum_{p in band(X)} E(p)``, the mean edge over the band.
+
+    The band is the ring between the box shrunk and grown by ``d`` on each side (:func:`band_boxes`:
+    ``d = band`` pixels by default), and its edge sum is ``box_sum(outer) - box_sum(inner)`` from the one
+    integral image (continuous boxes: partial pixels count by the area covered). The gain ``alpha`` of
+    ``lambda_S = alpha / |band|`` is the caller's (``b`` of :func:`log_weights_exponential`).
+
+    Why pixels by default: a Sobel edge is a line about 2 pixels wide whatever the box's size; with a band
+    that grows with the box (``"fraction"``), the mean over the band rewards shrinking the box until the
+    object's edge reaches the band's outer rim (Sobel edges of a 40 px square: with ``d = 0.1 min(w, h)`` a
+    35 px box scores highest); a band of fixed thickness bounds that bias by about ``d - 1`` pixels a side
+    (``d = 2``: 38 px; ``d = 1``: 40 px, but a ring only as wide as the edge, so a narrower capture range).
+
+    Out of the frame: the part of the band outside the frame has no edges. With ``inside_only=False``
+    (default) it still counts in ``|band|``, so a box leaving the frame loses Sc as its visible border
+    shrinks (like :func:`object_description`, where the outside counts as not salient): the score of a box
+    that follows an object out of view falls, which is what the attention check looks for, and a box cannot
+    score a high mean from a sliver of band left inside the frame. ``inside_only=True`` divides by the area
+    of the band inside the frame instead (a box at the border is not penalised for the missing part).
+
+    Args:
+        edge_integral: ``(B, 1, H + 1, W + 1)``, ``integral_image(edge_map(frames))``, built once per frame.
+        boxes: ``(B, N, 4)`` particles.
+        band: ``d``: pixels (``band_unit="pixels"``, > 0) or a fraction of ``min(w, h)``
+            (``band_unit="fraction"``, in (0, 0.5]).
+        inside_only: normalise by the part of the band inside the frame (see above).
+        min_area: floor on ``|band|`` (pixels): an empty band (a zero-size box, a box out of the frame with
+            ``inside_only``) scores 0, not NaN.
+
+    Returns:
+        ``(B, N)`` in [0, 1] for an edge map in [0, 1], in the integral's dtype.
+
+    Example:
+        >>> edges = torch.zeros(1, 1, 12, 12); edges[..., 2:10, 2] = 1.0  # a vertical edge at x = 2
+        >>> boxes = torch.tensor([[[2., 2., 8., 8.], [4., 2., 6., 8.]]])
+        >>> spatial_coherence(integral_image(edges), boxes, band=1.0)  # 8 edge pixels / 64 band pixels
+        tensor([[0.1250, 0.0000]], dtype=torch.float64)
+    """
+    _check_integral(edge_integral, "edge_integral", channels=1)
+    _check_boxes(boxes, edge_integral.shape[0])
+    _check_choice(band_unit, "band_unit", BAND_UNITS)
+    band = _check_number(band, "band", 0.0, low_inclusive=False)
+    if band_unit == "fraction" and band > 0.5:
+        raise ValueError(f"band: expected a fraction of min(w, h) in (0, 0.5], got {band}")
+    boxes = boxes.to(edge_integral.dtype)
+    outer, inner = band_boxes(boxes, band, band_unit)
+    sums = box_sum(edge_integral, torch.cat([outer, inner], dim=1))[..., 0]
+    n = boxes.shape[1]
+    ring = sums[:, :n] - sums[:, n:]
+    if inside_only:
+        height, width = edge_integral.shape[-2] - 1, edge_integral.shape[-1] - 1
+        area = _area_inside(outer, height, width) - _area_inside(inner, height, width)
+    else:
+        area = outer[..., 2] * outer[..., 3] - inner[..., 2] * inner[..., 3]
+    return ring.clamp(min=0) / area.clamp(min=min_area)
+
+
+# -- colour histograms --------------------------------------------------------------------------------------
+def color_integral_histogram(
+    frames: torch.Tensor, bins: int = 4, stride: int = 2, value_range: tuple[float, float] = (0.0, 1.0)
+) -> torch.Tensor:
+    """Integral histogram of the joint colour bins of ``frames``, counted in ``stride x stride`` pixel blocks.
+
+    Every pixel is quantised at full resolution (the joint bins of
+    :func:`~saltorch.features.histogram.quantize_field`, ``bins ** C`` of them); the counts are then summed per
+    block of ``stride x stride`` pixels (not the colours averaged first, which would invent colours at edges), so
+    block ``(j, i)`` holds the full-resolution histogram of pixels ``[j s, (j + 1) s) x [i s, (i + 1) s)``.
+    Boxes are looked up in block units (divide the coordinates by ``stride``, which :func:`box_histograms` does
+    with ``stride=``): exact for boxes on the block grid, bilinear (partial blocks count by the area covered)
+    elsewhere.
+
+    Memory and time to build (float32, one 320 x 240 frame, one core; benchmarks/likelihood_speed.py): 64 bins
+    at stride 1: 20 MB, 27 ms; stride 2 (BoxScorer's default): 5 MB, 8 ms; stride 4: 1.3 MB, 3.5 ms. 216 bins:
+    67 MB, 95 ms at stride 1; 17 MB, 20 ms at stride 2. 512 bins: 158 MB at stride 1; 40 MB, 167 ms at stride 2.
+    The two cumulative sums take about half of it.
+
+    Args:
+        frames: ``(B, C, H, W)`` colour in ``value_range`` (C = 3 for RGB).
+        bins: bins per channel (joint: ``bins ** C`` bins in all, at most 4096).
+        stride: block side in pixels, >= 1.
+        value_range: ``(low, high)`` of every channel; values outside are clamped into the end bins.
+
+    Returns:
+        ``(B, K, H' + 1, W' + 1)`` float32 counts (in full-resolution pixels), ``K = bins ** C``,
+        ``H' = ceil(H / stride)``, in ``torch.channels_last`` memory (the K counts of one grid point are
+        contiguous, which is what the look-ups of :func:`box_histograms` read).
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 4, 4); frames[..., :, 2:] = 1.0  # left half black, right half white
+        >>> integral = color_integral_histogram(frames, bins=2, stride=2)
+        >>> integral.shape, integral[0, [0, 7], -1, -1].tolist()
+        (torch.Size([1, 8, 3, 3]), [8.0, 8.0])
+    """
+    check_field(frames, "frames")
+    if isinstance(stride, bool) or not isinstance(stride, numbers.Integral) or stride < 1:
+        raise ValueError(f"stride: expected an integer >= 1, got {stride!r}")
+    batch, channels, height, width = frames.shape
+    if height < 1 or width < 1:
+        raise ValueError(f"frames: expected H, W >= 1, got {tuple(frames.shape)}")
+    if isinstance(bins, bool) or not isinstance(bins, numbers.Integral) or bins < 2 or bins**channels > 4096:
+        raise ValueError(f"bins: expected an integer >= 2 with bins ** C <= 4096 ({channels} channels), got {bins!r}")
+    low, high = (_check_number(v, "value_range") for v in value_range)
+    if not low < high:
+        raise ValueError(f"value_range: expected (low, high) with low < high, got {value_range!r}")
+    # quantize_field's bins (channel 0 most significant), in the frames' dtype rather than float64: 10x faster
+    # at 320 x 240, and the same indices for power-of-two bins over (0, 1) (elsewhere a value within rounding
+    # of a bin edge may land in the next bin)
+    position = (frames - low) / (high - low)
+    per_channel = (position.clamp(0, 1) * bins).long().clamp_(max=bins - 1)  # truncation = floor on [0, bins]
+    indices = per_channel[:, 0]
+    for c in range(1, channels):
+        indices = indices * bins + per_channel[:, c]
+    num_bins = bins**channels
+    rows, cols = -(-height // stride), -(-width // stride)
+    # one row of K counts per grid point, the zero first row and column included: (B, rows + 1, cols + 1, K);
+    # pixel (y, x) counts at grid point (y // stride + 1, x // stride + 1)
+    counts = torch.zeros(batch, rows + 1, cols + 1, num_bins, dtype=torch.float32, device=frames.device)
+    grid_row = (torch.arange(height, device=frames.device) // stride + 1) * ((cols + 1) * num_bins)
+    grid_col = (torch.arange(width, device=frames.device) // stride + 1) * num_bins
+    flat = (indices + (grid_row.view(-1, 1) + grid_col.view(1, -1))).view(batch, -1)
+    counts.view(batch, -1).scatter_add_(1, flat, torch.ones_like(flat, dtype=torch.float32))
+    counts.cumsum_(dim=2).cumsum_(dim=1)  # exact integers up to 2 ** 24 pixels
+    return counts.permute(0, 3, 1, 2)
+
+
+def _bilinear_taps(coord: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The two grid neighbours of ``coord`` on ``[0, size - 1]`` and the fraction toward the second."""
+    coord = coord.clamp(0, size - 1)
+    low = coord.detach().floor().clamp(max=size - 2).long()
+    return low, low + 1, coord - low
+
+
+def box_histograms(
+    histogram_integral: torch.Tensor, boxes: torch.Tensor, stride: float = 1.0, min_count: float = 1e-2
+) -> torch.Tensor:
+    """Normalised colour histogram of every box, ``(B, N, K)``, from an integral histogram in O(K) per box.
+
+    A continuous box's counts are its exact bilinear box sum (as :func:`box_sum`, partial pixels count by
+    the area covered) for all K bins at once: 16 weighted look-ups of the K contiguous counts of a grid point
+    (one ``embedding_bag``), so the integral is best in ``channels_last`` memory
+    (:func:`color_integral_histogram` makes it so; any other layout is copied once per call). Negative
+    rounding residues are clipped to 0; the part of a box outside the frame counts nothing.
+
+    Args:
+        histogram_integral: ``(B, K, H' + 1, W' + 1)`` bin counts (:func:`color_integral_histogram`, or
+            :func:`~saltorch.features.histogram.integral_histogram` of joint indices).
+        boxes: ``(B, N, 4)`` in frame pixels.
+        stride: the integral's block side in frame pixels (boxes are divided by it).
+        min_count: a box holding fewer counts (an empty, zero-size or out-of-frame box) gets the uniform
+            histogram ``1 / K``: an empty box has no colours to compare, and this keeps every histogram a
+            distribution (never NaN).
+
+    Returns:
+        ``(B, N, K)``, each summing to 1, float32 (the integral's dtype). Differentiable in the boxes.
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 4, 4); frames[..., :, 2:] = 1.0
+        >>> integral = color_integral_histogram(frames, bins=2, stride=1)
+        >>> box_histograms(integral, torch.tensor([[[1.0, 0.0, 2.0, 4.0]]]))[0, 0, [0, 7]].tolist()
+        [0.5, 0.5]
+    """
+    _check_integral(histogram_integral, "histogram_integral")
+    batch, num_bins, rows, cols = histogram_integral.shape
+    _check_boxes(boxes, batch)
+    stride = _check_number(stride, "stride", 0.0, low_inclusive=False)
+    n = boxes.shape[1]
+    table = histogram_integral.permute(0, 2, 3, 1).contiguous().view(batch * rows * cols, num_bins)
+    coords = boxes.to(torch.float64) / stride
+    x0, y0 = coords[..., 0], coords[..., 1]
+    x1, y1 = x0 + coords[..., 2].clamp(min=0), y0 + coords[..., 3].clamp(min=0)
+    # columns and weights of the 4 x-taps (x1: +, x0: -) and the 4 y-taps (y1: +, y0: -), (B, N, 4) each
+    l1, r1, f1 = _bilinear_taps(x1, cols)
+    l0, r0, f0 = _bilinear_taps(x0, cols)
+    t1, b1, g1 = _bilinear_taps(y1, rows)
+    t0, b0, g0 = _bilinear_taps(y0, rows)
+    col = torch.stack([l1, r1.clamp(max=cols - 1), l0, r0.clamp(max=cols - 1)], dim=-1)
+    row = torch.stack([t1, b1.clamp(max=rows - 1), t0, b0.clamp(max=rows - 1)], dim=-1)
+    col_weight = torch.stack([1 - f1, f1, f0 - 1, -f0], dim=-1)
+    row_weight = torch.stack([1 - g1, g1, g0 - 1, -g0], dim=-1)
+    base = (torch.arange(batch, device=boxes.device) * (rows * cols)).view(batch, 1, 1, 1)
+    index = (base + row.unsqueeze(-1) * cols + col.unsqueeze(-2)).view(batch * n, 16)
+    weight = (row_weight.unsqueeze(-1) * col_weight.unsqueeze(-2)).view(batch * n, 16).to(table.dtype)
+    counts = F.embedding_bag(index, table, mode="sum", per_sample_weights=weight).view(batch, n, num_bins)
+    counts = counts.clamp(min=0)
+    total = counts.sum(dim=-1, keepdim=True)
+    empty = total < min_count
+    histograms = counts / total.clamp(min=min_count)
+    return torch.where(empty, torch.full_like(histograms, 1.0 / num_bins), histograms)
+
+
+# -- eq. 14 ------------------------------------------------------------------------------------------------
+def displacement(
+    boxes: torch.Tensor, previous_box: torch.Tensor, scale: str = "box", min_size: float = 1.0
+) -> torch.Tensor:
+    """``||X_t - X_{t-1}||`` of eq. 14 for every box: ``(B, N, 4), (B, 4) -> (B, N)``.
+
+    The difference is taken on the state ``(x, y, w, h)`` as it is (PAPER.md's ``X``). ``scale="box"``
+    (default) divides it by the previous box's ``(w, h, w, h)`` (floored at ``min_size``) first, so the
+    norm is in box sizes (0.1: a tenth of the box), the same for a small and a large object, and ``beta1``
+    is scale-free (the random walk of eq. 15 is scaled the same way); ``"pixels"``: the plain Euclidean
+    norm in pixels. The gradient at zero displacement is 0.
+    """
+    _check_choice(scale, "scale", DISPLACEMENT_SCALES)
+    if not isinstance(previous_box, torch.Tensor) or previous_box.dim() != 2 or previous_box.shape[-1] != 4:
+        got = tuple(previous_box.shape) if isinstance(previous_box, torch.Tensor) else type(previous_box).__name__
+        raise ValueError(f"previous_box: expected (B, 4) as x, y, w, h, got {got}")
+    _check_boxes(boxes, previous_box.shape[0])
+    previous = previous_box.to(boxes.dtype).unsqueeze(1)
+    difference = boxes - previous
+    if scale == "box":
+        difference = difference / previous[..., [2, 3, 2, 3]].clamp(min=min_size)
+    return torch.linalg.vector_norm(difference, dim=-1)
+
+
+def temporal_coherence(
+    boxes: torch.Tensor,
+    previous_box: torch.Tensor,
+    particle_histograms: torch.Tensor | None = None,
+    previous_histogram: torch.Tensor | None = None,
+    beta1: float = 1.0,
+    beta2: float = 1.0,
+    scale: str = "box",
+    min_size: float = 1.0,
+) -> torch.Tensor:
+    """Eq. 14, a cost: ``Tc = beta1 ||X_t - X_{t-1}|| + beta2 chi2(h(X_t), h(X_{t-1}))``.
+
+    Args:
+        boxes: ``(B, N, 4)`` particles X_t.
+        previous_box: ``(B, 4)`` X_{t-1}.
+        particle_histograms: ``(B, N, K)`` normalised colour histograms of the particles on frame t
+            (:func:`box_histograms`); ``None`` (with ``previous_histogram``) leaves the chi2 term out.
+        previous_histogram: ``(B, K)`` the histogram of X_{t-1} (on frame t-1).
+        beta1, beta2: the gains of the two terms.
+        scale: the displacement's normalisation, see :func:`displacement` (``"box"``: in previous box sizes).
+
+    Returns:
+        ``(B, N)`` >= 0 (chi2 of two distributions is in [0, 1]), in the promoted dtype of the inputs.
+
+    Example:
+        >>> previous = torch.tensor([[10.0, 10.0, 20.0, 10.0]])
+        >>> boxes = torch.tensor([[[10.0, 10.0, 20.0, 10.0], [16.0, 18.0, 20.0, 10.0]]])
+        >>> temporal_coherence(boxes, previous, beta1=2.0)  # (6/20, 8/10): norm 0.854
+        tensor([[0.0000, 1.7088]])
+    """
+    beta1 = _check_number(beta1, "beta1")
+    beta2 = _check_number(beta2, "beta2")
+    cost = beta1 * displacement(boxes, previous_box, scale, min_size)
+    if (particle_histograms is None) != (previous_histogram is None):
+        raise ValueError("particle_histograms and previous_histogram: give both (chi2 term) or neither")
+    if particle_histograms is not None:
+        batch, n = boxes.shape[:2]
+        if particle_histograms.dim() != 3 or particle_histograms.shape[:2] != (batch, n):
+            got = tuple(particle_histograms.shape)
+            raise ValueError(f"particle_histograms: expected (B={batch}, N={n}, K), got {got}")
+        if previous_histogram.shape != (batch, particle_histograms.shape[-1]):
+            raise ValueError(
+                f"previous_histogram: expected (B={batch}, K={particle_histograms.shape[-1]}), "
+                f"got {tuple(previous_histogram.shape)}"
+            )
+        chi2 = chi_square_distance(particle_histograms, previous_histogram.unsqueeze(1).to(particle_histograms), dim=-1)
+        cost = cost + beta2 * chi2
+    return cost
+
+
+# -- eqs. 3, 16 --------------------------------------------------------------------------------------------
+def log_weights_exponential(
+    object_score: torch.Tensor, spatial: torch.Tensor, temporal: torch.Tensor, a: float = 1.0, b: float = 1.0
+) -> torch.Tensor:
+    """Eq. 16 as we read it (default): ``log w = a F + b Sc - Tc``, all ``(B, N)``."""
+    return a * object_score + b * spatial - temporal
+
+
+def log_weights_product(
+    object_score: torch.Tensor,
+    spatial: torch.Tensor,
+    temporal: torch.Tensor,
+    a: float = 1.0,
+    b: float = 1.0,
+    eps: float = 1e-6,
+) -> torch.Tensor:
+    """The paper's product form, ``w = F^a Sc^b exp(-Tc)``: ``log w = a log F + b log Sc - Tc``.
+
+    ``a = b = 1`` is the printed ``F * Sc * exp(-Tc)``; here the gains are exponents (they sharpen or flatten
+    the weights). F and Sc are floored at ``eps`` first, so a box with no saliency or no edges gets a very low
+    weight, not -inf (and no NaN after normalisation).
+    """
+    return a * object_score.clamp(min=eps).log() + b * spatial.clamp(min=eps).log() - temporal
+
+
+ParticleWeights = Callable[..., torch.Tensor]
+PARTICLE_WEIGHTS: dict[str, ParticleWeights] = {
+    "exponential": log_weights_exponential,
+    "product": log_weights_product,
+}
+
+
+# -- one frame's score function ----------------------------------------------------------------------------
+class BoxScorer:
+    """One frame's particle score: the integral images built once, ``scorer(particles (B, N, 4)) -> (B, N)``.
+
+    The log-likelihood is ``PARTICLE_WEIGHTS[form](F, Sc, Tc, a, b)`` with F eq. 12 on ``saliency``, Sc
+    eq. 13 on the edges of ``frames`` and Tc eq. 14 against ``previous_box`` / ``previous_histogram``.
+    A term is left out (0, and its integral image not built) when its gain is 0 or what it compares with
+    is not given: Sc when ``b == 0``; the displacement when ``previous_box`` is None or ``beta1 == 0``; the
+    chi2 when ``previous_histogram`` is None or ``beta2 == 0``. The colour integral histogram is otherwise
+    built on the first :meth:`histograms` call (the tracker asks for the estimate's histogram, the next
+    frame's ``previous_histogram``).
+
+    Args:
+        saliency: ``(B, 1, H, W)`` the fused map F_t.
+        frames: ``(B, 3, H, W)`` RGB in [0, 1]: the edges and colour histograms come from it.
+        edges: ``(B, 1, H, W)`` an edge map to use instead of ``edge_map(frames, edge_method)``.
+        a, b: gains of F and Sc (exponents in the ``"product"`` form).
+        beta1, beta2: gains of the displacement and of the chi2 (eq. 14).
+        form: a key of :data:`PARTICLE_WEIGHTS`.
+        band, band_unit, inside_only: the band of eq. 13 (:func:`spatial_coherence`).
+        edge_method: ``"sobel"`` or ``"canny"`` (:func:`edge_map`).
+        histogram_bins, histogram_stride: bins per RGB channel (joint: ``bins ** 3``) and block side of the
+            colour integral histogram (:func:`color_integral_histogram`).
+        previous_box: ``(B, 4)`` X_{t-1}; previous_histogram: ``(B, K)`` h(X_{t-1}).
+        displacement_scale: ``"box"`` or ``"pixels"`` (:func:`displacement`).
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 32, 32); frames[:, 0, 8:24, 8:24] = 1.0
+        >>> scorer = BoxScorer(frames[:, :1], frames, previous_box=torch.tensor([[8.0, 8.0, 16.0, 16.0]]))
+        >>> scorer(torch.tensor([[[8.0, 8.0, 16.0, 16.0], [12.0, 12.0, 16.0, 16.0]]])).argmax().item()
+        0
+    """
+
+    def __init__(
+        self,
+        saliency: torch.Tensor,
+        frames: torch.Tensor | None = None,
+        *,
+        edges: torch.Tensor | None = None,
+        a: float = 40.0,
+        b: float = 20.0,
+        beta1: float = 5.0,
+        beta2: float = 20.0,
+        form: str = "exponential",
+        band: float = 2.0,
+        band_unit: str = "pixels",
+        inside_only: bool = False,
+        edge_method: str = "sobel",
+        histogram_bins: int = 4,
+        histogram_stride: int = 2,
+        previous_box: torch.Tensor | None = None,
+        previous_histogram: torch.Tensor | None = None,
+        displacement_scale: str = "box",
+    ) -> None:
+        check_field(saliency, "saliency")
+        if saliency.shape[1] != 1:
+            raise ValueError(f"saliency: expected (B, 1, H, W), got {tuple(saliency.shape)}")
+        batch, _, height, width = saliency.shape
+        if frames is not None:
+            check_field(frames, "frames")
+            if frames.shape[0] != batch or frames.shape[-2:] != saliency.shape[-2:]:
+                raise ValueError(f"frames: expected (B={batch}, 3, {height}, {width}), got {tuple(frames.shape)}")
+        _check_choice(form, "form", tuple(PARTICLE_WEIGHTS))
+        _check_choice(band_unit, "band_unit", BAND_UNITS)
+        _check_choice(displacement_scale, "displacement_scale", DISPLACEMENT_SCALES)
+        self.a, self.b = _check_number(a, "a"), _check_number(b, "b")
+        self.beta1, self.beta2 = _check_number(beta1, "beta1"), _check_number(beta2, "beta2")
+        self.form, self.band, self.band_unit, self.inside_only = form, float(band), band_unit, bool(inside_only)
+        self.frames, self.histogram_bins, self.histogram_stride = frames, histogram_bins, histogram_stride
+        self.displacement_scale = displacement_scale
+        if previous_box is not None:
+            previous_box = torch.as_tensor(previous_box, dtype=torch.float64, device=saliency.device).reshape(batch, 4)
+        self.previous_box = previous_box
+        if previous_histogram is not None and (previous_histogram.dim() != 2 or previous_histogram.shape[0] != batch):
+            raise ValueError(f"previous_histogram: expected (B={batch}, K), got {tuple(previous_histogram.shape)}")
+        self.previous_histogram = previous_histogram
+
+        self.object_integral = integral_image(saliency * saliency)
+        self.edge_integral: torch.Tensor | None = None
+        if self.b != 0:
+            if edges is None:
+                if frames is None:
+                    raise ValueError("frames: needed for the edge map of eq. 13 (b != 0) when edges is not given")
+                edges = edge_map(frames, edge_method)
+            check_field(edges, "edges")
+            if edges.shape != (batch, 1, height, width):
+                raise ValueError(f"edges: expected (B={batch}, 1, {height}, {width}), got {tuple(edges.shape)}")
+            self.edge_integral = integral_image(edges)
+        self._histogram_integral: torch.Tensor | None = None
+        if self.uses_histograms:
+            if previous_histogram.shape[1] != histogram_bins ** (frames.shape[1] if frames is not None else 3):
+                raise ValueError(
+                    f"previous_histogram: expected K = histogram_bins ** 3 = {histogram_bins ** 3} bins, "
+                    f"got {previous_histogram.shape[1]}"
+                )
+            self.histogram_integral  # noqa: B018 (build it now, with the other integral images)
+
+    @property
+    def uses_histograms(self) -> bool:
+        return self.previous_histogram is not None and self.beta2 != 0
+
+    @property
+    def histogram_integral(self) -> torch.Tensor:
+        """The colour integral histogram of ``frames`` (built on first use)."""
+        if self._histogram_integral is None:
+            if self.frames is None:
+                raise ValueError("frames: needed for the colour histograms of eq. 14")
+            self._histogram_integral = color_integral_histogram(self.frames, self.histogram_bins, self.histogram_stride)
+        return self._histogram_integral
+
+    def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
+        """Normalised colour histograms ``(B, N, K)`` of ``boxes`` ``(B, N, 4)`` on this frame."""
+        return box_histograms(self.histogram_integral, boxes, stride=self.histogram_stride)
+
+    def terms(self, particles: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``{"object": F, "spatial": Sc, "temporal": Tc}``, each ``(B, N)`` float64 (0 where left out)."""
+        _check_boxes(particles, self.object_integral.shape[0], "particles")
+        object_score = object_description(self.object_integral, particles)
+        zeros = torch.zeros_like(object_score)
+        spatial = zeros
+        if self.edge_integral is not None:
+            spatial = spatial_coherence(self.edge_integral, particles, self.band, self.band_unit, self.inside_only)
+        temporal = zeros
+        if self.previous_box is not None and (self.beta1 != 0 or self.uses_histograms):
+            histograms = self.histograms(particles) if self.uses_histograms else None
+            previous_histogram = self.previous_histogram if self.uses_histograms else None
+            temporal = temporal_coherence(
+                particles.to(torch.float64),
+                self.previous_box,
+                histograms,
+                previous_histogram,
+                self.beta1,
+                self.beta2 if self.uses_histograms else 0.0,
+                self.displacement_scale,
+            ).to(object_score.dtype)
+        elif self.uses_histograms:  # colour term without a previous box
+            chi2 = chi_square_distance(self.histograms(particles), self.previous_histogram.unsqueeze(1).float())
+            temporal = self.beta2 * chi2.to(object_score.dtype)
+        return {"object": object_score, "spatial": spatial, "temporal": temporal}
+
+    def __call__(self, particles: torch.Tensor) -> torch.Tensor:
+        terms = self.terms(particles)
+        return PARTICLE_WEIGHTS[self.form](terms["object"], terms["spatial"], terms["temporal"], self.a, self.b)

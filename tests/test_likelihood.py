@@ -1,8 +1,24 @@
+import math
+
 import pytest
 import torch
 
+from saltorch.features.histogram import integral_histogram, quantize_field
 from saltorch.features.integral import integral_image
-from saltorch.likelihood import object_description
+from saltorch.likelihood import (
+    PARTICLE_WEIGHTS,
+    BoxScorer,
+    band_boxes,
+    box_histograms,
+    color_integral_histogram,
+    displacement,
+    edge_map,
+    log_weights_exponential,
+    log_weights_product,
+    object_description,
+    spatial_coherence,
+    temporal_coherence,
+)
 
 
 def test_object_description_eq12():
@@ -22,3 +38,340 @@ def test_object_description_gradcheck():
 def test_object_description_shape_errors():
     with pytest.raises(ValueError, match="squared_integral"):
         object_description(integral_image(torch.rand(2, 3, 5, 5)), torch.zeros(2, 3, 4))
+
+
+# -- brute-force references ------------------------------------------------------------------------------
+def _pixel_mask(height, width, x0, y0, x1, y1):
+    """Pixels of the integer rectangle [x0, x1) x [y0, y1) inside the frame, as a bool (H, W) mask."""
+    mask = torch.zeros(height, width, dtype=torch.bool)
+    mask[max(y0, 0) : max(min(y1, height), 0), max(x0, 0) : max(min(x1, width), 0)] = True
+    return mask
+
+
+def _band_reference(edges, box, d, inside_only):
+    """Mean of ``edges (H, W)`` over the ring between ``box`` grown and shrunk by the integer ``d``, by masks."""
+    height, width = edges.shape
+    x, y, w, h = box
+    outer = _pixel_mask(height, width, x - d, y - d, x + w + d, y + h + d)
+    inner = _pixel_mask(height, width, x + d, y + d, x + w - d, y + h - d)
+    ring = outer & ~inner
+    area = ring.sum().item() if inside_only else (w + 2 * d) * (h + 2 * d) - max(w - 2 * d, 0) * max(h - 2 * d, 0)
+    return edges[ring].sum().item() / max(area, 1.0)
+
+
+INTEGER_BOXES = [(3, 4, 10, 8), (0, 0, 6, 6), (-3, 5, 8, 9), (14, 10, 9, 9), (5, 2, 3, 12), (20, 0, 10, 10)]
+
+
+@pytest.mark.parametrize("inside_only", [False, True])
+@pytest.mark.parametrize("d", [1, 2])
+def test_spatial_coherence_band_in_pixels_matches_brute_force(d, inside_only):
+    generator = torch.Generator().manual_seed(0)
+    edges = torch.rand(2, 1, 18, 22, generator=generator, dtype=torch.float64)
+    boxes = torch.tensor([INTEGER_BOXES, INTEGER_BOXES[::-1]], dtype=torch.float64)
+    scores = spatial_coherence(integral_image(edges), boxes, band=float(d), inside_only=inside_only)
+    for b in range(2):
+        for i, box in enumerate(boxes[b].long().tolist()):
+            # the band is capped at min(w, h) / 2 (here only the 3-pixel-wide box with d = 2: d = 1.5)
+            if 2 * d > min(box[2:]):
+                continue
+            expected = _band_reference(edges[b, 0], box, d, inside_only)
+            assert scores[b, i].item() == pytest.approx(expected, abs=1e-9), (b, box)
+
+
+def test_spatial_coherence_band_as_fraction_matches_brute_force():
+    edges = torch.rand(1, 1, 30, 40, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    boxes = [(5, 5, 20, 10), (10, 2, 10, 20), (30, 20, 20, 20)]  # 0.1 * min(w, h) = 1, 1, 2 pixels
+    scores = spatial_coherence(integral_image(edges), torch.tensor([boxes], dtype=torch.float64), 0.1, "fraction")
+    for i, box in enumerate(boxes):
+        d = round(0.1 * min(box[2:]))
+        assert scores[0, i].item() == pytest.approx(_band_reference(edges[0, 0], box, d, False), abs=1e-9)
+
+
+def test_band_boxes_definition():
+    boxes = torch.tensor([[10.0, 20.0, 30.0, 40.0], [0.0, 0.0, 3.0, 8.0]])
+    outer, inner = band_boxes(boxes, 2.0)
+    assert outer.tolist() == [[8.0, 18.0, 34.0, 44.0], [-1.5, -1.5, 6.0, 11.0]]  # d capped at min(w, h) / 2
+    assert inner.tolist() == [[12.0, 22.0, 26.0, 36.0], [1.5, 1.5, 0.0, 5.0]]
+    outer, inner = band_boxes(boxes[:1], 0.1, "fraction")  # d = 0.1 * 30 = 3
+    assert torch.allclose(outer, torch.tensor([[7.0, 17.0, 36.0, 46.0]]))
+    assert torch.allclose(inner, torch.tensor([[13.0, 23.0, 24.0, 34.0]]))
+
+
+def test_spatial_coherence_prefers_the_box_on_the_object_edges():
+    frames = torch.full((1, 3, 96, 128), 0.2)
+    frames[..., 30:70, 40:90] = 0.8  # a 50 x 40 square at (40, 30)
+    integral = integral_image(edge_map(frames, "sobel"))
+    on = torch.tensor([40.0, 30.0, 50.0, 40.0])
+    moves = torch.tensor([[4.0, 0, 0, 0], [0, -4.0, 0, 0], [-6.0, -6.0, 12.0, 12.0], [6.0, 6.0, -12.0, -12.0]])
+    boxes = torch.cat([on.view(1, 4), on + moves]).unsqueeze(0)
+    for unit, band in (("pixels", 2.0), ("pixels", 1.0), ("fraction", 0.05)):
+        scores = spatial_coherence(integral, boxes, band, unit)[0]
+        assert (scores[0] > scores[1:]).all(), (unit, band, scores)
+    canny = spatial_coherence(integral_image(edge_map(frames, "canny")), boxes)[0]
+    assert (canny[0] > canny[1:]).all(), canny
+
+
+def test_spatial_coherence_out_of_frame_handling():
+    edges = torch.ones(1, 1, 20, 20, dtype=torch.float64)
+    boxes = torch.tensor([[[5.0, 5.0, 10.0, 10.0], [-5.0, 5.0, 10.0, 10.0], [40.0, 40.0, 5.0, 5.0]]]).double()
+    full = spatial_coherence(integral_image(edges), boxes, band=1.0)
+    inside = spatial_coherence(integral_image(edges), boxes, band=1.0, inside_only=True)
+    assert full[0, 0].item() == pytest.approx(1.0) and inside[0, 0].item() == pytest.approx(1.0)
+    assert full[0, 1].item() < 0.6  # half the band is outside: it counts as no edge
+    assert inside[0, 1].item() == pytest.approx(1.0)  # normalised by the visible band only
+    assert full[0, 2].item() == 0.0 and inside[0, 2].item() == 0.0  # all outside: 0, not NaN
+
+
+def test_spatial_coherence_gradcheck():
+    edges = torch.rand(1, 1, 12, 14, dtype=torch.float64, requires_grad=True)
+    # corners (of the boxes and of their bands) off the pixel grid, w != h (min(w, h) is a kink), one box
+    # across the frame's edge
+    boxes = torch.tensor([[[2.3, 1.7, 6.4, 5.2], [-1.4, 3.6, 5.3, 7.1], [8.2, 6.3, 4.1, 3.3]]], dtype=torch.float64)
+    boxes.requires_grad_(True)
+    for unit, band, inside in (("pixels", 1.15, False), ("fraction", 0.15, False), ("pixels", 1.15, True)):
+        assert torch.autograd.gradcheck(
+            lambda e, b: spatial_coherence(integral_image(e), b, band, unit, inside), (edges, boxes)
+        ), (unit, inside)
+
+
+# -- colour histograms -----------------------------------------------------------------------------------
+def _count_reference(indices, box, num_bins):
+    x, y, w, h = box
+    height, width = indices.shape
+    patch = indices[_pixel_mask(height, width, x, y, x + w, y + h)]
+    if patch.numel() == 0:
+        return torch.full((num_bins,), 1.0 / num_bins)
+    return torch.bincount(patch, minlength=num_bins).float() / patch.numel()
+
+
+def test_color_integral_histogram_uses_quantize_field_bins():
+    frames = torch.rand(2, 3, 13, 17, generator=torch.Generator().manual_seed(2))
+    frames[0, :, 0, :4] = torch.tensor([0.0, 0.25, 0.5, 1.0])  # bin edges
+    integral = color_integral_histogram(frames, bins=4, stride=1)
+    assert integral.shape == (2, 64, 14, 18) and integral.dtype == torch.float32
+    assert integral.is_contiguous(memory_format=torch.channels_last)
+    reference = integral_histogram(quantize_field(frames, 4), 64)
+    assert torch.equal(integral, reference)
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_box_histograms_match_direct_counting(stride):
+    frames = torch.rand(2, 3, 24, 30, generator=torch.Generator().manual_seed(3))
+    indices = quantize_field(frames, 3)  # 27 joint bins
+    integral = color_integral_histogram(frames, bins=3, stride=stride)
+    boxes = [(0, 0, 30, 24), (2, 4, 10, 6), (-4, 6, 12, 8), (20, 16, 14, 12), (8, 8, 2, 2), (40, 2, 4, 4), (6, 6, 0, 4)]
+    histograms = box_histograms(integral, torch.tensor([boxes, boxes[::-1]], dtype=torch.float32), stride=stride)
+    assert histograms.shape == (2, len(boxes), 27)
+    for b in range(2):
+        for i, box in enumerate(boxes if b == 0 else boxes[::-1]):
+            expected = _count_reference(indices[b], box, 27)
+            assert torch.allclose(histograms[b, i], expected, atol=1e-6), (b, box)
+    # the channel-first integral histogram of saltorch.features.histogram gives the same
+    both = torch.tensor([boxes, boxes[::-1]], dtype=torch.float32)
+    same = box_histograms(integral_histogram(indices, 27), both)
+    assert torch.allclose(same, box_histograms(color_integral_histogram(frames, 3, 1), both))
+
+
+def test_box_histograms_partial_pixels_and_sums():
+    frames = torch.zeros(1, 3, 4, 8)
+    frames[..., 4:] = 1.0  # columns 0-3 black (bin 0), 4-7 white (bin 7)
+    integral = color_integral_histogram(frames, bins=2, stride=1)
+    boxes = torch.tensor([[[3.5, 0.0, 1.0, 4.0], [2.0, 0.5, 3.0, 2.0], [1.0, 1.0, 1e-5, 1e-5]]])
+    histograms = box_histograms(integral, boxes)
+    assert histograms[0, 0, [0, 7]].tolist() == pytest.approx([0.5, 0.5])
+    assert histograms[0, 1, [0, 7]].tolist() == pytest.approx([2 / 3, 1 / 3])
+    assert torch.allclose(histograms.sum(-1), torch.ones(1, 3))
+    assert torch.allclose(histograms[0, 2], torch.full((8,), 1 / 8))  # (nearly) empty: uniform
+
+
+def test_box_histograms_gradcheck_in_the_box():
+    frames = torch.rand(1, 3, 10, 12, generator=torch.Generator().manual_seed(4))
+    integral = color_integral_histogram(frames, bins=2, stride=1).double()
+    boxes = torch.tensor([[[1.3, 2.6, 5.2, 4.7], [4.4, 0.3, 6.1, 7.9]]], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda b: box_histograms(integral, b), (boxes,))
+
+
+# -- eq. 14 ----------------------------------------------------------------------------------------------
+def test_chi2_term_by_hand():
+    first = torch.tensor([[[0.5, 0.5, 0.0, 0.0], [0.25, 0.25, 0.5, 0.0]]])
+    previous_histogram = torch.tensor([[0.25, 0.25, 0.5, 0.0]])
+    previous_box = torch.tensor([[0.0, 0.0, 10.0, 10.0]])
+    boxes = previous_box.expand(1, 2, 4)
+    cost = temporal_coherence(boxes, previous_box, first, previous_histogram, beta1=3.0, beta2=2.0)
+    # 1/2 (2 * 0.25^2 / 0.75 + 0.5^2 / 0.5) = 1/3; equal histograms: 0; no displacement
+    assert cost[0].tolist() == pytest.approx([2.0 / 3.0, 0.0])
+
+
+def test_temporal_coherence_by_hand():
+    previous_box = torch.tensor([[10.0, 20.0, 40.0, 20.0], [0.0, 0.0, 10.0, 10.0]])
+    boxes = torch.tensor(
+        [[[14.0, 17.0, 40.0, 20.0], [10.0, 20.0, 48.0, 24.0]], [[0.0, 0.0, 10.0, 10.0], [-3.0, 4.0, 10.0, 10.0]]]
+    )
+    cost = temporal_coherence(boxes, previous_box, beta1=2.0, beta2=5.0)  # no histograms: the displacement only
+    expected = [[2 * math.hypot(4 / 40, 3 / 20), 2 * math.hypot(8 / 40, 4 / 20)], [0.0, 2 * math.hypot(0.3, 0.4)]]
+    assert torch.allclose(cost, torch.tensor(expected))
+    pixels = displacement(boxes, previous_box, scale="pixels")
+    assert torch.allclose(pixels, torch.tensor([[5.0, math.hypot(8, 4)], [0.0, 5.0]]))
+    hist = torch.full((2, 2, 3), 1 / 3)
+    other = torch.tensor([[1.0, 0.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
+    with_colour = temporal_coherence(boxes, previous_box, hist, other, beta1=2.0, beta2=5.0)
+    chi2 = 0.5 * ((2 / 3) ** 2 / (4 / 3) + 2 * (1 / 3))
+    assert torch.allclose(with_colour, cost + torch.tensor([[5 * chi2, 5 * chi2], [0.0, 0.0]]))
+
+
+def test_temporal_coherence_gradcheck():
+    previous_box = torch.tensor([[3.0, 4.0, 10.0, 8.0]], dtype=torch.float64)
+    boxes = torch.tensor([[[3.5, 4.2, 10.3, 7.6], [1.2, 6.1, 9.0, 8.8]]], dtype=torch.float64, requires_grad=True)
+    histograms = torch.softmax(torch.rand(1, 2, 5, dtype=torch.float64), -1).requires_grad_(True)
+    previous_histogram = torch.softmax(torch.rand(1, 5, dtype=torch.float64), -1)
+    for scale in ("box", "pixels"):
+        assert torch.autograd.gradcheck(
+            lambda b, h: temporal_coherence(b, previous_box, h, previous_histogram, 1.5, 2.0, scale),
+            (boxes, histograms),
+        )
+    # at zero displacement the norm's gradient is 0, not NaN
+    still = previous_box.view(1, 1, 4).clone().requires_grad_(True)
+    temporal_coherence(still, previous_box).sum().backward()
+    assert torch.equal(still.grad, torch.zeros_like(still))
+
+
+# -- eqs. 3, 16 ------------------------------------------------------------------------------------------
+def test_particle_weight_forms_by_hand():
+    f = torch.tensor([[0.5, 0.0, 1.0]])
+    sc = torch.tensor([[0.2, 0.4, 0.0]])
+    tc = torch.tensor([[1.0, 0.5, 0.0]])
+    assert torch.allclose(log_weights_exponential(f, sc, tc, a=4.0, b=10.0), torch.tensor([[3.0, 3.5, 4.0]]))
+    product = log_weights_product(f, sc, tc, eps=1e-6)
+    expected = torch.tensor([[math.log(0.5 * 0.2) - 1.0, math.log(1e-6 * 0.4) - 0.5, math.log(1e-6)]])
+    assert torch.allclose(product, expected)
+    assert torch.isfinite(product).all()
+    powered = log_weights_product(f, sc, tc, a=2.0, b=0.5)[0, 0]
+    assert powered.item() == pytest.approx(2 * math.log(0.5) + 0.5 * math.log(0.2) - 1)
+    assert PARTICLE_WEIGHTS["exponential"] is log_weights_exponential
+    assert PARTICLE_WEIGHTS["product"] is log_weights_product
+    # the product form on its own: proportional to F * Sc * exp(-Tc)
+    log_w = log_weights_product(f[:, :1].expand(1, 2), torch.tensor([[0.2, 0.4]]), torch.zeros(1, 2))
+    weights = torch.softmax(log_w, -1)
+    assert torch.allclose(weights, torch.tensor([[1 / 3, 2 / 3]]))
+
+
+# -- edge map --------------------------------------------------------------------------------------------
+def test_edge_map_range_and_outputs():
+    frames = torch.rand(2, 3, 20, 24, generator=torch.Generator().manual_seed(5))
+    frames[1] = 0.5  # a flat frame: no edges
+    for method in ("sobel", "canny"):
+        edges = edge_map(frames, method)
+        assert edges.shape == (2, 1, 20, 24) and edges.dtype == frames.dtype
+        assert edges.min() >= 0 and edges.max() <= 1 and edges[0].max() == 1.0
+        assert torch.equal(edges[1], torch.zeros_like(edges[1]))
+    assert set(edge_map(frames, "canny").unique().tolist()) <= {0.0, 1.0}  # canny: the binary edges
+    magnitude = edge_map(frames, "canny", canny_output="magnitude")
+    assert magnitude[0].max() == 1.0 and len(magnitude[0].unique()) > 2
+    with pytest.raises(ValueError, match="method"):
+        edge_map(frames, "prewitt")
+    with pytest.raises(ValueError, match="frames"):
+        edge_map(torch.rand(1, 2, 5, 5))
+
+
+def test_edge_map_sobel_is_differentiable():
+    frames = torch.rand(1, 3, 8, 8, dtype=torch.float64, requires_grad=True)
+    boxes = torch.tensor([[[1.5, 1.2, 4.3, 5.1]]], dtype=torch.float64)
+    spatial_coherence(integral_image(edge_map(frames)), boxes).sum().backward()
+    assert frames.grad is not None and torch.isfinite(frames.grad).all() and frames.grad.abs().sum() > 0
+
+
+# -- degenerate boxes and the scorer ---------------------------------------------------------------------
+DEGENERATE = [[0.0, 0.0, 0.0, 0.0], [5.0, 5.0, 0.0, 6.0], [-50.0, -50.0, 10.0, 10.0], [100.0, 3.0, 8.0, 8.0],
+              [4.0, 4.0, -3.0, 5.0], [2.0, 2.0, 1e-9, 1e-9]]
+
+
+def test_no_nan_for_degenerate_boxes():
+    frames = torch.rand(1, 3, 16, 20, generator=torch.Generator().manual_seed(6))
+    boxes = torch.tensor([DEGENERATE])
+    edges = integral_image(edge_map(frames))
+    for unit, band in (("pixels", 2.0), ("fraction", 0.1)):
+        for inside in (False, True):
+            assert torch.isfinite(spatial_coherence(edges, boxes, band, unit, inside)).all()
+    histograms = box_histograms(color_integral_histogram(frames), boxes, stride=2)
+    assert torch.isfinite(histograms).all() and torch.allclose(histograms.sum(-1), torch.ones(1, len(DEGENERATE)))
+    previous_box = torch.tensor([[0.0, 0.0, 0.0, 0.0]])  # even a zero-size previous box (floored at 1 pixel)
+    assert torch.isfinite(temporal_coherence(boxes, previous_box, histograms, histograms[:, 0], 1.0, 1.0)).all()
+    previous = BoxScorer(frames[:, :1], frames).histograms(torch.tensor([[[3.0, 3.0, 8.0, 8.0]]]))[:, 0]
+    for form in PARTICLE_WEIGHTS:
+        scorer = BoxScorer(frames[:, :1], frames, form=form, previous_box=torch.tensor([[3.0, 3.0, 8.0, 8.0]]),
+                           previous_histogram=previous)
+        assert torch.isfinite(scorer(boxes)).all(), form
+
+
+def test_box_scorer_combines_the_terms():
+    generator = torch.Generator().manual_seed(7)
+    frames = torch.rand(2, 3, 30, 40, generator=generator)
+    saliency = torch.rand(2, 1, 30, 40, generator=generator)
+    previous_box = torch.tensor([[5.0, 6.0, 12.0, 10.0], [20.0, 10.0, 8.0, 14.0]])
+    particles = previous_box.unsqueeze(1) + torch.randn(2, 50, 4, generator=generator)
+    first = BoxScorer(saliency, frames)
+    previous_histogram = first.histograms(previous_box.unsqueeze(1))[:, 0]
+    assert previous_histogram.shape == (2, 64)
+    scorer = BoxScorer(saliency, frames, a=3.0, b=4.0, beta1=1.5, beta2=2.5, band=1.5,
+                       previous_box=previous_box, previous_histogram=previous_histogram)
+    scores = scorer(particles)
+    assert scores.shape == (2, 50) and scores.dtype == torch.float64
+    f = object_description(integral_image(saliency**2), particles)
+    sc = spatial_coherence(integral_image(edge_map(frames)), particles, 1.5)
+    hist = box_histograms(color_integral_histogram(frames, 4, 2), particles, stride=2)
+    tc = temporal_coherence(particles, previous_box, hist, previous_histogram, 1.5, 2.5)
+    assert torch.allclose(scores, 3.0 * f + 4.0 * sc - tc.double(), atol=1e-5)
+    # frame by frame, the same as a batch of one
+    alone = BoxScorer(saliency[1:], frames[1:], a=3.0, b=4.0, beta1=1.5, beta2=2.5, band=1.5,
+                      previous_box=previous_box[1:], previous_histogram=previous_histogram[1:])
+    assert torch.allclose(alone(particles[1:]), scores[1:], atol=1e-5)
+    product = BoxScorer(saliency, frames, form="product", band=1.5, beta1=1.5, beta2=2.5, a=1.0, b=1.0,
+                        previous_box=previous_box, previous_histogram=previous_histogram)
+    assert torch.allclose(product(particles), log_weights_product(f, sc, tc.double()), atol=1e-5)
+
+
+def test_box_scorer_leaves_out_terms_it_cannot_compute():
+    frames = torch.rand(1, 3, 20, 20, generator=torch.Generator().manual_seed(8))
+    saliency = torch.rand(1, 1, 20, 20, generator=torch.Generator().manual_seed(9))
+    particles = torch.tensor([[[2.0, 3.0, 8.0, 9.0], [5.0, 5.0, 10.0, 6.0]]])
+    only_f = BoxScorer(saliency, a=2.0, b=0.0)  # no frames needed: no edges, no previous box
+    assert torch.allclose(only_f(particles), 2.0 * object_description(integral_image(saliency**2), particles))
+    assert only_f.edge_integral is None and only_f._histogram_integral is None
+    terms = BoxScorer(saliency, frames, previous_box=particles[:, 0], beta2=0.0).terms(particles)
+    assert terms["temporal"][0, 0] == 0.0 and terms["temporal"][0, 1] > 0
+    with pytest.raises(ValueError, match="frames"):
+        BoxScorer(saliency)  # b != 0 needs the edges
+    with pytest.raises(ValueError, match="form"):
+        BoxScorer(saliency, frames, form="sum")
+    with pytest.raises(ValueError, match="previous_histogram"):
+        BoxScorer(saliency, frames, previous_box=particles[:, 0], previous_histogram=torch.full((1, 27), 1 / 27))
+    with pytest.raises(ValueError, match="particles"):
+        BoxScorer(saliency, frames)(torch.zeros(2, 3, 4))
+
+
+def test_input_errors():
+    integral = integral_image(torch.rand(1, 1, 6, 6))
+    with pytest.raises(ValueError, match="edge_integral"):
+        spatial_coherence(integral_image(torch.rand(1, 2, 6, 6)), torch.zeros(1, 2, 4))
+    with pytest.raises(ValueError, match="boxes"):
+        spatial_coherence(integral, torch.zeros(1, 2, 3))
+    with pytest.raises(ValueError, match="band"):
+        spatial_coherence(integral, torch.zeros(1, 2, 4), band=0.0)
+    with pytest.raises(ValueError, match="band"):
+        spatial_coherence(integral, torch.zeros(1, 2, 4), band=0.7, band_unit="fraction")
+    with pytest.raises(ValueError, match="band_unit"):
+        spatial_coherence(integral, torch.zeros(1, 2, 4), band_unit="percent")
+    with pytest.raises(ValueError, match="previous_box"):
+        temporal_coherence(torch.zeros(1, 2, 4), torch.zeros(1, 1, 4))
+    with pytest.raises(ValueError, match="scale"):
+        temporal_coherence(torch.zeros(1, 2, 4), torch.zeros(1, 4), scale="area")
+    with pytest.raises(ValueError, match="previous_histogram"):
+        temporal_coherence(torch.zeros(1, 2, 4), torch.zeros(1, 4), torch.zeros(1, 2, 8), torch.zeros(1, 7))
+    with pytest.raises(ValueError, match="both"):
+        temporal_coherence(torch.zeros(1, 2, 4), torch.zeros(1, 4), torch.zeros(1, 2, 8), None)
+    with pytest.raises(ValueError, match="bins"):
+        color_integral_histogram(torch.rand(1, 3, 4, 4), bins=17)
+    with pytest.raises(ValueError, match="stride"):
+        color_integral_histogram(torch.rand(1, 3, 4, 4), stride=0)
+    with pytest.raises(ValueError, match="histogram_integral"):
+        box_histograms(torch.zeros(1, 8, 5), torch.zeros(1, 2, 4))
