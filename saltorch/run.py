@@ -1,7 +1,8 @@
 """Track one clip and write its results: ``python -m saltorch.run CONFIG [key.sub=value ...]``.
 
 Writes ``<output.dir>/<clip name>/``: ``boxes.txt`` (OTB format, 1-based pixels of the original frames),
-``track.csv`` (box, score and phase per frame), ``metrics.json``, ``config.yaml`` (the resolved config),
+``track.csv`` (box, score and phase per frame), ``fusion.csv`` (the feature set and the fusion weight of
+each map per frame), ``metrics.json``, ``config.yaml`` (the resolved config),
 ``overlay.mp4`` and ``curves.png``. The folder appears only when everything in it is written: results go to
 a hidden temporary folder that is renamed into place at the end, so a failed or interrupted run never leaves
 a result that looks complete.
@@ -49,6 +50,12 @@ def write_results(folder: Path, clip: Clip, config: Config, result: TrackResult)
         out.write("frame,x,y,w,h,score,phase\n")
         for index, (box, score, phase) in enumerate(zip(boxes.tolist(), result.scores.tolist(), result.phases)):
             out.write(f"{index + 1},{box[0]:.2f},{box[1]:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},{phase}\n")
+    names = list(dict.fromkeys(name for weights in result.weights for name in weights))
+    with open(folder / "fusion.csv", "w") as out:
+        out.write(",".join(["frame", "feature_set"] + names) + "\n")
+        for index, (feature_set, weights) in enumerate(zip(result.feature_sets, result.weights)):
+            cells = [f"{weights[n]:.4f}" if n in weights else "" for n in names]
+            out.write(",".join([str(index + 1), feature_set] + cells) + "\n")
     if groundtruth is not None:
         metrics = evaluate(boxes, groundtruth, result.seconds)
     else:

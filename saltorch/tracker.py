@@ -24,77 +24,188 @@ from saltorch.config import Config
 from saltorch.detection import detect_salient_box, detect_salient_object
 from saltorch.errors import ConfigError
 from saltorch.filter import ESTIMATORS, RESAMPLERS, ParticleFilter
-from saltorch.fusion import StaticSaliency
+from saltorch.fusion import (
+    BOTH,
+    FEATURE_SETS,
+    MOTION,
+    STATIC,
+    MotionFeatureSettings,
+    MotionSaliency,
+    StaticSaliency,
+    adaptive_fuse,
+    frame_difference_motion,
+    fuse_maps,
+    select_features,
+)
 from saltorch.likelihood import integral_image, object_description
 
 ESTABLISHING, FOLLOWING, SEARCHING = "establishing", "following", "searching"
 
 
 class FrameSaliency(NamedTuple):
-    """The saliency of a batch of frames: feature ``maps`` ``(B, K, H, W)`` and the ``fused`` map
-    ``(B, 1, H, W)``."""
+    """The feature maps of a batch of frames, before fusion.
 
-    maps: torch.Tensor
-    fused: torch.Tensor
+    ``static`` ``(B, Ks, H, W)`` and ``motion`` ``(B, Km, H, W)`` hold the maps of the sets each frame uses
+    (zeros for a set a frame does not use); ``selection`` ``(B,)`` the set codes of
+    :func:`~saltorch.fusion.select_features` (``STATIC`` for a frame with no previous frame).
+    """
+
+    static: torch.Tensor
+    motion: torch.Tensor
+    selection: torch.Tensor
 
     def frame(self, index: int) -> FrameSaliency:
-        return FrameSaliency(self.maps[index : index + 1], self.fused[index : index + 1])
+        return FrameSaliency(*(part[index : index + 1] for part in self))
 
 
 @dataclass
 class TrackStep:
     """What the tracker says of one frame: ``box`` ``(4,)`` (NaN when it has none), its eq. 12 ``score``,
-    the ``phase``."""
+    the ``phase``, the ``feature_set`` used and the fusion ``weights`` of each map."""
 
     box: torch.Tensor
     score: float
     phase: str
+    feature_set: str = "static"
+    weights: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
 class TrackResult:
-    """A whole clip's track: ``boxes`` ``(T, 4)``, ``scores`` ``(T,)``, ``phases``, ``seconds`` per frame."""
+    """A whole clip's track: ``boxes`` ``(T, 4)``, ``scores`` ``(T,)``, ``phases``, ``seconds`` per frame, and
+    per frame the ``feature_sets`` and fusion ``weights``."""
 
     boxes: torch.Tensor
     scores: torch.Tensor
     phases: list[str]
     seconds: list[float]
+    feature_sets: list[str] = field(default_factory=list)
+    weights: list[dict[str, float]] = field(default_factory=list)
     events: list[dict] = field(default_factory=list)
+
+
+def motion_settings(config: Config) -> MotionFeatureSettings:
+    """The flat settings record of :class:`~saltorch.fusion.MotionSaliency` from the ``flow`` and
+    ``features.motion`` sections."""
+    flow, motion = config.flow, config.features.motion
+    return MotionFeatureSettings(
+        points=flow.points,
+        backend=flow.backend,
+        max_points=flow.max_points,
+        spacing=flow.spacing,
+        margin=flow.margin,
+        win_size=flow.win_size,
+        lk_levels=flow.levels,
+        sigma=flow.sigma,
+        min_weight=flow.min_weight,
+        min_relative_motion=motion.min_relative_motion,
+        contrast_levels=motion.contrast.levels,
+        contrast_window=motion.contrast.window,
+        contrast_working_side=motion.contrast.working_side,
+        histogram_range=motion.center_surround.range,
+        histogram_bins=motion.center_surround.bins,
+        histogram_mode=motion.center_surround.mode,
+        histogram_working_side=motion.center_surround.working_side,
+        histogram_stride=motion.center_surround.stride,
+        gmm_components=motion.distribution.components,
+        gmm_iterations=motion.distribution.iterations,
+        gmm_working_side=motion.distribution.working_side,
+    )
 
 
 class SalientTracker:
     """Tracks the salient object of a frame sequence (one object, one filter).
 
+    Every frame: the frame difference picks the static or the motion feature set (``fusion.selection``), the
+    selected maps are fused with saliency-ratio weights from the previous box (``fusion.weighting``), and the
+    particle filter scores its particles on the fused map. Frame 1 starts from the given box or the CRF
+    detection on the static maps with the fixed weights.
+
     Args:
         config: the resolved :class:`~saltorch.config.Config`; the tracker reads ``seed``, ``device``,
-            ``features``, ``fusion``, ``detection`` and ``tracker``.
+            ``features``, ``flow``, ``fusion``, ``detection`` and ``tracker``.
     """
 
     def __init__(self, config: Config) -> None:
         self.config = config
         self.device = _resolve_device(config.device)
-        self.saliency = StaticSaliency(config.features, config.fusion.features, config.fusion.weights).to(self.device)
+        fusion = config.fusion
+        self.static = StaticSaliency(config.features, fusion.features, fusion.weights).to(self.device)
+        self.motion = MotionSaliency(motion_settings(config), fusion.motion_features).to(self.device)
         self.filter: ParticleFilter | None = None
         self._frame_size: tuple[int, int] | None = None
         self._generator: torch.Generator | None = None
+        self._previous_frame: torch.Tensor | None = None
+        self._previous_box: torch.Tensor | None = None
 
-    # -- the two pieces every frame goes through ---------------------------------------------------------
-    def analyse(self, frames: torch.Tensor) -> FrameSaliency:
-        """The feature maps ``(B, K, H, W)`` and the fused map ``(B, 1, H, W)`` of frames ``(B, 3, H, W)``."""
+    # -- the maps of every frame -------------------------------------------------------------------------
+    def analyse(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> FrameSaliency:
+        """The selected feature maps of frames ``(B, 3, H, W)``; ``previous`` ``(3, H, W)`` is the frame before
+        ``frames[0]`` (``None``: the first frame has no motion and uses the static set)."""
+        settings = self.config.fusion
+        frames = frames.to(self.device)
+        batch, _, height, width = frames.shape
+        selection = torch.full((batch,), STATIC, dtype=torch.long, device=self.device)
+        if previous is not None:
+            pairs = torch.cat([previous.to(self.device)[None], frames[:-1]])
+        else:
+            pairs = frames[:-1]
+        paired = slice(1, batch) if previous is None else slice(0, batch)
         with torch.no_grad():
-            return FrameSaliency(*self.saliency(frames.to(self.device)))
+            if len(pairs):
+                border, whole = frame_difference_motion(pairs, frames[paired], settings.band, settings.smoothing)
+                selection[paired] = select_features(
+                    border, whole, settings.border_threshold, settings.whole_threshold, settings.selection
+                )
+            static = torch.zeros(batch, len(self.static.names), height, width, device=self.device)
+            wants_static = (selection == STATIC) | (selection == BOTH)
+            if wants_static.any():
+                static[wants_static] = self.static.feature_maps(frames[wants_static])
+            motion = torch.zeros(batch, len(self.motion.names), height, width, device=self.device)
+            wants_motion = (selection == MOTION) | (selection == BOTH)
+            if wants_motion.any():
+                offset = 1 if previous is None else 0  # frames[i] pairs with pairs[i - offset]
+                index = wants_motion.nonzero().flatten()
+                motion[index] = self.motion(pairs[index - offset], frames[index])[0]
+        return FrameSaliency(static, motion, selection)
 
-    def saliency_maps(self, frames: torch.Tensor) -> torch.Tensor:
-        """The fused saliency map ``(B, 1, H, W)`` of frames ``(B, 3, H, W)`` in [0, 1]."""
-        return self.analyse(frames).fused
+    def fuse(self, analysis: FrameSaliency, previous_box: torch.Tensor | None) -> tuple[torch.Tensor, str, dict[str, float]]:
+        """The fused map ``(1, 1, H, W)`` of one frame's analysis, its feature set and the weight of each map."""
+        settings = self.config.fusion
+        code = int(analysis.selection[0])
+        parts = []
+        if code in (STATIC, BOTH):
+            parts.append((analysis.static, self.static.names, settings.weights))
+        if code in (MOTION, BOTH):
+            parts.append((analysis.motion, self.motion.names, settings.motion_weights))
+        maps = torch.cat([p[0] for p in parts], dim=1)
+        names = [name for p in parts for name in p[1]]
+        fixed = torch.tensor([w for p in parts for w in p[2]], dtype=maps.dtype, device=maps.device)
+        if settings.weighting == "saliency_ratio" and previous_box is not None:
+            fused, weights = adaptive_fuse(maps, previous_box.view(1, 4).to(maps), settings.enlarge, fixed)
+        else:
+            weights = (fixed / fixed.sum()).view(1, -1)
+            fused = fuse_maps(maps, fixed)
+        return fused, FEATURE_SETS[code], dict(zip(names, weights[0].tolist()))
+
+    def saliency_maps(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
+        """The fused maps ``(B, 1, H, W)`` of frames with fixed weights (no previous box)."""
+        analysis = self.analyse(frames, previous)
+        return torch.cat([self.fuse(analysis.frame(i), None)[0] for i in range(len(frames))])
 
     def detect(self, frame: torch.Tensor, analysis: FrameSaliency) -> torch.Tensor:
-        """Attention establishing on one frame ``(1, 3, H, W)``: the detected box ``(4,)``, NaN if none."""
+        """Attention establishing on one frame ``(1, 3, H, W)``: the detected box ``(4,)``, NaN if none. The CRF
+        runs on the static maps (computed here when the frame selected the motion set)."""
         settings = self.config.detection
+        static = analysis.static
+        if int(analysis.selection[0]) == MOTION:
+            with torch.no_grad():
+                static = self.static.feature_maps(frame.to(self.device))
         if settings.method == "threshold":
-            return detect_salient_box(analysis.fused, settings.threshold, settings.box_fraction)[0]
+            fused = fuse_maps(static, torch.tensor(self.config.fusion.weights))
+            return detect_salient_box(fused, settings.threshold, settings.box_fraction)[0]
         _, boxes = detect_salient_object(
-            analysis.maps,
+            static,
             frame.to(self.device),
             self.config.fusion.weights,
             solver=settings.solver,
@@ -127,11 +238,15 @@ class SalientTracker:
         if box is None:
             box = self.detect(frame, analysis)
         box = torch.as_tensor(box, dtype=torch.float32, device=self.device).reshape(4)
+        self._previous_frame = frame[0]
         if torch.isnan(box).any():
-            return TrackStep(box.cpu(), math.nan, SEARCHING)
+            self._previous_box = None
+            return TrackStep(box.cpu(), math.nan, SEARCHING, FEATURE_SETS[int(analysis.selection[0])])
+        fused, feature_set, weights = self.fuse(analysis, None)
         self._start_filter(box)
-        score = object_description(integral_image(analysis.fused**2), box.view(1, 1, 4)).item()
-        return TrackStep(box.cpu(), score, ESTABLISHING)
+        self._previous_box = box
+        score = object_description(integral_image(fused**2), box.view(1, 1, 4)).item()
+        return TrackStep(box.cpu(), score, ESTABLISHING, feature_set, weights)
 
     def _start_filter(self, box: torch.Tensor) -> None:
         settings = self.config.tracker
@@ -148,20 +263,22 @@ class SalientTracker:
         )
 
     def step(self, frame: torch.Tensor, analysis: FrameSaliency | None = None) -> TrackStep:
-        """Track one more frame ``(3, H, W)``; ``analysis`` passes its maps when already computed."""
+        """Track one more frame ``(3, H, W)``; ``analysis`` passes its maps when already computed (they must
+        have been computed with the previous frame as ``previous``)."""
         if self._frame_size is None:
             raise RuntimeError("SalientTracker.step called before init")
         frame = _as_batch(frame)
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
         if analysis is None:
-            analysis = self.analyse(frame)
+            analysis = self.analyse(frame, self._previous_frame)
         if self.filter is None:  # still searching: try the detection again
             return self.init(frame, analysis=analysis)
-        score = self._score_function(analysis.fused)
-        box = self.filter.step(score)
-        value = object_description(integral_image(analysis.fused**2), box.view(1, 1, 4)).item()
-        return TrackStep(box[0].cpu(), value, FOLLOWING)
+        fused, feature_set, weights = self.fuse(analysis, self._previous_box)
+        box = self.filter.step(self._score_function(fused))
+        value = object_description(integral_image(fused**2), box.view(1, 1, 4)).item()
+        self._previous_frame, self._previous_box = frame[0], box[0]
+        return TrackStep(box[0].cpu(), value, FOLLOWING, feature_set, weights)
 
     # -- batched API -------------------------------------------------------------------------------------
     def initial_box(self, clip) -> torch.Tensor | None:
@@ -190,9 +307,10 @@ class SalientTracker:
         if init_box is None:
             init_box = self.initial_box(clip)
         steps, seconds = [], []
+        previous = None
         for frames in _batches(clip, self.config.tracker.batch_frames):
             started = time.perf_counter()
-            batch = self.analyse(frames)
+            batch = self.analyse(frames, previous)
             per_frame_features = (time.perf_counter() - started) / len(frames)
             for index, frame in enumerate(frames):
                 started = time.perf_counter()
@@ -205,11 +323,14 @@ class SalientTracker:
                 seconds.append(per_frame_features + time.perf_counter() - started)
                 if progress is not None:
                     progress(len(steps))
+            previous = frames[-1]
         return TrackResult(
             boxes=torch.stack([s.box for s in steps]),
             scores=torch.tensor([s.score for s in steps]),
             phases=[s.phase for s in steps],
             seconds=seconds,
+            feature_sets=[s.feature_set for s in steps],
+            weights=[s.weights for s in steps],
         )
 
 

@@ -14,7 +14,7 @@ from saltorch.run import main
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = str(REPO / "configs" / "default.yaml")
-OUTPUTS = {"boxes.txt", "track.csv", "metrics.json", "config.yaml", "overlay.mp4", "curves.png"}
+OUTPUTS = {"boxes.txt", "track.csv", "fusion.csv", "metrics.json", "config.yaml", "overlay.mp4", "curves.png"}
 
 
 def make_folder(root: Path, frames: int = 4, lines: list[str] | None = None) -> Path:
@@ -44,6 +44,9 @@ def test_cli_end_to_end_on_the_synthetic_clip(tmp_path):
     boxes = np.loadtxt(folder / "boxes.txt", delimiter=",")
     assert boxes.shape == (30, 4)
     assert load_config(folder / "config.yaml").data.synthetic.frames == 30
+    fusion = (folder / "fusion.csv").read_text().splitlines()
+    assert fusion[0].startswith("frame,feature_set,") and len(fusion) == 31
+    assert fusion[2].split(",")[1] == "motion"  # still camera: the motion set, with its weights logged
     video = cv2.VideoCapture(str(folder / "overlay.mp4"))
     assert video.isOpened() and int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
     assert cv2.imread(str(folder / "curves.png")) is not None
