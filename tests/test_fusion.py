@@ -10,6 +10,7 @@ import torch
 
 from saltorch.config import FeaturesConfig
 from saltorch.data.synthetic import SyntheticClip
+from saltorch.features.color import to_color_space
 from saltorch.features.contrast import multi_scale_contrast
 from saltorch.features.utils import min_max_normalize
 from saltorch.fusion import (
@@ -55,7 +56,9 @@ def test_static_saliency_contrast_only():
     module = StaticSaliency(FeaturesConfig(), ["contrast"], [1.0])
     maps, fused = module(image)
     assert maps.shape == (2, 1, 32, 40) and fused.shape == (2, 1, 32, 40)
-    assert torch.allclose(maps, multi_scale_contrast(image, levels=6, window=3))
+    settings = FeaturesConfig().contrast  # the default reads Lab with a 9x9 window
+    expected = multi_scale_contrast(to_color_space(image, settings.color_space), settings.levels, settings.window)
+    assert torch.allclose(maps, expected)
     assert torch.allclose(fused, min_max_normalize(maps))
     with pytest.raises(ValueError, match="unknown features"):
         StaticSaliency(FeaturesConfig(), ["colour"], [1.0])
