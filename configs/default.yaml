@@ -21,11 +21,12 @@ features:
     levels: 6                    # Gaussian pyramid levels, original included ([Liu07]: 6)
     window: 9                    # neighbourhood side: 3 = the paper's 8-neighbourhood, 9 = [Liu07]
     color_space: lab             # rgb | lab
+    working_side: 160            # long side the image is shrunk to first; null = full size
   center_surround:               # center-surround histogram, eq. 5 (regional)
     color_space: lab
     bins: 4                      # per channel
     mode: joint                  # joint (bins^3 colour bins) | per_channel
-    working_side: 96             # long side of the internal resolution; null = full size
+    working_side: 80             # long side of the internal resolution; null = full size
     stride: 2                    # grid step of the rectangle centres (working pixels)
     sizes: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]   # rectangle sides, fractions of min(H, W)
     aspect_ratios: [0.5, 0.75, 1.0, 1.5, 2.0]

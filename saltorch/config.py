@@ -66,6 +66,8 @@ class ContrastConfig:
     # fused map's max F on ECSSD from 0.690 to 0.698 (100 images)
     window: int = _bounded(9, 3, 31)
     color_space: Literal["rgb", "lab"] = "lab"
+    # long side the image is shrunk to first (None: full size): 160 costs a quarter and no max F on ECSSD
+    working_side: int | None = _bounded(160, 16, 8192)
 
 
 @dataclass
@@ -75,8 +77,9 @@ class CenterSurroundConfig:
     color_space: Literal["rgb", "lab"] = "lab"  # Lab: +0.04 max-F on ECSSD (benchmarks/center_surround_tradeoff.py)
     bins: int = _bounded(4, 2, 16)  # per channel
     mode: Literal["joint", "per_channel"] = "joint"  # joint: bins ** 3 colour bins
-    # long side the field is resized to (None: full size): 96 instead of 64 adds 0.008 to the fused max F
-    working_side: int | None = _bounded(96, 8, 4096)
+    # long side the field is resized to (None: full size): 80 instead of 64 adds 0.008 to the fused max F on
+    # ECSSD, 96 another 0.004 for 6 ms more
+    working_side: int | None = _bounded(80, 8, 4096)
     stride: int = _bounded(2, 1, 64)  # grid step of the rectangle centres, working pixels
     sizes: list[float] = _bounded([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], 0.01, 1.0)  # of min(H, W) ([Liu07])
     aspect_ratios: list[float] = _bounded([0.5, 0.75, 1.0, 1.5, 2.0], 0.1, 10.0)

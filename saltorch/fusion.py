@@ -83,7 +83,9 @@ def _in_color_space(operator: FeatureOperator, space: str) -> ColourFeature:
 
 def _contrast(features) -> FeatureOperator:
     settings = features.contrast
-    operator = partial(multi_scale_contrast, levels=settings.levels, window=settings.window)
+    operator = partial(
+        multi_scale_contrast, levels=settings.levels, window=settings.window, working_side=settings.working_side
+    )
     return _in_color_space(operator, settings.color_space)
 
 

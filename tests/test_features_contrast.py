@@ -103,3 +103,12 @@ def test_gaussian_pyramid_is_kornias():
     field = torch.rand(2, 3, 37, 50, dtype=torch.float64)
     for ours, theirs in zip(gaussian_pyramid(field, 4), build_pyramid(field, 4), strict=True):
         assert torch.allclose(ours, theirs, atol=1e-12)
+
+
+def test_working_side_shrinks_then_resizes_back():
+    field = torch.rand(1, 3, 40, 64, dtype=torch.float64)
+    small = F.interpolate(field, size=(20, 32), mode="area")
+    expected = F.interpolate(multi_scale_contrast(small, 3, normalize=False), size=(40, 64), mode="bilinear",
+                             align_corners=False)
+    assert torch.allclose(multi_scale_contrast(field, 3, working_side=32, normalize=False), expected)
+    assert torch.equal(multi_scale_contrast(field, 3, working_side=64), multi_scale_contrast(field, 3))

@@ -88,7 +88,7 @@ def neighbourhood_contrast(field: torch.Tensor, window: int = 3) -> torch.Tensor
 
 
 def multi_scale_contrast(
-    field: torch.Tensor, levels: int = 6, window: int = 3, normalize: bool = True
+    field: torch.Tensor, levels: int = 6, window: int = 3, normalize: bool = True, working_side: int | None = None
 ) -> torch.Tensor:
     """Multi-scale contrast (eq. 4) of a field.
 
@@ -98,6 +98,8 @@ def multi_scale_contrast(
             under 4 pixels.
         window: odd side of the neighbourhood; 3 is the 8-neighbourhood of the paper.
         normalize: min-max normalise each frame's map to [0, 1] (PAPER.md's convention for feature maps).
+        working_side: when the field's long side is larger, it is shrunk to this first (area average) and the
+            map resized back bilinearly: the pyramid's first level is then the shrunk field. ``None``: full size.
 
     Returns:
         ``(B, 1, H, W)`` contrast map, same dtype and device as ``field``.
@@ -111,7 +113,15 @@ def multi_scale_contrast(
     check_field(field)
     if levels < 1:
         raise ValueError(f"levels: expected >= 1, got {levels}")
+    if working_side is not None and working_side < 1:
+        raise ValueError(f"working_side: expected >= 1 or None, got {working_side}")
     height, width = field.shape[-2:]
+    if working_side is not None and max(height, width) > working_side:
+        scale = working_side / max(height, width)
+        small = F.interpolate(field, size=(max(1, round(height * scale)), max(1, round(width * scale))), mode="area")
+        shrunk = multi_scale_contrast(small, levels, window, normalize=False)
+        total = F.interpolate(shrunk, size=(height, width), mode="bilinear", align_corners=False)
+        return min_max_normalize(total) if normalize else total
     usable = 1
     while usable < levels and min(height, width) >> usable >= _MIN_LEVEL_SIDE:
         usable += 1
@@ -126,9 +136,9 @@ def multi_scale_contrast(
 class MultiScaleContrast(nn.Module):
     """Module form of :func:`multi_scale_contrast`: ``(B, C, H, W) -> (B, 1, H, W)``."""
 
-    def __init__(self, levels: int = 6, window: int = 3, normalize: bool = True) -> None:
+    def __init__(self, levels: int = 6, window: int = 3, normalize: bool = True, working_side: int | None = None) -> None:
         super().__init__()
-        self.levels, self.window, self.normalize = levels, window, normalize
+        self.levels, self.window, self.normalize, self.working_side = levels, window, normalize, working_side
 
     def forward(self, field: torch.Tensor) -> torch.Tensor:
-        return multi_scale_contrast(field, self.levels, self.window, self.normalize)
+        return multi_scale_contrast(field, self.levels, self.window, self.normalize, self.working_side)
