@@ -63,22 +63,43 @@ def fuse_maps(maps: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return min_max_normalize(fused)
 
 
-class ColourFeature:
-    """A static feature operator that reads the frames in one colour space.
+def shrink_to(frames: torch.Tensor, working_side: int | None) -> torch.Tensor:
+    """Frames ``(B, C, H, W)`` shrunk by area averaging so the long side is at most ``working_side`` (never
+    enlarged; ``None`` keeps them)."""
+    height, width = frames.shape[-2:]
+    if working_side is None or max(height, width) <= working_side:
+        return frames
+    scale = working_side / max(height, width)
+    size = (max(1, round(height * scale)), max(1, round(width * scale)))
+    return F.interpolate(frames, size=size, mode="area")
 
-    Calling it converts and computes; :class:`StaticSaliency` instead converts a batch once per colour space
-    and hands the converted field to :attr:`operator` (Lab conversion costs as much as a feature map).
+
+class ColourFeature:
+    """A static feature operator that reads the frames in one colour space at a working size.
+
+    The frames are shrunk to ``working_side`` first and converted there (Lab conversion of a full frame
+    costs as much as a feature map), the map is resized back to the frames' size. :class:`StaticSaliency`
+    shares the shrunk, converted frames between the features that ask for the same size and space.
     """
 
-    def __init__(self, operator: FeatureOperator, space: str) -> None:
-        self.operator, self.space = operator, space
+    def __init__(self, operator: FeatureOperator, space: str, working_side: int | None = None) -> None:
+        self.operator, self.space, self.working_side = operator, space, working_side
+
+    def prepare(self, frames: torch.Tensor) -> torch.Tensor:
+        return to_color_space(shrink_to(frames, self.working_side), self.space)
+
+    def finish(self, field: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        maps = self.operator(field)
+        if maps.shape[-2:] != size:
+            maps = F.interpolate(maps, size=size, mode="bilinear", align_corners=False).clamp(0, 1)
+        return maps
 
     def __call__(self, frames: torch.Tensor) -> torch.Tensor:
-        return self.operator(to_color_space(frames, self.space))
+        return self.finish(self.prepare(frames), tuple(frames.shape[-2:]))
 
 
-def _in_color_space(operator: FeatureOperator, space: str) -> ColourFeature:
-    return ColourFeature(operator, space)
+def _in_color_space(operator: FeatureOperator, space: str, working_side: int | None = None) -> ColourFeature:
+    return ColourFeature(operator, space, working_side)
 
 
 def _contrast(features) -> FeatureOperator:
@@ -86,7 +107,7 @@ def _contrast(features) -> FeatureOperator:
     operator = partial(
         multi_scale_contrast, levels=settings.levels, window=settings.window, working_side=settings.working_side
     )
-    return _in_color_space(operator, settings.color_space)
+    return _in_color_space(operator, settings.color_space, settings.working_side)
 
 
 def _center_surround(features) -> FeatureOperator:
@@ -101,7 +122,7 @@ def _center_surround(features) -> FeatureOperator:
         stride=settings.stride,
         working_side=settings.working_side,
     )
-    return _in_color_space(operator, settings.color_space)
+    return _in_color_space(operator, settings.color_space, settings.working_side)
 
 
 def _distribution_segmentation(features) -> FeatureOperator:
@@ -130,7 +151,7 @@ def _distribution_gmm(features) -> FeatureOperator:
         center_weighting=settings.center_weighting,
         working_side=settings.working_side,
     )
-    return _in_color_space(operator, settings.color_space)
+    return _in_color_space(operator, settings.color_space, settings.working_side)
 
 
 def _distribution(features) -> FeatureOperator:
@@ -174,13 +195,15 @@ class StaticSaliency(torch.nn.Module):
         check_field(frames, "frames")
         if frames.shape[1] != 3:
             raise ValueError(f"frames: expected RGB (B, 3, H, W), got {tuple(frames.shape)}")
-        converted: dict[str, torch.Tensor] = {}
+        size = tuple(frames.shape[-2:])
+        prepared: dict[tuple, torch.Tensor] = {}
         maps = []
         for name in self.names:
             feature = self.operators[name]
-            if feature.space not in converted:
-                converted[feature.space] = to_color_space(frames, feature.space)
-            maps.append(feature.operator(converted[feature.space]))
+            key = (feature.space, feature.working_side)
+            if key not in prepared:
+                prepared[key] = feature.prepare(frames)
+            maps.append(feature.finish(prepared[key], size))
         return torch.cat(maps, dim=1)
 
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
