@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import time
 from pathlib import Path
 
 import cv2
@@ -21,6 +20,7 @@ import numpy as np
 import torch
 
 from saltorch.features.flow import shi_tomasi_points, splat_flow, track_points
+from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking" / "David" / "img"
 
@@ -75,19 +75,10 @@ def main() -> None:
             lambda: splat_flow(points, moves, valid, (240, 320), args.sigma), 8),
         "shi_tomasi_points, batch 8": (lambda: shi_tomasi_points(prev, 500, quality=0.001), 8),
     }  # fmt: skip
-    for run, _ in cases.values():  # warm-up
-        run()
-    times: dict[str, list[float]] = {name: [] for name in cases}
-    load_before = os.getloadavg()
-    for _ in range(args.repeats):
-        for name, (run, pairs) in cases.items():
-            start = time.perf_counter()
-            run()
-            times[name].append((time.perf_counter() - start) * 1e3 / pairs)
-    load_after = os.getloadavg()
+    times, load_before, load_after = interleaved_times(cases, args.repeats)
 
     print(f"320x240, 500 points, {args.threads} thread(s), {args.repeats} rounds; "
-          f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} ({os.cpu_count()} cores)")  # fmt: skip
+          f"load average before {load_before:.2f}, after {load_after:.2f} ({os.cpu_count()} cores)")  # fmt: skip
     for name, values in times.items():
         print(f"  {name:38s} {statistics.median(values):8.2f} ms per frame (pair)   min {min(values):8.2f}")
     ratio = statistics.median(times["torch  LK, batch 8"]) / statistics.median(times["opencv LK, batch 8"])

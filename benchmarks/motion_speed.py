@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import time
 from pathlib import Path
 
 import cv2
@@ -43,6 +42,7 @@ from saltorch.fusion import (
     saliency_ratio_weights,
     select_features,
 )
+from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 
@@ -86,20 +86,11 @@ def speed(args: argparse.Namespace) -> None:
         weights = lambda b=batch: saliency_ratio_weights(maps[:b], boxes[:b])  # noqa: E731
         cases[f"saliency_ratio_weights, batch {batch}"] = (weights, batch)
 
-    for run, _ in cases.values():  # warm-up
-        run()
-    times: dict[str, list[float]] = {name: [] for name in cases}
-    load_before = os.getloadavg()
-    for _ in range(args.repeats):
-        for name, (run, pairs) in cases.items():
-            start = time.perf_counter()
-            run()
-            times[name].append((time.perf_counter() - start) * 1e3 / pairs)
-    load_after = os.getloadavg()
+    times, load_before, load_after = interleaved_times(cases, args.repeats)
 
     source = "David" if (TRACKING / "David").is_dir() else "synthetic moving_object"
     print(f"320x240 ({source}), 500 points, {args.threads} thread(s), {args.repeats} rounds; "
-          f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} ({os.cpu_count()} cores)")  # fmt: skip
+          f"load average before {load_before:.2f}, after {load_after:.2f} ({os.cpu_count()} cores)")  # fmt: skip
     print(f"settings: {settings}")
     for name, values in times.items():
         print(f"  {name:44s} {statistics.median(values):8.2f} ms per frame (pair)   min {min(values):8.2f}")

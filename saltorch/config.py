@@ -20,6 +20,7 @@ from typing import Any, Literal
 
 import yaml
 
+from saltorch.data.synthetic import SCENARIOS
 from saltorch.errors import ConfigError
 
 
@@ -34,15 +35,7 @@ def _bounded(default: Any, minimum: float | None = None, maximum: float | None =
 class SyntheticConfig:
     """The built-in procedurally rendered clip, used when ``data.path`` is empty."""
 
-    scenario: Literal[
-        "moving_object",
-        "camera_pan",
-        "illumination_ramp",
-        "partial_occlusion",
-        "shape_scale_change",
-        "attention_shift",
-        "multi_object",
-    ] = "moving_object"
+    scenario: Literal[SCENARIOS] = "moving_object"  # one of saltorch.data.synthetic.SCENARIOS
     frames: int = _bounded(60, 2, 100_000)
     height: int = _bounded(240, 32, 4096)
     width: int = _bounded(320, 32, 4096)

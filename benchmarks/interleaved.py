@@ -1,0 +1,31 @@
+"""Timing shared by the benchmark scripts: cases run interleaved, round after round, so that a change in the
+machine's load hits all of them alike."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+
+
+def interleaved_times(
+    cases: dict[str, tuple[Callable[[], object], int]], repeats: int
+) -> tuple[dict[str, list[float]], float, float]:
+    """Run every case once to warm up, then ``repeats`` rounds of all cases.
+
+    Args:
+        cases: ``name: (callable, items it handles)``; a time is divided by the items (frames, frame pairs).
+
+    Returns:
+        Milliseconds per item of every round for each case, and the 1-minute load average before and after.
+    """
+    for run, _ in cases.values():
+        run()
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    load_before = os.getloadavg()[0]
+    for _ in range(repeats):
+        for name, (run, items) in cases.items():
+            start = time.perf_counter()
+            run()
+            times[name].append((time.perf_counter() - start) * 1e3 / items)
+    return times, load_before, os.getloadavg()[0]
