@@ -89,7 +89,7 @@ detection:                       # attention establishing (tracker.init: salienc
   box_fraction: 0.95             # smallest box holding this fraction of the salient pixels ([Liu07])
 
 tracker:
-  init: groundtruth              # groundtruth | saliency
+  init: saliency                 # saliency (the CRF detection on frame 1) | groundtruth (its true box)
   particles: 100
   object_gain: 40.0              # a in w ~ exp(a * F(X))
   motion_noise: [0.08, 0.08, 0.005, 0.005]   # random-walk std of x, y, w, h as fractions of box w, h

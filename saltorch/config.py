@@ -223,7 +223,7 @@ class DetectionConfig:
 
 @dataclass
 class TrackerConfig:
-    init: Literal["groundtruth", "saliency"] = "groundtruth"
+    init: Literal["groundtruth", "saliency"] = "saliency"  # detection on frame 1 (section 6), or its true box
     particles: int = _bounded(100, 1, 100_000)
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a in w ~ exp(a F(X)): sharpens eq. 12's score
     # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height

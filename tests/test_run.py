@@ -56,6 +56,7 @@ def test_real_clip_boxes_are_in_original_pixels(tmp_path, shared_data):
     # Woman is 352x288: max_side 176 halves it; boxes.txt must be back in the original 1-based pixels
     clip = shared_data / "tracking" / "Woman"
     code = main([DEFAULT, "--quiet", f"output.dir={tmp_path}", f"data.path={clip}", "data.max_frames=12",
+                 "tracker.init=groundtruth",
                  "data.max_side=176", "output.video=false"])
     assert code == 0
     boxes = np.loadtxt(tmp_path / "Woman_0-12" / "boxes.txt", delimiter=",")
@@ -88,7 +89,7 @@ def bad_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                            r"groundtruth_rect\.txt line 2"),
         "box outside": ([DEFAULT, f"data.path={make_folder(tmp / 'out', lines=['1,1,5,5', '500,500,5,5', '1,1,5,5', '1,1,5,5'])}"],
                         r"groundtruth_rect\.txt line 2"),
-        "no ground truth for init": ([DEFAULT, f"data.path={tmp / 'short' / 'img' / '*.jpg'}"],
+        "no ground truth for init": ([DEFAULT, f"data.path={tmp / 'short' / 'img' / '*.jpg'}", "tracker.init=groundtruth"],
                                      r"tracker\.init: got 'groundtruth'"),
     }
 

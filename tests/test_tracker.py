@@ -9,7 +9,8 @@ from saltorch.tracker import ESTABLISHING, FOLLOWING, SalientTracker
 
 
 def config(*overrides: str):
-    return load_config(None, list(overrides))
+    """The default config, started from the true box unless an override says otherwise."""
+    return load_config(None, ["tracker.init=groundtruth", *overrides])
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +75,14 @@ def test_init_from_saliency_finds_the_object(moving_clip):
     assert iou(first.box, moving_clip.groundtruth[0]).item() > 0.5
     result = tracker.run(moving_clip)
     assert success_auc(result.boxes, moving_clip.groundtruth) > 0.5
+
+
+def test_default_config_starts_from_the_detection(moving_clip):
+    tracker = SalientTracker(load_config(None))
+    result = tracker.run(moving_clip)
+    assert result.phases[0] == ESTABLISHING
+    assert iou(result.boxes[0], moving_clip.groundtruth[0]).item() > 0.5
+    assert success_auc(result.boxes, moving_clip.groundtruth) > 0.4
 
 
 def test_flat_frame_keeps_searching_then_establishes(moving_clip):
