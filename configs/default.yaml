@@ -88,10 +88,21 @@ detection:                       # attention establishing (tracker.init: salienc
   threshold: null
   box_fraction: 0.95             # smallest box holding this fraction of the salient pixels ([Liu07])
 
+likelihood:                      # particle weights, eqs. 3 and 12-16 (a gain of 0 leaves its term out)
+  form: exponential              # exponential: exp(a F + b Sc - Tc) | product: F^a Sc^b exp(-Tc)
+  object_gain: 40.0              # a: saliency inside the box (eq. 12)
+  spatial_gain: 0.0              # b: edges along the border (eq. 13)
+  band: 2.0                      # half-width of the border band
+  band_unit: pixels              # pixels | fraction (of min(w, h))
+  edges: sobel                   # sobel | canny
+  displacement_gain: 0.0         # beta1: the move from the last box, relative to its size (eq. 14)
+  histogram_gain: 0.0            # beta2: chi2 between colour histograms of the box and the last box (eq. 14)
+  histogram_bins: 4              # per RGB channel
+  histogram_stride: 2
+
 tracker:
   init: saliency                 # saliency (the CRF detection on frame 1) | groundtruth (its true box)
   particles: 100
-  object_gain: 40.0              # a in w ~ exp(a * F(X))
   motion_noise: [0.08, 0.08, 0.005, 0.005]   # random-walk std of x, y, w, h as fractions of box w, h
   min_size: 4.0
   resample: systematic           # systematic | multinomial | stratified | residual

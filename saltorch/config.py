@@ -222,10 +222,27 @@ class DetectionConfig:
 
 
 @dataclass
+class LikelihoodConfig:
+    """How a particle is weighed (eqs. 3, 12-16): ``exponential``: ``exp(a F + b Sc - Tc)``; ``product``:
+    ``F^a Sc^b exp(-Tc)`` (the paper's printed product with a = b = 1). ``Tc = beta1 ||X_t - X_{t-1}|| / size +
+    beta2 chi2(h(X_t), h(X_{t-1}))``. A gain of 0 leaves its term out (and its integral image unbuilt)."""
+
+    form: Literal["exponential", "product"] = "exponential"
+    object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a: eq. 12, the saliency inside the box
+    spatial_gain: float = _bounded(0.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border
+    band: float = _bounded(2.0, 0.0, 1000.0)  # half-width of the border band (pixels, or a fraction of min(w, h))
+    band_unit: Literal["pixels", "fraction"] = "pixels"
+    edges: Literal["sobel", "canny"] = "sobel"
+    displacement_gain: float = _bounded(0.0, 0.0, 10_000.0)  # beta1: eq. 14, the box's move relative to its size
+    histogram_gain: float = _bounded(0.0, 0.0, 10_000.0)  # beta2: eq. 14, chi2 of the colour histograms
+    histogram_bins: int = _bounded(4, 2, 16)  # per RGB channel, joint
+    histogram_stride: int = _bounded(2, 1, 16)  # block side of the colour integral histogram, pixels
+
+
+@dataclass
 class TrackerConfig:
     init: Literal["groundtruth", "saliency"] = "saliency"  # detection on frame 1 (section 6), or its true box
     particles: int = _bounded(100, 1, 100_000)
-    object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a in w ~ exp(a F(X)): sharpens eq. 12's score
     # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
     motion_noise: list[float] = _bounded([0.08, 0.08, 0.005, 0.005], 0.0, 1.0)
     min_size: float = _bounded(4.0, 1.0, 4096.0)  # smallest box side, pixels
@@ -251,6 +268,7 @@ class Config:
     fusion: FusionConfig = field(default_factory=FusionConfig)
     flow: FlowConfig = field(default_factory=FlowConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
+    likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
 

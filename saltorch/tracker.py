@@ -37,7 +37,7 @@ from saltorch.fusion import (
     fuse_maps,
     select_features,
 )
-from saltorch.likelihood import integral_image, object_description
+from saltorch.likelihood import BoxScorer, integral_image, object_description
 
 ESTABLISHING, FOLLOWING, SEARCHING = "establishing", "following", "searching"
 
@@ -137,6 +137,7 @@ class SalientTracker:
         self._generator: torch.Generator | None = None
         self._previous_frame: torch.Tensor | None = None
         self._previous_box: torch.Tensor | None = None
+        self._previous_histogram: torch.Tensor | None = None
 
     # -- the maps of every frame -------------------------------------------------------------------------
     def analyse(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> FrameSaliency:
@@ -217,10 +218,31 @@ class SalientTracker:
         )
         return boxes[0]
 
-    def _score_function(self, saliency: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
-        squared_integral = integral_image(saliency * saliency)
-        gain = self.config.tracker.object_gain
-        return lambda particles: gain * object_description(squared_integral, particles)
+    def _scorer(self, fused: torch.Tensor, frame: torch.Tensor) -> BoxScorer:
+        """The particle score of one frame (eqs. 3, 12-16) against the last estimate and its histogram."""
+        settings = self.config.likelihood
+        return BoxScorer(
+            fused,
+            frame.to(self.device),
+            a=settings.object_gain,
+            b=settings.spatial_gain,
+            beta1=settings.displacement_gain,
+            beta2=settings.histogram_gain,
+            form=settings.form,
+            band=settings.band,
+            band_unit=settings.band_unit,
+            edge_method=settings.edges,
+            histogram_bins=settings.histogram_bins,
+            histogram_stride=settings.histogram_stride,
+            previous_box=None if self._previous_box is None else self._previous_box.view(1, 4),
+            previous_histogram=self._previous_histogram,
+        )
+
+    def _remember(self, frame: torch.Tensor, box: torch.Tensor, scorer: BoxScorer) -> None:
+        """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
+        self._previous_frame, self._previous_box = frame[0], box
+        if self.config.likelihood.histogram_gain > 0:
+            self._previous_histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
 
     # -- streaming API -----------------------------------------------------------------------------------
     def init(
@@ -244,7 +266,8 @@ class SalientTracker:
             return TrackStep(box.cpu(), math.nan, SEARCHING, FEATURE_SETS[int(analysis.selection[0])])
         fused, feature_set, weights = self.fuse(analysis, None)
         self._start_filter(box)
-        self._previous_box = box
+        self._previous_histogram = None
+        self._remember(frame, box, self._scorer(fused, frame))
         score = object_description(integral_image(fused**2), box.view(1, 1, 4)).item()
         return TrackStep(box.cpu(), score, ESTABLISHING, feature_set, weights)
 
@@ -275,9 +298,10 @@ class SalientTracker:
         if self.filter is None:  # still searching: try the detection again
             return self.init(frame, analysis=analysis)
         fused, feature_set, weights = self.fuse(analysis, self._previous_box)
-        box = self.filter.step(self._score_function(fused))
+        scorer = self._scorer(fused, frame)
+        box = self.filter.step(scorer)
         value = object_description(integral_image(fused**2), box.view(1, 1, 4)).item()
-        self._previous_frame, self._previous_box = frame[0], box[0]
+        self._remember(frame, box[0], scorer)
         return TrackStep(box[0].cpu(), value, FOLLOWING, feature_set, weights)
 
     # -- batched API -------------------------------------------------------------------------------------

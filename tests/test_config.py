@@ -22,11 +22,11 @@ def test_every_config_under_configs_loads():
 
 def test_overrides_are_typed():
     config = load_config(DEFAULT, ["tracker.particles=250", "fusion.weights=[2, 1, 1]", "data.max_side=null",
-                                   "tracker.object_gain=7", "output.video=false", "data.path=2024"])
+                                   "likelihood.object_gain=7", "output.video=false", "data.path=2024"])
     assert config.tracker.particles == 250
     assert config.fusion.weights == [2.0, 1.0, 1.0]
     assert config.data.max_side is None
-    assert config.tracker.object_gain == 7.0 and isinstance(config.tracker.object_gain, float)
+    assert config.likelihood.object_gain == 7.0 and isinstance(config.likelihood.object_gain, float)
     assert config.output.video is False
     assert config.data.path == "2024"  # a string field keeps the text as written
 
