@@ -201,12 +201,30 @@ def scharr_gradient(image: torch.Tensor) -> torch.Tensor:
         >>> scharr_gradient(ramp)[0, :, 2, 2].tolist()
         [32.0, 0.0]
     """
+    gradient = image.new_empty(image.shape[0], 2, *image.shape[-2:])
+    _scharr_into(image, gradient[:, :1], gradient[:, 1:])
+    return gradient
+
+
+def _scharr_into(image: torch.Tensor, grad_x: torch.Tensor, grad_y: torch.Tensor) -> None:
+    """:func:`scharr_gradient` of ``(B, 1, H, W)`` written into two ``(B, 1, H, W)`` tensors (views allowed)."""
     padded = _pad_reflect101(image, 1)
     diff_x = padded[..., 2:] - padded[..., :-2]
-    grad_x = 3.0 * (diff_x[..., :-2, :] + diff_x[..., 2:, :]) + 10.0 * diff_x[..., 1:-1, :]
+    torch.add(3.0 * (diff_x[..., :-2, :] + diff_x[..., 2:, :]), 10.0 * diff_x[..., 1:-1, :], out=grad_x)
     smooth_x = 3.0 * (padded[..., :-2] + padded[..., 2:]) + 10.0 * padded[..., 1:-1]
-    grad_y = smooth_x[..., 2:, :] - smooth_x[..., :-2, :]
-    return torch.cat([grad_x, grad_y], dim=1)
+    torch.sub(smooth_x[..., 2:, :], smooth_x[..., :-2, :], out=grad_y)
+
+
+def _padded_scharr(image: torch.Tensor, pad: int) -> torch.Tensor:
+    """:func:`scharr_gradient` of ``(B, 1, H, W)``, zero-padded by ``pad``, channel-major: ``(2, B, H', W')``.
+
+    Written straight into the padded buffer that :class:`_Windows` reads (no padding or transposing copy).
+    """
+    batch, _, height, width = image.shape
+    padded = image.new_zeros(2, batch, 1, height + 2 * pad, width + 2 * pad)
+    inner = padded[..., pad : pad + height, pad : pad + width]
+    _scharr_into(image, inner[0], inner[1])
+    return padded.view(2, batch, height + 2 * pad, width + 2 * pad)
 
 
 def _level_count(height: int, width: int, levels: int, win_size: int, mode: PyramidMode) -> int:
@@ -240,47 +258,68 @@ def _build_pyramids(
 # ----------------------------------------------------------------------------------------------- the tracker
 
 
+# points per chunk of the window passes: a chunk's raw blocks and interpolated windows (~6 kB a point in
+# float32) stay in cache between the gather, the two lerp passes and the sum against the gradients, where
+# the whole working set (several MB) would go through memory at every pass, about twice as slow here
+_CHUNK = 512
+
+
 class _Workspace:
     """Buffers reused by every level and Newton step of one tracking call.
 
     Large temporaries allocated afresh at every step cost about as much again as the arithmetic on them here
-    (the allocator hands the memory back and the pages fault in anew); slices of these buffers do not.
+    (the allocator hands the memory back and the pages fault in anew); slices of these buffers do not. The
+    raw blocks and next-frame windows are per chunk (:data:`_CHUNK`), the previous-frame windows per point.
+
+    A window is stored row-major with the ``win + 1`` columns of the raw blocks (:meth:`_Windows.sample`):
+    ``span = win * (win + 1)`` values, the last one never written, the last column of each row junk (zero in
+    the gradients).
     """
 
     def __init__(self, count: int, win: int, like: torch.Tensor) -> None:
-        side, area = win + 1, win * win
-        self.raw = like.new_empty(count * side * side)
-        self.along_x = like.new_empty(count * side * win)
+        side, span = win + 1, win * (win + 1)
+        chunk = min(count, _CHUNK)
+        self.raw = like.new_empty(chunk * side * side)
+        self.along_x = like.new_empty(chunk * (side * side - 1))
+        self.next = like.new_empty(chunk * span)  # next-frame windows of a chunk
         self.rows = torch.empty(count * side, dtype=torch.long, device=like.device)
-        self.prev = like.new_empty(count * 3 * area)  # previous-frame windows: intensity, d/dx, d/dy
-        self.next = like.new_empty(count * area)  # next-frame window
-        self.gradient = [like.new_empty(count * 2 * area), like.new_empty(count * 2 * area)]  # ping-pong
+        self.prev = like.new_empty(count * 3 * span)  # previous-frame windows: intensity, d/dx, d/dy
+        self.gradient = [like.new_empty(count * 2 * span), like.new_empty(count * 2 * span)]  # ping-pong
+
+
+def _chunks(count: int, side: int):
+    """``(low, high, raw_rows)``: the points ``low:high`` of each chunk and their ``side`` rows each."""
+    for low in range(0, count, _CHUNK):
+        high = min(low + _CHUNK, count)
+        yield low, high, slice(low * side, high * side)
 
 
 class _Windows:
     """Bilinear ``win x win`` windows, per point, out of padded images.
 
-    Each channel of the image ``(B, C, h, w)`` is padded by ``win`` (reflect-101 or zeros) and flattened; a
+    Each channel of the image comes padded by ``win`` (reflect-101 or zeros), channel-major, and is flattened; a
     window is gathered as ``win + 1`` rows of ``win + 1`` contiguous values through an overlapping strided view
     (one ``index_select`` of rows: about three times faster here than gathering single values), then
     interpolated by two ``lerp`` passes (x, then y): all the samples of a window share their weights.
     """
 
-    def __init__(self, image: torch.Tensor, reflect: bool, win: int, workspace: _Workspace) -> None:
-        batch, channels, height, width = image.shape
+    def __init__(self, padded: torch.Tensor, win: int, workspace: _Workspace) -> None:
+        """``padded``: ``(C, B, H + 2 win, W + 2 win)``, each channel of the image padded by ``win``."""
         pad = win
-        padded = _pad_reflect101(image, pad) if reflect else F.pad(image, (pad,) * 4)
-        planes = padded.transpose(0, 1).contiguous().view(channels, -1)  # (C, B * Hp * Wp)
+        height, width = padded.shape[-2] - 2 * pad, padded.shape[-1] - 2 * pad
+        planes = padded.reshape(padded.shape[0], -1)  # (C, B * Hp * Wp)
         self.views = [plane.as_strided((plane.numel() - win, win + 1), (1, 1)) for plane in planes]
         self.win, self.workspace = win, workspace
+        self.side, self.span = win + 1, win * (win + 1)
+        self.length = self.span - 1  # values of a stored window that are written
         padded_width = width + 2 * pad
         self.plane_size = (height + 2 * pad) * padded_width
         self.origin = pad * padded_width + pad  # flat index of pixel (0, 0) in a padded frame
         # OpenCV's test on the integer top-left corner of a window: in [-win, side) on both axes
-        self.low = image.new_tensor([-win, -win])
-        self.high = image.new_tensor([width - 1, height - 1])
-        self.strides = torch.tensor([1, padded_width], device=image.device)
-        self.row_offsets = torch.arange(win + 1, device=image.device) * padded_width
+        self.low = padded.new_tensor([-win, -win])
+        self.high = padded.new_tensor([width - 1, height - 1])
+        self.padded_width = padded_width
+        self.row_offsets = torch.arange(win + 1, device=padded.device) * padded_width
 
     def inside(self, corner: torch.Tensor) -> torch.Tensor:
         """Whether the integer top-left corners ``(N, 2)`` pass OpenCV's window test, ``(N,)`` bool."""
@@ -290,44 +329,90 @@ class _Windows:
         """Flat index of pixel (0, 0) of each point's frame, ``(N,)``."""
         return batch_index * self.plane_size + self.origin
 
+    def clamp(self, corner: torch.Tensor) -> torch.Tensor:
+        """Integer top-left corners ``(N, 2)`` clamped to OpenCV's window test (equal to them where it passes)."""
+        return torch.clamp(corner, self.low, self.high)
+
     def rows(self, point_base: torch.Tensor, corner: torch.Tensor) -> torch.Tensor:
         """Row indices ``(N * (win + 1),)`` of the raw ``(win + 1)^2`` blocks at integer corners ``(N, 2)``.
 
-        ``point_base`` is :meth:`base` of each point's frame; corners failing :meth:`inside` are clamped.
+        ``point_base`` is :meth:`base` of each point's frame; the corners must pass :meth:`inside`.
         """
         count = corner.shape[0]
-        corner = torch.clamp(corner, self.low, self.high).long()
-        base = point_base + (corner * self.strides).sum(-1)
-        rows = self.workspace.rows[: count * (self.win + 1)]
+        corner = corner.long()
+        base = point_base + corner[:, 0] + corner[:, 1] * self.padded_width
+        rows = self.workspace.rows[: count * self.side]
         torch.add(base.unsqueeze(1), self.row_offsets, out=rows.view(count, -1))
         return rows
 
-    def sample(self, rows: torch.Tensor, frac: torch.Tensor, out: torch.Tensor, check_whole: bool = False) -> None:
-        """Bilinear windows into ``out`` ``(N, C, win * win)`` from :meth:`rows` and fractions ``(N, 2)``.
+    def sample(
+        self, view: torch.Tensor, rows: torch.Tensor, frac: torch.Tensor, out: torch.Tensor, lerp: tuple[bool, bool]
+    ) -> None:
+        """One channel of one chunk: the raw blocks at ``rows``, interpolated into ``out`` ``(n, span)``.
 
-        With ``check_whole``, an axis on which every fraction is zero (grid or corner points at the finest
-        level) is copied rather than interpolated.
+        The windows keep the ``win + 1`` columns of the raw blocks, so that both ``lerp`` passes run over one
+        contiguous stretch per point (a shift by one column is a shift by one value, by one row a shift by
+        ``win + 1`` values; twice as fast as over ``win``-long rows, same values); the last column of each
+        row mixes two rows (junk). An axis marked False in ``lerp`` is copied rather than interpolated.
         """
-        side, win, count = self.win + 1, self.win, frac.shape[0]
-        fx, fy = frac[:, 0].view(-1, 1, 1), frac[:, 1].view(-1, 1, 1)
-        lerp_x = lerp_y = True
-        if check_whole:
-            lerp_x, lerp_y = bool(fx.any()), bool(fy.any())
-        raw = self.workspace.raw[: count * side * side].view(count * side, side)
-        along_x = self.workspace.along_x[: count * side * win].view(count, side, win)
-        for channel, view in enumerate(self.views):
-            torch.index_select(view, 0, rows, out=raw)
-            block = raw.view(count, side, side)
-            if lerp_x:
-                torch.lerp(block[:, :, :-1], block[:, :, 1:], fx, out=along_x)
-                source = along_x
-            else:
-                source = block[:, :, :-1]
-            target = out[:, channel].view(count, win, win)
-            if lerp_y:
-                torch.lerp(source[:, :-1], source[:, 1:], fy, out=target)
-            else:
-                target.copy_(source[:, :-1])
+        side, count, length = self.side, frac.shape[0], self.length
+        block = side * side
+        raw = self.workspace.raw[: count * block].view(count * side, side)
+        torch.index_select(view, 0, rows, out=raw)
+        source = raw.view(count, block)
+        if lerp[0]:
+            along_x = self.workspace.along_x[: count * (block - 1)].view(count, block - 1)
+            torch.lerp(source[:, :-1], source[:, 1:], frac[:, :1], out=along_x)
+            source = along_x
+        if lerp[1]:
+            torch.lerp(source[:, :length], source[:, side : side + length], frac[:, 1:], out=out[:, :length])
+        else:
+            out[:, :length].copy_(source[:, :length])
+
+    def mismatch(
+        self,
+        rows: torch.Tensor,
+        frac: torch.Tensor,
+        gradient: torch.Tensor,
+        constant: torch.Tensor,
+        out: torch.Tensor,
+    ) -> None:
+        """``out = sum J grad I - constant`` ``(N, 1, 2)`` over the windows ``J`` of channel 0 (:meth:`sample`).
+
+        ``gradient`` ``(N, 2, length)`` (zero in the junk column), ``constant`` ``(N, 1, 2)``; each chunk's
+        windows are summed while still in cache.
+        """
+        window = self.workspace.next
+        for low, high, raw_rows in _chunks(frac.shape[0], self.side):
+            sampled = window[: (high - low) * self.span].view(high - low, self.span)
+            self.sample(self.views[0], rows[raw_rows], frac[low:high], sampled, (True, True))
+            torch.baddbmm(
+                constant[low:high], sampled[:, None, : self.length], gradient[low:high].transpose(1, 2),
+                beta=-1.0, out=out[low:high],
+            )  # fmt: skip
+
+
+def _prev_windows(
+    prev_image: _Windows, prev_gradient: _Windows, rows: torch.Tensor, frac: torch.Tensor, windows: torch.Tensor
+) -> torch.Tensor:
+    """Previous-frame windows into ``windows`` ``(N, 3, span)`` (intensity, d/dx, d/dy) and their products.
+
+    Returns ``(N, 3, 2)``: row 0 ``sum I grad I``, rows 1-2 the spatial gradient matrix ``G``, each chunk
+    summed while its windows are in cache. The gradients are zeroed in the junk column (:class:`_Workspace`),
+    so that every sum over a window ignores it. An axis on which every fraction is zero (grid or corner
+    points at the finest level) is copied rather than interpolated.
+    """
+    lerp = (bool(frac[:, 0].any()), bool(frac[:, 1].any()))
+    win, length = prev_image.win, prev_image.length
+    products = windows.new_empty(windows.shape[0], 3, 2)
+    for low, high, raw_rows in _chunks(frac.shape[0], prev_image.side):
+        part, part_rows, part_frac = windows[low:high], rows[raw_rows], frac[low:high]
+        prev_image.sample(prev_image.views[0], part_rows, part_frac, part[:, 0], lerp)
+        for channel, view in enumerate(prev_gradient.views, 1):
+            prev_gradient.sample(view, part_rows, part_frac, part[:, channel], lerp)
+        part[:, 1:].view(high - low, 2, win, win + 1)[..., win] = 0.0
+        torch.bmm(part[..., :length], part[:, 1:, :length].transpose(1, 2), out=products[low:high])
+    return products
 
 
 # a working set is compacted once less than this fraction of it still moves (until then stopped points are
@@ -355,7 +440,8 @@ def _track_level(
     """
     workspace = prev_image.workspace
     win = prev_image.win
-    area = win * win
+    span = win * (win + 1)  # a window as stored (:class:`_Workspace`); its last value is never written
+    length = span - 1
     half = (win - 1) / 2.0
     prev_corner = start - half
     usable = candidates & prev_image.inside(prev_corner.floor())
@@ -371,11 +457,11 @@ def _track_level(
     whole = top_left.floor()
     rows = prev_image.rows(prev_image.base(batch_index[index]), whole)
     frac = top_left - whole
-    windows = workspace.prev[: count * 3 * area].view(count, 3, area)
-    prev_image.sample(rows, frac, windows[:, :1], check_whole=True)
-    prev_gradient.sample(rows, frac, windows[:, 1:], check_whole=True)
-    gradient = windows[:, 1:]  # (n, 2, win^2); BLAS reads its transpose in place
-    matrix = gradient @ gradient.transpose(1, 2)  # (n, 2, 2)
+    windows = workspace.prev[: count * 3 * span].view(count, 3, span)
+    products = _prev_windows(prev_image, prev_gradient, rows, frac, windows)
+    windows = windows[..., :length]
+    gradient = windows[:, 1:]  # (n, 2, length), zero in the junk column
+    matrix = products[:, 1:]  # G, (n, 2, 2)
     a11, a12, a22 = matrix[:, 0, 0], matrix[:, 0, 1], matrix[:, 1, 1]
     det = a11 * a22 - a12 * a12
     min_eig = (a11 + a22 - torch.sqrt((a11 - a22) ** 2 + 4.0 * a12 * a12)) * (_GRADIENT_SCALE**2 / (2.0 * win * win))
@@ -386,51 +472,59 @@ def _track_level(
     count = keep.numel()
     if count == 0:
         return
-    constant = (windows[:, :1] @ gradient.transpose(1, 2))[keep]  # sum I grad I, (n, 1, 2)
+    constant = products[keep, :1]  # sum I grad I, (n, 1, 2)
     buffer = 0
-    target = workspace.gradient[buffer][: count * 2 * area].view(count, 2, area)
-    gradient = torch.index_select(gradient, 0, keep, out=target)
-    index, a11, a12, a22, det = index[keep], a11[keep], a12[keep], a22[keep], det[keep]
+    if count < good.numel():  # the common case, every point good, needs no copy
+        target = workspace.gradient[buffer][: count * 2 * span].view(count, 2, span)[..., :length]
+        gradient = torch.index_select(gradient, 0, keep, out=target)
+        index, a11, a12, a22, det = index[keep], a11[keep], a12[keep], a22[keep], det[keep]
     # step = -G^-1 b = b1 * inverse[:, 0] + b2 * inverse[:, 1] with G^-1 = [[a22, -a12], [-a12, a11]] / det,
     # times OpenCV's scale ratio
     step_scale = _INTENSITY_SCALE / _GRADIENT_SCALE
     inverse = torch.stack([-a22, a12, a12, -a11], -1).view(-1, 2, 2) * (step_scale / det).view(-1, 1, 1)
 
-    # Newton steps on a working set: stopped points are frozen (zero step) until the set is compacted
+    # Newton steps on a working set: stopped points are frozen (zero step) until the set is compacted. Most
+    # steps run on a few hundred points or fewer, where a step costs per operation rather than per point: the
+    # steps use few operations (a sum over a pair is an add of two columns, the window test one comparison
+    # of the whole set unless a window leaves the image), none of them changing a value.
     result = prev_corner[index] + displacement[index]  # top-left of the next-frame window, per kept point
     corner = result.clone()
     work = torch.arange(count, device=index.device)
     point_base = next_image.base(batch_index[index])
     last_step = torch.zeros_like(corner)
     live = torch.ones(count, dtype=torch.bool, device=index.device)
+    mismatch = constant.new_empty(count, 1, 2)  # b = sum (J - I) grad I per point
     eps2 = epsilon * epsilon
     for step in range(iterations):
         whole = corner.floor()
-        inside = next_image.inside(whole)
-        if not bool(inside.all()):
+        clamped = next_image.clamp(whole)
+        if not torch.equal(clamped, whole):  # a window leaves the padded image: that point stops (OpenCV)
+            inside = (clamped == whole).all(-1)
             if status is not None:
                 status[index[work[live & ~inside]]] = False
             live &= inside
-        sampled = workspace.next[: count * area].view(count, 1, area)
-        next_image.sample(next_image.rows(point_base, whole), corner - whole, sampled)
-        b = torch.baddbmm(constant, sampled, gradient.transpose(1, 2), beta=-1.0)  # (m, 1, 2)
-        delta = (b.transpose(1, 2) * inverse).sum(1) * live.unsqueeze(-1)
+        b = mismatch[:count]
+        next_image.mismatch(next_image.rows(point_base, clamped), corner - whole, gradient, constant, b)
+        product = b.transpose(1, 2) * inverse  # b_i inverse_ij, (m, 2, 2)
+        delta = torch.where(live.unsqueeze(-1), product[:, 0] + product[:, 1], 0.0)
         corner += delta
-        stopped = delta.square().sum(-1) <= eps2
+        square = delta * delta
+        stopped = square[:, 0] + square[:, 1] <= eps2
         if step > 0:
             oscillating = ((delta + last_step).abs() < _OSCILLATION).all(-1) & ~stopped
-            corner -= delta * (0.5 * oscillating).unsqueeze(-1)
-            stopped |= oscillating
+            if bool(oscillating.any()):
+                corner -= torch.where(oscillating.unsqueeze(-1), 0.5 * delta, 0.0)
+                stopped |= oscillating
         last_step = delta
         live &= ~stopped
-        remaining = int(live.sum())
+        remaining = int(live.count_nonzero())
         if remaining == 0:
             break
         if remaining < _COMPACT_BELOW * count:
             result[work] = corner
             keep = live.nonzero().squeeze(1)
             count, buffer = remaining, 1 - buffer
-            target = workspace.gradient[buffer][: count * 2 * area].view(count, 2, area)
+            target = workspace.gradient[buffer][: count * 2 * span].view(count, 2, span)[..., :length]
             gradient = torch.index_select(gradient, 0, keep, out=target)
             work, corner, point_base, last_step = work[keep], corner[keep], point_base[keep], last_step[keep]
             constant, inverse, live = constant[keep], inverse[keep], live[keep]
@@ -511,9 +605,10 @@ def pyramidal_lucas_kanade(
     for level in range(used, -1, -1):
         if level < used:
             displacement *= scales[level] / scales[level + 1]
-        prev_image = _Windows(prev_pyramid[level], True, win_size, workspace)
-        prev_gradient = _Windows(scharr_gradient(prev_pyramid[level]), False, win_size, workspace)
-        next_image = _Windows(next_pyramid[level], True, win_size, workspace)
+        # images with a reflect-101 border, the derivatives with a zero border, channel-major (_Windows)
+        prev_image = _Windows(_pad_reflect101(prev_pyramid[level], win_size).transpose(0, 1), win_size, workspace)
+        prev_gradient = _Windows(_padded_scharr(prev_pyramid[level], win_size), win_size, workspace)
+        next_image = _Windows(_pad_reflect101(next_pyramid[level], win_size).transpose(0, 1), win_size, workspace)
         level_start = (start + offset) * scales[level] - offset
         _track_level(
             prev_image, prev_gradient, next_image, batch_index, level_start, displacement, candidates,
