@@ -91,12 +91,12 @@ detection:                       # attention establishing (tracker.init: salienc
 likelihood:                      # particle weights, eqs. 3 and 12-16 (a gain of 0 leaves its term out)
   form: exponential              # exponential: exp(a F + b Sc - Tc) | product: F^a Sc^b exp(-Tc)
   object_gain: 40.0              # a: saliency inside the box (eq. 12)
-  spatial_gain: 0.0              # b: edges along the border (eq. 13)
+  spatial_gain: 10.0             # b: edges along the border (eq. 13)
   band: 2.0                      # half-width of the border band
   band_unit: pixels              # pixels | fraction (of min(w, h))
   edges: sobel                   # sobel | canny
-  displacement_gain: 0.0         # beta1: the move from the last box, relative to its size (eq. 14)
-  histogram_gain: 0.0            # beta2: chi2 between colour histograms of the box and the last box (eq. 14)
+  displacement_gain: 5.0         # beta1: the move from the last box, relative to its size (eq. 14)
+  histogram_gain: 60.0           # beta2: chi2 between colour histograms of the box and the last box (eq. 14)
   histogram_bins: 4              # per RGB channel
   histogram_stride: 2
 

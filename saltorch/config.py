@@ -229,12 +229,14 @@ class LikelihoodConfig:
 
     form: Literal["exponential", "product"] = "exponential"
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a: eq. 12, the saliency inside the box
-    spatial_gain: float = _bounded(0.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border
+    # the coherence gains: measured on the first 150 frames of the real clips from the true first box, eq. 12
+    # alone gives a mean AUC of 0.268, these 0.329
+    spatial_gain: float = _bounded(10.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border
     band: float = _bounded(2.0, 0.0, 1000.0)  # half-width of the border band (pixels, or a fraction of min(w, h))
     band_unit: Literal["pixels", "fraction"] = "pixels"
     edges: Literal["sobel", "canny"] = "sobel"
-    displacement_gain: float = _bounded(0.0, 0.0, 10_000.0)  # beta1: eq. 14, the box's move relative to its size
-    histogram_gain: float = _bounded(0.0, 0.0, 10_000.0)  # beta2: eq. 14, chi2 of the colour histograms
+    displacement_gain: float = _bounded(5.0, 0.0, 10_000.0)  # beta1: eq. 14, the box's move relative to its size
+    histogram_gain: float = _bounded(60.0, 0.0, 10_000.0)  # beta2: eq. 14, chi2 of the colour histograms
     histogram_bins: int = _bounded(4, 2, 16)  # per RGB channel, joint
     histogram_stride: int = _bounded(2, 1, 16)  # block side of the colour integral histogram, pixels
 
