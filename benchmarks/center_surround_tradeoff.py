@@ -30,13 +30,13 @@ from saltorch.features.histogram import (
     DEFAULT_WORKING_SIDE,
     center_surround_histogram,
 )
+from saltorch.metrics import max_f_measure as saliency_max_f
 
 ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD"
 # (working_side, stride, bins per channel; joint histograms): cheapest first
 SETTINGS = [(48, 2, 4), (64, 2, 4), (96, 2, 4), (64, 2, 8)]
 # L in 0..100, a and b about -128..127 but natural images stay well inside +-100
 LAB_RANGE = ((0.0, 100.0), (-100.0, 100.0), (-100.0, 100.0))
-BETA_SQUARED = 0.3
 
 
 def load_ecssd(count: int, long_side: int = 320) -> list[tuple[torch.Tensor, np.ndarray]]:
@@ -54,18 +54,9 @@ def load_ecssd(count: int, long_side: int = 320) -> list[tuple[torch.Tensor, np.
     return pairs
 
 
-def max_f_measure(saliency: np.ndarray, mask: np.ndarray, beta_squared: float = BETA_SQUARED) -> float:
-    """Largest F_beta over the thresholds t = 0..255 (salient: 8-bit map >= t) of one map against its mask."""
-    levels = np.clip(np.round(saliency * 255.0), 0, 255).astype(np.int64)
-    positives = np.bincount(levels[mask], minlength=256)
-    negatives = np.bincount(levels[~mask], minlength=256)
-    # pixels at level >= t, for every t: reversed cumulative sums
-    true_positive = np.cumsum(positives[::-1])[::-1].astype(np.float64)
-    false_positive = np.cumsum(negatives[::-1])[::-1].astype(np.float64)
-    precision = true_positive / np.maximum(true_positive + false_positive, 1.0)
-    recall = true_positive / max(int(mask.sum()), 1)
-    f_measure = (1 + beta_squared) * precision * recall / np.maximum(beta_squared * precision + recall, 1e-12)
-    return float(f_measure.max())
+def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:
+    """Largest F-measure (beta^2 = 0.3) over the 256 thresholds of the 8-bit map: saltorch.metrics' scorer."""
+    return saliency_max_f(torch.from_numpy(np.clip(saliency, 0.0, 1.0)), torch.from_numpy(mask))
 
 
 def to_field(image: torch.Tensor, colour: str) -> tuple[torch.Tensor, tuple]:
@@ -109,13 +100,14 @@ def main() -> None:
         print(f"| {working_side} | {stride} | {bins}^3 = {bins ** 3} | {single:.1f} | {batch:.1f} | "
               f"{scores['rgb']:.3f} | {scores['lab']:.3f} |", flush=True)
     print(
-        f"\ndefault: working_side={DEFAULT_WORKING_SIDE}, stride={DEFAULT_STRIDE}, bins={DEFAULT_BINS} (joint, "
+        f"\noperator default: working_side={DEFAULT_WORKING_SIDE}, stride={DEFAULT_STRIDE}, bins={DEFAULT_BINS} (joint, "
         f"{DEFAULT_BINS ** 3} bins on a colour image). It sits well inside the 20 ms budget per 320x240 frame and "
         "scores within a few hundredths of the 96-px setting at about half its cost; 48 px saves a third of the "
         "time and loses as much. Finer bins (8^3 = 512) cost several times more and score lower, not higher: at "
         "64 px a rectangle holds tens to hundreds of pixels, too few to fill 512 bins, so its histograms are noise. "
         "(A stride of 1 instead of 2 costs 2-3x for 0.01 or less on this sample.) The field matters more "
-        "than any of these: Lab scores above RGB at every setting."
+        "than any of these: Lab scores above RGB at every setting. The tracker's config uses Lab at 80 px: "
+        "in the fused map on 100 ECSSD images, 80 px adds 0.008 max F over 64 px for about 3 ms."
     )
 
 

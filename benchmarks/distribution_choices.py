@@ -21,10 +21,10 @@ import torch
 from kornia.color import rgb_to_lab
 
 from saltorch.features.distribution import color_spatial_distribution, gmm_spatial_distribution
+from saltorch.metrics import max_f_measure as saliency_max_f
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "saliency" / "ECSSD"
 LONG_SIDE = 320
-BETA_SQUARED = 0.3
 
 
 def load_ecssd(count: int) -> list[tuple[torch.Tensor, np.ndarray]]:
@@ -44,18 +44,8 @@ def load_ecssd(count: int) -> list[tuple[torch.Tensor, np.ndarray]]:
 
 
 def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:
-    """Maximum over the 256 thresholds of the 8-bit map of F_beta (beta^2 = 0.3)."""
-    levels = np.round(saliency * 255.0).astype(np.int64).ravel()
-    positive = mask.ravel()
-    # counts of foreground / background pixels at each level, then "map8 >= t" = a reversed cumulative sum
-    fg_hist = np.bincount(levels[positive], minlength=256)
-    bg_hist = np.bincount(levels[~positive], minlength=256)
-    true_pos = np.cumsum(fg_hist[::-1])[::-1].astype(np.float64)
-    false_pos = np.cumsum(bg_hist[::-1])[::-1].astype(np.float64)
-    precision = true_pos / np.maximum(true_pos + false_pos, 1.0)
-    recall = true_pos / max(int(positive.sum()), 1)
-    f_beta = (1 + BETA_SQUARED) * precision * recall / np.maximum(BETA_SQUARED * precision + recall, 1e-12)
-    return float(f_beta.max())
+    """Largest F-measure (beta^2 = 0.3) over the 256 thresholds of the 8-bit map: saltorch.metrics' scorer."""
+    return saliency_max_f(torch.from_numpy(np.clip(saliency, 0.0, 1.0)), torch.from_numpy(mask))
 
 
 def score(
