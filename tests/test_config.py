@@ -83,3 +83,34 @@ def test_missing_and_malformed_files(tmp_path):
     scalar.write_text("3\n")
     with pytest.raises(ConfigError, match="mapping"):
         load_config(scalar)
+
+
+@pytest.mark.parametrize(
+    "name, key, value",
+    [
+        ("static_only", "fusion.selection", "static"),
+        ("motion_only", "fusion.selection", "motion"),
+        ("no_spatial_coherence", "likelihood.spatial_gain", 0.0),
+        ("no_temporal_coherence", "likelihood.histogram_gain", 0.0),
+        ("fixed_weights", "fusion.weighting", "fixed"),
+        ("gmm_distribution", "features.distribution.method", "gmm"),
+    ],
+)
+def test_variant_configs_change_one_thing(name, key, value):
+    import dataclasses
+
+    variant = load_config(REPO / "configs" / f"{name}.yaml")
+    node = variant
+    for part in key.split("."):
+        node = getattr(node, part)
+    assert node == value
+
+    def flat(config, prefix=""):
+        out = {}
+        for field in dataclasses.fields(config):
+            item = getattr(config, field.name)
+            out.update(flat(item, f"{prefix}{field.name}.") if dataclasses.is_dataclass(item) else {prefix + field.name: item})
+        return out
+
+    changed = {k for k, v in flat(variant).items() if flat(Config())[k] != v}
+    assert changed and all(k.startswith(key.rsplit(".", 1)[0]) for k in changed), changed

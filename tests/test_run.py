@@ -131,3 +131,12 @@ def test_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         main([DEFAULT, "--quiet", f"output.dir={tmp_path}", "data.synthetic.frames=4", "output.video=false"])
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("variant", ["static_only", "motion_only", "no_spatial_coherence", "no_temporal_coherence",
+                                     "fixed_weights", "gmm_distribution"])
+def test_ablation_configs_run(tmp_path, variant):
+    config = str(REPO / "configs" / f"{variant}.yaml")
+    assert main([config, "--quiet", f"output.dir={tmp_path}", "data.synthetic.frames=6", "output.video=false"]) == 0
+    metrics = json.loads((tmp_path / "synthetic-moving_object-s0" / "metrics.json").read_text())
+    assert metrics["frames"] == 6 and metrics["auc"] is not None
