@@ -120,13 +120,13 @@ def track_clip(config: Config, show_progress: bool = True) -> tuple[Path, dict]:
 
 
 def _summary(folder: Path, metrics: dict) -> str:
-    def show(key: str, fmt: str) -> str:
+    def show(key: str, fmt: str, unit: str = "") -> str:
         value = metrics.get(key)
-        return "n/a" if value is None else format(value, fmt)
+        return "n/a" if value is None else format(value, fmt) + unit
 
     return (
         f"{metrics['clip']}: {metrics['frames']} frames, AUC {show('auc', '.3f')}, "
-        f"precision@20 {show('precision_20', '.3f')}, centre error {show('center_error', '.1f')} px, "
+        f"precision@20 {show('precision_20', '.3f')}, centre error {show('center_error', '.1f', ' px')}, "
         f"{show('fps', '.1f')} fps -> {folder}"
     )
 
