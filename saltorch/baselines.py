@@ -1,0 +1,128 @@
+"""Comparison trackers behind the tracker's interface: OpenCV's CSRT, KCF and MIL, and the classic mean-shift
+and CamShift on a hue back-projection (Comaniciu et al. 2003, the paper's Fig. 5 comparison).
+
+Each is ``init(frame, box)`` then ``step(frame) -> box`` on ``(3, H, W)`` RGB frames in [0, 1] with
+``(x, y, w, h)`` 0-based boxes, and ``run(clip, init_box)`` for a whole clip. When a tracker reports a failure
+it keeps its last box (the OTB toolkits' convention for trackers without a "lost" state), so every frame has
+a box.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+import torch
+
+from saltorch.errors import ConfigError
+
+
+def _bgr(frame: torch.Tensor) -> np.ndarray:
+    """``(3, H, W)`` float RGB in [0, 1] -> ``(H, W, 3)`` uint8 BGR, as OpenCV wants."""
+    rgb = (frame.detach().clamp(0, 1) * 255).round().byte().permute(1, 2, 0).cpu().numpy()
+    return np.ascontiguousarray(rgb[..., ::-1])
+
+
+def _int_box(box: torch.Tensor, frame_size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """A float box as OpenCV's integer rectangle, inside the frame and at least 1 px."""
+    height, width = frame_size
+    x, y, w, h = (float(v) for v in box)
+    left, top = int(np.clip(round(x), 0, width - 1)), int(np.clip(round(y), 0, height - 1))
+    right, bottom = int(np.clip(round(x + w), left + 1, width)), int(np.clip(round(y + h), top + 1, height))
+    return left, top, right - left, bottom - top
+
+
+class OpenCVTracker:
+    """One of OpenCV's learned-appearance trackers (``cv2.TrackerCSRT_create`` and the like)."""
+
+    def __init__(self, create: Callable[[], object]) -> None:
+        self._create = create
+        self._tracker = None
+        self._box: torch.Tensor | None = None
+
+    def init(self, frame: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
+        image = _bgr(frame)
+        self._tracker = self._create()
+        self._tracker.init(image, _int_box(box, image.shape[:2]))
+        self._box = torch.as_tensor(box, dtype=torch.float32).clone()
+        return self._box
+
+    def step(self, frame: torch.Tensor) -> torch.Tensor:
+        if self._tracker is None:
+            raise RuntimeError("step called before init")
+        ok, found = self._tracker.update(_bgr(frame))
+        if ok:
+            self._box = torch.tensor(found, dtype=torch.float32)
+        return self._box
+
+
+class HueMeanShift:
+    """Mean-shift (``camshift=False``) or CamShift on the back-projection of the first box's hue histogram.
+
+    Pixels too dark or too grey for a reliable hue (value < 32 or saturation < 60 of 255, as in OpenCV's
+    CamShift sample) are left out of the histogram.
+    """
+
+    def __init__(self, camshift: bool = False, bins: int = 16, iterations: int = 10, epsilon: float = 1.0) -> None:
+        self.camshift, self.bins = camshift, bins
+        self.criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, epsilon)
+        self._histogram: np.ndarray | None = None
+        self._window: tuple[int, int, int, int] | None = None
+
+    def init(self, frame: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
+        hsv = cv2.cvtColor(_bgr(frame), cv2.COLOR_BGR2HSV)
+        self._window = _int_box(box, hsv.shape[:2])
+        x, y, w, h = self._window
+        region = hsv[y : y + h, x : x + w]
+        valid = cv2.inRange(region, (0, 60, 32), (180, 255, 255))
+        histogram = cv2.calcHist([region], [0], valid, [self.bins], [0, 180])
+        self._histogram = cv2.normalize(histogram, None, 0, 255, cv2.NORM_MINMAX)
+        return torch.tensor(self._window, dtype=torch.float32)
+
+    def step(self, frame: torch.Tensor) -> torch.Tensor:
+        if self._histogram is None:
+            raise RuntimeError("step called before init")
+        hsv = cv2.cvtColor(_bgr(frame), cv2.COLOR_BGR2HSV)
+        projection = cv2.calcBackProject([hsv], [0], self._histogram, [0, 180], 1)
+        projection &= cv2.inRange(hsv, (0, 60, 32), (180, 255, 255))
+        if self.camshift:
+            _, window = cv2.CamShift(projection, self._window, self.criteria)
+            if window[2] > 0 and window[3] > 0:  # CamShift collapses to an empty window on an empty projection
+                self._window = tuple(int(v) for v in window)
+        else:
+            _, window = cv2.meanShift(projection, self._window, self.criteria)
+            self._window = tuple(int(v) for v in window)
+        return torch.tensor(self._window, dtype=torch.float32)
+
+
+BASELINES: dict[str, Callable[[], object]] = {
+    "csrt": lambda: OpenCVTracker(cv2.TrackerCSRT_create),
+    "kcf": lambda: OpenCVTracker(cv2.TrackerKCF_create),
+    "mil": lambda: OpenCVTracker(cv2.TrackerMIL_create),
+    "meanshift": lambda: HueMeanShift(camshift=False),
+    "camshift": lambda: HueMeanShift(camshift=True),
+}
+
+
+def make_baseline(name: str):
+    """A fresh comparison tracker by name (a key of :data:`BASELINES`)."""
+    if name not in BASELINES:
+        raise ConfigError(f"baseline: got {name!r}, allowed: {', '.join(BASELINES)}")
+    return BASELINES[name]()
+
+
+def run_baseline(name: str, clip, init_box: torch.Tensor) -> tuple[torch.Tensor, list[float]]:
+    """Track a whole clip with a comparison tracker from ``init_box`` ``(4,)``.
+
+    Returns:
+        ``(T, 4)`` boxes and the seconds each frame took.
+    """
+    tracker = make_baseline(name)
+    boxes, seconds = [], []
+    for index, frame in enumerate(clip.frames()):
+        started = time.perf_counter()
+        boxes.append(tracker.init(frame, init_box) if index == 0 else tracker.step(frame))
+        seconds.append(time.perf_counter() - started)
+    return torch.stack(boxes), seconds

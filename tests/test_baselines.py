@@ -1,0 +1,39 @@
+import pytest
+import torch
+
+from saltorch.baselines import BASELINES, _int_box, make_baseline, run_baseline
+from saltorch.data import SyntheticClip
+from saltorch.errors import ConfigError
+from saltorch.metrics import iou, success_auc
+
+
+@pytest.fixture(scope="module")
+def clip():
+    return SyntheticClip("moving_object", seed=3, frames=30)
+
+
+@pytest.mark.parametrize("name", sorted(BASELINES))
+def test_baselines_follow_a_salient_object(clip, name):
+    boxes, seconds = run_baseline(name, clip, clip.groundtruth[0])
+    assert boxes.shape == (30, 4) and len(seconds) == 30 and torch.isfinite(boxes).all()
+    assert iou(boxes[0], clip.groundtruth[0]).item() > 0.95  # frame 1 is the start box (integer pixels)
+    assert success_auc(boxes, clip.groundtruth) > 0.6  # measured 0.83 (MIL) to 0.95 (mean-shift) on 40 frames
+
+
+def test_int_box_stays_inside_the_frame():
+    assert _int_box(torch.tensor([-5.0, 2.4, 20.0, 10.6]), (20, 30)) == (0, 2, 15, 11)
+    assert _int_box(torch.tensor([29.7, 19.9, 5.0, 5.0]), (20, 30)) == (29, 19, 1, 1)
+
+
+def test_camshift_keeps_its_box_when_the_colour_disappears(clip):
+    tracker = make_baseline("camshift")
+    tracker.init(clip.frame(0), clip.groundtruth[0])
+    box = tracker.step(torch.full((3, 240, 320), 0.5))  # a grey frame: nothing to back-project
+    assert torch.isfinite(box).all() and box[2] > 0 and box[3] > 0
+
+
+def test_errors():
+    with pytest.raises(ConfigError, match="baseline: got 'nope', allowed: csrt"):
+        make_baseline("nope")
+    with pytest.raises(RuntimeError, match="before init"):
+        make_baseline("kcf").step(torch.zeros(3, 8, 8))
