@@ -26,3 +26,47 @@ def test_fig3_distribution(tmp_path, capsys, blob_images):
 def test_fig3_bad_folder_is_one_line(tmp_path, capsys):
     assert load_script("fig3_distribution").main(["--images", str(tmp_path / "x"), "--out", str(tmp_path / "o")]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def clip_folders(root, count=2, frames=6):
+    """Folders of a red square moving on grey texture, with OTB ground truth."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    for k in range(count):
+        folder = root / f"clip{k}"
+        (folder / "img").mkdir(parents=True)
+        lines = []
+        for i in range(frames):
+            image = cv2.GaussianBlur(rng.integers(90, 150, (60, 80, 1)).astype(np.uint8), (0, 0), 2)
+            image = np.repeat(image[..., None], 3, axis=2)
+            x, y = 20 + 2 * i, 18 + k
+            image[y : y + 16, x : x + 16] = (30, 30, 220)
+            cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), image)
+            lines.append(f"{x + 1},{y + 1},16,16")
+        (folder / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def test_compare_trackers_writes_tables_and_resumes(tmp_path, capsys):
+    clips = clip_folders(tmp_path / "clips")
+    out = tmp_path / "out"
+    script = load_script("compare_trackers")
+    args = ["--clips", str(clips), "--out", str(out), "--trackers", "saltorch,csrt,camshift", "output.video=false"]
+    assert script.main(args) == 0
+    table = (out / "table.csv").read_text().splitlines()
+    assert table[0] == "tracker,clip,auc,precision_20,fps" and len(table) == 1 + 3 * 2
+    assert all(float(line.split(",")[2]) > 0.3 for line in table[1:])  # a plain square: every tracker follows
+    assert "AUC / CSRT's" in (out / "table.md").read_text()
+    boxes = out / "csrt" / "clip0.txt"
+    stamp = boxes.stat().st_mtime_ns
+    assert script.main(args) == 0 and boxes.stat().st_mtime_ns == stamp  # finished clips are kept, not redone
+
+
+def test_compare_trackers_bad_tracker_is_one_line(tmp_path, capsys):
+    clips = clip_folders(tmp_path / "clips", count=1)
+    assert load_script("compare_trackers").main(["--clips", str(clips), "--out", str(tmp_path / "o"),
+                                                 "--trackers", "saltorch,nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--trackers: unknown ['nope']" in err
