@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import argparse
 import platform
-from pathlib import Path
 
-import cv2
 import kornia
 import numpy as np
 import torch
@@ -31,27 +29,12 @@ from saltorch.features.histogram import (
     center_surround_histogram,
 )
 from saltorch.metrics import max_f_measure as saliency_max_f
+from ecssd import ECSSD, load_ecssd  # benchmarks/ecssd.py, beside this script
 
-ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD"
 # (working_side, stride, bins per channel; joint histograms): cheapest first
 SETTINGS = [(48, 2, 4), (64, 2, 4), (96, 2, 4), (64, 2, 8)]
 # L in 0..100, a and b about -128..127 but natural images stay well inside +-100
 LAB_RANGE = ((0.0, 100.0), (-100.0, 100.0), (-100.0, 100.0))
-
-
-def load_ecssd(count: int, long_side: int = 320) -> list[tuple[torch.Tensor, np.ndarray]]:
-    """The first ``count`` (image (1, 3, H, W) RGB in [0, 1], mask (H, W) bool) pairs, long side ``long_side``."""
-    pairs = []
-    for image_path in sorted((ECSSD / "images").glob("*.jpg"))[:count]:
-        image = cv2.cvtColor(cv2.imread(str(image_path)), cv2.COLOR_BGR2RGB)
-        mask = cv2.imread(str(ECSSD / "masks" / f"{image_path.stem}.png"), cv2.IMREAD_GRAYSCALE)
-        height, width = image.shape[:2]
-        scale = long_side / max(height, width)
-        size = (round(width * scale), round(height * scale))
-        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-        mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST) > 127
-        pairs.append((torch.from_numpy(image).permute(2, 0, 1)[None].float() / 255.0, mask))
-    return pairs
 
 
 def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:

@@ -13,34 +13,16 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
-from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from kornia.color import rgb_to_lab
 
 from saltorch.features.distribution import color_spatial_distribution, gmm_spatial_distribution
 from saltorch.metrics import max_f_measure as saliency_max_f
+from ecssd import load_ecssd  # benchmarks/ecssd.py, beside this script
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "saliency" / "ECSSD"
 LONG_SIDE = 320
-
-
-def load_ecssd(count: int) -> list[tuple[torch.Tensor, np.ndarray]]:
-    """(image (1, 3, H, W) RGB in [0, 1], mask (H, W) bool) pairs at long side 320."""
-    pairs = []
-    for image_path in sorted((DATA / "images").glob("*.jpg"))[:count]:
-        bgr = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
-        mask = cv2.imread(str(DATA / "masks" / f"{image_path.stem}.png"), cv2.IMREAD_GRAYSCALE)
-        height, width = bgr.shape[:2]
-        scale = LONG_SIDE / max(height, width)
-        size = (round(width * scale), round(height * scale))
-        bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
-        mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST) > 127
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        pairs.append((torch.from_numpy(rgb).permute(2, 0, 1).float().div(255.0).unsqueeze(0), mask))
-    return pairs
 
 
 def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:
@@ -161,7 +143,7 @@ def main() -> None:
     parser.add_argument("--images", type=int, default=30)
     parser.add_argument("--quick", action="store_true", help="fewer working sides")
     args = parser.parse_args()
-    data = load_ecssd(args.images)
+    data = load_ecssd(args.images, LONG_SIDE)
     print(f"ECSSD: {len(data)} images, long side {LONG_SIDE}; torch threads {torch.get_num_threads()}")
     print(f"{'variant':<58s} {'max-F':>6s} {'MAE':>6s} {'ms/frame':>8s}")
     with torch.no_grad():

@@ -32,7 +32,7 @@ from saltorch.features.distribution import color_spatial_distribution, gmm_spati
 from saltorch.features.flow import motion_field
 from saltorch.features.histogram import DEFAULT_ASPECT_RATIOS, DEFAULT_SIZES, center_surround_histogram
 from saltorch.features.integral import box_sum, integral_image
-from saltorch.features.utils import check_field, min_max_normalize
+from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
 FeatureOperator = Callable[[torch.Tensor], torch.Tensor]
 
@@ -63,17 +63,6 @@ def fuse_maps(maps: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return min_max_normalize(fused)
 
 
-def shrink_to(frames: torch.Tensor, working_side: int | None) -> torch.Tensor:
-    """Frames ``(B, C, H, W)`` shrunk by area averaging so the long side is at most ``working_side`` (never
-    enlarged; ``None`` keeps them)."""
-    height, width = frames.shape[-2:]
-    if working_side is None or max(height, width) <= working_side:
-        return frames
-    scale = working_side / max(height, width)
-    size = (max(1, round(height * scale)), max(1, round(width * scale)))
-    return F.interpolate(frames, size=size, mode="area")
-
-
 class ColourFeature:
     """A static feature operator that reads the frames in one colour space at a working size.
 
@@ -86,7 +75,7 @@ class ColourFeature:
         self.operator, self.space, self.working_side = operator, space, working_side
 
     def prepare(self, frames: torch.Tensor) -> torch.Tensor:
-        return to_color_space(shrink_to(frames, self.working_side), self.space)
+        return to_color_space(shrink_to_side(frames, self.working_side), self.space)
 
     def finish(self, field: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         maps = self.operator(field)
@@ -396,28 +385,13 @@ class _GatedOperator:
         return maps.new_zeros(batch, 1, height, width).index_copy(0, index, maps)
 
 
-def _shrink(field: torch.Tensor, working_side: int | None) -> torch.Tensor:
-    """Area-average ``field`` so its long side is ``working_side``; never enlarges; differentiable."""
-    height, width = field.shape[-2:]
-    if working_side is None or max(height, width) <= working_side:
-        return field
-    scale = working_side / max(height, width)
-    size = (max(1, round(height * scale)), max(1, round(width * scale)))
-    factor = height // size[0]
-    if size[0] * factor == height and size[1] * factor == width:  # integer factor: the same mean, ~10x faster
-        return F.avg_pool2d(field, factor)
-    return F.interpolate(field, size=size, mode="area")
-
-
 def _motion_contrast(settings) -> FeatureOperator:
-    levels, window, side = settings.contrast_levels, settings.contrast_window, settings.contrast_working_side
-
-    def operator(field: torch.Tensor) -> torch.Tensor:
-        maps = multi_scale_contrast(_shrink(field, side), levels=levels, window=window)
-        if maps.shape[-2:] != field.shape[-2:]:
-            maps = F.interpolate(maps, size=field.shape[-2:], mode="bilinear", align_corners=False)
-        return maps
-
+    operator = partial(
+        multi_scale_contrast,
+        levels=settings.contrast_levels,
+        window=settings.contrast_window,
+        working_side=settings.contrast_working_side,
+    )
     return _GatedOperator(operator, settings.min_relative_motion)
 
 

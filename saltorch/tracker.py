@@ -37,7 +37,7 @@ from saltorch.fusion import (
     fuse_maps,
     select_features,
 )
-from saltorch.likelihood import BoxScorer, integral_image, object_description
+from saltorch.likelihood import BoxScorer, object_description
 
 ESTABLISHING, FOLLOWING, SEARCHING = "establishing", "following", "searching"
 
@@ -267,8 +267,9 @@ class SalientTracker:
         fused, feature_set, weights = self.fuse(analysis, None)
         self._start_filter(box)
         self._previous_histogram = None
-        self._remember(frame, box, self._scorer(fused, frame))
-        score = object_description(integral_image(fused**2), box.view(1, 1, 4)).item()
+        scorer = self._scorer(fused, frame)
+        self._remember(frame, box, scorer)
+        score = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
         return TrackStep(box.cpu(), score, ESTABLISHING, feature_set, weights)
 
     def _start_filter(self, box: torch.Tensor) -> None:
@@ -300,7 +301,7 @@ class SalientTracker:
         fused, feature_set, weights = self.fuse(analysis, self._previous_box)
         scorer = self._scorer(fused, frame)
         box = self.filter.step(scorer)
-        value = object_description(integral_image(fused**2), box.view(1, 1, 4)).item()
+        value = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
         self._remember(frame, box[0], scorer)
         return TrackStep(box[0].cpu(), value, FOLLOWING, feature_set, weights)
 

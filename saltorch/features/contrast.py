@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from saltorch.features.utils import check_field, min_max_normalize
+from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
 # pyramid levels stop before a side would drop under this: a 3x3 neighbourhood needs some pixels
 _MIN_LEVEL_SIDE = 4
@@ -117,8 +117,7 @@ def multi_scale_contrast(
         raise ValueError(f"working_side: expected >= 1 or None, got {working_side}")
     height, width = field.shape[-2:]
     if working_side is not None and max(height, width) > working_side:
-        scale = working_side / max(height, width)
-        small = F.interpolate(field, size=(max(1, round(height * scale)), max(1, round(width * scale))), mode="area")
+        small = shrink_to_side(field, working_side)
         shrunk = multi_scale_contrast(small, levels, window, normalize=False)
         total = F.interpolate(shrunk, size=(height, width), mode="bilinear", align_corners=False)
         return min_max_normalize(total) if normalize else total

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from saltorch.features.segmentation import _check_image, graph_segmentation, segment_mean_colours
-from saltorch.features.utils import check_field, min_max_normalize
+from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
 # spread span (or variance span) over colours / components below this counts as "all the same": a zero map
 _FLAT_SPAN = 1e-6
@@ -45,19 +45,6 @@ SCORE_MODES = ("inverse", "complement")
 def _check_positive_int(value: int, name: str, minimum: int = 1) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
-
-
-def _resize_long_side(field: torch.Tensor, working_side: int | None) -> torch.Tensor:
-    """Shrink (area average, differentiable) so the long side is ``working_side``; never enlarges."""
-    if working_side is None:
-        return field
-    height, width = field.shape[-2:]
-    long_side = max(height, width)
-    if long_side <= working_side:
-        return field
-    scale = working_side / long_side
-    size = (max(1, round(height * scale)), max(1, round(width * scale)))
-    return F.interpolate(field, size=size, mode="area")
 
 
 def _normalised_coordinates(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -291,7 +278,7 @@ def color_spatial_distribution(
     if image.numel() == 0:
         return image.new_zeros(batch, 1, height, width)
     with torch.no_grad():
-        working = _resize_long_side(image, working_side)
+        working = shrink_to_side(image, working_side)
         labels = graph_segmentation(working, sigma, k, min_size, per_channel)
         mean_colours = segment_mean_colours(working, labels)
         index = palette_index(mean_colours, palette_levels)
@@ -491,7 +478,7 @@ def fit_gmm(
     _check_gmm_arguments(components, iterations, working_side)
     if field.numel() == 0:
         raise ValueError(f"field: expected at least one pixel, got {tuple(field.shape)}")
-    return _fit_gmm(_resize_long_side(field, working_side), components, iterations, generator)
+    return _fit_gmm(shrink_to_side(field, working_side), components, iterations, generator)
 
 
 def _check_gmm_arguments(components: int, iterations: int, working_side: int | None) -> None:
@@ -597,7 +584,7 @@ def gmm_spatial_distribution(
     batch, _, height, width = field.shape
     if field.numel() == 0:
         return field.new_zeros(batch, 1, height, width)
-    working = _resize_long_side(field, working_side)
+    working = shrink_to_side(field, working_side)
     mixture = _fit_gmm(working, components, iterations, generator)
     resp = _responsibilities(field if full_resolution else working, mixture)
     component_score = _component_scores(resp, center_weighting)  # (B, K)

@@ -41,7 +41,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from saltorch.features.utils import check_field, min_max_normalize
+from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 from saltorch.features.integral import integral_image
 
 # [Liu07]: rectangle side 0.1 .. 0.7 of min(W, H), aspect ratios {0.5, 0.75, 1, 1.5, 2}
@@ -351,13 +351,6 @@ def _device_geometry(
     return {key: value.to(device) for key, value in geometry.items()}
 
 
-def _working_size(height: int, width: int, working_side: int | None) -> tuple[int, int]:
-    if working_side is None or max(height, width) <= working_side:
-        return height, width  # never upsample: it adds cost and no information
-    scale = working_side / max(height, width)
-    return max(1, round(height * scale)), max(1, round(width * scale))
-
-
 def center_surround_histogram(
     field: torch.Tensor,
     *,
@@ -426,10 +419,8 @@ def center_surround_histogram(
     if field.numel() == 0:
         return field.new_zeros(batch, 1, height, width)
 
-    work_height, work_width = _working_size(height, width, working_side)
-    working = field.to(compute_dtype)
-    if (work_height, work_width) != (height, width):
-        working = F.interpolate(working, size=(work_height, work_width), mode="area")
+    working = shrink_to_side(field.to(compute_dtype), working_side)
+    work_height, work_width = working.shape[-2:]
 
     indices = _quantize(working, bins, value_table, mode)
     if mode == "per_channel":

@@ -1,8 +1,9 @@
-"""Helpers every feature operator shares: input checks and per-frame min-max normalisation."""
+"""Helpers every feature operator shares: input checks, per-frame min-max normalisation, the working size."""
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 
 
 def check_field(field: torch.Tensor, name: str = "field") -> None:
@@ -33,3 +34,28 @@ def min_max_normalize(maps: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
     span = flat.max(dim=-1, keepdim=True).values - low
     scaled = (flat - low) / span.clamp(min=eps)
     return torch.where(span > eps, scaled, torch.zeros_like(scaled)).view_as(maps)
+
+
+def working_size(height: int, width: int, working_side: int | None) -> tuple[int, int]:
+    """``(h, w)`` of a ``height x width`` field shrunk so its long side is at most ``working_side`` (never
+    enlarged: that adds cost and no information; ``None`` keeps the size)."""
+    if working_side is None or max(height, width) <= working_side:
+        return height, width
+    scale = working_side / max(height, width)
+    return max(1, round(height * scale)), max(1, round(width * scale))
+
+
+def shrink_to_side(field: torch.Tensor, working_side: int | None) -> torch.Tensor:
+    """``(B, C, H, W)`` area-averaged to :func:`working_size`; differentiable.
+
+    An integer factor goes through ``avg_pool2d``: bit-identical to area interpolation there, and about 10x
+    faster on the CPU.
+    """
+    height, width = field.shape[-2:]
+    size = working_size(height, width, working_side)
+    if size == (height, width):
+        return field
+    factor = height // size[0]
+    if size[0] * factor == height and size[1] * factor == width:
+        return F.avg_pool2d(field, factor)
+    return F.interpolate(field, size=size, mode="area")
