@@ -87,16 +87,12 @@ class ColourFeature:
         return self.finish(self.prepare(frames), tuple(frames.shape[-2:]))
 
 
-def _in_color_space(operator: FeatureOperator, space: str, working_side: int | None = None) -> ColourFeature:
-    return ColourFeature(operator, space, working_side)
-
-
 def _contrast(features) -> FeatureOperator:
     settings = features.contrast
     operator = partial(
         multi_scale_contrast, levels=settings.levels, window=settings.window, working_side=settings.working_side
     )
-    return _in_color_space(operator, settings.color_space, settings.working_side)
+    return ColourFeature(operator, settings.color_space, settings.working_side)
 
 
 def _center_surround(features) -> FeatureOperator:
@@ -111,7 +107,7 @@ def _center_surround(features) -> FeatureOperator:
         stride=settings.stride,
         working_side=settings.working_side,
     )
-    return _in_color_space(operator, settings.color_space, settings.working_side)
+    return ColourFeature(operator, settings.color_space, settings.working_side)
 
 
 def _distribution_segmentation(features) -> FeatureOperator:
@@ -128,7 +124,7 @@ def _distribution_segmentation(features) -> FeatureOperator:
         score=settings.score,
         center_weighting=settings.center_weighting,
     )
-    return _in_color_space(operator, "rgb")  # the paper segments the R, G and B channels
+    return ColourFeature(operator, "rgb")  # the paper segments the R, G and B channels
 
 
 def _distribution_gmm(features) -> FeatureOperator:
@@ -140,7 +136,7 @@ def _distribution_gmm(features) -> FeatureOperator:
         center_weighting=settings.center_weighting,
         working_side=settings.working_side,
     )
-    return _in_color_space(operator, settings.color_space, settings.working_side)
+    return ColourFeature(operator, settings.color_space, settings.working_side)
 
 
 def _distribution(features) -> FeatureOperator:
