@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from saltorch.features.flow import (
     LucasKanade,
@@ -311,3 +312,14 @@ def test_motion_field_of_a_translation():
     tracked_again, _ = LucasKanade()(prev, next, points)
     assert torch.allclose(tracked_again, tracked)
     assert torch.allclose(SplatFlow(sigma=6.0)(tracked, tracked - points, status, (96, 128)), field)
+
+
+def test_max_filter_matches_max_pool_on_cpu_and_the_separable_path():
+    from saltorch.features.flow import _max_filter
+
+    images = torch.rand(3, 17, 23)
+    images[0, 4, 5] = 5.0  # a lone peak spreads to its whole neighbourhood, clipped at the border
+    for size in (3, 5, 9):
+        expected = F.max_pool2d(images.unsqueeze(1), size, stride=1, padding=size // 2).squeeze(1)
+        assert torch.equal(_max_filter(images, size), expected)  # OpenCV's dilation
+        assert torch.equal(_max_filter(images.double(), size), expected.double())  # the torch path
