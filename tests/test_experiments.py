@@ -53,15 +53,17 @@ def test_compare_trackers_writes_tables_and_resumes(tmp_path, capsys):
     clips = clip_folders(tmp_path / "clips")
     out = tmp_path / "out"
     script = load_script("compare_trackers")
-    args = ["--clips", str(clips), "--out", str(out), "--trackers", "saltorch,csrt,camshift", "output.video=false"]
+    args = ["--clips", str(clips), "--out", str(out), "--trackers", "saltorch,csrt,camshift", "--quiet"]
     assert script.main(args) == 0
-    table = (out / "table.csv").read_text().splitlines()
-    assert table[0] == "tracker,clip,auc,precision_20,fps" and len(table) == 1 + 3 * 2
+    table = (out / "summary.csv").read_text().splitlines()
+    assert table[0] == "tracker,clip,auc,precision_20,center_error,fps" and len(table) == 1 + 3 * 2
     assert all(float(line.split(",")[2]) > 0.3 for line in table[1:])  # a plain square: every tracker follows
-    assert "AUC / CSRT's" in (out / "table.md").read_text()
+    ratios = (out / "table.md").read_text()
+    assert "AUC / CSRT's" in ratios and "| csrt |" in ratios and "| 1.00 |" in ratios
     boxes = out / "csrt" / "clip0.txt"
     stamp = boxes.stat().st_mtime_ns
     assert script.main(args) == 0 and boxes.stat().st_mtime_ns == stamp  # finished clips are kept, not redone
+    assert (out / "summary.csv").read_text().splitlines()[1:] and (out / "success.png").stat().st_size > 0
 
 
 def test_compare_trackers_bad_tracker_is_one_line(tmp_path, capsys):
@@ -69,4 +71,4 @@ def test_compare_trackers_bad_tracker_is_one_line(tmp_path, capsys):
     assert load_script("compare_trackers").main(["--clips", str(clips), "--out", str(tmp_path / "o"),
                                                  "--trackers", "saltorch,nope"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--trackers: unknown ['nope']" in err
+    assert err.count("\n") == 1 and "--trackers: unknown tracker 'nope'" in err

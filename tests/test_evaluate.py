@@ -1,0 +1,330 @@
+"""The evaluation runner: trackers on clip folders, scored, resumable, parallel, and every bad input handled."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+import saltorch.evaluate as evaluation
+from saltorch.data import SyntheticClip, read_groundtruth, write_groundtruth
+from saltorch.errors import SaltorchError
+from saltorch.evaluate import (
+    FAILED,
+    SCORED,
+    SKIPPED,
+    UNSCORED,
+    Row,
+    evaluate_trackers,
+    main,
+    plan_jobs,
+    resolve_tracker,
+    summarise,
+)
+from saltorch.metrics import evaluate
+
+FAST = ["tracker.particles=30", "flow.backend=opencv"]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def write_clip(folder, scenario="moving_object", seed=0, frames=15, groundtruth=True):
+    """A synthetic clip as an OTB folder: lossless PNG frames in img/ and groundtruth_rect.txt."""
+    clip = SyntheticClip(scenario, seed=seed, frames=frames, size=(72, 96))
+    (folder / "img").mkdir(parents=True)
+    for index, frame in enumerate(clip.frames()):
+        rgb = (frame.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        cv2.imwrite(str(folder / "img" / f"{index + 1:04d}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if groundtruth:
+        write_groundtruth(folder / "groundtruth_rect.txt", clip.groundtruth)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    root = tmp_path_factory.mktemp("clips")
+    write_clip(root / "clip0", "moving_object", seed=0)
+    write_clip(root / "clip1", "shape_scale_change", seed=1)
+    return root
+
+
+@pytest.fixture(scope="module")
+def reference(clips, tmp_path_factory):
+    """saltorch and KCF on ``clips`` in this process: the table other backends must reproduce."""
+    out = tmp_path_factory.mktemp("reference")
+    evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
+    return out
+
+
+def table(out, columns=5):
+    """summary.csv as rows of cells; the first ``columns`` (fps, a timing, is the sixth)."""
+    return [line.split(",")[:columns] for line in (out / "summary.csv").read_text().splitlines()]
+
+
+def assert_png(path):
+    assert path.stat().st_size > 0 and path.read_bytes()[:8] == PNG_SIGNATURE
+    assert cv2.imread(str(path)) is not None
+
+
+def test_end_to_end_scores_match_metrics_on_the_written_boxes(clips, tmp_path):
+    out = tmp_path / "out"
+    # working size 48 px (half): the boxes on disk must still be in the original frames' pixels
+    rows = evaluate_trackers(clips, "saltorch,kcf", out, overrides=[*FAST, "data.max_side=48"], progress=False)
+    assert [(r.tracker, r.clip, r.status) for r in rows] == [
+        ("saltorch", "clip0", SCORED), ("saltorch", "clip1", SCORED), ("kcf", "clip0", SCORED), ("kcf", "clip1", SCORED)]
+    lines = (out / "summary.csv").read_text().splitlines()
+    assert lines[0] == "tracker,clip,auc,precision_20,center_error,fps" and len(lines) == 5
+    for line in lines[1:]:
+        tracker, clip, auc, precision, centre, fps = line.split(",")
+        boxes = read_groundtruth(out / tracker / f"{clip}.txt")
+        truth = read_groundtruth(clips / clip / "groundtruth_rect.txt")
+        assert np.allclose(boxes[0], truth[0], atol=1e-3)  # started from the first true box, original pixels
+        seconds = json.loads((out / tracker / f"{clip}.json").read_text())["seconds"]
+        assert len(seconds) == len(boxes) == 15
+        reference = evaluate(torch.from_numpy(boxes), torch.from_numpy(truth), seconds)
+        assert float(auc) == pytest.approx(reference["auc"], abs=1e-6)
+        assert float(precision) == pytest.approx(reference["precision_20"], abs=1e-6)
+        assert float(centre) == pytest.approx(reference["center_error"], abs=1e-3)
+        assert float(fps) == pytest.approx(reference["fps"], rel=1e-3)
+    assert all(float(line.split(",")[2]) > 0.3 for line in lines[1:])  # a lone salient object: both follow it
+    markdown = (out / "summary.md").read_text()
+    mean_auc = (rows[0].auc + rows[1].auc) / 2
+    assert f"| saltorch | 2 of 2 | {mean_auc:.3f} |" in markdown
+    assert f"| clip0 | {rows[0].auc:.3f} ({rows[0].precision_20:.2f}) | {rows[2].auc:.3f}" in markdown
+    assert (out / "errors.csv").read_text() == "tracker,clip,error\n"
+    assert_png(out / "success.png")
+    assert_png(out / "precision.png")
+    assert not list(out.rglob("*.partial*")) and not list(out.rglob(".*"))
+
+
+def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, reference, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    real_track = evaluation.track
+    calls = []
+
+    def interrupted(job, clip):
+        calls.append((job.tracker, job.clip))
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # Ctrl-C in the middle of the second job
+        return real_track(job, clip)
+
+    monkeypatch.setattr(evaluation, "track", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
+    assert (out / "saltorch" / "clip0.json").is_file() and not (out / "saltorch" / "clip1.json").exists()
+    assert not (out / "summary.csv").exists()
+    # a half-made result (boxes, no record) from some earlier crash must not count as finished
+    (out / "kcf").mkdir()
+    (out / "kcf" / "clip0.txt").write_text("1,1,5,5\n")
+
+    def counted(job, clip):
+        calls.append((job.tracker, job.clip))
+        return real_track(job, clip)
+
+    calls.clear()
+    monkeypatch.setattr(evaluation, "track", counted)
+    rows = evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
+    assert calls == [("saltorch", "clip1"), ("kcf", "clip0"), ("kcf", "clip1")]
+    assert [r.ran for r in rows] == [False, True, True, True]
+    assert table(out) == table(reference)  # the same table as a run that was never interrupted
+
+    calls.clear()  # nothing left to do; then another saltorch config reruns saltorch's jobs only
+    evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
+    assert calls == []
+    evaluate_trackers(clips, "saltorch,kcf", out, overrides=[*FAST, "tracker.particles=31"], progress=False)
+    assert calls == [("saltorch", "clip0"), ("saltorch", "clip1")]
+    calls.clear()  # a result that no longer fits its clip (here: boxes for 1 of 15 frames) is made again
+    (out / "kcf" / "clip1.txt").write_text("1,1,5,5\n")
+    evaluate_trackers(clips, "kcf", out, progress=False)
+    assert calls == [("kcf", "clip1")] and read_groundtruth(out / "kcf" / "clip1.txt").shape == (15, 4)
+
+
+def test_a_crashing_job_is_recorded_and_the_others_finish(clips, tmp_path, monkeypatch, capsys):
+    real_track = evaluation.track
+
+    def crash_on_clip1(job, clip):
+        if job.tracker == "saltorch" and job.clip == "clip1":
+            raise RuntimeError("boom")
+        return real_track(job, clip)
+
+    monkeypatch.setattr(evaluation, "track", crash_on_clip1)
+    out = tmp_path / "out"
+    code = main(["--clips", str(clips), "--trackers", "saltorch,kcf", "--out", str(out), "--quiet", *FAST])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "1 of 4 jobs failed: saltorch/clip1 (RuntimeError: boom)" in err
+    assert (out / "errors.csv").read_text().splitlines() == ["tracker,clip,error", "saltorch,clip1,RuntimeError: boom"]
+    assert "saltorch,clip1,,,," in (out / "summary.csv").read_text().splitlines()
+    assert "RuntimeError: boom" in (out / "saltorch" / "clip1.error.txt").read_text()
+    assert not (out / "saltorch" / "clip1.txt").exists()
+    assert {(r[0], r[1]) for r in table(out)[1:] if r[2]} == {("saltorch", "clip0"), ("kcf", "clip0"), ("kcf", "clip1")}
+    assert "| saltorch | 1 of 2 |" in (out / "summary.md").read_text()
+
+    monkeypatch.setattr(evaluation, "track", real_track)  # the rerun retries the failed job, and clears its error
+    assert main(["--clips", str(clips), "--trackers", "saltorch,kcf", "--out", str(out), "--quiet", *FAST]) == 0
+    assert not (out / "saltorch" / "clip1.error.txt").exists()
+    assert (out / "errors.csv").read_text() == "tracker,clip,error\n"
+
+
+def test_clip_without_ground_truth(clips, tmp_path):
+    root = tmp_path / "clips"
+    write_clip(root / "annotated", seed=2)
+    write_clip(root / "bare", seed=3, groundtruth=False)
+    out = tmp_path / "out"
+    rows = evaluate_trackers(root, ["saltorch", "camshift"], out, overrides=FAST, progress=False)
+    by_name = {(r.tracker, r.clip): r for r in rows}
+    tracked = by_name["saltorch", "bare"]  # saltorch starts from its own detection; nothing to score against
+    assert tracked.status == UNSCORED and tracked.auc is None and tracked.fps > 0
+    assert "no score possible" in tracked.note
+    assert read_groundtruth(out / "saltorch" / "bare.txt").shape == (15, 4)
+    assert json.loads((out / "saltorch" / "bare.json").read_text())["start"] == "saliency"
+    skipped = by_name["camshift", "bare"]  # a comparison tracker cannot start without a box
+    assert skipped.status == SKIPPED and skipped.fps is None and "no ground-truth box on frame 1" in skipped.note
+    assert not (out / "camshift" / "bare.txt").exists()
+    lines = (out / "summary.csv").read_text().splitlines()
+    assert "camshift,bare,,,," in lines
+    assert any(line.startswith("saltorch,bare,,,,") and line.split(",")[5] for line in lines)
+    assert by_name["camshift", "annotated"].status == SCORED
+    markdown = (out / "summary.md").read_text()
+    assert "| saltorch | 1 of 2 |" in markdown and "| bare | no score | not run |" in markdown
+    assert "camshift / bare: camshift cannot start on bare" in markdown
+    assert (out / "errors.csv").read_text() == "tracker,clip,error\n"  # not an error: nothing to start from
+
+
+@pytest.mark.slow
+def test_two_workers_give_the_same_table_as_one(clips, reference, tmp_path):
+    rows = evaluate_trackers(clips, "saltorch,kcf", tmp_path, overrides=FAST, workers=2, progress=False)
+    assert all(r.ran and r.status == SCORED for r in rows)
+    assert table(tmp_path) == table(reference)
+
+
+@pytest.mark.slow
+def test_a_job_that_raises_in_a_worker_process(clips, tmp_path):
+    root = tmp_path / "clips"
+    write_clip(root / "good", seed=4, frames=6)
+    write_clip(root / "broken", seed=5, frames=6)
+    (root / "broken" / "img" / "0004.png").write_bytes(b"not a png")  # frame 4 does not decode
+    rows = evaluate_trackers(root, "kcf,camshift", tmp_path / "out", workers=2, progress=False)
+    status = {(r.tracker, r.clip): (r.status, r.note) for r in rows}
+    assert status["kcf", "good"][0] == status["camshift", "good"][0] == SCORED
+    assert status["kcf", "broken"][0] == FAILED and "0004.png: image does not decode" in status["kcf", "broken"][1]
+    failed = (tmp_path / "out" / "errors.csv").read_text().splitlines()[1:]
+    assert [line.split(",")[:2] for line in failed] == [["kcf", "broken"], ["camshift", "broken"]]
+
+
+@pytest.mark.slow
+def test_ray_backend_in_local_mode(clips, reference, tmp_path):
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'saltorch[ray]')")
+    distributed = tmp_path / "ray"
+    ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        rows = evaluate_trackers(clips, "saltorch,kcf", distributed, overrides=FAST, backend="ray", progress=False)
+    finally:
+        ray.shutdown()
+    assert all(r.ran and r.status == SCORED for r in rows)
+    assert table(distributed) == table(reference)
+
+
+def test_ray_missing_is_one_clear_error(clips, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    code = main(["--clips", str(clips), "--trackers", "kcf", "--out", str(tmp_path / "o"), "--backend", "ray"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "--backend ray: ray is not installed; pip install 'saltorch[ray]'" in err
+    assert not list((tmp_path / "o").rglob("*.txt"))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--trackers", "saltorch,nope"],
+         "--trackers: unknown tracker 'nope', allowed: saltorch, csrt, kcf, mil, meanshift, camshift or the path "
+         "of a saltorch config YAML"),
+        (["--trackers", "missing.yaml"], "--trackers: missing.yaml: config file does not exist"),
+        (["--trackers", "kcf,kcf"], "--trackers: two trackers are named 'kcf'"),
+        (["--trackers", "saltorch", "tracker.partcles=3"], "tracker.partcles: unknown key"),
+        (["--trackers", "kcf", "--max-frames", "0"], "--max-frames: got 0, allowed: an integer >= 1"),
+        (["--trackers", "kcf", "--workers", "0"], "--workers: got 0, allowed: an integer >= 1"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(clips, tmp_path, capsys, args, message):
+    out = tmp_path / "out"
+    assert main(["--clips", str(clips), "--out", str(out), "--quiet", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("saltorch: error: ") and err.count("\n") == 1 and message in err, err
+    assert not out.exists() or not any(out.rglob("*.txt")), "bad input must stop before any job runs"
+
+
+def test_missing_or_empty_clips_folder(tmp_path, capsys):
+    assert main(["--clips", str(tmp_path / "nowhere"), "--trackers", "kcf", "--out", str(tmp_path / "o")]) == 2
+    assert "--clips " + str(tmp_path / "nowhere") + ": does not exist" in capsys.readouterr().err
+    (tmp_path / "empty" / "notes").mkdir(parents=True)
+    assert main(["--clips", str(tmp_path / "empty"), "--trackers", "kcf", "--out", str(tmp_path / "o")]) == 2
+    assert "no clip folders" in capsys.readouterr().err
+
+
+def test_cli_error_has_no_traceback(clips, tmp_path):
+    import subprocess
+
+    completed = subprocess.run(
+        [sys.executable, "-m", "saltorch.evaluate", "--clips", str(clips), "--trackers", "nope", "--out",
+         str(tmp_path / "o")], capture_output=True, text=True, timeout=120,
+    )
+    assert completed.returncode == 2 and "Traceback" not in completed.stderr
+    assert completed.stderr.strip().splitlines() == [
+        "saltorch: error: --trackers: unknown tracker 'nope', allowed: saltorch, csrt, kcf, mil, meanshift, camshift "
+        "or the path of a saltorch config YAML"
+    ]
+
+
+def test_a_config_yaml_is_a_tracker_named_by_its_stem(clips, tmp_path):
+    config = tmp_path / "few_particles.yml"
+    config.write_text("tracker:\n  particles: 20\n")
+    spec = resolve_tracker(str(config))
+    assert spec.name == "few_particles" and spec.config_path == str(config) and spec.is_saltorch
+    assert resolve_tracker("mil").baseline == "mil" and resolve_tracker("saltorch").config_path is None
+    jobs = plan_jobs([clips / "clip0"], ["saltorch", str(config), "kcf"], tmp_path / "out", overrides=["seed=3"])
+    assert [j.tracker for j in jobs] == ["saltorch", "few_particles", "kcf"]
+    assert [j.config.tracker.particles for j in jobs] == [100, 20, 100]
+    assert all(j.config.tracker.init == "groundtruth" and j.config.seed == 3 for j in jobs)
+    assert jobs[0].fingerprint != jobs[1].fingerprint
+    assert str(jobs[1].boxes_path) == str(tmp_path / "out" / "few_particles" / "clip0.txt")
+
+
+def test_summarise_by_hand(tmp_path):
+    success = torch.linspace(1, 0, 21, dtype=torch.float64)
+    rows = [
+        Row("a", "c0", auc=0.2, precision_20=0.5, center_error=10.0, fps=4.0, success=success * 0.4,
+            precision=torch.ones(51, dtype=torch.float64)),
+        Row("a", "c1", auc=0.4, precision_20=1.0, center_error=math.inf, fps=2.0, success=success * 0.8,
+            precision=torch.ones(51, dtype=torch.float64)),
+        Row("a", "c2", fps=8.0, status=UNSCORED, note="c2 has no ground truth"),
+        Row("b", "c0", status=FAILED, note="ValueError: bad"),
+    ]
+    summarise(rows, tmp_path)
+    assert (tmp_path / "summary.csv").read_text().splitlines() == [
+        "tracker,clip,auc,precision_20,center_error,fps",
+        "a,c0,0.200000,0.500000,10.000,4.000",
+        "a,c1,0.400000,1.000000,inf,2.000",
+        "a,c2,,,,8.000",
+        "b,c0,,,,",
+    ]
+    markdown = (tmp_path / "summary.md").read_text()
+    # means over the 2 scored clips; the centre error over the finite one; fps over all 3 that ran
+    assert "| a | 2 of 3 | 0.300 | 0.750 | 10.0 | 4.7 |" in markdown
+    assert "| b | 0 of 1 |  |  |  |  |" in markdown
+    assert "| c0 | 0.200 (0.50) | failed |" in markdown and "| c2 | no score |  |" in markdown
+    assert "- b / c0: ValueError: bad" in markdown
+    assert (tmp_path / "errors.csv").read_text().splitlines() == ["tracker,clip,error", "b,c0,ValueError: bad"]
+    assert_png(tmp_path / "success.png")
+    means = evaluation.tracker_means(rows)
+    assert torch.allclose(means["a"]["success"], success * 0.6) and means["b"]["success"] is None
+
+
+def test_resolve_tracker_errors_are_saltorch_errors():
+    with pytest.raises(SaltorchError, match="unknown tracker 'Saltorch'"):
+        resolve_tracker("Saltorch")
