@@ -1,6 +1,7 @@
-# saltorch default: the first end-to-end tracker (multi-scale contrast, eq. 12, random walk, systematic
-# resampling, weighted mean) on the built-in synthetic clip. Every key is documented in saltorch/config.py;
-# override any of them on the command line: python -m saltorch.run configs/default.yaml tracker.particles=200
+# saltorch default: the paper's full method (static or motion saliency by the frame difference, saliency-ratio
+# fusion, particle weights exp(a F + b Sc - Tc), attention establishing / following / shifting) on the built-in
+# synthetic clip. Every key is documented in saltorch/config.py; override any of them on the command line:
+# python -m saltorch.run configs/default.yaml tracker.particles=200 data.path=../shared/data/tracking/David
 seed: 0
 device: cpu                      # cpu | cuda | cuda:N
 
@@ -62,7 +63,7 @@ flow:                            # the motion field: pyramidal Lucas-Kanade, the
   margin: 10
   win_size: 21
   levels: 3
-  sigma: 8.0                     # splat spot width, px
+  sigma: 2.5                     # splat spot width, px (8 blurred the maps: the box lagged the object)
   min_weight: 0.1
 
 fusion:                          # F = sum_k w_k f_k (eq. 10)
@@ -109,6 +110,18 @@ tracker:
   ess_fraction: 1.0              # resample when ESS < fraction * N (1.0: every frame)
   estimate: mean                 # mean | best
   batch_frames: 16
+  objects: 1                     # K objects at once, one filter each (the others' boxes suppressed in its map)
+
+attention:                       # attention shifting (section 7): is the held object still there, and what then
+  shift: redetect                # redetect (the CRF on the frame) | filter (spread the particles) | none
+  drop_ratio: 0.35               # lost when F(box) stays under this fraction of its running level ...
+  patience: 5                    # ... for this many frames
+  momentum: 0.9                  # running level of F
+  min_inside: 0.5                # lost when less than this fraction of the box is inside the frame
+  min_contrast: 2.0              # a new object's box must hold this many times the frame's mean saliency
+  min_area: 0.005                # and cover this fraction of the frame
+  settle_frames: 5               # after a shift, detections overlapping the box refine it
+  suppress_enlarge: 1.2          # several objects: the held boxes, grown by this, are zeroed in the others' maps
 
 output:
   dir: results

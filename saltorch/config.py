@@ -169,7 +169,7 @@ class FlowConfig:
     margin: int = _bounded(10, 0, 1000)  # least distance of a point to the border, pixels
     win_size: int = _bounded(21, 3, 101)  # Lucas-Kanade window side (OpenCV's default)
     levels: int = _bounded(3, 0, 10)  # pyramid levels above the original (OpenCV's maxLevel)
-    sigma: float = _bounded(8.0, 0.5, 1000.0)  # "lighting": Gaussian spot std of each point's displacement, px
+    sigma: float = _bounded(2.5, 0.5, 1000.0)  # "lighting": Gaussian spot std of each point's displacement, px
     min_weight: float = _bounded(0.1, 0.0, 100.0)  # splat weight under which the field is 0 (no point near)
 
 
@@ -177,6 +177,22 @@ StaticFeatureName = Literal[
     "contrast", "center_surround", "distribution", "distribution_segmentation", "distribution_gmm"
 ]
 MotionFeatureName = Literal["motion_contrast", "motion_center_surround", "motion_distribution"]
+
+
+@dataclass
+class LearnedMapConfig:
+    """A learned saliency map that joins the static fusion as one more feature (saltorch.fusion.load_learned_map).
+
+    ``module`` is an import path ``"package.module:Class"`` of an ``nn.Module`` built with no arguments whose
+    ``forward`` maps frames ``(B, 3, H, W)`` RGB in [0, 1] to ``(B, 1, H, W)`` in [0, 1]; ``checkpoint`` a
+    ``state_dict`` saved with ``torch.save``. The map comes after ``fusion.features`` and its ``weight`` after
+    ``fusion.weights``; the whole list is renormalised to sum 1 when fused. ``module: null``: no learned map.
+    """
+
+    module: str | None = None
+    checkpoint: str | None = None
+    weight: float = _bounded(0.25, 0.0, 1e6)
+    name: str = "learned"
 
 
 @dataclass
@@ -203,6 +219,7 @@ class FusionConfig:
     smoothing: float = _bounded(2.0, 0.1, 50.0)
     border_threshold: float = _bounded(0.003, 0.0, 1.0)  # mean |grey difference| in the band: still under it
     whole_threshold: float = _bounded(0.0001, 0.0, 1.0)  # over the whole image: moving above it
+    learned: LearnedMapConfig = field(default_factory=LearnedMapConfig)  # a learned map as one more feature
 
 
 @dataclass
@@ -244,6 +261,7 @@ class LikelihoodConfig:
 @dataclass
 class TrackerConfig:
     init: Literal["groundtruth", "saliency"] = "saliency"  # detection on frame 1 (section 6), or its true box
+    objects: int = _bounded(1, 1, 64)  # K filters, each on its own object (the others' boxes suppressed)
     particles: int = _bounded(100, 1, 100_000)
     # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
     motion_noise: list[float] = _bounded([0.08, 0.08, 0.005, 0.005], 0.0, 1.0)
@@ -252,6 +270,31 @@ class TrackerConfig:
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)
     estimate: Literal["mean", "best"] = "mean"
     batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch
+
+
+@dataclass
+class AttentionConfig:
+    """Attention shifting (PAPER.md section 7): when is the held object gone, and what then.
+
+    An object is lost when its box leaves the frame (less than ``min_inside`` of it inside), when no particle
+    encloses saliency anywhere near its running level (``drop_ratio`` of it: the weights have nothing to
+    collapse onto), or when the estimate's F (eq. 12) stays under ``drop_ratio`` of the level for
+    ``patience`` frames. The level is a running mean of F (``momentum``) over the frames it was held.
+    ``shift: redetect`` then runs the detection on the frame (the held boxes of other objects suppressed) and
+    restarts the filter there; ``filter`` spreads the particles over the frame and lets the weights carry the
+    filter to the new most salient object; ``none`` never declares a loss.
+    """
+
+    shift: Literal["redetect", "filter", "none"] = "redetect"
+    drop_ratio: float = _bounded(0.35, 0.0, 1.0)
+    patience: int = _bounded(5, 1, 1000)
+    momentum: float = _bounded(0.9, 0.0, 1.0)
+    min_inside: float = _bounded(0.5, 0.0, 1.0)
+    # a re-detected box must hold this many times the frame's mean saliency (background alone: about 1.6)
+    min_contrast: float = _bounded(2.0, 0.0, 1000.0)
+    min_area: float = _bounded(0.005, 0.0, 1.0)  # and cover this fraction of the frame (not a fragment)
+    settle_frames: int = _bounded(5, 0, 1000)  # after a shift, detections overlapping the box refine it
+    suppress_enlarge: float = _bounded(1.2, 1.0, 10.0)  # several objects: held boxes grown by this are zeroed
 
 
 @dataclass
@@ -272,6 +315,7 @@ class Config:
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    attention: AttentionConfig = field(default_factory=AttentionConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
 
     def __post_init__(self) -> None:

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import cv2
 import maxflow
 import numpy as np
 import torch
@@ -146,6 +147,39 @@ def salient_box(mask: torch.Tensor, fraction: float = 0.95) -> torch.Tensor:
         x, y, w, h = _smallest_box(crop, fraction * float(crop.sum()))
         out[b] = torch.tensor([x + left, y + top, w, h], dtype=torch.float32)
     return out.to(mask.device)
+
+
+def most_salient_component(mask: torch.Tensor, saliency: torch.Tensor) -> torch.Tensor:
+    """Keep only the 8-connected component of ``mask`` that holds the most saliency.
+
+    Several objects at once need one box per object, where [Liu07]'s box of all the salient pixels would span
+    them all. Not differentiable (OpenCV's connected components).
+
+    Args:
+        mask: ``(B, 1, H, W)`` bool salient pixels.
+        saliency: ``(B, 1, H, W)`` the map the components are weighed on (its sum over each component).
+
+    Returns:
+        ``(B, 1, H, W)`` bool, one component per frame (empty where the mask is).
+
+    Example:
+        >>> mask = torch.zeros(1, 1, 6, 8, dtype=torch.bool); mask[..., 0:2, 0:2] = True; mask[..., 3:6, 4:8] = True
+        >>> saliency = torch.ones(1, 1, 6, 8)
+        >>> most_salient_component(mask, saliency)[0, 0].nonzero().min(0).values.tolist()
+        [3, 4]
+    """
+    out = torch.zeros_like(mask, dtype=torch.bool)
+    for b in range(mask.shape[0]):
+        frame = mask[b, 0].bool().cpu().numpy().astype(np.uint8)
+        count, labels = cv2.connectedComponents(frame, connectivity=8)
+        if count <= 1:
+            continue
+        labels = torch.from_numpy(labels.astype(np.int64)).to(saliency.device).flatten()
+        weight = torch.zeros(count, dtype=torch.float64, device=saliency.device)
+        weight.index_add_(0, labels, saliency[b, 0].flatten().double())
+        weight[0] = -1.0  # label 0 is the background
+        out[b, 0] = (labels == weight.argmax()).view(mask.shape[-2:]).to(out.device)
+    return out
 
 
 def detect_salient_box(
@@ -498,6 +532,7 @@ def detect_salient_object(
     iterations: int = 10,
     temperature: float = 0.5,
     unit_peak: bool = True,
+    single_component: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Detection (attention establishing) by the CRF of [Liu07]: the salient mask, then its box.
 
@@ -512,6 +547,8 @@ def detect_salient_object(
         iterations, temperature: of the mean field (ignored by the min-cut).
         unit_peak: first scale the maps with :func:`scale_to_unit_peak`, so the most salient pixel gets the
             full unary margin (see there why).
+        single_component: keep only the mask's most salient connected component
+            (:func:`most_salient_component`): one object's box when several are salient.
 
     Returns:
         ``(mask, boxes)``: ``(B, 1, H, W)`` bool, and ``(B, 4)`` float ``(x, y, w, h)`` from
@@ -535,4 +572,7 @@ def detect_salient_object(
         with torch.no_grad():
             q = crf_mean_field(maps, image, weights, pairwise_weight, iterations, temperature)
         mask = q > 0.5
+    if single_component:
+        weighted = (maps * torch.as_tensor(weights, dtype=maps.dtype, device=maps.device).view(1, -1, 1, 1)).sum(1, keepdim=True)
+        mask = most_salient_component(mask, weighted)
     return mask, salient_box(mask, box_fraction)

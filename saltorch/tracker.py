@@ -1,4 +1,4 @@
-"""The salient-object tracker: saliency maps -> particle scores -> particle filter -> box.
+"""The salient-object tracker: saliency maps -> particle scores -> particle filter -> box -> attention check.
 
 Two ways to drive it, giving the same track for the same seed:
 
@@ -6,12 +6,21 @@ Two ways to drive it, giving the same track for the same seed:
 * batched, for a whole clip: ``tracker.run(clip)``, which computes the saliency maps ``batch_frames``
   frames at a time (the feature operators are batched over frames) and filters frame by frame.
 
-Phases (PAPER.md, "Idea"): ``establishing`` (frame 1: the given box or the detection), ``following`` (the
-filter), ``searching`` (no box yet: detection found nothing salient, it is retried on the next frame).
+Attention (PAPER.md, "Idea" and section 7) goes through four phases, recorded for every frame:
+``establishing`` (a track starts: the given box or the CRF detection), ``following`` (the filter),
+``shifting`` (the held object was lost and attention moved to another: a re-detection, or the filter's
+particles spread over the frame), ``searching`` (nothing is held: the detection found nothing salient, and
+is retried on the next frame). The events ``established``, ``lost`` (with the reason) and ``shifted`` (or
+``reacquired`` when the new box is the old object again) go into the results.
+
+``tracker.objects: K`` tracks K objects at once, one filter each; every object's saliency map has the boxes
+the other objects hold zeroed (grown by ``attention.suppress_enlarge``), so two filters do not share an
+object. Object 0 is the primary track (``TrackStep.box``, ``TrackResult.boxes``).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -23,7 +32,8 @@ import torch
 from saltorch.config import Config
 from saltorch.detection import detect_salient_box, detect_salient_object
 from saltorch.errors import ConfigError
-from saltorch.filter import ESTIMATORS, RESAMPLERS, ParticleFilter
+from saltorch.features.integral import box_sum, integral_image
+from saltorch.filter import ESTIMATORS, RESAMPLERS, ParticleFilter, clamp_boxes
 from saltorch.fusion import (
     BOTH,
     FEATURE_SETS,
@@ -38,8 +48,13 @@ from saltorch.fusion import (
     select_features,
 )
 from saltorch.likelihood import BoxScorer, object_description
+from saltorch.metrics import iou
 
-ESTABLISHING, FOLLOWING, SEARCHING = "establishing", "following", "searching"
+ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
+PHASES = (ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING)
+LEFT_FRAME, SALIENCY_DROPPED, WEIGHTS_COLLAPSED = "left_frame", "saliency_dropped", "weights_collapsed"
+
+log = logging.getLogger(__name__)
 
 
 class FrameSaliency(NamedTuple):
@@ -60,20 +75,32 @@ class FrameSaliency(NamedTuple):
 
 @dataclass
 class TrackStep:
-    """What the tracker says of one frame: ``box`` ``(4,)`` (NaN when it has none), its eq. 12 ``score``,
-    the ``phase``, the ``feature_set`` used and the fusion ``weights`` of each map."""
+    """What the tracker says of one frame.
+
+    ``box`` ``(4,)``, ``score`` (its eq. 12 F) and ``phase`` are object 0's; ``boxes`` ``(K, 4)``, ``scores``
+    ``(K,)`` and ``phases`` every object's. A searching object reports the last box it held (the OTB
+    convention for a tracker without a box), or the whole frame before it ever held one, with score 0: boxes
+    are never NaN. ``events`` lists what happened on this frame (dicts with ``event``, ``object`` and more).
+    ``feature_set`` and ``weights`` say which maps were fused, with which weight each.
+    """
 
     box: torch.Tensor
     score: float
     phase: str
     feature_set: str = "static"
     weights: dict[str, float] = field(default_factory=dict)
+    boxes: torch.Tensor | None = None
+    scores: list[float] = field(default_factory=list)
+    phases: list[str] = field(default_factory=list)
+    events: list[dict] = field(default_factory=list)
 
 
 @dataclass
 class TrackResult:
-    """A whole clip's track: ``boxes`` ``(T, 4)``, ``scores`` ``(T,)``, ``phases``, ``seconds`` per frame, and
-    per frame the ``feature_sets`` and fusion ``weights``."""
+    """A whole clip's track: object 0's ``boxes`` ``(T, 4)``, ``scores`` ``(T,)`` and ``phases``; every
+    object's ``object_boxes`` ``(T, K, 4)``, ``object_scores`` ``(T, K)`` and ``object_phases`` (T lists of
+    K); ``seconds`` per frame; per frame the ``feature_sets`` and fusion ``weights``; the ``events`` (each
+    with its 0-based ``frame``)."""
 
     boxes: torch.Tensor
     scores: torch.Tensor
@@ -82,6 +109,13 @@ class TrackResult:
     feature_sets: list[str] = field(default_factory=list)
     weights: list[dict[str, float]] = field(default_factory=list)
     events: list[dict] = field(default_factory=list)
+    object_boxes: torch.Tensor | None = None
+    object_scores: torch.Tensor | None = None
+    object_phases: list[list[str]] = field(default_factory=list)
+
+    @property
+    def num_objects(self) -> int:
+        return 1 if self.object_boxes is None else self.object_boxes.shape[1]
 
 
 def motion_settings(config: Config) -> MotionFeatureSettings:
@@ -113,17 +147,107 @@ def motion_settings(config: Config) -> MotionFeatureSettings:
     )
 
 
+def fraction_inside(boxes: torch.Tensor, frame_size: tuple[int, int]) -> torch.Tensor:
+    """The fraction of each box's area inside the frame: ``(..., 4) -> (...)`` (0 for an empty box)."""
+    height, width = frame_size
+    x0, y0 = boxes[..., 0], boxes[..., 1]
+    x1, y1 = x0 + boxes[..., 2], y0 + boxes[..., 3]
+    inside_w = (x1.clamp(0, width) - x0.clamp(0, width)).clamp(min=0)
+    inside_h = (y1.clamp(0, height) - y0.clamp(0, height)).clamp(min=0)
+    area = boxes[..., 2] * boxes[..., 3]
+    return torch.where(area > 0, inside_w * inside_h / area.clamp(min=1e-12), torch.zeros_like(area))
+
+
+def suppress_boxes(maps: torch.Tensor, boxes: torch.Tensor, enlarge: float = 1.0) -> torch.Tensor:
+    """Zero ``maps`` ``(B, C, H, W)`` inside every box of ``boxes`` ``(M, 4)`` grown about its centre by
+    ``enlarge``: the pixels another filter already holds. A pixel the box covers in part keeps the part it does
+    not cover, so the map changes continuously with the boxes (a hard in/out test let float noise in a box
+    flip whole pixel rows from frame to frame)."""
+    if boxes.numel() == 0:
+        return maps
+    height, width = maps.shape[-2:]
+    boxes = boxes.to(maps.device, maps.dtype).view(-1, 4)
+    centre, size = boxes[:, :2] + boxes[:, 2:] / 2, boxes[:, 2:] * enlarge
+    low, high = centre - size / 2, centre + size / 2
+
+    def coverage(count: int, axis: int) -> torch.Tensor:  # (M, count): the part of each pixel inside
+        start = torch.arange(count, device=maps.device, dtype=maps.dtype)
+        return (torch.minimum(start + 1, high[:, axis : axis + 1]) - torch.maximum(start, low[:, axis : axis + 1])).clamp(0, 1)
+
+    covered = coverage(height, 1)[:, :, None] * coverage(width, 0)[:, None, :]  # (M, H, W)
+    return maps * (1 - covered).prod(dim=0)
+
+
+def pop_out(saliency: torch.Tensor, box: torch.Tensor) -> float:
+    """How much a box stands out: the mean saliency inside ``box`` ``(4,)`` over the mean of the whole map
+    ``(1, 1, H, W)`` (1: no more salient than the frame on average; 0 for an empty map)."""
+    mean = saliency.mean()
+    if mean <= 0:
+        return 0.0
+    inside = box_sum(integral_image(saliency), box.view(1, 1, 4).double())[0, 0, 0]
+    area = fraction_inside(box, saliency.shape[-2:]) * box[2] * box[3]
+    return float(inside / area.clamp(min=1.0) / mean)
+
+
+def attention_check(
+    value: float, best: float, inside: float, level: float, low_frames: int, settings
+) -> tuple[str | None, int]:
+    """Is the held object still there? (PAPER.md section 7, the flow chart's "salient object exists?")
+
+    Args:
+        value: F (eq. 12) of the estimate on this frame; best: the largest F over the particles.
+        inside: the fraction of the estimate inside the frame; level: the running level of F.
+        low_frames: how many frames in a row the estimate was already under ``drop_ratio * level``.
+        settings: the ``attention`` config section.
+
+    Returns:
+        ``(reason, low_frames)``: the reason it is lost (``left_frame``, ``weights_collapsed``,
+        ``saliency_dropped``) or ``None``, and the updated count.
+    """
+    if settings.shift == "none":
+        return None, 0
+    if inside < settings.min_inside:
+        return LEFT_FRAME, 0
+    if not math.isfinite(level):  # the first frame followed sets the level
+        return None, 0
+    floor = settings.drop_ratio * level
+    # one low frame is not a loss: the per-frame normalisation and the adaptive weights make F jitter
+    low_frames = low_frames + 1 if value < floor else 0
+    if low_frames < settings.patience:
+        return None, low_frames
+    # no particle encloses anything as salient: the weights have nothing left to collapse onto
+    return (WEIGHTS_COLLAPSED if best < floor else SALIENCY_DROPPED), 0
+
+
+@dataclass
+class _Attention:
+    """One object's attention: its filter and what the next frame compares with."""
+
+    id: int
+    filter: ParticleFilter | None = None
+    box: torch.Tensor | None = None  # (4,) the last estimate, on the device
+    histogram: torch.Tensor | None = None  # (1, K) its colour histogram, for eq. 14
+    level: float = math.nan  # running level of F(estimate)
+    low_frames: int = 0
+    held: bool = False  # has held an object before: a new one is a shift
+    lost_box: torch.Tensor | None = None  # the box held when it was lost
+    report: torch.Tensor | None = None  # the box reported while searching (the last one held)
+    settling: int = 0  # frames left after a shift in which the detection may still refine the box
+
+
 class SalientTracker:
-    """Tracks the salient object of a frame sequence (one object, one filter).
+    """Tracks the salient object(s) of a frame sequence: K objects (``tracker.objects``), one filter each.
 
     Every frame: the frame difference picks the static or the motion feature set (``fusion.selection``), the
-    selected maps are fused with saliency-ratio weights from the previous box (``fusion.weighting``), and the
-    particle filter scores its particles on the fused map. Frame 1 starts from the given box or the CRF
-    detection on the static maps with the fixed weights.
+    selected maps are fused with saliency-ratio weights from object 0's previous box (``fusion.weighting``),
+    every object's particle filter scores its particles on the fused map with the other objects' boxes
+    suppressed, and the attention check (:func:`attention_check`) decides whether each object is still
+    there; a lost object shifts (``attention.shift``). A track starts from the given box or the CRF detection
+    on the static maps with the fixed weights.
 
     Args:
         config: the resolved :class:`~saltorch.config.Config`; the tracker reads ``seed``, ``device``,
-            ``features``, ``flow``, ``fusion``, ``detection`` and ``tracker``.
+            ``features``, ``flow``, ``fusion``, ``detection``, ``likelihood``, ``tracker`` and ``attention``.
     """
 
     def __init__(self, config: Config) -> None:
@@ -132,12 +256,16 @@ class SalientTracker:
         fusion = config.fusion
         self.static = StaticSaliency(config.features, fusion.features, fusion.weights).to(self.device)
         self.motion = MotionSaliency(motion_settings(config), fusion.motion_features).to(self.device)
-        self.filter: ParticleFilter | None = None
+        self.objects: list[_Attention] = []
         self._frame_size: tuple[int, int] | None = None
         self._generator: torch.Generator | None = None
         self._previous_frame: torch.Tensor | None = None
-        self._previous_box: torch.Tensor | None = None
-        self._previous_histogram: torch.Tensor | None = None
+        self._frame_index = 0
+
+    @property
+    def filter(self) -> ParticleFilter | None:
+        """Object 0's particle filter (``None`` while it searches)."""
+        return self.objects[0].filter if self.objects else None
 
     # -- the maps of every frame -------------------------------------------------------------------------
     def analyse(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> FrameSaliency:
@@ -194,20 +322,24 @@ class SalientTracker:
         analysis = self.analyse(frames, previous)
         return torch.cat([self.fuse(analysis.frame(i), None)[0] for i in range(len(frames))])
 
-    def detect(self, frame: torch.Tensor, analysis: FrameSaliency) -> torch.Tensor:
-        """Attention establishing on one frame ``(1, 3, H, W)``: the detected box ``(4,)``, NaN if none. The CRF
-        runs on the static maps (computed here when the frame selected the motion set)."""
+    def detect(self, frame: torch.Tensor, analysis: FrameSaliency, suppress: torch.Tensor | None = None) -> torch.Tensor:
+        """Attention establishing on one frame ``(1, 3, H, W)``: the detected box ``(4,)``, NaN if nothing is
+        salient. The CRF runs on the static maps (computed here when the frame selected the motion set), with
+        the boxes ``suppress`` ``(M, 4)`` (held by other objects) zeroed."""
         settings = self.config.detection
         static = analysis.static
+        frame = frame.to(self.device)
         if int(analysis.selection[0]) == MOTION:
             with torch.no_grad():
-                static = self.static.feature_maps(frame.to(self.device))
+                static = self.static.feature_maps(frame)
+        if suppress is not None:
+            static = suppress_boxes(static, suppress, self.config.attention.suppress_enlarge)
         if settings.method == "threshold":
             fused = fuse_maps(static, torch.tensor(self.config.fusion.weights))
             return detect_salient_box(fused, settings.threshold, settings.box_fraction)[0]
         _, boxes = detect_salient_object(
             static,
-            frame.to(self.device),
+            frame,
             self.config.fusion.weights,
             solver=settings.solver,
             pairwise_weight=settings.pairwise_weight,
@@ -215,15 +347,17 @@ class SalientTracker:
             iterations=settings.iterations,
             temperature=settings.temperature,
             unit_peak=settings.unit_peak,
+            single_component=self.config.tracker.objects > 1,
         )
         return boxes[0]
 
-    def _scorer(self, fused: torch.Tensor, frame: torch.Tensor) -> BoxScorer:
-        """The particle score of one frame (eqs. 3, 12-16) against the last estimate and its histogram."""
+    def _scorer(self, fused: torch.Tensor, frame: torch.Tensor, target: _Attention, coherent: bool = True) -> BoxScorer:
+        """The particle score of one frame (eqs. 3, 12-16) against the object's last estimate and histogram
+        (``coherent=False``: no temporal coherence, for particles spread over the frame)."""
         settings = self.config.likelihood
         return BoxScorer(
             fused,
-            frame.to(self.device),
+            frame,
             a=settings.object_gain,
             b=settings.spatial_gain,
             beta1=settings.displacement_gain,
@@ -234,47 +368,20 @@ class SalientTracker:
             edge_method=settings.edges,
             histogram_bins=settings.histogram_bins,
             histogram_stride=settings.histogram_stride,
-            previous_box=None if self._previous_box is None else self._previous_box.view(1, 4),
-            previous_histogram=self._previous_histogram,
+            previous_box=target.box.view(1, 4) if coherent and target.box is not None else None,
+            previous_histogram=target.histogram if coherent else None,
         )
 
-    def _remember(self, frame: torch.Tensor, box: torch.Tensor, scorer: BoxScorer) -> None:
+    def _remember(self, target: _Attention, box: torch.Tensor, scorer: BoxScorer) -> None:
         """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
-        self._previous_frame, self._previous_box = frame[0], box
+        target.box = box
+        target.histogram = None
         if self.config.likelihood.histogram_gain > 0:
-            self._previous_histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
+            target.histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
 
-    # -- streaming API -----------------------------------------------------------------------------------
-    def init(
-        self, frame: torch.Tensor, box: torch.Tensor | None = None, analysis: FrameSaliency | None = None
-    ) -> TrackStep:
-        """Start on ``frame`` ``(3, H, W)``: from ``box`` ``(4,)`` when given (``init: groundtruth``), else from
-        the detection (:meth:`detect`). ``analysis`` passes the frame's maps when already computed. Resets the
-        random generator to the config's seed."""
-        frame = _as_batch(frame)
-        self._frame_size = tuple(frame.shape[-2:])
-        self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
-        self.filter = None
-        if analysis is None:
-            analysis = self.analyse(frame)
-        if box is None:
-            box = self.detect(frame, analysis)
-        box = torch.as_tensor(box, dtype=torch.float32, device=self.device).reshape(4)
-        self._previous_frame = frame[0]
-        if torch.isnan(box).any():
-            self._previous_box = None
-            return TrackStep(box.cpu(), math.nan, SEARCHING, FEATURE_SETS[int(analysis.selection[0])])
-        fused, feature_set, weights = self.fuse(analysis, None)
-        self._start_filter(box)
-        self._previous_histogram = None
-        scorer = self._scorer(fused, frame)
-        self._remember(frame, box, scorer)
-        score = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
-        return TrackStep(box.cpu(), score, ESTABLISHING, feature_set, weights)
-
-    def _start_filter(self, box: torch.Tensor) -> None:
+    def _start_filter(self, target: _Attention, box: torch.Tensor) -> None:
         settings = self.config.tracker
-        self.filter = ParticleFilter(
+        target.filter = ParticleFilter(
             box.view(1, 4),
             settings.particles,
             torch.tensor(settings.motion_noise),
@@ -286,24 +393,219 @@ class SalientTracker:
             generator=self._generator,
         )
 
+    def _spread_particles(self, target: _Attention) -> None:
+        """``attention.shift: filter``: the particles scattered uniformly over the frame, sizes about the lost
+        box's, so that the next weights pull the filter onto the most salient object."""
+        particles = target.filter.particles
+        height, width = self._frame_size
+        n = particles.shape[1]
+        draw = torch.rand((1, n, 4), generator=self._generator, device=particles.device, dtype=particles.dtype)
+        size = target.box[2:].to(particles) * torch.exp((draw[..., 2:] - 0.5) * 1.0)  # 0.6x .. 1.65x
+        corner = draw[..., :2] * torch.tensor([width, height], device=particles.device, dtype=particles.dtype) - size / 2
+        target.filter.particles = clamp_boxes(torch.cat([corner, size], dim=-1), self._frame_size, self.config.tracker.min_size)
+        target.filter.weights = torch.full_like(target.filter.weights, 1.0 / n)
+
+    def _others(self, target: _Attention) -> torch.Tensor | None:
+        """The boxes the other objects hold, ``(M, 4)``, or None."""
+        held = [o.box for o in self.objects if o is not target and o.filter is not None and o.box is not None]
+        return torch.stack(held) if held else None
+
+    def _whole_frame(self) -> torch.Tensor:
+        height, width = self._frame_size
+        return torch.tensor([0.0, 0.0, float(width), float(height)], device=self.device)
+
+    # -- one object on one frame -------------------------------------------------------------------------
+    def _establish(
+        self, target: _Attention, frame: torch.Tensor, analysis: FrameSaliency, fused: torch.Tensor,
+        box: torch.Tensor | None, events: list[dict],
+    ) -> tuple[torch.Tensor, float, str]:
+        """Start ``target`` on ``box`` or on the detection; its box, score and phase."""
+        mine = self._own_map(fused, target)
+        detected = box is None
+        if detected:
+            box = self.detect(frame, analysis, self._others(target))
+        box = torch.as_tensor(box, dtype=torch.float32, device=self.device).reshape(4)
+        if not detected and not torch.isfinite(box).all():
+            raise ValueError(f"box: expected a finite start box (x, y, w, h), got {box.tolist()}")
+        if not detected and (box[2:] < self.config.tracker.min_size).any():
+            log.warning("start box %s is smaller than tracker.min_size = %g: grown to it", box.tolist(),
+                        self.config.tracker.min_size)
+        empty = detected and (not torch.isfinite(box).all() or (box[2:] <= 0).any())
+        # after a loss, and for every object but the first, a new object must stand out (with per-frame
+        # normalisation a frame of background alone still has a "most salient" region) and be more than a
+        # fragment (one entering the frame)
+        if not empty and detected and (target.held or target.id > 0):
+            height, width = self._frame_size
+            settings = self.config.attention
+            empty = (
+                pop_out(mine, box) < settings.min_contrast
+                or float(box[2] * box[3]) < settings.min_area * height * width
+            )
+        if empty:
+            if target.report is None:
+                events.append(self._event(SEARCHING, target, reason="nothing salient"))
+            target.report = target.report if target.report is not None else self._whole_frame()
+            target.filter, target.box = None, None
+            return target.report, 0.0, SEARCHING
+        box = clamp_boxes(box, self._frame_size, self.config.tracker.min_size)
+        self._start_filter(target, box)
+        scorer = self._scorer(mine, frame, target, coherent=False)
+        self._remember(target, box, scorer)
+        score = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
+        # the level starts on the first frame followed: this frame's map may be fused with other weights
+        target.level, target.low_frames = math.nan, 0
+        if target.held:
+            again = target.lost_box is not None and iou(box, target.lost_box).item() > 0.5
+            events.append(self._event("reacquired" if again else "shifted", target, box=box))
+            phase = SHIFTING
+            target.settling = self.config.attention.settle_frames if detected else 0
+        else:
+            events.append(self._event("established", target, box=box))
+            phase = ESTABLISHING
+        target.held, target.report = True, None
+        return box, score, phase
+
+    def _follow(
+        self, target: _Attention, frame: torch.Tensor, analysis: FrameSaliency, fused: torch.Tensor, events: list[dict]
+    ) -> tuple[torch.Tensor, float, str]:
+        """One filter step of a held object, then the attention check."""
+        if target.settling > 0:
+            settled = self._settle(target, frame, analysis, fused)
+            if settled is not None:
+                return settled
+        mine = self._own_map(fused, target)
+        scorer = self._scorer(mine, frame, target)
+        box = target.filter.step(scorer)[0]
+        scores = object_description(scorer.object_integral, torch.cat([box.view(1, 1, 4), target.filter.particles], 1))
+        value, best = scores[0, 0].item(), scores[0, 1:].max().item()
+        inside = fraction_inside(box, self._frame_size).item()
+        settings = self.config.attention
+        reason, target.low_frames = attention_check(value, best, inside, target.level, target.low_frames, settings)
+        if reason is None:
+            if not math.isfinite(target.level):
+                target.level = value
+            elif value >= settings.drop_ratio * target.level:
+                target.level = settings.momentum * target.level + (1 - settings.momentum) * value
+            self._remember(target, box, scorer)
+            return box, value, SHIFTING if target.settling > 0 else FOLLOWING
+        events.append(self._event("lost", target, reason=reason, box=box))
+        target.lost_box = box
+        if settings.shift == "filter":
+            target.box = box
+            self._spread_particles(target)
+            scorer = self._scorer(mine, frame, target, coherent=False)
+            target.filter.update(scorer(target.filter.particles))
+            box = target.filter.estimate()[0]
+            self._remember(target, box, scorer)
+            value = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
+            target.level, target.low_frames = math.nan, 0
+            again = iou(box, target.lost_box).item() > 0.5
+            events.append(self._event("reacquired" if again else "shifted", target, box=box))
+            return box, value, SHIFTING
+        target.report, target.filter, target.box = box, None, None
+        return self._establish(target, frame, analysis, fused, None, events)
+
+    def _settle(
+        self, target: _Attention, frame: torch.Tensor, analysis: FrameSaliency, fused: torch.Tensor
+    ) -> tuple[torch.Tensor, float, str] | None:
+        """Just after a shift the new object may still be entering the frame, and the filter, built to follow
+        a box, barely changes its size: while settling, a detection that overlaps the box and is larger
+        restarts the filter on it. ``None`` when there is none (the filter steps as usual)."""
+        target.settling -= 1
+        box = self.detect(frame, analysis, self._others(target))
+        if not torch.isfinite(box).all() or iou(box, target.box).item() <= 0.1:
+            return None
+        if box[2] * box[3] <= target.box[2] * target.box[3]:  # not more of the object than the box holds
+            return None
+        mine = self._own_map(fused, target)
+        if pop_out(mine, box) < self.config.attention.min_contrast:
+            return None
+        box = clamp_boxes(box, self._frame_size, self.config.tracker.min_size)
+        self._start_filter(target, box)
+        scorer = self._scorer(mine, frame, target, coherent=False)
+        self._remember(target, box, scorer)
+        return box, object_description(scorer.object_integral, box.view(1, 1, 4)).item(), SHIFTING
+
+    def _own_map(self, fused: torch.Tensor, target: _Attention) -> torch.Tensor:
+        others = self._others(target)
+        if others is None:
+            return fused
+        return suppress_boxes(fused, others, self.config.attention.suppress_enlarge)
+
+    def _event(self, kind: str, target: _Attention, **details) -> dict:
+        event = {"frame": self._frame_index, "event": kind, "object": target.id}
+        for key, value in details.items():
+            event[key] = [round(v, 2) for v in value.tolist()] if isinstance(value, torch.Tensor) else value
+        log.info("frame %d: object %d %s%s", self._frame_index + 1, target.id, kind,
+                 f" ({details['reason']})" if "reason" in details else "")
+        return event
+
+    def _frame_step(
+        self, frame: torch.Tensor, analysis: FrameSaliency, starts: list[torch.Tensor | None] | None
+    ) -> TrackStep:
+        """Every object on one frame; ``starts`` (on init) the given start box of each object or None."""
+        primary = self.objects[0]
+        fused, feature_set, weights = self.fuse(analysis, primary.box if primary.filter is not None else None)
+        events: list[dict] = []
+        results = []
+        for index, target in enumerate(self.objects):
+            if starts is not None:
+                results.append(self._establish(target, frame, analysis, fused, starts[index], events))
+            elif target.filter is None:
+                results.append(self._establish(target, frame, analysis, fused, None, events))
+            else:
+                results.append(self._follow(target, frame, analysis, fused, events))
+        self._previous_frame = frame[0]
+        boxes = torch.stack([r[0] for r in results]).cpu()
+        step = TrackStep(
+            boxes[0], results[0][1], results[0][2], feature_set, weights,
+            boxes=boxes, scores=[r[1] for r in results], phases=[r[2] for r in results], events=events,
+        )
+        self._frame_index += 1
+        return step
+
+    # -- streaming API -----------------------------------------------------------------------------------
+    def init(
+        self, frame: torch.Tensor, box: torch.Tensor | None = None, analysis: FrameSaliency | None = None
+    ) -> TrackStep:
+        """Start on ``frame`` ``(3, H, W)``.
+
+        Args:
+            frame: the first frame.
+            box: ``(4,)`` the start box of object 0, or ``(K', 4)`` of the first K' objects (``init:
+                groundtruth``); the other objects start from the detection.
+            analysis: the frame's maps when already computed.
+
+        Resets the random generator to the config's seed. When nothing is salient the objects search, and the
+        detection is retried on every later frame (``step``).
+        """
+        frame = _as_batch(frame).to(self.device)
+        self._frame_size = tuple(frame.shape[-2:])
+        self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
+        self._frame_index = 0
+        self.objects = [_Attention(k) for k in range(self.config.tracker.objects)]
+        starts: list[torch.Tensor | None] = [None] * len(self.objects)
+        if box is not None:
+            given = torch.as_tensor(box, dtype=torch.float32).reshape(-1, 4)
+            if len(given) > len(self.objects):
+                raise ValueError(f"box: got {len(given)} start boxes for tracker.objects = {len(self.objects)}")
+            for index, start in enumerate(given):
+                starts[index] = start
+        if analysis is None:
+            analysis = self.analyse(frame)
+        return self._frame_step(frame, analysis, starts)
+
     def step(self, frame: torch.Tensor, analysis: FrameSaliency | None = None) -> TrackStep:
         """Track one more frame ``(3, H, W)``; ``analysis`` passes its maps when already computed (they must
         have been computed with the previous frame as ``previous``)."""
         if self._frame_size is None:
             raise RuntimeError("SalientTracker.step called before init")
-        frame = _as_batch(frame)
+        frame = _as_batch(frame).to(self.device)
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
         if analysis is None:
             analysis = self.analyse(frame, self._previous_frame)
-        if self.filter is None:  # still searching: try the detection again
-            return self.init(frame, analysis=analysis)
-        fused, feature_set, weights = self.fuse(analysis, self._previous_box)
-        scorer = self._scorer(fused, frame)
-        box = self.filter.step(scorer)
-        value = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
-        self._remember(frame, box[0], scorer)
-        return TrackStep(box[0].cpu(), value, FOLLOWING, feature_set, weights)
+        return self._frame_step(frame, analysis, None)
 
     # -- batched API -------------------------------------------------------------------------------------
     def initial_box(self, clip) -> torch.Tensor | None:
@@ -323,7 +625,7 @@ class SalientTracker:
 
         Args:
             clip: the frames; with ``tracker.init: groundtruth`` its first ground-truth box starts the track.
-            init_box: ``(4,)`` overrides the start box.
+            init_box: ``(4,)`` (or ``(K', 4)``) overrides the start box.
             progress: called with the number of frames done after each frame (a progress bar's update).
 
         Returns:
@@ -349,14 +651,23 @@ class SalientTracker:
                 if progress is not None:
                     progress(len(steps))
             previous = frames[-1]
-        return TrackResult(
-            boxes=torch.stack([s.box for s in steps]),
-            scores=torch.tensor([s.score for s in steps]),
-            phases=[s.phase for s in steps],
-            seconds=seconds,
-            feature_sets=[s.feature_set for s in steps],
-            weights=[s.weights for s in steps],
-        )
+        return result_of_steps(steps, seconds)
+
+
+def result_of_steps(steps: list[TrackStep], seconds: list[float]) -> TrackResult:
+    """The :class:`TrackResult` of streamed steps (one per frame) and the seconds each took."""
+    return TrackResult(
+        boxes=torch.stack([s.box for s in steps]),
+        scores=torch.tensor([s.score for s in steps]),
+        phases=[s.phase for s in steps],
+        seconds=seconds,
+        feature_sets=[s.feature_set for s in steps],
+        weights=[s.weights for s in steps],
+        events=[event for s in steps for event in s.events],
+        object_boxes=torch.stack([s.boxes for s in steps]),
+        object_scores=torch.tensor([s.scores for s in steps]),
+        object_phases=[s.phases for s in steps],
+    )
 
 
 def _resolve_device(name: str) -> torch.device:

@@ -14,7 +14,7 @@ from saltorch.run import main
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = str(REPO / "configs" / "default.yaml")
-OUTPUTS = {"boxes.txt", "track.csv", "fusion.csv", "metrics.json", "config.yaml", "overlay.mp4", "curves.png"}
+OUTPUTS = {"boxes.txt", "track.csv", "fusion.csv", "events.json", "metrics.json", "config.yaml", "overlay.mp4", "curves.png"}
 
 
 def make_folder(root: Path, frames: int = 4, lines: list[str] | None = None) -> Path:
@@ -140,3 +140,45 @@ def test_ablation_configs_run(tmp_path, variant):
     assert main([config, "--quiet", f"output.dir={tmp_path}", "data.synthetic.frames=6", "output.video=false"]) == 0
     metrics = json.loads((tmp_path / "synthetic-moving_object-s0" / "metrics.json").read_text())
     assert metrics["frames"] == 6 and metrics["auc"] is not None
+
+
+def test_several_objects_write_one_track_per_id(tmp_path):
+    code = main([DEFAULT, "--quiet", f"output.dir={tmp_path}", "data.synthetic.scenario=multi_object",
+                 "data.synthetic.frames=8", "tracker.objects=2", "output.video=false", "output.plots=false"])
+    assert code == 0
+    folder = tmp_path / "synthetic-multi_object-s0"
+    rows = (folder / "objects.csv").read_text().splitlines()
+    assert rows[0] == "frame,object,x,y,w,h,score,phase" and len(rows) == 1 + 8 * 2
+    assert {r.split(",")[1] for r in rows[1:]} == {"0", "1"}
+    first = np.loadtxt(folder / "object_0.txt", delimiter=",")
+    assert np.array_equal(first, np.loadtxt(folder / "boxes.txt", delimiter=","))  # object 0 is the primary track
+    second = np.loadtxt(folder / "object_1.txt", delimiter=",")
+    assert first.shape == second.shape == (8, 4) and not np.allclose(first, second)
+    events = json.loads((folder / "events.json").read_text())
+    assert [(e["frame"], e["event"], e["object"]) for e in events[:2]] == [(1, "established", 0), (1, "established", 1)]
+
+
+def test_live_source_is_tracked_frame_by_frame(tmp_path):
+    # any source OpenCV's VideoCapture reads stands in for a webcam: a video file given to --source
+    video = tmp_path / "live.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for i in range(6):
+        image = np.full((48, 64, 3), 60, np.uint8)
+        cv2.rectangle(image, (20 + i, 15), (35 + i, 30), (30, 40, 230), -1)
+        writer.write(image)
+    writer.release()
+    code = main([DEFAULT, "--quiet", "--source", str(video), f"output.dir={tmp_path / 'out'}", "output.plots=false"])
+    assert code == 0
+    folder = tmp_path / "out" / "stream-live"
+    assert {"boxes.txt", "track.csv", "events.json", "input.mp4", "overlay.mp4", "metrics.json"} <= {p.name for p in folder.iterdir()}
+    boxes = np.loadtxt(folder / "boxes.txt", delimiter=",")
+    assert boxes.shape == (6, 4) and np.isfinite(boxes).all()
+    assert json.loads((folder / "metrics.json").read_text())["auc"] is None  # a live source has no ground truth
+
+
+def test_a_webcam_that_is_not_there_is_one_line_and_exit_2(tmp_path, capsys):
+    code = main([DEFAULT, "--quiet", "--source", "57", f"output.dir={tmp_path}"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("saltorch: error: webcam 57: cannot be opened")
+    assert not any(tmp_path.iterdir())  # nothing half-written

@@ -5,7 +5,7 @@ from saltorch.config import load_config
 from saltorch.data import SyntheticClip, open_clip
 from saltorch.errors import ConfigError
 from saltorch.metrics import iou, success_auc
-from saltorch.tracker import ESTABLISHING, FOLLOWING, SalientTracker
+from saltorch.tracker import ESTABLISHING, FOLLOWING, SEARCHING, SalientTracker
 
 
 def config(*overrides: str):
@@ -89,9 +89,30 @@ def test_flat_frame_keeps_searching_then_establishes(moving_clip):
     tracker = SalientTracker(config("tracker.init=saliency"))
     flat = torch.full((3, 240, 320), 0.5)
     searching = tracker.init(flat)
-    assert searching.phase == "searching" and torch.isnan(searching.box).all()
+    # nothing salient: said so in an event, the whole frame reported (never NaN), then a start when it appears
+    assert searching.phase == SEARCHING and searching.score == 0.0
+    assert searching.box.tolist() == [0.0, 0.0, 320.0, 240.0]
+    assert searching.events == [{"frame": 0, "event": "searching", "object": 0, "reason": "nothing salient"}]
+    assert tracker.step(flat).phase == SEARCHING
     found = tracker.step(moving_clip.frame(0))
     assert found.phase == ESTABLISHING and iou(found.box, moving_clip.groundtruth[0]).item() > 0.5
+    assert [e["event"] for e in found.events] == ["established"] and found.events[0]["frame"] == 2
+
+
+def test_one_frame_clip(moving_clip):
+    result = SalientTracker(config()).run(moving_clip.slice(0, 1))
+    assert result.boxes.shape == (1, 4) and result.phases == [ESTABLISHING]
+    assert torch.equal(result.boxes[0], moving_clip.groundtruth[0])
+
+
+def test_zero_size_start_box_is_clamped_to_the_minimum_size(moving_clip):
+    tracker = SalientTracker(config("tracker.min_size=6"))
+    box = moving_clip.groundtruth[0].clone()
+    box[2:] = 0.0
+    first = tracker.init(moving_clip.frame(0), box)
+    assert first.phase == ESTABLISHING and first.box[2:].tolist() == [6.0, 6.0]
+    steps = [tracker.step(frame) for frame in moving_clip.frames(1, 10)]
+    assert all(torch.isfinite(s.box).all() and (s.box[2:] >= 6.0).all() for s in steps)
 
 
 def test_groundtruth_init_without_groundtruth_is_a_config_error(tmp_path):

@@ -584,6 +584,9 @@ def gmm_spatial_distribution(
     batch, _, height, width = field.shape
     if field.numel() == 0:
         return field.new_zeros(batch, 1, height, width)
+    # one memory layout: reductions over another (a channels-last field) round differently, and the
+    # k-means start, a discrete choice, can then differ
+    field = field.contiguous()
     working = shrink_to_side(field, working_side)
     mixture = _fit_gmm(working, components, iterations, generator)
     resp = _responsibilities(field if full_resolution else working, mixture)

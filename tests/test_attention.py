@@ -1,0 +1,161 @@
+"""The attention policy of the tracker: the loss test, boxes inside the frame, suppression, pop-out; and the
+behaviour it gives on the synthetic scenarios (an object leaving, one entering, several at once)."""
+
+import math
+
+import pytest
+import torch
+
+from saltorch.config import AttentionConfig, load_config
+from saltorch.data import SyntheticClip
+from saltorch.metrics import iou
+from saltorch.tracker import (
+    LEFT_FRAME,
+    SALIENCY_DROPPED,
+    SEARCHING,
+    WEIGHTS_COLLAPSED,
+    SalientTracker,
+    attention_check,
+    fraction_inside,
+    pop_out,
+    suppress_boxes,
+)
+
+
+def test_fraction_inside_by_hand():
+    boxes = torch.tensor([[0.0, 0.0, 10.0, 10.0], [-5.0, 0.0, 10.0, 10.0], [95.0, 45.0, 10.0, 10.0], [200.0, 0, 5, 5],
+                          [3.0, 3.0, 0.0, 4.0]])
+    assert fraction_inside(boxes, (50, 100)).tolist() == [1.0, 0.5, 0.25, 0.0, 0.0]
+
+
+def test_suppress_boxes_zeroes_the_grown_boxes_only():
+    maps = torch.ones(1, 2, 10, 12)
+    out = suppress_boxes(maps, torch.tensor([[2.0, 2.0, 2.0, 2.0]]), enlarge=2.0)  # grown to [1, 5) x [1, 5)
+    expected = torch.ones(10, 12)
+    expected[1:5, 1:5] = 0
+    assert torch.equal(out[0, 0], expected) and torch.equal(out[0, 1], expected)
+    two = suppress_boxes(maps, torch.tensor([[0.0, 0.0, 1.0, 1.0], [10.0, 8.0, 2.0, 2.0]]))
+    assert two.sum().item() == 2 * (120 - 1 - 4) and torch.equal(suppress_boxes(maps, torch.zeros(0, 4)), maps)
+
+
+def test_pop_out_by_hand():
+    saliency = torch.zeros(1, 1, 10, 10)
+    saliency[..., 0:2, 0:5] = 1.0  # 10 salient pixels: frame mean 0.1
+    assert pop_out(saliency, torch.tensor([0.0, 0.0, 5.0, 2.0])) == pytest.approx(10.0)
+    assert pop_out(saliency, torch.tensor([0.0, 0.0, 10.0, 10.0])) == pytest.approx(1.0)
+    # the part of a box outside the frame does not dilute it
+    assert pop_out(saliency, torch.tensor([-5.0, 0.0, 10.0, 2.0])) == pytest.approx(10.0)
+    assert pop_out(torch.zeros(1, 1, 4, 4), torch.tensor([0.0, 0.0, 2.0, 2.0])) == 0.0
+
+
+def test_attention_check_cases():
+    settings = AttentionConfig(drop_ratio=0.5, patience=2, min_inside=0.5)
+    assert attention_check(0.9, 0.9, 1.0, 1.0, 0, settings) == (None, 0)
+    assert attention_check(0.9, 0.9, 0.4, 1.0, 0, settings) == (LEFT_FRAME, 0)
+    assert attention_check(0.1, 0.1, 1.0, math.nan, 0, settings) == (None, 0)  # no level yet
+    # one low frame is tolerated, the second is a loss; its reason is whether any particle still holds saliency
+    assert attention_check(0.3, 0.8, 1.0, 1.0, 0, settings) == (None, 1)
+    assert attention_check(0.3, 0.8, 1.0, 1.0, 1, settings) == (SALIENCY_DROPPED, 0)
+    assert attention_check(0.3, 0.4, 1.0, 1.0, 1, settings) == (WEIGHTS_COLLAPSED, 0)
+    assert attention_check(0.6, 0.6, 1.0, 1.0, 1, settings) == (None, 0)  # back up: the count restarts
+    assert attention_check(0.0, 0.0, 0.0, 1.0, 5, AttentionConfig(shift="none")) == (None, 0)
+
+
+def default(*overrides: str):
+    return load_config(None, list(overrides))
+
+
+def frames_to_hold(result, clip, start: int) -> int | None:
+    """Frames from ``start`` until the track first overlaps the ground truth by more than 0.5."""
+    overlap = iou(result.boxes, clip.groundtruth)
+    held = [t for t in range(start, len(clip)) if overlap[t] > 0.5]
+    return held[0] - start if held else None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_attention_shifts_to_the_object_that_enters(seed):
+    clip = SyntheticClip("attention_shift", seed=seed, frames=60)
+    result = SalientTracker(default()).run(clip)
+    left = next(e["frame"] for e in clip.events if e["event"] == "left")
+    entered = next(e["frame"] for e in clip.events if e["event"] == "entered")
+    kinds = [(e["event"], e["object"]) for e in result.events]
+    assert kinds[0] == ("established", 0) and ("lost", 0) in kinds and ("shifted", 0) in kinds
+    lost = next(e for e in result.events if e["event"] == "lost")
+    assert left - 5 <= lost["frame"] <= left + 8  # the loss is noticed as A leaves, not long before or after
+    shifted = next(e for e in result.events if e["event"] == "shifted")
+    assert set(result.phases[lost["frame"]:shifted["frame"]]) == {SEARCHING}  # nothing to hold in between
+    assert frames_to_hold(result, clip, entered) <= 12  # measured 9, 8, 7 (seeds 3-5: 9, 11, 9)
+    assert torch.isfinite(result.boxes).all()
+
+
+@pytest.mark.slow
+def test_filter_shift_mode_moves_the_particles_to_the_new_object():
+    clip = SyntheticClip("attention_shift", seed=1, frames=60)
+    result = SalientTracker(default("attention.shift=filter")).run(clip)
+    entered = next(e["frame"] for e in clip.events if e["event"] == "entered")
+    assert "shifted" in [e["event"] for e in result.events]
+    assert frames_to_hold(result, clip, entered) <= 20  # measured 15 (re-detection: 8)
+
+
+@pytest.mark.slow
+def test_an_object_that_never_comes_back():
+    clip = SyntheticClip("attention_shift", seed=0, frames=60).slice(0, 27)  # A leaves at 24; B is not shown
+    result = SalientTracker(default()).run(clip)
+    assert [e["event"] for e in result.events][:2] == ["established", "lost"]
+    lost = result.events[1]["frame"]
+    assert set(result.phases[lost:]) == {SEARCHING}
+    # while searching, the last box held is reported: defined, never NaN
+    assert torch.isfinite(result.boxes).all() and torch.equal(result.boxes[-1], result.boxes[lost])
+
+
+@pytest.mark.slow
+def test_several_objects_are_each_held_by_their_own_filter():
+    clip = SyntheticClip("multi_object", seed=0, frames=30)
+    result = SalientTracker(default("tracker.objects=2")).run(clip)
+    assert result.object_boxes.shape == (30, 2, 4) and result.num_objects == 2
+    objects = clip.object_boxes
+    overlap = torch.stack([
+        torch.stack([iou(result.object_boxes[:, k], objects[:, j]).mean() for j in range(objects.shape[1])])
+        for k in range(2)
+    ])  # (track, object) mean IoU
+    best = overlap.argmax(dim=1)
+    assert best[0] != best[1]  # two filters, two objects
+    assert overlap.max(dim=1).values.min() > 0.5  # measured 0.65, 0.66
+    assert torch.equal(result.boxes, result.object_boxes[:, 0])
+
+
+def test_more_objects_than_salient_ones_keep_searching_with_a_message():
+    clip = SyntheticClip("moving_object", seed=0, frames=12)
+    result = SalientTracker(default("tracker.objects=3")).run(clip)
+    searching = [e for e in result.events if e["event"] == "searching"]
+    assert [(e["frame"], e["object"], e["reason"]) for e in searching] == [(0, 1, "nothing salient"), (0, 2, "nothing salient")]
+    assert all(p[1:] == [SEARCHING, SEARCHING] for p in result.object_phases)
+    assert torch.isfinite(result.object_boxes).all()
+    assert iou(result.boxes, clip.groundtruth).mean() > 0.6
+
+
+def test_streaming_equals_batched_with_two_objects():
+    clip = SyntheticClip("multi_object", seed=1, frames=10)
+    tracker = SalientTracker(default("tracker.objects=2", "tracker.batch_frames=4"))
+    batched = tracker.run(clip)
+    steps = [tracker.init(clip.frame(0))] + [tracker.step(frame) for frame in clip.frames(1)]
+    # batched and single-frame float32 reductions round differently: under 0.001 px apart
+    assert torch.allclose(torch.stack([s.boxes for s in steps]), batched.object_boxes, atol=1e-3)
+    assert [s.phases for s in steps] == batched.object_phases
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "scenario, least_auc, least_precision",
+    [("illumination_ramp", 0.7, 0.9), ("partial_occlusion", 0.6, 0.7), ("shape_scale_change", 0.35, 0.65)],
+)
+def test_default_tracker_follows_through_the_hard_scenarios(scenario, least_auc, least_precision):
+    # measured on seed 0: illumination AUC 0.81, occlusion 0.68 (P@20 0.77), shape change 0.44 (P@20 0.73:
+    # the box follows the object, but its size changes slower than the object's)
+    from saltorch.metrics import precision_at, success_auc
+
+    clip = SyntheticClip(scenario, seed=0, frames=60)
+    result = SalientTracker(default("tracker.init=groundtruth")).run(clip)
+    assert success_auc(result.boxes, clip.groundtruth) > least_auc
+    assert precision_at(result.boxes, clip.groundtruth) > least_precision
