@@ -47,7 +47,7 @@ from saltorch.fusion import (
     fuse_maps,
     select_features,
 )
-from saltorch.likelihood import BoxScorer, object_description
+from saltorch.likelihood import BoxScorer, edge_map, object_description
 from saltorch.metrics import iou
 
 ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
@@ -219,6 +219,77 @@ def attention_check(
     return (WEIGHTS_COLLAPSED if best < floor else SALIENCY_DROPPED), 0
 
 
+class RegionScorer:
+    """A :class:`~saltorch.likelihood.BoxScorer` built on the part of the frame the boxes it scores cover.
+
+    The particles of a filter cluster about its last box, so the integral images (F^2, edges, the colour
+    integral histogram: most of a frame's scoring cost) are built on the bounding region of the first boxes
+    asked for, grown by ``margin`` pixels (the border band of eq. 13 and the edge filter's reach), its corner
+    on the histogram's block grid; boxes are shifted into it. Where the region meets the frame's edge it is the
+    frame's edge, so every score equals the whole frame's up to float rounding. Boxes outside the region
+    rebuild it around the union.
+
+    The edge map is normalised over the whole frame, so it is computed on the frame and cropped.
+
+    Args:
+        build: ``build(saliency, frames, edges, previous_box) -> BoxScorer`` on a crop.
+        saliency: ``(1, 1, H, W)``; frames: ``(1, 3, H, W)``; previous_box: ``(4,)`` or None.
+        margin: pixels around the boxes; stride: the block side the region's corner is aligned to.
+        edges: ``(1, 1, H, W)`` the frame's edge map, or None when the score has no spatial term.
+    """
+
+    def __init__(self, build, saliency: torch.Tensor, frames: torch.Tensor, previous_box: torch.Tensor | None,
+                 margin: float, stride: int, edges: torch.Tensor | None = None) -> None:
+        self._build, self.saliency, self.frames, self.previous_box = build, saliency, frames, previous_box
+        self.margin, self.stride, self.edges = margin, stride, edges
+        self._region: tuple[int, int, int, int] | None = None
+        self._scorer: BoxScorer | None = None
+        self._offset: torch.Tensor | None = None
+
+    def _covering(self, boxes: torch.Tensor) -> tuple[int, int, int, int]:
+        height, width = self.saliency.shape[-2:]
+        flat = boxes.detach().reshape(-1, 4)
+        x0 = float((flat[:, 0]).min()) - self.margin
+        y0 = float((flat[:, 1]).min()) - self.margin
+        x1 = float((flat[:, 0] + flat[:, 2]).max()) + self.margin
+        y1 = float((flat[:, 1] + flat[:, 3]).max()) + self.margin
+        left = max(0, int(math.floor(x0 / self.stride)) * self.stride)
+        top = max(0, int(math.floor(y0 / self.stride)) * self.stride)
+        right, bottom = min(width, int(math.ceil(x1))), min(height, int(math.ceil(y1)))
+        return left, top, max(right, left + 1), max(bottom, top + 1)
+
+    def _ready(self, boxes: torch.Tensor) -> None:
+        wanted = self._covering(boxes)
+        if self._region is not None:
+            left, top, right, bottom = self._region
+            if wanted[0] >= left and wanted[1] >= top and wanted[2] <= right and wanted[3] <= bottom:
+                return
+            wanted = (min(wanted[0], left), min(wanted[1], top), max(wanted[2], right), max(wanted[3], bottom))
+        left, top, right, bottom = wanted
+        self._region = wanted
+        self._offset = torch.tensor([left, top, 0.0, 0.0], device=self.saliency.device)
+        previous = None if self.previous_box is None else self.previous_box - self._offset.to(self.previous_box)
+        crop = (..., slice(top, bottom), slice(left, right))
+        edges = None if self.edges is None else self.edges[crop]
+        self._scorer = self._build(self.saliency[crop], self.frames[crop], edges, previous)
+
+    def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
+        return boxes - self._offset.to(boxes)
+
+    def __call__(self, particles: torch.Tensor) -> torch.Tensor:
+        self._ready(particles)
+        return self._scorer(self._shift(particles))
+
+    def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
+        self._ready(boxes)
+        return self._scorer.histograms(self._shift(boxes))
+
+    def object_scores(self, boxes: torch.Tensor) -> torch.Tensor:
+        """F (eq. 12) of ``boxes`` ``(1, N, 4)``."""
+        self._ready(boxes)
+        return object_description(self._scorer.object_integral, self._shift(boxes))
+
+
 @dataclass
 class _Attention:
     """One object's attention: its filter and what the next frame compares with."""
@@ -351,26 +422,39 @@ class SalientTracker:
         )
         return boxes[0]
 
-    def _scorer(self, fused: torch.Tensor, frame: torch.Tensor, target: _Attention, coherent: bool = True) -> BoxScorer:
+    def _scorer(self, fused: torch.Tensor, frame: torch.Tensor, target: _Attention, coherent: bool = True) -> RegionScorer:
         """The particle score of one frame (eqs. 3, 12-16) against the object's last estimate and histogram
         (``coherent=False``: no temporal coherence, for particles spread over the frame)."""
         settings = self.config.likelihood
-        return BoxScorer(
-            fused,
-            frame,
-            a=settings.object_gain,
-            b=settings.spatial_gain,
-            beta1=settings.displacement_gain,
-            beta2=settings.histogram_gain,
-            form=settings.form,
-            band=settings.band,
-            band_unit=settings.band_unit,
-            edge_method=settings.edges,
-            histogram_bins=settings.histogram_bins,
-            histogram_stride=settings.histogram_stride,
-            previous_box=target.box.view(1, 4) if coherent and target.box is not None else None,
-            previous_histogram=target.histogram if coherent else None,
-        )
+        previous_box = target.box if coherent and target.box is not None else None
+        previous_histogram = target.histogram if coherent else None
+
+        def build(saliency: torch.Tensor, frames: torch.Tensor, edges: torch.Tensor | None,
+                  previous: torch.Tensor | None) -> BoxScorer:
+            return BoxScorer(
+                saliency,
+                frames,
+                edges=edges,
+                a=settings.object_gain,
+                b=settings.spatial_gain,
+                beta1=settings.displacement_gain,
+                beta2=settings.histogram_gain,
+                form=settings.form,
+                band=settings.band,
+                band_unit=settings.band_unit,
+                edge_method=settings.edges,
+                histogram_bins=settings.histogram_bins,
+                histogram_stride=settings.histogram_stride,
+                previous_box=None if previous is None else previous.view(1, 4),
+                previous_histogram=previous_histogram,
+            )
+
+        # the band reaches band px outside a box (a fraction of its side: at most half of it), the edge
+        # filter (Sobel 3x3, Canny's 5x5 blur and 3x3 gradient) 3 px further
+        band = settings.band if settings.band_unit == "pixels" else settings.band * 0.5 * max(self._frame_size)
+        edges = edge_map(frame, settings.edges) if settings.spatial_gain != 0 else None
+        return RegionScorer(build, fused, frame, previous_box, margin=band + 4.0, stride=settings.histogram_stride,
+                            edges=edges)
 
     def _remember(self, target: _Attention, box: torch.Tensor, scorer: BoxScorer) -> None:
         """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
@@ -451,7 +535,7 @@ class SalientTracker:
         self._start_filter(target, box)
         scorer = self._scorer(mine, frame, target, coherent=False)
         self._remember(target, box, scorer)
-        score = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
+        score = scorer.object_scores(box.view(1, 1, 4)).item()
         # the level starts on the first frame followed: this frame's map may be fused with other weights
         target.level, target.low_frames = math.nan, 0
         if target.held:
@@ -476,7 +560,7 @@ class SalientTracker:
         mine = self._own_map(fused, target)
         scorer = self._scorer(mine, frame, target)
         box = target.filter.step(scorer)[0]
-        scores = object_description(scorer.object_integral, torch.cat([box.view(1, 1, 4), target.filter.particles], 1))
+        scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), target.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         inside = fraction_inside(box, self._frame_size).item()
         settings = self.config.attention
@@ -497,7 +581,7 @@ class SalientTracker:
             target.filter.update(scorer(target.filter.particles))
             box = target.filter.estimate()[0]
             self._remember(target, box, scorer)
-            value = object_description(scorer.object_integral, box.view(1, 1, 4)).item()
+            value = scorer.object_scores(box.view(1, 1, 4)).item()
             target.level, target.low_frames = math.nan, 0
             again = iou(box, target.lost_box).item() > 0.5
             events.append(self._event("reacquired" if again else "shifted", target, box=box))
@@ -524,7 +608,7 @@ class SalientTracker:
         self._start_filter(target, box)
         scorer = self._scorer(mine, frame, target, coherent=False)
         self._remember(target, box, scorer)
-        return box, object_description(scorer.object_integral, box.view(1, 1, 4)).item(), SHIFTING
+        return box, scorer.object_scores(box.view(1, 1, 4)).item(), SHIFTING
 
     def _own_map(self, fused: torch.Tensor, target: _Attention) -> torch.Tensor:
         others = self._others(target)
