@@ -3,7 +3,10 @@
 The filter knows nothing of saliency: :meth:`ParticleFilter.step` takes a function that scores particles.
 Resampling schemes and estimators are plain, interchangeable functions (as in filterpy and particles); every
 resampler draws its positions and maps them through one inverse CDF. Resampling indices are not
-differentiable.
+differentiable; :func:`soft_resample` (Karkus et al., "Particle Filter Networks", CoRL 2018) draws from a
+mixture of the weights and the uniform and keeps the importance ratio as the new weights, so gradients pass
+through the resampling step to the old weights, and :func:`differentiable_step` is one whole filter step
+built on it (pre-drawn noise in, no host synchronisation).
 
 Shapes: particles ``(B, N, 4)`` boxes ``(x, y, w, h)``; weights ``(B, N)`` normalised over N.
 """
@@ -41,12 +44,16 @@ def stratified_resample(weights: torch.Tensor, generator: torch.Generator | None
     return _inverse_cdf(weights, (_uniform(weights, weights.shape, generator) + offsets) / n)
 
 
+def _systematic_positions(weights: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
+    """``(offset + arange(N)) / N`` for ``offset`` ``(B, 1)`` in [0, 1): ``(B, N)``."""
+    n = weights.shape[-1]
+    return (offset + torch.arange(n, device=weights.device, dtype=weights.dtype)) / n
+
+
 def systematic_resample(weights: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
     """One random offset shared by N evenly spaced positions ``(rand(1) + arange(N)) / N`` (lowest variance
     of the four in practice; the paper's default)."""
-    n = weights.shape[-1]
-    offsets = torch.arange(n, device=weights.device, dtype=weights.dtype)
-    return _inverse_cdf(weights, (_uniform(weights, (weights.shape[0], 1), generator) + offsets) / n)
+    return _inverse_cdf(weights, _systematic_positions(weights, _uniform(weights, (weights.shape[0], 1), generator)))
 
 
 def residual_resample(weights: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -71,6 +78,61 @@ RESAMPLERS: dict[str, Resampler] = {
     "systematic": systematic_resample,
     "residual": residual_resample,
 }
+
+
+def check_alpha(alpha: float) -> float:
+    """``alpha`` of :func:`soft_resample` as a float in [0, 1], or a ValueError naming it."""
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"alpha: expected a number in [0, 1], got {alpha!r}")
+    return float(alpha)
+
+
+def soft_resample(
+    weights: torch.Tensor,
+    alpha: float,
+    generator: torch.Generator | None = None,
+    *,
+    offset: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Soft resampling (Karkus et al. 2018): draw from ``q = alpha w + (1 - alpha) / N``, reweight by ``w / q``.
+
+    The indices are systematic draws (:func:`systematic_resample`) from ``q``; the new weight of the particle
+    drawn at slot j is ``w_i / q_i`` for its source i, normalised over the N slots. The indices carry no
+    gradient, the new weights do, to the old weights: a loss on the filter's later estimates reaches the
+    scores that made the weights. ``alpha = 1`` is plain systematic resampling (``q = w``, uniform weights
+    after, no gradient through them); ``alpha = 0`` keeps every particle once with its weight (no
+    resampling); in between, the smaller ``alpha``, the more gradient and the less the resampling fights
+    degeneracy.
+
+    Args:
+        weights: ``(B, N)`` normalised weights.
+        alpha: in [0, 1].
+        generator: the source of the systematic offset (when ``offset`` is None).
+        offset: ``(B, 1)`` the systematic offset in [0, 1) to use instead of drawing one (a reparameterised,
+            deterministic step; the same draw :func:`systematic_resample` would take from ``generator``).
+
+    Returns:
+        ``indices`` ``(B, N)`` long and ``new_weights`` ``(B, N)`` normalised, in ``weights``' dtype.
+
+    Example:
+        >>> weights = torch.tensor([[0.7, 0.1, 0.1, 0.1]])
+        >>> indices, new_weights = soft_resample(weights, 0.5, offset=torch.tensor([[0.5]]))
+        >>> indices.tolist(), [round(w, 3) for w in new_weights[0].tolist()]  # q = 0.475, 0.175, 0.175, 0.175
+        ([[0, 0, 1, 3]], [0.36, 0.36, 0.14, 0.14])
+    """
+    alpha = check_alpha(alpha)
+    if weights.dim() != 2:
+        raise ValueError(f"weights: expected (B, N), got {tuple(weights.shape)}")
+    n = weights.shape[-1]
+    proposal = alpha * weights + (1.0 - alpha) / n
+    if offset is None:
+        offset = _uniform(weights, (weights.shape[0], 1), generator)
+    elif offset.shape != (weights.shape[0], 1):
+        raise ValueError(f"offset: expected (B={weights.shape[0]}, 1), got {tuple(offset.shape)}")
+    indices = _inverse_cdf(proposal.detach(), _systematic_positions(proposal.detach(), offset.to(weights)))
+    # a zero-weight particle is never drawn from q = w (alpha = 1), but 0 / 0 must not leak a NaN if it were
+    ratio = (weights / proposal.clamp(min=torch.finfo(weights.dtype).tiny)).gather(-1, indices)
+    return indices, ratio / ratio.sum(dim=-1, keepdim=True)
 
 
 def effective_sample_size(weights: torch.Tensor) -> torch.Tensor:
@@ -108,20 +170,76 @@ def random_walk(
     frame_size: tuple[int, int],
     min_size: float = 4.0,
     generator: torch.Generator | None = None,
+    *,
+    draws: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Eq. 15: ``X_t = X_{t-1} + v``, ``v ~ N(0, Sigma)``, Sigma scaled to each box.
+
+    Reparameterised, ``v = draws * noise * (w, h, w, h)``: differentiable in ``particles`` and ``noise``
+    (a learnable noise scale gets a gradient), and a deterministic function when ``draws`` is given.
 
     Args:
         particles: ``(B, N, 4)``.
         noise: ``(4,)`` standard deviations of x, y, w, h as fractions of each particle's (w, h, w, h).
         frame_size: ``(H, W)``: boxes are clamped by :func:`clamp_boxes`.
+        draws: ``(B, N, 4)`` standard normal draws to use instead of drawing from ``generator``.
 
     Returns:
         ``(B, N, 4)`` moved particles.
     """
-    scale = particles[..., [2, 3, 2, 3]] * noise.to(particles)
-    step = torch.randn(particles.shape, generator=generator, device=particles.device, dtype=particles.dtype)
+    # (w, h, w, h) by slicing: a list index is a host tensor, copied to the device (a blocking copy on CUDA)
+    scale = particles[..., 2:4].tile(2) * noise.to(particles)
+    if draws is None:
+        step = torch.randn(particles.shape, generator=generator, device=particles.device, dtype=particles.dtype)
+    elif draws.shape != particles.shape:
+        raise ValueError(f"draws: expected {tuple(particles.shape)} like the particles, got {tuple(draws.shape)}")
+    else:
+        step = draws.to(particles)
     return clamp_boxes(particles + step * scale, frame_size, min_size)
+
+
+def differentiable_step(
+    particles: torch.Tensor,
+    weights: torch.Tensor,
+    score: Callable[[torch.Tensor], torch.Tensor],
+    noise: torch.Tensor,
+    frame_size: tuple[int, int],
+    *,
+    alpha: float = 0.5,
+    min_size: float = 4.0,
+    generator: torch.Generator | None = None,
+    walk_draws: torch.Tensor | None = None,
+    resample_offset: torch.Tensor | None = None,
+    estimator: Estimator = weighted_mean,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One filter step that gradients pass through: soft resample, random walk, weigh, estimate.
+
+    The order and the random draws are :meth:`ParticleFilter.step`'s (resampling offset first, then the
+    walk), so with ``alpha = 1`` and the same generator it moves the particles as the plain filter with
+    systematic resampling does. Every op stays on the particles' device and nothing is read back to the host
+    (no NaN check, unlike :meth:`ParticleFilter.update`), so the step can be captured by ``torch.compile``
+    and queued on a GPU frame after frame.
+
+    Args:
+        particles: ``(B, N, 4)``; weights: ``(B, N)`` normalised.
+        score: ``particles (B, N, 4) -> (B, N)`` log-likelihoods (differentiable, e.g. in learnable gains).
+        noise: ``(4,)`` random-walk scale (:func:`random_walk`), may require grad.
+        frame_size: ``(H, W)``.
+        alpha: :func:`soft_resample`'s mixture weight.
+        walk_draws: ``(B, N, 4)`` standard normal draws; resample_offset: ``(B, 1)`` uniform: pre-drawn noise
+            (both None: drawn from ``generator``).
+        estimator: ``(particles, weights) -> (B, 4)``; :func:`weighted_mean` is differentiable in both.
+
+    Returns:
+        ``(particles (B, N, 4), weights (B, N), estimate (B, 4))``.
+    """
+    indices, weights = soft_resample(weights, alpha, generator, offset=resample_offset)
+    particles = particles.gather(1, indices.unsqueeze(-1).expand(-1, -1, 4))
+    particles = random_walk(particles, noise, frame_size, min_size, generator, draws=walk_draws)
+    # a weight that underflowed to 0 keeps a finite log (and a finite gradient) instead of -inf
+    log_weights = weights.clamp(min=torch.finfo(weights.dtype).tiny).log() + score(particles).to(weights.dtype)
+    weights = torch.softmax(log_weights, dim=-1)
+    return particles, weights, estimator(particles, weights)
 
 
 class ParticleFilter:
@@ -137,6 +255,9 @@ class ParticleFilter:
         estimator: one of :data:`ESTIMATORS` or any function ``(particles, weights) -> (B, 4)``.
         ess_fraction: resample when the effective sample size is under ``ess_fraction * N`` (1: always).
         generator: the source of every random draw (same seed, same track).
+        soft_alpha: ``None`` (default): ``resampler``, uniform weights after. A number in [0, 1]:
+            :func:`soft_resample` with that ``alpha`` instead (``resampler`` unused), its ratio weights kept,
+            so a score that carries gradients passes them through the resampling step.
     """
 
     def __init__(
@@ -150,6 +271,7 @@ class ParticleFilter:
         estimator: Estimator = weighted_mean,
         ess_fraction: float = 1.0,
         generator: torch.Generator | None = None,
+        soft_alpha: float | None = None,
     ) -> None:
         if boxes.dim() != 2 or boxes.shape[-1] != 4:
             raise ValueError(f"boxes: expected (B, 4), got {tuple(boxes.shape)}")
@@ -161,6 +283,7 @@ class ParticleFilter:
         self.frame_size, self.min_size = frame_size, min_size
         self.resampler, self.estimator, self.ess_fraction = resampler, estimator, ess_fraction
         self.generator = generator
+        self.soft_alpha = None if soft_alpha is None else check_alpha(soft_alpha)
         start = clamp_boxes(boxes, frame_size, min_size)
         self.particles = start.unsqueeze(1).expand(-1, num_particles, -1).contiguous()
         self.particles = self.predict()
@@ -191,11 +314,14 @@ class ParticleFilter:
             needed = torch.ones_like(needed)
         if self.ess_fraction >= 1.0:
             needed = torch.ones_like(needed)
-        indices = self.resampler(self.weights, self.generator)
+        if self.soft_alpha is None:
+            indices = self.resampler(self.weights, self.generator)
+            after = torch.full_like(self.weights, 1.0 / self.num_particles)
+        else:
+            indices, after = soft_resample(self.weights, self.soft_alpha, self.generator)
         chosen = self.particles.gather(1, indices.unsqueeze(-1).expand(-1, -1, 4))
         self.particles = torch.where(needed[:, None, None], chosen, self.particles)
-        uniform = torch.full_like(self.weights, 1.0 / self.num_particles)
-        self.weights = torch.where(needed[:, None], uniform, self.weights)
+        self.weights = torch.where(needed[:, None], after, self.weights)
         return needed
 
     def estimate(self) -> torch.Tensor:

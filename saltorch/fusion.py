@@ -3,7 +3,9 @@ static and the motion set, and their fusion (section 3, eqs. 10 and 11).
 
 * Static features: :data:`STATIC_FEATURES` names every static feature the config can ask for and builds its
   operator from the features config; :class:`StaticSaliency` computes the chosen maps for a batch of frames
-  and fuses them with fixed weights (the paper's 0.3 / 0.45 / 0.25 for local / regional / global).
+  and fuses them with fixed weights (the paper's 0.3 / 0.45 / 0.25 for local / regional / global). A learned
+  map (``fusion.learned``: an ``nn.Module`` named by import path, :func:`load_learned_map`) joins them as one
+  more feature.
 * Motion features (eqs. 7-9): :data:`MOTION_FEATURES` builds the same three operators (contrast,
   center-surround histogram, GMM spatial distribution) for the dense motion field ``(B, 2, H, W)``, from a
   :class:`MotionFeatureSettings`; :class:`MotionSaliency` goes from frame pairs to the field and its maps.
@@ -15,6 +17,7 @@ static and the motion set, and their fusion (section 3, eqs. 10 and 11).
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -26,6 +29,7 @@ import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
 from kornia.filters import gaussian_blur2d
 
+from saltorch.errors import ConfigError
 from saltorch.features.color import to_color_space
 from saltorch.features.contrast import multi_scale_contrast
 from saltorch.features.distribution import color_spatial_distribution, gmm_spatial_distribution
@@ -153,6 +157,52 @@ STATIC_FEATURES: dict[str, Callable[..., FeatureOperator]] = {
 }
 
 
+def load_learned_map(settings) -> torch.nn.Module:
+    """The learned saliency map a ``fusion.learned`` config entry names, its checkpoint loaded, in eval mode.
+
+    Args:
+        settings: a :class:`~saltorch.config.LearnedMapConfig` (or anything with ``module`` and
+            ``checkpoint``): ``module`` ``"package.module:Class"``, an ``nn.Module`` subclass built with no
+            arguments; ``checkpoint`` a ``state_dict`` file (``torch.save(net.state_dict(), path)``) or None
+            (the module's own initial weights).
+
+    Raises:
+        ConfigError: naming ``fusion.learned.module`` or ``fusion.learned.checkpoint``: a malformed path, a
+            module or class that cannot be imported, a class that is not an ``nn.Module`` or cannot be built
+            with no arguments, a missing or unreadable checkpoint, or one whose keys or shapes do not fit.
+    """
+    path = settings.module
+    if not isinstance(path, str) or path.count(":") != 1 or not all(path.split(":")):
+        raise ConfigError(f"fusion.learned.module: got {path!r}, allowed: an import path 'package.module:Class'")
+    module_name, class_name = path.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as error:  # an import runs arbitrary code: any failure is the path's fault
+        raise ConfigError(f"fusion.learned.module: cannot import {module_name!r} ({type(error).__name__}: {error})") from None
+    cls = getattr(module, class_name, None)
+    if cls is None:
+        raise ConfigError(f"fusion.learned.module: {module_name!r} has no {class_name!r}")
+    if not (isinstance(cls, type) and issubclass(cls, torch.nn.Module)):
+        raise ConfigError(f"fusion.learned.module: {path!r} is not a torch.nn.Module class")
+    try:
+        net = cls()
+    except Exception as error:
+        raise ConfigError(f"fusion.learned.module: cannot build {path}() with no arguments ({error})") from None
+    if settings.checkpoint is not None:
+        try:
+            state = torch.load(settings.checkpoint, map_location="cpu", weights_only=True)
+        except FileNotFoundError:
+            raise ConfigError(f"fusion.learned.checkpoint: {settings.checkpoint}: file does not exist") from None
+        except Exception as error:
+            raise ConfigError(f"fusion.learned.checkpoint: {settings.checkpoint}: cannot read ({error})") from None
+        try:
+            net.load_state_dict(state)
+        except Exception as error:  # wrong keys or shapes (RuntimeError), not a mapping (TypeError, ...)
+            first = str(error).strip().splitlines()[0]
+            raise ConfigError(f"fusion.learned.checkpoint: {settings.checkpoint} does not fit {path} ({first})") from None
+    return net.eval()
+
+
 class StaticSaliency(torch.nn.Module):
     """The static feature maps of frames and their fixed-weight fusion.
 
@@ -160,11 +210,15 @@ class StaticSaliency(torch.nn.Module):
         features: a :class:`~saltorch.config.FeaturesConfig` (settings of every operator).
         names: the features to compute, keys of :data:`STATIC_FEATURES`, in order.
         weights: one non-negative fusion weight per name.
+        learned: a :class:`~saltorch.config.LearnedMapConfig` (``fusion.learned``); when its ``module`` is
+            set, the module's map is one more feature, after ``names``: :attr:`names` gets its ``name`` and
+            :attr:`weights` its ``weight`` appended (fusion renormalises the whole list to sum 1). The map is
+            computed in the caller's grad mode, so it can be trained through the fusion.
 
     Shapes: ``forward(frames (B, 3, H, W) RGB in [0, 1]) -> (maps (B, K, H, W), fused (B, 1, H, W))``.
     """
 
-    def __init__(self, features, names: Sequence[str], weights: Sequence[float]) -> None:
+    def __init__(self, features, names: Sequence[str], weights: Sequence[float], learned=None) -> None:
         super().__init__()
         unknown = [name for name in names if name not in STATIC_FEATURES]
         if unknown:
@@ -173,7 +227,25 @@ class StaticSaliency(torch.nn.Module):
             raise ValueError(f"weights: expected {len(names)}, one per feature, got {len(weights)}")
         self.names = list(names)
         self.operators = {name: STATIC_FEATURES[name](features) for name in self.names}
-        self.register_buffer("weights", torch.tensor(list(weights), dtype=torch.float32))
+        weights = list(weights)
+        self.learned_map: torch.nn.Module | None = None
+        if learned is not None and learned.module is not None:
+            if learned.name in self.names or not learned.name:
+                raise ConfigError(
+                    f"fusion.learned.name: got {learned.name!r}, allowed: a name other than the features {self.names}"
+                )
+            self.learned_map = load_learned_map(learned)
+            self.learned_path = learned.module
+            self.names.append(learned.name)
+            weights.append(learned.weight)
+        self.register_buffer("weights", torch.tensor(weights, dtype=torch.float32))
+
+    @classmethod
+    def from_config(cls, config) -> StaticSaliency:
+        """The static maps a whole :class:`~saltorch.config.Config` asks for: ``fusion.features`` with
+        ``fusion.weights``, plus ``fusion.learned`` when it names a module."""
+        fusion = config.fusion
+        return cls(config.features, fusion.features, fusion.weights, getattr(fusion, "learned", None))
 
     def feature_maps(self, frames: torch.Tensor) -> torch.Tensor:
         """``(B, K, H, W)``: the maps of :attr:`names`, each in [0, 1]."""
@@ -183,13 +255,25 @@ class StaticSaliency(torch.nn.Module):
         size = tuple(frames.shape[-2:])
         prepared: dict[tuple, torch.Tensor] = {}
         maps = []
-        for name in self.names:
-            feature = self.operators[name]
+        for feature in self.operators.values():  # the hand-made maps; the learned one (if any) comes last
             key = (feature.space, feature.working_side)
             if key not in prepared:
                 prepared[key] = feature.prepare(frames)
             maps.append(feature.finish(prepared[key], size))
+        if self.learned_map is not None:
+            maps.append(self._learned(frames))
         return torch.cat(maps, dim=1)
+
+    def _learned(self, frames: torch.Tensor) -> torch.Tensor:
+        learned = self.learned_map(frames)
+        expected = (frames.shape[0], 1, *frames.shape[-2:])
+        if not isinstance(learned, torch.Tensor) or tuple(learned.shape) != expected:
+            got = tuple(learned.shape) if isinstance(learned, torch.Tensor) else type(learned).__name__
+            raise ConfigError(
+                f"fusion.learned.module: {self.learned_path} returned {got} for frames {tuple(frames.shape)}, "
+                f"expected (B, 1, H, W) = {expected}"
+            )
+        return learned.to(frames.dtype)
 
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         maps = self.feature_maps(frames)

@@ -14,8 +14,10 @@ Terms, for boxes ``(B, N, 4)`` as ``(x, y, w, h)`` (all ``(B, N)``):
 * :data:`PARTICLE_WEIGHTS` (eqs. 3, 16): the log-weight, ``a F + b Sc - Tc`` (default) or the paper's
   product ``log(F Sc exp(-Tc))``.
 
-Every term is differentiable in the boxes and in the maps (the colour histograms in the boxes only: the
-quantisation of colours into bins is not differentiable; the Canny edge map is not either, use Sobel).
+Every term is differentiable in the boxes and in the maps. The colour histograms are differentiable in the
+boxes; in the frame colours only with soft (linear) binning (``color_integral_histogram(..., soft=True)``,
+``BoxScorer(soft_histograms=True)``): the default hard quantisation of colours into bins is not. The Canny
+edge map is not differentiable either, use Sobel.
 """
 
 from __future__ import annotations
@@ -260,7 +262,11 @@ def spatial_coherence(
 
 # -- colour histograms --------------------------------------------------------------------------------------
 def color_integral_histogram(
-    frames: torch.Tensor, bins: int = 4, stride: int = 2, value_range: tuple[float, float] = (0.0, 1.0)
+    frames: torch.Tensor,
+    bins: int = 4,
+    stride: int = 2,
+    value_range: tuple[float, float] = (0.0, 1.0),
+    soft: bool = False,
 ) -> torch.Tensor:
     """Integral histogram of the joint colour bins of ``frames``, counted in ``stride x stride`` pixel blocks.
 
@@ -277,16 +283,25 @@ def color_integral_histogram(
     67 MB, 95 ms at stride 1; 17 MB, 20 ms at stride 2. 512 bins: 158 MB at stride 1; 40 MB, 167 ms at stride 2.
     The two cumulative sums take about half of it.
 
+    Soft binning (``soft=True``): each channel's value is split linearly between its two nearest bin centres
+    (``(k + 0.5) / bins`` of the range; below the first centre or above the last, all of it goes to that end
+    bin), so a pixel spreads over ``2 ** C`` joint bins with the product of its per-channel shares. The counts
+    are then piecewise linear, and differentiable, in the frame colours (kinks where a value crosses a bin
+    centre); a colour on a bin centre counts wholly in that bin, as with hard bins. It costs ``2 ** C`` times
+    the scattered values of the hard histogram.
+
     Args:
         frames: ``(B, C, H, W)`` colour in ``value_range`` (C = 3 for RGB).
         bins: bins per channel (joint: ``bins ** C`` bins in all, at most 4096).
         stride: block side in pixels, >= 1.
         value_range: ``(low, high)`` of every channel; values outside are clamped into the end bins.
+        soft: linear binning (differentiable in ``frames``) instead of the hard bins of ``quantize_field``.
 
     Returns:
-        ``(B, K, H' + 1, W' + 1)`` float32 counts (in full-resolution pixels), ``K = bins ** C``,
+        ``(B, K, H' + 1, W' + 1)`` counts (in full-resolution pixels), ``K = bins ** C``,
         ``H' = ceil(H / stride)``, in ``torch.channels_last`` memory (the K counts of one grid point are
-        contiguous, which is what the look-ups of :func:`box_histograms` read).
+        contiguous, which is what the look-ups of :func:`box_histograms` read); float32 (soft: float64 for
+        float64 frames, so gradcheck can run).
 
     Example:
         >>> frames = torch.zeros(1, 3, 4, 4); frames[..., :, 2:] = 1.0  # left half black, right half white
@@ -309,21 +324,51 @@ def color_integral_histogram(
     # at 320 x 240, and the same indices for power-of-two bins over (0, 1) (elsewhere a value within rounding
     # of a bin edge may land in the next bin)
     position = (frames - low) / (high - low)
-    per_channel = (position.clamp(0, 1) * bins).long().clamp_(max=bins - 1)  # truncation = floor on [0, bins]
-    indices = per_channel[:, 0]
-    for c in range(1, channels):
-        indices = indices * bins + per_channel[:, c]
     num_bins = bins**channels
     rows, cols = -(-height // stride), -(-width // stride)
     # one row of K counts per grid point, the zero first row and column included: (B, rows + 1, cols + 1, K);
     # pixel (y, x) counts at grid point (y // stride + 1, x // stride + 1)
-    counts = torch.zeros(batch, rows + 1, cols + 1, num_bins, dtype=torch.float32, device=frames.device)
     grid_row = (torch.arange(height, device=frames.device) // stride + 1) * ((cols + 1) * num_bins)
     grid_col = (torch.arange(width, device=frames.device) // stride + 1) * num_bins
-    flat = (indices + (grid_row.view(-1, 1) + grid_col.view(1, -1))).view(batch, -1)
+    grid = grid_row.view(-1, 1) + grid_col.view(1, -1)
+    if soft:
+        return _soft_integral_histogram(position, bins, grid, (batch, rows + 1, cols + 1, num_bins))
+    per_channel = (position.clamp(0, 1) * bins).long().clamp_(max=bins - 1)  # truncation = floor on [0, bins]
+    indices = per_channel[:, 0]
+    for c in range(1, channels):
+        indices = indices * bins + per_channel[:, c]
+    counts = torch.zeros(batch, rows + 1, cols + 1, num_bins, dtype=torch.float32, device=frames.device)
+    flat = (indices + grid).view(batch, -1)
     counts.view(batch, -1).scatter_add_(1, flat, torch.ones_like(flat, dtype=torch.float32))
     counts.cumsum_(dim=2).cumsum_(dim=1)  # exact integers up to 2 ** 24 pixels
     return counts.permute(0, 3, 1, 2)
+
+
+def _soft_integral_histogram(
+    position: torch.Tensor, bins: int, grid: torch.Tensor, shape: tuple[int, int, int, int]
+) -> torch.Tensor:
+    """The soft-binned integral histogram of ``position`` ``(B, C, H, W)`` (colours scaled to [0, 1]).
+
+    ``grid`` ``(H, W)`` is each pixel's flat offset in the ``shape`` ``(B, rows + 1, cols + 1, K)`` count
+    table. Built out of place (scatter_add, cumsum), so autograd carries the shares back to the colours.
+    """
+    batch, channels = position.shape[:2]
+    dtype = torch.float64 if position.dtype == torch.float64 else torch.float32
+    # bin units from the first bin centre: bin k's centre sits at k; lower neighbour and the share of the upper
+    centred = (position.to(dtype) * bins - 0.5).clamp(0, bins - 1)
+    lower = centred.detach().floor().clamp(max=bins - 2).long()
+    upper_share = centred - lower
+    joint = torch.zeros_like(lower[:, :1])  # (B, 1, H, W): the joint index and share of each of the 2 ** C corners
+    share = torch.ones_like(upper_share[:, :1])
+    for c in range(channels):
+        index_c = torch.cat([lower[:, c : c + 1], lower[:, c : c + 1] + 1], dim=1)  # (B, 2, H, W)
+        share_c = torch.cat([1 - upper_share[:, c : c + 1], upper_share[:, c : c + 1]], dim=1)
+        joint = (joint.unsqueeze(2) * bins + index_c.unsqueeze(1)).flatten(1, 2)
+        share = (share.unsqueeze(2) * share_c.unsqueeze(1)).flatten(1, 2)
+    flat = (joint + grid).reshape(batch, -1)
+    counts = position.new_zeros(batch, shape[1] * shape[2] * shape[3], dtype=dtype)
+    counts = counts.scatter_add(1, flat, share.reshape(batch, -1)).view(shape)
+    return counts.cumsum(dim=2).cumsum(dim=1).permute(0, 3, 1, 2)
 
 
 def _bilinear_taps(coord: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -411,7 +456,8 @@ def displacement(
     previous = previous_box.to(boxes.dtype).unsqueeze(1)
     difference = boxes - previous
     if scale == "box":
-        difference = difference / previous[..., [2, 3, 2, 3]].clamp(min=min_size)
+        # (w, h, w, h) by slicing: a list index is a host tensor, copied to the device (a blocking copy on CUDA)
+        difference = difference / previous[..., 2:4].tile(2).clamp(min=min_size)
     return torch.linalg.vector_norm(difference, dim=-1)
 
 
@@ -520,6 +566,8 @@ class BoxScorer:
         edge_method: ``"sobel"`` or ``"canny"`` (:func:`edge_map`).
         histogram_bins, histogram_stride: bins per RGB channel (joint: ``bins ** 3``) and block side of the
             colour integral histogram (:func:`color_integral_histogram`).
+        soft_histograms: soft (linear) colour binning, so the chi2 term is differentiable in the frame colours
+            too (default: the hard bins).
         previous_box: ``(B, 4)`` X_{t-1}; previous_histogram: ``(B, K)`` h(X_{t-1}).
         displacement_scale: ``"box"`` or ``"pixels"`` (:func:`displacement`).
 
@@ -550,6 +598,7 @@ class BoxScorer:
         previous_box: torch.Tensor | None = None,
         previous_histogram: torch.Tensor | None = None,
         displacement_scale: str = "box",
+        soft_histograms: bool = False,
     ) -> None:
         check_field(saliency, "saliency")
         if saliency.shape[1] != 1:
@@ -566,7 +615,7 @@ class BoxScorer:
         self.beta1, self.beta2 = _check_number(beta1, "beta1"), _check_number(beta2, "beta2")
         self.form, self.band, self.band_unit, self.inside_only = form, float(band), band_unit, bool(inside_only)
         self.frames, self.histogram_bins, self.histogram_stride = frames, histogram_bins, histogram_stride
-        self.displacement_scale = displacement_scale
+        self.displacement_scale, self.soft_histograms = displacement_scale, bool(soft_histograms)
         if previous_box is not None:
             previous_box = torch.as_tensor(previous_box, dtype=torch.float64, device=saliency.device).reshape(batch, 4)
         self.previous_box = previous_box
@@ -604,7 +653,9 @@ class BoxScorer:
         if self._histogram_integral is None:
             if self.frames is None:
                 raise ValueError("frames: needed for the colour histograms of eq. 14")
-            self._histogram_integral = color_integral_histogram(self.frames, self.histogram_bins, self.histogram_stride)
+            self._histogram_integral = color_integral_histogram(
+                self.frames, self.histogram_bins, self.histogram_stride, soft=self.soft_histograms
+            )
         return self._histogram_integral
 
     def histograms(self, boxes: torch.Tensor) -> torch.Tensor:

@@ -57,3 +57,37 @@ def test_shape_errors():
     integral = integral_image(torch.rand(2, 1, 5, 5))
     with pytest.raises(ValueError, match=r"boxes: expected \(B=2, N, 4\)"):
         box_sum(integral, torch.zeros(1, 3, 4))
+
+
+def test_box_derivatives_by_hand():
+    # S(x, y, w, h) over a map constant along y: dS/dx = h (m[x1] - m[x0]), dS/dw = h m[x1] with x1 = x + w
+    # inside the pixels holding the corners (the map is piecewise constant, the integral piecewise linear)
+    columns = torch.tensor([1.0, 2.0, 4.0, 8.0, 16.0, 32.0], dtype=torch.float64)
+    maps = columns.expand(1, 1, 5, 6).contiguous()
+    boxes = torch.tensor([[[1.5, 0.5, 2.25, 3.0]]], dtype=torch.float64, requires_grad=True)  # x1 = 3.75
+    box_sum(integral_image(maps), boxes).sum().backward()
+    dx, dy, dw, dh = boxes.grad[0, 0].tolist()
+    assert dx == pytest.approx(3.0 * (8.0 - 2.0))
+    assert dw == pytest.approx(3.0 * 8.0)
+    assert dy == pytest.approx(0.0, abs=1e-12)  # moving down inside the map: the same columns
+    assert dh == pytest.approx(0.5 * 2.0 + 4.0 + 0.75 * 8.0)  # the row the bottom edge grows into
+
+
+def test_gradcheck_boxes_across_the_border():
+    # the part outside the map adds 0: its gradient is 0 there, and the inside part is still exact
+    maps = torch.rand(2, 2, 6, 7, dtype=torch.float64, requires_grad=True)
+    boxes = torch.tensor(
+        [[[-1.3, 2.2, 3.4, 2.1], [4.6, -0.7, 3.9, 5.1]], [[0.4, 3.3, 2.2, 4.9], [-2.6, -1.1, 3.3, 2.8]]],
+        dtype=torch.float64,
+        requires_grad=True,
+    )
+    assert torch.autograd.gradcheck(lambda m, b: box_sum(integral_image(m), b), (maps, boxes))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_box_sum_on_cuda_matches_cpu():
+    maps = torch.rand(2, 1, 30, 40, dtype=torch.float64)
+    boxes = torch.rand(2, 50, 4, dtype=torch.float64) * torch.tensor([30.0, 20.0, 15.0, 15.0], dtype=torch.float64)
+    cpu = box_sum(integral_image(maps), boxes)
+    cuda = box_sum(integral_image(maps.cuda()), boxes.cuda())
+    assert cuda.device.type == "cuda" and torch.allclose(cuda.cpu(), cpu, atol=1e-9)

@@ -9,9 +9,11 @@ from saltorch.filter import (
     ParticleFilter,
     best_particle,
     clamp_boxes,
+    differentiable_step,
     effective_sample_size,
     random_walk,
     residual_resample,
+    soft_resample,
     systematic_resample,
     weighted_mean,
 )
@@ -135,3 +137,147 @@ def test_bad_input():
         pf.update(torch.full((1, 10), float("nan")))
     with pytest.raises(ValueError, match="expected \\(1, 10\\)"):
         pf.update(torch.zeros(1, 9))
+
+
+# -- soft resampling and the differentiable step ------------------------------------------------------------
+def test_soft_resample_with_alpha_one_is_systematic_with_uniform_weights():
+    weights = torch.softmax(torch.randn(6, 12, generator=torch.Generator().manual_seed(7)), dim=-1)
+    indices, after = soft_resample(weights, 1.0, torch.Generator().manual_seed(8))
+    assert torch.equal(indices, systematic_resample(weights, torch.Generator().manual_seed(8)))
+    assert torch.equal(after, torch.full_like(weights, 1 / 12))
+
+
+def test_soft_resample_by_hand_and_alpha_zero_keeps_every_particle():
+    weights = torch.tensor([[0.7, 0.1, 0.1, 0.1]], dtype=torch.float64)
+    # q = 0.5 w + 0.125 = (0.475, 0.175, 0.175, 0.175), positions (0.5 + j) / 4 -> sources 0, 0, 1, 3
+    indices, after = soft_resample(weights, 0.5, offset=torch.tensor([[0.5]]))
+    assert indices.tolist() == [[0, 0, 1, 3]]
+    ratio = torch.tensor([0.7 / 0.475, 0.7 / 0.475, 0.1 / 0.175, 0.1 / 0.175], dtype=torch.float64)
+    assert torch.allclose(after[0], ratio / ratio.sum())
+    indices, after = soft_resample(weights, 0.0, torch.Generator().manual_seed(9))
+    assert indices.tolist() == [[0, 1, 2, 3]] and torch.allclose(after, weights)
+
+
+def test_soft_resampled_set_is_an_unbiased_estimate():
+    # E[sum_j w'_j f(x_j)] = sum_i w_i f(x_i): averaged over many draws, the reweighted set gives the original
+    # weighted mean, while the same draws with uniform weights give the mixture q's mean instead
+    generator = torch.Generator().manual_seed(10)
+    n, draws = 40, 20000
+    weights = torch.softmax(2.0 * torch.randn(1, n, generator=generator, dtype=torch.float64), dim=-1)
+    values = (weights[0] / weights.max()).sqrt()  # heavy particles hold large values: q's mean is lower
+    target = (weights[0] * values).sum().item()
+    indices, after = soft_resample(weights.expand(draws, -1).contiguous(), 0.3, generator)
+    estimates = (after * values[indices]).sum(-1)
+    naive = values[indices].mean(-1)
+    assert estimates.mean().item() == pytest.approx(target, abs=3e-3)
+    mixture = (0.3 * weights[0] + 0.7 / n) @ values
+    assert naive.mean().item() == pytest.approx(mixture.item(), abs=3e-3)
+    assert abs(mixture.item() - target) > 0.03  # the check above tells the two apart
+
+
+def test_soft_resample_gradient_matches_finite_differences():
+    logits = torch.randn(2, 8, generator=torch.Generator().manual_seed(11), dtype=torch.float64, requires_grad=True)
+    values = torch.rand(2, 8, generator=torch.Generator().manual_seed(12), dtype=torch.float64)
+
+    def weighted_mean_after(logits):
+        # a fresh generator each call: the same offset, so the same indices around the point
+        indices, after = soft_resample(torch.softmax(logits, -1), 0.5, torch.Generator().manual_seed(13))
+        return (after * values.gather(1, indices)).sum(-1)
+
+    assert torch.autograd.gradcheck(weighted_mean_after, (logits,))
+    weighted_mean_after(logits).sum().backward()
+    assert logits.grad.abs().min() > 0
+
+
+def test_soft_resample_bad_input():
+    with pytest.raises(ValueError, match="alpha"):
+        soft_resample(torch.full((1, 4), 0.25), 1.5)
+    with pytest.raises(ValueError, match="offset"):
+        soft_resample(torch.full((1, 4), 0.25), 0.5, offset=torch.zeros(2, 1))
+    with pytest.raises(ValueError, match="alpha"):
+        ParticleFilter(torch.tensor([[1.0, 1, 5, 5]]), 10, torch.zeros(4), (10, 10), soft_alpha=-0.1)
+
+
+def test_random_walk_with_draws_is_reparameterised():
+    particles = torch.tensor([[[10.0, 20.0, 8.0, 4.0]]], dtype=torch.float64)
+    draws = torch.tensor([[[1.0, -2.0, 0.5, 0.0]]], dtype=torch.float64)
+    noise = torch.tensor([0.1, 0.2, 0.1, 0.1], dtype=torch.float64, requires_grad=True)
+    moved = random_walk(particles, noise, (100, 100), 1.0, draws=draws)
+    assert moved[0, 0].tolist() == pytest.approx([10.8, 18.4, 8.4, 4.0])  # 1 * 0.1 * 8, -2 * 0.2 * 4, 0.5 * 0.1 * 8
+    moved.sum().backward()
+    assert noise.grad.tolist() == pytest.approx([8.0, -8.0, 4.0, 0.0])
+    generator = torch.Generator().manual_seed(14)
+    same = random_walk(particles, noise.detach(), (100, 100), 1.0, draws=torch.randn(1, 1, 4, generator=generator,
+                                                                                      dtype=torch.float64))
+    drawn = random_walk(particles, noise.detach(), (100, 100), 1.0, torch.Generator().manual_seed(14))
+    assert torch.equal(same, drawn)
+    with pytest.raises(ValueError, match="draws"):
+        random_walk(particles, noise, (100, 100), draws=torch.zeros(1, 2, 4))
+
+
+def _peak_score(particles: torch.Tensor) -> torch.Tensor:
+    return -((particles[..., :2] - torch.tensor([30.0, 20.0], dtype=particles.dtype)) ** 2).sum(-1) / 20.0
+
+
+def test_differentiable_step_with_alpha_one_is_the_plain_step():
+    boxes = torch.tensor([[20.0, 15.0, 10.0, 8.0]])
+    noise = torch.tensor([0.1, 0.1, 0.02, 0.02])
+    plain = ParticleFilter(boxes, 30, noise, (60, 80), generator=torch.Generator().manual_seed(15))
+    particles, weights = plain.particles.clone(), plain.weights.clone()
+    generator = torch.Generator().manual_seed(15)
+    torch.randn(1, 30, 4, generator=generator)  # the draw the plain filter's start took
+    for _ in range(5):
+        estimate = plain.step(_peak_score)
+        particles, weights, mine = differentiable_step(particles, weights, _peak_score, noise, (60, 80), alpha=1.0,
+                                                       generator=generator)
+        assert torch.allclose(mine, estimate, atol=1e-5)
+        assert torch.allclose(particles, plain.particles) and torch.allclose(weights, plain.weights)
+
+
+def test_differentiable_step_passes_gradients_to_the_score_and_the_noise():
+    gain = torch.tensor(1.0, dtype=torch.float64, requires_grad=True)
+    noise = torch.tensor([0.1, 0.1, 0.02, 0.02], dtype=torch.float64, requires_grad=True)
+    particles = torch.tensor([[20.0, 15.0, 10.0, 8.0]], dtype=torch.float64).expand(1, 30, 4)
+    weights = torch.full((1, 30), 1 / 30, dtype=torch.float64)
+    generator = torch.Generator().manual_seed(16)
+    for _ in range(3):
+        draws, offset = torch.randn(1, 30, 4, generator=generator), torch.rand(1, 1, generator=generator)
+        particles, weights, estimate = differentiable_step(
+            particles, weights, lambda p: gain * _peak_score(p), noise, (60, 80), alpha=0.5,
+            walk_draws=draws, resample_offset=offset,
+        )
+    (estimate[0, 0] - 30.0).abs().backward()
+    assert gain.grad.abs() > 0 and noise.grad[:2].abs().min() > 0
+    assert torch.isfinite(noise.grad).all()
+
+
+def test_particle_filter_soft_alpha_option():
+    boxes = torch.tensor([[20.0, 15.0, 10.0, 8.0]])
+    noise = torch.tensor([0.1, 0.1, 0.02, 0.02])
+    runs = {}
+    for alpha in (None, 1.0, 0.5):
+        pf = ParticleFilter(boxes, 30, noise, (60, 80), generator=torch.Generator().manual_seed(17), soft_alpha=alpha)
+        runs[alpha] = torch.stack([pf.step(_peak_score) for _ in range(4)])
+        if alpha == 0.5:
+            pf.resample()
+            assert pf.weights.std() > 0 and pf.weights.sum().item() == pytest.approx(1.0)  # ratio weights kept
+    assert torch.allclose(runs[1.0], runs[None])  # alpha 1: the default systematic resampling
+    assert not torch.allclose(runs[0.5], runs[None])
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_soft_resample_and_step_on_cuda_match_cpu():
+    weights = torch.softmax(torch.randn(3, 20, generator=torch.Generator().manual_seed(18), dtype=torch.float64), -1)
+    offset = torch.rand(3, 1, generator=torch.Generator().manual_seed(19), dtype=torch.float64)
+    cpu = soft_resample(weights, 0.5, offset=offset)
+    cuda = soft_resample(weights.cuda(), 0.5, offset=offset.cuda())
+    assert torch.equal(cuda[0].cpu(), cpu[0]) and torch.allclose(cuda[1].cpu(), cpu[1])
+    particles = torch.tensor([20.0, 15.0, 10.0, 8.0], dtype=torch.float64).expand(3, 20, 4)
+    draws = torch.randn(3, 20, 4, generator=torch.Generator().manual_seed(20), dtype=torch.float64)
+    noise = torch.tensor([0.1, 0.1, 0.02, 0.02], dtype=torch.float64)
+    results = [
+        differentiable_step(particles.to(d), weights.to(d), _peak_score, noise.to(d), (60, 80), walk_draws=draws.to(d),
+                            resample_offset=offset.to(d))[2].cpu()
+        for d in ("cpu", "cuda")
+    ]
+    assert torch.allclose(results[0], results[1])

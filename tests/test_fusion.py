@@ -292,3 +292,90 @@ def test_motion_input_checks():
         MotionFeatureSettings(backend="cuda")
     with pytest.raises(ValueError, match="contrast_window"):
         MotionFeatureSettings(contrast_window=4)
+
+
+# ------------------------------------------------------------------------------------------ learned map (fusion.learned)
+
+
+def _learned(module, checkpoint=None, weight=0.5, name="learned"):
+    from saltorch.config import LearnedMapConfig
+
+    return LearnedMapConfig(module=module, checkpoint=checkpoint, weight=weight, name=name)
+
+
+class _HalfMap(torch.nn.Module):
+    """A map of 0.5 everywhere with one learnable scale: a learned map a test can check by hand."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.scale = torch.nn.Parameter(torch.tensor(0.5))
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.scale * torch.ones_like(frames[:, :1])
+
+
+def test_learned_map_joins_the_fusion_with_its_weight(tmp_path):
+    torch.save({"scale": torch.tensor(0.75)}, tmp_path / "half.pt")
+    module = StaticSaliency(FeaturesConfig(), ["contrast"], [1.0], learned=_learned(f"{__name__}:_HalfMap",
+                                                                                    str(tmp_path / "half.pt")))
+    assert module.names == ["contrast", "learned"] and module.weights.tolist() == [1.0, 0.5]
+    assert not module.learned_map.training  # loaded in eval mode
+    image = torch.full((2, 3, 24, 32), 0.2)
+    image[:, 0, 8:16, 10:20] = 0.9
+    maps, fused = module(image)
+    contrast = StaticSaliency(FeaturesConfig(), ["contrast"], [1.0]).feature_maps(image)
+    assert torch.allclose(maps[:, :1], contrast) and torch.equal(maps[:, 1:], torch.full((2, 1, 24, 32), 0.75))
+    # weights 1 : 0.5 renormalised to 2/3 : 1/3; a constant map adds a constant, which the min-max removes
+    assert torch.allclose(fused, fuse_maps(maps, torch.tensor([2 / 3, 1 / 3])))
+    assert torch.allclose(fused, min_max_normalize(contrast), atol=1e-6)
+    # the map is computed in the caller's grad mode: it can be trained through the fusion
+    fuse_maps(module.feature_maps(image), module.weights)[..., :4, :4].sum().backward()
+    assert module.learned_map.scale.grad is not None
+
+
+@pytest.mark.parametrize(
+    "path, message",
+    [
+        ("saltorch.models.TinySaliencyNet", "allowed: an import path 'package.module:Class'"),
+        ("saltorch.nonexistent:Net", "cannot import 'saltorch.nonexistent'"),
+        ("saltorch.models:Missing", "'saltorch.models' has no 'Missing'"),
+        ("saltorch.fusion:fuse_maps", "is not a torch.nn.Module class"),
+        ("torch.nn:Conv2d", r"cannot build torch.nn:Conv2d\(\) with no arguments"),
+    ],
+)
+def test_learned_map_bad_import_paths(path, message):
+    from saltorch.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=f"fusion.learned.module: .*{message}"):
+        StaticSaliency(FeaturesConfig(), ["contrast"], [1.0], learned=_learned(path))
+
+
+def test_learned_map_bad_checkpoints_and_outputs(tmp_path):
+    from saltorch.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*missing.pt: file does not exist"):
+        StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
+                       learned=_learned("saltorch.models:TinySaliencyNet", str(tmp_path / "missing.pt")))
+    torch.save({"scale": torch.tensor(1.0)}, tmp_path / "other.pt")
+    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*other.pt does not fit saltorch.models:Tiny"):
+        StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
+                       learned=_learned("saltorch.models:TinySaliencyNet", str(tmp_path / "other.pt")))
+    (tmp_path / "junk.pt").write_text("not a checkpoint")
+    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*junk.pt: cannot read"):
+        StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
+                       learned=_learned("saltorch.models:TinySaliencyNet", str(tmp_path / "junk.pt")))
+    with pytest.raises(ConfigError, match="fusion.learned.name"):
+        StaticSaliency(FeaturesConfig(), ["contrast"], [1.0], learned=_learned("torch.nn:Identity", name="contrast"))
+    identity = StaticSaliency(FeaturesConfig(), ["contrast"], [1.0], learned=_learned("torch.nn:Identity"))
+    with pytest.raises(ConfigError, match=r"torch.nn:Identity returned \(1, 3, 16, 16\) .* expected \(B, 1, H, W\)"):
+        identity.feature_maps(torch.rand(1, 3, 16, 16))
+
+
+def test_learned_map_off_by_default():
+    from saltorch.config import Config
+
+    config = Config()
+    assert config.fusion.learned.module is None
+    module = StaticSaliency.from_config(config)
+    assert module.learned_map is None and module.names == ["contrast", "center_surround", "distribution"]
+    assert module.weights.tolist() == pytest.approx([0.3, 0.45, 0.25])

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from saltorch.features.histogram import integral_histogram, quantize_field
+from saltorch.features.histogram import chi_square_distance, integral_histogram, quantize_field
 from saltorch.features.integral import integral_image
 from saltorch.likelihood import (
     PARTICLE_WEIGHTS,
@@ -189,6 +189,122 @@ def test_box_histograms_gradcheck_in_the_box():
     integral = color_integral_histogram(frames, bins=2, stride=1).double()
     boxes = torch.tensor([[[1.3, 2.6, 5.2, 4.7], [4.4, 0.3, 6.1, 7.9]]], dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda b: box_histograms(integral, b), (boxes,))
+
+
+def _soft_share_reference(frames, bins):
+    """Each pixel's share of every joint bin, by the definition: the product over channels of the hat
+    function ``max(0, 1 - |p - k|)`` of bin k's centre, ``p`` the value in bin units from the first centre
+    (clamped to the end centres). ``(B, H, W, bins ** C)``."""
+    batch, channels, height, width = frames.shape
+    position = (frames.double() * bins - 0.5).clamp(0, bins - 1)
+    shares = torch.ones(batch, height, width, 1, dtype=torch.float64)
+    for c in range(channels):
+        hats = (1 - (position[:, c, ..., None] - torch.arange(bins, dtype=torch.float64)).abs()).clamp(min=0)
+        shares = (shares[..., :, None] * hats[..., None, :]).flatten(-2)  # channel 0 most significant
+    return shares
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_soft_histograms_match_the_linear_binning_definition(stride):
+    frames = torch.rand(2, 3, 12, 14, generator=torch.Generator().manual_seed(10), dtype=torch.float64)
+    frames[0, :, 0, :3] = torch.tensor([[0.0, 0.1, 1.0]] * 3)  # under the first and over the last centre
+    shares = _soft_share_reference(frames, 3)
+    integral = color_integral_histogram(frames, bins=3, stride=stride, soft=True)
+    assert integral.shape == (2, 27, 12 // stride + 1, 14 // stride + 1) and integral.dtype == torch.float64
+    assert integral.is_contiguous(memory_format=torch.channels_last)
+    boxes = [(0, 0, 14, 12), (2, 4, 6, 6), (-4, 6, 12, 8), (8, 2, 4, 10)]  # on the block grid of both strides
+    histograms = box_histograms(integral, torch.tensor([boxes, boxes], dtype=torch.float64), stride=stride)
+    for b in range(2):
+        for i, box in enumerate(boxes):
+            mask = _pixel_mask(12, 14, box[0], box[1], box[0] + box[2], box[1] + box[3])
+            expected = shares[b][mask].sum(0)
+            assert torch.allclose(histograms[b, i], expected / expected.sum(), atol=1e-12), (b, box)
+
+
+def test_soft_histograms_equal_hard_ones_on_bin_centres():
+    # a colour on a bin centre counts wholly in its bin: the same integral as the hard bins
+    generator = torch.Generator().manual_seed(11)
+    frames = (torch.randint(0, 4, (2, 3, 9, 11), generator=generator).float() + 0.5) / 4
+    hard = color_integral_histogram(frames, bins=4, stride=2)
+    soft = color_integral_histogram(frames, bins=4, stride=2, soft=True)
+    assert soft.dtype == torch.float32 and torch.equal(soft, hard)
+    # off the centres the counts move to the neighbours but every pixel still counts once
+    shifted = color_integral_histogram((frames + 0.05).clamp(max=1), bins=4, stride=2, soft=True)
+    assert not torch.allclose(shifted, hard)
+    assert torch.allclose(shifted[:, :, -1, -1].sum(1), torch.full((2,), 99.0))
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_soft_box_histograms_gradcheck_in_frames_and_boxes(stride):
+    frames = torch.rand(1, 3, 5, 6, generator=torch.Generator().manual_seed(12), dtype=torch.float64)
+    frames.requires_grad_(True)
+    # every corner off the pixel (and block) grid, where the bilinear look-up is smooth
+    boxes = torch.tensor([[[0.3, 0.6, 3.4, 2.9], [1.2, 1.4, 4.1, 3.3]]], dtype=torch.float64, requires_grad=True)
+
+    def histograms(f, b):
+        return box_histograms(color_integral_histogram(f, bins=2, stride=stride, soft=True), b, stride=stride)
+
+    assert torch.autograd.gradcheck(histograms, (frames, boxes))
+
+
+def test_temporal_coherence_gradcheck_through_soft_histograms():
+    # eq. 14 end to end: boxes -> soft colour histograms of the frame -> chi2 against the previous box's
+    frames = torch.rand(1, 3, 8, 9, generator=torch.Generator().manual_seed(13), dtype=torch.float64)
+    frames.requires_grad_(True)
+    previous_box = torch.tensor([[1.5, 1.5, 4.5, 4.5]], dtype=torch.float64)
+    boxes = torch.tensor([[[1.7, 1.3, 4.6, 4.4], [2.6, 0.4, 5.3, 6.2]]], dtype=torch.float64, requires_grad=True)
+
+    def cost(f, b):
+        integral = color_integral_histogram(f, bins=2, stride=1, soft=True)
+        previous = box_histograms(integral, previous_box.unsqueeze(1))[:, 0]
+        return temporal_coherence(b, previous_box, box_histograms(integral, b), previous, 1.5, 2.0)
+
+    assert torch.autograd.gradcheck(cost, (frames, boxes))
+
+
+def test_box_scorer_soft_histograms_option():
+    generator = torch.Generator().manual_seed(14)
+    frames = torch.rand(1, 3, 24, 30, generator=generator)
+    saliency = torch.rand(1, 1, 24, 30, generator=generator)
+    previous_box = torch.tensor([[4.0, 5.0, 10.0, 9.0]])
+    particles = (previous_box.unsqueeze(1) + torch.randn(1, 20, 4, generator=generator)).double()
+    hard_first = BoxScorer(saliency, frames)
+    assert not hard_first.soft_histograms  # the default stays the hard bins
+    previous = hard_first.histograms(previous_box.unsqueeze(1))[:, 0].double()
+    hard = BoxScorer(saliency, frames, previous_box=previous_box, previous_histogram=previous)
+    assert torch.equal(hard.histogram_integral, color_integral_histogram(frames, 4, 2))
+    colours = frames.double().requires_grad_(True)
+    soft = BoxScorer(saliency.double(), colours, beta1=5.0, beta2=20.0, previous_box=previous_box,
+                     previous_histogram=previous, soft_histograms=True)
+    assert torch.allclose(soft.histogram_integral, color_integral_histogram(colours, 4, 2, soft=True))
+    chi2 = chi_square_distance(box_histograms(soft.histogram_integral, particles, stride=2), previous.unsqueeze(1))
+    moved = displacement(particles, previous_box.double())
+    assert torch.allclose(soft.terms(particles)["temporal"], 5.0 * moved + 20.0 * chi2, atol=1e-9)
+    soft(particles).sum().backward()  # the chi2 term now reaches the colours (the Sobel edges do too)
+    assert torch.isfinite(colours.grad).all() and colours.grad.abs().sum() > 0
+    colours.grad = None
+    no_edges = BoxScorer(saliency.double(), colours, b=0.0, previous_box=previous_box, previous_histogram=previous,
+                         soft_histograms=True)
+    no_edges(particles).sum().backward()  # only the colour histograms left between the score and the colours
+    assert colours.grad.abs().sum() > 0
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_likelihood_terms_on_cuda_match_cpu():
+    generator = torch.Generator().manual_seed(15)
+    frames = torch.rand(2, 3, 40, 50, generator=generator)
+    saliency = torch.rand(2, 1, 40, 50, generator=generator)
+    boxes = torch.rand(2, 30, 4, generator=generator) * torch.tensor([35.0, 25.0, 15.0, 15.0]) + 1.0
+    previous_box = boxes[:, 0]
+    for soft in (False, True):
+        results = []
+        for device in ("cpu", "cuda"):
+            first = BoxScorer(saliency.to(device), frames.to(device), soft_histograms=soft)
+            previous = first.histograms(previous_box.to(device).unsqueeze(1))[:, 0]
+            scorer = BoxScorer(saliency.to(device), frames.to(device), previous_box=previous_box.to(device),
+                               previous_histogram=previous, soft_histograms=soft)
+            results.append(scorer(boxes.to(device)))
+        assert results[1].device.type == "cuda" and torch.allclose(results[1].cpu(), results[0], atol=1e-4)
 
 
 # -- eq. 14 ----------------------------------------------------------------------------------------------

@@ -1,0 +1,234 @@
+"""saltorch.learning: the differentiable twin of the tracker, its clip loss and its parameters."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torch.func import functional_call
+
+from saltorch.config import Config, load_config
+from saltorch.data.synthetic import SyntheticClip
+from saltorch.filter import ParticleFilter
+from saltorch.fusion import fuse_maps
+from saltorch.learning import LearnableTracker, draw_noise, tracking_loss
+from saltorch.likelihood import BoxScorer
+
+PARAMETERS = {
+    "fusion_logits",
+    "log_object_gain",
+    "log_spatial_gain",
+    "log_displacement_gain",
+    "log_histogram_gain",
+    "log_motion_noise",
+}
+
+
+def synthetic_clip(frames: int = 12, seed: int = 0):
+    """Frames, ground truth and three maps of a small moving-object clip: map 0 is the object's mask with a
+    little noise (informative), maps 1 and 2 are noise (the paper's weights give them 0.7 of the fusion)."""
+    clip = SyntheticClip("moving_object", seed=seed, frames=frames, size=(48, 64))
+    masks = torch.stack([clip.mask(i) for i in range(frames)]).float().view(frames, 1, 48, 64)
+    generator = torch.Generator().manual_seed(seed + 1)
+    noise = torch.rand(frames, 3, 48, 64, generator=generator)
+    maps = torch.cat([0.8 * masks + 0.2 * noise[:, :1], noise[:, 1:]], dim=1)
+    return maps, clip.batch(), clip.groundtruth.double()
+
+
+def test_alpha_one_tracks_like_the_plain_filter_and_scorer():
+    # with hard resampling the twin is the plain pieces: ParticleFilter + BoxScorer with fixed fusion weights,
+    # the same generator, the estimate's histogram carried to the next frame
+    maps, frames, truth = synthetic_clip(10)
+    boxes = LearnableTracker(num_particles=20, alpha=1.0)(maps, frames, truth[0], torch.Generator().manual_seed(3))
+    fused = fuse_maps(maps, torch.tensor([0.3, 0.45, 0.25]))
+    gains = dict(a=40.0, b=10.0, beta1=5.0, beta2=60.0)
+    noise = torch.tensor([0.08, 0.08, 0.005, 0.005])
+    plain = ParticleFilter(truth[:1].float(), 20, noise, (48, 64), generator=torch.Generator().manual_seed(3))
+    box = truth[0].float()
+    histogram = BoxScorer(fused[:1], frames[:1], **gains).histograms(box.view(1, 1, 4).double())[:, 0]
+    expected = [box]
+    for t in range(1, 10):
+        scorer = BoxScorer(fused[t : t + 1], frames[t : t + 1], **gains, previous_box=box.view(1, 4),
+                           previous_histogram=histogram)
+        box = plain.step(scorer)[0]
+        histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
+        expected.append(box)
+    assert boxes.shape == (10, 4) and boxes.dtype == torch.float64
+    assert torch.allclose(boxes, torch.stack(expected).double(), atol=1e-4)
+
+
+def test_clip_loss_gradient_reaches_every_parameter():
+    maps, frames, truth = synthetic_clip(10)
+    tracker = LearnableTracker(num_particles=24, alpha=0.5)
+    assert {name for name, _ in tracker.named_parameters()} == PARAMETERS
+    for kind in ("iou", "center"):
+        tracker.zero_grad()
+        boxes = tracker(maps, frames, truth[0], torch.Generator().manual_seed(4))
+        tracking_loss(boxes, truth, kind).backward()
+        for name, parameter in tracker.named_parameters():
+            assert parameter.grad is not None and torch.isfinite(parameter.grad).all(), (kind, name)
+            assert (parameter.grad != 0).all(), (kind, name, parameter.grad)
+
+
+def test_gradcheck_of_a_whole_track_in_every_parameter():
+    # float64 all through (soft colour bins on float64 frames give a float64 histogram integral); the noise is
+    # fixed, so the track is a deterministic function of the parameters, smooth away from the resampling
+    # thresholds, which a perturbation of 1e-6 does not cross here
+    generator = torch.Generator().manual_seed(0)
+    frames = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
+    maps = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
+    tracker = LearnableTracker(num_particles=8, soft_histograms=True)
+    draws = draw_noise(3, 8, torch.Generator().manual_seed(1))
+    tables = tracker.frame_tables(frames)
+    assert tables[1].dtype == torch.float64
+    names = [name for name, _ in tracker.named_parameters()]
+    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
+
+    def track(*values):
+        arguments = (maps, frames, torch.tensor([6.0, 5.0, 9.0, 7.0]))
+        return functional_call(tracker, dict(zip(names, values)), arguments, {"draws": draws, "tables": tables})[1:]
+
+    assert torch.autograd.gradcheck(track, values)
+
+
+def test_adam_steps_lower_the_loss_and_move_weight_to_the_informative_map():
+    maps, frames, truth = synthetic_clip(12)
+    tracker = LearnableTracker(num_particles=24, alpha=0.5)
+    draws = draw_noise(12, 24, torch.Generator().manual_seed(3))  # fixed: a deterministic objective
+    optimiser = torch.optim.Adam(tracker.parameters(), lr=0.1)
+    losses = []
+    for _ in range(6):
+        optimiser.zero_grad()
+        loss = tracking_loss(tracker(maps, frames, truth[0], draws=draws), truth)
+        loss.backward()
+        optimiser.step()
+        losses.append(loss.item())
+    with torch.no_grad():
+        final = tracking_loss(tracker(maps, frames, truth[0], draws=draws), truth).item()
+    assert final < 0.8 * losses[0], (losses, final)
+    assert tracker.fusion_weights[0] > 0.45  # from 0.3: the mask map gains, the noise maps lose
+    assert tracker.fusion_weights.sum().item() == pytest.approx(1.0)
+
+
+def test_a_learned_map_trains_through_the_tracker():
+    # item 5 with item 3: a map computed with grad joins the fused map, and the clip loss reaches its weights
+    maps, frames, truth = synthetic_clip(8)
+    learned = torch.nn.Sequential(torch.nn.Conv2d(3, 1, 3, padding=1), torch.nn.Sigmoid())
+    tracker = LearnableTracker(fusion_weights=[0.3, 0.45, 0.25, 0.25], num_particles=16)
+    boxes = tracker(torch.cat([maps, learned(frames)], dim=1), frames, truth[0], torch.Generator().manual_seed(5))
+    tracking_loss(boxes, truth).backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in learned.parameters())
+
+
+def test_frame_tables_built_once_give_the_same_track():
+    maps, frames, truth = synthetic_clip(6)
+    tracker = LearnableTracker(num_particles=16)
+    draws = draw_noise(6, 16, torch.Generator().manual_seed(8))
+    tables = tracker.frame_tables(frames)
+    assert torch.equal(tracker(maps, frames, truth[0], draws=draws, tables=tables),
+                       tracker(maps, frames, truth[0], draws=draws))
+    with pytest.raises(ValueError, match="tables"):
+        tracker(maps[:3], frames[:3], truth[0], draws=draw_noise(3, 16), tables=tables)
+
+
+def test_tracking_loss_by_hand():
+    truth = torch.tensor([[0.0, 0.0, 2.0, 2.0], [0.0, 0.0, 4.0, 4.0], [math.nan] * 4], dtype=torch.float64)
+    boxes = torch.tensor([[1.0, 0.0, 2.0, 2.0], [0.0, 0.0, 4.0, 4.0], [9.0, 9.0, 1.0, 1.0]], dtype=torch.float64)
+    boxes.requires_grad_(True)
+    loss = tracking_loss(boxes, truth)  # IoU 1/3 and 1; the NaN frame is skipped
+    assert loss.item() == pytest.approx((2 / 3 + 0) / 2)
+    loss.backward()
+    assert torch.isfinite(boxes.grad).all() and torch.equal(boxes.grad[2], torch.zeros(4, dtype=torch.float64))
+    # d(1 - IoU)/dx at x = 1 for 2x2 boxes: inter = 2 (2 - x), union = 8 - inter -> d IoU/dx = -16/36 / 2 frames
+    assert boxes.grad[0, 0].item() == pytest.approx(16 / 36 / 2)
+    centre = tracking_loss(boxes.detach(), truth, "center")  # centres 1 px apart, then 0
+    assert centre.item() == pytest.approx(0.5)
+    nothing = tracking_loss(boxes.detach(), torch.full_like(truth, math.nan))
+    assert nothing.item() == 0.0
+    with pytest.raises(ValueError, match="kind"):
+        tracking_loss(boxes, truth, "giou")
+    with pytest.raises(ValueError, match=r"\(T, 4\)"):
+        tracking_loss(boxes[:2], truth)
+
+
+def test_config_round_trip_and_clipping():
+    config = Config()
+    tracker = LearnableTracker.from_config(config, alpha=0.25)
+    assert tracker.alpha == 0.25 and tracker.num_particles == config.tracker.particles
+    assert torch.allclose(tracker.fusion_weights, torch.tensor([0.3, 0.45, 0.25], dtype=torch.float64))
+    with torch.no_grad():
+        tracker.fusion_logits.copy_(torch.tensor([0.0, 1.0, 2.0]))
+        tracker.log_object_gain.fill_(math.log(12.5))
+        tracker.log_motion_noise.copy_(torch.tensor([0.05, 0.06, 0.01, 2.0]).log())  # 2.0 is over the bound 1
+    loaded = load_config(None, tracker.config_overrides(config))
+    weights = torch.softmax(torch.tensor([0.0, 1.0, 2.0], dtype=torch.float64), 0).tolist()
+    assert loaded.fusion.weights == pytest.approx(weights)
+    assert loaded.likelihood.object_gain == pytest.approx(12.5)
+    assert loaded.likelihood.spatial_gain == pytest.approx(config.likelihood.spatial_gain)
+    assert loaded.tracker.motion_noise == pytest.approx([0.05, 0.06, 0.01, 1.0])
+    # a configured learned map: its weight is the last, and goes back to fusion.learned.weight
+    with_map = load_config(None, ["fusion.learned.module=saltorch.models:TinySaliencyNet", "fusion.learned.weight=0.5"])
+    learned = LearnableTracker.from_config(with_map)
+    assert learned.fusion_weights.numel() == 4 and learned.fusion_weights[3].item() == pytest.approx(0.5 / 1.5)
+    overrides = dict(line.split("=", 1) for line in learned.config_overrides(with_map))
+    assert float(overrides["fusion.learned.weight"]) == pytest.approx(0.5 / 1.5)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="object_gain"):
+        LearnableTracker(object_gain=0.0)
+    with pytest.raises(ValueError, match="motion_noise"):
+        LearnableTracker(motion_noise=[0.1, 0.1, 0.0, 0.1])
+    with pytest.raises(ValueError, match="alpha"):
+        LearnableTracker(alpha=2.0)
+    tracker = LearnableTracker(num_particles=8)
+    maps, frames, truth = synthetic_clip(3)
+    with pytest.raises(ValueError, match=r"maps: expected \(T, K=3"):
+        tracker(maps[:, :2], frames, truth[0])
+    with pytest.raises(ValueError, match="frames"):
+        tracker(maps, frames[:2], truth[0])
+    with pytest.raises(ValueError, match="start_box"):
+        tracker(maps, frames, torch.tensor([1.0, 1.0, 0.0, 5.0]))
+    with pytest.raises(ValueError, match="draws"):
+        tracker(maps, frames, truth[0], draws=draw_noise(2, 8))
+
+
+@pytest.mark.slow
+def test_compiled_step_gives_the_same_boxes():
+    # inductor on CPU: 20 to 40 s to compile this step on 2 cores with a cold cache
+    maps, frames, truth = synthetic_clip(6)
+    tracker = LearnableTracker(num_particles=16, alpha=0.5)
+    draws = draw_noise(6, 16, torch.Generator().manual_seed(6))
+    with torch.no_grad():
+        eager = tracker(maps, frames, truth[0], draws=draws)
+        tracker.compile_step(fullgraph=True)
+        compiled = tracker(maps, frames, truth[0], draws=draws)
+    assert torch.allclose(compiled, eager, atol=1e-4), (compiled - eager).abs().max()
+    assert (eager[1:] != eager[0]).any()  # the track moved: the comparison is not of constants
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_track_matches_cpu_without_host_synchronisation():
+    maps, frames, truth = synthetic_clip(8)
+    draws = draw_noise(8, 32, torch.Generator().manual_seed(7))
+    cpu_tracker = LearnableTracker(num_particles=32)
+    cpu = cpu_tracker(maps, frames, truth[0], draws=draws)
+    tracker = LearnableTracker(num_particles=32).cuda()
+    inputs = tracker.prepare(maps.cuda(), frames.cuda())
+    walk, offsets = draws.walk.cuda(), draws.offsets.cuda()
+    state = tracker.initial_state(inputs, truth[0].cuda(), walk[0])
+    boxes = [state.previous_box]
+    torch.cuda.synchronize()
+    torch.cuda.set_sync_debug_mode("error")  # any host synchronisation inside the steps raises
+    try:
+        for t in range(1, 8):
+            state, box = tracker.step(state, inputs.object_integral[t : t + 1], inputs.edge_integral[t : t + 1],
+                                      inputs.histogram_integral[t : t + 1], walk[t], offsets[t])
+            boxes.append(box)
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    cuda = torch.cat(boxes)
+    assert cuda.device.type == "cuda" and torch.allclose(cuda.cpu(), cpu, atol=1e-3)
+    tracking_loss(tracker(maps.cuda(), frames.cuda(), truth[0], draws=draws), truth.cuda()).backward()
+    assert all(torch.isfinite(p.grad).all() for p in tracker.parameters())

@@ -1,0 +1,103 @@
+"""saltorch.models: the learned saliency map, its training script and its round trip through the config."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from saltorch.config import load_config
+from saltorch.fusion import StaticSaliency, fuse_maps
+from saltorch.models import TinySaliencyNet, saliency_loss
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_script(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_tiny_net_maps_any_frame_size_into_zero_one():
+    torch.manual_seed(0)
+    net = TinySaliencyNet()
+    for height, width in ((37, 50), (64, 64), (9, 13)):
+        out = net(torch.rand(2, 3, height, width))
+        assert out.shape == (2, 1, height, width) and (out > 0).all() and (out < 1).all()
+    with pytest.raises(ValueError, match="RGB"):
+        net(torch.rand(1, 1, 16, 16))
+    with pytest.raises(ValueError, match="width"):
+        TinySaliencyNet(width=0)
+
+
+def test_saliency_loss_by_hand():
+    logits = torch.tensor([[[[0.0, 2.0], [-1.0, 0.0]]]])
+    masks = torch.tensor([[[[1.0, 0.0], [0.0, 0.0]]]])  # one positive, three negatives: weight 3
+    log_sigmoid = torch.nn.functional.logsigmoid
+    expected = -(3 * log_sigmoid(torch.tensor(0.0)) + log_sigmoid(torch.tensor(-2.0)) + log_sigmoid(torch.tensor(1.0))
+                 + log_sigmoid(torch.tensor(0.0))) / 4
+    assert saliency_loss(logits, masks).item() == pytest.approx(expected.item())
+    with pytest.raises(ValueError, match="same shape"):
+        saliency_loss(logits, masks[..., :1])
+
+
+def test_training_steps_lower_the_loss_on_blobs(tmp_path, blob_images):
+    images, masks = blob_images(tmp_path, count=4)
+    script = load_script("train_saliency_cnn")
+    frames, targets, _ = script.load_set(script.find_pairs(images, masks), 48)
+    torch.manual_seed(0)
+    net = TinySaliencyNet()
+    before = saliency_loss(net.logits(frames), targets).item()
+    script.train(net, frames, targets, 30, 60.0, 4, 1e-2, torch.Generator().manual_seed(0), every=10,
+                 validation=(frames, targets))
+    with torch.no_grad():
+        after = saliency_loss(net.logits(frames), targets).item()
+    assert after < 0.7 * before, (before, after)
+
+
+def test_round_trip_train_save_load_through_the_config(tmp_path, blob_images, capsys):
+    images, masks = blob_images(tmp_path, count=4)
+    out = tmp_path / "cnn"
+    args = ["--images", str(images), "--masks", str(masks), "--out", str(out), "--steps", "2", "--side", "32",
+            "--holdout-fraction", "0.25", "--learned-weight", "0.5"]
+    assert load_script("train_saliency_cnn").main(args) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["steps"] == 2 and metrics["images_heldout"] == 1 and metrics["images_train"] == 3
+    assert metrics["images_validation"] == 0  # too few images to spare any: the last weights are kept
+    assert 0.0 < metrics["max_f_learned"] <= 1.0 and "fusion.learned.checkpoint=" in capsys.readouterr().out
+    checkpoint = out / "checkpoint.pt"
+    config = load_config(REPO / "configs" / "learned_map.yaml",
+                         [f"fusion.learned.checkpoint={checkpoint}", "fusion.learned.weight=0.5"])
+    saliency = StaticSaliency.from_config(config)
+    assert saliency.names == ["contrast", "center_surround", "distribution", "learned"]
+    assert saliency.weights.tolist() == pytest.approx([0.3, 0.45, 0.25, 0.5])
+    net = TinySaliencyNet()
+    net.load_state_dict(torch.load(checkpoint, weights_only=True))
+    frames = torch.rand(2, 3, 40, 56, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        maps, fused = saliency(frames)
+        assert maps.shape == (2, 4, 40, 56)
+        assert torch.allclose(maps[:, 3:], net(frames), atol=1e-6)  # the trained weights, not fresh ones
+        assert not torch.allclose(maps[:, 3:], TinySaliencyNet()(frames), atol=1e-3)
+        assert torch.allclose(fused, fuse_maps(maps, torch.tensor([0.3, 0.45, 0.25, 0.5])))
+    plain = StaticSaliency.from_config(load_config(None))
+    assert plain.names == ["contrast", "center_surround", "distribution"] and plain.learned_map is None
+
+
+def test_training_script_bad_input_is_one_line(tmp_path, capsys):
+    assert load_script("train_saliency_cnn").main(["--images", str(tmp_path / "no"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("saltorch: error: --images")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_tiny_net_on_cuda_matches_cpu():
+    net = TinySaliencyNet()
+    frames = torch.rand(2, 3, 40, 56)
+    with torch.no_grad():
+        assert torch.allclose(net.cuda()(frames.cuda()).cpu(), net.cpu()(frames), atol=1e-4)
