@@ -2,21 +2,29 @@
 
     python benchmarks/tracker_speed.py [--threads N]
 
-Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds. Run it on a quiet machine: torch's
-intra-op threads slow down badly when other processes share the cores.
+Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for the pieces, then the whole
+tracker's seconds per frame (as ``TrackResult.seconds`` counts them: the frame's share of its batch's maps
+plus its filter step) at 100, 1,000 and 10,000 particles, on the synthetic clip and on David (when
+../shared/data is there). Run it on a quiet machine: torch's intra-op threads slow down badly when other
+processes share the cores.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
+import statistics
+from pathlib import Path
 
 import torch
 from torch.utils.benchmark import Timer
 
 from saltorch.config import load_config
-from saltorch.data import SyntheticClip
+from saltorch.data import SyntheticClip, open_clip
 from saltorch.tracker import SalientTracker
+
+
+DAVID = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking" / "David"
 
 
 def median_ms(stmt: str, **globals_) -> float:
@@ -39,17 +47,26 @@ def main() -> None:
     clip = SyntheticClip("moving_object", seed=0, frames=2)
     frame = clip.frame(1)
     analysis = tracker.analyse(frame[None])
-    for particles in (100, 1000):
+    for particles in (100, 1000, 10000):
         tracker = SalientTracker(load_config(None, [f"tracker.particles={particles}"]))
         tracker.init(clip.frame(0), clip.groundtruth[0])
         ms = median_ms("tracker.step(frame, analysis=analysis)", tracker=tracker, frame=frame, analysis=analysis)
         print(f"| filter step ({particles} particles, scoring included) | 320x240 | 1 | {ms:.2f} |")
-    clip = SyntheticClip("moving_object", seed=0, frames=120)
-    tracker = SalientTracker(load_config(None))
-    result = tracker.run(clip)
-    seconds = sorted(result.seconds[1:])
-    print(f"\nwhole clip (120 synthetic frames, 320x240, 100 particles): median {seconds[len(seconds) // 2] * 1000:.2f} ms "
-          f"per frame, {len(result.seconds) / sum(result.seconds):.1f} fps")
+    print("\n## the whole tracker, per frame (maps, fusion, filter, attention check), 320x240\n")
+    print("| clip | particles | median ms | mean ms | fps | mean / mean at 100 |\n|---|---|---|---|---|---|")
+    clips = [("synthetic moving_object (still camera: motion set)", SyntheticClip("moving_object", seed=0, frames=120), [])]
+    if DAVID.is_dir():
+        clips.append(("David, first 120 frames (hand-held camera: static set)", open_clip(str(DAVID)).slice(0, 120),
+                      ["tracker.init=groundtruth"]))
+    for name, clip, overrides in clips:
+        reference = None
+        for particles in (100, 1000, 10000):
+            tracker = SalientTracker(load_config(None, [*overrides, f"tracker.particles={particles}"]))
+            tracker.run(clip.slice(0, 3))  # warm-up
+            seconds = tracker.run(clip).seconds[1:]
+            median, mean = statistics.median(seconds) * 1000, statistics.fmean(seconds) * 1000
+            reference = reference or mean
+            print(f"| {name} | {particles} | {median:.1f} | {mean:.1f} | {1000 / mean:.1f} | {mean / reference:.2f} |")
 
 
 if __name__ == "__main__":

@@ -325,7 +325,8 @@ class SalientTracker:
         self.config = config
         self.device = _resolve_device(config.device)
         fusion = config.fusion
-        self.static = StaticSaliency(config.features, fusion.features, fusion.weights).to(self.device)
+        # fusion.learned adds a learned map (and its weight) after the hand-made ones
+        self.static = StaticSaliency.from_config(config).to(self.device)
         self.motion = MotionSaliency(motion_settings(config), fusion.motion_features).to(self.device)
         self.objects: list[_Attention] = []
         self._frame_size: tuple[int, int] | None = None
@@ -375,7 +376,7 @@ class SalientTracker:
         code = int(analysis.selection[0])
         parts = []
         if code in (STATIC, BOTH):
-            parts.append((analysis.static, self.static.names, settings.weights))
+            parts.append((analysis.static, self.static.names, self.static.weights.tolist()))
         if code in (MOTION, BOTH):
             parts.append((analysis.motion, self.motion.names, settings.motion_weights))
         maps = torch.cat([p[0] for p in parts], dim=1)
@@ -406,12 +407,12 @@ class SalientTracker:
         if suppress is not None:
             static = suppress_boxes(static, suppress, self.config.attention.suppress_enlarge)
         if settings.method == "threshold":
-            fused = fuse_maps(static, torch.tensor(self.config.fusion.weights))
+            fused = fuse_maps(static, self.static.weights)
             return detect_salient_box(fused, settings.threshold, settings.box_fraction)[0]
         _, boxes = detect_salient_object(
             static,
             frame,
-            self.config.fusion.weights,
+            self.static.weights,
             solver=settings.solver,
             pairwise_weight=settings.pairwise_weight,
             box_fraction=settings.box_fraction,

@@ -173,3 +173,19 @@ def test_region_scorer_equals_the_whole_frame_scorer():
     assert torch.allclose(region(far), whole(far), atol=1e-6)
     assert torch.allclose(region.histograms(near), whole.histograms(near), atol=1e-6)
     assert torch.allclose(region.object_scores(far), object_description(whole.object_integral, far), atol=1e-9)
+
+
+def test_a_learned_map_joins_the_tracker_fusion(tmp_path, moving_clip):
+    from saltorch.models import TinySaliencyNet
+
+    torch.manual_seed(0)
+    checkpoint = tmp_path / "net.pt"
+    torch.save(TinySaliencyNet().state_dict(), checkpoint)
+    tracker = SalientTracker(config(STATIC, "fusion.learned.module=saltorch.models:TinySaliencyNet",
+                                    f"fusion.learned.checkpoint={checkpoint}", "fusion.learned.weight=0.5"))
+    assert tracker.static.names[-1] == "learned"
+    result = tracker.run(moving_clip.slice(0, 4))
+    # frame 1: the fixed weights 0.3 / 0.45 / 0.25 / 0.5 renormalised; then saliency-ratio weights over four maps
+    assert result.weights[0]["learned"] == pytest.approx(0.5 / 1.5)
+    assert set(result.weights[1]) == {"contrast", "center_surround", "distribution", "learned"}
+    assert torch.isfinite(result.boxes).all()
