@@ -11,6 +11,9 @@ differentiable and its labels carry no gradient.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 import torch
@@ -102,16 +105,34 @@ def graph_segmentation(
     batch, _, height, width = image.shape
     if batch == 0 or height == 0 or width == 0:
         return torch.zeros(batch, height, width, dtype=torch.long, device=image.device)
-    segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(float(sigma), float(k), int(min_size))
     frames_8bit = (image.detach() * 255.0).round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1).cpu().numpy()
-    labels = []
-    for frame in frames_8bit:
-        if per_channel:
-            channel_labels = [segmenter.processImage(np.ascontiguousarray(frame[..., c])) for c in range(3)]
-            labels.append(merge_label_maps(channel_labels))
-        else:
-            labels.append(_compact(segmenter.processImage(np.ascontiguousarray(frame)).astype(np.int64)))
+    if per_channel:
+        planes = [np.ascontiguousarray(frame[..., c]) for frame in frames_8bit for c in range(3)]
+    else:
+        planes = [np.ascontiguousarray(frame) for frame in frames_8bit]
+
+    def segment(plane: np.ndarray) -> np.ndarray:
+        # one segmenter per call: OpenCV algorithm objects are not meant to be shared between threads
+        segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(float(sigma), float(k), int(min_size))
+        return segmenter.processImage(plane)
+
+    # OpenCV releases the GIL while it segments: the planes run side by side on the machine's cores
+    segmented = list(_pool().map(segment, planes)) if len(planes) > 1 else [segment(planes[0])]
+    if per_channel:
+        labels = [merge_label_maps(segmented[i : i + 3]) for i in range(0, len(segmented), 3)]
+    else:
+        labels = [_compact(plane.astype(np.int64)) for plane in segmented]
     return torch.from_numpy(np.stack(labels)).to(image.device)
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)), thread_name_prefix="segment")
+    return _POOL
 
 
 def segment_mean_colours(image: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
