@@ -3,9 +3,8 @@
     python benchmarks/tracker_speed.py [--threads N]
 
 Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for the pieces, then the whole
-tracker's seconds per frame (as ``TrackResult.seconds`` counts them: the frame's share of its batch's maps
-plus its filter step) at 100, 1,000 and 10,000 particles, on the synthetic clip and on David (when
-../shared/data is there). Run it on a quiet machine: torch's intra-op threads slow down badly when other
+tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
+and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there). Run it on a quiet machine: torch's intra-op threads slow down badly when other
 processes share the cores.
 """
 
@@ -14,6 +13,7 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import time
 from pathlib import Path
 
 import torch
@@ -25,6 +25,22 @@ from saltorch.tracker import SalientTracker
 
 
 DAVID = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking" / "David"
+
+
+def sequential_ms(tracker: SalientTracker, clip) -> float:
+    """Mean ms per frame of the tracker with no overlap: each batch's maps, then its frames' steps."""
+    started, previous, done = time.perf_counter(), None, 0
+    for frames in clip.batches(tracker.config.tracker.batch_frames):
+        batch = tracker.analyse(frames, previous)
+        for index, frame in enumerate(frames):
+            start = tracker.initial_box(clip) if done == 0 else None
+            if done == 0:
+                tracker.init(frame, start, analysis=batch.frame(index))
+            else:
+                tracker.step(frame, analysis=batch.frame(index))
+            done += 1
+        previous = frames[-1]
+    return (time.perf_counter() - started) / done * 1000
 
 
 def median_ms(stmt: str, **globals_) -> float:
@@ -53,7 +69,9 @@ def main() -> None:
         ms = median_ms("tracker.step(frame, analysis=analysis)", tracker=tracker, frame=frame, analysis=analysis)
         print(f"| filter step ({particles} particles, scoring included) | 320x240 | 1 | {ms:.2f} |")
     print("\n## the whole tracker, per frame (maps, fusion, filter, attention check), 320x240\n")
-    print("| clip | particles | median ms | mean ms | fps | mean / mean at 100 |\n|---|---|---|---|---|---|")
+    print("`run` computes the next batch's maps in a second thread while it filters this batch; 'one thread' is")
+    print("the same work in sequence (init / step per frame over maps computed batch by batch first).\n")
+    print("| clip | particles | mean ms per frame | fps | mean / mean at 100 |\n|---|---|---|---|---|")
     clips = [("synthetic moving_object (still camera: motion set)", SyntheticClip("moving_object", seed=0, frames=120), [])]
     if DAVID.is_dir():
         clips.append(("David, first 120 frames (hand-held camera: static set)", open_clip(str(DAVID)).slice(0, 120),
@@ -64,9 +82,12 @@ def main() -> None:
             tracker = SalientTracker(load_config(None, [*overrides, f"tracker.particles={particles}"]))
             tracker.run(clip.slice(0, 3))  # warm-up
             seconds = tracker.run(clip).seconds[1:]
-            median, mean = statistics.median(seconds) * 1000, statistics.fmean(seconds) * 1000
+            mean = statistics.fmean(seconds) * 1000
             reference = reference or mean
-            print(f"| {name} | {particles} | {median:.1f} | {mean:.1f} | {1000 / mean:.1f} | {mean / reference:.2f} |")
+            print(f"| {name} | {particles} | {mean:.1f} | {1000 / mean:.1f} | {mean / reference:.2f} |")
+            if particles == 100:
+                mean = sequential_ms(tracker, clip)
+                print(f"| {name}, one thread | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
 
 
 if __name__ == "__main__":

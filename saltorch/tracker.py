@@ -24,6 +24,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -99,7 +100,8 @@ class TrackStep:
 class TrackResult:
     """A whole clip's track: object 0's ``boxes`` ``(T, 4)``, ``scores`` ``(T,)`` and ``phases``; every
     object's ``object_boxes`` ``(T, K, 4)``, ``object_scores`` ``(T, K)`` and ``object_phases`` (T lists of
-    K); ``seconds`` per frame; per frame the ``feature_sets`` and fusion ``weights``; the ``events`` (each
+    K); ``seconds``, the wall time of each frame (their sum is the run's: in :meth:`SalientTracker.run` the
+    first frame of a batch also waits for the batch's maps); per frame the ``feature_sets`` and fusion ``weights``; the ``events`` (each
     with its 0-based ``frame``)."""
 
     boxes: torch.Tensor
@@ -719,23 +721,32 @@ class SalientTracker:
         if init_box is None:
             init_box = self.initial_box(clip)
         steps, seconds = [], []
-        previous = None
-        for frames in _batches(clip, self.config.tracker.batch_frames):
-            started = time.perf_counter()
-            batch = self.analyse(frames, previous)
-            per_frame_features = (time.perf_counter() - started) / len(frames)
-            for index, frame in enumerate(frames):
-                started = time.perf_counter()
-                analysis = batch.frame(index)
-                if not steps:
-                    result = self.init(frame, init_box, analysis=analysis)
-                else:
-                    result = self.step(frame, analysis=analysis)
-                steps.append(result)
-                seconds.append(per_frame_features + time.perf_counter() - started)
-                if progress is not None:
-                    progress(len(steps))
-            previous = frames[-1]
+        batches = _batches(clip, self.config.tracker.batch_frames)
+        frames = next(batches, None)
+        # the maps of the next batch are computed in a second thread while this batch is filtered: the filter's
+        # many small ops leave a core idle that the maps' big ones can use (same results: nothing is shared
+        # but the stateless feature operators)
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="saliency") as pool:
+            pending = None if frames is None else pool.submit(self.analyse, frames, None)
+            last = time.perf_counter()
+            while frames is not None:
+                batch = pending.result()
+                upcoming = next(batches, None)
+                if upcoming is not None:
+                    pending = pool.submit(self.analyse, upcoming, frames[-1])
+                for index, frame in enumerate(frames):
+                    analysis = batch.frame(index)
+                    if not steps:
+                        result = self.init(frame, init_box, analysis=analysis)
+                    else:
+                        result = self.step(frame, analysis=analysis)
+                    steps.append(result)
+                    now = time.perf_counter()  # wall time per frame: the first frame of a batch waits for its maps
+                    seconds.append(now - last)
+                    last = now
+                    if progress is not None:
+                        progress(len(steps))
+                frames = upcoming
         return result_of_steps(steps, seconds)
 
 
