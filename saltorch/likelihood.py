@@ -14,6 +14,9 @@ Terms, for boxes ``(B, N, 4)`` as ``(x, y, w, h)`` (all ``(B, N)``):
 * :data:`PARTICLE_WEIGHTS` (eqs. 3, 16): the log-weight, ``a F + b Sc - Tc`` (default) or the paper's
   product ``log(F Sc exp(-Tc))``.
 
+:class:`RegionScorer` builds a :class:`BoxScorer` on the part of the frame the particles cover (the same
+scores, at a fraction of the cost).
+
 Every term is differentiable in the boxes and in the maps. The colour histograms are differentiable in the
 boxes; in the frame colours only with soft (linear) binning (``color_integral_histogram(..., soft=True)``,
 ``BoxScorer(soft_histograms=True)``): the default hard quantisation of colours into bins is not. The Canny
@@ -22,6 +25,7 @@ edge map is not differentiable either, use Sobel.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Callable
 
@@ -691,3 +695,74 @@ class BoxScorer:
     def __call__(self, particles: torch.Tensor) -> torch.Tensor:
         terms = self.terms(particles)
         return PARTICLE_WEIGHTS[self.form](terms["object"], terms["spatial"], terms["temporal"], self.a, self.b)
+
+
+class RegionScorer:
+    """A :class:`~saltorch.likelihood.BoxScorer` built on the part of the frame the boxes it scores cover.
+
+    The particles of a filter cluster about its last box, so the integral images (F^2, edges, the colour
+    integral histogram: most of a frame's scoring cost) are built on the bounding region of the first boxes
+    asked for, grown by ``margin`` pixels (the border band of eq. 13 and the edge filter's reach), its corner
+    on the histogram's block grid; boxes are shifted into it. Where the region meets the frame's edge it is the
+    frame's edge, so every score equals the whole frame's up to float rounding. Boxes outside the region
+    rebuild it around the union.
+
+    The edge map is normalised over the whole frame, so it is computed on the frame and cropped.
+
+    Args:
+        build: ``build(saliency, frames, edges, previous_box) -> BoxScorer`` on a crop.
+        saliency: ``(1, 1, H, W)``; frames: ``(1, 3, H, W)``; previous_box: ``(4,)`` or None.
+        margin: pixels around the boxes; stride: the block side the region's corner is aligned to.
+        edges: ``(1, 1, H, W)`` the frame's edge map, or None when the score has no spatial term.
+    """
+
+    def __init__(self, build, saliency: torch.Tensor, frames: torch.Tensor, previous_box: torch.Tensor | None,
+                 margin: float, stride: int, edges: torch.Tensor | None = None) -> None:
+        self._build, self.saliency, self.frames, self.previous_box = build, saliency, frames, previous_box
+        self.margin, self.stride, self.edges = margin, stride, edges
+        self._region: tuple[int, int, int, int] | None = None
+        self._scorer: BoxScorer | None = None
+        self._offset: torch.Tensor | None = None
+
+    def _covering(self, boxes: torch.Tensor) -> tuple[int, int, int, int]:
+        height, width = self.saliency.shape[-2:]
+        flat = boxes.detach().reshape(-1, 4)
+        x0 = float((flat[:, 0]).min()) - self.margin
+        y0 = float((flat[:, 1]).min()) - self.margin
+        x1 = float((flat[:, 0] + flat[:, 2]).max()) + self.margin
+        y1 = float((flat[:, 1] + flat[:, 3]).max()) + self.margin
+        left = max(0, int(math.floor(x0 / self.stride)) * self.stride)
+        top = max(0, int(math.floor(y0 / self.stride)) * self.stride)
+        right, bottom = min(width, int(math.ceil(x1))), min(height, int(math.ceil(y1)))
+        return left, top, max(right, left + 1), max(bottom, top + 1)
+
+    def _ready(self, boxes: torch.Tensor) -> None:
+        wanted = self._covering(boxes)
+        if self._region is not None:
+            left, top, right, bottom = self._region
+            if wanted[0] >= left and wanted[1] >= top and wanted[2] <= right and wanted[3] <= bottom:
+                return
+            wanted = (min(wanted[0], left), min(wanted[1], top), max(wanted[2], right), max(wanted[3], bottom))
+        left, top, right, bottom = wanted
+        self._region = wanted
+        self._offset = torch.tensor([left, top, 0.0, 0.0], device=self.saliency.device)
+        previous = None if self.previous_box is None else self.previous_box - self._offset.to(self.previous_box)
+        crop = (..., slice(top, bottom), slice(left, right))
+        edges = None if self.edges is None else self.edges[crop]
+        self._scorer = self._build(self.saliency[crop], self.frames[crop], edges, previous)
+
+    def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
+        return boxes - self._offset.to(boxes)
+
+    def __call__(self, particles: torch.Tensor) -> torch.Tensor:
+        self._ready(particles)
+        return self._scorer(self._shift(particles))
+
+    def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
+        self._ready(boxes)
+        return self._scorer.histograms(self._shift(boxes))
+
+    def object_scores(self, boxes: torch.Tensor) -> torch.Tensor:
+        """F (eq. 12) of ``boxes`` ``(1, N, 4)``."""
+        self._ready(boxes)
+        return object_description(self._scorer.object_integral, self._shift(boxes))

@@ -33,7 +33,7 @@ import torch
 from saltorch.config import Config
 from saltorch.detection import detect_salient_box, detect_salient_object
 from saltorch.errors import ConfigError
-from saltorch.features.integral import box_sum, integral_image
+from saltorch.attention import attention_check, fraction_inside, pop_out, suppress_boxes
 from saltorch.filter import ESTIMATORS, RESAMPLERS, ParticleFilter, clamp_boxes
 from saltorch.fusion import (
     BOTH,
@@ -48,12 +48,11 @@ from saltorch.fusion import (
     fuse_maps,
     select_features,
 )
-from saltorch.likelihood import BoxScorer, edge_map, object_description
+from saltorch.likelihood import BoxScorer, RegionScorer, edge_map
 from saltorch.metrics import iou
 
 ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
 PHASES = (ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING)
-LEFT_FRAME, SALIENCY_DROPPED, WEIGHTS_COLLAPSED = "left_frame", "saliency_dropped", "weights_collapsed"
 
 log = logging.getLogger(__name__)
 
@@ -147,149 +146,6 @@ def motion_settings(config: Config) -> MotionFeatureSettings:
         gmm_iterations=motion.distribution.iterations,
         gmm_working_side=motion.distribution.working_side,
     )
-
-
-def fraction_inside(boxes: torch.Tensor, frame_size: tuple[int, int]) -> torch.Tensor:
-    """The fraction of each box's area inside the frame: ``(..., 4) -> (...)`` (0 for an empty box)."""
-    height, width = frame_size
-    x0, y0 = boxes[..., 0], boxes[..., 1]
-    x1, y1 = x0 + boxes[..., 2], y0 + boxes[..., 3]
-    inside_w = (x1.clamp(0, width) - x0.clamp(0, width)).clamp(min=0)
-    inside_h = (y1.clamp(0, height) - y0.clamp(0, height)).clamp(min=0)
-    area = boxes[..., 2] * boxes[..., 3]
-    return torch.where(area > 0, inside_w * inside_h / area.clamp(min=1e-12), torch.zeros_like(area))
-
-
-def suppress_boxes(maps: torch.Tensor, boxes: torch.Tensor, enlarge: float = 1.0) -> torch.Tensor:
-    """Zero ``maps`` ``(B, C, H, W)`` inside every box of ``boxes`` ``(M, 4)`` grown about its centre by
-    ``enlarge``: the pixels another filter already holds. A pixel the box covers in part keeps the part it does
-    not cover, so the map changes continuously with the boxes (a hard in/out test let float noise in a box
-    flip whole pixel rows from frame to frame)."""
-    if boxes.numel() == 0:
-        return maps
-    height, width = maps.shape[-2:]
-    boxes = boxes.to(maps.device, maps.dtype).view(-1, 4)
-    centre, size = boxes[:, :2] + boxes[:, 2:] / 2, boxes[:, 2:] * enlarge
-    low, high = centre - size / 2, centre + size / 2
-
-    def coverage(count: int, axis: int) -> torch.Tensor:  # (M, count): the part of each pixel inside
-        start = torch.arange(count, device=maps.device, dtype=maps.dtype)
-        return (torch.minimum(start + 1, high[:, axis : axis + 1]) - torch.maximum(start, low[:, axis : axis + 1])).clamp(0, 1)
-
-    covered = coverage(height, 1)[:, :, None] * coverage(width, 0)[:, None, :]  # (M, H, W)
-    return maps * (1 - covered).prod(dim=0)
-
-
-def pop_out(saliency: torch.Tensor, box: torch.Tensor) -> float:
-    """How much a box stands out: the mean saliency inside ``box`` ``(4,)`` over the mean of the whole map
-    ``(1, 1, H, W)`` (1: no more salient than the frame on average; 0 for an empty map)."""
-    mean = saliency.mean()
-    if mean <= 0:
-        return 0.0
-    inside = box_sum(integral_image(saliency), box.view(1, 1, 4).double())[0, 0, 0]
-    area = fraction_inside(box, saliency.shape[-2:]) * box[2] * box[3]
-    return float(inside / area.clamp(min=1.0) / mean)
-
-
-def attention_check(
-    value: float, best: float, inside: float, level: float, low_frames: int, settings
-) -> tuple[str | None, int]:
-    """Is the held object still there? (PAPER.md section 7, the flow chart's "salient object exists?")
-
-    Args:
-        value: F (eq. 12) of the estimate on this frame; best: the largest F over the particles.
-        inside: the fraction of the estimate inside the frame; level: the running level of F.
-        low_frames: how many frames in a row the estimate was already under ``drop_ratio * level``.
-        settings: the ``attention`` config section.
-
-    Returns:
-        ``(reason, low_frames)``: the reason it is lost (``left_frame``, ``weights_collapsed``,
-        ``saliency_dropped``) or ``None``, and the updated count.
-    """
-    if settings.shift == "none":
-        return None, 0
-    if inside < settings.min_inside:
-        return LEFT_FRAME, 0
-    if not math.isfinite(level):  # the first frame followed sets the level
-        return None, 0
-    floor = settings.drop_ratio * level
-    # one low frame is not a loss: the per-frame normalisation and the adaptive weights make F jitter
-    low_frames = low_frames + 1 if value < floor else 0
-    if low_frames < settings.patience:
-        return None, low_frames
-    # no particle encloses anything as salient: the weights have nothing left to collapse onto
-    return (WEIGHTS_COLLAPSED if best < floor else SALIENCY_DROPPED), 0
-
-
-class RegionScorer:
-    """A :class:`~saltorch.likelihood.BoxScorer` built on the part of the frame the boxes it scores cover.
-
-    The particles of a filter cluster about its last box, so the integral images (F^2, edges, the colour
-    integral histogram: most of a frame's scoring cost) are built on the bounding region of the first boxes
-    asked for, grown by ``margin`` pixels (the border band of eq. 13 and the edge filter's reach), its corner
-    on the histogram's block grid; boxes are shifted into it. Where the region meets the frame's edge it is the
-    frame's edge, so every score equals the whole frame's up to float rounding. Boxes outside the region
-    rebuild it around the union.
-
-    The edge map is normalised over the whole frame, so it is computed on the frame and cropped.
-
-    Args:
-        build: ``build(saliency, frames, edges, previous_box) -> BoxScorer`` on a crop.
-        saliency: ``(1, 1, H, W)``; frames: ``(1, 3, H, W)``; previous_box: ``(4,)`` or None.
-        margin: pixels around the boxes; stride: the block side the region's corner is aligned to.
-        edges: ``(1, 1, H, W)`` the frame's edge map, or None when the score has no spatial term.
-    """
-
-    def __init__(self, build, saliency: torch.Tensor, frames: torch.Tensor, previous_box: torch.Tensor | None,
-                 margin: float, stride: int, edges: torch.Tensor | None = None) -> None:
-        self._build, self.saliency, self.frames, self.previous_box = build, saliency, frames, previous_box
-        self.margin, self.stride, self.edges = margin, stride, edges
-        self._region: tuple[int, int, int, int] | None = None
-        self._scorer: BoxScorer | None = None
-        self._offset: torch.Tensor | None = None
-
-    def _covering(self, boxes: torch.Tensor) -> tuple[int, int, int, int]:
-        height, width = self.saliency.shape[-2:]
-        flat = boxes.detach().reshape(-1, 4)
-        x0 = float((flat[:, 0]).min()) - self.margin
-        y0 = float((flat[:, 1]).min()) - self.margin
-        x1 = float((flat[:, 0] + flat[:, 2]).max()) + self.margin
-        y1 = float((flat[:, 1] + flat[:, 3]).max()) + self.margin
-        left = max(0, int(math.floor(x0 / self.stride)) * self.stride)
-        top = max(0, int(math.floor(y0 / self.stride)) * self.stride)
-        right, bottom = min(width, int(math.ceil(x1))), min(height, int(math.ceil(y1)))
-        return left, top, max(right, left + 1), max(bottom, top + 1)
-
-    def _ready(self, boxes: torch.Tensor) -> None:
-        wanted = self._covering(boxes)
-        if self._region is not None:
-            left, top, right, bottom = self._region
-            if wanted[0] >= left and wanted[1] >= top and wanted[2] <= right and wanted[3] <= bottom:
-                return
-            wanted = (min(wanted[0], left), min(wanted[1], top), max(wanted[2], right), max(wanted[3], bottom))
-        left, top, right, bottom = wanted
-        self._region = wanted
-        self._offset = torch.tensor([left, top, 0.0, 0.0], device=self.saliency.device)
-        previous = None if self.previous_box is None else self.previous_box - self._offset.to(self.previous_box)
-        crop = (..., slice(top, bottom), slice(left, right))
-        edges = None if self.edges is None else self.edges[crop]
-        self._scorer = self._build(self.saliency[crop], self.frames[crop], edges, previous)
-
-    def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
-        return boxes - self._offset.to(boxes)
-
-    def __call__(self, particles: torch.Tensor) -> torch.Tensor:
-        self._ready(particles)
-        return self._scorer(self._shift(particles))
-
-    def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
-        self._ready(boxes)
-        return self._scorer.histograms(self._shift(boxes))
-
-    def object_scores(self, boxes: torch.Tensor) -> torch.Tensor:
-        """F (eq. 12) of ``boxes`` ``(1, N, 4)``."""
-        self._ready(boxes)
-        return object_description(self._scorer.object_integral, self._shift(boxes))
 
 
 @dataclass

@@ -6,20 +6,19 @@ import math
 import pytest
 import torch
 
-from saltorch.config import AttentionConfig, load_config
-from saltorch.data import SyntheticClip
-from saltorch.metrics import iou
-from saltorch.tracker import (
+from saltorch.attention import (
     LEFT_FRAME,
     SALIENCY_DROPPED,
-    SEARCHING,
     WEIGHTS_COLLAPSED,
-    SalientTracker,
     attention_check,
     fraction_inside,
     pop_out,
     suppress_boxes,
 )
+from saltorch.config import AttentionConfig, load_config
+from saltorch.data import SyntheticClip
+from saltorch.metrics import iou
+from saltorch.tracker import SEARCHING, SalientTracker
 
 
 def test_fraction_inside_by_hand():

@@ -150,8 +150,7 @@ def test_real_clip_reaches_its_measured_auc(shared_data):
 
 
 def test_region_scorer_equals_the_whole_frame_scorer():
-    from saltorch.likelihood import BoxScorer, edge_map, object_description
-    from saltorch.tracker import RegionScorer
+    from saltorch.likelihood import BoxScorer, RegionScorer, edge_map, object_description
 
     generator = torch.Generator().manual_seed(0)
     frames = torch.rand(1, 3, 60, 80, generator=generator)
