@@ -69,7 +69,7 @@ def main() -> None:
         ms = median_ms("tracker.step(frame, analysis=analysis)", tracker=tracker, frame=frame, analysis=analysis)
         print(f"| filter step ({particles} particles, scoring included) | 320x240 | 1 | {ms:.2f} |")
     print("\n## the whole tracker, per frame (maps, fusion, filter, attention check), 320x240\n")
-    print("`run` computes the next batch's maps in a second thread while it filters this batch; 'one thread' is")
+    print("`run` computes the next batch's maps in a second thread while it filters this batch; 'sequential' is")
     print("the same work in sequence (init / step per frame over maps computed batch by batch first).\n")
     print("| clip | particles | mean ms per frame | fps | mean / mean at 100 |\n|---|---|---|---|---|")
     clips = [("synthetic moving_object (still camera: motion set)", SyntheticClip("moving_object", seed=0, frames=120), [])]
@@ -87,7 +87,7 @@ def main() -> None:
             print(f"| {name} | {particles} | {mean:.1f} | {1000 / mean:.1f} | {mean / reference:.2f} |")
             if particles == 100:
                 mean = sequential_ms(tracker, clip)
-                print(f"| {name}, one thread | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
+                print(f"| {name}, sequential | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
 
 
 if __name__ == "__main__":
