@@ -390,11 +390,7 @@ class SalientTracker:
             target.report = target.report if target.report is not None else self._whole_frame()
             target.filter, target.box = None, None
             return target.report, 0.0, SEARCHING
-        box = clamp_boxes(box, self._frame_size, self.config.tracker.min_size)
-        self._start_filter(target, box)
-        scorer = self._scorer(mine, frame, target, coherent=False)
-        self._remember(target, box, scorer)
-        score = scorer.object_scores(box.view(1, 1, 4)).item()
+        box, score = self._restart(target, box, mine, frame)
         # the level starts on the first frame followed: this frame's map may be fused with other weights
         target.level, target.low_frames = math.nan, 0
         if target.held:
@@ -463,11 +459,16 @@ class SalientTracker:
         mine = self._own_map(fused, target)
         if pop_out(mine, box) < self.config.attention.min_contrast:
             return None
+        box, score = self._restart(target, box, mine, frame)
+        return box, score, SHIFTING
+
+    def _restart(self, target: _Attention, box: torch.Tensor, mine: torch.Tensor, frame: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """A new filter on ``box`` (clamped to the frame and the minimum size): the box and its F."""
         box = clamp_boxes(box, self._frame_size, self.config.tracker.min_size)
         self._start_filter(target, box)
         scorer = self._scorer(mine, frame, target, coherent=False)
         self._remember(target, box, scorer)
-        return box, scorer.object_scores(box.view(1, 1, 4)).item(), SHIFTING
+        return box, scorer.object_scores(box.view(1, 1, 4)).item()
 
     def _own_map(self, fused: torch.Tensor, target: _Attention) -> torch.Tensor:
         others = self._others(target)
