@@ -1,0 +1,175 @@
+"""Particles against accuracy and speed: saltorch's mean success AUC and milliseconds per frame against N.
+
+    python experiments/particles.py [--clips DIR] --out DIR [--max-frames N] [--particles 10,30,...,10000]
+                                    [--workers W] [--config YAML] [--quiet] [key.sub=value ...]
+
+saltorch (the defaults, or ``--config``) with ``tracker.particles`` set to each count on the real clips
+(default ../shared/data/tracking, their first N frames), from each clip's first ground-truth box. The paper
+uses 100 particles. Speed is the runner's per-frame time (saliency maps included; one torch thread per
+worker process), as the median over the clips of each clip's mean milliseconds per frame; it is measured
+while the other worker runs, so compare counts with each other, not with benchmarks/.
+
+Out: ``<out>/particles_<count>/`` the evaluation runner's results per count (resumable: a rerun tracks only
+what is missing), ``table.csv`` (``particles,auc,precision_20,ms_per_frame,clips_scored,clips``),
+``table.md`` and ``figure.png`` (mean AUC and ms per frame against the count, log x).
+Exit 0, 1 when a job failed (named; its clip left out), 2 for bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import csv
+import io
+import statistics
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from saltorch.errors import SaltorchError  # noqa: E402
+from saltorch.evaluate import SCORED, failure_message, find_clips, plan_jobs, run_jobs, summarise  # noqa: E402
+from saltorch.saliency_eval import _write_atomic  # noqa: E402
+from saltorch.viz import _save_figure  # noqa: E402
+
+TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
+PARTICLES = "10,30,100,300,1000,3000,10000"
+
+
+def parse_counts(text: str) -> list[int]:
+    """``"10,30,100"`` -> ``[10, 30, 100]``: distinct integers >= 1, sorted."""
+    counts = []
+    for item in (part.strip() for part in text.split(",")):
+        if not item.isdigit() or int(item) < 1:
+            raise SaltorchError(f"--particles: got {item!r}, allowed: comma-separated integers >= 1, e.g. {PARTICLES}")
+        counts.append(int(item))
+    if len(set(counts)) != len(counts):
+        raise SaltorchError(f"--particles: got {text!r}, a count is given twice")
+    return sorted(counts)
+
+
+def count_table(counts: list[int], rows_by_count: dict[int, list]) -> list[dict]:
+    """Per count: mean AUC and precision@20 over the clips scored, median ms per frame over the clips timed."""
+    table = []
+    for count in counts:
+        rows = rows_by_count[count]
+        scored = [row for row in rows if row.status == SCORED]
+        millis = [1000.0 / row.fps for row in rows if row.fps]
+        table.append({
+            "particles": count, "clips": len(rows), "clips_scored": len(scored),
+            "auc": sum(r.auc for r in scored) / len(scored) if scored else None,
+            "precision_20": sum(r.precision_20 for r in scored) / len(scored) if scored else None,
+            "ms_per_frame": statistics.median(millis) if millis else None,
+        })
+    return table
+
+
+def _number(value: float | None, digits: int) -> str:
+    return "" if value is None else f"{value:.{digits}f}"
+
+
+def table_csv(table: list[dict]) -> str:
+    stream = io.StringIO()
+    writer = csv.writer(stream, lineterminator="\n")
+    writer.writerow(["particles", "auc", "precision_20", "ms_per_frame", "clips_scored", "clips"])
+    for e in table:
+        writer.writerow([e["particles"], _number(e["auc"], 6), _number(e["precision_20"], 6),
+                         _number(e["ms_per_frame"], 3), e["clips_scored"], e["clips"]])
+    return stream.getvalue()
+
+
+def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
+    clips = max((e["clips"] for e in table), default=0)
+    cut = f", first {max_frames} frames" if max_frames else ""
+    lines = [f"saltorch with N particles on {clips} clips{cut}, from the first ground-truth box; ms per frame: the "
+             "median over clips of the mean per frame (one torch thread per worker).", "",
+             "| particles | mean AUC | mean precision@20 | ms per frame |", "|---|---|---|---|"]
+    for e in table:
+        note = f" [{e['clips_scored']} of {e['clips']} clips]" if e["clips_scored"] < e["clips"] else ""
+        lines.append(f"| {e['particles']}{note} | {_number(e['auc'], 3)} | {_number(e['precision_20'], 3)} "
+                     f"| {_number(e['ms_per_frame'], 1)} |")
+    failed = [row for row in rows if row.status != SCORED]
+    if failed:
+        lines += ["", "Left out:", ""] + [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in failed]
+    return "\n".join(lines) + "\n"
+
+
+def plot(path: Path, table: list[dict]) -> None:
+    figure, (accuracy, speed) = plt.subplots(1, 2, figsize=(8.8, 3.4))
+    done = [e for e in table if e["auc"] is not None]
+    accuracy.plot([e["particles"] for e in done], [e["auc"] for e in done], marker="o", color="C0")
+    # from 0: a zoomed axis would make differences of a few thousandths look like a trend
+    top = min(1.0, 1.5 * max((e["auc"] for e in done), default=0.67))
+    accuracy.set(ylabel="mean success AUC", title="accuracy", ylim=(0, top))
+    timed = [e for e in table if e["ms_per_frame"] is not None]
+    speed.plot([e["particles"] for e in timed], [e["ms_per_frame"] for e in timed], marker="o", color="C3")
+    speed.set(ylabel="ms per frame (median over clips)", title="speed")
+    for axis in (accuracy, speed):
+        axis.set_xscale("log")
+        axis.set_xlabel("particles")
+        axis.axvline(100, color="grey", ls="--", lw=0.8)  # the paper's count
+        axis.grid(alpha=0.3)
+    speed.set_ylim(bottom=0)
+    figure.tight_layout()
+    _save_figure(figure, path, dpi=80)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python experiments/particles.py",
+                                     description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--clips", type=Path, default=TRACKING, help="folder of OTB clip folders")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--max-frames", type=int, default=100, help="first N frames of each clip")
+    parser.add_argument("--particles", default=PARTICLES, help="particle counts")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes")
+    parser.add_argument("--config", default=None, help="saltorch config YAML (default: defaults)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="config overrides")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_intermixed_args(argv)
+    try:
+        if args.workers < 1:
+            raise SaltorchError(f"--workers: got {args.workers}, allowed: an integer >= 1")
+        counts = parse_counts(args.particles)
+        folders = find_clips(args.clips)
+        # the count last: it wins over a tracker.particles in the overrides
+        plans = [plan_jobs(folders, ["saltorch"], args.out / f"particles_{count}", args.config,
+                           [*args.overrides, f"tracker.particles={count}"], args.max_frames) for count in counts]
+        # clip-major: a stretch of load from elsewhere on the machine slows every count a little, not one a lot
+        jobs = [plan[index] for index in range(len(folders)) for plan in plans]
+        owner = [count for _ in folders for count in counts]
+        rows = run_jobs(jobs, args.workers, progress=not args.quiet)  # every count's jobs in one pool
+    except SaltorchError as error:
+        print(f"saltorch: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
+        return 130
+    rows_by_count = {count: [row for row, who in zip(rows, owner) if who == count] for count in counts}
+    for count, mine in rows_by_count.items():
+        summarise(mine, args.out / f"particles_{count}", plots=False)
+    # every job's tracker is saltorch: name the count in the notes and the error line instead
+    rows = [dataclasses.replace(row, tracker=f"particles_{who}") for row, who in zip(rows, owner)]
+    table = count_table(counts, rows_by_count)
+    _write_atomic(args.out / "table.csv", table_csv(table))
+    markdown = table_markdown(table, rows, args.max_frames)
+    _write_atomic(args.out / "table.md", markdown)
+    plot(args.out / "figure.png", table)
+    print(markdown.split("\n\nLeft out")[0])
+    print(f"-> {args.out}")
+    message = failure_message(rows)
+    if message:
+        print(f"saltorch: error: {message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
