@@ -39,8 +39,8 @@ from saltorch.evaluate import (  # noqa: E402
     failure_message,
     tracker_means,
 )
-from saltorch.saliency_eval import _write_atomic  # noqa: E402
-from saltorch.viz import _save_figure  # noqa: E402
+from saltorch.outputs import write_text  # noqa: E402
+from saltorch.viz import save_figure  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 TRACKING = REPO.parent / "shared" / "data" / "tracking"
@@ -146,7 +146,7 @@ def plot(path: Path, table: list[dict]) -> None:
     axis.grid(axis="x", alpha=0.3)
     axis.legend(fontsize=7, loc="lower right")
     figure.tight_layout()
-    _save_figure(figure, path, dpi=80)
+    save_figure(figure, path, dpi=80)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -177,9 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
         return 130
     table = variant_table(variants, rows)
-    _write_atomic(args.out / "table.csv", table_csv(table))
+    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, rows, args.max_frames)
-    _write_atomic(args.out / "table.md", markdown)
+    write_text(args.out / "table.md", markdown)
     plot(args.out / "figure.png", table)
     print(markdown.split("\n\nLeft out")[0])
     print(f"-> {args.out}")

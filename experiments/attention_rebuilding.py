@@ -55,8 +55,8 @@ from saltorch.evaluate import (  # noqa: E402
     summarise,
 )
 from saltorch.metrics import iou  # noqa: E402
-from saltorch.saliency_eval import _write_atomic  # noqa: E402
-from saltorch.viz import _save_figure  # noqa: E402
+from saltorch.outputs import write_text  # noqa: E402
+from saltorch.viz import save_figure  # noqa: E402
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,csrt"
@@ -263,7 +263,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         if row == len(examples) - 1:
             axis.set_xlabel("frame")
     figure.tight_layout()
-    _save_figure(figure, path, dpi=80)
+    save_figure(figure, path, dpi=80)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -315,9 +315,9 @@ def main(argv: list[str] | None = None) -> int:
         print("saltorch: interrupted; finished clips and jobs are kept, the same command resumes", file=sys.stderr)
         return 130
     table = hold_table(clips, jobs, rows)
-    _write_atomic(args.out / "table.csv", table_csv(table))
+    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, trackers, rows)
-    _write_atomic(args.out / "table.md", markdown)
+    write_text(args.out / "table.md", markdown)
     plot(args.out / "figure.png", table, trackers)
     print("\n".join(summary_lines(table, trackers)))
     print(f"-> {args.out}")

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from saltorch.evaluate import build_parser, run_from_args, tracker_means
-from saltorch.saliency_eval import _write_atomic
+from saltorch.outputs import write_text
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,csrt,kcf,meanshift,camshift"
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_intermixed_args(argv)
     code, rows = run_from_args(args)
     if rows:
-        _write_atomic(args.out / "table.md", ratio_table(rows))
+        write_text(args.out / "table.md", ratio_table(rows))
     return code
 
 

@@ -43,8 +43,8 @@ from saltorch.evaluate import (  # noqa: E402
     run_jobs,
     summarise,
 )
-from saltorch.saliency_eval import _write_atomic  # noqa: E402
-from saltorch.viz import _save_figure  # noqa: E402
+from saltorch.outputs import write_text  # noqa: E402
+from saltorch.viz import save_figure  # noqa: E402
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,meanshift,kcf"
@@ -164,7 +164,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
     figure.tight_layout()
-    _save_figure(figure, path, dpi=80)
+    save_figure(figure, path, dpi=80)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,9 +208,9 @@ def main(argv: list[str] | None = None) -> int:
         print("saltorch: interrupted; finished clips and jobs are kept, the same command resumes", file=sys.stderr)
         return 130
     table = mean_scores(rows, variants, trackers)
-    _write_atomic(args.out / "table.csv", table_csv(table))
+    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, trackers, rows, args.max_frames)
-    _write_atomic(args.out / "table.md", markdown)
+    write_text(args.out / "table.md", markdown)
     plot(args.out / "figure.png", table, trackers)
     print(markdown.split("\n\nLeft out")[0])
     print(f"-> {args.out}")

@@ -55,7 +55,7 @@ from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips
 from saltorch.learning import LOSSES, LearnableTracker, draw_noise, tracking_loss
 from saltorch.metrics import precision_at, success_auc
-from saltorch.saliency_eval import _write_atomic
+from saltorch.outputs import write_text
 from saltorch.sweep import simplex_grid
 from saltorch.tracker import SalientTracker
 from saltorch.viz import plt
@@ -118,7 +118,7 @@ class ScoreCache:
             boxes = plain_track(config, data) / data.scale
             truth = data.truth / data.scale
             self.scores[key] = {"auc": success_auc(boxes, truth), "precision_20": precision_at(boxes, truth, 20.0)}
-            _write_atomic(self.path, json.dumps(self.scores, indent=1) + "\n")
+            write_text(self.path, json.dumps(self.scores, indent=1) + "\n")
         return self.scores[key]
 
 
@@ -257,14 +257,14 @@ def main(argv: list[str] | None = None) -> int:
         values = twin.learned_values()
         settings = {k: getattr(args, k) for k in ("steps", "lr", "alpha", "loss", "seed", "max_frames", "max_side",
                                                   "holdout_fraction", "grid_step")}
-        _write_atomic(args.out / "weights.json", json.dumps(
+        write_text(args.out / "weights.json", json.dumps(
             {**values, "overrides": learned, "settings": {**settings, "config": args.config, "overrides": base},
              "training_clips": [d.name for d in training], "held_out_clips": [d.name for d in held_out],
              "final_train_loss": log[-1]["train_loss"] if log else None}, indent=2) + "\n")
         training_lines = ["step,train_loss,holdout_loss"] + [
             f"{e['step']},{e['train_loss']:.5f},{e['holdout_loss']:.5f}" for e in log
         ]
-        _write_atomic(args.out / "training.csv", "\n".join(training_lines) + "\n")
+        write_text(args.out / "training.csv", "\n".join(training_lines) + "\n")
         if log:
             plot_training(args.out / "training_curve.png", log, args.loss)
 
@@ -278,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         grid_lines = [",".join([f"w{k}" for k in range(count)] + ["auc", "precision_20"])] + [
             ",".join([f"{w:g}" for w in point] + [f"{auc:.4f}", f"{precision:.4f}"]) for point, auc, precision in grid
         ]
-        _write_atomic(args.out / "grid.csv", "\n".join(grid_lines) + "\n")
+        write_text(args.out / "grid.csv", "\n".join(grid_lines) + "\n")
 
         paper = PAPER_WEIGHTS if count == 3 else [1.0 / count] * count
         row_overrides = {"paper": [f"fusion.weights={paper}"], "grid_best": [f"fusion.weights={best}"],
@@ -294,8 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"saltorch: interrupted; finished work is kept in {args.out} (rerun to go on)", file=sys.stderr)
         return 130
-    _write_atomic(args.out / "per_clip.csv", "\n".join(per_clip) + "\n")
-    _write_atomic(args.out / "table.csv", "row,auc,precision_20\n" + "".join(
+    write_text(args.out / "per_clip.csv", "\n".join(per_clip) + "\n")
+    write_text(args.out / "table.csv", "row,auc,precision_20\n" + "".join(
         f"{row},{auc:.4f},{precision:.4f}\n" for row, (auc, precision) in table.items()))
     described = {"paper": f"paper {paper}", "grid_best": f"grid best {best}",
                  "learned": "learned " + ", ".join(f"{k.split('.')[-1]}={_short(v)}" for k, v in values.items())}
@@ -303,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{args.max_side}); trained on {len(training)} clips, {len(log)} steps.", "",
                 "| row | values | mean AUC | mean precision@20 |", "|---|---|---|---|"]
     markdown += [f"| {row} | {described[row]} | {auc:.3f} | {precision:.3f} |" for row, (auc, precision) in table.items()]
-    _write_atomic(args.out / "table.md", "\n".join(markdown) + "\n")
+    write_text(args.out / "table.md", "\n".join(markdown) + "\n")
     print("\n".join(markdown))
     return 0
 

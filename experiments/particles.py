@@ -32,8 +32,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from saltorch.errors import SaltorchError  # noqa: E402
 from saltorch.evaluate import SCORED, failure_message, find_clips, plan_jobs, run_jobs, summarise  # noqa: E402
-from saltorch.saliency_eval import _write_atomic  # noqa: E402
-from saltorch.viz import _save_figure  # noqa: E402
+from saltorch.outputs import write_text  # noqa: E402
+from saltorch.viz import save_figure  # noqa: E402
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 PARTICLES = "10,30,100,300,1000,3000,10000"
@@ -114,7 +114,7 @@ def plot(path: Path, table: list[dict]) -> None:
         axis.grid(alpha=0.3)
     speed.set_ylim(bottom=0)
     figure.tight_layout()
-    _save_figure(figure, path, dpi=80)
+    save_figure(figure, path, dpi=80)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -158,9 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     # every job's tracker is saltorch: name the count in the notes and the error line instead
     rows = [dataclasses.replace(row, tracker=f"particles_{who}") for row, who in zip(rows, owner)]
     table = count_table(counts, rows_by_count)
-    _write_atomic(args.out / "table.csv", table_csv(table))
+    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, rows, args.max_frames)
-    _write_atomic(args.out / "table.md", markdown)
+    write_text(args.out / "table.md", markdown)
     plot(args.out / "figure.png", table)
     print(markdown.split("\n\nLeft out")[0])
     print(f"-> {args.out}")

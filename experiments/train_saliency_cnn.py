@@ -45,7 +45,7 @@ ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "salien
 MODULE = "saltorch.models:TinySaliencyNet"
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_text(path: Path, text: str) -> None:
     temporary = path.with_name(f".{path.name}.partial")
     temporary.write_text(text)
     os.replace(temporary, path)
@@ -131,7 +131,7 @@ def train(
             if checkpoint is not None:
                 save_checkpoint(net, checkpoint)
         if log is not None:
-            _write_atomic(log, "\n".join(lines) + "\n")
+            write_text(log, "\n".join(lines) + "\n")
 
     bar = tqdm(total=steps, desc="training", unit="step", leave=False)
     loss = torch.tensor(float("nan"))
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         checkpoint=str(checkpoint),
         heldout=[image.name for image, _ in held],
     )
-    _write_atomic(args.out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    write_text(args.out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     print(
         f"{done} steps in {seconds:.0f} s; max F on {len(held)} held-out images: learned "
         f"{metrics['max_f_learned']:.3f}, hand-made fused {metrics['max_f_fused']:.3f}, fused with the learned map "

@@ -46,7 +46,7 @@ from saltorch.data import Clip, open_clip, read_groundtruth, write_groundtruth
 from saltorch.data.clips import IMAGE_EXTENSIONS, natural_sort_key
 from saltorch.errors import SaltorchError
 from saltorch.metrics import evaluate, precision_curve, success_curve
-from saltorch.saliency_eval import _write_atomic
+from saltorch.outputs import write_text
 from saltorch.tracker import SalientTracker
 from saltorch.viz import plot_precision_comparison, plot_success_comparison
 
@@ -356,14 +356,14 @@ def run_job(job: Job, single_thread: bool = False) -> Row:
         write_groundtruth(job.boxes_path, boxes.double() / _scale(clip))
         record = {"tracker": job.tracker, "clip": job.clip, "frames": len(seconds), "start": start,
                   "fingerprint": job.fingerprint, "seconds": [float(s) for s in seconds]}
-        _write_atomic(job.record_path, json.dumps(record) + "\n")
+        write_text(job.record_path, json.dumps(record) + "\n")
         job.error_path.unlink(missing_ok=True)
         return score_job(job, clip, ran=True)
     except Exception as error:
         message = f"{type(error).__name__}: {error}".splitlines()[0]
         try:
             job.error_path.parent.mkdir(parents=True, exist_ok=True)
-            _write_atomic(job.error_path, traceback.format_exc())
+            write_text(job.error_path, traceback.format_exc())
         except OSError:
             pass
         return Row(job.tracker, job.clip, status=FAILED, note=message, ran=True)
@@ -622,9 +622,9 @@ def summarise(rows: Sequence[Row], out: str | Path, plots: bool = True) -> None:
     ``plots``, ``success.png`` and ``precision.png`` (per tracker, the mean curve over its scored clips)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "summary.csv", summary_csv(rows))
-    _write_atomic(out / "summary.md", summary_markdown(rows))
-    _write_atomic(out / "errors.csv", errors_csv(rows))
+    write_text(out / "summary.csv", summary_csv(rows))
+    write_text(out / "summary.md", summary_markdown(rows))
+    write_text(out / "errors.csv", errors_csv(rows))
     if plots:
         means = tracker_means(rows)
         plot_success_comparison(out / "success.png", {n: m["success"] for n, m in means.items() if m["scored"]})

@@ -36,6 +36,7 @@ from saltorch.detection import detect_salient_object, salient_box
 from saltorch.errors import SaltorchError
 from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.metrics import box_pixel_scores, max_f_measure, mean_absolute_error, roc_auc
+from saltorch.outputs import write_text
 
 FEATURE_MAPS = ("contrast", "center_surround", "distribution_segmentation", "distribution_gmm")
 ALL_MAPS = FEATURE_MAPS + ("fused", "crf", "opencv_spectral_residual")
@@ -179,12 +180,6 @@ def score_maps(maps: dict[str, torch.Tensor], mask: np.ndarray, box: torch.Tenso
 # -- outputs ----------------------------------------------------------------------------------------------
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    temporary = path.with_name(f".{path.name}.partial")
-    temporary.write_text(text)
-    os.replace(temporary, path)
-
-
 def _save_png(path: Path, value: torch.Tensor) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.stem}.partial.png")
@@ -320,9 +315,9 @@ def evaluate_folder(
         raise EvalError(f"--images {images}: no image could be scored")
     table = summarise(done, evaluator.maps)
     millis = {name: float(np.median(values)) for name, values in timings.items()}
-    _write_atomic(out / "table.csv", table_csv(table))
+    write_text(out / "table.csv", table_csv(table))
     title = f"{images} ({len({r['image'] for r in done})} images, long side {max_side})"
-    _write_atomic(out / "table.md", table_markdown(table, title, millis))
+    write_text(out / "table.md", table_markdown(table, title, millis))
     if examples:
         save_figure(out / "figure.png", examples)
     return table, millis

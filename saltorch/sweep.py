@@ -46,7 +46,7 @@ import yaml
 from saltorch.config import dump_config, load_config
 from saltorch.errors import ConfigError, SaltorchError
 from saltorch.evaluate import BACKENDS, FAILED, SCORED, find_clips, plan_jobs, run_jobs, summarise
-from saltorch.saliency_eval import _write_atomic
+from saltorch.outputs import write_text
 from saltorch.viz import plot_sweep
 
 MODES = ("grid", "random")
@@ -379,7 +379,7 @@ def run_sweep(
     for point_id, point in zip(ids, points):
         folder = out / "points" / point_id
         folder.mkdir(parents=True, exist_ok=True)
-        _write_atomic(folder / "point.yaml", yaml.safe_dump({"point": point_id, "values": point}, sort_keys=False))
+        write_text(folder / "point.yaml", yaml.safe_dump({"point": point_id, "values": point}, sort_keys=False))
     job_rows = run_jobs(jobs, workers, backend, ray_address, progress)
     rows = []
     for point_id, point in zip(ids, points):
@@ -464,8 +464,8 @@ def sweep_markdown(spec: SweepSpec, rows: Sequence[SweepRow]) -> str:
 def write_sweep(rows: Sequence[SweepRow], spec: SweepSpec, out: str | Path) -> None:
     """``sweep.csv``, ``sweep.md``, ``sweep.png`` and (when a point has a score) ``best.yaml``."""
     out = Path(out)
-    _write_atomic(out / "sweep.csv", sweep_csv(spec, rows))
-    _write_atomic(out / "sweep.md", sweep_markdown(spec, rows))
+    write_text(out / "sweep.csv", sweep_csv(spec, rows))
+    write_text(out / "sweep.md", sweep_markdown(spec, rows))
     plot_sweep(
         out / "sweep.png",
         {p.key: [row.values[p.key] for row in rows] for p in spec.parameters},
@@ -477,7 +477,7 @@ def write_sweep(rows: Sequence[SweepRow], spec: SweepSpec, out: str | Path) -> N
         config = load_config(spec.base, best.overrides)
         header = (f"# best point {best.point} of the sweep {spec.source}: mean success AUC {best.auc:.4f}, "
                   f"precision@20 {best.precision_20:.4f} over {best.clips} clips\n# {' '.join(best.overrides)}\n")
-        _write_atomic(out / "best.yaml", header + dump_config(config))
+        write_text(out / "best.yaml", header + dump_config(config))
 
 
 # -- command line -----------------------------------------------------------------------------------------

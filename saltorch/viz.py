@@ -95,7 +95,7 @@ def plot_curves(path: str | Path, success: torch.Tensor, precision: torch.Tensor
 # several trackers on one plot, and sweeps
 
 
-def _save_figure(figure, path: str | Path, dpi: int = 100) -> None:
+def save_figure(figure, path: str | Path, dpi: int = 100) -> None:
     """Save and close ``figure``; written to a temporary file first, so ``path`` is never half a PNG."""
     path = Path(path)
     temporary = path.with_name(f".{path.stem}.partial.png")
@@ -125,7 +125,7 @@ def _comparison_plot(path, thresholds, curves, score, xlabel, ylabel, title, xli
     if ranked:
         axis.legend(loc="lower left" if marker_at is None else "lower right", fontsize=8)
     figure.tight_layout()
-    _save_figure(figure, path)
+    save_figure(figure, path)
 
 
 def plot_success_comparison(path: str | Path, curves: dict[str, torch.Tensor], title: str = "Success plots of OPE") -> None:
@@ -210,7 +210,7 @@ def plot_sweep(
         axis.set_ylabel(score_name)
         axis.grid(alpha=0.3)
     figure.tight_layout()
-    _save_figure(figure, path)
+    save_figure(figure, path)
 
 
 def _ternary(axis, figure, weights: np.ndarray, score: np.ndarray, key: str, best_at: int, score_name: str) -> None:
