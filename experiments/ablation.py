@@ -36,10 +36,9 @@ from saltorch.evaluate import (  # noqa: E402
     SCORED,
     TrackerSpec,
     evaluate_trackers,
-    failure_message,
+    publish_experiment,
     tracker_means,
 )
-from saltorch.outputs import write_text  # noqa: E402
 from saltorch.viz import save_figure  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -177,17 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
         return 130
     table = variant_table(variants, rows)
-    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, rows, args.max_frames)
-    write_text(args.out / "table.md", markdown)
-    plot(args.out / "figure.png", table)
-    print(markdown.split("\n\nLeft out")[0])
-    print(f"-> {args.out}")
-    message = failure_message(rows)
-    if message:
-        print(f"saltorch: error: {message}", file=sys.stderr)
-        return 1
-    return 0
+    return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table), rows)
 
 
 if __name__ == "__main__":

@@ -31,8 +31,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import SCORED, failure_message, find_clips, plan_jobs, run_jobs, summarise  # noqa: E402
-from saltorch.outputs import write_text  # noqa: E402
+from saltorch.evaluate import (  # noqa: E402
+    SCORED,
+    find_clips,
+    plan_jobs,
+    publish_experiment,
+    run_jobs,
+    summarise,
+)
 from saltorch.viz import save_figure  # noqa: E402
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
@@ -158,17 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     # every job's tracker is saltorch: name the count in the notes and the error line instead
     rows = [dataclasses.replace(row, tracker=f"particles_{who}") for row, who in zip(rows, owner)]
     table = count_table(counts, rows_by_count)
-    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, rows, args.max_frames)
-    write_text(args.out / "table.md", markdown)
-    plot(args.out / "figure.png", table)
-    print(markdown.split("\n\nLeft out")[0])
-    print(f"-> {args.out}")
-    message = failure_message(rows)
-    if message:
-        print(f"saltorch: error: {message}", file=sys.stderr)
-        return 1
-    return 0
+    return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table), rows)
 
 
 if __name__ == "__main__":

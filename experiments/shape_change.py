@@ -41,15 +41,14 @@ from saltorch.data.transforms import write_clip  # noqa: E402
 from saltorch.errors import SaltorchError  # noqa: E402
 from saltorch.evaluate import (  # noqa: E402
     SCORED,
-    failure_message,
     find_clips,
     plan_jobs,
+    publish_experiment,
     resolve_trackers,
     run_jobs,
     summarise,
 )
 from saltorch.metrics import iou  # noqa: E402
-from saltorch.outputs import write_text  # noqa: E402
 from saltorch.viz import save_figure  # noqa: E402
 
 TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
@@ -225,17 +224,8 @@ def main(argv: list[str] | None = None) -> int:
         print("saltorch: interrupted; finished clips and jobs are kept, the same command resumes", file=sys.stderr)
         return 130
     table = scores_table(jobs, kinds, rows, trackers)
-    write_text(args.out / "table.csv", table_csv(table))
     markdown = table_markdown(table, rows, args.max_frames)
-    write_text(args.out / "table.md", markdown)
-    plot(args.out / "figure.png", table, trackers)
-    print(markdown.split("\n\nLeft out")[0])
-    print(f"-> {args.out}")
-    message = failure_message(rows)
-    if message:
-        print(f"saltorch: error: {message}", file=sys.stderr)
-        return 1
-    return 0
+    return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows)
 
 
 if __name__ == "__main__":

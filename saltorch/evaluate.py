@@ -32,7 +32,7 @@ import math
 import multiprocessing
 import sys
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -639,6 +639,23 @@ def failure_message(rows: Sequence[Row]) -> str | None:
     named = "; ".join(f"{row.tracker}/{row.clip} ({row.note})" for row in failed[:5])
     more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
     return f"{len(failed)} of {len(rows)} jobs failed: {named}{more} (see errors.csv; a rerun retries them)"
+
+
+def publish_experiment(out: Path, table_csv: str, markdown: str, plot: Callable[[Path], None], rows: Sequence[Row],
+                       summary: str | None = None) -> int:
+    """The end of every experiment script: ``table.csv``, ``table.md`` (atomically) and ``figure.png`` into
+    ``out``, the summary printed (default: the Markdown before its "Left out" notes), and the exit code: 1,
+    with one line naming them, when jobs failed, else 0."""
+    write_text(out / "table.csv", table_csv)
+    write_text(out / "table.md", markdown)
+    plot(out / "figure.png")
+    print(summary if summary is not None else markdown.split("\n\nLeft out")[0])
+    print(f"-> {out}")
+    message = failure_message(rows)
+    if message:
+        print(f"saltorch: error: {message}", file=sys.stderr)
+        return 1
+    return 0
 
 
 # -- command line -----------------------------------------------------------------------------------------
