@@ -129,7 +129,7 @@ def track_clip(config: Config, show_progress: bool = True) -> tuple[Path, dict]:
             result = tracker.run(clip, init_box, progress=lambda done: bar.update(done - bar.n))
         if show_progress:
             for event in result.events:
-                if event["event"] not in ("established",):
+                if event["event"] != "established":
                     print(_describe_event(event), file=sys.stderr)
         metrics = write_results(staging, clip, config, result)
         target = out_root / clip.name
