@@ -121,6 +121,8 @@ attention:                       # attention shifting (section 7): is the held o
   min_contrast: 2.0              # a new object's box must hold this many times the frame's mean saliency
   min_area: 0.005                # and cover this fraction of the frame
   settle_frames: 5               # after a shift, detections overlapping the box refine it
+  cut_ratio: 4.0                 # a scene cut (all objects re-detected): the frame difference over this x its
+  cut_min: 0.1                   # recent median and over this (0: never)
   suppress_enlarge: 1.2          # several objects: the held boxes, grown by this, are zeroed in the others' maps
 
 output:

@@ -294,6 +294,10 @@ class AttentionConfig:
     min_contrast: float = _bounded(2.0, 0.0, 1000.0)
     min_area: float = _bounded(0.005, 0.0, 1.0)  # and cover this fraction of the frame (not a fragment)
     settle_frames: int = _bounded(5, 0, 1000)  # after a shift, detections overlapping the box refine it
+    # a scene cut (every object lost, re-detected): the frame difference over cut_ratio x its recent median
+    # and over cut_min (real clips: at most 2.98 x and 0.14; splices of two clips: 0.13-0.36); 0: never
+    cut_ratio: float = _bounded(4.0, 0.0, 1000.0)
+    cut_min: float = _bounded(0.1, 0.0, 1.0)
     suppress_enlarge: float = _bounded(1.2, 1.0, 10.0)  # several objects: held boxes grown by this are zeroed
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -52,6 +53,8 @@ from saltorch.likelihood import BoxScorer, RegionScorer, edge_map
 from saltorch.metrics import iou
 
 ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
+SCENE_CUT = "scene_cut"
+CUT_HISTORY = 15  # frames whose differences set the level a cut stands out from
 PHASES = (ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING)
 
 log = logging.getLogger(__name__)
@@ -62,15 +65,17 @@ class FrameSaliency(NamedTuple):
 
     ``static`` ``(B, Ks, H, W)`` and ``motion`` ``(B, Km, H, W)`` hold the maps of the sets each frame uses
     (zeros for a set a frame does not use); ``selection`` ``(B,)`` the set codes of
-    :func:`~saltorch.fusion.select_features` (``STATIC`` for a frame with no previous frame).
+    :func:`~saltorch.fusion.select_features` (``STATIC`` for a frame with no previous frame); ``change``
+    ``(B,)`` the whole-frame mean difference from the previous frame (NaN without one).
     """
 
     static: torch.Tensor
     motion: torch.Tensor
     selection: torch.Tensor
+    change: torch.Tensor | None = None
 
     def frame(self, index: int) -> FrameSaliency:
-        return FrameSaliency(*(part[index : index + 1] for part in self))
+        return FrameSaliency(*(None if part is None else part[index : index + 1] for part in self))
 
 
 @dataclass
@@ -191,6 +196,7 @@ class SalientTracker:
         self._generator: torch.Generator | None = None
         self._previous_frame: torch.Tensor | None = None
         self._frame_index = 0
+        self._changes: deque[float] = deque(maxlen=CUT_HISTORY)
 
     @property
     def filter(self) -> ParticleFilter | None:
@@ -205,6 +211,7 @@ class SalientTracker:
         frames = frames.to(self.device)
         batch, _, height, width = frames.shape
         selection = torch.full((batch,), STATIC, dtype=torch.long, device=self.device)
+        change = torch.full((batch,), math.nan, device=self.device)
         if previous is not None:
             pairs = torch.cat([previous.to(self.device)[None], frames[:-1]])
         else:
@@ -213,6 +220,7 @@ class SalientTracker:
         with torch.no_grad():
             if len(pairs):
                 border, whole = frame_difference_motion(pairs, frames[paired], settings.band, settings.smoothing)
+                change[paired] = whole.to(change)
                 selection[paired] = select_features(
                     border, whole, settings.border_threshold, settings.whole_threshold, settings.selection
                 )
@@ -226,7 +234,7 @@ class SalientTracker:
                 offset = 1 if previous is None else 0  # frames[i] pairs with pairs[i - offset]
                 index = wants_motion.nonzero().flatten()
                 motion[index] = self.motion(pairs[index - offset], frames[index])[0]
-        return FrameSaliency(static, motion, selection)
+        return FrameSaliency(static, motion, selection, change)
 
     def fuse(self, analysis: FrameSaliency, previous_box: torch.Tensor | None) -> tuple[torch.Tensor, str, dict[str, float]]:
         """The fused map ``(1, 1, H, W)`` of one frame's analysis, its feature set and the weight of each map."""
@@ -470,6 +478,23 @@ class SalientTracker:
         self._remember(target, box, scorer)
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
 
+    def _scene_cut(self, analysis: FrameSaliency) -> bool:
+        """A cut: the frame differs from the previous one by over ``attention.cut_ratio`` times the median of
+        the last frames' differences (and by at least ``cut_min``); camera motion raises the median with it."""
+        settings = self.config.attention
+        change = math.nan if analysis.change is None else float(analysis.change[0])
+        if not math.isfinite(change):
+            return False
+        history = sorted(self._changes)
+        self._changes.append(change)
+        if settings.shift == "none" or settings.cut_ratio <= 0 or len(history) < CUT_HISTORY // 3:
+            return False
+        median = history[len(history) // 2]
+        if change < settings.cut_min or change < settings.cut_ratio * median:
+            return False
+        self._changes.clear()
+        return True
+
     def _own_map(self, fused: torch.Tensor, target: _Attention) -> torch.Tensor:
         others = self._others(target)
         if others is None:
@@ -492,7 +517,11 @@ class SalientTracker:
         fused, feature_set, weights = self.fuse(analysis, primary.box if primary.filter is not None else None)
         events: list[dict] = []
         results = []
+        cut = starts is None and self._scene_cut(analysis)
         for index, target in enumerate(self.objects):
+            if cut and target.filter is not None:  # the scene changed under every held object
+                events.append(self._event("lost", target, reason=SCENE_CUT, box=target.box))
+                target.lost_box, target.report, target.filter, target.box = target.box, target.box, None, None
             if starts is not None:
                 results.append(self._establish(target, frame, analysis, fused, starts[index], events))
             elif target.filter is None:
@@ -527,6 +556,7 @@ class SalientTracker:
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
+        self._changes.clear()
         self.objects = [_Attention(k) for k in range(self.config.tracker.objects)]
         starts: list[torch.Tensor | None] = [None] * len(self.objects)
         if box is not None:

@@ -18,7 +18,7 @@ from saltorch.attention import (
 from saltorch.config import AttentionConfig, load_config
 from saltorch.data import SyntheticClip
 from saltorch.metrics import iou
-from saltorch.tracker import SEARCHING, SalientTracker
+from saltorch.tracker import SEARCHING, SHIFTING, SalientTracker
 
 
 def test_fraction_inside_by_hand():
@@ -158,3 +158,20 @@ def test_default_tracker_follows_through_the_hard_scenarios(scenario, least_auc,
     result = SalientTracker(default("tracker.init=groundtruth")).run(clip)
     assert success_auc(result.boxes, clip.groundtruth) > least_auc
     assert precision_at(result.boxes, clip.groundtruth) > least_precision
+
+
+@pytest.mark.slow
+def test_a_scene_cut_loses_every_object_and_re_detects(shared_data):
+    from saltorch.data import open_clip
+    from saltorch.data.transforms import splice_clips
+
+    first = open_clip(str(shared_data / "tracking" / "David"), max_side=160).slice(0, 12)
+    second = open_clip(str(shared_data / "tracking" / "RedTeam"), max_side=160).slice(0, 8)
+    clip = splice_clips(first, second, 12)  # measured: the cut's difference 0.32, David's own at most 0.08
+    result = SalientTracker(default("tracker.init=groundtruth")).run(clip)
+    cuts = [e for e in result.events if e.get("reason") == "scene_cut"]
+    assert [e["frame"] for e in cuts] == [12]
+    assert result.phases[12] in (SHIFTING, SEARCHING) and torch.isfinite(result.boxes).all()
+    # without the cut test the filter stays where the old object was
+    kept = SalientTracker(default("tracker.init=groundtruth", "attention.cut_ratio=0")).run(clip)
+    assert not any(e.get("reason") == "scene_cut" for e in kept.events)
