@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -29,6 +28,7 @@ from saltorch.data import Clip, load_clip, open_clip, write_groundtruth
 from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
 from saltorch.metrics import evaluate, precision_curve, success_curve
+from saltorch.outputs import publish_folder
 from saltorch.tracker import SalientTracker, TrackResult, result_of_steps
 from saltorch.viz import plot_curves, to_uint8_image, write_overlay_video
 
@@ -101,17 +101,6 @@ def write_object_tracks(folder: Path, boxes: torch.Tensor, result: TrackResult) 
         write_groundtruth(folder / f"object_{k}.txt", boxes[:, k])
 
 
-def publish(staging: Path, target: Path) -> None:
-    """Move a finished staging folder to ``target``, replacing an older result only once the new one is whole."""
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        os.replace(target, old)
-        os.replace(staging, target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(staging, target)
-
-
 def track_clip(config: Config, show_progress: bool = True) -> tuple[Path, dict]:
     """Track the clip of ``config`` and write its result folder; returns the folder and the metrics."""
     torch.manual_seed(config.seed)
@@ -133,7 +122,7 @@ def track_clip(config: Config, show_progress: bool = True) -> tuple[Path, dict]:
                     print(_describe_event(event), file=sys.stderr)
         metrics = write_results(staging, clip, config, result)
         target = out_root / clip.name
-        publish(staging, target)
+        publish_folder(staging, target)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -178,7 +167,7 @@ def track_stream(config: Config, source: int | str, show_progress: bool = True) 
         clip.name = stream.name
         metrics = write_results(staging, clip, config, result_of_steps(steps, seconds))
         target = out_root / stream.name
-        publish(staging, target)
+        publish_folder(staging, target)
     except BaseException:
         writer.release()
         shutil.rmtree(staging, ignore_errors=True)

@@ -34,6 +34,7 @@ import torch
 from saltorch.data.base import Clip
 from saltorch.data.groundtruth import write_groundtruth
 from saltorch.errors import ClipError
+from saltorch.outputs import publish_folder
 
 __all__ = [
     "RAMP_KINDS",
@@ -307,13 +308,7 @@ def write_clip(clip: Clip, folder: str | os.PathLike, description: Mapping | Non
         if hasattr(clip, "events"):
             (partial / "events.json").write_text(json.dumps(clip.events) + "\n")
         (partial / DESCRIPTION_FILE).write_text(json.dumps(record, indent=1) + "\n")
-        if folder.exists():
-            old = folder.with_name(f".{folder.name}.partial-old-{secrets.token_hex(4)}")
-            os.replace(folder, old)
-            os.replace(partial, folder)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(partial, folder)
+        publish_folder(partial, folder)
     except OSError as error:
         raise ClipError(f"{folder}: cannot write the clip ({error})") from None
     finally:
