@@ -33,9 +33,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from saltorch.errors import SaltorchError  # noqa: E402
 from saltorch.evaluate import (  # noqa: E402
-    SCORED,
     TrackerSpec,
     evaluate_trackers,
+    left_out_notes,
     publish_experiment,
     tracker_means,
 )
@@ -120,9 +120,7 @@ def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
         note = f" [{e['clips_scored']} of {e['clips']} clips]" if e["clips_scored"] < e["clips"] else ""
         lines.append(f"| {e['variant']}{note} | {e['change']} | {_number(e['auc'], 3)} | "
                      f"{_number(e['auc_change'], 3, sign=True)} | {_number(e['precision_20'], 3)} |")
-    failed = [row for row in rows if row.status != SCORED]
-    if failed:
-        lines += ["", "Left out:", ""] + [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in failed]
+    lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
 

@@ -37,6 +37,7 @@ from saltorch.errors import SaltorchError  # noqa: E402
 from saltorch.evaluate import (  # noqa: E402
     SCORED,
     find_clips,
+    left_out_notes,
     plan_jobs,
     publish_experiment,
     resolve_trackers,
@@ -141,10 +142,7 @@ def table_markdown(table: list[dict], trackers: list[str], rows, frames: int | N
                     cell += f" [{row['clips_scored']} of {row['clips']} clips]"
                 cells.append(cell)
             lines.append(f"| {strength:g} | " + " | ".join(cells) + " |")
-    failed = [row for row in rows if row.status != SCORED]
-    if failed:
-        lines += ["", "Left out of the means:", ""]
-        lines += [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in failed]
+    lines += left_out_notes(rows, "Left out of the means:")
     return "\n".join(lines) + "\n"
 
 

@@ -34,6 +34,7 @@ from saltorch.errors import SaltorchError  # noqa: E402
 from saltorch.evaluate import (  # noqa: E402
     SCORED,
     find_clips,
+    left_out_notes,
     plan_jobs,
     publish_experiment,
     run_jobs,
@@ -97,9 +98,7 @@ def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
         note = f" [{e['clips_scored']} of {e['clips']} clips]" if e["clips_scored"] < e["clips"] else ""
         lines.append(f"| {e['particles']}{note} | {_number(e['auc'], 3)} | {_number(e['precision_20'], 3)} "
                      f"| {_number(e['ms_per_frame'], 1)} |")
-    failed = [row for row in rows if row.status != SCORED]
-    if failed:
-        lines += ["", "Left out:", ""] + [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in failed]
+    lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
 

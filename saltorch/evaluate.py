@@ -641,6 +641,14 @@ def failure_message(rows: Sequence[Row]) -> str | None:
     return f"{len(failed)} of {len(rows)} jobs failed: {named}{more} (see errors.csv; a rerun retries them)"
 
 
+def left_out_notes(rows: Sequence[Row], heading: str = "Left out:") -> list[str]:
+    """Markdown lines naming the jobs that were not scored (and why), after a blank line; none when all were."""
+    failed = [row for row in rows if row.status != SCORED]
+    if not failed:
+        return []
+    return ["", heading, ""] + [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in failed]
+
+
 def publish_experiment(out: Path, table_csv: str, markdown: str, plot: Callable[[Path], None], rows: Sequence[Row],
                        summary: str | None = None) -> int:
     """The end of every experiment script: ``table.csv``, ``table.md`` (atomically) and ``figure.png`` into
