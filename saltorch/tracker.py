@@ -197,6 +197,7 @@ class SalientTracker:
         self._previous_frame: torch.Tensor | None = None
         self._frame_index = 0
         self._changes: deque[float] = deque(maxlen=CUT_HISTORY)
+        self._edges: tuple[int, torch.Tensor] | None = None  # (frame index, its edge map)
 
     @property
     def filter(self) -> ParticleFilter | None:
@@ -319,9 +320,15 @@ class SalientTracker:
         # the band reaches band px outside a box (a fraction of its side: at most half of it), the edge
         # filter (Sobel 3x3, Canny's 5x5 blur and 3x3 gradient) 3 px further
         band = settings.band if settings.band_unit == "pixels" else settings.band * 0.5 * max(self._frame_size)
-        edges = edge_map(frame, settings.edges) if settings.spatial_gain != 0 else None
+        edges = self._frame_edges(frame) if settings.spatial_gain != 0 else None
         return RegionScorer(build, fused, frame, previous_box, margin=band + 4.0, stride=settings.histogram_stride,
                             edges=edges)
+
+    def _frame_edges(self, frame: torch.Tensor) -> torch.Tensor:
+        """The frame's edge map (eq. 13), once per frame however many scorers (objects, restarts) use it."""
+        if self._edges is None or self._edges[0] != self._frame_index:
+            self._edges = (self._frame_index, edge_map(frame, self.config.likelihood.edges))
+        return self._edges[1]
 
     def _remember(self, target: _Attention, box: torch.Tensor, scorer: BoxScorer) -> None:
         """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
@@ -556,6 +563,7 @@ class SalientTracker:
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
+        self._edges = None
         self._changes.clear()
         self.objects = [_Attention(k) for k in range(self.config.tracker.objects)]
         starts: list[torch.Tensor | None] = [None] * len(self.objects)
