@@ -29,7 +29,8 @@ from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import publish_folder
-from saltorch.tracker import SalientTracker, TrackResult, result_of_steps
+from saltorch.protocol import TrackResult, result_of_steps
+from saltorch.tracker import SalientTracker
 from saltorch.viz import plot_curves, to_uint8_image, write_overlay_video
 
 

@@ -26,7 +26,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
@@ -51,6 +51,7 @@ from saltorch.fusion import (
 )
 from saltorch.likelihood import BoxScorer, RegionScorer, edge_map
 from saltorch.metrics import iou
+from saltorch.protocol import TrackResult, TrackStep, result_of_steps
 
 ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
 SCENE_CUT = "scene_cut"
@@ -76,52 +77,6 @@ class FrameSaliency(NamedTuple):
 
     def frame(self, index: int) -> FrameSaliency:
         return FrameSaliency(*(None if part is None else part[index : index + 1] for part in self))
-
-
-@dataclass
-class TrackStep:
-    """What the tracker says of one frame.
-
-    ``box`` ``(4,)``, ``score`` (its eq. 12 F) and ``phase`` are object 0's; ``boxes`` ``(K, 4)``, ``scores``
-    ``(K,)`` and ``phases`` every object's. A searching object reports the last box it held (the OTB
-    convention for a tracker without a box), or the whole frame before it ever held one, with score 0: boxes
-    are never NaN. ``events`` lists what happened on this frame (dicts with ``event``, ``object`` and more).
-    ``feature_set`` and ``weights`` say which maps were fused, with which weight each.
-    """
-
-    box: torch.Tensor
-    score: float
-    phase: str
-    feature_set: str = "static"
-    weights: dict[str, float] = field(default_factory=dict)
-    boxes: torch.Tensor | None = None
-    scores: list[float] = field(default_factory=list)
-    phases: list[str] = field(default_factory=list)
-    events: list[dict] = field(default_factory=list)
-
-
-@dataclass
-class TrackResult:
-    """A whole clip's track: object 0's ``boxes`` ``(T, 4)``, ``scores`` ``(T,)`` and ``phases``; every
-    object's ``object_boxes`` ``(T, K, 4)``, ``object_scores`` ``(T, K)`` and ``object_phases`` (T lists of
-    K); ``seconds``, the wall time of each frame (their sum is the run's: in :meth:`SalientTracker.run` the
-    first frame of a batch also waits for the batch's maps); per frame the ``feature_sets`` and fusion ``weights``; the ``events`` (each
-    with its 0-based ``frame``)."""
-
-    boxes: torch.Tensor
-    scores: torch.Tensor
-    phases: list[str]
-    seconds: list[float]
-    feature_sets: list[str] = field(default_factory=list)
-    weights: list[dict[str, float]] = field(default_factory=list)
-    events: list[dict] = field(default_factory=list)
-    object_boxes: torch.Tensor | None = None
-    object_scores: torch.Tensor | None = None
-    object_phases: list[list[str]] = field(default_factory=list)
-
-    @property
-    def num_objects(self) -> int:
-        return 1 if self.object_boxes is None else self.object_boxes.shape[1]
 
 
 def motion_settings(config: Config) -> MotionFeatureSettings:
@@ -643,22 +598,6 @@ class SalientTracker:
                         progress(len(steps))
                 frames = upcoming
         return result_of_steps(steps, seconds)
-
-
-def result_of_steps(steps: list[TrackStep], seconds: list[float]) -> TrackResult:
-    """The :class:`TrackResult` of streamed steps (one per frame) and the seconds each took."""
-    return TrackResult(
-        boxes=torch.stack([s.box for s in steps]),
-        scores=torch.tensor([s.score for s in steps]),
-        phases=[s.phase for s in steps],
-        seconds=seconds,
-        feature_sets=[s.feature_set for s in steps],
-        weights=[s.weights for s in steps],
-        events=[event for s in steps for event in s.events],
-        object_boxes=torch.stack([s.boxes for s in steps]),
-        object_scores=torch.tensor([s.scores for s in steps]),
-        object_phases=[s.phases for s in steps],
-    )
 
 
 def _resolve_device(name: str) -> torch.device:
