@@ -4,6 +4,12 @@ The CLI turns a :class:`SaltorchError` into one line on stderr and a non-zero ex
 and keeps its traceback.
 """
 
+__all__ = [
+    "ClipError",
+    "ConfigError",
+    "SaltorchError",
+]
+
 
 class SaltorchError(Exception):
     """Base of every error that a user's input (not a bug) can cause."""

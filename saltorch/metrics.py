@@ -17,6 +17,25 @@ from collections.abc import Sequence
 
 import torch
 
+__all__ = [
+    "PRECISION_THRESHOLDS",
+    "SALIENCY_LEVELS",
+    "SUCCESS_THRESHOLDS",
+    "box_pixel_scores",
+    "center_error",
+    "evaluate",
+    "f_measure",
+    "iou",
+    "max_f_measure",
+    "mean_absolute_error",
+    "precision_at",
+    "precision_curve",
+    "precision_recall_curve",
+    "roc_auc",
+    "success_auc",
+    "success_curve",
+]
+
 SUCCESS_THRESHOLDS = torch.linspace(0.0, 1.0, 21, dtype=torch.float64)
 PRECISION_THRESHOLDS = torch.arange(0, 51, dtype=torch.float64)
 

@@ -12,6 +12,11 @@ import secrets
 import shutil
 from pathlib import Path
 
+__all__ = [
+    "publish_folder",
+    "write_text",
+]
+
 
 def write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` atomically (see the module docstring)."""

@@ -17,6 +17,19 @@ import torch  # noqa: E402
 
 from saltorch.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS  # noqa: E402
 
+__all__ = [
+    "GROUNDTRUTH_COLOUR",
+    "PREDICTION_COLOUR",
+    "draw_box",
+    "plot_curves",
+    "plot_precision_comparison",
+    "plot_success_comparison",
+    "plot_sweep",
+    "save_figure",
+    "to_uint8_image",
+    "write_overlay_video",
+]
+
 PREDICTION_COLOUR = (255, 64, 32)  # RGB
 GROUNDTRUTH_COLOUR = (40, 220, 60)
 

@@ -5,6 +5,11 @@ from __future__ import annotations
 import torch
 from kornia.color import rgb_to_lab
 
+__all__ = [
+    "COLOR_SPACES",
+    "to_color_space",
+]
+
 COLOR_SPACES = ("rgb", "lab")
 
 

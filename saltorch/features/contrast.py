@@ -16,6 +16,13 @@ from torch import nn
 
 from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
+__all__ = [
+    "MultiScaleContrast",
+    "gaussian_pyramid",
+    "multi_scale_contrast",
+    "neighbourhood_contrast",
+]
+
 # pyramid levels stop before a side would drop under this: a 3x3 neighbourhood needs some pixels
 _MIN_LEVEL_SIDE = 4
 _BINOMIAL_5 = (1 / 16, 4 / 16, 6 / 16, 4 / 16, 1 / 16)

@@ -27,6 +27,22 @@ from torch import nn
 from saltorch.features.segmentation import _check_image, graph_segmentation, segment_mean_colours
 from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
+__all__ = [
+    "SCORE_MODES",
+    "SPREAD_MODES",
+    "ColorSpatialDistribution",
+    "DiagonalGmm",
+    "GmmSpatialDistribution",
+    "IndexStatistics",
+    "color_spatial_distribution",
+    "fit_gmm",
+    "gmm_responsibilities",
+    "gmm_spatial_distribution",
+    "index_statistics",
+    "indexed_spatial_distribution",
+    "palette_index",
+]
+
 # spread span (or variance span) over colours / components below this counts as "all the same": a zero map
 _FLAT_SPAN = 1e-6
 # GMM components holding less than this fraction of the pixels take no part in the [0, 1] normalisation of

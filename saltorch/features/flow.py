@@ -67,6 +67,22 @@ from torch import nn
 
 from saltorch.features.utils import check_field
 
+__all__ = [
+    "Backend",
+    "LucasKanade",
+    "MotionField",
+    "PyramidMode",
+    "SplatFlow",
+    "grid_points",
+    "motion_field",
+    "opencv_pyramid",
+    "pyramidal_lucas_kanade",
+    "scharr_gradient",
+    "shi_tomasi_points",
+    "splat_flow",
+    "track_points",
+]
+
 # OpenCV's fixed-point scales, written as floating-point factors on [0, 1] images (module docstring)
 _GRADIENT_SCALE = 255.0 / 1024.0
 _INTENSITY_SCALE = 255.0 / 32.0

@@ -44,6 +44,23 @@ from torch import nn
 from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 from saltorch.features.integral import integral_image
 
+__all__ = [
+    "DEFAULT_ASPECT_RATIOS",
+    "DEFAULT_BINS",
+    "DEFAULT_SIZES",
+    "DEFAULT_STRIDE",
+    "DEFAULT_WORKING_SIDE",
+    "MAX_JOINT_BINS",
+    "CenterSurroundHistogram",
+    "ValueRange",
+    "center_surround_histogram",
+    "centre_grid",
+    "chi_square_distance",
+    "integral_histogram",
+    "quantize_field",
+    "rectangle_shapes",
+]
+
 # [Liu07]: rectangle side 0.1 .. 0.7 of min(W, H), aspect ratios {0.5, 0.75, 1, 1.5, 2}
 DEFAULT_SIZES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 DEFAULT_ASPECT_RATIOS = (0.5, 0.75, 1.0, 1.5, 2.0)

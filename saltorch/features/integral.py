@@ -12,6 +12,11 @@ import torch.nn.functional as F
 
 from saltorch.features.utils import check_field
 
+__all__ = [
+    "box_sum",
+    "integral_image",
+]
+
 
 def _check_boxes(boxes: torch.Tensor, batch: int) -> None:
     if boxes.dim() != 3 or boxes.shape[-1] != 4 or boxes.shape[0] != batch:

@@ -21,6 +21,13 @@ from torch import nn
 
 from saltorch.features.utils import check_field
 
+__all__ = [
+    "GraphSegmentation",
+    "graph_segmentation",
+    "merge_label_maps",
+    "segment_mean_colours",
+]
+
 
 def _check_image(image: torch.Tensor, name: str = "image") -> None:
     check_field(image, name)

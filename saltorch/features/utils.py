@@ -5,6 +5,13 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+__all__ = [
+    "check_field",
+    "min_max_normalize",
+    "shrink_to_side",
+    "working_size",
+]
+
 
 def check_field(field: torch.Tensor, name: str = "field") -> None:
     """Raise a ValueError unless ``field`` is a floating ``(B, C, H, W)`` tensor with finite values."""
