@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from torch import nn
 
-from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
+from saltorch.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
 
 __all__ = [
     "MultiScaleContrast",
@@ -139,12 +138,8 @@ def multi_scale_contrast(
     return min_max_normalize(total) if normalize else total
 
 
-class MultiScaleContrast(nn.Module):
-    """Module form of :func:`multi_scale_contrast`: ``(B, C, H, W) -> (B, 1, H, W)``."""
+class MultiScaleContrast(FeatureModule):
+    """Module form of :func:`multi_scale_contrast`: ``(B, C, H, W) -> (B, 1, H, W)``; its keyword
+    settings and defaults are the function's."""
 
-    def __init__(self, levels: int = 6, window: int = 3, normalize: bool = True, working_side: int | None = None) -> None:
-        super().__init__()
-        self.levels, self.window, self.normalize, self.working_side = levels, window, normalize, working_side
-
-    def forward(self, field: torch.Tensor) -> torch.Tensor:
-        return multi_scale_contrast(field, self.levels, self.window, self.normalize, self.working_side)
+    function = staticmethod(multi_scale_contrast)

@@ -22,10 +22,9 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from torch import nn
 
 from saltorch.features.segmentation import _check_image, graph_segmentation, segment_mean_colours
-from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
+from saltorch.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
 
 __all__ = [
     "SCORE_MODES",
@@ -307,39 +306,11 @@ def color_spatial_distribution(
     return saliency
 
 
-class ColorSpatialDistribution(nn.Module):
-    """Module form of :func:`color_spatial_distribution`: ``(B, 3, H, W) -> (B, 1, H, W)`` (no gradient)."""
+class ColorSpatialDistribution(FeatureModule):
+    """Module form of :func:`color_spatial_distribution`: ``(B, 3, H, W) -> (B, 1, H, W)`` (no gradient);
+    its keyword settings and defaults are the function's."""
 
-    def __init__(
-        self,
-        sigma: float = 0.5,
-        k: float = 300.0,
-        min_size: int = 100,
-        per_channel: bool = True,
-        palette_levels: int = 8,
-        working_side: int | None = 96,
-        spread: str = "mean",
-        score: str = "complement",
-        center_weighting: bool = True,
-    ) -> None:
-        super().__init__()
-        self.sigma, self.k, self.min_size, self.per_channel = sigma, k, min_size, per_channel
-        self.palette_levels, self.working_side = palette_levels, working_side
-        self.spread, self.score, self.center_weighting = spread, score, center_weighting
-
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        return color_spatial_distribution(
-            image,
-            self.sigma,
-            self.k,
-            self.min_size,
-            self.per_channel,
-            self.palette_levels,
-            self.working_side,
-            self.spread,
-            self.score,
-            self.center_weighting,
-        )
+    function = staticmethod(color_spatial_distribution)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -632,28 +603,8 @@ def _component_scores(resp: torch.Tensor, center_weighting: bool) -> torch.Tenso
     return score
 
 
-class GmmSpatialDistribution(nn.Module):
-    """Module form of :func:`gmm_spatial_distribution`: ``(B, C, H, W) -> (B, 1, H, W)`` (differentiable)."""
+class GmmSpatialDistribution(FeatureModule):
+    """Module form of :func:`gmm_spatial_distribution`: ``(B, C, H, W) -> (B, 1, H, W)`` (differentiable);
+    its keyword settings and defaults are the function's. The k-means++ ``generator`` is a setting too."""
 
-    def __init__(
-        self,
-        components: int = 5,
-        iterations: int = 10,
-        center_weighting: bool = False,
-        working_side: int | None = 64,
-        full_resolution: bool = False,
-    ) -> None:
-        super().__init__()
-        self.components, self.iterations = components, iterations
-        self.center_weighting, self.working_side, self.full_resolution = center_weighting, working_side, full_resolution
-
-    def forward(self, field: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        return gmm_spatial_distribution(
-            field,
-            self.components,
-            self.iterations,
-            self.center_weighting,
-            self.working_side,
-            generator,
-            self.full_resolution,
-        )
+    function = staticmethod(gmm_spatial_distribution)

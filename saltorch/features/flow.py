@@ -63,9 +63,8 @@ import torch.nn.functional as F
 from kornia.feature import gftt_response
 from kornia.filters import filter2d_separable
 from kornia.geometry.transform import build_pyramid
-from torch import nn
 
-from saltorch.features.utils import check_field
+from saltorch.features.utils import FeatureModule, check_field
 
 __all__ = [
     "Backend",
@@ -726,17 +725,12 @@ def track_points(
     return _opencv_lucas_kanade(prev, next, points, **settings)
 
 
-class LucasKanade(nn.Module):
-    """Module form of :func:`track_points`: ``(prev, next, points) -> (next_points, status)``."""
+class LucasKanade(FeatureModule):
+    """Module form of :func:`track_points`: ``(prev, next, points) -> (next_points, status)``; its keyword
+    settings and defaults are the function's."""
 
-    def __init__(self, backend: Backend = "torch", **lk_kwargs) -> None:
-        super().__init__()
-        self.backend, self.lk_kwargs = backend, lk_kwargs
-
-    def forward(
-        self, prev: torch.Tensor, next: torch.Tensor, points: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        return track_points(prev, next, points, self.backend, **self.lk_kwargs)
+    function = staticmethod(track_points)
+    inputs = 3
 
 
 # ------------------------------------------------------------------------------------------------- the points
@@ -938,17 +932,12 @@ def splat_flow(
     return blurred[:, :2] / blurred[:, 2:].clamp(min=min_weight)
 
 
-class SplatFlow(nn.Module):
-    """Module form of :func:`splat_flow`: ``(points, displacements, valid, size) -> (B, 2, H, W)``."""
+class SplatFlow(FeatureModule):
+    """Module form of :func:`splat_flow`: ``(points, displacements, valid, size) -> (B, 2, H, W)``; its
+    keyword settings and defaults are the function's."""
 
-    def __init__(self, sigma: float, min_weight: float = 0.1) -> None:
-        super().__init__()
-        self.sigma, self.min_weight = sigma, min_weight
-
-    def forward(
-        self, points: torch.Tensor, displacements: torch.Tensor, valid: torch.Tensor, size: tuple[int, int]
-    ) -> torch.Tensor:
-        return splat_flow(points, displacements, valid, size, self.sigma, self.min_weight)
+    function = staticmethod(splat_flow)
+    inputs = 4
 
 
 def motion_field(
@@ -1015,14 +1004,9 @@ def motion_field(
     return field, points, next_points, status
 
 
-class MotionField(nn.Module):
-    """Module form of :func:`motion_field`: ``(prev, next) -> (field, points, next_points, status)``."""
+class MotionField(FeatureModule):
+    """Module form of :func:`motion_field`: ``(prev, next) -> (field, points, next_points, status)``; its
+    keyword settings (``points`` included) and defaults are the function's."""
 
-    def __init__(self, points: str = "shi_tomasi", backend: Backend = "torch", sigma: float = 8.0, **kwargs) -> None:
-        super().__init__()
-        self.points, self.backend, self.sigma, self.kwargs = points, backend, sigma, kwargs
-
-    def forward(
-        self, prev: torch.Tensor, next: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        return motion_field(prev, next, self.points, self.backend, self.sigma, **self.kwargs)
+    function = staticmethod(motion_field)
+    inputs = 2

@@ -39,9 +39,8 @@ from typing import Sequence, Union
 
 import torch
 import torch.nn.functional as F
-from torch import nn
 
-from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
+from saltorch.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
 from saltorch.features.integral import integral_image
 
 __all__ = [
@@ -502,8 +501,9 @@ def center_surround_histogram(
     return saliency.to(out_dtype)
 
 
-class CenterSurroundHistogram(nn.Module):
-    """Module form of :func:`center_surround_histogram`: ``(B, C, H, W) -> (B, 1, H, W)``.
+class CenterSurroundHistogram(FeatureModule):
+    """Module form of :func:`center_surround_histogram`: ``(B, C, H, W) -> (B, 1, H, W)``; its keyword
+    settings and defaults are the function's.
 
     Example:
         >>> motion = torch.zeros(1, 2, 48, 64); motion[:, 0, 16:32, 24:40] = 3.0
@@ -511,32 +511,4 @@ class CenterSurroundHistogram(nn.Module):
         torch.Size([1, 1, 48, 64])
     """
 
-    def __init__(
-        self,
-        *,
-        value_range: ValueRange = (0.0, 1.0),
-        bins: int = DEFAULT_BINS,
-        mode: str = "joint",
-        sizes: Sequence[float] = DEFAULT_SIZES,
-        aspect_ratios: Sequence[float] = DEFAULT_ASPECT_RATIOS,
-        stride: int = DEFAULT_STRIDE,
-        working_side: int | None = DEFAULT_WORKING_SIDE,
-        normalize: bool = True,
-    ) -> None:
-        super().__init__()
-        self.value_range, self.bins, self.mode = value_range, bins, mode
-        self.sizes, self.aspect_ratios = tuple(sizes), tuple(aspect_ratios)
-        self.stride, self.working_side, self.normalize = stride, working_side, normalize
-
-    def forward(self, field: torch.Tensor) -> torch.Tensor:
-        return center_surround_histogram(
-            field,
-            value_range=self.value_range,
-            bins=self.bins,
-            mode=self.mode,
-            sizes=self.sizes,
-            aspect_ratios=self.aspect_ratios,
-            stride=self.stride,
-            working_side=self.working_side,
-            normalize=self.normalize,
-        )
+    function = staticmethod(center_surround_histogram)

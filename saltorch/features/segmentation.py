@@ -17,9 +17,8 @@ from concurrent.futures import ThreadPoolExecutor
 import cv2
 import numpy as np
 import torch
-from torch import nn
 
-from saltorch.features.utils import check_field
+from saltorch.features.utils import FeatureModule, check_field
 
 __all__ = [
     "GraphSegmentation",
@@ -178,12 +177,8 @@ def segment_mean_colours(image: torch.Tensor, labels: torch.Tensor) -> torch.Ten
     return painted.view(channels, batch, height, width).permute(1, 0, 2, 3).contiguous()
 
 
-class GraphSegmentation(nn.Module):
-    """Module form of :func:`graph_segmentation`: ``(B, 3, H, W) -> (B, H, W)`` labels (no gradient)."""
+class GraphSegmentation(FeatureModule):
+    """Module form of :func:`graph_segmentation`: ``(B, 3, H, W) -> (B, H, W)`` labels (no gradient); its
+    keyword settings and defaults are the function's."""
 
-    def __init__(self, sigma: float = 0.5, k: float = 300.0, min_size: int = 100, per_channel: bool = True) -> None:
-        super().__init__()
-        self.sigma, self.k, self.min_size, self.per_channel = sigma, k, min_size, per_channel
-
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        return graph_segmentation(image, self.sigma, self.k, self.min_size, self.per_channel)
+    function = staticmethod(graph_segmentation)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Callable
+from typing import Any, ClassVar
+
 import torch
 import torch.nn.functional as F
+from torch import nn
 
-__all__ = [
-    "check_field",
-    "min_max_normalize",
-    "shrink_to_side",
-    "working_size",
-]
+__all__ = ["FeatureModule", "check_field", "min_max_normalize", "shrink_to_side", "working_size"]
 
 
 def check_field(field: torch.Tensor, name: str = "field") -> None:
@@ -68,3 +68,58 @@ def shrink_to_side(field: torch.Tensor, working_side: int | None) -> torch.Tenso
     if size[0] * factor == height and size[1] * factor == width:
         return F.avg_pool2d(field, factor)
     return F.interpolate(field, size=size, mode="area")
+
+
+class FeatureModule(nn.Module):
+    """Module form of a feature function: ``Module(**settings)(*inputs)`` is ``function(*inputs, **settings)``.
+
+    A subclass names the function and how many leading positional inputs ``forward`` takes; every other
+    parameter of the function is a setting, given by keyword, with the function's own default when left out,
+    so a default is written once, in the function. A setting the function does not take, or a required one
+    left out, is a ``TypeError`` at construction. ``inspect.signature`` of the subclass lists the settings.
+
+    Example:
+        >>> def scale(field, factor=2.0, offset=0.0):
+        ...     return field * factor + offset
+        >>> class Scale(FeatureModule):
+        ...     function = staticmethod(scale)
+        ...     inputs = 1
+        >>> Scale(offset=1.0)(torch.tensor([1.0, 2.0]))
+        tensor([3., 5.])
+        >>> Scale(offset=1.0)
+        Scale(offset=1.0)
+        >>> Scale(factr=3.0)
+        Traceback (most recent call last):
+        ...
+        TypeError: Scale: got an unexpected keyword argument 'factr'
+    """
+
+    function: ClassVar[Callable[..., Any]]
+    inputs: ClassVar[int] = 1
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        parameters = list(inspect.signature(cls.function).parameters.values())[cls.inputs :]
+        cls.__signature__ = inspect.Signature(
+            [
+                parameter if parameter.kind is parameter.VAR_KEYWORD else parameter.replace(kind=parameter.KEYWORD_ONLY)
+                for parameter in parameters
+                if parameter.kind is not parameter.VAR_POSITIONAL
+            ]
+        )
+
+    def __init__(self, **settings: Any) -> None:
+        super().__init__()
+        try:
+            self.__signature__.bind(**settings)
+        except TypeError as error:
+            raise TypeError(f"{type(self).__name__}: {error}") from None
+        self.settings = settings
+
+    def forward(self, *inputs: Any) -> Any:
+        if len(inputs) != self.inputs:
+            raise TypeError(f"{type(self).__name__}: expected {self.inputs} input(s), got {len(inputs)}")
+        return type(self).function(*inputs, **self.settings)
+
+    def extra_repr(self) -> str:
+        return ", ".join(f"{name}={value!r}" for name, value in self.settings.items())
