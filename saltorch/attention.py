@@ -1,18 +1,59 @@
-"""Attention (PAPER.md section 7) as plain functions the tracker composes: is the held object still there,
-does a new one stand out, where do other objects already hold the map.
+"""Attention (PAPER.md "Idea" and section 7): one object's attention from establishing to shifting.
 
-Boxes are ``(x, y, w, h)`` pixels; maps ``(B, C, H, W)``.
+* Pure checks: :func:`attention_check` (is the held object still there), :func:`pop_out` (does a new one
+  stand out), :func:`suppress_boxes` (where other objects already hold the map), :func:`fraction_inside`.
+* :class:`ObjectAttention`: one object's state machine over the phases ``establishing`` (a track starts: the
+  given box or the detection), ``following`` (the filter), ``shifting`` (the held object was lost and
+  attention moved to another) and ``searching`` (nothing is held; the detection is retried next frame),
+  with the events ``established``, ``lost`` (with the reason), ``shifted`` / ``reacquired``, ``searching``.
+* :data:`SHIFT_POLICIES`: what a lost object does (``attention.shift``): one class each.
+* :class:`SceneCut`: a cut loses every object at once.
+
+The tracker hands each object a :class:`FrameView` per frame: the frame, its fused map, the boxes the other
+objects hold, and the factories of the detection and of the particle score; a filter factory builds the
+particle filter on a box. Boxes are ``(x, y, w, h)`` pixels; maps ``(B, C, H, W)``.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import torch
 
 from saltorch.features.integral import box_sum, integral_image
+from saltorch.filter import clamp_boxes
+from saltorch.metrics import iou
+
+__all__ = [
+    "ESTABLISHING",
+    "FOLLOWING",
+    "PHASES",
+    "SEARCHING",
+    "SHIFTING",
+    "SHIFT_POLICIES",
+    "FrameView",
+    "NeverShift",
+    "ObjectAttention",
+    "Redetect",
+    "SceneCut",
+    "ShiftPolicy",
+    "SpreadParticles",
+    "attention_check",
+    "fraction_inside",
+    "pop_out",
+    "suppress_boxes",
+]
 
 LEFT_FRAME, SALIENCY_DROPPED, WEIGHTS_COLLAPSED = "left_frame", "saliency_dropped", "weights_collapsed"
+SCENE_CUT = "scene_cut"
+ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
+PHASES = (ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING)
+
+log = logging.getLogger(__name__)
 
 
 def fraction_inside(boxes: torch.Tensor, frame_size: tuple[int, int]) -> torch.Tensor:
@@ -68,12 +109,12 @@ def attention_check(
         low_frames: how many frames in a row the estimate was already under ``drop_ratio * level``.
         settings: the ``attention`` config section.
 
+    (Under ``attention.shift: none`` it is not asked: :class:`NeverShift` never lets go.)
+
     Returns:
         ``(reason, low_frames)``: the reason it is lost (``left_frame``, ``weights_collapsed``,
         ``saliency_dropped``) or ``None``, and the updated count.
     """
-    if settings.shift == "none":
-        return None, 0
     if inside < settings.min_inside:
         return LEFT_FRAME, 0
     if not math.isfinite(level):  # the first frame followed sets the level
@@ -85,3 +126,297 @@ def attention_check(
         return None, low_frames
     # no particle encloses anything as salient: the weights have nothing left to collapse onto
     return (WEIGHTS_COLLAPSED if best < floor else SALIENCY_DROPPED), 0
+
+
+# -- one object's attention -----------------------------------------------------------------------------
+Step = tuple[torch.Tensor, float, str]  # an object's box (4,), its eq. 12 score and its phase on a frame
+
+
+@dataclass
+class FrameView:
+    """What one frame offers an object's attention.
+
+    ``frame`` ``(1, 3, H, W)``; ``fused`` ``(1, 1, H, W)`` the frame's fused map; ``others`` ``(M, 4)`` the
+    boxes the other objects hold (``None``: none); ``index`` the 0-based frame number (for events);
+    ``detect(suppress) -> (4,)`` the detection on this frame with the boxes ``suppress`` zeroed (NaN where
+    nothing is salient); ``scorer(saliency, previous_box, previous_histogram)`` the particle score on this
+    frame (a :class:`~saltorch.likelihood.RegionScorer`).
+    """
+
+    frame: torch.Tensor
+    fused: torch.Tensor
+    others: torch.Tensor | None
+    index: int
+    detect: Callable[[torch.Tensor | None], torch.Tensor]
+    scorer: Callable[..., object]
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return tuple(self.frame.shape[-2:])
+
+
+class ObjectAttention:
+    """One object's attention: its particle filter, what the next frame compares with, and its phase.
+
+    Args:
+        id: the object's number (0: the primary track).
+        settings: the ``attention`` config section (:class:`~saltorch.config.AttentionConfig`).
+        new_filter: ``new_filter(box (4,), frame_size) -> ParticleFilter`` started on a box.
+        min_size: smallest box side, pixels (``tracker.min_size``).
+        suppress_enlarge: the other objects' boxes are zeroed grown by this (``attention.suppress_enlarge``).
+
+    :meth:`on_frame` is the whole per-frame policy: establish (no filter), or follow then check; a lost
+    object goes to its :class:`ShiftPolicy` (``attention.shift``, from :data:`SHIFT_POLICIES`).
+    """
+
+    def __init__(self, id: int, settings, new_filter: Callable, min_size: float) -> None:
+        self.id, self.settings, self.new_filter, self.min_size = id, settings, new_filter, float(min_size)
+        self.policy: ShiftPolicy = SHIFT_POLICIES[settings.shift]()
+        self.filter = None
+        self.box: torch.Tensor | None = None  # (4,) the last estimate, on the device
+        self.histogram: torch.Tensor | None = None  # (1, K) its colour histogram, for eq. 14
+        self.level = math.nan  # running level of F(estimate)
+        self.low_frames = 0
+        self.held = False  # has held an object before: a new one is a shift
+        self.lost_box: torch.Tensor | None = None  # the box held when it was lost
+        self.report: torch.Tensor | None = None  # the box reported while searching (the last one held)
+        self.settling = 0  # frames left after a shift in which the detection may still refine the box
+
+    @property
+    def holds(self) -> bool:
+        """Whether it holds an object (has a filter) on this frame."""
+        return self.filter is not None
+
+    def on_frame(self, view: FrameView, events: list[dict], start: torch.Tensor | None = None,
+                 starting: bool = False) -> Step:
+        """This object on one frame: its box, score and phase; events are appended to ``events``.
+        ``starting`` (the tracker's first frame): establish on ``start`` or on the detection."""
+        if starting or not self.holds:
+            return self.establish(view, start, events)
+        return self.follow(view, events)
+
+    def lose(self, view: FrameView, reason: str, events: list[dict]) -> None:
+        """The held object is gone (e.g. a scene cut): drop the filter, keep reporting the last box."""
+        events.append(self.event(view, "lost", reason=reason, box=self.box))
+        self.lost_box, self.report, self.filter, self.box = self.box, self.box, None, None
+
+    # -- the phases ----------------------------------------------------------------------------------------
+    def establish(self, view: FrameView, box: torch.Tensor | None, events: list[dict]) -> Step:
+        """Start on ``box`` or on the detection; its box, score and phase."""
+        mine = self.own_map(view)
+        detected = box is None
+        if detected:
+            box = view.detect(view.others)
+        box = torch.as_tensor(box, dtype=torch.float32, device=view.frame.device).reshape(4)
+        if not detected and not torch.isfinite(box).all():
+            raise ValueError(f"box: expected a finite start box (x, y, w, h), got {box.tolist()}")
+        if not detected and (box[2:] < self.min_size).any():
+            log.warning("start box %s is smaller than tracker.min_size = %g: grown to it", box.tolist(), self.min_size)
+        empty = detected and (not torch.isfinite(box).all() or (box[2:] <= 0).any())
+        # after a loss, and for every object but the first, a new object must stand out (with per-frame
+        # normalisation a frame of background alone still has a "most salient" region) and be more than a
+        # fragment (one entering the frame)
+        if not empty and detected and (self.held or self.id > 0):
+            height, width = view.size
+            empty = (
+                pop_out(mine, box) < self.settings.min_contrast
+                or float(box[2] * box[3]) < self.settings.min_area * height * width
+            )
+        if empty:
+            if self.report is None:
+                events.append(self.event(view, SEARCHING, reason="nothing salient"))
+            self.report = self.report if self.report is not None else _whole_frame(view)
+            self.filter, self.box = None, None
+            return self.report, 0.0, SEARCHING
+        box, score = self.restart(view, box, mine)
+        # the level starts on the first frame followed: this frame's map may be fused with other weights
+        self.level, self.low_frames = math.nan, 0
+        if self.held:
+            again = self.lost_box is not None and iou(box, self.lost_box).item() > 0.5
+            events.append(self.event(view, "reacquired" if again else "shifted", box=box))
+            phase = SHIFTING
+            self.settling = self.settings.settle_frames if detected else 0
+        else:
+            events.append(self.event(view, "established", box=box))
+            phase = ESTABLISHING
+        self.held, self.report = True, None
+        return box, score, phase
+
+    def follow(self, view: FrameView, events: list[dict]) -> Step:
+        """One filter step of the held object, then the attention check."""
+        if self.settling > 0:
+            settled = self.settle(view)
+            if settled is not None:
+                return settled
+        mine = self.own_map(view)
+        scorer = self.scorer(view, mine)
+        box = self.filter.step(scorer)[0]
+        scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
+        value, best = scores[0, 0].item(), scores[0, 1:].max().item()
+        settings = self.settings
+        reason = None
+        if self.policy.lets_go:
+            inside = fraction_inside(box, view.size).item()
+            reason, self.low_frames = attention_check(value, best, inside, self.level, self.low_frames, settings)
+        if reason is None:
+            if not math.isfinite(self.level):
+                self.level = value
+            elif value >= settings.drop_ratio * self.level:
+                self.level = settings.momentum * self.level + (1 - settings.momentum) * value
+            self.remember(box, scorer)
+            return box, value, SHIFTING if self.settling > 0 else FOLLOWING
+        events.append(self.event(view, "lost", reason=reason, box=box))
+        self.lost_box = box
+        return self.policy.shift(self, view, mine, box, events)
+
+    def settle(self, view: FrameView) -> Step | None:
+        """Just after a shift the new object may still be entering the frame, and the filter, built to follow
+        a box, barely changes its size: while settling, a detection that overlaps the box and is larger
+        restarts the filter on it. ``None`` when there is none (the filter steps as usual)."""
+        self.settling -= 1
+        box = view.detect(view.others)
+        if not torch.isfinite(box).all() or iou(box, self.box).item() <= 0.1:
+            return None
+        if box[2] * box[3] <= self.box[2] * self.box[3]:  # not more of the object than the box holds
+            return None
+        mine = self.own_map(view)
+        if pop_out(mine, box) < self.settings.min_contrast:
+            return None
+        box, score = self.restart(view, box, mine)
+        return box, score, SHIFTING
+
+    # -- parts -----------------------------------------------------------------------------------------------
+    def restart(self, view: FrameView, box: torch.Tensor, mine: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """A new filter on ``box`` (clamped to the frame and the minimum size): the box and its F."""
+        box = clamp_boxes(box, view.size, self.min_size)
+        self.filter = self.new_filter(box, view.size)
+        scorer = self.scorer(view, mine, coherent=False)
+        self.remember(box, scorer)
+        return box, scorer.object_scores(box.view(1, 1, 4)).item()
+
+    def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True):
+        """The particle score of this frame against the last estimate and its histogram (``coherent=False``:
+        no temporal coherence, for a new filter or particles spread over the frame)."""
+        previous_box = self.box if coherent and self.box is not None else None
+        return view.scorer(mine, previous_box, self.histogram if coherent else None)
+
+    def remember(self, box: torch.Tensor, scorer) -> None:
+        """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
+        self.box = box
+        self.histogram = None
+        if scorer.config.histogram_gain > 0:
+            self.histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
+
+    def own_map(self, view: FrameView) -> torch.Tensor:
+        """The fused map with the boxes the other objects hold zeroed."""
+        if view.others is None:
+            return view.fused
+        return suppress_boxes(view.fused, view.others, self.settings.suppress_enlarge)
+
+    def event(self, view: FrameView, kind: str, **details) -> dict:
+        event = {"frame": view.index, "event": kind, "object": self.id}
+        for key, value in details.items():
+            event[key] = [round(v, 2) for v in value.tolist()] if isinstance(value, torch.Tensor) else value
+        log.info("frame %d: object %d %s%s", view.index + 1, self.id, kind,
+                 f" ({details['reason']})" if "reason" in details else "")
+        return event
+
+
+def _whole_frame(view: FrameView) -> torch.Tensor:
+    height, width = view.size
+    return torch.tensor([0.0, 0.0, float(width), float(height)], device=view.frame.device)
+
+
+# -- what a lost object does: attention.shift ------------------------------------------------------------
+class ShiftPolicy:
+    """What an object's attention does once the held object is lost (``attention.shift``).
+
+    A policy is one class in :data:`SHIFT_POLICIES`: :meth:`shift` returns the object's box, score and
+    phase on the frame of the loss; ``lets_go = False`` never declares a loss (nor a scene cut).
+    """
+
+    lets_go = True
+
+    def shift(self, attention: ObjectAttention, view: FrameView, mine: torch.Tensor, box: torch.Tensor,
+              events: list[dict]) -> Step:
+        raise NotImplementedError
+
+
+class Redetect(ShiftPolicy):
+    """``redetect``: the detection runs on the frame (the other objects' boxes suppressed) and the filter
+    restarts on what stands out; nothing does: the object searches."""
+
+    def shift(self, attention, view, mine, box, events):
+        attention.report, attention.filter, attention.box = box, None, None
+        return attention.establish(view, None, events)
+
+
+class SpreadParticles(ShiftPolicy):
+    """``filter``: the particles are scattered uniformly over the frame (sizes about the lost box's), so that
+    the weights pull the filter onto the most salient object."""
+
+    def shift(self, attention, view, mine, box, events):
+        attention.box = box
+        self.spread(attention.filter, box, view.size, attention.min_size)
+        scorer = attention.scorer(view, mine, coherent=False)
+        attention.filter.update(scorer(attention.filter.particles))
+        box = attention.filter.estimate()[0]
+        attention.remember(box, scorer)
+        value = scorer.object_scores(box.view(1, 1, 4)).item()
+        attention.level, attention.low_frames = math.nan, 0
+        again = iou(box, attention.lost_box).item() > 0.5
+        events.append(attention.event(view, "reacquired" if again else "shifted", box=box))
+        return box, value, SHIFTING
+
+    @staticmethod
+    def spread(filter, box: torch.Tensor, frame_size: tuple[int, int], min_size: float) -> None:
+        particles = filter.particles
+        height, width = frame_size
+        n = particles.shape[1]
+        draw = torch.rand((1, n, 4), generator=filter.generator, device=particles.device, dtype=particles.dtype)
+        size = box[2:].to(particles) * torch.exp((draw[..., 2:] - 0.5) * 1.0)  # 0.6x .. 1.65x
+        corner = draw[..., :2] * torch.tensor([width, height], device=particles.device, dtype=particles.dtype) - size / 2
+        filter.particles = clamp_boxes(torch.cat([corner, size], dim=-1), frame_size, min_size)
+        filter.weights = torch.full_like(filter.weights, 1.0 / n)
+
+
+class NeverShift(ShiftPolicy):
+    """``none``: attention never lets go of the held object."""
+
+    lets_go = False
+
+
+SHIFT_POLICIES: dict[str, type[ShiftPolicy]] = {
+    "redetect": Redetect,
+    "filter": SpreadParticles,
+    "none": NeverShift,
+}
+
+
+class SceneCut:
+    """A scene cut: the frame differs from the previous one by over ``attention.cut_ratio`` times the median
+    of the last ``history`` frames' differences (and by at least ``cut_min``); camera motion raises the
+    median with it. Every object is then lost at once and re-detected."""
+
+    def __init__(self, settings, history: int = 15) -> None:
+        self.settings, self.history = settings, history
+        self.changes: deque[float] = deque(maxlen=history)
+
+    def reset(self) -> None:
+        self.changes.clear()
+
+    def __call__(self, change: float) -> bool:
+        """Whether a frame whose whole-frame mean difference from the previous one is ``change`` (NaN: no
+        previous frame) is a cut."""
+        settings = self.settings
+        if not math.isfinite(change):
+            return False
+        history = sorted(self.changes)
+        self.changes.append(change)
+        if not SHIFT_POLICIES[settings.shift].lets_go or settings.cut_ratio <= 0 or len(history) < self.history // 3:
+            return False
+        median = history[len(history) // 2]
+        if change < settings.cut_min or change < settings.cut_ratio * median:
+            return False
+        self.changes.clear()
+        return True

@@ -2,7 +2,9 @@
 
 Every value the method leaves open is a field here, so an ablation can flip it. A field's type hint says
 what it accepts (``int``, ``float``, ``bool``, ``str``, ``Literal[...]``, ``list[float]``, ``X | None``);
-``field(metadata={"min": ..., "max": ...})`` bounds a number. Loading checks every key against the
+``field(metadata={"min": ..., "max": ...})`` bounds a number; a name that picks a function or class is
+checked against its registry (``_choice(default, "module:REGISTRY")``: the registry is the one list of such
+names, read when a config is loaded, so this module imports no stage). Loading checks every key against the
 dataclasses and stops at the first problem with a :class:`~saltorch.errors.ConfigError` such as::
 
     configs/default.yaml: tracker.particles: got -3, allowed: an integer >= 1
@@ -11,6 +13,8 @@ dataclasses and stops at the first problem with a :class:`~saltorch.errors.Confi
 from __future__ import annotations
 
 import dataclasses
+import functools
+import importlib
 import io
 import types
 import typing
@@ -29,6 +33,21 @@ def _bounded(default: Any, minimum: float | None = None, maximum: float | None =
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=metadata, **kwargs)
     return field(default=default, metadata=metadata, **kwargs)
+
+
+def _choice(default: Any, registry: str) -> Any:
+    """A field whose value (or each list item) is a key of the registry ``"module:NAME"``."""
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata={"registry": registry})
+    return field(default=default, metadata={"registry": registry})
+
+
+@functools.cache
+def registry_names(registry: str) -> tuple[str, ...]:
+    """The names of a registry ``"module:NAME"`` (a dict or tuple of names), e.g.
+    ``registry_names("saltorch.filter:RESAMPLERS")``."""
+    module, name = registry.split(":")
+    return tuple(getattr(importlib.import_module(module), name))
 
 
 @dataclass
@@ -131,6 +150,8 @@ class MotionHistogramConfig:
     mode: Literal["joint", "per_channel"] = "joint"
     working_side: int | None = _bounded(64, 8, 4096)
     stride: int = _bounded(2, 1, 64)
+    sizes: list[float] = _bounded([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], 0.01, 1.0)  # as the static feature's
+    aspect_ratios: list[float] = _bounded([0.5, 0.75, 1.0, 1.5, 2.0], 0.1, 10.0)
 
 
 @dataclass
@@ -140,6 +161,7 @@ class MotionDistributionConfig:
     components: int = _bounded(5, 1, 64)
     iterations: int = _bounded(5, 0, 1000)
     working_side: int | None = _bounded(64, 8, 4096)
+    center_weighting: bool = False  # eq. 9 has no centre term
 
 
 @dataclass
@@ -173,12 +195,6 @@ class FlowConfig:
     min_weight: float = _bounded(0.1, 0.0, 100.0)  # splat weight under which the field is 0 (no point near)
 
 
-StaticFeatureName = Literal[
-    "contrast", "center_surround", "distribution", "distribution_segmentation", "distribution_gmm"
-]
-MotionFeatureName = Literal["motion_contrast", "motion_center_surround", "motion_distribution"]
-
-
 @dataclass
 class LearnedMapConfig:
     """A learned saliency map that joins the static fusion as one more feature (saltorch.fusion.load_learned_map).
@@ -206,10 +222,10 @@ class FusionConfig:
     (``band``, a fraction of the short side) and over the whole image, Gaussian-smoothed by ``smoothing`` px.
     """
 
-    features: list[StaticFeatureName] = field(default_factory=lambda: ["contrast", "center_surround", "distribution"])
+    features: list[str] = _choice(["contrast", "center_surround", "distribution"], "saltorch.fusion:STATIC_FEATURES")
     weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
-    motion_features: list[MotionFeatureName] = field(
-        default_factory=lambda: ["motion_contrast", "motion_center_surround", "motion_distribution"]
+    motion_features: list[str] = _choice(
+        ["motion_contrast", "motion_center_surround", "motion_distribution"], "saltorch.fusion:MOTION_FEATURES"
     )
     motion_weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
     weighting: Literal["saliency_ratio", "fixed"] = "saliency_ratio"
@@ -229,7 +245,7 @@ class DetectionConfig:
     ``method: threshold`` thresholds the fused map instead (a baseline)."""
 
     method: Literal["crf", "threshold"] = "crf"
-    solver: Literal["min_cut", "mean_field"] = "min_cut"  # exact min-cut, or the differentiable mean field
+    solver: str = _choice("min_cut", "saltorch.detection:SOLVERS")  # exact min-cut, or the differentiable mean field
     pairwise_weight: float = _bounded(1.0, 0.0, 1e6)  # scale of the contrast-sensitive smoothness term
     unit_peak: bool = True  # scale the maps so the weighted sum peaks at 1 (detection.scale_to_unit_peak)
     iterations: int = _bounded(10, 0, 1000)  # mean-field iterations
@@ -244,18 +260,21 @@ class LikelihoodConfig:
     ``F^a Sc^b exp(-Tc)`` (the paper's printed product with a = b = 1). ``Tc = beta1 ||X_t - X_{t-1}|| / size +
     beta2 chi2(h(X_t), h(X_{t-1}))``. A gain of 0 leaves its term out (and its integral image unbuilt)."""
 
-    form: Literal["exponential", "product"] = "exponential"
+    form: str = _choice("exponential", "saltorch.likelihood:PARTICLE_WEIGHTS")
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a: eq. 12, the saliency inside the box
     # the coherence gains: measured on the first 150 frames of the real clips from the true first box, eq. 12
     # alone gives a mean AUC of 0.268, these 0.329
     spatial_gain: float = _bounded(10.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border
     band: float = _bounded(2.0, 0.0, 1000.0)  # half-width of the border band (pixels, or a fraction of min(w, h))
-    band_unit: Literal["pixels", "fraction"] = "pixels"
-    edges: Literal["sobel", "canny"] = "sobel"
+    band_unit: str = _choice("pixels", "saltorch.likelihood:BAND_UNITS")
+    edges: str = _choice("sobel", "saltorch.likelihood:EDGE_METHODS")
     displacement_gain: float = _bounded(5.0, 0.0, 10_000.0)  # beta1: eq. 14, the box's move relative to its size
     histogram_gain: float = _bounded(60.0, 0.0, 10_000.0)  # beta2: eq. 14, chi2 of the colour histograms
     histogram_bins: int = _bounded(4, 2, 16)  # per RGB channel, joint
     histogram_stride: int = _bounded(2, 1, 16)  # block side of the colour integral histogram, pixels
+    soft_histograms: bool = False  # linear colour binning: the chi2 differentiable in the colours too
+    inside_only: bool = False  # eq. 13's band only inside the box
+    displacement_scale: str = _choice("box", "saltorch.likelihood:DISPLACEMENT_SCALES")  # eq. 14's move relative to the box size, or pixels
 
 
 @dataclass
@@ -266,9 +285,9 @@ class TrackerConfig:
     # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
     motion_noise: list[float] = _bounded([0.08, 0.08, 0.005, 0.005], 0.0, 1.0)
     min_size: float = _bounded(4.0, 1.0, 4096.0)  # smallest box side, pixels
-    resample: Literal["systematic", "multinomial", "stratified", "residual"] = "systematic"
+    resample: str = _choice("systematic", "saltorch.filter:RESAMPLERS")
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)
-    estimate: Literal["mean", "best"] = "mean"
+    estimate: str = _choice("mean", "saltorch.filter:ESTIMATORS")
     batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch
 
 
@@ -285,7 +304,7 @@ class AttentionConfig:
     filter to the new most salient object; ``none`` never declares a loss.
     """
 
-    shift: Literal["redetect", "filter", "none"] = "redetect"
+    shift: str = _choice("redetect", "saltorch.attention:SHIFT_POLICIES")
     drop_ratio: float = _bounded(0.35, 0.0, 1.0)
     patience: int = _bounded(5, 1, 1000)
     momentum: float = _bounded(0.9, 0.0, 1.0)
@@ -352,6 +371,8 @@ def _describe(hint: Any, meta: dict[str, Any]) -> str:
     if origin in (typing.Union, types.UnionType):
         parts = [_describe(a, meta) for a in typing.get_args(hint) if a is not type(None)]
         return " or ".join(parts) + " or null"
+    if meta.get("registry") and hint is str:
+        return "one of " + ", ".join(repr(name) for name in registry_names(meta["registry"]))
     if origin is list:
         return "a list of " + _describe(typing.get_args(hint)[0], meta).replace("an ", "").replace("a ", "")
     name = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}.get(hint, str(hint))
@@ -395,7 +416,7 @@ def _coerce(value: Any, hint: Any, meta: dict[str, Any], key: str) -> Any:
             fail()
         return value
     if hint is str:
-        if not isinstance(value, str):
+        if not isinstance(value, str) or (meta.get("registry") and value not in registry_names(meta["registry"])):
             fail()
         return value
     if hint is int:
@@ -456,6 +477,25 @@ def _field_hint(key: str) -> Any:
             return None
         hint = cls = hints[part]
     return hint
+
+
+def check_section(section: Any, key: str) -> Any:
+    """Check a config section built in Python (a dataclass of this module, e.g. ``FlowConfig(win_size=5)``)
+    as :func:`load_config` checks a file: every field's type, range and registry name; returns it.
+
+    Raises:
+        ConfigError: naming the dotted key (``flow.win_size: got -1, allowed: ...``).
+    """
+    if not dataclasses.is_dataclass(section) or isinstance(section, type):
+        raise ConfigError(f"{key}: got {section!r}, allowed: a config section ({type(section).__name__} is not one)")
+    hints = typing.get_type_hints(type(section))
+    for item in dataclasses.fields(section):
+        value, name = getattr(section, item.name), f"{key}.{item.name}"
+        if dataclasses.is_dataclass(hints[item.name]):
+            check_section(value, name)
+        else:
+            _coerce(value, hints[item.name], dict(item.metadata), name)
+    return section
 
 
 def parse_override(text: str) -> tuple[str, Any]:

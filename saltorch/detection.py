@@ -47,6 +47,7 @@ import numpy as np
 import torch
 
 from saltorch.features.utils import check_field
+from saltorch.fusion import fuse_maps
 
 # ---------------------------------------------------------------------------------------------------------
 # Thresholding and the box of the salient pixels
@@ -576,3 +577,59 @@ def detect_salient_object(
         weighted = (maps * torch.as_tensor(weights, dtype=maps.dtype, device=maps.device).view(1, -1, 1, 1)).sum(1, keepdim=True)
         mask = most_salient_component(mask, weighted)
     return mask, salient_box(mask, box_fraction)
+
+
+class SalientObjectDetector:
+    """Attention establishing as the ``detection`` config section says: the box of the salient object.
+
+    ``method: crf``: :func:`detect_salient_object` (the CRF over the feature maps with the fixed weights as its
+    lambda_k, solved by ``solver``); ``threshold``: the fused map thresholded (:func:`detect_salient_box`).
+
+    Args:
+        config: the ``detection`` section (:class:`~saltorch.config.DetectionConfig`); ``None``: the
+            config's defaults.
+        single_component: keep the mask's most salient connected component only (several objects tracked:
+            one object's box per detection).
+
+    Shapes: ``detector(maps (B, K, H, W), frames (B, 3, H, W), weights (K,)) -> (mask (B, 1, H, W) bool,
+    boxes (B, 4))``, a NaN box where nothing is salient.
+
+    Example:
+        >>> maps = torch.zeros(1, 3, 20, 20); maps[..., 5:15, 2:12] = 0.9
+        >>> SalientObjectDetector()(maps, maps.clone(), [0.3, 0.45, 0.25])[1]
+        tensor([[ 2.,  5., 10., 10.]])
+    """
+
+    def __init__(self, config=None, single_component: bool = False) -> None:
+        from saltorch import config as schema  # the config's defaults; it reads this module's registries
+
+        self.config = schema.check_section(schema.DetectionConfig() if config is None else config, "detection")
+        self.single_component = bool(single_component)
+
+    @classmethod
+    def from_config(cls, config) -> SalientObjectDetector:
+        """The detection of a whole :class:`~saltorch.config.Config`: ``detection``, one component per box
+        when ``tracker.objects`` > 1."""
+        return cls(config.detection, single_component=config.tracker.objects > 1)
+
+    def __call__(
+        self, maps: torch.Tensor, frames: torch.Tensor, weights: Sequence[float] | torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        settings = self.config
+        if settings.method == "threshold":
+            fused = fuse_maps(maps, weights)
+            level = otsu_threshold(fused) if settings.threshold is None else torch.full((len(fused),), settings.threshold)
+            mask = fused > level.to(fused)[:, None, None, None]  # as detect_salient_box
+            return mask, salient_box(mask, settings.box_fraction)
+        return detect_salient_object(
+            maps,
+            frames,
+            weights,
+            solver=settings.solver,
+            pairwise_weight=settings.pairwise_weight,
+            box_fraction=settings.box_fraction,
+            iterations=settings.iterations,
+            temperature=settings.temperature,
+            unit_peak=settings.unit_peak,
+            single_component=self.single_component,
+        )

@@ -17,6 +17,25 @@ from collections.abc import Callable
 
 import torch
 
+__all__ = [
+    "ESTIMATORS",
+    "RESAMPLERS",
+    "ParticleFilter",
+    "best_particle",
+    "check_alpha",
+    "clamp_boxes",
+    "differentiable_step",
+    "effective_sample_size",
+    "multinomial_resample",
+    "random_walk",
+    "residual_resample",
+    "soft_resample",
+    "start_particles",
+    "stratified_resample",
+    "systematic_resample",
+    "weighted_mean",
+]
+
 Resampler = Callable[[torch.Tensor, torch.Generator | None], torch.Tensor]
 Estimator = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -93,10 +112,12 @@ def soft_resample(
     generator: torch.Generator | None = None,
     *,
     offset: torch.Tensor | None = None,
+    resampler: Resampler | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Soft resampling (Karkus et al. 2018): draw from ``q = alpha w + (1 - alpha) / N``, reweight by ``w / q``.
 
-    The indices are systematic draws (:func:`systematic_resample`) from ``q``; the new weight of the particle
+    The indices are systematic draws (:func:`systematic_resample`) from ``q``, or ``resampler``'s (any of
+    :data:`RESAMPLERS`, drawing from ``generator``); the new weight of the particle
     drawn at slot j is ``w_i / q_i`` for its source i, normalised over the N slots. The indices carry no
     gradient, the new weights do, to the old weights: a loss on the filter's later estimates reaches the
     scores that made the weights. ``alpha = 1`` is plain systematic resampling (``q = w``, uniform weights
@@ -110,6 +131,7 @@ def soft_resample(
         generator: the source of the systematic offset (when ``offset`` is None).
         offset: ``(B, 1)`` the systematic offset in [0, 1) to use instead of drawing one (a reparameterised,
             deterministic step; the same draw :func:`systematic_resample` would take from ``generator``).
+        resampler: another scheme than systematic (``None`` or :func:`systematic_resample`: systematic).
 
     Returns:
         ``indices`` ``(B, N)`` long and ``new_weights`` ``(B, N)`` normalised, in ``weights``' dtype.
@@ -125,6 +147,12 @@ def soft_resample(
         raise ValueError(f"weights: expected (B, N), got {tuple(weights.shape)}")
     n = weights.shape[-1]
     proposal = alpha * weights + (1.0 - alpha) / n
+    if resampler is not None and resampler is not systematic_resample:
+        if offset is not None:
+            raise ValueError("offset: only systematic resampling takes a pre-drawn offset")
+        indices = resampler(proposal.detach(), generator)
+        ratio = (weights / proposal.clamp(min=torch.finfo(weights.dtype).tiny)).gather(-1, indices)
+        return indices, ratio / ratio.sum(dim=-1, keepdim=True)
     if offset is None:
         offset = _uniform(weights, (weights.shape[0], 1), generator)
     elif offset.shape != (weights.shape[0], 1):
@@ -211,6 +239,7 @@ def differentiable_step(
     walk_draws: torch.Tensor | None = None,
     resample_offset: torch.Tensor | None = None,
     estimator: Estimator = weighted_mean,
+    resampler: Resampler | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One filter step that gradients pass through: soft resample, random walk, weigh, estimate.
 
@@ -229,11 +258,13 @@ def differentiable_step(
         walk_draws: ``(B, N, 4)`` standard normal draws; resample_offset: ``(B, 1)`` uniform: pre-drawn noise
             (both None: drawn from ``generator``).
         estimator: ``(particles, weights) -> (B, 4)``; :func:`weighted_mean` is differentiable in both.
+        resampler: the scheme :func:`soft_resample` draws with (``None``: systematic, with
+            ``resample_offset``); another one draws from ``generator``.
 
     Returns:
         ``(particles (B, N, 4), weights (B, N), estimate (B, 4))``.
     """
-    indices, weights = soft_resample(weights, alpha, generator, offset=resample_offset)
+    indices, weights = soft_resample(weights, alpha, generator, offset=resample_offset, resampler=resampler)
     particles = particles.gather(1, indices.unsqueeze(-1).expand(-1, -1, 4))
     particles = random_walk(particles, noise, frame_size, min_size, generator, draws=walk_draws)
     # a weight that underflowed to 0 keeps a finite log (and a finite gradient) instead of -inf
@@ -242,52 +273,91 @@ def differentiable_step(
     return particles, weights, estimator(particles, weights)
 
 
+def start_particles(
+    boxes: torch.Tensor,
+    num_particles: int,
+    noise: torch.Tensor,
+    frame_size: tuple[int, int],
+    min_size: float,
+    generator: torch.Generator | None = None,
+    draws: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """A filter's start: every particle at its box ``(B, 4)`` (clamped to the frame and ``min_size``), spread
+    by one random-walk step (``draws`` or ``generator``, :func:`random_walk`), uniform weights.
+
+    Returns:
+        ``particles`` ``(B, N, 4)`` and ``weights`` ``(B, N)``, in the boxes' dtype.
+    """
+    start = clamp_boxes(boxes, frame_size, min_size)
+    particles = start.unsqueeze(1).expand(-1, num_particles, -1).contiguous()
+    particles = random_walk(particles, noise, frame_size, min_size, generator, draws=draws)
+    weights = torch.full(particles.shape[:2], 1.0 / num_particles, device=boxes.device, dtype=boxes.dtype)
+    return particles, weights
+
+
 class ParticleFilter:
     """B independent particle filters over boxes: predict, update, resample, estimate.
 
     Args:
-        boxes: ``(B, 4)`` initial boxes; every particle starts there, spread by one random-walk step.
-        num_particles: N (the paper uses 100).
-        noise: ``(4,)`` random-walk standard deviations as fractions of (w, h, w, h).
+        boxes: ``(B, 4)`` initial boxes; every particle starts there, spread by one random-walk step
+            (:func:`start_particles`).
         frame_size: ``(H, W)`` that boxes are clamped to.
-        min_size: smallest box side in pixels.
-        resampler: one of :data:`RESAMPLERS` or any function ``(weights, generator) -> indices``.
-        estimator: one of :data:`ESTIMATORS` or any function ``(particles, weights) -> (B, 4)``.
-        ess_fraction: resample when the effective sample size is under ``ess_fraction * N`` (1: always).
+        config: the ``tracker`` section (:class:`~saltorch.config.TrackerConfig`): ``particles`` (N, the
+            paper uses 100), ``motion_noise`` (random-walk standard deviations as fractions of (w, h, w, h)),
+            ``min_size``, ``resample`` (a key of :data:`RESAMPLERS`), ``estimate`` (a key of
+            :data:`ESTIMATORS`), ``ess_fraction`` (resample when the effective sample size is under
+            ``ess_fraction * N``; 1: always); ``None``: the config's defaults.
         generator: the source of every random draw (same seed, same track).
-        soft_alpha: ``None`` (default): ``resampler``, uniform weights after. A number in [0, 1]:
-            :func:`soft_resample` with that ``alpha`` instead (``resampler`` unused), its ratio weights kept,
-            so a score that carries gradients passes them through the resampling step.
+        resampler: any function ``(weights, generator) -> indices`` to use instead of ``config.resample``.
+        estimator: any function ``(particles, weights) -> (B, 4)`` instead of ``config.estimate``.
+        soft_alpha: ``None`` (default): the resampler, uniform weights after. A number in [0, 1]:
+            :func:`soft_resample` with that ``alpha`` instead (drawing with the resampler), its ratio weights
+            kept, so a score that carries gradients passes them through the resampling step.
+
+    Example:
+        >>> from saltorch.config import TrackerConfig
+        >>> pf = ParticleFilter(torch.tensor([[10.0, 10.0, 8.0, 8.0]]), (64, 64), TrackerConfig(particles=50),
+        ...                     generator=torch.Generator().manual_seed(0))
+        >>> pf.particles.shape, pf.resampler is systematic_resample
+        (torch.Size([1, 50, 4]), True)
     """
 
     def __init__(
         self,
         boxes: torch.Tensor,
-        num_particles: int,
-        noise: torch.Tensor,
         frame_size: tuple[int, int],
-        min_size: float = 4.0,
-        resampler: Resampler = systematic_resample,
-        estimator: Estimator = weighted_mean,
-        ess_fraction: float = 1.0,
+        config=None,
+        *,
         generator: torch.Generator | None = None,
+        resampler: Resampler | None = None,
+        estimator: Estimator | None = None,
         soft_alpha: float | None = None,
     ) -> None:
+        from saltorch import config as schema  # the config's defaults; it reads this module's registries
+
+        settings = schema.check_section(schema.TrackerConfig() if config is None else config, "tracker")
         if boxes.dim() != 2 or boxes.shape[-1] != 4:
             raise ValueError(f"boxes: expected (B, 4), got {tuple(boxes.shape)}")
-        if num_particles < 1:
-            raise ValueError(f"num_particles: expected >= 1, got {num_particles}")
         if not torch.isfinite(boxes).all() or (boxes[:, 2:] <= 0).any():
             raise ValueError(f"boxes: expected finite boxes with positive size, got {boxes.tolist()}")
-        self.noise = torch.as_tensor(noise, dtype=boxes.dtype, device=boxes.device)
-        self.frame_size, self.min_size = frame_size, min_size
-        self.resampler, self.estimator, self.ess_fraction = resampler, estimator, ess_fraction
+        if len(settings.motion_noise) != 4:
+            raise ValueError(f"tracker.motion_noise: expected 4 numbers (x, y, w, h), got {settings.motion_noise}")
+        self.noise = torch.tensor(settings.motion_noise, dtype=boxes.dtype, device=boxes.device)
+        self.frame_size, self.min_size = frame_size, settings.min_size
+        self.resampler = RESAMPLERS[settings.resample] if resampler is None else resampler
+        self.estimator = ESTIMATORS[settings.estimate] if estimator is None else estimator
+        self.ess_fraction = settings.ess_fraction
         self.generator = generator
         self.soft_alpha = None if soft_alpha is None else check_alpha(soft_alpha)
-        start = clamp_boxes(boxes, frame_size, min_size)
-        self.particles = start.unsqueeze(1).expand(-1, num_particles, -1).contiguous()
-        self.particles = self.predict()
-        self.weights = torch.full(self.particles.shape[:2], 1.0 / num_particles, device=boxes.device, dtype=boxes.dtype)
+        self.particles, self.weights = start_particles(
+            boxes, settings.particles, self.noise, frame_size, self.min_size, generator
+        )
+
+    @classmethod
+    def from_config(cls, config, boxes: torch.Tensor, frame_size: tuple[int, int],
+                    generator: torch.Generator | None = None) -> ParticleFilter:
+        """The filter a whole :class:`~saltorch.config.Config` asks for (its ``tracker`` section)."""
+        return cls(boxes, frame_size, config.tracker, generator=generator)
 
     @property
     def num_particles(self) -> int:
@@ -318,7 +388,7 @@ class ParticleFilter:
             indices = self.resampler(self.weights, self.generator)
             after = torch.full_like(self.weights, 1.0 / self.num_particles)
         else:
-            indices, after = soft_resample(self.weights, self.soft_alpha, self.generator)
+            indices, after = soft_resample(self.weights, self.soft_alpha, self.generator, resampler=self.resampler)
         chosen = self.particles.gather(1, indices.unsqueeze(-1).expand(-1, -1, 4))
         self.particles = torch.where(needed[:, None, None], chosen, self.particles)
         self.weights = torch.where(needed[:, None], after, self.weights)

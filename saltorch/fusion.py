@@ -7,8 +7,8 @@ static and the motion set, and their fusion (section 3, eqs. 10 and 11).
   map (``fusion.learned``: an ``nn.Module`` named by import path, :func:`load_learned_map`) joins them as one
   more feature.
 * Motion features (eqs. 7-9): :data:`MOTION_FEATURES` builds the same three operators (contrast,
-  center-surround histogram, GMM spatial distribution) for the dense motion field ``(B, 2, H, W)``, from a
-  :class:`MotionFeatureSettings`; :class:`MotionSaliency` goes from frame pairs to the field and its maps.
+  center-surround histogram, GMM spatial distribution) for the dense motion field ``(B, 2, H, W)``, from the
+  ``features.motion`` config section; :class:`MotionSaliency` goes from frame pairs to the field and its maps.
 * Selection (section 3): :func:`frame_difference_motion` measures the smoothed frame difference over the
   border band and the whole image; :func:`select_features` turns it into static / motion codes.
 * Weights (eqs. 10, 11): :func:`saliency_ratio_weights` (the saliency ratio of each map inside the enlarged
@@ -20,7 +20,6 @@ from __future__ import annotations
 import importlib
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import partial
 from typing import Literal
 
@@ -34,7 +33,7 @@ from saltorch.features.color import to_color_space
 from saltorch.features.contrast import multi_scale_contrast
 from saltorch.features.distribution import color_spatial_distribution, gmm_spatial_distribution
 from saltorch.features.flow import motion_field
-from saltorch.features.histogram import DEFAULT_ASPECT_RATIOS, DEFAULT_SIZES, center_surround_histogram
+from saltorch.features.histogram import center_surround_histogram
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
@@ -207,9 +206,12 @@ class StaticSaliency(torch.nn.Module):
     """The static feature maps of frames and their fixed-weight fusion.
 
     Args:
-        features: a :class:`~saltorch.config.FeaturesConfig` (settings of every operator).
-        names: the features to compute, keys of :data:`STATIC_FEATURES`, in order.
-        weights: one non-negative fusion weight per name.
+        features: the ``features`` section (:class:`~saltorch.config.FeaturesConfig`, settings of every
+            operator); ``None``: the config's defaults.
+        names: the features to compute, keys of :data:`STATIC_FEATURES`, in order (``None``:
+            ``fusion.features``'s default).
+        weights: one non-negative fusion weight per name (``None``: ``fusion.weights``'s default, the paper's
+            0.3 / 0.45 / 0.25).
         learned: a :class:`~saltorch.config.LearnedMapConfig` (``fusion.learned``); when its ``module`` is
             set, the module's map is one more feature, after ``names``: :attr:`names` gets its ``name`` and
             :attr:`weights` its ``weight`` appended (fusion renormalises the whole list to sum 1). The map is
@@ -218,13 +220,21 @@ class StaticSaliency(torch.nn.Module):
     Shapes: ``forward(frames (B, 3, H, W) RGB in [0, 1]) -> (maps (B, K, H, W), fused (B, 1, H, W))``.
     """
 
-    def __init__(self, features, names: Sequence[str], weights: Sequence[float], learned=None) -> None:
+    def __init__(
+        self, features=None, names: Sequence[str] | None = None, weights: Sequence[float] | None = None, learned=None
+    ) -> None:
         super().__init__()
+        from saltorch import config as schema  # the config's defaults; it reads this module's registries
+
+        features = schema.check_section(schema.FeaturesConfig() if features is None else features, "features")
+        defaults = schema.FusionConfig()
+        names = defaults.features if names is None else names
+        weights = defaults.weights if weights is None and len(names) == len(defaults.features) else weights
         unknown = [name for name in names if name not in STATIC_FEATURES]
         if unknown:
             raise ValueError(f"names: unknown features {unknown}, known: {sorted(STATIC_FEATURES)}")
-        if len(weights) != len(names):
-            raise ValueError(f"weights: expected {len(names)}, one per feature, got {len(weights)}")
+        if weights is None or len(weights) != len(names):
+            raise ValueError(f"weights: expected {len(names)}, one per feature, got {weights}")
         self.names = list(names)
         self.operators = {name: STATIC_FEATURES[name](features) for name in self.names}
         weights = list(weights)
@@ -242,10 +252,10 @@ class StaticSaliency(torch.nn.Module):
 
     @classmethod
     def from_config(cls, config) -> StaticSaliency:
-        """The static maps a whole :class:`~saltorch.config.Config` asks for: ``fusion.features`` with
-        ``fusion.weights``, plus ``fusion.learned`` when it names a module."""
+        """The static maps a whole :class:`~saltorch.config.Config` asks for: ``features``, ``fusion.features``
+        with ``fusion.weights``, plus ``fusion.learned`` when it names a module."""
         fusion = config.fusion
-        return cls(config.features, fusion.features, fusion.weights, getattr(fusion, "learned", None))
+        return cls(config.features, fusion.features, fusion.weights, fusion.learned)
 
     def feature_maps(self, frames: torch.Tensor) -> torch.Tensor:
         """``(B, K, H, W)``: the maps of :attr:`names`, each in [0, 1]."""
@@ -282,123 +292,6 @@ class StaticSaliency(torch.nn.Module):
 
 # --------------------------------------------------------------------------------------------------------
 # motion features (PAPER.md section 2, eqs. 7-9): the static operators on the dense motion field
-
-
-@dataclass(frozen=True)
-class MotionFeatureSettings:
-    """Settings of the motion field and of the three motion feature maps (one flat, frozen record).
-
-    The motion field (:func:`saltorch.features.flow.motion_field`):
-
-    * ``points``: ``'shi_tomasi'`` (``max_points`` corners of the previous frame) or ``'grid'`` (``spacing``
-      pixels apart); ``margin``: their least distance to the border, pixels.
-    * ``backend``: Lucas-Kanade in ``'torch'`` (batched) or ``'opencv'`` (``cv2.calcOpticalFlowPyrLK``).
-    * ``win_size``, ``lk_levels``: the LK window side and the pyramid levels above the original.
-    * ``sigma``, ``min_weight``: the "lighting" splat (Gaussian spot std in pixels, weight floor).
-
-    Every motion map:
-
-    * ``min_relative_motion``: pixels. A frame whose field nowhere differs from its own mean by more than this
-      (``max_p ||M(p) - mean M||``: nothing moves against anything else: a still scene, no trackable point, or
-      a pure pan) gets all-zero motion maps instead of its min-max normalised noise.
-
-    Eq. (7), multi-scale motion contrast (:func:`~saltorch.features.contrast.multi_scale_contrast`):
-    ``contrast_levels`` (pyramid levels, the working field included), ``contrast_window`` (odd neighbourhood
-    side: 3 is the 8-neighbourhood), ``contrast_working_side`` (long side the field is shrunk to first, area
-    average, map resized back bilinearly; ``None``: full size). The splatted field is smooth over ``sigma``
-    pixels: at 160 for a 320x240 field the map differs from the full-size one by 0.0014 on average (0.06 at
-    most) and costs 7 ms instead of 12.
-
-    Eq. (8), center-surround motion histogram (:func:`~saltorch.features.histogram.center_surround_histogram`):
-    ``histogram_range`` ``r`` (displacements binned over ``(-r, r)`` pixels per channel, larger ones clamped
-    into the end bins), ``histogram_bins`` per channel (odd, so zero motion sits in the middle of a bin rather
-    than on an edge where LK noise would split a still background into two bins), ``histogram_mode``
-    (``'joint'``: ``bins ** 2`` 2-D bins of the vectors), ``histogram_working_side``, ``histogram_stride``,
-    ``histogram_sizes``, ``histogram_aspect_ratios`` (as the static feature).
-
-    Eq. (9), motion spatial distribution (:func:`~saltorch.features.distribution.gmm_spatial_distribution`):
-    ``gmm_components``, ``gmm_iterations`` (EM), ``gmm_working_side`` (long side of the fit),
-    ``gmm_center_weighting`` (False: eq. 9 has no centre term).
-
-    The defaults meet the team's budget, all three maps under 25 ms per 320x240 frame at batch 1 on one CPU
-    thread (``benchmarks/motion_speed.py``: about 21 ms; 7 bins over +-6 px instead of 9 over +-8 px and 5 EM
-    iterations instead of 10 save about 4 ms and gave the same maps, judged by the mean map inside the
-    ground-truth box over the mean map, on synthetic ``moving_object`` and on the still-camera clips
-    vot_ball1 and Crossing). Bins of 1.7 px put motion under 0.86 px in the "still" bin.
-    """
-
-    # the dense motion field
-    points: Literal["shi_tomasi", "grid"] = "shi_tomasi"
-    backend: Literal["torch", "opencv"] = "torch"
-    max_points: int = 500
-    spacing: float = 8.0
-    margin: int = 10
-    win_size: int = 21
-    lk_levels: int = 3
-    sigma: float = 8.0
-    min_weight: float = 0.1
-    # every motion map
-    min_relative_motion: float = 0.5
-    # eq. 7
-    contrast_levels: int = 6
-    contrast_window: int = 3
-    contrast_working_side: int | None = 160
-    # eq. 8
-    histogram_range: float = 6.0
-    histogram_bins: int = 7
-    histogram_mode: Literal["joint", "per_channel"] = "joint"
-    histogram_working_side: int | None = 64
-    histogram_stride: int = 2
-    histogram_sizes: tuple[float, ...] = DEFAULT_SIZES
-    histogram_aspect_ratios: tuple[float, ...] = DEFAULT_ASPECT_RATIOS
-    # eq. 9
-    gmm_components: int = 5
-    gmm_iterations: int = 5
-    gmm_working_side: int | None = 64
-    gmm_center_weighting: bool = False
-
-    def __post_init__(self) -> None:
-        def positive_int(name: str, minimum: int = 1, optional: bool = False) -> None:
-            value = getattr(self, name)
-            if optional and value is None:
-                return
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                allowed = f"an integer >= {minimum}" + (" or None" if optional else "")
-                raise ValueError(f"MotionFeatureSettings.{name}: expected {allowed}, got {value!r}")
-
-        def positive(name: str, allow_zero: bool = False) -> None:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not (
-                value >= 0 if allow_zero else value > 0
-            ):
-                relation = ">=" if allow_zero else ">"
-                raise ValueError(f"MotionFeatureSettings.{name}: expected a finite number {relation} 0, got {value!r}")
-
-        def one_of(name: str, allowed: tuple[str, ...]) -> None:
-            if getattr(self, name) not in allowed:
-                got = getattr(self, name)
-                raise ValueError(f"MotionFeatureSettings.{name}: expected one of {allowed}, got {got!r}")
-
-        one_of("points", ("shi_tomasi", "grid"))
-        one_of("backend", ("torch", "opencv"))
-        one_of("histogram_mode", ("joint", "per_channel"))
-        for name in ("max_points", "contrast_levels", "gmm_components", "gmm_iterations", "histogram_stride"):
-            positive_int(name)
-        positive_int("margin", 0)
-        positive_int("win_size", 3)
-        positive_int("lk_levels", 0)
-        positive_int("histogram_bins", 2)
-        for name in ("contrast_working_side", "histogram_working_side", "gmm_working_side"):
-            positive_int(name, 4, optional=True)
-        for name in ("spacing", "sigma", "min_weight", "histogram_range"):
-            positive(name)
-        positive("min_relative_motion", allow_zero=True)
-        if self.contrast_window % 2 == 0 or self.contrast_window < 3:
-            got = self.contrast_window
-            raise ValueError(f"MotionFeatureSettings.contrast_window: expected an odd side >= 3, got {got!r}")
-        # lists from a YAML config become tuples: the record stays hashable and the histogram's cache keys work
-        object.__setattr__(self, "histogram_sizes", tuple(float(s) for s in self.histogram_sizes))
-        object.__setattr__(self, "histogram_aspect_ratios", tuple(float(a) for a in self.histogram_aspect_ratios))
 
 
 def _check_motion_field(field: torch.Tensor) -> None:
@@ -439,8 +332,8 @@ def _relative_motion(field: torch.Tensor) -> torch.Tensor:
 
 
 class _GatedOperator:
-    """A motion feature operator: ``operator`` on the frames whose field moves (see
-    :attr:`MotionFeatureSettings.min_relative_motion`), all-zero maps on the others."""
+    """A motion feature operator: ``operator`` on the frames whose field moves by more than
+    ``min_relative_motion`` pixels (:data:`MOTION_FEATURES`), all-zero maps on the others."""
 
     def __init__(self, operator: FeatureOperator, min_relative_motion: float) -> None:
         self.operator, self.min_relative_motion = operator, float(min_relative_motion)
@@ -465,40 +358,39 @@ class _GatedOperator:
         return maps.new_zeros(batch, 1, height, width).index_copy(0, index, maps)
 
 
-def _motion_contrast(settings) -> FeatureOperator:
+def _motion_contrast(motion) -> FeatureOperator:
+    settings = motion.contrast
     operator = partial(
-        multi_scale_contrast,
-        levels=settings.contrast_levels,
-        window=settings.contrast_window,
-        working_side=settings.contrast_working_side,
+        multi_scale_contrast, levels=settings.levels, window=settings.window, working_side=settings.working_side
     )
-    return _GatedOperator(operator, settings.min_relative_motion)
+    return _GatedOperator(operator, motion.min_relative_motion)
 
 
-def _motion_center_surround(settings) -> FeatureOperator:
-    reach = float(settings.histogram_range)
+def _motion_center_surround(motion) -> FeatureOperator:
+    settings = motion.center_surround
     operator = partial(
         center_surround_histogram,
-        value_range=(-reach, reach),
-        bins=settings.histogram_bins,
-        mode=settings.histogram_mode,
-        sizes=tuple(settings.histogram_sizes),
-        aspect_ratios=tuple(settings.histogram_aspect_ratios),
-        stride=settings.histogram_stride,
-        working_side=settings.histogram_working_side,
+        value_range=(-settings.range, settings.range),
+        bins=settings.bins,
+        mode=settings.mode,
+        sizes=tuple(settings.sizes),
+        aspect_ratios=tuple(settings.aspect_ratios),
+        stride=settings.stride,
+        working_side=settings.working_side,
     )
-    return _GatedOperator(operator, settings.min_relative_motion)
+    return _GatedOperator(operator, motion.min_relative_motion)
 
 
-def _motion_distribution(settings) -> FeatureOperator:
+def _motion_distribution(motion) -> FeatureOperator:
+    settings = motion.distribution
     operator = partial(
         gmm_spatial_distribution,
-        components=settings.gmm_components,
-        iterations=settings.gmm_iterations,
-        center_weighting=getattr(settings, "gmm_center_weighting", False),
-        working_side=settings.gmm_working_side,
+        components=settings.components,
+        iterations=settings.iterations,
+        center_weighting=settings.center_weighting,
+        working_side=settings.working_side,
     )
-    return _GatedOperator(operator, settings.min_relative_motion)
+    return _GatedOperator(operator, motion.min_relative_motion)
 
 
 MOTION_FEATURES: dict[str, Callable[..., FeatureOperator]] = {
@@ -506,11 +398,15 @@ MOTION_FEATURES: dict[str, Callable[..., FeatureOperator]] = {
     "motion_center_surround": _motion_center_surround,  # eq. 8, regional
     "motion_distribution": _motion_distribution,  # eq. 9, global
 }
-"""Motion feature builders, ``builder(settings) -> operator(field (B, 2, H, W)) -> (B, 1, H, W) in [0, 1]``.
+"""Motion feature builders, ``builder(motion) -> operator(field (B, 2, H, W)) -> (B, 1, H, W) in [0, 1]``.
 
-``settings`` is a :class:`MotionFeatureSettings` or any object with the same attributes (a config section).
-Each operator is the static one of :data:`STATIC_FEATURES` applied to the field, gated by
-``min_relative_motion``; a zero or uniform field gives an all-zero map, never NaN."""
+``motion`` is the ``features.motion`` section (:class:`~saltorch.config.MotionFeaturesConfig`). Each operator
+is the static one of :data:`STATIC_FEATURES` applied to the field, gated by ``min_relative_motion`` (a field
+that nowhere moves against its own mean by more than that many pixels, a still scene or a pure pan, gets
+all-zero maps instead of its min-max normalised noise); a zero or uniform field gives an all-zero map, never
+NaN. The eq. 8 histogram bins displacements over ``(-range, range)`` pixels per axis, larger ones clamped into
+the end bins; its ``bins`` are odd so that zero motion sits in the middle of a bin, not on an edge where
+Lucas-Kanade noise would split a still background into two bins."""
 
 
 def _check_frame_pair(prev: torch.Tensor, frames: torch.Tensor | None, channels: tuple[int, ...]) -> None:
@@ -540,10 +436,11 @@ class MotionSaliency(torch.nn.Module):
     """The dense motion field of frame pairs and its motion feature maps (eqs. 7-9).
 
     Args:
-        settings: a :class:`MotionFeatureSettings` (or an object with its attributes); default settings when
-            ``None``.
-        names: the maps to compute, keys of :data:`MOTION_FEATURES`, in order (default: all three, local /
-            regional / global).
+        flow: the ``flow`` section (:class:`~saltorch.config.FlowConfig`): Lucas-Kanade and the splat of
+            :func:`~saltorch.features.flow.motion_field`; the config's defaults when ``None``.
+        motion: the ``features.motion`` section (:class:`~saltorch.config.MotionFeaturesConfig`).
+        names: the maps to compute, keys of :data:`MOTION_FEATURES`, in order (``None``: the config's
+            ``fusion.motion_features``, all three, local / regional / global).
 
     Shapes: ``forward(prev_frames (B, 3, H, W), frames (B, 3, H, W)) -> (maps (B, K, H, W), field (B, 2, H, W))``;
     RGB in [0, 1], ``prev_frames[b]`` the frame before ``frames[b]``. The field lives on ``frames`` (the splat
@@ -551,44 +448,57 @@ class MotionSaliency(torch.nn.Module):
     Lucas-Kanade is not differentiable; the maps are, in the field (:meth:`feature_maps`).
 
     Example:
-        >>> prev = torch.rand(1, 3, 64, 64); module = MotionSaliency(MotionFeatureSettings(max_points=50))
+        >>> from saltorch.config import FlowConfig
+        >>> prev = torch.rand(1, 3, 64, 64); module = MotionSaliency(FlowConfig(max_points=50))
         >>> maps, field = module(prev, prev)  # a still pair: zero motion, zero maps
         >>> maps.shape, field.shape, float(maps.abs().max())
         (torch.Size([1, 3, 64, 64]), torch.Size([1, 2, 64, 64]), 0.0)
     """
 
-    def __init__(self, settings=None, names: Sequence[str] = tuple(MOTION_FEATURES)) -> None:
+    def __init__(self, flow=None, motion=None, names: Sequence[str] | None = None) -> None:
         super().__init__()
-        self.settings = MotionFeatureSettings() if settings is None else settings
+        from saltorch import config as schema  # the config's defaults; it reads this module's registries
+
+        self.flow = schema.check_section(schema.FlowConfig() if flow is None else flow, "flow")
+        self.motion = schema.check_section(
+            schema.MotionFeaturesConfig() if motion is None else motion, "features.motion"
+        )
+        names = schema.FusionConfig().motion_features if names is None else names
         unknown = [name for name in names if name not in MOTION_FEATURES]
         if unknown or not names:
             raise ValueError(f"names: expected one or more of {sorted(MOTION_FEATURES)}, got {list(names)}")
         self.names = list(names)
-        self.operators = {name: MOTION_FEATURES[name](self.settings) for name in self.names}
+        self.operators = {name: MOTION_FEATURES[name](self.motion) for name in self.names}
+
+    @classmethod
+    def from_config(cls, config) -> MotionSaliency:
+        """The motion maps a whole :class:`~saltorch.config.Config` asks for: ``flow``, ``features.motion``
+        and ``fusion.motion_features``."""
+        return cls(config.flow, config.features.motion, config.fusion.motion_features)
 
     def motion_field(self, prev_frames: torch.Tensor, frames: torch.Tensor | None = None) -> torch.Tensor:
         """``(B, 2, H, W)``: the dense motion field from ``prev_frames`` to ``frames``, in pixels."""
         _check_frame_pair(prev_frames, frames, (3,))
-        s = self.settings
+        flow = self.flow
         field, _, _, _ = motion_field(
             rgb_to_grayscale(prev_frames),
             rgb_to_grayscale(frames),
-            points=s.points,
-            backend=s.backend,
-            sigma=s.sigma,
-            min_weight=s.min_weight,
-            max_points=s.max_points,
-            spacing=s.spacing,
-            margin=s.margin,
-            win_size=s.win_size,
-            levels=s.lk_levels,
+            points=flow.points,
+            backend=flow.backend,
+            sigma=flow.sigma,
+            min_weight=flow.min_weight,
+            max_points=flow.max_points,
+            spacing=flow.spacing,
+            margin=flow.margin,
+            win_size=flow.win_size,
+            levels=flow.levels,
         )
         return field
 
     def feature_maps(self, field: torch.Tensor) -> torch.Tensor:
         """``(B, K, H, W)``: the maps of :attr:`names` of a motion field ``(B, 2, H, W)``, each in [0, 1]."""
         _check_motion_field(field)
-        moving = _relative_motion(field) > self.settings.min_relative_motion  # once for every map
+        moving = _relative_motion(field) > self.motion.min_relative_motion  # once for every map
         maps = []
         for name in self.names:
             operator = self.operators[name]

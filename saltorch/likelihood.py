@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable
+from typing import NamedTuple
 
 import kornia
 import torch
@@ -38,8 +39,13 @@ from saltorch.features.integral import box_sum, integral_image
 from saltorch.features.utils import check_field, min_max_normalize
 
 __all__ = [
+    "BAND_UNITS",
+    "DISPLACEMENT_SCALES",
+    "EDGE_METHODS",
     "PARTICLE_WEIGHTS",
     "BoxScorer",
+    "RegionScorer",
+    "ScoreTables",
     "band_boxes",
     "box_histograms",
     "box_sum",
@@ -47,9 +53,12 @@ __all__ = [
     "displacement",
     "edge_map",
     "integral_image",
+    "likelihood_gains",
     "log_weights_exponential",
     "log_weights_product",
     "object_description",
+    "particle_log_likelihood",
+    "particle_terms",
     "spatial_coherence",
     "temporal_coherence",
 ]
@@ -79,6 +88,18 @@ def _check_number(value: float, name: str, low: float | None = None, low_inclusi
     if low is not None and (value < low or (not low_inclusive and value == low)):
         raise ValueError(f"{name}: expected {'>=' if low_inclusive else '>'} {low}, got {value!r}")
     return float(value)
+
+
+def _check_gain(value, name: str):
+    """A gain: a finite number, or a 0-dim tensor (a learned gain, left unchecked: no host synchronisation)."""
+    if isinstance(value, torch.Tensor) and value.dim() == 0:
+        return value
+    return _check_number(value, name)
+
+
+def _nonzero(gain) -> bool:
+    """A term is computed unless its gain is the number 0 (a learned, tensor gain is positive)."""
+    return isinstance(gain, torch.Tensor) or gain != 0
 
 
 def _check_choice(value: str, name: str, allowed: tuple[str, ...]) -> None:
@@ -495,8 +516,7 @@ def temporal_coherence(
         >>> temporal_coherence(boxes, previous, beta1=2.0)  # (6/20, 8/10): norm 0.854
         tensor([[0.0000, 1.7088]])
     """
-    beta1 = _check_number(beta1, "beta1")
-    beta2 = _check_number(beta2, "beta2")
+    beta1, beta2 = _check_gain(beta1, "beta1"), _check_gain(beta2, "beta2")
     cost = beta1 * displacement(boxes, previous_box, scale, min_size)
     if (particle_histograms is None) != (previous_histogram is None):
         raise ValueError("particle_histograms and previous_histogram: give both (chi2 term) or neither")
@@ -547,33 +567,128 @@ PARTICLE_WEIGHTS: dict[str, ParticleWeights] = {
 }
 
 
+# -- the particle log-likelihood (eqs. 3, 12-16): one function for the tracker and its differentiable twin --
+class ScoreTables(NamedTuple):
+    """The look-up tables a particle score reads, for B frames (all ``(B, C, H + 1, W + 1)``).
+
+    ``object_integral``: the integral image of F^2 (eq. 12); ``edge_integral``: of the edge map (eq. 13),
+    ``None`` leaves Sc out; ``histogram_integral``: the colour integral histogram of the frames (eq. 14,
+    :func:`color_integral_histogram`), ``None`` leaves the chi2 out.
+    """
+
+    object_integral: torch.Tensor
+    edge_integral: torch.Tensor | None = None
+    histogram_integral: torch.Tensor | None = None
+
+
+def likelihood_gains(settings) -> dict[str, float]:
+    """``{"a", "b", "beta1", "beta2"}`` of a ``likelihood`` config section (its object, spatial,
+    displacement and histogram gains)."""
+    return {
+        "a": settings.object_gain,
+        "b": settings.spatial_gain,
+        "beta1": settings.displacement_gain,
+        "beta2": settings.histogram_gain,
+    }
+
+
+def particle_terms(
+    tables: ScoreTables,
+    particles: torch.Tensor,
+    settings,
+    previous_box: torch.Tensor | None = None,
+    previous_histogram: torch.Tensor | None = None,
+    gains: dict | None = None,
+) -> dict[str, torch.Tensor]:
+    """The terms of eqs. 12-14 for every particle: ``{"object": F, "spatial": Sc, "temporal": Tc}``.
+
+    Args:
+        tables: the frames' :class:`ScoreTables`.
+        particles: ``(B, N, 4)`` boxes.
+        settings: the ``likelihood`` section (:class:`~saltorch.config.LikelihoodConfig`): the band of
+            eq. 13, the displacement's scale and the histogram stride.
+        previous_box: ``(B, 4)`` float64 X_{t-1}; ``None`` leaves the displacement out.
+        previous_histogram: ``(B, K)`` h(X_{t-1}); ``None`` leaves the chi2 out.
+        gains: ``beta1`` and ``beta2`` (numbers or 0-dim tensors); ``None``: the section's.
+
+    Returns:
+        each ``(B, N)`` in the object integral's dtype, 0 where left out: Sc without an edge table, Tc
+        without a previous box or histogram, or where its gain is the number 0.
+    """
+    gains = likelihood_gains(settings) if gains is None else gains
+    beta1, beta2 = gains["beta1"], gains["beta2"]
+    object_score = object_description(tables.object_integral, particles)
+    zeros = torch.zeros_like(object_score)
+    spatial = zeros
+    if tables.edge_integral is not None:
+        spatial = spatial_coherence(tables.edge_integral, particles, settings.band, settings.band_unit,
+                                    settings.inside_only)
+    uses_histograms = previous_histogram is not None and tables.histogram_integral is not None and _nonzero(beta2)
+    histograms = None
+    if uses_histograms:
+        histograms = box_histograms(tables.histogram_integral, particles, stride=settings.histogram_stride)
+    temporal = zeros
+    if previous_box is not None and (_nonzero(beta1) or uses_histograms):
+        temporal = temporal_coherence(
+            particles.to(torch.float64),
+            previous_box,
+            histograms,
+            previous_histogram if uses_histograms else None,
+            beta1,
+            beta2 if uses_histograms else 0.0,
+            settings.displacement_scale,
+        ).to(object_score.dtype)
+    elif uses_histograms:  # colour term without a previous box
+        chi2 = chi_square_distance(histograms, previous_histogram.unsqueeze(1).float())
+        temporal = beta2 * chi2.to(object_score.dtype)
+    return {"object": object_score, "spatial": spatial, "temporal": temporal}
+
+
+def particle_log_likelihood(
+    tables: ScoreTables,
+    particles: torch.Tensor,
+    settings,
+    previous_box: torch.Tensor | None = None,
+    previous_histogram: torch.Tensor | None = None,
+    gains: dict | None = None,
+) -> torch.Tensor:
+    """The log-weight of every particle (eqs. 3, 16): ``PARTICLE_WEIGHTS[settings.form](F, Sc, Tc, a, b)``
+    of :func:`particle_terms`, ``(B, N)``. The one particle score: :class:`BoxScorer` (the tracker) and
+    :class:`~saltorch.learning.LearnableTracker` (with tensor ``gains``) both call it, so a new term is
+    written here once.
+
+    Example:
+        >>> from saltorch.config import LikelihoodConfig
+        >>> saliency = torch.zeros(1, 1, 16, 16); saliency[..., 4:12, 4:12] = 1.0
+        >>> tables = ScoreTables(integral_image(saliency ** 2))
+        >>> boxes = torch.tensor([[[4.0, 4.0, 8.0, 8.0], [8.0, 8.0, 8.0, 8.0]]])
+        >>> particle_log_likelihood(tables, boxes, LikelihoodConfig())  # a F, F = 1 and 1/4
+        tensor([[40., 10.]], dtype=torch.float64)
+    """
+    gains = likelihood_gains(settings) if gains is None else gains
+    terms = particle_terms(tables, particles, settings, previous_box, previous_histogram, gains)
+    return PARTICLE_WEIGHTS[settings.form](terms["object"], terms["spatial"], terms["temporal"], gains["a"], gains["b"])
+
+
 # -- one frame's score function ----------------------------------------------------------------------------
 class BoxScorer:
-    """One frame's particle score: the integral images built once, ``scorer(particles (B, N, 4)) -> (B, N)``.
+    """One frame's particle score: the tables built once, ``scorer(particles (B, N, 4)) -> (B, N)``, the
+    :func:`particle_log_likelihood` of the ``likelihood`` section.
 
-    The log-likelihood is ``PARTICLE_WEIGHTS[form](F, Sc, Tc, a, b)`` with F eq. 12 on ``saliency``, Sc
-    eq. 13 on the edges of ``frames`` and Tc eq. 14 against ``previous_box`` / ``previous_histogram``.
-    A term is left out (0, and its integral image not built) when its gain is 0 or what it compares with
-    is not given: Sc when ``b == 0``; the displacement when ``previous_box`` is None or ``beta1 == 0``; the
-    chi2 when ``previous_histogram`` is None or ``beta2 == 0``. The colour integral histogram is otherwise
-    built on the first :meth:`histograms` call (the tracker asks for the estimate's histogram, the next
-    frame's ``previous_histogram``).
+    F is eq. 12 on ``saliency``, Sc eq. 13 on the edges of ``frames``, Tc eq. 14 against ``previous_box`` /
+    ``previous_histogram``. A term is left out (0, and its table not built) when its gain is 0 or what it
+    compares with is not given: Sc when ``spatial_gain == 0``; the displacement when ``previous_box`` is None
+    or ``displacement_gain == 0``; the chi2 when ``previous_histogram`` is None or ``histogram_gain == 0``.
+    The colour integral histogram is otherwise built on the first :meth:`histograms` call (the tracker asks
+    for the estimate's histogram, the next frame's ``previous_histogram``).
 
     Args:
         saliency: ``(B, 1, H, W)`` the fused map F_t.
         frames: ``(B, 3, H, W)`` RGB in [0, 1]: the edges and colour histograms come from it.
-        edges: ``(B, 1, H, W)`` an edge map to use instead of ``edge_map(frames, edge_method)``.
-        a, b: gains of F and Sc (exponents in the ``"product"`` form).
-        beta1, beta2: gains of the displacement and of the chi2 (eq. 14).
-        form: a key of :data:`PARTICLE_WEIGHTS`.
-        band, band_unit, inside_only: the band of eq. 13 (:func:`spatial_coherence`).
-        edge_method: ``"sobel"`` or ``"canny"`` (:func:`edge_map`).
-        histogram_bins, histogram_stride: bins per RGB channel (joint: ``bins ** 3``) and block side of the
-            colour integral histogram (:func:`color_integral_histogram`).
-        soft_histograms: soft (linear) colour binning, so the chi2 term is differentiable in the frame colours
-            too (default: the hard bins).
+        config: the ``likelihood`` section (:class:`~saltorch.config.LikelihoodConfig`): form, gains, band,
+            edges, histogram bins and stride; ``None``: the config's defaults.
+        edges: ``(B, 1, H, W)`` an edge map to use instead of ``edge_map(frames, config.edges)``.
         previous_box: ``(B, 4)`` X_{t-1}; previous_histogram: ``(B, K)`` h(X_{t-1}).
-        displacement_scale: ``"box"`` or ``"pixels"`` (:func:`displacement`).
 
     Example:
         >>> frames = torch.zeros(1, 3, 32, 32); frames[:, 0, 8:24, 8:24] = 1.0
@@ -586,24 +701,16 @@ class BoxScorer:
         self,
         saliency: torch.Tensor,
         frames: torch.Tensor | None = None,
+        config=None,
         *,
         edges: torch.Tensor | None = None,
-        a: float = 40.0,
-        b: float = 20.0,
-        beta1: float = 5.0,
-        beta2: float = 20.0,
-        form: str = "exponential",
-        band: float = 2.0,
-        band_unit: str = "pixels",
-        inside_only: bool = False,
-        edge_method: str = "sobel",
-        histogram_bins: int = 4,
-        histogram_stride: int = 2,
         previous_box: torch.Tensor | None = None,
         previous_histogram: torch.Tensor | None = None,
-        displacement_scale: str = "box",
-        soft_histograms: bool = False,
     ) -> None:
+        from saltorch import config as schema  # the config's defaults; it reads this module's registries
+
+        self.config = schema.check_section(schema.LikelihoodConfig() if config is None else config, "likelihood")
+        settings = self.config
         check_field(saliency, "saliency")
         if saliency.shape[1] != 1:
             raise ValueError(f"saliency: expected (B, 1, H, W), got {tuple(saliency.shape)}")
@@ -612,14 +719,7 @@ class BoxScorer:
             check_field(frames, "frames")
             if frames.shape[0] != batch or frames.shape[-2:] != saliency.shape[-2:]:
                 raise ValueError(f"frames: expected (B={batch}, 3, {height}, {width}), got {tuple(frames.shape)}")
-        _check_choice(form, "form", tuple(PARTICLE_WEIGHTS))
-        _check_choice(band_unit, "band_unit", BAND_UNITS)
-        _check_choice(displacement_scale, "displacement_scale", DISPLACEMENT_SCALES)
-        self.a, self.b = _check_number(a, "a"), _check_number(b, "b")
-        self.beta1, self.beta2 = _check_number(beta1, "beta1"), _check_number(beta2, "beta2")
-        self.form, self.band, self.band_unit, self.inside_only = form, float(band), band_unit, bool(inside_only)
-        self.frames, self.histogram_bins, self.histogram_stride = frames, histogram_bins, histogram_stride
-        self.displacement_scale, self.soft_histograms = displacement_scale, bool(soft_histograms)
+        self.frames = frames
         if previous_box is not None:
             previous_box = torch.as_tensor(previous_box, dtype=torch.float64, device=saliency.device).reshape(batch, 4)
         self.previous_box = previous_box
@@ -629,27 +729,28 @@ class BoxScorer:
 
         self.object_integral = integral_image(saliency * saliency)
         self.edge_integral: torch.Tensor | None = None
-        if self.b != 0:
+        if settings.spatial_gain != 0:
             if edges is None:
                 if frames is None:
-                    raise ValueError("frames: needed for the edge map of eq. 13 (b != 0) when edges is not given")
-                edges = edge_map(frames, edge_method)
+                    raise ValueError("frames: needed for the edge map of eq. 13 (spatial_gain != 0) when edges is not given")
+                edges = edge_map(frames, settings.edges)
             check_field(edges, "edges")
             if edges.shape != (batch, 1, height, width):
                 raise ValueError(f"edges: expected (B={batch}, 1, {height}, {width}), got {tuple(edges.shape)}")
             self.edge_integral = integral_image(edges)
         self._histogram_integral: torch.Tensor | None = None
         if self.uses_histograms:
-            if previous_histogram.shape[1] != histogram_bins ** (frames.shape[1] if frames is not None else 3):
+            bins = settings.histogram_bins
+            if previous_histogram.shape[1] != bins ** (frames.shape[1] if frames is not None else 3):
                 raise ValueError(
-                    f"previous_histogram: expected K = histogram_bins ** 3 = {histogram_bins ** 3} bins, "
+                    f"previous_histogram: expected K = histogram_bins ** 3 = {bins ** 3} bins, "
                     f"got {previous_histogram.shape[1]}"
                 )
             self.histogram_integral  # noqa: B018 (build it now, with the other integral images)
 
     @property
     def uses_histograms(self) -> bool:
-        return self.previous_histogram is not None and self.beta2 != 0
+        return self.previous_histogram is not None and self.config.histogram_gain != 0
 
     @property
     def histogram_integral(self) -> torch.Tensor:
@@ -657,69 +758,66 @@ class BoxScorer:
         if self._histogram_integral is None:
             if self.frames is None:
                 raise ValueError("frames: needed for the colour histograms of eq. 14")
+            settings = self.config
             self._histogram_integral = color_integral_histogram(
-                self.frames, self.histogram_bins, self.histogram_stride, soft=self.soft_histograms
+                self.frames, settings.histogram_bins, settings.histogram_stride, soft=settings.soft_histograms
             )
         return self._histogram_integral
 
+    @property
+    def tables(self) -> ScoreTables:
+        """This frame's :class:`ScoreTables` (the colour table only where the score uses it)."""
+        return ScoreTables(self.object_integral, self.edge_integral,
+                           self.histogram_integral if self.uses_histograms else None)
+
     def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
         """Normalised colour histograms ``(B, N, K)`` of ``boxes`` ``(B, N, 4)`` on this frame."""
-        return box_histograms(self.histogram_integral, boxes, stride=self.histogram_stride)
+        return box_histograms(self.histogram_integral, boxes, stride=self.config.histogram_stride)
 
     def terms(self, particles: torch.Tensor) -> dict[str, torch.Tensor]:
         """``{"object": F, "spatial": Sc, "temporal": Tc}``, each ``(B, N)`` float64 (0 where left out)."""
         _check_boxes(particles, self.object_integral.shape[0], "particles")
-        object_score = object_description(self.object_integral, particles)
-        zeros = torch.zeros_like(object_score)
-        spatial = zeros
-        if self.edge_integral is not None:
-            spatial = spatial_coherence(self.edge_integral, particles, self.band, self.band_unit, self.inside_only)
-        temporal = zeros
-        if self.previous_box is not None and (self.beta1 != 0 or self.uses_histograms):
-            histograms = self.histograms(particles) if self.uses_histograms else None
-            previous_histogram = self.previous_histogram if self.uses_histograms else None
-            temporal = temporal_coherence(
-                particles.to(torch.float64),
-                self.previous_box,
-                histograms,
-                previous_histogram,
-                self.beta1,
-                self.beta2 if self.uses_histograms else 0.0,
-                self.displacement_scale,
-            ).to(object_score.dtype)
-        elif self.uses_histograms:  # colour term without a previous box
-            chi2 = chi_square_distance(self.histograms(particles), self.previous_histogram.unsqueeze(1).float())
-            temporal = self.beta2 * chi2.to(object_score.dtype)
-        return {"object": object_score, "spatial": spatial, "temporal": temporal}
+        return particle_terms(self.tables, particles, self.config, self.previous_box, self.previous_histogram)
 
     def __call__(self, particles: torch.Tensor) -> torch.Tensor:
-        terms = self.terms(particles)
-        return PARTICLE_WEIGHTS[self.form](terms["object"], terms["spatial"], terms["temporal"], self.a, self.b)
+        _check_boxes(particles, self.object_integral.shape[0], "particles")
+        return particle_log_likelihood(self.tables, particles, self.config, self.previous_box, self.previous_histogram)
 
 
 class RegionScorer:
-    """A :class:`~saltorch.likelihood.BoxScorer` built on the part of the frame the boxes it scores cover.
+    """A :class:`BoxScorer` built on the part of the frame the boxes it scores cover.
 
     The particles of a filter cluster about its last box, so the integral images (F^2, edges, the colour
     integral histogram: most of a frame's scoring cost) are built on the bounding region of the first boxes
-    asked for, grown by ``margin`` pixels (the border band of eq. 13 and the edge filter's reach), its corner
-    on the histogram's block grid; boxes are shifted into it. Where the region meets the frame's edge it is the
+    asked for, grown by a margin (the border band of eq. 13 and the edge filter's reach), its corner on the
+    histogram's block grid; boxes are shifted into it. Where the region meets the frame's edge it is the
     frame's edge, so every score equals the whole frame's up to float rounding. Boxes outside the region
     rebuild it around the union.
 
     The edge map is normalised over the whole frame, so it is computed on the frame and cropped.
 
     Args:
-        build: ``build(saliency, frames, edges, previous_box) -> BoxScorer`` on a crop.
-        saliency: ``(1, 1, H, W)``; frames: ``(1, 3, H, W)``; previous_box: ``(4,)`` or None.
-        margin: pixels around the boxes; stride: the block side the region's corner is aligned to.
-        edges: ``(1, 1, H, W)`` the frame's edge map, or None when the score has no spatial term.
+        saliency: ``(1, 1, H, W)``; frames: ``(1, 3, H, W)``.
+        config: the ``likelihood`` section; ``None``: the config's defaults.
+        previous_box: ``(4,)`` or None; previous_histogram: ``(1, K)`` or None (:class:`BoxScorer`).
+        edges: ``(1, 1, H, W)`` the frame's edge map (computed here when the score has a spatial term and
+            none is given).
     """
 
-    def __init__(self, build, saliency: torch.Tensor, frames: torch.Tensor, previous_box: torch.Tensor | None,
-                 margin: float, stride: int, edges: torch.Tensor | None = None) -> None:
-        self._build, self.saliency, self.frames, self.previous_box = build, saliency, frames, previous_box
-        self.margin, self.stride, self.edges = margin, stride, edges
+    def __init__(self, saliency: torch.Tensor, frames: torch.Tensor, config=None, previous_box: torch.Tensor | None = None,
+                 previous_histogram: torch.Tensor | None = None, edges: torch.Tensor | None = None) -> None:
+        from saltorch import config as schema
+
+        self.config = schema.check_section(schema.LikelihoodConfig() if config is None else config, "likelihood")
+        settings = self.config
+        if edges is None and settings.spatial_gain != 0:
+            edges = edge_map(frames, settings.edges)
+        self.saliency, self.frames, self.previous_box = saliency, frames, previous_box
+        self.previous_histogram, self.edges = previous_histogram, edges
+        # the band reaches band px outside a box (a fraction of its side: at most half of it), the edge
+        # filter (Sobel 3x3, Canny's 5x5 blur and 3x3 gradient) 3 px further
+        band = settings.band if settings.band_unit == "pixels" else settings.band * 0.5 * max(saliency.shape[-2:])
+        self.margin, self.stride = band + 4.0, settings.histogram_stride
         self._region: tuple[int, int, int, int] | None = None
         self._scorer: BoxScorer | None = None
         self._offset: torch.Tensor | None = None
@@ -749,7 +847,9 @@ class RegionScorer:
         previous = None if self.previous_box is None else self.previous_box - self._offset.to(self.previous_box)
         crop = (..., slice(top, bottom), slice(left, right))
         edges = None if self.edges is None else self.edges[crop]
-        self._scorer = self._build(self.saliency[crop], self.frames[crop], edges, previous)
+        self._scorer = BoxScorer(self.saliency[crop], self.frames[crop], self.config, edges=edges,
+                                 previous_box=None if previous is None else previous.view(1, 4),
+                                 previous_histogram=self.previous_histogram)
 
     def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
         return boxes - self._offset.to(boxes)
