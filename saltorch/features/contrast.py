@@ -41,8 +41,8 @@ def gaussian_pyramid(field: torch.Tensor, levels: int) -> list[torch.Tensor]:
     ``floor(side / 2)``.
 
     The same numbers as kornia's (checked in the tests), with the separable kernel applied as two 1-D passes
-    of shifted slices instead of one 5x5 convolution: 1.5 ms instead of 7 ms for six levels of a 320 x 240
-    colour frame on one CPU thread.
+    of shifted slices instead of one 5x5 convolution, which is several times faster on the CPU (figures:
+    docs/feature_choices.md).
 
     Args:
         field: ``(B, C, H, W)``.

@@ -244,20 +244,16 @@ def color_spatial_distribution(
     Our reading of the damaged formula: ``f_s(p) = 1 / spread(ind(p))`` is an inverse spatial spread. Taken
     literally (``spread="sum", score="inverse"``) the total deviation also shrinks with the colour's area, so
     a few-pixel segment of its own colour gets by far the largest score and the rest of the map is crushed
-    to ~0 by the min-max (on ECSSD the literal map exceeds 0.5 on a median 2 % of the image, where the
-    objects cover 22 %); ``1 / mean deviation`` is crushed the same way (a tiny segment is also compact).
+    to ~0 by the min-max (on ECSSD the literal map marks a small fraction of what the objects cover);
+    ``1 / mean deviation`` is crushed the same way (a tiny segment is also compact).
     The defaults keep the idea and bound the score: the spread is the mean absolute deviation
     (compactness, independent of the area), normalised to [0, 1] over the colours and complemented, as
-    [Liu07] does with its variances, so a tiny colour scores at most 1 and only paints its own pixels (the
-    default map exceeds 0.5 on a median 8 % of the image); each colour is also weighted by ``1 - D(c)``, its
-    normalised distance to the image centre, as [Liu07] does. The defaults are chosen by
-    ``benchmarks/distribution_choices.py`` (ECSSD at long side 320, mean per-image max F-measure,
-    beta^2 = 0.3, first 30 / first 100 images). Readings, segmenting at 128: mean / complement with the
-    centre weighting 0.747 / 0.699; the literal sum / inverse 0.665 / 0.616 with it, 0.558 / 0.527 without;
-    mean / complement without it 0.614 / 0.574 (a plain centre Gaussian alone: 0.596 / 0.610). Working side:
-    full 320 0.756 / 0.708, 160 0.749 / 0.715, 128 0.747 / 0.699, 96 (default) 0.758 / 0.689, 64 0.726 /
-    0.682, at about 145, 35, 24, 14 and 8 ms per 320 x 240 frame: 96 leaves room in the 40 ms budget of the
-    three static maps for a cost within the noise of 30 images (~0.02 on 100).
+    [Liu07] does with its variances, so a tiny colour scores at most 1 and only paints its own pixels; each
+    colour is also weighted by ``1 - D(c)``, its normalised distance to the image centre, as [Liu07] does.
+    The defaults are chosen by ``benchmarks/distribution_choices.py`` on ECSSD: the mean / complement reading
+    with the centre weighting scores best, and the working side of 96 costs a fraction of full resolution
+    for an accuracy within the noise, leaving room in the frame budget of the three static maps (figures:
+    docs/feature_choices.md).
 
     Not differentiable: the segmentation is discrete; the map carries no gradient.
 
@@ -269,12 +265,12 @@ def color_spatial_distribution(
         per_channel: segment R, G, B separately and intersect (the paper), or the colour image at once.
         palette_levels: quantisation levels per channel of the indexed image (``levels**3`` colours).
         working_side: shrink the image (area average) so its long side is this before segmenting (speed:
-            the per-channel segmentation of a 320 x 240 frame takes ~130 ms, ~11 ms at 96); the map is
-            resized back (bilinear). ``None``: full resolution.
+            the segmentation dominates the cost and shrinks with the area); the map is resized back
+            (bilinear). ``None``: full resolution.
         spread: ``"mean"`` (mean absolute deviation) or ``"sum"`` (the printed total).
         score: ``"complement"`` (``1 - normalised spread``) or ``"inverse"`` (``1 / spread``).
         center_weighting: also weight each colour by ``1 - D(c)`` (distance to the centre, [Liu07]); on by
-            default (ECSSD: +0.13 max F-measure).
+            default (it raises the ECSSD max F-measure markedly).
 
     Returns:
         ``(B, 1, H, W)`` in [0, 1], same dtype and device as ``image``.
@@ -333,7 +329,7 @@ class DiagonalGmm(NamedTuple):
 
 
 # Layout: samples are (B, C, N) and responsibilities (B, K, N), pixels last, so every reduction over the few
-# channels or components runs vectorised along the pixels (a softmax over a last dim of 5 is ~10x slower).
+# channels or components runs vectorised along the pixels (a softmax over a last dim of 5 is much slower).
 
 
 def _standardise(samples: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -400,7 +396,7 @@ def _nearest_centre(samples: torch.Tensor, centres: torch.Tensor) -> torch.Tenso
     ``|x - c|^2 = |c|^2 - 2 c . x + |x|^2``; the last term is the same for every centre, so it is dropped.
     """
     distances = (centres * centres).sum(-1, keepdim=True) - 2.0 * centres @ samples  # (B, K, N)
-    return distances.min(dim=1).indices  # (min's indices: ~6x faster than argmin over a middle dim on CPU)
+    return distances.min(dim=1).indices  # (min's indices: faster than argmin over a middle dim on the CPU)
 
 
 def _deterministic_init(samples: torch.Tensor, components: int) -> torch.Tensor:
@@ -538,15 +534,13 @@ def gmm_spatial_distribution(
     The mixture (diagonal covariances, :func:`fit_gmm`) is fitted on the field shrunk to ``working_side``.
     By default the responsibilities, ``V``, ``D`` and the map are computed at that working resolution and the
     map is resized back (bilinear); ``full_resolution=True`` does one more E-step on every pixel instead
-    (sharper edges, ~1.5x slower, and on ECSSD a slightly lower max F-measure: 0.494 against 0.517 on 100
-    images, RGB). Differentiable in ``field`` (except through the discrete k-means initialisation, which only
-    picks the starting point).
+    (sharper edges, slower, and on ECSSD no better). Differentiable in ``field`` (except through the discrete
+    k-means initialisation, which only picks the starting point).
 
-    Measured on ECSSD (``benchmarks/distribution_choices.py``, 100 images): the centre weighting helps on
-    colour images (0.517 -> 0.547), Lab input much more than RGB (``rgb_to_lab(image) / 100``: 0.588,
-    0.649 with the centre weighting, 0.671 with 8 components); the default stays the formula of eq. (9)
-    (no centre weighting, 5 components), which also serves the motion field. The segmentation-based
-    :func:`color_spatial_distribution` scores higher (0.699).
+    On ECSSD (``benchmarks/distribution_choices.py``) the centre weighting and Lab input both help on colour
+    images; the default stays the formula of eq. (9) (no centre weighting, 5 components), which also serves
+    the motion field. The segmentation-based :func:`color_spatial_distribution` scores higher (figures:
+    docs/feature_choices.md).
 
     Args:
         field: ``(B, C, H, W)`` float: a colour image or a motion field ``(B, 2, H, W)``.

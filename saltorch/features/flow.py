@@ -36,14 +36,13 @@ How the torch tracker matches OpenCV (lkpyramid.cpp, checked against ``cv2.calcO
   under 0.01 px), go back half a step and stop.
 - **Pyramids.** OpenCV's ``maxLevel`` counts the levels above the original and drops the levels whose side is not
   larger than ``win_size``. Two pyramids, which agree with OpenCV equally well at the finest level (the coarse
-  levels only seed it; measured on David, Woman, Crossing, MotorRolling: median endpoint difference to OpenCV
-  1e-4 to 6e-4 px either way, see tests/test_features_flow.py):
+  levels only seed it; tests/test_features_flow.py checks both against OpenCV on real frames; figures:
+  docs/feature_choices.md):
 
   * ``pyramid="opencv"`` (the default): OpenCV's pyrDown rebuilt in torch (5x5 ``[1 4 6 4 1] / 16`` blur with
     a reflect-101 border, every second pixel, side ``(side + 1) // 2``, ``x_l = x / 2^l``, the guess doubled
-    per level). Chosen as the default for speed: computed only at the kept pixels, it takes 6 ms for sixteen
-    320x240 frames and four levels where kornia's 5x5 convolution takes 47 ms here (one thread), i.e. 5 ms
-    per frame pair, ~15 % of a tracking call.
+    per level). Chosen as the default for speed: computed only at the kept pixels, it is several times
+    cheaper than kornia's 5x5 convolution, a visible share of a tracking call.
   * ``pyramid="kornia"``: kornia's ``build_pyramid`` (blur and bilinear halving to ``floor(side / 2)``; pixel
     centres map by ``x_l = (x + 0.5) * s_l - 0.5`` with ``s_l = side_l / side``, the guess scaled by
     ``side_l / side_{l+1}``, which is 2 for even sides).
@@ -315,7 +314,7 @@ class _Windows:
 
     Each channel of the image comes padded by ``win`` (reflect-101 or zeros), channel-major, and is flattened; a
     window is gathered as ``win + 1`` rows of ``win + 1`` contiguous values through an overlapping strided view
-    (one ``index_select`` of rows: about three times faster here than gathering single values), then
+    (one ``index_select`` of rows: faster than gathering single values), then
     interpolated by two ``lerp`` passes (x, then y): all the samples of a window share their weights.
     """
 
@@ -773,7 +772,7 @@ def _max_filter(images: torch.Tensor, size: int) -> torch.Tensor:
     """The maximum over each pixel's ``size x size`` neighbourhood of ``images`` ``(B, H, W)`` (outside counts
     as -inf): exactly ``max_pool2d(size, stride=1, padding=size // 2)``."""
     if images.device.type == "cpu" and images.dtype == torch.float32 and not images.requires_grad:
-        # OpenCV's dilation is 20-50x faster than torch's max-pool on the CPU, and the same maximum
+        # OpenCV's dilation is much faster than torch's max-pool on the CPU, and the same maximum
         kernel = np.ones((size, size), np.uint8)
         planes = images.contiguous().numpy()
         return torch.from_numpy(np.stack([
@@ -870,8 +869,8 @@ def splat_flow(
     ``min_weight`` (a lone point: within ``sigma sqrt(2 ln(1 / min_weight))``, 2.15 sigma at 0.1), fading to zero
     like the Gaussian farther away; exactly zero farther than ``ceil(3 sigma) + 1`` pixels (the kernel's reach)
     from every valid point. Computed as a bilinear scatter of each point into the pixel grid followed by a
-    separable Gaussian filter (zero border): cost ``O(B H W sigma)``, independent of ``P``; about 8 ms per
-    320x240 frame at ``sigma = 8`` here. Linear, hence differentiable, in ``displacements``.
+    separable Gaussian filter (zero border): cost ``O(B H W sigma)``, independent of ``P``. Linear, hence
+    differentiable, in ``displacements``.
 
     Args:
         points: ``(B, P, 2)`` ``(x, y)`` positions of the displacements.

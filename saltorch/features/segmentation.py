@@ -90,7 +90,7 @@ def graph_segmentation(
         min_size: smallest segment, in pixels (post-processing merge).
         per_channel: the paper's way: segment R, G and B separately (each as a one-channel 8-bit image) and
             intersect the three segmentations. False: segment the colour image at once (Euclidean RGB edges;
-            about three times faster).
+            one segmentation instead of three, so faster).
 
     Returns:
         ``(B, H, W)`` int64 labels, ``0..n_b-1`` in each frame, on ``image``'s device.

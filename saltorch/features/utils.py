@@ -21,7 +21,7 @@ def check_field(field: torch.Tensor, name: str = "field") -> None:
         raise ValueError(f"{name}: expected shape (B, C, H, W), got {tuple(field.shape)}")
     if not field.is_floating_point():
         raise ValueError(f"{name}: expected a floating dtype, got {field.dtype}")
-    # a sum is NaN or inf when any value is (20x faster than isfinite().all(), which allocates a mask);
+    # a sum is NaN or inf when any value is (faster than isfinite().all(), which allocates a mask);
     # only a sum overflowing float32 on huge finite values would be a false alarm
     if field.numel() and not torch.isfinite(field.sum()):
         raise ValueError(f"{name}: contains NaN or inf")
@@ -57,8 +57,8 @@ def working_size(height: int, width: int, working_side: int | None) -> tuple[int
 def shrink_to_side(field: torch.Tensor, working_side: int | None) -> torch.Tensor:
     """``(B, C, H, W)`` area-averaged to :func:`working_size`; differentiable.
 
-    An integer factor goes through ``avg_pool2d``: bit-identical to area interpolation there, and about 10x
-    faster on the CPU.
+    An integer factor goes through ``avg_pool2d``: bit-identical to area interpolation there, and faster on
+    the CPU.
     """
     height, width = field.shape[-2:]
     size = working_size(height, width, working_side)
