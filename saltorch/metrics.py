@@ -73,7 +73,12 @@ def iou(boxes1: torch.Tensor, boxes2: torch.Tensor) -> torch.Tensor:
 
 
 def center_error(boxes1: torch.Tensor, boxes2: torch.Tensor) -> torch.Tensor:
-    """Euclidean distance between box centres ``(x + w / 2, y + h / 2)``, ``(...)`` float64; inf with NaN."""
+    """Euclidean distance between box centres ``(x + w / 2, y + h / 2)``, ``(...)`` float64; inf with NaN.
+
+    Example:
+        >>> center_error(torch.tensor([[0., 0., 10., 10.], [3., 4., 10., 10.]]), torch.tensor([0., 0., 10., 10.]))
+        tensor([0., 5.], dtype=torch.float64)
+    """
     a, b = _as_boxes(boxes1, "boxes1"), _as_boxes(boxes2, "boxes2")
     centre_a = a[..., :2] + a[..., 2:] / 2
     centre_b = b[..., :2] + b[..., 2:] / 2
@@ -104,6 +109,13 @@ def success_curve(predicted: torch.Tensor, groundtruth: torch.Tensor) -> torch.T
 
     Returns:
         ``(21,)`` float64; all zeros when no frame has a target.
+
+    Example: a perfect frame, one at IoU 1/3, a miss, and a frame without a target (skipped).
+        >>> predicted = torch.tensor([[0., 0., 10., 10.], [5., 0., 10., 10.], [30., 0., 10., 10.], [0., 0., 10., 10.]])
+        >>> truth = torch.tensor([[0., 0., 10., 10.]] * 3 + [[math.nan] * 4])
+        >>> curve = success_curve(predicted, truth)
+        >>> [round(float(curve[i]), 3) for i in (0, 6, 7, 20)]  # thresholds 0, 0.3, 0.35, 1
+        [0.667, 0.667, 0.333, 0.0]
     """
     predicted, groundtruth = _check_pair(predicted, groundtruth)
     present = _present(groundtruth)
@@ -114,7 +126,14 @@ def success_curve(predicted: torch.Tensor, groundtruth: torch.Tensor) -> torch.T
 
 
 def success_auc(predicted: torch.Tensor, groundtruth: torch.Tensor) -> float:
-    """Area under the success curve: its mean over the 21 thresholds (got10k, OTB)."""
+    """Area under the success curve: its mean over the 21 thresholds (got10k, OTB).
+
+    Example: a perfect frame is above 20 of the 21 thresholds (all but 1), one at IoU 1/3 above 7 (0 .. 0.3):
+        >>> truth = torch.tensor([[0., 0., 10., 10.]] * 2)
+        >>> predicted = torch.tensor([[0., 0., 10., 10.], [5., 0., 10., 10.]])
+        >>> success_auc(predicted, truth) == (20 + 7) / 42
+        True
+    """
     return success_curve(predicted, groundtruth).mean().item()
 
 
@@ -129,7 +148,14 @@ def precision_curve(predicted: torch.Tensor, groundtruth: torch.Tensor) -> torch
 
 
 def precision_at(predicted: torch.Tensor, groundtruth: torch.Tensor, threshold: float = 20.0) -> float:
-    """Fraction of frames with centre error at most ``threshold`` pixels (OTB's precision at 20 px)."""
+    """Fraction of frames with centre error at most ``threshold`` pixels (OTB's precision at 20 px).
+
+    Example: centre errors 0, 5 and 30 px.
+        >>> predicted = torch.tensor([[0., 0., 10., 10.], [5., 0., 10., 10.], [30., 0., 10., 10.]])
+        >>> truth = torch.tensor([[0., 0., 10., 10.]] * 3)
+        >>> precision_at(predicted, truth), precision_at(predicted, truth, threshold=4.0)
+        (0.6666666666666666, 0.3333333333333333)
+    """
     predicted, groundtruth = _check_pair(predicted, groundtruth)
     present = _present(groundtruth)
     if not present.any():

@@ -34,8 +34,9 @@ class TinySaliencyNet(nn.Module):
 
     Example:
         >>> net = TinySaliencyNet()
-        >>> net(torch.rand(2, 3, 37, 50)).shape
-        torch.Size([2, 1, 37, 50])
+        >>> maps = net(torch.rand(2, 3, 37, 50))
+        >>> maps.shape, bool(((maps > 0) & (maps < 1)).all()), sum(p.numel() for p in net.parameters())
+        (torch.Size([2, 1, 37, 50]), True, 24929)
     """
 
     def __init__(self, width: int = 16) -> None:

@@ -704,10 +704,10 @@ def track_points(
         ``next_points`` ``(B, P, 2)`` and ``status`` ``(B, P)`` bool, dtype and device of ``prev``.
 
     Example:
-        >>> frames = torch.rand(2, 1, 48, 48)
+        >>> frames = torch.rand(2, 1, 48, 48)  # a frame pair without motion: every point stays put
         >>> tracked, status = track_points(frames, frames, torch.tensor([[20.0, 24.0]]), backend="opencv")
-        >>> tracked.shape, status.shape
-        (torch.Size([2, 1, 2]), torch.Size([2, 1]))
+        >>> tracked.tolist(), status.tolist()
+        ([[[20.0, 24.0]], [[20.0, 24.0]]], [[True], [True]])
     """
     if backend == "torch":
         return pyramidal_lucas_kanade(prev, next, points, **lk_kwargs)

@@ -506,9 +506,10 @@ class CenterSurroundHistogram(FeatureModule):
     settings and defaults are the function's.
 
     Example:
-        >>> motion = torch.zeros(1, 2, 48, 64); motion[:, 0, 16:32, 24:40] = 3.0
-        >>> CenterSurroundHistogram(value_range=(-8.0, 8.0), bins=8)(motion).shape
-        torch.Size([1, 1, 48, 64])
+        >>> motion = torch.zeros(1, 2, 48, 64); motion[:, 0, 16:32, 24:40] = 3.0  # a block moving right
+        >>> saliency = CenterSurroundHistogram(value_range=(-8.0, 8.0), bins=8)(motion)
+        >>> saliency.shape, float(saliency[0, 0, 24, 32]) > 0.9, float(saliency[0, 0, 2, 2])
+        (torch.Size([1, 1, 48, 64]), True, 0.0)
     """
 
     function = staticmethod(center_surround_histogram)

@@ -73,6 +73,12 @@ def box_sum(integral: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
 
     Returns:
         ``(B, N, C)`` in the integral's dtype.
+
+    Example: the whole map, two pixels, half of each of two pixels, and a box mostly outside the map.
+        >>> integral = integral_image(torch.arange(12.0).view(1, 1, 3, 4))  # rows 0..3, 4..7, 8..11
+        >>> boxes = torch.tensor([[[0.0, 0.0, 4.0, 3.0], [1.0, 1.0, 2.0, 1.0], [0.5, 0.0, 1.0, 1.0], [3, 2, 4, 4]]])
+        >>> box_sum(integral, boxes)[0, :, 0].tolist()
+        [66.0, 11.0, 0.5, 11.0]
     """
     if integral.dim() != 4:
         raise ValueError(f"integral: expected (B, C, H + 1, W + 1), got {tuple(integral.shape)}")

@@ -37,6 +37,10 @@ def min_max_normalize(maps: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
 
     Returns:
         ``(B, C, H, W)`` in [0, 1], same dtype and device.
+
+    Example:
+        >>> min_max_normalize(torch.tensor([[[[2.0, 4.0, 6.0]]], [[[5.0, 5.0, 5.0]]]])).flatten(1).tolist()
+        [[0.0, 0.5, 1.0], [0.0, 0.0, 0.0]]
     """
     flat = maps.flatten(2)
     low = flat.min(dim=-1, keepdim=True).values
