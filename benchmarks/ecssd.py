@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import torch
 
-ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD"
+from saltorch.experiment import ECSSD
 
 
 def load_ecssd(count: int, long_side: int = 320) -> list[tuple[torch.Tensor, np.ndarray]]:

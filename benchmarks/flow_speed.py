@@ -13,16 +13,16 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 
 from saltorch.features.flow import shi_tomasi_points, splat_flow, track_points
+from saltorch.experiment import TRACKING_CLIPS
 from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking" / "David" / "img"
+DATA = TRACKING_CLIPS / "David" / "img"
 
 
 def frames(count: int) -> torch.Tensor:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import platform
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -36,8 +35,9 @@ from saltorch.likelihood import (
     spatial_coherence,
     temporal_coherence,
 )
+from saltorch.experiment import TRACKING_CLIPS
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking" / "David"
+DATA = TRACKING_CLIPS / "David"
 
 
 def clip() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -42,9 +41,10 @@ from saltorch.fusion import (
     saliency_ratio_weights,
     select_features,
 )
+from saltorch.experiment import TRACKING_CLIPS
 from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
+TRACKING = TRACKING_CLIPS
 
 
 def rgb_frames(count: int) -> torch.Tensor:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import platform
-from pathlib import Path
 
 import cv2
 import torch
@@ -22,8 +21,9 @@ from saltorch.config import Config
 from saltorch.data import SyntheticClip
 from saltorch.detection import detect_salient_object
 from saltorch.fusion import StaticSaliency, fuse_maps
+from saltorch.experiment import ECSSD
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD" / "images"
+SHARED = ECSSD / "images"
 FEATURES = ("contrast", "center_surround", "distribution_segmentation", "distribution_gmm")
 
 

@@ -14,7 +14,6 @@ import argparse
 import platform
 import statistics
 import time
-from pathlib import Path
 
 import torch
 from torch.utils.benchmark import Timer
@@ -22,9 +21,10 @@ from torch.utils.benchmark import Timer
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip, open_clip
 from saltorch.tracker import SalientTracker
+from saltorch.experiment import TRACKING_CLIPS
 
 
-DAVID = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking" / "David"
+DAVID = TRACKING_CLIPS / "David"
 
 
 def sequential_ms(tracker: SalientTracker, clip) -> float:

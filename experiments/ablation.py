@@ -20,7 +20,6 @@ Exit 0, 1 when a job failed (named; its clip left out), 2 for bad input, 130 int
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import sys
@@ -32,17 +31,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import (  # noqa: E402
-    TrackerSpec,
-    evaluate_trackers,
-    left_out_notes,
-    publish_experiment,
-    tracker_means,
-)
+from saltorch.evaluate import TrackerSpec, evaluate_trackers, tracker_means  # noqa: E402
+from saltorch.experiment import RESUMES, command, experiment_parser, left_out_notes, publish_experiment  # noqa: E402
 from saltorch.viz import save_figure  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-TRACKING = REPO.parent / "shared" / "data" / "tracking"
 CONFIGS = REPO / "configs"
 
 VARIANTS: dict[str, tuple[Path | None, str]] = {
@@ -146,33 +139,20 @@ def plot(path: Path, table: list[dict]) -> None:
     save_figure(figure, path, dpi=80)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python experiments/ablation.py",
-                                     description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--clips", type=Path, default=TRACKING, help="folder of OTB clip folders")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-frames", type=int, default=100, help="first N frames of each clip")
+def build_parser():
+    parser = experiment_parser("python experiments/ablation.py", __doc__.splitlines()[0], max_frames=100,
+                               config=False, overrides="overrides of every variant's config")
     parser.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated (default: all)")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="overrides of every variant's config")
     return parser
 
 
+@command(RESUMES)
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
-    try:
-        variants = parse_variants(args.variants)
-        rows = evaluate_trackers(args.clips, [tracker_spec(v) for v in variants], args.out / "runs",
-                                 overrides=args.overrides, max_frames=args.max_frames, workers=args.workers,
-                                 progress=not args.quiet)
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
-        return 130
+    variants = parse_variants(args.variants)
+    rows = evaluate_trackers(args.clips, [tracker_spec(v) for v in variants], args.out / "runs",
+                             overrides=args.overrides, max_frames=args.max_frames, workers=args.workers,
+                             progress=not args.quiet)
     table = variant_table(variants, rows)
     markdown = table_markdown(table, rows, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table), rows)

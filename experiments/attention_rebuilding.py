@@ -45,19 +45,11 @@ from tqdm import tqdm  # noqa: E402
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth  # noqa: E402
 from saltorch.data.transforms import splice_clips, write_clip  # noqa: E402
 from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import (  # noqa: E402
-    FAILED,
-    find_clips,
-    plan_jobs,
-    publish_experiment,
-    resolve_trackers,
-    run_jobs,
-    summarise,
-)
+from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise  # noqa: E402
+from saltorch.experiment import RESUMES_CLIPS, at_least, command, experiment_parser, publish_experiment  # noqa: E402
 from saltorch.metrics import iou  # noqa: E402
 from saltorch.viz import save_figure  # noqa: E402
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,csrt"
 HOLD_FRAMES = 3
 HOLD_IOU = 0.5
@@ -139,7 +131,7 @@ def hold_table(clips: list[tuple[str, Path]], jobs, rows) -> list[dict]:
             job, row = by_key[(tracker, folder.name)]
             entry = {"set": kind, "clip": folder.name, "new_object_frame": start, "frames": len(new_object),
                      "tracker": tracker, "held_from": None, "frames_to_hold": None, "best_iou": None,
-                     "auc": row.auc, "failed": row.status == FAILED, "boxes": job.boxes_path, "folder": folder}
+                     "auc": row.auc, "failed": row.failed, "boxes": job.boxes_path, "folder": folder}
             if not entry["failed"] and start is not None:
                 boxes = torch.from_numpy(read_groundtruth(job.boxes_path))
                 entry["best_iou"] = float(iou(boxes[start:], new_object[start:]).max())
@@ -200,7 +192,7 @@ def table_markdown(table: list[dict], trackers: list[str], rows) -> str:
         first = next(iter(mine.values()))
         lines.append(f"| {clip} | {first['new_object_frame']} of {first['frames']} | "
                      + " | ".join(_hold_cell(mine[t]) + _best_cell(mine[t]) for t in trackers) + " |")
-    failed = [row for row in rows if row.status == FAILED]
+    failed = [row for row in rows if row.failed]
     if failed:
         lines += ["", "Failed:", ""] + [f"- {r.tracker} / {r.clip}: {r.note}" for r in failed]
     return "\n".join(lines) + "\n"
@@ -266,53 +258,36 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python experiments/attention_rebuilding.py",
-                                     description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--clips", type=Path, default=TRACKING, help="folder of OTB clip folders")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-frames", type=int, default=120, help="frames of each splice")
+    parser = experiment_parser("python experiments/attention_rebuilding.py", __doc__.splitlines()[0],
+                               max_frames=120, frames_help="frames of each splice", trackers=TRACKERS)
     parser.add_argument("--cut", type=int, default=50, help="frames of the first clip in a splice")
     parser.add_argument("--seeds", type=int, default=10, help="synthetic clips, seeds 0 .. S-1")
     parser.add_argument("--synthetic-frames", type=int, default=80, help="frames per synthetic clip")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes")
-    parser.add_argument("--trackers", default=TRACKERS, help="comma-separated")
-    parser.add_argument("--config", default=None, help="config YAML of the tracker 'saltorch' (default: defaults)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="overrides of the saltorch config")
     return parser
 
 
 def check_arguments(args: argparse.Namespace) -> None:
-    if args.workers < 1:
-        raise SaltorchError(f"--workers: got {args.workers}, allowed: an integer >= 1")
-    if args.seeds < 0:
-        raise SaltorchError(f"--seeds: got {args.seeds}, allowed: an integer >= 0")
-    if args.seeds and args.synthetic_frames < 20:
-        raise SaltorchError(f"--synthetic-frames: got {args.synthetic_frames}, allowed: an integer >= 20")
+    at_least(args.workers, 1, "--workers")
+    at_least(args.seeds, 0, "--seeds")
+    if args.seeds:
+        at_least(args.synthetic_frames, 20, "--synthetic-frames")
     if args.clips is not None and not 1 <= args.cut < args.max_frames:
         raise SaltorchError(f"--cut: got {args.cut}, allowed: 1 .. --max-frames - 1 = {args.max_frames - 1}")
 
 
+@command(RESUMES_CLIPS)
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
     progress = not args.quiet
-    try:
-        check_arguments(args)
-        specs = resolve_trackers(args.trackers)
-        trackers = [spec.name for spec in specs]
-        find_clips(args.clips)
-        plan = synthetic_plan(args.seeds, args.synthetic_frames) + splice_plan(args.clips, args.cut, args.max_frames)
-        clips = write_clips(plan, args.out, progress)
-        jobs = plan_jobs([folder for _, folder in clips], specs, args.out / "runs", args.config, args.overrides)
-        rows = run_jobs(jobs, args.workers, progress=progress)
-        summarise(rows, args.out / "runs")
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished clips and jobs are kept, the same command resumes", file=sys.stderr)
-        return 130
+    check_arguments(args)
+    specs = resolve_trackers(args.trackers)
+    trackers = [spec.name for spec in specs]
+    find_clips(args.clips)
+    plan = synthetic_plan(args.seeds, args.synthetic_frames) + splice_plan(args.clips, args.cut, args.max_frames)
+    clips = write_clips(plan, args.out, progress)
+    jobs = plan_jobs([folder for _, folder in clips], specs, args.out / "runs", args.config, args.overrides)
+    rows = run_jobs(jobs, args.workers, progress=progress)
+    summarise(rows, args.out / "runs")
     table = hold_table(clips, jobs, rows)
     markdown = table_markdown(table, trackers, rows)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows,

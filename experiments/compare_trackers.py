@@ -12,12 +12,11 @@ tracker's mean AUC as a ratio of CSRT's.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from saltorch.evaluate import build_parser, run_from_args, tracker_means
+from saltorch.evaluate import build_parser, evaluate_from_args, report, tracker_means
+from saltorch.experiment import RESUMES, TRACKING_CLIPS, command
 from saltorch.outputs import write_text
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,csrt,kcf,meanshift,camshift"
 
 
@@ -35,13 +34,13 @@ def ratio_table(rows) -> str:
     return "\n".join(lines) + "\n"
 
 
+@command(RESUMES)
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser("python experiments/compare_trackers.py", clips=TRACKING, trackers=TRACKERS)
+    parser = build_parser("python experiments/compare_trackers.py", clips=TRACKING_CLIPS, trackers=TRACKERS)
     args = parser.parse_intermixed_args(argv)
-    code, rows = run_from_args(args)
-    if rows:
-        write_text(args.out / "table.md", ratio_table(rows))
-    return code
+    rows = evaluate_from_args(args)
+    write_text(args.out / "table.md", ratio_table(rows))
+    return report(rows, args.out)
 
 
 if __name__ == "__main__":

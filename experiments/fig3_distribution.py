@@ -22,29 +22,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from saltorch.config import load_config  # noqa: E402
-from saltorch.errors import SaltorchError  # noqa: E402
+from saltorch.experiment import ECSSD, add_arguments, command  # noqa: E402
 from saltorch.saliency_eval import evaluate_folder  # noqa: E402
 
-ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD"
 MAPS = ("distribution_segmentation", "distribution_gmm")
 
 
+@command("the same command starts again")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=Path, default=ECSSD / "images")
     parser.add_argument("--masks", type=Path, default=ECSSD / "masks")
-    parser.add_argument("--out", type=Path, required=True)
+    add_arguments(parser, out=True, overrides="config overrides")
     parser.add_argument("--limit", type=int, default=None)
     parser.add_argument("--max-side", type=int, default=320)
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value")
     args = parser.parse_intermixed_args(argv)
-    try:
-        config = load_config(None, args.overrides)
-        table, millis = evaluate_folder(args.images, args.masks, args.out, config, maps=MAPS,
-                                        max_side=args.max_side, limit=args.limit)
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
+    config = load_config(None, args.overrides)
+    table, millis = evaluate_folder(args.images, args.masks, args.out, config, maps=MAPS,
+                                    max_side=args.max_side, limit=args.limit)
     with open(args.out / "per_image.csv") as handle:
         rows = list(csv.DictReader(handle))
     by_image: dict[str, dict[str, float]] = {}

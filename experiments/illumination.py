@@ -19,7 +19,6 @@ Exit 0, 1 when a job failed (its clip is left out of the means and named), 2 for
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import sys
@@ -34,19 +33,17 @@ from tqdm import tqdm  # noqa: E402
 from saltorch.data import open_clip  # noqa: E402
 from saltorch.data.transforms import illumination_ramp_clip, write_clip  # noqa: E402
 from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import (  # noqa: E402
-    SCORED,
-    find_clips,
+from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise  # noqa: E402
+from saltorch.experiment import (  # noqa: E402
+    RESUMES_CLIPS,
+    at_least,
+    command,
+    experiment_parser,
     left_out_notes,
-    plan_jobs,
     publish_experiment,
-    resolve_trackers,
-    run_jobs,
-    summarise,
 )
 from saltorch.viz import save_figure  # noqa: E402
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,meanshift,kcf"
 GAINS = "1,0.6,0.35,0.2"
 GAMMAS = "1,1.5,2.2,3"
@@ -104,7 +101,7 @@ def mean_scores(rows, variants: dict[tuple[str, float], list[str]], trackers: li
     table = []
     for (kind, strength), names in variants.items():
         for tracker in trackers:
-            scored = [by_key[(tracker, n)] for n in names if by_key[(tracker, n)].status == SCORED]
+            scored = [by_key[(tracker, n)] for n in names if by_key[(tracker, n)].scored]
             table.append({
                 "kind": kind, "strength": strength, "tracker": tracker,
                 "clips": len(names), "clips_scored": len(scored),
@@ -164,46 +161,29 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
     save_figure(figure, path, dpi=80)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python experiments/illumination.py",
-                                     description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--clips", type=Path, default=TRACKING, help="folder of OTB clip folders")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-frames", type=int, default=100, help="first N frames of each clip")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes")
-    parser.add_argument("--trackers", default=TRACKERS, help="comma-separated")
+def build_parser():
+    parser = experiment_parser("python experiments/illumination.py", __doc__.splitlines()[0], max_frames=100,
+                               trackers=TRACKERS)
     parser.add_argument("--gains", default=GAINS, help="gains on the last frame")
     parser.add_argument("--gammas", default=GAMMAS, help="gammas on the last frame")
-    parser.add_argument("--config", default=None, help="config YAML of the tracker 'saltorch' (default: defaults)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="overrides of the saltorch config")
     return parser
 
 
+@command(RESUMES_CLIPS)
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
-    try:
-        if args.max_frames is not None and args.max_frames < 1:
-            raise SaltorchError(f"--max-frames: got {args.max_frames}, allowed: an integer >= 1")
-        if args.workers < 1:
-            raise SaltorchError(f"--workers: got {args.workers}, allowed: an integer >= 1")
-        specs = resolve_trackers(args.trackers)
-        trackers = [spec.name for spec in specs]
-        ramps = {"gain": parse_strengths(args.gains, "--gains"), "gamma": parse_strengths(args.gammas, "--gammas")}
-        find_clips(args.clips)  # a bad folder is reported before anything is written
-        variants = write_variants(args.clips, args.out, ramps, args.max_frames, progress=not args.quiet)
-        # only this run's variants: <out>/clips may hold others from earlier runs with other strengths
-        folders = [args.out / "clips" / name for name in dict.fromkeys(n for names in variants.values() for n in names)]
-        jobs = plan_jobs(folders, specs, args.out / "runs", args.config, args.overrides)
-        rows = run_jobs(jobs, args.workers, progress=not args.quiet)
-        summarise(rows, args.out / "runs")
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished clips and jobs are kept, the same command resumes", file=sys.stderr)
-        return 130
+    at_least(args.max_frames, 1, "--max-frames")
+    at_least(args.workers, 1, "--workers")
+    specs = resolve_trackers(args.trackers)
+    trackers = [spec.name for spec in specs]
+    ramps = {"gain": parse_strengths(args.gains, "--gains"), "gamma": parse_strengths(args.gammas, "--gammas")}
+    find_clips(args.clips)  # a bad folder is reported before anything is written
+    variants = write_variants(args.clips, args.out, ramps, args.max_frames, progress=not args.quiet)
+    # only this run's variants: <out>/clips may hold others from earlier runs with other strengths
+    folders = [args.out / "clips" / name for name in dict.fromkeys(n for names in variants.values() for n in names)]
+    jobs = plan_jobs(folders, specs, args.out / "runs", args.config, args.overrides)
+    rows = run_jobs(jobs, args.workers, progress=not args.quiet)
+    summarise(rows, args.out / "runs")
     table = mean_scores(rows, variants, trackers)
     markdown = table_markdown(table, trackers, rows, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows)

@@ -53,6 +53,7 @@ from saltorch.config import load_config
 from saltorch.data import open_clip
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips
+from saltorch.experiment import TRACKING_CLIPS, add_arguments, command, set_threads
 from saltorch.learning import LOSSES, LearnableTracker, draw_noise, tracking_loss
 from saltorch.metrics import precision_at, success_auc
 from saltorch.outputs import write_text
@@ -60,7 +61,6 @@ from saltorch.sweep import simplex_grid
 from saltorch.tracker import SalientTracker
 from saltorch.viz import plt
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 PAPER_WEIGHTS = [0.3, 0.45, 0.25]
 ROWS = ("paper", "grid_best", "learned")
 # what the differentiable twin models, forced on every plain-tracker run before the user's overrides
@@ -201,12 +201,12 @@ def plot_training(path: Path, log: list[dict], loss: str) -> None:
     os.replace(temporary, path)
 
 
+@command("finished work is kept in the --out folder, the same command goes on")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--clips", type=Path, default=TRACKING)
-    parser.add_argument("--out", type=Path, required=True)
+    add_arguments(parser, clips=TRACKING_CLIPS, out=True, max_frames=60, threads=True,
+                  config="config YAML (default: defaults)", overrides="config overrides")
     parser.add_argument("--holdout-fraction", type=float, default=0.3)
-    parser.add_argument("--max-frames", type=int, default=60)
     parser.add_argument("--max-side", type=int, default=160)
     parser.add_argument("--steps", type=int, default=25)
     parser.add_argument("--lr", type=float, default=0.05)
@@ -214,86 +214,73 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--loss", choices=LOSSES, default="iou")
     parser.add_argument("--grid-step", type=float, default=0.25)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
-    parser.add_argument("--config", default=None)
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value")
     args = parser.parse_intermixed_args(argv)
+    if not 0.0 < args.holdout_fraction < 1.0:
+        raise SaltorchError(f"--holdout-fraction: got {args.holdout_fraction}, allowed: a number in (0, 1)")
+    set_threads(args.threads)
+    if args.max_frames < 2 or args.steps < 0 or args.lr <= 0 or args.max_side < 16:
+        raise SaltorchError("--max-frames >= 2, --steps >= 0, --lr > 0 and --max-side >= 16 expected")
+    if not 0.0 < args.grid_step <= 1.0 or abs(1 / args.grid_step - round(1 / args.grid_step)) > 1e-9:
+        raise SaltorchError(f"--grid-step: got {args.grid_step}, allowed: 1 / n for an integer n >= 1")
+    base = [*TWIN_OVERRIDES, f"data.max_side={args.max_side}", *args.overrides, "tracker.init=groundtruth"]
+    config = load_config(args.config, base)
+    if config.fusion.selection != "static":
+        raise SaltorchError(f"fusion.selection: got {config.fusion.selection!r}, allowed here: 'static' (the "
+                            "twin fits the static fusion; motion frames would give it no static maps)")
+    if config.fusion.learned.module is not None:
+        raise SaltorchError("fusion.learned: a learned map is not fitted here (the plain tracker's analysis "
+                            "holds the hand-made maps only); leave fusion.learned.module null")
+    count = len(config.fusion.features)
     try:
-        if not 0.0 < args.holdout_fraction < 1.0:
-            raise SaltorchError(f"--holdout-fraction: got {args.holdout_fraction}, allowed: a number in (0, 1)")
-        if args.threads is not None:
-            if args.threads < 1:
-                raise SaltorchError(f"--threads: got {args.threads}, allowed: an integer >= 1")
-            torch.set_num_threads(args.threads)
-        if args.max_frames < 2 or args.steps < 0 or args.lr <= 0 or args.max_side < 16:
-            raise SaltorchError("--max-frames >= 2, --steps >= 0, --lr > 0 and --max-side >= 16 expected")
-        if not 0.0 < args.grid_step <= 1.0 or abs(1 / args.grid_step - round(1 / args.grid_step)) > 1e-9:
-            raise SaltorchError(f"--grid-step: got {args.grid_step}, allowed: 1 / n for an integer n >= 1")
-        base = [*TWIN_OVERRIDES, f"data.max_side={args.max_side}", *args.overrides, "tracker.init=groundtruth"]
-        config = load_config(args.config, base)
-        if config.fusion.selection != "static":
-            raise SaltorchError(f"fusion.selection: got {config.fusion.selection!r}, allowed here: 'static' (the "
-                                "twin fits the static fusion; motion frames would give it no static maps)")
-        if config.fusion.learned.module is not None:
-            raise SaltorchError("fusion.learned: a learned map is not fitted here (the plain tracker's analysis "
-                                "holds the hand-made maps only); leave fusion.learned.module null")
-        count = len(config.fusion.features)
-        try:
-            twin = LearnableTracker.from_config(config, alpha=args.alpha)
-        except ValueError as error:  # the twin learns in log space: a gain or noise of 0 cannot be fitted
-            raise SaltorchError(f"--alpha or the config: {error}") from None
-        folders = find_clips(args.clips)
-        training_folders, held_folders = split_clips(folders, args.holdout_fraction, args.seed)
-        args.out.mkdir(parents=True, exist_ok=True)
-        analyser = SalientTracker(config)
-        datasets = {}
-        for folder in tqdm(folders, desc="maps", unit="clip"):
-            datasets[folder.name] = ClipData(folder, config, args.max_frames, analyser, twin)
-        training = [datasets[f.name] for f in training_folders]
-        held_out = [datasets[f.name] for f in held_folders]
-        args.fingerprint = [str(args.config), base, args.alpha, args.loss, args.lr, args.seed, args.max_frames]
-        log = train(twin, training, held_out, args, args.out)
-        learned = twin.config_overrides(config)
-        values = twin.learned_values()
-        settings = {k: getattr(args, k) for k in ("steps", "lr", "alpha", "loss", "seed", "max_frames", "max_side",
-                                                  "holdout_fraction", "grid_step")}
-        write_text(args.out / "weights.json", json.dumps(
-            {**values, "overrides": learned, "settings": {**settings, "config": args.config, "overrides": base},
-             "training_clips": [d.name for d in training], "held_out_clips": [d.name for d in held_out],
-             "final_train_loss": log[-1]["train_loss"] if log else None}, indent=2) + "\n")
-        training_lines = ["step,train_loss,holdout_loss"] + [
-            f"{e['step']},{e['train_loss']:.5f},{e['holdout_loss']:.5f}" for e in log
-        ]
-        write_text(args.out / "training.csv", "\n".join(training_lines) + "\n")
-        if log:
-            plot_training(args.out / "training_curve.png", log, args.loss)
+        twin = LearnableTracker.from_config(config, alpha=args.alpha)
+    except ValueError as error:  # the twin learns in log space: a gain or noise of 0 cannot be fitted
+        raise SaltorchError(f"--alpha or the config: {error}") from None
+    folders = find_clips(args.clips)
+    training_folders, held_folders = split_clips(folders, args.holdout_fraction, args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    analyser = SalientTracker(config)
+    datasets = {}
+    for folder in tqdm(folders, desc="maps", unit="clip"):
+        datasets[folder.name] = ClipData(folder, config, args.max_frames, analyser, twin)
+    training = [datasets[f.name] for f in training_folders]
+    held_out = [datasets[f.name] for f in held_folders]
+    args.fingerprint = [str(args.config), base, args.alpha, args.loss, args.lr, args.seed, args.max_frames]
+    log = train(twin, training, held_out, args, args.out)
+    learned = twin.config_overrides(config)
+    values = twin.learned_values()
+    settings = {k: getattr(args, k) for k in ("steps", "lr", "alpha", "loss", "seed", "max_frames", "max_side",
+                                              "holdout_fraction", "grid_step")}
+    write_text(args.out / "weights.json", json.dumps(
+        {**values, "overrides": learned, "settings": {**settings, "config": args.config, "overrides": base},
+         "training_clips": [d.name for d in training], "held_out_clips": [d.name for d in held_out],
+         "final_train_loss": log[-1]["train_loss"] if log else None}, indent=2) + "\n")
+    training_lines = ["step,train_loss,holdout_loss"] + [
+        f"{e['step']},{e['train_loss']:.5f},{e['holdout_loss']:.5f}" for e in log
+    ]
+    write_text(args.out / "training.csv", "\n".join(training_lines) + "\n")
+    if log:
+        plot_training(args.out / "training_curve.png", log, args.loss)
 
-        cache = ScoreCache(args.out / "scores.json")
-        points = simplex_grid(count, args.grid_step)
-        grid = []
-        for point in tqdm(points, desc="grid", unit="point"):
-            scores = [cache.get(base, [f"fusion.weights={point}"], d, args.config) for d in training]
-            grid.append((point, _mean(scores, "auc"), _mean(scores, "precision_20")))
-        best = max(grid, key=lambda row: row[1])[0]
-        grid_lines = [",".join([f"w{k}" for k in range(count)] + ["auc", "precision_20"])] + [
-            ",".join([f"{w:g}" for w in point] + [f"{auc:.4f}", f"{precision:.4f}"]) for point, auc, precision in grid
-        ]
-        write_text(args.out / "grid.csv", "\n".join(grid_lines) + "\n")
+    cache = ScoreCache(args.out / "scores.json")
+    points = simplex_grid(count, args.grid_step)
+    grid = []
+    for point in tqdm(points, desc="grid", unit="point"):
+        scores = [cache.get(base, [f"fusion.weights={point}"], d, args.config) for d in training]
+        grid.append((point, _mean(scores, "auc"), _mean(scores, "precision_20")))
+    best = max(grid, key=lambda row: row[1])[0]
+    grid_lines = [",".join([f"w{k}" for k in range(count)] + ["auc", "precision_20"])] + [
+        ",".join([f"{w:g}" for w in point] + [f"{auc:.4f}", f"{precision:.4f}"]) for point, auc, precision in grid
+    ]
+    write_text(args.out / "grid.csv", "\n".join(grid_lines) + "\n")
 
-        paper = PAPER_WEIGHTS if count == 3 else [1.0 / count] * count
-        row_overrides = {"paper": [f"fusion.weights={paper}"], "grid_best": [f"fusion.weights={best}"],
-                         "learned": learned}
-        per_clip, table = ["row,clip,auc,precision_20"], {}
-        for row in tqdm(ROWS, desc="held-out", unit="row"):
-            scores = [cache.get(base, row_overrides[row], d, args.config) for d in held_out]
-            per_clip += [f"{row},{d.name},{s['auc']:.4f},{s['precision_20']:.4f}" for d, s in zip(held_out, scores)]
-            table[row] = (_mean(scores, "auc"), _mean(scores, "precision_20"))
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"saltorch: interrupted; finished work is kept in {args.out} (rerun to go on)", file=sys.stderr)
-        return 130
+    paper = PAPER_WEIGHTS if count == 3 else [1.0 / count] * count
+    row_overrides = {"paper": [f"fusion.weights={paper}"], "grid_best": [f"fusion.weights={best}"],
+                     "learned": learned}
+    per_clip, table = ["row,clip,auc,precision_20"], {}
+    for row in tqdm(ROWS, desc="held-out", unit="row"):
+        scores = [cache.get(base, row_overrides[row], d, args.config) for d in held_out]
+        per_clip += [f"{row},{d.name},{s['auc']:.4f},{s['precision_20']:.4f}" for d, s in zip(held_out, scores)]
+        table[row] = (_mean(scores, "auc"), _mean(scores, "precision_20"))
     write_text(args.out / "per_clip.csv", "\n".join(per_clip) + "\n")
     write_text(args.out / "table.csv", "row,auc,precision_20\n" + "".join(
         f"{row},{auc:.4f},{precision:.4f}\n" for row, (auc, precision) in table.items()))

@@ -17,7 +17,6 @@ Exit 0, 1 when a job failed (named; its clip left out), 2 for bad input, 130 int
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import csv
 import io
@@ -31,18 +30,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import (  # noqa: E402
-    SCORED,
-    find_clips,
+from saltorch.evaluate import find_clips, plan_jobs, run_job_groups  # noqa: E402
+from saltorch.experiment import (  # noqa: E402
+    RESUMES,
+    at_least,
+    command,
+    experiment_parser,
     left_out_notes,
-    plan_jobs,
     publish_experiment,
-    run_jobs,
-    summarise,
 )
+from saltorch.trackers import SALTORCH  # noqa: E402
 from saltorch.viz import save_figure  # noqa: E402
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 PARTICLES = "10,30,100,300,1000,3000,10000"
 
 
@@ -63,7 +62,7 @@ def count_table(counts: list[int], rows_by_count: dict[int, list]) -> list[dict]
     table = []
     for count in counts:
         rows = rows_by_count[count]
-        scored = [row for row in rows if row.status == SCORED]
+        scored = [row for row in rows if row.scored]
         millis = [1000.0 / row.fps for row in rows if row.fps]
         table.append({
             "particles": count, "clips": len(rows), "clips_scored": len(scored),
@@ -122,46 +121,28 @@ def plot(path: Path, table: list[dict]) -> None:
     save_figure(figure, path, dpi=80)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python experiments/particles.py",
-                                     description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--clips", type=Path, default=TRACKING, help="folder of OTB clip folders")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-frames", type=int, default=100, help="first N frames of each clip")
+def build_parser():
+    parser = experiment_parser("python experiments/particles.py", __doc__.splitlines()[0], max_frames=100,
+                               overrides="config overrides")
     parser.add_argument("--particles", default=PARTICLES, help="particle counts")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes")
-    parser.add_argument("--config", default=None, help="saltorch config YAML (default: defaults)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="config overrides")
     return parser
 
 
+@command(RESUMES)
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
-    try:
-        if args.workers < 1:
-            raise SaltorchError(f"--workers: got {args.workers}, allowed: an integer >= 1")
-        counts = parse_counts(args.particles)
-        folders = find_clips(args.clips)
-        # the count last: it wins over a tracker.particles in the overrides
-        plans = [plan_jobs(folders, ["saltorch"], args.out / f"particles_{count}", args.config,
-                           [*args.overrides, f"tracker.particles={count}"], args.max_frames) for count in counts]
-        # clip-major: a stretch of load from elsewhere on the machine slows every count a little, not one a lot
-        jobs = [plan[index] for index in range(len(folders)) for plan in plans]
-        owner = [count for _ in folders for count in counts]
-        rows = run_jobs(jobs, args.workers, progress=not args.quiet)  # every count's jobs in one pool
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
-        return 130
-    rows_by_count = {count: [row for row, who in zip(rows, owner) if who == count] for count in counts}
-    for count, mine in rows_by_count.items():
-        summarise(mine, args.out / f"particles_{count}", plots=False)
+    at_least(args.workers, 1, "--workers")
+    counts = parse_counts(args.particles)
+    folders = find_clips(args.clips)
+    # the count last: it wins over a tracker.particles in the overrides
+    plans = {count: plan_jobs(folders, [SALTORCH], args.out / f"particles_{count}", args.config,
+                              [*args.overrides, f"tracker.particles={count}"], args.max_frames) for count in counts}
+    # every count's jobs in one pool, clip-major
+    rows_by_count = run_job_groups(plans, args.workers, progress=not args.quiet, interleave=True,
+                                   summaries={count: args.out / f"particles_{count}" for count in counts}, plots=False)
     # every job's tracker is saltorch: name the count in the notes and the error line instead
-    rows = [dataclasses.replace(row, tracker=f"particles_{who}") for row, who in zip(rows, owner)]
+    rows = [dataclasses.replace(rows_by_count[count][index], tracker=f"particles_{count}")
+            for index in range(len(folders)) for count in counts]
     table = count_table(counts, rows_by_count)
     markdown = table_markdown(table, rows, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table), rows)

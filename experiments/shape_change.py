@@ -21,7 +21,6 @@ Exit 0, 1 when a job failed (named; its clip left out), 2 for bad input, 130 int
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
@@ -39,20 +38,18 @@ from tqdm import tqdm  # noqa: E402
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth  # noqa: E402
 from saltorch.data.transforms import write_clip  # noqa: E402
 from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import (  # noqa: E402
-    SCORED,
-    find_clips,
+from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_job_groups  # noqa: E402
+from saltorch.experiment import (  # noqa: E402
+    RESUMES_CLIPS,
+    at_least,
+    command,
+    experiment_parser,
     left_out_notes,
-    plan_jobs,
     publish_experiment,
-    resolve_trackers,
-    run_jobs,
-    summarise,
 )
 from saltorch.metrics import iou  # noqa: E402
 from saltorch.viz import save_figure  # noqa: E402
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
 TRACKERS = "saltorch,meanshift,camshift,kcf"
 AREA_EDGES = (0.5, 0.8, 1.25, 2.0)
 BIN_LABELS = ("<0.5", "0.5-0.8", "0.8-1.25", "1.25-2", ">2")
@@ -77,7 +74,7 @@ def binned_ious(jobs, kinds: list[str], rows) -> dict[tuple[str, str], tuple[np.
     for job, kind, row in zip(jobs, kinds, rows):
         empty = (np.zeros(len(BIN_LABELS)), np.zeros(len(BIN_LABELS), np.int64))
         total, count = sums.setdefault((kind, job.tracker), empty)
-        if row.status != SCORED:
+        if not row.scored:
             continue
         boxes = torch.from_numpy(read_groundtruth(job.boxes_path))
         truth = open_clip(job.clip_path).groundtruth[: len(boxes)]
@@ -98,7 +95,7 @@ def scores_table(jobs, kinds: list[str], rows, trackers: list[str]) -> list[dict
             mine = [row for job, set_, row in zip(jobs, kinds, rows) if set_ == kind and job.tracker == tracker]
             if not mine:
                 continue
-            scored = [row for row in mine if row.status == SCORED]
+            scored = [row for row in mine if row.scored]
             total, count = sums[(kind, tracker)]
             table.append({
                 "set": kind, "tracker": tracker, "clips": len(mine), "clips_scored": len(scored),
@@ -170,58 +167,39 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
     save_figure(figure, path, dpi=80)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python experiments/shape_change.py",
-                                     description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--clips", type=Path, default=TRACKING, help="folder of OTB clip folders")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-frames", type=int, default=100, help="first N frames of each real clip")
+def build_parser():
+    parser = experiment_parser("python experiments/shape_change.py", __doc__.splitlines()[0], max_frames=100,
+                               frames_help="first N frames of each real clip", trackers=TRACKERS)
     parser.add_argument("--seeds", type=int, default=6, help="synthetic clips, seeds 0 .. S-1")
     parser.add_argument("--synthetic-frames", type=int, default=150, help="frames per synthetic clip")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes")
-    parser.add_argument("--trackers", default=TRACKERS, help="comma-separated")
-    parser.add_argument("--config", default=None, help="config YAML of the tracker 'saltorch' (default: defaults)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="overrides of the saltorch config")
     return parser
 
 
+@command(RESUMES_CLIPS)
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
     progress = not args.quiet
-    try:
-        if args.workers < 1:
-            raise SaltorchError(f"--workers: got {args.workers}, allowed: an integer >= 1")
-        if args.max_frames is not None and args.max_frames < 2:
-            raise SaltorchError(f"--max-frames: got {args.max_frames}, allowed: an integer >= 2")
-        if args.seeds < 0 or (args.seeds and args.synthetic_frames < 2):
-            raise SaltorchError(f"--seeds {args.seeds} --synthetic-frames {args.synthetic_frames}: allowed: "
-                                "seeds >= 0, frames >= 2")
-        specs = resolve_trackers(args.trackers)
-        trackers = [spec.name for spec in specs]
-        real = find_clips(args.clips)
-        synthetic = []
-        for seed in tqdm(range(args.seeds), desc="clips", unit="clip", disable=not progress):
-            clip = SyntheticClip("shape_scale_change", seed=seed, frames=args.synthetic_frames)
-            write_clip(clip, args.out / "clips" / clip.name,
-                       {"scenario": "shape_scale_change", "seed": seed, "frames": args.synthetic_frames})
-            synthetic.append(args.out / "clips" / clip.name)
-        jobs = plan_jobs(synthetic, specs, args.out / "runs" / "synthetic", args.config, args.overrides)
-        kinds = ["synthetic"] * len(jobs)
-        jobs += plan_jobs(real, specs, args.out / "runs" / "real", args.config, args.overrides, args.max_frames)
-        kinds += ["real"] * (len(jobs) - len(kinds))
-        rows = run_jobs(jobs, args.workers, progress=progress)  # one pool for both sets
-        for kind in SETS:
-            mine = [row for set_, row in zip(kinds, rows) if set_ == kind]
-            if mine:
-                summarise(mine, args.out / "runs" / kind)
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished clips and jobs are kept, the same command resumes", file=sys.stderr)
-        return 130
+    at_least(args.workers, 1, "--workers")
+    at_least(args.max_frames, 2, "--max-frames")
+    if args.seeds < 0 or (args.seeds and args.synthetic_frames < 2):
+        raise SaltorchError(f"--seeds {args.seeds} --synthetic-frames {args.synthetic_frames}: allowed: "
+                            "seeds >= 0, frames >= 2")
+    specs = resolve_trackers(args.trackers)
+    trackers = [spec.name for spec in specs]
+    real = find_clips(args.clips)
+    synthetic = []
+    for seed in tqdm(range(args.seeds), desc="clips", unit="clip", disable=not progress):
+        clip = SyntheticClip("shape_scale_change", seed=seed, frames=args.synthetic_frames)
+        write_clip(clip, args.out / "clips" / clip.name,
+                   {"scenario": "shape_scale_change", "seed": seed, "frames": args.synthetic_frames})
+        synthetic.append(args.out / "clips" / clip.name)
+    groups = {"synthetic": plan_jobs(synthetic, specs, args.out / "runs" / "synthetic", args.config, args.overrides),
+              "real": plan_jobs(real, specs, args.out / "runs" / "real", args.config, args.overrides, args.max_frames)}
+    rows_by_set = run_job_groups(groups, args.workers, progress=progress,  # one pool for both sets
+                                 summaries={kind: args.out / "runs" / kind for kind in SETS})
+    jobs = [job for kind in SETS for job in groups[kind]]
+    kinds = [kind for kind in SETS for _ in groups[kind]]
+    rows = [row for kind in SETS for row in rows_by_set[kind]]
     table = scores_table(jobs, kinds, rows, trackers)
     markdown = table_markdown(table, rows, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows)

@@ -36,12 +36,12 @@ from tqdm import tqdm
 
 from saltorch.config import load_config
 from saltorch.errors import SaltorchError
+from saltorch.experiment import ECSSD, add_arguments, command
 from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.metrics import max_f_measure
 from saltorch.models import TinySaliencyNet, saliency_loss
 from saltorch.saliency_eval import find_pairs, read_pair
 
-ECSSD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "saliency" / "ECSSD"
 MODULE = "saltorch.models:TinySaliencyNet"
 
 
@@ -194,11 +194,12 @@ def score(net: TinySaliencyNet, originals, side: int, checkpoint: Path, learned_
     return {f"max_f_{name}": float(np.mean(values)) for name, values in results.items()}
 
 
+@command("the checkpoint saved last is kept in --out")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=Path, default=ECSSD / "images")
     parser.add_argument("--masks", type=Path, default=ECSSD / "masks")
-    parser.add_argument("--out", type=Path, required=True)
+    add_arguments(parser, out=True)
     parser.add_argument("--side", type=int, default=128)
     parser.add_argument("--minutes", type=float, default=3.0)
     parser.add_argument("--steps", type=int, default=100_000)
@@ -208,37 +209,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learned-weight", type=float, default=0.25)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    try:
-        if not 0.0 < args.holdout_fraction < 1.0:
-            raise SaltorchError(f"--holdout-fraction: got {args.holdout_fraction}, allowed: a number in (0, 1)")
-        if args.side < 16 or args.steps < 1 or args.minutes <= 0 or args.batch_size < 1 or args.lr <= 0:
-            raise SaltorchError("--side >= 16, --steps >= 1, --batch-size >= 1, --minutes > 0 and --lr > 0 expected")
-        pairs = find_pairs(args.images, args.masks)
-        if len(pairs) < 2:
-            raise SaltorchError(f"--images {args.images}: {len(pairs)} image, need at least 2 (train and held out)")
-        generator = torch.Generator().manual_seed(args.seed)
-        order = torch.randperm(len(pairs), generator=generator).tolist()
-        held_count = min(max(1, round(args.holdout_fraction * len(pairs))), len(pairs) - 1)
-        held = [pairs[i] for i in sorted(order[:held_count])]
-        training = [pairs[i] for i in sorted(order[held_count:])]
-        # a tenth of the training images chooses the checkpoint; the held-out ones only score the result
-        validation_count = max(1, round(0.1 * len(training))) if len(training) >= 4 else 0
-        validation_set = training[:validation_count]
-        frames, masks, _ = load_set(training[validation_count:], args.side)
-        validation = load_set(validation_set, args.side)[:2] if validation_set else None
-        _, _, originals = load_set(held, args.side)
-        args.out.mkdir(parents=True, exist_ok=True)
-        torch.manual_seed(args.seed)  # the network's initial weights
-        net = TinySaliencyNet()
-        checkpoint = args.out / "checkpoint.pt"
-        started = time.perf_counter()
-        done = train(net, frames, masks, args.steps, 60 * args.minutes, args.batch_size, args.lr, generator,
-                     checkpoint, args.out / "train_log.csv", validation)
-        seconds = time.perf_counter() - started
-        metrics = score(net, originals, args.side, checkpoint, args.learned_weight)
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
+    if not 0.0 < args.holdout_fraction < 1.0:
+        raise SaltorchError(f"--holdout-fraction: got {args.holdout_fraction}, allowed: a number in (0, 1)")
+    if args.side < 16 or args.steps < 1 or args.minutes <= 0 or args.batch_size < 1 or args.lr <= 0:
+        raise SaltorchError("--side >= 16, --steps >= 1, --batch-size >= 1, --minutes > 0 and --lr > 0 expected")
+    pairs = find_pairs(args.images, args.masks)
+    if len(pairs) < 2:
+        raise SaltorchError(f"--images {args.images}: {len(pairs)} image, need at least 2 (train and held out)")
+    generator = torch.Generator().manual_seed(args.seed)
+    order = torch.randperm(len(pairs), generator=generator).tolist()
+    held_count = min(max(1, round(args.holdout_fraction * len(pairs))), len(pairs) - 1)
+    held = [pairs[i] for i in sorted(order[:held_count])]
+    training = [pairs[i] for i in sorted(order[held_count:])]
+    # a tenth of the training images chooses the checkpoint; the held-out ones only score the result
+    validation_count = max(1, round(0.1 * len(training))) if len(training) >= 4 else 0
+    validation_set = training[:validation_count]
+    frames, masks, _ = load_set(training[validation_count:], args.side)
+    validation = load_set(validation_set, args.side)[:2] if validation_set else None
+    _, _, originals = load_set(held, args.side)
+    args.out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(args.seed)  # the network's initial weights
+    net = TinySaliencyNet()
+    checkpoint = args.out / "checkpoint.pt"
+    started = time.perf_counter()
+    done = train(net, frames, masks, args.steps, 60 * args.minutes, args.batch_size, args.lr, generator,
+                 checkpoint, args.out / "train_log.csv", validation)
+    seconds = time.perf_counter() - started
+    metrics = score(net, originals, args.side, checkpoint, args.learned_weight)
     metrics.update(
         steps=done,
         train_seconds=round(seconds, 1),

@@ -1,15 +1,16 @@
 """Comparison trackers behind the tracker's interface: OpenCV's CSRT, KCF and MIL, and the classic mean-shift
 and CamShift on a hue back-projection (Comaniciu et al. 2003, the paper's Fig. 5 comparison).
 
-Each is ``init(frame, box)`` then ``step(frame) -> box`` on ``(3, H, W)`` RGB frames in [0, 1] with
-``(x, y, w, h)`` 0-based boxes, and ``run(clip, init_box)`` for a whole clip. When a tracker reports a failure
-it keeps its last box (the OTB toolkits' convention for trackers without a "lost" state), so every frame has
-a box.
+Each follows :class:`saltorch.protocol.Tracker`: ``init(frame, box) -> TrackStep`` then
+``step(frame) -> TrackStep`` on ``(3, H, W)`` RGB frames in [0, 1] with ``(x, y, w, h)`` 0-based boxes, and
+``run(clip, init_box)`` (:func:`saltorch.protocol.track_clip`) for a whole clip. None finds the object
+itself: ``init`` without a box raises :class:`~saltorch.protocol.StartBoxRequired`. When a tracker reports a
+failure it keeps its last box (the OTB toolkits' convention for trackers without a "lost" state), so every
+frame has a box; that step's phase is ``lost`` and its score 0 (else ``tracking``, 1).
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import cv2
@@ -17,6 +18,9 @@ import numpy as np
 import torch
 
 from saltorch.errors import ConfigError
+from saltorch.protocol import StartBoxRequired, StepLoop, TrackStep
+
+__all__ = ["BASELINES", "HueMeanShift", "OpenCVTracker", "make_baseline"]
 
 
 def _bgr(frame: torch.Tensor) -> np.ndarray:
@@ -34,7 +38,18 @@ def _int_box(box: torch.Tensor, frame_size: tuple[int, int]) -> tuple[int, int, 
     return left, top, right - left, bottom - top
 
 
-class OpenCVTracker:
+def _start_box(tracker: object, box: torch.Tensor | None) -> torch.Tensor:
+    if box is None:
+        raise StartBoxRequired(f"{type(tracker).__name__} cannot find the object itself: init needs a start box")
+    return torch.as_tensor(box, dtype=torch.float32)
+
+
+def _step(box: torch.Tensor, found: bool = True) -> TrackStep:
+    """One frame's :class:`TrackStep` of a one-object tracker that reports found or not (no score of its own)."""
+    return TrackStep(box, 1.0 if found else 0.0, "tracking" if found else "lost")
+
+
+class OpenCVTracker(StepLoop):
     """One of OpenCV's learned-appearance trackers (``cv2.TrackerCSRT_create`` and the like)."""
 
     def __init__(self, create: Callable[[], object]) -> None:
@@ -42,23 +57,24 @@ class OpenCVTracker:
         self._tracker = None
         self._box: torch.Tensor | None = None
 
-    def init(self, frame: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
+    def init(self, frame: torch.Tensor, box: torch.Tensor | None = None) -> TrackStep:
+        box = _start_box(self, box)
         image = _bgr(frame)
         self._tracker = self._create()
         self._tracker.init(image, _int_box(box, image.shape[:2]))
-        self._box = torch.as_tensor(box, dtype=torch.float32).clone()
-        return self._box
+        self._box = box.clone()
+        return _step(self._box)
 
-    def step(self, frame: torch.Tensor) -> torch.Tensor:
+    def step(self, frame: torch.Tensor) -> TrackStep:
         if self._tracker is None:
             raise RuntimeError("step called before init")
         ok, found = self._tracker.update(_bgr(frame))
         if ok:
             self._box = torch.tensor(found, dtype=torch.float32)
-        return self._box
+        return _step(self._box, bool(ok))
 
 
-class HueMeanShift:
+class HueMeanShift(StepLoop):
     """Mean-shift (``camshift=False``) or CamShift on the back-projection of the first box's hue histogram.
 
     Pixels too dark or too grey for a reliable hue (value < 32 or saturation < 60 of 255, as in OpenCV's
@@ -71,7 +87,8 @@ class HueMeanShift:
         self._histogram: np.ndarray | None = None
         self._window: tuple[int, int, int, int] | None = None
 
-    def init(self, frame: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
+    def init(self, frame: torch.Tensor, box: torch.Tensor | None = None) -> TrackStep:
+        box = _start_box(self, box)
         hsv = cv2.cvtColor(_bgr(frame), cv2.COLOR_BGR2HSV)
         self._window = _int_box(box, hsv.shape[:2])
         x, y, w, h = self._window
@@ -79,50 +96,38 @@ class HueMeanShift:
         valid = cv2.inRange(region, (0, 60, 32), (180, 255, 255))
         histogram = cv2.calcHist([region], [0], valid, [self.bins], [0, 180])
         self._histogram = cv2.normalize(histogram, None, 0, 255, cv2.NORM_MINMAX)
-        return torch.tensor(self._window, dtype=torch.float32)
+        return _step(torch.tensor(self._window, dtype=torch.float32))
 
-    def step(self, frame: torch.Tensor) -> torch.Tensor:
+    def step(self, frame: torch.Tensor) -> TrackStep:
         if self._histogram is None:
             raise RuntimeError("step called before init")
         hsv = cv2.cvtColor(_bgr(frame), cv2.COLOR_BGR2HSV)
         projection = cv2.calcBackProject([hsv], [0], self._histogram, [0, 180], 1)
         projection &= cv2.inRange(hsv, (0, 60, 32), (180, 255, 255))
+        found = True
         if self.camshift:
             _, window = cv2.CamShift(projection, self._window, self.criteria)
-            if window[2] > 0 and window[3] > 0:  # CamShift collapses to an empty window on an empty projection
+            found = window[2] > 0 and window[3] > 0  # CamShift collapses to an empty window on an empty projection
+            if found:
                 self._window = tuple(int(v) for v in window)
         else:
             _, window = cv2.meanShift(projection, self._window, self.criteria)
             self._window = tuple(int(v) for v in window)
-        return torch.tensor(self._window, dtype=torch.float32)
+        return _step(torch.tensor(self._window, dtype=torch.float32), found)
 
 
-BASELINES: dict[str, Callable[[], object]] = {
+BASELINES: dict[str, Callable[[], StepLoop]] = {
     "csrt": lambda: OpenCVTracker(cv2.TrackerCSRT_create),
     "kcf": lambda: OpenCVTracker(cv2.TrackerKCF_create),
     "mil": lambda: OpenCVTracker(cv2.TrackerMIL_create),
     "meanshift": lambda: HueMeanShift(camshift=False),
     "camshift": lambda: HueMeanShift(camshift=True),
 }
+"""Comparison tracker name -> a factory of a fresh one (no arguments: none reads saltorch's config)."""
 
 
-def make_baseline(name: str):
+def make_baseline(name: str) -> StepLoop:
     """A fresh comparison tracker by name (a key of :data:`BASELINES`)."""
     if name not in BASELINES:
         raise ConfigError(f"baseline: got {name!r}, allowed: {', '.join(BASELINES)}")
     return BASELINES[name]()
-
-
-def run_baseline(name: str, clip, init_box: torch.Tensor) -> tuple[torch.Tensor, list[float]]:
-    """Track a whole clip with a comparison tracker from ``init_box`` ``(4,)``.
-
-    Returns:
-        ``(T, 4)`` boxes and the seconds each frame took.
-    """
-    tracker = make_baseline(name)
-    boxes, seconds = [], []
-    for index, frame in enumerate(clip.frames()):
-        started = time.perf_counter()
-        boxes.append(tracker.init(frame, init_box) if index == 0 else tracker.step(frame))
-        seconds.append(time.perf_counter() - started)
-    return torch.stack(boxes), seconds

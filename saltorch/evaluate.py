@@ -4,12 +4,17 @@
                                 [--max-frames N] [--workers W] [--backend local|ray] [--ray-address ADDR]
                                 [key.sub=value ...]
 
-A tracker is ``saltorch`` (the defaults, or ``--config``), a comparison tracker of
-:data:`saltorch.baselines.BASELINES`, or the path of a saltorch config YAML (named by its file stem). The
-``key.sub=value`` overrides apply to every saltorch config; its ``data.max_side`` sets the working size of
-every tracker. Every tracker starts from the clip's first ground-truth box (saltorch with ``tracker.init``
-forced to ``groundtruth``); on a clip without one saltorch starts from its own detection and its track is not
-scored, and a comparison tracker cannot start at all.
+A tracker is a name of the registry :data:`saltorch.trackers.TRACKERS` (``saltorch``: the defaults, or
+``--config``; the comparison trackers), the path of a saltorch config YAML (saltorch with that config, named
+by its file stem), or a user's class as ``pkg.module:Class`` (importable; it follows
+:class:`saltorch.protocol.Tracker`; built with the config when its constructor's first parameter is named
+``config``, else with no arguments; named ``pkg.module.Class``). The evaluation knows trackers only through
+that protocol. The ``key.sub=value`` overrides apply to every saltorch config; its ``data.max_side`` sets the
+working size of every tracker. Every tracker starts from the clip's first ground-truth box (the config it is
+given says ``tracker.init: groundtruth``); on a clip without one it gets ``init(frame, None)`` (and
+``tracker.init: saliency``): saltorch starts from its own detection and its track is not scored, and a
+tracker that cannot find the object itself (it raises :class:`~saltorch.protocol.StartBoxRequired`, as the
+comparison trackers do) is not run there.
 
 Out, per job (one tracker on one clip): ``<out>/<tracker>/<clip>.txt`` (the boxes, OTB text in the original
 frames' pixels) and ``<clip>.json`` (seconds per frame and what made the track), the latter written last, so a
@@ -32,7 +37,7 @@ import math
 import multiprocessing
 import sys
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Hashable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,17 +45,25 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from saltorch.baselines import BASELINES, run_baseline
 from saltorch.config import Config, dump_config, load_config
 from saltorch.data import Clip, open_clip, read_groundtruth, write_groundtruth
 from saltorch.data.clips import IMAGE_EXTENSIONS, natural_sort_key
 from saltorch.errors import SaltorchError
+from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command, report_failures
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import write_text
-from saltorch.tracker import SalientTracker
+from saltorch.protocol import StartBoxRequired
+from saltorch.trackers import (
+    SALTORCH,
+    TRACKERS,
+    build_tracker,
+    is_user_tracker,
+    run_tracker,
+    takes_config,
+    tracker_factory,
+)
 from saltorch.viz import plot_precision_comparison, plot_success_comparison
 
-SALTORCH = "saltorch"
 BACKENDS = ("local", "ray")
 SUMMARY_COLUMNS = ("tracker", "clip", "auc", "precision_20", "center_error", "fps")
 
@@ -64,40 +77,39 @@ SCORED, UNSCORED, SKIPPED, FAILED = "scored", "unscored", "skipped", "failed"
 
 @dataclass(frozen=True)
 class TrackerSpec:
-    """A tracker to evaluate: ``name`` (its folder and its name in tables) and either ``baseline`` (a key of
-    :data:`~saltorch.baselines.BASELINES`) or, for saltorch, ``config_path`` (``None``: the run's config)."""
+    """A tracker to evaluate: ``name`` (its folder and its name in tables), ``factory`` (a key of
+    :data:`~saltorch.trackers.TRACKERS` or a user's ``pkg.module:Class``) and ``config_path``, the config YAML
+    it is given (``None``: the run's config)."""
 
     name: str
-    baseline: str | None = None
+    factory: str = SALTORCH
     config_path: str | None = None
-
-    @property
-    def is_saltorch(self) -> bool:
-        return self.baseline is None
 
 
 def resolve_tracker(spec: str | TrackerSpec) -> TrackerSpec:
-    """The tracker a ``--trackers`` item names: ``saltorch``, a baseline name, or a saltorch config YAML.
+    """The tracker a ``--trackers`` item names: a registry name, a saltorch config YAML, or ``pkg.module:Class``
+    (imported and checked here, so a bad one stops the run before anything is tracked).
 
     Raises:
-        SaltorchError: the item is none of these (the message lists the valid names) or names a YAML file
-            that does not exist.
+        SaltorchError: the item is none of these (the message lists the valid names), names a YAML file that
+            does not exist, or a class that does not import or lacks ``init`` or ``step``.
     """
     if isinstance(spec, TrackerSpec):
         return spec
     text = str(spec).strip()
-    if text == SALTORCH:
-        return TrackerSpec(SALTORCH)
-    if text in BASELINES:
-        return TrackerSpec(text, baseline=text)
+    if text in TRACKERS:
+        return TrackerSpec(text, factory=text)
+    if is_user_tracker(text):
+        tracker_factory(text)
+        return TrackerSpec(text.replace(":", "."), factory=text)
     path = Path(text).expanduser()
     if path.suffix.lower() in (".yaml", ".yml"):
         if not path.is_file():
             raise SaltorchError(f"--trackers: {text}: config file does not exist")
         return TrackerSpec(path.stem, config_path=str(path))
     raise SaltorchError(
-        f"--trackers: unknown tracker {text!r}, allowed: {SALTORCH}, {', '.join(BASELINES)} "
-        "or the path of a saltorch config YAML"
+        f"--trackers: unknown tracker {text!r}, allowed: {', '.join(TRACKERS)}, "
+        "a class as pkg.module:Class or the path of a saltorch config YAML"
     )
 
 
@@ -147,8 +159,9 @@ def find_clips(clips_dir: str | Path) -> list[Path]:
 class Job:
     """One tracker on one clip; picklable, so it can go to a worker process or a Ray task.
 
-    ``config`` is the saltorch config (``tracker.init`` forced to ``groundtruth``), or for a baseline the run's
-    config, of which only ``data.max_side`` counts. Results go to ``<result>.txt`` and ``<result>.json``.
+    ``factory`` builds the tracker (see :func:`saltorch.trackers.build_tracker`) from ``config`` (``tracker.init``
+    forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` counts. Results go
+    to ``<result>.txt`` and ``<result>.json``.
     """
 
     tracker: str
@@ -156,7 +169,7 @@ class Job:
     clip_path: str
     result: str
     config: Config
-    baseline: str | None = None
+    factory: str = SALTORCH
     max_frames: int | None = None
 
     @property
@@ -174,8 +187,8 @@ class Job:
     @property
     def fingerprint(self) -> str:
         """What makes the track: a result written under another fingerprint is not this job's."""
-        what = {"tracker": self.tracker, "baseline": self.baseline, "max_frames": self.max_frames}
-        if self.baseline is None:
+        what = {"tracker": self.tracker, "factory": self.factory, "max_frames": self.max_frames}
+        if takes_config(tracker_factory(self.factory)):
             what["config"] = dump_config(self.config)
         else:
             what["max_side"] = self.config.data.max_side
@@ -200,7 +213,7 @@ def plan_jobs(
         clip_folders: the clips (see :func:`find_clips`).
         trackers: names or specs (see :func:`resolve_tracker`).
         out: results go to ``<out>/<tracker>/<clip>.*``.
-        config: the config YAML of the tracker ``saltorch`` and of the baselines' working size; None: defaults.
+        config: the config YAML of every tracker without one of its own (and the working size); None: defaults.
         overrides: ``key.sub=value`` applied to every saltorch config.
         max_frames: track only the first frames of each clip.
 
@@ -223,7 +236,7 @@ def plan_jobs(
                     clip_path=str(folder),
                     result=str(Path(out) / tracker.name / folder.name),
                     config=tracker_config,
-                    baseline=tracker.baseline,
+                    factory=tracker.factory,
                     max_frames=max_frames,
                 )
             )
@@ -252,6 +265,14 @@ class Row:
     precision: torch.Tensor | None = field(default=None, repr=False)
     ran: bool = False
 
+    @property
+    def scored(self) -> bool:
+        return self.status == SCORED
+
+    @property
+    def failed(self) -> bool:
+        return self.status == FAILED
+
 
 def open_job_clip(job: Job) -> Clip:
     """The job's clip at the config's working size, cut to ``max_frames``."""
@@ -268,23 +289,18 @@ def start_box(clip: Clip) -> torch.Tensor | None:
     return clip.groundtruth[0]
 
 
-def _scale(clip: Clip) -> torch.Tensor:
-    sx, sy = clip.scale
-    return torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
-
-
 def track(job: Job, clip: Clip) -> tuple[torch.Tensor, list[float], str]:
-    """Track ``clip``: boxes ``(T, 4)`` in its working pixels, seconds per frame, and what the track started
-    from (``groundtruth`` or, for saltorch on a clip without a first box, ``saliency``)."""
+    """Track ``clip`` with a fresh tracker of the job: boxes ``(T, 4)`` in its working pixels, seconds per
+    frame, and what the track started from (``groundtruth``, or ``saliency`` on a clip without a first box:
+    the tracker's own detection).
+
+    Raises:
+        StartBoxRequired: the clip has no first box and the tracker cannot find the object itself.
+    """
     box = start_box(clip)
-    if job.baseline is not None:
-        boxes, seconds = run_baseline(job.baseline, clip, box)
-        return boxes, seconds, "groundtruth"
-    if box is None:
-        result = SalientTracker(_with_init(job.config, "saliency")).run(clip)
-        return result.boxes, result.seconds, "saliency"
-    result = SalientTracker(job.config).run(clip, init_box=box)
-    return result.boxes, result.seconds, "groundtruth"
+    config = job.config if box is not None else _with_init(job.config, "saliency")
+    result = run_tracker(build_tracker(job.factory, config), clip, box)
+    return result.boxes, result.seconds, "groundtruth" if box is not None else "saliency"
 
 
 def _read_record(job: Job) -> dict | None:
@@ -323,9 +339,9 @@ def score_job(job: Job, clip: Clip | None = None, ran: bool = False) -> Row:
                    note=f"{job.clip} has no ground truth: tracked from saltorch's own detection, no score possible")
     # the file's float64 boxes, not the working-size float32 ones scaled back: a round trip can move an IoU
     # across a threshold
-    truth = torch.from_numpy(clip._native_groundtruth).double()
+    truth = clip.native_groundtruth
     scores = evaluate(boxes, truth, seconds)
-    note = "started from saltorch's own detection (no ground-truth box on frame 1)" if record.get("start") == "saliency" else ""
+    note = "started from its own detection (no ground-truth box on frame 1)" if record.get("start") == "saliency" else ""
     return Row(
         job.tracker,
         job.clip,
@@ -347,13 +363,14 @@ def run_job(job: Job, single_thread: bool = False) -> Row:
         torch.set_num_threads(1)
     try:
         clip = open_job_clip(job)
-        if job.baseline is not None and start_box(clip) is None:
+        try:
+            boxes, seconds, start = track(job, clip)
+        except StartBoxRequired:
             return Row(job.tracker, job.clip, status=SKIPPED,
                        note=f"{job.tracker} cannot start on {job.clip}: no ground-truth box on frame 1, no score possible")
-        boxes, seconds, start = track(job, clip)
         job.boxes_path.parent.mkdir(parents=True, exist_ok=True)
         job.record_path.unlink(missing_ok=True)  # an old record must not vouch for the new boxes
-        write_groundtruth(job.boxes_path, boxes.double() / _scale(clip))
+        write_groundtruth(job.boxes_path, clip.to_native(boxes))
         record = {"tracker": job.tracker, "clip": job.clip, "frames": len(seconds), "start": start,
                   "fingerprint": job.fingerprint, "seconds": [float(s) for s in seconds]}
         write_text(job.record_path, json.dumps(record) + "\n")
@@ -496,6 +513,40 @@ def run_jobs(
     return [rows[index] for index in range(len(jobs))]
 
 
+def run_job_groups(
+    groups: dict[Hashable, Sequence[Job]],
+    workers: int = 1,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    interleave: bool = False,
+    summaries: dict[Hashable, Path] | None = None,
+    plots: bool = True,
+) -> dict[Hashable, list[Row]]:
+    """Run several groups of jobs (a sweep's points, an experiment's variants) in one pool; the rows per group.
+
+    Args:
+        groups: group name -> its jobs (from :func:`plan_jobs`).
+        interleave: run the groups' jobs round-robin (the first job of every group, then the second, ...):
+            a stretch of load from elsewhere on the machine then slows every group a little, not one a lot.
+        summaries: group name -> a folder to :func:`summarise` that group's rows into (with ``plots``).
+    """
+    names = list(groups)
+    if interleave:
+        longest = max((len(groups[name]) for name in names), default=0)
+        order = [(name, i) for i in range(longest) for name in names if i < len(groups[name])]
+    else:
+        order = [(name, i) for name in names for i in range(len(groups[name]))]
+    rows = run_jobs([groups[name][i] for name, i in order], workers, backend, ray_address, progress)
+    by_group: dict[Hashable, list[Row | None]] = {name: [None] * len(groups[name]) for name in names}
+    for (name, i), row in zip(order, rows):
+        by_group[name][i] = row
+    for name, folder in (summaries or {}).items():
+        if by_group[name]:
+            summarise(by_group[name], folder, plots=plots)
+    return by_group
+
+
 def evaluate_trackers(
     clips_dir: str | Path,
     trackers: str | Sequence[str | TrackerSpec],
@@ -631,87 +682,42 @@ def summarise(rows: Sequence[Row], out: str | Path, plots: bool = True) -> None:
         plot_precision_comparison(out / "precision.png", {n: m["precision"] for n, m in means.items() if m["scored"]})
 
 
-def failure_message(rows: Sequence[Row]) -> str | None:
-    """One line naming the failed jobs, None when none failed."""
-    failed = [row for row in rows if row.status == FAILED]
-    if not failed:
-        return None
-    named = "; ".join(f"{row.tracker}/{row.clip} ({row.note})" for row in failed[:5])
-    more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
-    return f"{len(failed)} of {len(rows)} jobs failed: {named}{more} (see errors.csv; a rerun retries them)"
-
-
-def left_out_notes(rows: Sequence[Row], heading: str = "Left out:") -> list[str]:
-    """Markdown lines naming the jobs that were not scored (and why), after a blank line; none when all were."""
-    failed = [row for row in rows if row.status != SCORED]
-    if not failed:
-        return []
-    return ["", heading, ""] + [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in failed]
-
-
-def publish_experiment(out: Path, table_csv: str, markdown: str, plot: Callable[[Path], None], rows: Sequence[Row],
-                       summary: str | None = None) -> int:
-    """The end of every experiment script: ``table.csv``, ``table.md`` (atomically) and ``figure.png`` into
-    ``out``, the summary printed (default: the Markdown before its "Left out" notes), and the exit code: 1,
-    with one line naming them, when jobs failed, else 0."""
-    write_text(out / "table.csv", table_csv)
-    write_text(out / "table.md", markdown)
-    plot(out / "figure.png")
-    print(summary if summary is not None else markdown.split("\n\nLeft out")[0])
-    print(f"-> {out}")
-    message = failure_message(rows)
-    if message:
-        print(f"saltorch: error: {message}", file=sys.stderr)
-        return 1
-    return 0
-
-
 # -- command line -----------------------------------------------------------------------------------------
 
 
 def build_parser(prog: str = "python -m saltorch.evaluate", clips: Path | None = None, trackers: str | None = None):
     """The command line of :func:`main`; ``clips`` and ``trackers`` give defaults (else they are required)."""
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    parser.add_argument("--clips", type=Path, default=clips, required=clips is None, help="folder of OTB clip folders")
-    parser.add_argument("--trackers", default=trackers, required=trackers is None,
-                        help=f"comma-separated: {SALTORCH}, {', '.join(BASELINES)} or config YAML paths")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--config", default=None, help="config YAML of the tracker 'saltorch' (default: defaults)")
-    parser.add_argument("--max-frames", type=int, default=None, help="track only the first N frames of each clip")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (1: in this process)")
+    add_arguments(parser, clips=REQUIRED if clips is None else clips, trackers=REQUIRED if trackers is None else trackers,
+                  out=True, config="config YAML of the tracker 'saltorch' (default: defaults)", max_frames=None,
+                  workers=1)
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="overrides of every saltorch config")
-    return parser
+    return add_arguments(parser, quiet="no progress bar", overrides="overrides of every saltorch config")
 
 
-def run_from_args(args: argparse.Namespace) -> tuple[int, list[Row]]:
-    """Run a parsed command line: the exit code (0, 1 when a job failed, 2 for bad input, 130 interrupted) and
-    the rows (empty unless it ran). Prints the per-tracker means, and errors as ``saltorch: error: ...``."""
-    try:
-        rows = evaluate_trackers(
-            args.clips, args.trackers, args.out, config=args.config, overrides=args.overrides,
-            max_frames=args.max_frames, workers=args.workers, backend=args.backend,
-            ray_address=args.ray_address, progress=not args.quiet,
-        )
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2, []
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
-        return 130, []
+def evaluate_from_args(args: argparse.Namespace) -> list[Row]:
+    """:func:`evaluate_trackers` on a parsed command line of :func:`build_parser`."""
+    return evaluate_trackers(
+        args.clips, args.trackers, args.out, config=args.config, overrides=args.overrides,
+        max_frames=args.max_frames, workers=args.workers, backend=args.backend,
+        ray_address=args.ray_address, progress=not args.quiet,
+    )
+
+
+def report(rows: Sequence[Row], out: Path) -> int:
+    """Print the per-tracker means and where the results are; the exit code: 1 (with one line naming them)
+    when jobs failed, else 0."""
     print(summary_markdown(rows).split("\n\n")[0])
-    print(f"-> {args.out}")
-    message = failure_message(rows)
-    if message:
-        print(f"saltorch: error: {message}", file=sys.stderr)
-        return 1, rows
-    return 0, rows
+    print(f"-> {out}")
+    return report_failures(rows)
 
 
+@command(RESUMES)
 def main(argv: list[str] | None = None) -> int:
-    return run_from_args(build_parser().parse_intermixed_args(argv))[0]
+    """Exit 0, 1 when a job failed, 2 for bad input (one line), 130 interrupted."""
+    args = build_parser().parse_intermixed_args(argv)
+    return report(evaluate_from_args(args), args.out)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from saltorch.config import Config, dump_config, load_config
 from saltorch.data import Clip, load_clip, open_clip, write_groundtruth
 from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
+from saltorch.experiment import add_arguments, command
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import publish_folder
 from saltorch.protocol import TrackResult, result_of_steps
@@ -34,27 +35,17 @@ from saltorch.tracker import SalientTracker
 from saltorch.viz import plot_curves, to_uint8_image, write_overlay_video
 
 
-def _native(boxes: torch.Tensor, clip: Clip) -> torch.Tensor:
-    """Boxes in the clip's working pixels -> its original frames' pixels."""
-    sx, sy = clip.scale
-    return boxes.double() / torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
-
-
-def _native_groundtruth(clip: Clip) -> torch.Tensor | None:
-    return None if clip.groundtruth is None else _native(clip.groundtruth, clip)
-
-
 def write_results(folder: Path, clip: Clip, config: Config, result: TrackResult) -> dict:
     """Write every result file of one tracked clip into ``folder`` (which must exist); returns the metrics."""
-    boxes = _native(result.boxes, clip)
-    groundtruth = _native_groundtruth(clip)
+    boxes = clip.to_native(result.boxes)
+    groundtruth = clip.native_groundtruth
     write_groundtruth(folder / "boxes.txt", boxes)
     with open(folder / "track.csv", "w") as out:
         out.write("frame,x,y,w,h,score,phase\n")
         for index, (box, score, phase) in enumerate(zip(boxes.tolist(), result.scores.tolist(), result.phases)):
             out.write(f"{index + 1},{box[0]:.2f},{box[1]:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},{phase}\n")
     if result.num_objects > 1:
-        write_object_tracks(folder, _native(result.object_boxes, clip), result)
+        write_object_tracks(folder, clip.to_native(result.object_boxes), result)
     events = [{**event, "frame": event["frame"] + 1} for event in result.events]  # 1-based, as the csv files
     (folder / "events.json").write_text(json.dumps(events, indent=1) + "\n")
     names = list(dict.fromkeys(name for weights in result.weights for name in weights))
@@ -195,33 +186,27 @@ def _summary(folder: Path, metrics: dict) -> str:
     )
 
 
+@command("no result was written")
 def main(argv: list[str] | None = None) -> int:
+    """Exit 0, 2 for bad input (one line), 130 interrupted."""
     parser = argparse.ArgumentParser(
         prog="python -m saltorch.run",
         description="Track the salient object of a clip (Zhang et al., ACCV 2009) and write its results.",
     )
     parser.add_argument("config", help="YAML config, e.g. configs/default.yaml")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value", help="config overrides")
+    add_arguments(parser, overrides="config overrides", quiet="no progress bar")
     parser.add_argument(
         "--source",
         help="track a live source instead of data.path: a webcam index (0 = the first camera) or a stream "
         "address; runs until it ends, data.max_frames, or Ctrl-C",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_intermixed_args(argv)
     started = time.perf_counter()
-    try:
-        config = load_config(args.config, args.overrides)
-        if args.source is not None:
-            folder, metrics = track_stream(config, parse_source(args.source), show_progress=not args.quiet)
-        else:
-            folder, metrics = track_clip(config, show_progress=not args.quiet)
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; no result was written", file=sys.stderr)
-        return 130
+    config = load_config(args.config, args.overrides)
+    if args.source is not None:
+        folder, metrics = track_stream(config, parse_source(args.source), show_progress=not args.quiet)
+    else:
+        folder, metrics = track_clip(config, show_progress=not args.quiet)
     print(_summary(folder, metrics) + f" ({time.perf_counter() - started:.1f} s)")
     return 0
 

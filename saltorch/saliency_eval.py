@@ -324,20 +324,21 @@ def evaluate_folder(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Exit 0, 2 for bad input (one line), 130 interrupted."""
+    from saltorch.experiment import add_arguments, run_command
+
     parser = argparse.ArgumentParser(prog="python -m saltorch.saliency_eval", description=__doc__.splitlines()[0])
     parser.add_argument("--images", required=True, type=Path)
     parser.add_argument("--masks", required=True, type=Path)
-    parser.add_argument("--out", required=True, type=Path)
-    parser.add_argument("--config", default=None, help="YAML config (default: the built-in defaults)")
+    add_arguments(parser, out=True, config="YAML config (default: the built-in defaults)")
     parser.add_argument("--max-side", type=int, default=320, help="long side the maps are computed at")
     parser.add_argument("--limit", type=int, default=None, help="score only the first N images")
     parser.add_argument("--save-maps", action="store_true", help="write every map as an 8-bit PNG")
     parser.add_argument("--resume", action="store_true", help="keep the images per_image.csv already holds")
     parser.add_argument("--skip-bad", action="store_true", help="skip unreadable or unmatched files with a warning")
-    parser.add_argument("--quiet", action="store_true")
-    parser.add_argument("overrides", nargs="*", metavar="key.sub=value")
-    args = parser.parse_intermixed_args(argv)
-    try:
+    args = add_arguments(parser, quiet="no progress bar", overrides="config overrides").parse_intermixed_args(argv)
+
+    def score() -> int:
         if args.max_side is not None and args.max_side < 16:
             raise EvalError(f"--max-side: got {args.max_side}, allowed: an integer >= 16")
         config = load_config(args.config, args.overrides)
@@ -345,17 +346,13 @@ def main(argv: list[str] | None = None) -> int:
             args.images, args.masks, args.out, config, max_side=args.max_side, limit=args.limit,
             save_maps=args.save_maps, resume=args.resume, skip_bad=args.skip_bad, show_progress=not args.quiet,
         )
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; per_image.csv keeps the images that finished (--resume goes on)", file=sys.stderr)
-        return 130
-    for row in table:
-        print(f"{row['map']:>26}: max F {row['max_f']:.3f}  MAE {row['mae']:.3f}  ROC AUC {row['roc_auc']:.3f}"
-              + (f"  box F {row['box_f']:.3f}" if row["box_f"] is not None else ""))
-    print(f"-> {args.out}")
-    return 0
+        for row in table:
+            print(f"{row['map']:>26}: max F {row['max_f']:.3f}  MAE {row['mae']:.3f}  ROC AUC {row['roc_auc']:.3f}"
+                  + (f"  box F {row['box_f']:.3f}" if row["box_f"] is not None else ""))
+        print(f"-> {args.out}")
+        return 0
+
+    return run_command(score, "per_image.csv keeps the images that finished (--resume goes on)")
 
 
 if __name__ == "__main__":

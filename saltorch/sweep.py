@@ -45,7 +45,9 @@ import yaml
 
 from saltorch.config import dump_config, load_config
 from saltorch.errors import ConfigError, SaltorchError
-from saltorch.evaluate import BACKENDS, FAILED, SCORED, find_clips, plan_jobs, run_jobs, summarise
+from saltorch.evaluate import BACKENDS, find_clips, plan_jobs, run_job_groups
+from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command
+from saltorch.trackers import SALTORCH
 from saltorch.outputs import write_text
 from saltorch.viz import plot_sweep
 
@@ -370,24 +372,21 @@ def run_sweep(
     except OSError as error:
         raise SaltorchError(f"--out {out}: cannot create it ({error.strerror})") from None
     ids = point_ids(len(points))
-    jobs, owner = [], []
+    folders_of = {point_id: out / "points" / point_id for point_id in ids}
+    groups = {point_id: plan_jobs(folders, [SALTORCH], folders_of[point_id], spec.base, point_overrides(spec, point),
+                                  max_frames) for point_id, point in zip(ids, points)}
     for point_id, point in zip(ids, points):
-        overrides = point_overrides(spec, point)
-        point_jobs = plan_jobs(folders, ["saltorch"], out / "points" / point_id, spec.base, overrides, max_frames)
-        jobs += point_jobs
-        owner += [point_id] * len(point_jobs)
-    for point_id, point in zip(ids, points):
-        folder = out / "points" / point_id
-        folder.mkdir(parents=True, exist_ok=True)
-        write_text(folder / "point.yaml", yaml.safe_dump({"point": point_id, "values": point}, sort_keys=False))
-    job_rows = run_jobs(jobs, workers, backend, ray_address, progress)
+        folders_of[point_id].mkdir(parents=True, exist_ok=True)
+        write_text(folders_of[point_id] / "point.yaml",
+                   yaml.safe_dump({"point": point_id, "values": point}, sort_keys=False))
+    # all points' jobs in one pool
+    rows_of = run_job_groups(groups, workers, backend, ray_address, progress, summaries=folders_of, plots=False)
     rows = []
     for point_id, point in zip(ids, points):
-        mine = [row for row, who in zip(job_rows, owner) if who == point_id]
-        summarise(mine, out / "points" / point_id, plots=False)
+        mine = rows_of[point_id]
         row = SweepRow(point_id, point, point_overrides(spec, point))
-        scored = [r for r in mine if r.status == SCORED]
-        row.failed = [f"{point_id}/{r.clip} ({r.note})" for r in mine if r.status == FAILED]
+        scored = [r for r in mine if r.scored]
+        row.failed = [f"{point_id}/{r.clip} ({r.note})" for r in mine if r.failed]
         if row.failed:
             row.note = f"{len(row.failed)} job(s) failed: no score"
         elif not scored:
@@ -483,27 +482,18 @@ def write_sweep(rows: Sequence[SweepRow], spec: SweepSpec, out: str | Path) -> N
 # -- command line -----------------------------------------------------------------------------------------
 
 
+@command(RESUMES)
 def main(argv: list[str] | None = None) -> int:
+    """Exit 0, 1 when a job failed, 2 for bad input (one line), 130 interrupted."""
     parser = argparse.ArgumentParser(prog="python -m saltorch.sweep", description=__doc__.splitlines()[0])
     parser.add_argument("spec", type=Path, help="sweep spec YAML, e.g. configs/sweeps/fusion_weights.yaml")
-    parser.add_argument("--clips", type=Path, required=True, help="folder of OTB clip folders")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--max-frames", type=int, default=None, help="track only the first N frames of each clip")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (1: in this process)")
+    add_arguments(parser, clips=REQUIRED, out=True, max_frames=None, workers=1)
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    try:
-        spec = load_sweep_spec(args.spec)
-        rows = run_sweep(spec, args.clips, args.out, workers=args.workers, backend=args.backend,
-                         max_frames=args.max_frames, ray_address=args.ray_address, progress=not args.quiet)
-    except SaltorchError as error:
-        print(f"saltorch: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("saltorch: interrupted; finished jobs are kept, the same command resumes", file=sys.stderr)
-        return 130
+    args = add_arguments(parser, quiet="no progress bar").parse_args(argv)
+    spec = load_sweep_spec(args.spec)
+    rows = run_sweep(spec, args.clips, args.out, workers=args.workers, backend=args.backend,
+                     max_frames=args.max_frames, ray_address=args.ray_address, progress=not args.quiet)
     print("\n".join(sweep_markdown(spec, rows).splitlines()[:8]))
     print(f"-> {args.out}" + (" (best: best.yaml)" if rows and rows[0].auc is not None else ""))
     failed = [name for row in rows for name in row.failed]

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from saltorch.experiment import SHARED_DATA
 
 
 @pytest.fixture(scope="session")

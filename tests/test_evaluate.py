@@ -27,6 +27,7 @@ from saltorch.evaluate import (
     summarise,
 )
 from saltorch.metrics import evaluate
+from saltorch.trackers import TRACKERS
 
 FAST = ["tracker.particles=30", "flow.backend=opencv"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -242,8 +243,8 @@ def test_ray_missing_is_one_clear_error(clips, tmp_path, monkeypatch, capsys):
     "args, message",
     [
         (["--trackers", "saltorch,nope"],
-         "--trackers: unknown tracker 'nope', allowed: saltorch, csrt, kcf, mil, meanshift, camshift or the path "
-         "of a saltorch config YAML"),
+         f"--trackers: unknown tracker 'nope', allowed: {', '.join(TRACKERS)}, a class as pkg.module:Class or "
+         "the path of a saltorch config YAML"),
         (["--trackers", "missing.yaml"], "--trackers: missing.yaml: config file does not exist"),
         (["--trackers", "kcf,kcf"], "--trackers: two trackers are named 'kcf'"),
         (["--trackers", "saltorch", "tracker.partcles=3"], "tracker.partcles: unknown key"),
@@ -276,8 +277,8 @@ def test_cli_error_has_no_traceback(clips, tmp_path):
     )
     assert completed.returncode == 2 and "Traceback" not in completed.stderr
     assert completed.stderr.strip().splitlines() == [
-        "saltorch: error: --trackers: unknown tracker 'nope', allowed: saltorch, csrt, kcf, mil, meanshift, camshift "
-        "or the path of a saltorch config YAML"
+        f"saltorch: error: --trackers: unknown tracker 'nope', allowed: {', '.join(TRACKERS)}, "
+        "a class as pkg.module:Class or the path of a saltorch config YAML"
     ]
 
 
@@ -285,8 +286,8 @@ def test_a_config_yaml_is_a_tracker_named_by_its_stem(clips, tmp_path):
     config = tmp_path / "few_particles.yml"
     config.write_text("tracker:\n  particles: 20\n")
     spec = resolve_tracker(str(config))
-    assert spec.name == "few_particles" and spec.config_path == str(config) and spec.is_saltorch
-    assert resolve_tracker("mil").baseline == "mil" and resolve_tracker("saltorch").config_path is None
+    assert spec.name == "few_particles" and spec.config_path == str(config) and spec.factory == "saltorch"
+    assert resolve_tracker("mil").factory == "mil" and resolve_tracker("saltorch").config_path is None
     jobs = plan_jobs([clips / "clip0"], ["saltorch", str(config), "kcf"], tmp_path / "out", overrides=["seed=3"])
     assert [j.tracker for j in jobs] == ["saltorch", "few_particles", "kcf"]
     assert [j.config.tracker.particles for j in jobs] == [100, 20, 100]
@@ -328,3 +329,82 @@ def test_summarise_by_hand(tmp_path):
 def test_resolve_tracker_errors_are_saltorch_errors():
     with pytest.raises(SaltorchError, match="unknown tracker 'Saltorch'"):
         resolve_tracker("Saltorch")
+
+
+# -- a user's tracker, pkg.module:Class (tests/helpers.py) ----------------------------------------------------
+
+
+def test_a_user_tracker_runs_from_the_command_line(clips, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["--clips", str(clips), "--trackers", "helpers:HoldFirstBox,helpers:ConstantVelocity,kcf",
+                 "--out", str(out), "--quiet", *FAST])
+    assert code == 0, capsys.readouterr().err
+    truth = read_groundtruth(clips / "clip0" / "groundtruth_rect.txt")
+    held = read_groundtruth(out / "helpers.HoldFirstBox" / "clip0.txt")
+    assert held.shape == (15, 4) and np.allclose(held, truth[0], atol=1e-4)  # the first box on every frame
+    moved = read_groundtruth(out / "helpers.ConstantVelocity" / "clip0.txt")  # built with the config: 1 px/frame
+    assert np.allclose(moved[:, 0] - moved[0, 0], np.arange(15), atol=1e-4)
+    lines = (out / "summary.csv").read_text().splitlines()
+    assert sum(line.startswith("helpers.HoldFirstBox,clip") for line in lines) == 2
+    assert "| helpers.HoldFirstBox | 2 of 2 |" in (out / "summary.md").read_text()
+
+
+def test_a_user_tracker_gets_the_resolved_config_and_reruns_when_it_changes(clips, tmp_path):
+    from helpers import ConstantVelocity, HoldFirstBox
+
+    from saltorch.trackers import build_tracker
+
+    jobs = plan_jobs([clips / "clip0"], ["helpers:ConstantVelocity", "helpers:HoldFirstBox"], tmp_path,
+                     overrides=["seed=7"])
+    assert [j.tracker for j in jobs] == ["helpers.ConstantVelocity", "helpers.HoldFirstBox"]
+    built = build_tracker(jobs[0].factory, jobs[0].config)
+    assert isinstance(built, ConstantVelocity) and built.seed == 7
+    assert isinstance(build_tracker(jobs[1].factory, jobs[1].config), HoldFirstBox)
+    again = plan_jobs([clips / "clip0"], ["helpers:ConstantVelocity", "helpers:HoldFirstBox"], tmp_path,
+                      overrides=["seed=8"])
+    # a config-taking tracker's result depends on the config; one built without it only on the working size
+    assert again[0].fingerprint != jobs[0].fingerprint and again[1].fingerprint == jobs[1].fingerprint
+
+
+def test_a_user_tracker_without_a_start_box_is_not_run(tmp_path):
+    write_clip(tmp_path / "clips" / "bare", groundtruth=False)
+    (row,) = evaluate_trackers(tmp_path / "clips", "helpers:HoldFirstBox", tmp_path / "out", progress=False)
+    assert row.status == SKIPPED and "no ground-truth box on frame 1" in row.note
+
+
+@pytest.mark.parametrize("name, message", [
+    ("nosuch.module:X", "--trackers: nosuch.module:X: cannot import nosuch.module (No module named 'nosuch')"),
+    ("os:path", "--trackers: os:path: is a module, not a tracker class"),
+    ("helpers:Missing", "--trackers: helpers:Missing: helpers has no attribute Missing"),
+    ("helpers:NoStep", "--trackers: helpers:NoStep: has no step method (a tracker has init(frame, box=None) and "
+                       "step(frame), see saltorch.protocol.Tracker)"),
+    (":Class", "--trackers: ':Class': a user's tracker is named pkg.module:Class"),
+])
+def test_a_bad_user_tracker_is_one_line_and_exit_2(clips, tmp_path, capsys, name, message):
+    out = tmp_path / "out"
+    assert main(["--clips", str(clips), "--trackers", f"kcf,{name}", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"saltorch: error: {message}\n"
+    assert not out.exists(), "a bad tracker must stop the run before anything is written"
+
+
+def test_a_user_tracker_in_a_fresh_process(clips, tmp_path):
+    """``python -m saltorch.evaluate --trackers pkg.module:Class``, the module found on PYTHONPATH."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    out = tmp_path / "out"
+    environment = {**os.environ, "PYTHONPATH": str(Path(__file__).parent)}
+    completed = subprocess.run(
+        [sys.executable, "-m", "saltorch.evaluate", "--clips", str(clips), "--trackers", "helpers:HoldFirstBox",
+         "--out", str(out), "--quiet", "--max-frames", "4"], capture_output=True, text=True, timeout=120,
+        env=environment,
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert read_groundtruth(out / "helpers.HoldFirstBox" / "clip1.txt").shape == (4, 4)
+    bad = subprocess.run(
+        [sys.executable, "-m", "saltorch.evaluate", "--clips", str(clips), "--trackers", "helpers:NoStep",
+         "--out", str(out)], capture_output=True, text=True, timeout=120, env=environment,
+    )
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "has no step method" in bad.stderr

@@ -1,16 +1,6 @@
 """The experiment scripts run end to end on a small data set."""
 
-import importlib.util
-from pathlib import Path
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def load_script(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from helpers import load_script, write_square_clips
 
 
 def test_fig3_distribution(tmp_path, capsys, blob_images):
@@ -30,23 +20,7 @@ def test_fig3_bad_folder_is_one_line(tmp_path, capsys):
 
 def clip_folders(root, count=2, frames=6):
     """Folders of a red square moving on grey texture, with OTB ground truth."""
-    import cv2
-    import numpy as np
-
-    rng = np.random.default_rng(0)
-    for k in range(count):
-        folder = root / f"clip{k}"
-        (folder / "img").mkdir(parents=True)
-        lines = []
-        for i in range(frames):
-            image = cv2.GaussianBlur(rng.integers(90, 150, (60, 80, 1)).astype(np.uint8), (0, 0), 2)
-            image = np.repeat(image[..., None], 3, axis=2)
-            x, y = 20 + 2 * i, 18 + k
-            image[y : y + 16, x : x + 16] = (30, 30, 220)
-            cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), image)
-            lines.append(f"{x + 1},{y + 1},16,16")
-        (folder / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n")
-    return root
+    return write_square_clips(root, [((30, 30, 220), 20, 18 + k) for k in range(count)], frames, (60, 80), 16, 2)
 
 
 def test_compare_trackers_writes_tables_and_resumes(tmp_path, capsys):

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
@@ -13,14 +11,7 @@ from saltorch.config import load_config
 from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.models import TinySaliencyNet, saliency_loss
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def load_script(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from helpers import REPO, load_script
 
 
 def test_tiny_net_maps_any_frame_size_into_zero_one():

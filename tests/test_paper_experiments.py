@@ -4,7 +4,6 @@ computations (brute-force loops here, or the evaluation runner called directly).
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 import statistics
@@ -21,35 +20,16 @@ from saltorch.data import SyntheticClip, open_clip, read_groundtruth
 from saltorch.evaluate import evaluate_trackers
 from saltorch.metrics import success_auc
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import load_script, write_square_clips
+
 FAST = ["tracker.particles=20"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def load_script(name: str):
-    spec = importlib.util.spec_from_file_location(f"paper_{name}", REPO / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def write_tiny_clips(root: Path, frames: int = 12) -> Path:
     """Two 64x48 clips: a coloured square moving right over blurred grey noise, boxes in groundtruth_rect.txt.
     clip0's square is red and near the top left, clip1's blue and lower right, so a splice moves the object."""
-    rng = np.random.default_rng(0)
-    for k, (colour, x0, y0) in enumerate((((30, 30, 220), 6, 6), ((220, 60, 30), 30, 24))):  # BGR
-        folder = root / f"clip{k}"
-        (folder / "img").mkdir(parents=True)
-        lines = []
-        for i in range(frames):
-            grey = cv2.GaussianBlur(rng.integers(90, 150, (48, 64, 1)).astype(np.uint8), (0, 0), 2)
-            image = np.repeat(grey[..., None], 3, axis=2)
-            x, y = x0 + i, y0
-            image[y : y + 14, x : x + 14] = colour
-            cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), image)
-            lines.append(f"{x + 1},{y + 1},14,14")
-        (folder / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n")
-    return root
+    return write_square_clips(root, [((30, 30, 220), 6, 6), ((220, 60, 30), 30, 24)], frames, (48, 64), 14, 1)
 
 
 @pytest.fixture(scope="module")
@@ -129,20 +109,26 @@ def test_illumination_end_to_end(clips, tmp_path, capsys):
     assert [p.stat().st_mtime_ns for p in written] == stamps
 
 
-@pytest.mark.slow
-def test_illumination_failed_job_is_recorded_and_retried(clips, tmp_path, capsys, monkeypatch):
-    out = tmp_path / "illumination"
-    script = load_script("illumination")
+def illumination_raising_on(clip_name: str, error: BaseException, clips: Path, out: Path, monkeypatch):
+    """The illumination script, its mean-shift command line into ``out``, and the runner's ``track`` patched to
+    raise ``error`` on the job of ``clip_name``."""
     args = ["--clips", str(clips), "--out", str(out), "--workers", "1", "--quiet", "--trackers", "meanshift",
             "--gains", "0.5", "--gammas", "1"]
     real_track = evaluation.track
 
-    def crash_on_one(job, clip):
-        if job.clip == "clip1-gain0.5":
-            raise RuntimeError("worker crashed")
+    def raising(job, clip):
+        if job.clip == clip_name:
+            raise error
         return real_track(job, clip)
 
-    monkeypatch.setattr(evaluation, "track", crash_on_one)
+    monkeypatch.setattr(evaluation, "track", raising)
+    return load_script("illumination"), args
+
+
+@pytest.mark.slow
+def test_illumination_failed_job_is_recorded_and_retried(clips, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "illumination"
+    script, args = illumination_raising_on("clip1-gain0.5", RuntimeError("worker crashed"), clips, out, monkeypatch)
     assert script.main(args) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "1 of 4 jobs failed: meanshift/clip1-gain0.5 (RuntimeError: worker crashed)" in err
@@ -162,17 +148,7 @@ def test_illumination_failed_job_is_recorded_and_retried(clips, tmp_path, capsys
 @pytest.mark.slow
 def test_illumination_interrupted_run_resumes(clips, tmp_path, capsys, monkeypatch):
     out = tmp_path / "illumination"
-    script = load_script("illumination")
-    args = ["--clips", str(clips), "--out", str(out), "--workers", "1", "--quiet", "--trackers", "meanshift",
-            "--gains", "0.5", "--gammas", "1"]
-    real_track = evaluation.track
-
-    def interrupt_on_third(job, clip):
-        if job.clip == "clip0-gain0.5":
-            raise KeyboardInterrupt
-        return real_track(job, clip)
-
-    monkeypatch.setattr(evaluation, "track", interrupt_on_third)
+    script, args = illumination_raising_on("clip0-gain0.5", KeyboardInterrupt(), clips, out, monkeypatch)
     assert script.main(args) == 130
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "interrupted" in err and "resumes" in err

@@ -82,6 +82,26 @@ class Clip(abc.ABC):
         factors = np.array([sx, sy, sx, sy], dtype=np.float64)
         return torch.from_numpy((self._native_groundtruth * factors).astype(np.float32))
 
+    def to_native(self, boxes: torch.Tensor) -> torch.Tensor:
+        """Boxes ``(..., 4)`` in this clip's yielded pixels -> float64 boxes in its original frames' pixels (the
+        one conversion back, for every result file written).
+
+        >>> from saltorch.data import SyntheticClip
+        >>> clip = SyntheticClip("moving_object", seed=0, frames=2, size=(100, 200), max_side=100)
+        >>> clip.scale, clip.to_native(torch.tensor([10.0, 10.0, 20.0, 5.0])).tolist()
+        ((0.5, 0.5), [20.0, 20.0, 40.0, 10.0])
+        """
+        sx, sy = self.scale
+        return boxes.double() / torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
+
+    @property
+    def native_groundtruth(self) -> torch.Tensor | None:
+        """``(T, 4)`` float64 ground truth in the original frames' pixels, as read (not :attr:`groundtruth`
+        scaled back: a float32 round trip can move an IoU across a threshold); ``None`` without one."""
+        if self._native_groundtruth is None:
+            return None
+        return torch.from_numpy(np.asarray(self._native_groundtruth, dtype=np.float64))
+
     @property
     def has_masks(self) -> bool:
         return False

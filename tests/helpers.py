@@ -1,0 +1,80 @@
+"""Helpers shared by the tests: loading an experiment script, tiny OTB clip folders, and two user trackers.
+
+The trackers are what a researcher would write outside saltorch: plain classes that follow
+:class:`saltorch.protocol.Tracker`, named on the command line as ``helpers:HoldFirstBox`` (this folder is on
+the test session's ``sys.path``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from saltorch.protocol import StartBoxRequired, TrackStep
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_script(name: str):
+    """``experiments/<name>.py`` as a module (its ``main`` can then be called with an argv list)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_square_clips(root: Path, squares: list[tuple[tuple[int, int, int], int, int]], frames: int,
+                       size: tuple[int, int], side: int, speed: int) -> Path:
+    """One OTB folder ``clip<k>`` per ``(BGR colour, x0, y0)`` of ``squares``: a ``side`` px square moving
+    ``speed`` px right per frame over blurred grey noise of ``size`` (H, W), PNG frames and 1-based boxes."""
+    rng = np.random.default_rng(0)
+    height, width = size
+    for k, (colour, x0, y0) in enumerate(squares):
+        folder = root / f"clip{k}"
+        (folder / "img").mkdir(parents=True)
+        lines = []
+        for i in range(frames):
+            grey = cv2.GaussianBlur(rng.integers(90, 150, (height, width, 1)).astype(np.uint8), (0, 0), 2)
+            image = np.repeat(grey[..., None], 3, axis=2)
+            x, y = x0 + speed * i, y0
+            image[y : y + side, x : x + side] = colour
+            cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), image)
+            lines.append(f"{x + 1},{y + 1},{side},{side}")
+        (folder / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+class HoldFirstBox:
+    """A user's tracker with ``init`` and ``step`` only: it reports its start box on every frame."""
+
+    def init(self, frame: torch.Tensor, box: torch.Tensor | None = None) -> TrackStep:
+        if box is None:
+            raise StartBoxRequired("HoldFirstBox needs a start box")
+        self.box = torch.as_tensor(box, dtype=torch.float32).clone()
+        return TrackStep(self.box, 1.0, "tracking")
+
+    def step(self, frame: torch.Tensor) -> TrackStep:
+        return TrackStep(self.box, 1.0, "tracking")
+
+
+class ConstantVelocity(HoldFirstBox):
+    """A user's tracker built with the config (its first parameter is named ``config``): the box moves
+    ``velocity`` px right per frame; ``config.seed`` is kept to show that it was given the resolved config."""
+
+    def __init__(self, config, velocity: float = 1.0) -> None:
+        self.seed, self.velocity = config.seed, velocity
+
+    def step(self, frame: torch.Tensor) -> TrackStep:
+        self.box = self.box + torch.tensor([self.velocity, 0.0, 0.0, 0.0])
+        return TrackStep(self.box, 1.0, "tracking")
+
+
+class NoStep:
+    """Not a tracker: it has ``init`` but no ``step``."""
+
+    def init(self, frame, box=None):
+        return TrackStep(torch.zeros(4), 0.0, "tracking")
