@@ -28,8 +28,9 @@ from saltorch.data.synthetic import SCENARIOS
 from saltorch.errors import ConfigError
 
 
-def _bounded(default: Any, minimum: float | None = None, maximum: float | None = None, **kwargs: Any) -> Any:
-    metadata = {"min": minimum, "max": maximum}
+def _bounded(default: Any, minimum: float | None = None, maximum: float | None = None, odd: bool = False,
+             **kwargs: Any) -> Any:
+    metadata = {"min": minimum, "max": maximum, "odd": odd}
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=metadata, **kwargs)
     return field(default=default, metadata=metadata, **kwargs)
@@ -76,7 +77,7 @@ class ContrastConfig:
     levels: int = _bounded(6, 1, 12)  # Gaussian pyramid levels, the original included ([Liu07]: 6)
     # square neighbourhood side: 3 is the paper's 8-neighbourhood, 9 [Liu07]'s window; with Lab, 9 lifts the
     # fused map's max F on ECSSD from 0.690 to 0.698 (100 images)
-    window: int = _bounded(9, 3, 31)
+    window: int = _bounded(9, 3, 31, odd=True)
     color_space: Literal["rgb", "lab"] = "lab"
     # long side the image is shrunk to first (None: full size): 160 costs a quarter and no max F on ECSSD
     working_side: int | None = _bounded(160, 16, 8192)
@@ -137,7 +138,7 @@ class MotionContrastConfig:
     """Multi-scale motion contrast (eq. 7): eq. 4 on the dense motion field."""
 
     levels: int = _bounded(6, 1, 12)
-    window: int = _bounded(3, 3, 31)
+    window: int = _bounded(3, 3, 31, odd=True)
     working_side: int | None = _bounded(160, 16, 4096)  # the field is smooth: half size costs nothing
 
 
@@ -376,6 +377,8 @@ def _describe(hint: Any, meta: dict[str, Any]) -> str:
     if origin is list:
         return "a list of " + _describe(typing.get_args(hint)[0], meta).replace("an ", "").replace("a ", "")
     name = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}.get(hint, str(hint))
+    if meta.get("odd"):
+        name = "an odd integer"
     lo, hi = meta.get("min"), meta.get("max")
     if lo is not None and hi is not None:
         return f"{name} in [{lo}, {hi}]"
@@ -427,7 +430,7 @@ def _coerce(value: Any, hint: Any, meta: dict[str, Any], key: str) -> Any:
             fail()
         value = float(value)
     lo, hi = meta.get("min"), meta.get("max")
-    if (lo is not None and value < lo) or (hi is not None and value > hi):
+    if (lo is not None and value < lo) or (hi is not None and value > hi) or (meta.get("odd") and value % 2 == 0):
         fail()
     return value
 

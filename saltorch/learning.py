@@ -28,20 +28,26 @@ import torch
 import torch.nn as nn
 
 from saltorch.config import Config
-from saltorch.features.histogram import chi_square_distance
-from saltorch.filter import ESTIMATORS, check_alpha, clamp_boxes, differentiable_step, random_walk
-from saltorch.fusion import fuse_maps
+from saltorch.filter import (
+    ESTIMATORS,
+    RESAMPLERS,
+    check_alpha,
+    differentiable_step,
+    start_particles,
+    systematic_resample,
+)
+from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.likelihood import (
-    PARTICLE_WEIGHTS,
+    ScoreTables,
     box_histograms,
     color_integral_histogram,
-    displacement,
     edge_map,
     integral_image,
     object_description,
-    spatial_coherence,
+    particle_log_likelihood,
 )
 from saltorch.metrics import center_error, iou
+from saltorch.protocol import StartBoxRequired, StepLoop, TrackResult, TrackStep
 
 __all__ = [
     "LOSSES",
@@ -123,7 +129,7 @@ def _positive_log(values: Sequence[float] | float, name: str) -> torch.Tensor:
     return tensor.log()
 
 
-class LearnableTracker(nn.Module):
+class LearnableTracker(StepLoop, nn.Module):
     """The differentiable twin of :class:`saltorch.tracker.SalientTracker`: same maps, scores and filter,
     with learnable parameters, soft resampling and reparameterised noise (see the module docstring).
 
@@ -131,94 +137,63 @@ class LearnableTracker(nn.Module):
     ones on every frame; the saliency-ratio weights of eq. 11 would leave them nothing to do once a box
     exists) and ``fusion.selection: static`` (the maps it is given), from the ground-truth start box.
 
-    Parameters (``nn.Parameter``, float64):
+    Parameters (``nn.Parameter``, float64), their initial values from the config:
 
-    * ``fusion_logits`` ``(K,)``: fusion weights ``softmax(fusion_logits)`` (:attr:`fusion_weights`);
+    * ``fusion_logits`` ``(K,)``: fusion weights ``softmax(fusion_logits)`` (:attr:`fusion_weights`), from
+      ``fusion.weights`` (and ``fusion.learned.weight`` when a learned map is configured: the order of
+      :class:`~saltorch.fusion.StaticSaliency`'s maps);
     * ``log_object_gain``, ``log_spatial_gain``, ``log_displacement_gain``, ``log_histogram_gain``: ``a``,
       ``b``, ``beta1``, ``beta2`` of eqs. 14, 16 (``exp``: positive, and a step changes them by a ratio,
-      which suits gains of 5 to 60);
-    * ``log_motion_noise`` ``(4,)``: the random-walk scale of x, y, w, h (fractions of the box size).
+      which suits gains of 5 to 60), from the ``likelihood`` section;
+    * ``log_motion_noise`` ``(4,)``: the random-walk scale of x, y, w, h (``tracker.motion_noise``).
+
+    The rest of the score (form, band, edges, histogram bins and stride) is the ``likelihood`` section's, the
+    filter's N, ``min_size``, estimator and resampler the ``tracker`` section's.
 
     Args:
-        fusion_weights: initial fusion weights, one per map, > 0 (normalised; the paper's 0.3 / 0.45 / 0.25).
-        object_gain, spatial_gain, displacement_gain, histogram_gain: initial gains, > 0.
-        motion_noise: initial random-walk scale, 4 values > 0.
-        num_particles: N.
+        config: a :class:`~saltorch.config.Config` (``None``: the defaults); gains and noise must be > 0.
         alpha: :func:`~saltorch.filter.soft_resample`'s mixture weight, in [0, 1] (1: hard, no gradient
             through the weights).
-        min_size: smallest box side, pixels.
-        form: a key of :data:`~saltorch.likelihood.PARTICLE_WEIGHTS`.
-        band, band_unit, inside_only: the border band of eq. 13.
-        edge_method: ``"sobel"`` (differentiable) or ``"canny"``.
-        histogram_bins, histogram_stride, soft_histograms: the colour integral histogram.
-        displacement_scale: ``"box"`` or ``"pixels"``.
-        estimator: ``"mean"`` (differentiable) or ``"best"``.
+
+    It follows the tracker protocol too (``init(frame, box)``, ``step(frame)``, ``run(clip)``: the maps of
+    each frame from :class:`~saltorch.fusion.StaticSaliency`, draws from the config's seed), so the
+    evaluation can run it as it is.
 
     Example:
-        >>> tracker = LearnableTracker(num_particles=16)
+        >>> from saltorch.config import load_config
+        >>> tracker = LearnableTracker(load_config(None, ["tracker.particles=16"]))
         >>> maps, frames = torch.rand(4, 3, 24, 32), torch.rand(4, 3, 24, 32)
         >>> boxes = tracker(maps, frames, torch.tensor([8.0, 6.0, 10.0, 8.0]), torch.Generator().manual_seed(0))
         >>> boxes.shape, [round(w, 2) for w in tracker.fusion_weights.tolist()]
         (torch.Size([4, 4]), [0.3, 0.45, 0.25])
     """
 
-    def __init__(
-        self,
-        fusion_weights: Sequence[float] = (0.3, 0.45, 0.25),
-        object_gain: float = 40.0,
-        spatial_gain: float = 10.0,
-        displacement_gain: float = 5.0,
-        histogram_gain: float = 60.0,
-        motion_noise: Sequence[float] = (0.08, 0.08, 0.005, 0.005),
-        *,
-        num_particles: int = 100,
-        alpha: float = 0.5,
-        min_size: float = 4.0,
-        form: str = "exponential",
-        band: float = 2.0,
-        band_unit: str = "pixels",
-        inside_only: bool = False,
-        edge_method: str = "sobel",
-        histogram_bins: int = 4,
-        histogram_stride: int = 2,
-        soft_histograms: bool = False,
-        displacement_scale: str = "box",
-        estimator: str = "mean",
-    ) -> None:
+    def __init__(self, config: Config | None = None, *, alpha: float = 0.5) -> None:
         super().__init__()
-        weights = torch.as_tensor(fusion_weights, dtype=torch.float64)
-        self.fusion_logits = nn.Parameter(_positive_log(weights / weights.sum(), "fusion_weights"))
-        self.log_object_gain = nn.Parameter(_positive_log(object_gain, "object_gain")[0])
-        self.log_spatial_gain = nn.Parameter(_positive_log(spatial_gain, "spatial_gain")[0])
-        self.log_displacement_gain = nn.Parameter(_positive_log(displacement_gain, "displacement_gain")[0])
-        self.log_histogram_gain = nn.Parameter(_positive_log(histogram_gain, "histogram_gain")[0])
-        noise = _positive_log(motion_noise, "motion_noise")
-        if noise.numel() != 4:
-            raise ValueError(f"motion_noise: expected 4 values (x, y, w, h), got {list(motion_noise)}")
-        self.log_motion_noise = nn.Parameter(noise)
-        if isinstance(num_particles, bool) or not isinstance(num_particles, int) or num_particles < 1:
-            raise ValueError(f"num_particles: expected an integer >= 1, got {num_particles!r}")
+        config = Config() if config is None else config
+        self.config = config
+        likelihood, tracker, fusion = config.likelihood, config.tracker, config.fusion
+        weights = list(fusion.weights) + ([fusion.learned.weight] if fusion.learned.module is not None else [])
+        weights = torch.as_tensor(weights, dtype=torch.float64)
+        self.fusion_logits = nn.Parameter(_positive_log(weights / weights.sum(), "fusion.weights"))
+        self.log_object_gain = nn.Parameter(_positive_log(likelihood.object_gain, "likelihood.object_gain")[0])
+        self.log_spatial_gain = nn.Parameter(_positive_log(likelihood.spatial_gain, "likelihood.spatial_gain")[0])
+        self.log_displacement_gain = nn.Parameter(
+            _positive_log(likelihood.displacement_gain, "likelihood.displacement_gain")[0]
+        )
+        self.log_histogram_gain = nn.Parameter(_positive_log(likelihood.histogram_gain, "likelihood.histogram_gain")[0])
+        self.log_motion_noise = nn.Parameter(_positive_log(tracker.motion_noise, "tracker.motion_noise"))
         check_alpha(alpha)
-        for name, value, allowed in (
-            ("form", form, tuple(PARTICLE_WEIGHTS)),
-            ("estimator", estimator, tuple(ESTIMATORS)),
-            ("band_unit", band_unit, ("pixels", "fraction")),
-            ("edge_method", edge_method, ("sobel", "canny")),
-            ("displacement_scale", displacement_scale, ("box", "pixels")),
-        ):
-            if value not in allowed:
-                raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
-        self.num_particles, self.alpha, self.min_size = num_particles, float(alpha), float(min_size)
-        self.form, self.band, self.band_unit, self.inside_only = form, float(band), band_unit, bool(inside_only)
-        self.edge_method, self.histogram_bins, self.histogram_stride = edge_method, histogram_bins, histogram_stride
-        self.soft_histograms, self.displacement_scale = bool(soft_histograms), displacement_scale
-        self.estimator = estimator
+        self.likelihood = likelihood
+        self.num_particles, self.alpha, self.min_size = tracker.particles, float(alpha), float(tracker.min_size)
+        self.estimator, self.resampler = ESTIMATORS[tracker.estimate], RESAMPLERS[tracker.resample]
         self._compiled_step = None
+        self._stream: dict | None = None  # the protocol's state (init / step)
 
     def compile_step(self, **options):
-        """Run :meth:`step` through ``torch.compile(step, **options)`` from now on (``forward`` uses it, with
+        """Run :meth:`filter_step` through ``torch.compile(filter_step, **options)`` from now on (``forward`` uses it, with
         or without grad); returns the compiled step. It compiles on the first call, for the shapes it sees."""
-        self._compiled_step = torch.compile(self.step, **options)
+        self._compiled_step = torch.compile(self.filter_step, **options)
         return self._compiled_step
 
     # -- the parameters as the plain tracker reads them ------------------------------------------------
@@ -244,34 +219,8 @@ class LearnableTracker(nn.Module):
 
     @classmethod
     def from_config(cls, config, **kwargs) -> LearnableTracker:
-        """Initial values and settings from a :class:`~saltorch.config.Config` (``fusion``, ``likelihood``,
-        ``tracker``); ``kwargs`` override them (e.g. ``alpha=0.5``). The fusion weights are
-        ``fusion.weights`` with ``fusion.learned.weight`` appended when a learned map is configured (the
-        order of :class:`~saltorch.fusion.StaticSaliency`'s maps)."""
-        fusion, likelihood, tracker = config.fusion, config.likelihood, config.tracker
-        weights = list(fusion.weights)
-        learned = getattr(fusion, "learned", None)
-        if learned is not None and learned.module is not None:
-            weights.append(learned.weight)
-        settings = dict(
-            fusion_weights=weights,
-            object_gain=likelihood.object_gain,
-            spatial_gain=likelihood.spatial_gain,
-            displacement_gain=likelihood.displacement_gain,
-            histogram_gain=likelihood.histogram_gain,
-            motion_noise=tracker.motion_noise,
-            num_particles=tracker.particles,
-            min_size=tracker.min_size,
-            form=likelihood.form,
-            band=likelihood.band,
-            band_unit=likelihood.band_unit,
-            edge_method=likelihood.edges,
-            histogram_bins=likelihood.histogram_bins,
-            histogram_stride=likelihood.histogram_stride,
-            estimator=tracker.estimate,
-        )
-        settings.update(kwargs)
-        return cls(**settings)
+        """The twin of the plain tracker a :class:`~saltorch.config.Config` runs; ``kwargs``: ``alpha``."""
+        return cls(config, **kwargs)
 
     def learned_values(self) -> dict[str, list[float] | float]:
         """The current values as plain numbers, keyed like the config: ``fusion.weights``,
@@ -290,9 +239,9 @@ class LearnableTracker(nn.Module):
     def config_overrides(self, config=None) -> list[str]:
         """The learned values as ``key=value`` overrides for :func:`~saltorch.config.load_config` (and so for
         the plain tracker). With a learned map configured, its weight goes to ``fusion.learned.weight``.
-        Values are clipped into the config's allowed ranges (the bounds of ``config``'s fields, the defaults'
-        when None) so the overrides always load."""
-        config = Config() if config is None else config
+        Values are clipped into the config's allowed ranges (the bounds of ``config``'s fields, this twin's
+        config when None) so the overrides always load."""
+        config = self.config if config is None else config
         values = self.learned_values()
         weights = values["fusion.weights"]
         names = len(config.fusion.weights)
@@ -315,9 +264,11 @@ class LearnableTracker(nn.Module):
         builds them once per clip and passes them to every :meth:`forward` (``tables=``)."""
         if frames.dim() != 4 or frames.shape[1] != 3:
             raise ValueError(f"frames: expected (T, 3, H, W) RGB, got {tuple(frames.shape)}")
-        edge_integral = integral_image(edge_map(frames, self.edge_method))
+        settings = self.likelihood
+        edge_integral = integral_image(edge_map(frames, settings.edges))
         chunks = [
-            color_integral_histogram(chunk, self.histogram_bins, self.histogram_stride, soft=self.soft_histograms)
+            color_integral_histogram(chunk, settings.histogram_bins, settings.histogram_stride,
+                                     soft=settings.soft_histograms)
             for chunk in frames.split(_HISTOGRAM_CHUNK)
         ]
         return edge_integral, torch.cat(chunks).contiguous(memory_format=torch.channels_last)
@@ -348,18 +299,18 @@ class LearnableTracker(nn.Module):
 
     def initial_state(self, inputs: ClipInputs, start_box: torch.Tensor, walk: torch.Tensor) -> FilterState:
         """The filter on frame 0: every particle at ``start_box`` ``(4,)`` spread by one walk ``(1, N, 4)``
-        (as :class:`~saltorch.filter.ParticleFilter` starts), uniform weights, the start box's histogram."""
+        (:func:`~saltorch.filter.start_particles`, as the plain filter starts), uniform weights, the start
+        box's histogram."""
         integral = inputs.object_integral
         frame_size = (integral.shape[-2] - 1, integral.shape[-1] - 1)
         start_box = start_box.to(device=integral.device, dtype=torch.float64).view(1, 4)
-        start = clamp_boxes(start_box, frame_size, self.min_size)
-        particles = start.unsqueeze(1).expand(1, self.num_particles, 4)
-        particles = random_walk(particles, self.motion_noise, frame_size, self.min_size, draws=walk.to(start))
-        weights = torch.full((1, self.num_particles), 1.0 / self.num_particles, dtype=torch.float64, device=start.device)
-        histogram = box_histograms(inputs.histogram_integral[:1], start_box.view(1, 1, 4), self.histogram_stride)[:, 0]
+        particles, weights = start_particles(start_box, self.num_particles, self.motion_noise, frame_size,
+                                             self.min_size, draws=walk.to(start_box))
+        stride = self.likelihood.histogram_stride
+        histogram = box_histograms(inputs.histogram_integral[:1], start_box.view(1, 1, 4), stride)[:, 0]
         return FilterState(particles, weights, start_box, histogram)
 
-    def step(
+    def filter_step(
         self,
         state: FilterState,
         object_integral: torch.Tensor,
@@ -367,24 +318,25 @@ class LearnableTracker(nn.Module):
         histogram_integral: torch.Tensor,
         walk: torch.Tensor,
         offset: torch.Tensor,
+        generator: torch.Generator | None = None,
     ) -> tuple[FilterState, torch.Tensor]:
         """One frame: the integral images of frame t (``(1, C, H + 1, W + 1)`` each), its walk draws
         ``(1, N, 4)`` and resampling offset ``(1, 1)`` -> the new state and the estimate ``(1, 4)``.
 
-        A pure tensor function (no host synchronisation, no random state): what ``torch.compile`` captures.
+        The particles are scored by :func:`~saltorch.likelihood.particle_log_likelihood`, the plain
+        tracker's score, with the learned gains. With systematic resampling (``tracker.resample``) a pure
+        tensor function (no host synchronisation, no random state): what ``torch.compile`` captures; another
+        resampler draws from ``generator``.
         """
-        gains = self.gains
+        tables = ScoreTables(object_integral, edge_integral, histogram_integral)
         frame_size = (object_integral.shape[-2] - 1, object_integral.shape[-1] - 1)
+        gains = self.gains
 
         def score(particles: torch.Tensor) -> torch.Tensor:
-            object_score = object_description(object_integral, particles)
-            spatial = spatial_coherence(edge_integral, particles, self.band, self.band_unit, self.inside_only)
-            moved = displacement(particles, state.previous_box, self.displacement_scale)
-            histograms = box_histograms(histogram_integral, particles, self.histogram_stride)
-            chi2 = chi_square_distance(histograms, state.previous_histogram.unsqueeze(1), dim=-1)
-            temporal = gains["beta1"] * moved + gains["beta2"] * chi2.to(moved.dtype)
-            return PARTICLE_WEIGHTS[self.form](object_score, spatial, temporal, gains["a"], gains["b"])
+            return particle_log_likelihood(tables, particles, self.likelihood, state.previous_box,
+                                           state.previous_histogram, gains)
 
+        systematic = self.resampler is systematic_resample
         particles, weights, box = differentiable_step(
             state.particles,
             state.weights,
@@ -393,11 +345,14 @@ class LearnableTracker(nn.Module):
             frame_size,
             alpha=self.alpha,
             min_size=self.min_size,
+            generator=generator,
             walk_draws=walk.to(state.particles),
-            resample_offset=offset.to(state.weights),
-            estimator=ESTIMATORS[self.estimator],
+            resample_offset=offset.to(state.weights) if systematic else None,
+            estimator=self.estimator,
+            resampler=None if systematic else self.resampler,
         )
-        histogram = box_histograms(histogram_integral, box.unsqueeze(1), self.histogram_stride)[:, 0]
+        stride = self.likelihood.histogram_stride
+        histogram = box_histograms(histogram_integral, box.unsqueeze(1), stride)[:, 0]
         return FilterState(particles, weights, box, histogram), box
 
     def forward(
@@ -434,17 +389,68 @@ class LearnableTracker(nn.Module):
             )
         walk, offsets = draws.walk.to(maps.device), draws.offsets.to(maps.device)
         state = self.initial_state(inputs, start_box, walk[0])
-        step = self.step if self._compiled_step is None else self._compiled_step
+        step = self.filter_step if self._compiled_step is None else self._compiled_step
         # one split, not T slices: a slice's backward writes a zero tensor of the whole clip's integral
         object_integrals = inputs.object_integral.split(1)
         edge_integrals, histogram_integrals = inputs.edge_integral.split(1), inputs.histogram_integral.split(1)
         boxes = [state.previous_box]
         for t in range(1, frames_count):
             state, box = step(
-                state, object_integrals[t], edge_integrals[t], histogram_integrals[t], walk[t], offsets[t]
+                state, object_integrals[t], edge_integrals[t], histogram_integrals[t], walk[t], offsets[t], generator
             )
             boxes.append(box)
         return torch.cat(boxes)
+
+
+    # -- the tracker protocol ------------------------------------------------------------------------------
+    def _frame_inputs(self, frame: torch.Tensor) -> ClipInputs:
+        """One frame's look-up tables ``(1, ...)`` with the current parameters (no grad)."""
+        if self._stream is None or "saliency" not in self._stream:
+            raise StartBoxRequired("LearnableTracker.step called before init")
+        frame = frame.reshape(1, *frame.shape[-3:]).to(self.fusion_logits.device, torch.float32)
+        maps = self._stream["saliency"].feature_maps(frame).to(torch.float64)
+        return self.prepare(maps, frame.to(torch.float64))
+
+    @torch.no_grad()
+    def init(self, frame: torch.Tensor, box: torch.Tensor | None = None) -> TrackStep:
+        """Start on ``frame`` ``(3, H, W)`` from ``box`` ``(4,)`` (the twin does not detect: a box is
+        required); the random draws restart from the config's seed, in the plain filter's order."""
+        if box is None:
+            raise StartBoxRequired("LearnableTracker: init needs a start box (it tracks from a given box)")
+        device = self.fusion_logits.device
+        saliency = StaticSaliency.from_config(self.config).to(device)
+        generator = torch.Generator(device=device).manual_seed(self.config.seed)
+        self._stream = {"saliency": saliency, "generator": generator}
+        inputs = self._frame_inputs(frame)
+        walk = torch.randn(1, self.num_particles, 4, generator=generator, device=device)
+        start = torch.as_tensor(box, dtype=torch.float64).reshape(4)
+        self._stream["state"] = self.initial_state(inputs, start, walk)
+        return self._track_step(self._stream["state"].previous_box, inputs, "establishing")
+
+    @torch.no_grad()
+    def step(self, frame: torch.Tensor) -> TrackStep:
+        """Track one more frame ``(3, H, W)``."""
+        inputs = self._frame_inputs(frame)
+        generator, device = self._stream["generator"], self.fusion_logits.device
+        offset = torch.rand(1, 1, generator=generator, device=device)
+        walk = torch.randn(1, self.num_particles, 4, generator=generator, device=device)
+        state, box = self.filter_step(self._stream["state"], inputs.object_integral, inputs.edge_integral,
+                                      inputs.histogram_integral, walk, offset, generator)
+        self._stream["state"] = state
+        return self._track_step(box, inputs, "following")
+
+    def run(self, clip, init_box: torch.Tensor | None = None, progress=None) -> TrackResult:
+        """Track a whole clip (the protocol's loop) from ``init_box`` or the clip's first true box."""
+        if init_box is None:
+            if clip.groundtruth is None or not torch.isfinite(clip.groundtruth[0]).all():
+                raise StartBoxRequired(f"LearnableTracker: {clip.name} has no ground-truth box on frame 1 to start from")
+            init_box = clip.groundtruth[0]
+        return super().run(clip, init_box, progress)
+
+    @staticmethod
+    def _track_step(box: torch.Tensor, inputs: ClipInputs, phase: str) -> TrackStep:
+        score = object_description(inputs.object_integral, box.view(1, 1, 4))[0, 0].item()
+        return TrackStep(box.reshape(4).float().cpu(), score, phase)
 
 
 def _clip(value: float, low: float | None, high: float | None) -> float:

@@ -9,7 +9,11 @@ import torch
 from saltorch.attention import (
     LEFT_FRAME,
     SALIENCY_DROPPED,
+    SEARCHING,
+    SHIFT_POLICIES,
+    SHIFTING,
     WEIGHTS_COLLAPSED,
+    ShiftPolicy,
     attention_check,
     fraction_inside,
     pop_out,
@@ -18,7 +22,7 @@ from saltorch.attention import (
 from saltorch.config import AttentionConfig, load_config
 from saltorch.data import SyntheticClip
 from saltorch.metrics import iou
-from saltorch.tracker import SEARCHING, SHIFTING, SalientTracker
+from saltorch.tracker import SalientTracker
 
 
 def test_fraction_inside_by_hand():
@@ -57,7 +61,15 @@ def test_attention_check_cases():
     assert attention_check(0.3, 0.8, 1.0, 1.0, 1, settings) == (SALIENCY_DROPPED, 0)
     assert attention_check(0.3, 0.4, 1.0, 1.0, 1, settings) == (WEIGHTS_COLLAPSED, 0)
     assert attention_check(0.6, 0.6, 1.0, 1.0, 1, settings) == (None, 0)  # back up: the count restarts
-    assert attention_check(0.0, 0.0, 0.0, 1.0, 5, AttentionConfig(shift="none")) == (None, 0)
+
+
+def test_every_shift_policy_is_a_registered_class():
+    assert set(SHIFT_POLICIES) == {"redetect", "filter", "none"}
+    assert all(issubclass(policy, ShiftPolicy) for policy in SHIFT_POLICIES.values())
+    # the config's choices are the registry's names
+    with pytest.raises(Exception, match="allowed: one of 'redetect', 'filter', 'none'"):
+        load_config(None, ["attention.shift=sometimes"])
+    assert [name for name, policy in SHIFT_POLICIES.items() if not policy.lets_go] == ["none"]
 
 
 def default(*overrides: str):

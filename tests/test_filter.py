@@ -3,6 +3,8 @@ import math
 import pytest
 import torch
 
+from saltorch.config import TrackerConfig
+from saltorch.errors import ConfigError
 from saltorch.filter import (
     ESTIMATORS,
     RESAMPLERS,
@@ -17,6 +19,11 @@ from saltorch.filter import (
     systematic_resample,
     weighted_mean,
 )
+
+
+def settings(particles: int, noise: list[float], **keys) -> TrackerConfig:
+    """The tracker section with N particles and that random-walk noise."""
+    return TrackerConfig(particles=particles, motion_noise=list(noise), **keys)
 
 
 def counts(indices: torch.Tensor, n: int) -> torch.Tensor:
@@ -96,8 +103,8 @@ def test_filter_converges_on_a_score_peak():
     def score(particles: torch.Tensor) -> torch.Tensor:
         return -((particles[..., :2] - target[:2]) ** 2).sum(dim=-1) / 8.0
 
-    pf = ParticleFilter(torch.tensor([[40.0, 30.0, 20.0, 20.0]]), 200, torch.tensor([0.2, 0.2, 0.0, 0.0]),
-                        (120, 160), generator=torch.Generator().manual_seed(5))
+    pf = ParticleFilter(torch.tensor([[40.0, 30.0, 20.0, 20.0]]), (120, 160), settings(200, [0.2, 0.2, 0.0, 0.0]),
+                        generator=torch.Generator().manual_seed(5))
     for _ in range(30):
         estimate = pf.step(score)
     assert torch.allclose(estimate[0, :2], target[:2], atol=1.5)
@@ -111,15 +118,15 @@ def test_filter_batches_are_independent_and_seeded():
 
     runs = []
     for _ in range(2):
-        pf = ParticleFilter(boxes, 50, torch.tensor([0.1] * 4), (64, 64), generator=torch.Generator().manual_seed(6))
+        pf = ParticleFilter(boxes, (64, 64), settings(50, [0.1] * 4), generator=torch.Generator().manual_seed(6))
         runs.append(torch.stack([pf.step(score) for _ in range(5)]))
     assert torch.equal(runs[0], runs[1])
-    single = ParticleFilter(boxes[1:], 50, torch.tensor([0.1] * 4), (64, 64), generator=torch.Generator().manual_seed(6))
+    single = ParticleFilter(boxes[1:], (64, 64), settings(50, [0.1] * 4), generator=torch.Generator().manual_seed(6))
     assert runs[0].shape == (5, 2, 4) and math.isfinite(single.step(score).sum().item())
 
 
 def test_ess_fraction_controls_resampling():
-    pf = ParticleFilter(torch.tensor([[10.0, 10, 8, 8]]), 10, torch.tensor([0.1] * 4), (64, 64), ess_fraction=0.5)
+    pf = ParticleFilter(torch.tensor([[10.0, 10, 8, 8]]), (64, 64), settings(10, [0.1] * 4, ess_fraction=0.5))
     pf.update(torch.zeros(1, 10))
     assert not pf.resample().item()  # uniform weights: ESS = N
     pf.update(torch.tensor([[10.0] + [0.0] * 9]))
@@ -129,10 +136,12 @@ def test_ess_fraction_controls_resampling():
 
 def test_bad_input():
     with pytest.raises(ValueError, match=r"\(B, 4\)"):
-        ParticleFilter(torch.zeros(4), 10, torch.zeros(4), (10, 10))
+        ParticleFilter(torch.zeros(4), (10, 10), settings(10, [0.0] * 4))
     with pytest.raises(ValueError, match="positive size"):
-        ParticleFilter(torch.tensor([[0.0, 0, 0, 5]]), 10, torch.zeros(4), (10, 10))
-    pf = ParticleFilter(torch.tensor([[1.0, 1, 5, 5]]), 10, torch.zeros(4), (10, 10))
+        ParticleFilter(torch.tensor([[0.0, 0, 0, 5]]), (10, 10), settings(10, [0.0] * 4))
+    with pytest.raises(ConfigError, match="tracker.resample: got 'sorted', allowed: one of 'multinomial'"):
+        ParticleFilter(torch.tensor([[1.0, 1, 5, 5]]), (10, 10), TrackerConfig(resample="sorted"))
+    pf = ParticleFilter(torch.tensor([[1.0, 1, 5, 5]]), (10, 10), settings(10, [0.0] * 4))
     with pytest.raises(ValueError, match="NaN"):
         pf.update(torch.full((1, 10), float("nan")))
     with pytest.raises(ValueError, match="expected \\(1, 10\\)"):
@@ -195,7 +204,7 @@ def test_soft_resample_bad_input():
     with pytest.raises(ValueError, match="offset"):
         soft_resample(torch.full((1, 4), 0.25), 0.5, offset=torch.zeros(2, 1))
     with pytest.raises(ValueError, match="alpha"):
-        ParticleFilter(torch.tensor([[1.0, 1, 5, 5]]), 10, torch.zeros(4), (10, 10), soft_alpha=-0.1)
+        ParticleFilter(torch.tensor([[1.0, 1, 5, 5]]), (10, 10), settings(10, [0.0] * 4), soft_alpha=-0.1)
 
 
 def test_random_walk_with_draws_is_reparameterised():
@@ -222,7 +231,7 @@ def _peak_score(particles: torch.Tensor) -> torch.Tensor:
 def test_differentiable_step_with_alpha_one_is_the_plain_step():
     boxes = torch.tensor([[20.0, 15.0, 10.0, 8.0]])
     noise = torch.tensor([0.1, 0.1, 0.02, 0.02])
-    plain = ParticleFilter(boxes, 30, noise, (60, 80), generator=torch.Generator().manual_seed(15))
+    plain = ParticleFilter(boxes, (60, 80), settings(30, noise.tolist()), generator=torch.Generator().manual_seed(15))
     particles, weights = plain.particles.clone(), plain.weights.clone()
     generator = torch.Generator().manual_seed(15)
     torch.randn(1, 30, 4, generator=generator)  # the draw the plain filter's start took
@@ -256,7 +265,8 @@ def test_particle_filter_soft_alpha_option():
     noise = torch.tensor([0.1, 0.1, 0.02, 0.02])
     runs = {}
     for alpha in (None, 1.0, 0.5):
-        pf = ParticleFilter(boxes, 30, noise, (60, 80), generator=torch.Generator().manual_seed(17), soft_alpha=alpha)
+        pf = ParticleFilter(boxes, (60, 80), settings(30, noise.tolist()), generator=torch.Generator().manual_seed(17),
+                            soft_alpha=alpha)
         runs[alpha] = torch.stack([pf.step(_peak_score) for _ in range(4)])
         if alpha == 0.5:
             pf.resample()
@@ -281,3 +291,13 @@ def test_soft_resample_and_step_on_cuda_match_cpu():
         for d in ("cpu", "cuda")
     ]
     assert torch.allclose(results[0], results[1])
+
+
+def test_soft_resample_draws_with_any_registered_resampler():
+    weights = torch.tensor([[0.7, 0.1, 0.1, 0.1]]).expand(2000, -1).contiguous()
+    for name, resampler in RESAMPLERS.items():
+        indices, new_weights = soft_resample(weights, 0.5, torch.Generator().manual_seed(3), resampler=resampler)
+        # drawn from q = 0.475, 0.175, 0.175, 0.175; each draw of particle 0 weighs w / q = 0.7 / 0.475
+        share = (indices == 0).float().mean().item()
+        assert share == pytest.approx(0.475, abs=0.02), name
+        assert torch.allclose(new_weights.sum(-1), torch.ones(2000))

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 import torch
 
-from saltorch.config import FeaturesConfig
+from saltorch.config import (
+    FeaturesConfig,
+    FlowConfig,
+    MotionContrastConfig,
+    MotionFeaturesConfig,
+    MotionHistogramConfig,
+)
+from saltorch.errors import ConfigError
 from saltorch.data.synthetic import SyntheticClip
 from saltorch.features.color import to_color_space
 from saltorch.features.contrast import multi_scale_contrast
@@ -19,7 +26,6 @@ from saltorch.fusion import (
     MOTION,
     MOTION_FEATURES,
     STATIC,
-    MotionFeatureSettings,
     MotionSaliency,
     StaticSaliency,
     adaptive_fuse,
@@ -198,7 +204,9 @@ def test_selection_panning_camera_chooses_static():
 
 # ------------------------------------------------------------------------------------------ motion features
 
-SMALL = MotionFeatureSettings(max_points=300, margin=4, contrast_working_side=None)
+# the torch Lucas-Kanade and a wide splat (sigma 8 px) on a small frame; the motion maps at full size
+SMALL_FLOW = FlowConfig(max_points=300, margin=4, backend="torch", sigma=8.0)
+SMALL = MotionFeaturesConfig(contrast=MotionContrastConfig(working_side=None))
 
 
 def _moving_patch_pair(shift: int = 3) -> tuple[torch.Tensor, torch.Tensor, tuple[slice, slice]]:
@@ -216,7 +224,7 @@ def _moving_patch_pair(shift: int = 3) -> tuple[torch.Tensor, torch.Tensor, tupl
 
 def test_motion_maps_highest_on_the_moving_patch():
     prev, frames, (rows, cols) = _moving_patch_pair()
-    maps, field = MotionSaliency(SMALL)(prev, frames)
+    maps, field = MotionSaliency(SMALL_FLOW, SMALL)(prev, frames)
     assert maps.shape == (1, 3, 96, 128) and field.shape == (1, 2, 96, 128)
     # the splat (sigma 8) smooths the 3 px step over the patch's edges; far from the patch the field is still
     assert field[0, 0, rows, cols].median() > 1.5 and field[0, :, :10].abs().max() < 0.1
@@ -231,9 +239,9 @@ def test_motion_maps_highest_on_the_moving_patch():
 
 def test_still_pair_and_uniform_fields_give_zero_maps():
     prev, _, _ = _moving_patch_pair()
-    maps, field = MotionSaliency(SMALL)(prev, prev)
+    maps, field = MotionSaliency(SMALL_FLOW, SMALL)(prev, prev)
     assert field.abs().max() == 0 and maps.abs().max() == 0
-    still = MotionFeatureSettings(min_relative_motion=0.0)  # no gate: the operators themselves
+    still = MotionFeaturesConfig(min_relative_motion=0.0)  # no gate: the operators themselves
     pan = torch.full((2, 2, 48, 64), 3.0)
     pan[:, 1] = -1.5
     noisy_pan = pan + 0.05 * torch.randn(pan.shape, generator=torch.Generator().manual_seed(0))
@@ -242,14 +250,14 @@ def test_still_pair_and_uniform_fields_give_zero_maps():
         assert builder(still)(pan).abs().max() == 0, name
         raw = builder(still)(noisy_pan)  # noise normalised to [0, 1], but never NaN
         assert torch.isfinite(raw).all() and raw.min() >= 0 and raw.max() <= 1, name
-        gated = builder(MotionFeatureSettings())(noisy_pan)  # default gate: 0.15 px of relative motion is still
+        gated = builder(MotionFeaturesConfig())(noisy_pan)  # default gate: 0.15 px of relative motion is still
         assert gated.abs().max() == 0, name
     assert torch.allclose(relative_motion(pan), torch.zeros(2), atol=1e-5)
 
 
 def test_motion_batch_mixes_still_and_moving_frames():
     prev, frames, _ = _moving_patch_pair()
-    module = MotionSaliency(SMALL)
+    module = MotionSaliency(SMALL_FLOW, SMALL)
     single, field = module(prev, frames)
     maps, fields = module(torch.cat([prev, prev]), torch.cat([frames, prev]))  # frame 1 is still
     assert torch.allclose(fields[:1], field, atol=1e-5)
@@ -258,8 +266,8 @@ def test_motion_batch_mixes_still_and_moving_frames():
 
 def test_motion_saliency_backends_agree():
     prev, frames, _ = _moving_patch_pair()
-    torch_maps, torch_field = MotionSaliency(SMALL)(prev, frames)
-    cv_maps, cv_field = MotionSaliency(dataclasses.replace(SMALL, backend="opencv"))(prev, frames)
+    torch_maps, torch_field = MotionSaliency(SMALL_FLOW, SMALL)(prev, frames)
+    cv_maps, cv_field = MotionSaliency(dataclasses.replace(SMALL_FLOW, backend="opencv"), SMALL)(prev, frames)
     assert (torch_field - cv_field).abs().mean() < 0.01  # measured: 1e-4 px
     assert (torch_maps - cv_maps).abs().mean() < 0.01  # measured: 1e-4
 
@@ -267,12 +275,12 @@ def test_motion_saliency_backends_agree():
 def test_motion_contrast_gradcheck():
     torch.manual_seed(0)
     field = (3.0 * torch.rand(1, 2, 12, 12, dtype=torch.float64)).requires_grad_()
-    operator = MOTION_FEATURES["motion_contrast"](MotionFeatureSettings(contrast_levels=2))
+    operator = MOTION_FEATURES["motion_contrast"](MotionFeaturesConfig(contrast=MotionContrastConfig(levels=2)))
     assert torch.autograd.gradcheck(operator, (field,))
 
 
 def test_motion_input_checks():
-    module = MotionSaliency(SMALL)
+    module = MotionSaliency(SMALL_FLOW, SMALL)
     prev, frames, _ = _moving_patch_pair()
     with pytest.raises(ValueError, match="pair"):
         module(prev)
@@ -285,13 +293,14 @@ def test_motion_input_checks():
     with pytest.raises(ValueError, match="NaN"):
         module.feature_maps(torch.full((1, 2, 8, 8), float("nan")))
     with pytest.raises(ValueError, match="names"):
-        MotionSaliency(SMALL, names=["motion_colour"])
-    with pytest.raises(ValueError, match="histogram_bins"):
-        MotionFeatureSettings(histogram_bins=1)
-    with pytest.raises(ValueError, match="backend"):
-        MotionFeatureSettings(backend="cuda")
-    with pytest.raises(ValueError, match="contrast_window"):
-        MotionFeatureSettings(contrast_window=4)
+        MotionSaliency(SMALL_FLOW, SMALL, names=["motion_colour"])
+    # a section built in Python is checked as a config file is, naming the key
+    with pytest.raises(ConfigError, match="features.motion.center_surround.bins: got 1"):
+        MotionSaliency(motion=MotionFeaturesConfig(center_surround=MotionHistogramConfig(bins=1)))
+    with pytest.raises(ConfigError, match="flow.backend: got 'cuda'"):
+        MotionSaliency(FlowConfig(backend="cuda"))
+    with pytest.raises(ConfigError, match="features.motion.contrast.window: got 4, allowed: an odd integer in"):
+        MotionSaliency(SMALL_FLOW, MotionFeaturesConfig(contrast=MotionContrastConfig(window=4)))
 
 
 # ------------------------------------------------------------------------------------------ learned map (fusion.learned)

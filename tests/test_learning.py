@@ -10,10 +10,11 @@ from torch.func import functional_call
 
 from saltorch.config import Config, load_config
 from saltorch.data.synthetic import SyntheticClip
-from saltorch.filter import ParticleFilter
-from saltorch.fusion import fuse_maps
+from saltorch.filter import RESAMPLERS, ParticleFilter
+from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.learning import LearnableTracker, draw_noise, tracking_loss
 from saltorch.likelihood import BoxScorer
+from saltorch.protocol import StartBoxRequired
 
 PARAMETERS = {
     "fusion_logits",
@@ -23,6 +24,11 @@ PARAMETERS = {
     "log_histogram_gain",
     "log_motion_noise",
 }
+
+
+def twin(*overrides: str, alpha: float = 0.5) -> LearnableTracker:
+    """The twin of the default config with ``key=value`` overrides."""
+    return LearnableTracker(load_config(None, list(overrides)), alpha=alpha)
 
 
 def synthetic_clip(frames: int = 12, seed: int = 0):
@@ -40,16 +46,15 @@ def test_alpha_one_tracks_like_the_plain_filter_and_scorer():
     # with hard resampling the twin is the plain pieces: ParticleFilter + BoxScorer with fixed fusion weights,
     # the same generator, the estimate's histogram carried to the next frame
     maps, frames, truth = synthetic_clip(10)
-    boxes = LearnableTracker(num_particles=20, alpha=1.0)(maps, frames, truth[0], torch.Generator().manual_seed(3))
+    boxes = twin("tracker.particles=20", alpha=1.0)(maps, frames, truth[0], torch.Generator().manual_seed(3))
     fused = fuse_maps(maps, torch.tensor([0.3, 0.45, 0.25]))
-    gains = dict(a=40.0, b=10.0, beta1=5.0, beta2=60.0)
-    noise = torch.tensor([0.08, 0.08, 0.005, 0.005])
-    plain = ParticleFilter(truth[:1].float(), 20, noise, (48, 64), generator=torch.Generator().manual_seed(3))
+    config = load_config(None, ["tracker.particles=20"])
+    plain = ParticleFilter.from_config(config, truth[:1].float(), (48, 64), torch.Generator().manual_seed(3))
     box = truth[0].float()
-    histogram = BoxScorer(fused[:1], frames[:1], **gains).histograms(box.view(1, 1, 4).double())[:, 0]
+    histogram = BoxScorer(fused[:1], frames[:1]).histograms(box.view(1, 1, 4).double())[:, 0]
     expected = [box]
     for t in range(1, 10):
-        scorer = BoxScorer(fused[t : t + 1], frames[t : t + 1], **gains, previous_box=box.view(1, 4),
+        scorer = BoxScorer(fused[t : t + 1], frames[t : t + 1], previous_box=box.view(1, 4),
                            previous_histogram=histogram)
         box = plain.step(scorer)[0]
         histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
@@ -60,7 +65,7 @@ def test_alpha_one_tracks_like_the_plain_filter_and_scorer():
 
 def test_clip_loss_gradient_reaches_every_parameter():
     maps, frames, truth = synthetic_clip(10)
-    tracker = LearnableTracker(num_particles=24, alpha=0.5)
+    tracker = twin("tracker.particles=24", alpha=0.5)
     assert {name for name, _ in tracker.named_parameters()} == PARAMETERS
     for kind in ("iou", "center"):
         tracker.zero_grad()
@@ -78,7 +83,7 @@ def test_gradcheck_of_a_whole_track_in_every_parameter():
     generator = torch.Generator().manual_seed(0)
     frames = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
     maps = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
-    tracker = LearnableTracker(num_particles=8, soft_histograms=True)
+    tracker = twin("tracker.particles=8", "likelihood.soft_histograms=true")
     draws = draw_noise(3, 8, torch.Generator().manual_seed(1))
     tables = tracker.frame_tables(frames)
     assert tables[1].dtype == torch.float64
@@ -94,7 +99,7 @@ def test_gradcheck_of_a_whole_track_in_every_parameter():
 
 def test_adam_steps_lower_the_loss_and_move_weight_to_the_informative_map():
     maps, frames, truth = synthetic_clip(12)
-    tracker = LearnableTracker(num_particles=24, alpha=0.5)
+    tracker = twin("tracker.particles=24", alpha=0.5)
     draws = draw_noise(12, 24, torch.Generator().manual_seed(3))  # fixed: a deterministic objective
     optimiser = torch.optim.Adam(tracker.parameters(), lr=0.1)
     losses = []
@@ -115,7 +120,7 @@ def test_a_learned_map_trains_through_the_tracker():
     # item 5 with item 3: a map computed with grad joins the fused map, and the clip loss reaches its weights
     maps, frames, truth = synthetic_clip(8)
     learned = torch.nn.Sequential(torch.nn.Conv2d(3, 1, 3, padding=1), torch.nn.Sigmoid())
-    tracker = LearnableTracker(fusion_weights=[0.3, 0.45, 0.25, 0.25], num_particles=16)
+    tracker = twin("tracker.particles=16", "fusion.learned.module=torch.nn:Identity", "fusion.learned.weight=0.25")
     boxes = tracker(torch.cat([maps, learned(frames)], dim=1), frames, truth[0], torch.Generator().manual_seed(5))
     tracking_loss(boxes, truth).backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in learned.parameters())
@@ -123,7 +128,7 @@ def test_a_learned_map_trains_through_the_tracker():
 
 def test_frame_tables_built_once_give_the_same_track():
     maps, frames, truth = synthetic_clip(6)
-    tracker = LearnableTracker(num_particles=16)
+    tracker = twin("tracker.particles=16")
     draws = draw_noise(6, 16, torch.Generator().manual_seed(8))
     tables = tracker.frame_tables(frames)
     assert torch.equal(tracker(maps, frames, truth[0], draws=draws, tables=tables),
@@ -176,13 +181,13 @@ def test_config_round_trip_and_clipping():
 
 
 def test_bad_input():
-    with pytest.raises(ValueError, match="object_gain"):
-        LearnableTracker(object_gain=0.0)
-    with pytest.raises(ValueError, match="motion_noise"):
-        LearnableTracker(motion_noise=[0.1, 0.1, 0.0, 0.1])
+    with pytest.raises(ValueError, match="likelihood.object_gain"):
+        twin("likelihood.object_gain=0")
+    with pytest.raises(ValueError, match="tracker.motion_noise"):
+        twin("tracker.motion_noise=[0.1, 0.1, 0.0, 0.1]")
     with pytest.raises(ValueError, match="alpha"):
-        LearnableTracker(alpha=2.0)
-    tracker = LearnableTracker(num_particles=8)
+        twin(alpha=2.0)
+    tracker = twin("tracker.particles=8")
     maps, frames, truth = synthetic_clip(3)
     with pytest.raises(ValueError, match=r"maps: expected \(T, K=3"):
         tracker(maps[:, :2], frames, truth[0])
@@ -198,7 +203,7 @@ def test_bad_input():
 def test_compiled_step_gives_the_same_boxes():
     # inductor on CPU: 20 to 40 s to compile this step on 2 cores with a cold cache
     maps, frames, truth = synthetic_clip(6)
-    tracker = LearnableTracker(num_particles=16, alpha=0.5)
+    tracker = twin("tracker.particles=16", alpha=0.5)
     draws = draw_noise(6, 16, torch.Generator().manual_seed(6))
     with torch.no_grad():
         eager = tracker(maps, frames, truth[0], draws=draws)
@@ -212,9 +217,9 @@ def test_compiled_step_gives_the_same_boxes():
 def test_cuda_track_matches_cpu_without_host_synchronisation():
     maps, frames, truth = synthetic_clip(8)
     draws = draw_noise(8, 32, torch.Generator().manual_seed(7))
-    cpu_tracker = LearnableTracker(num_particles=32)
+    cpu_tracker = twin("tracker.particles=32")
     cpu = cpu_tracker(maps, frames, truth[0], draws=draws)
-    tracker = LearnableTracker(num_particles=32).cuda()
+    tracker = twin("tracker.particles=32").cuda()
     inputs = tracker.prepare(maps.cuda(), frames.cuda())
     walk, offsets = draws.walk.cuda(), draws.offsets.cuda()
     state = tracker.initial_state(inputs, truth[0].cuda(), walk[0])
@@ -223,7 +228,7 @@ def test_cuda_track_matches_cpu_without_host_synchronisation():
     torch.cuda.set_sync_debug_mode("error")  # any host synchronisation inside the steps raises
     try:
         for t in range(1, 8):
-            state, box = tracker.step(state, inputs.object_integral[t : t + 1], inputs.edge_integral[t : t + 1],
+            state, box = tracker.filter_step(state, inputs.object_integral[t : t + 1], inputs.edge_integral[t : t + 1],
                                       inputs.histogram_integral[t : t + 1], walk[t], offsets[t])
             boxes.append(box)
     finally:
@@ -232,3 +237,28 @@ def test_cuda_track_matches_cpu_without_host_synchronisation():
     assert cuda.device.type == "cuda" and torch.allclose(cuda.cpu(), cpu, atol=1e-3)
     tracking_loss(tracker(maps.cuda(), frames.cuda(), truth[0], draws=draws), truth.cuda()).backward()
     assert all(torch.isfinite(p.grad).all() for p in tracker.parameters())
+
+
+def test_the_twin_follows_the_tracker_protocol():
+    # streamed frame by frame from the config's seed, it is the batched twin fed the same draws and maps
+    clip = SyntheticClip("moving_object", seed=2, frames=6, size=(48, 64))
+    tracker = twin("tracker.particles=16", "seed=4", alpha=1.0)
+    result = tracker.run(clip)
+    assert result.boxes.shape == (6, 4) and result.phases[0] == "establishing"
+    assert set(result.phases[1:]) == {"following"}
+    maps = StaticSaliency.from_config(tracker.config).feature_maps(clip.batch()).double()
+    draws = draw_noise(6, 16, torch.Generator().manual_seed(4))
+    batched = tracker(maps, clip.batch().double(), clip.groundtruth[0], draws=draws)
+    assert torch.allclose(result.boxes.double(), batched, atol=1e-4)
+    assert (result.boxes[1:] != result.boxes[0]).any()
+    with pytest.raises(StartBoxRequired):
+        tracker.init(clip.frame(0))
+
+
+def test_the_twin_swaps_the_resampler_through_the_registry():
+    maps, frames, truth = synthetic_clip(6)
+    for name in RESAMPLERS:
+        tracker = twin("tracker.particles=16", f"tracker.resample={name}")
+        assert tracker.resampler is RESAMPLERS[name]
+        boxes = tracker(maps, frames, truth[0], torch.Generator().manual_seed(1))
+        assert torch.isfinite(boxes).all() and (boxes[1:] != boxes[0]).any(), name

@@ -3,11 +3,15 @@ import math
 import pytest
 import torch
 
+from saltorch.config import LikelihoodConfig
+from saltorch.errors import ConfigError
 from saltorch.features.histogram import chi_square_distance, integral_histogram, quantize_field
 from saltorch.features.integral import integral_image
 from saltorch.likelihood import (
     PARTICLE_WEIGHTS,
     BoxScorer,
+    RegionScorer,
+    ScoreTables,
     band_boxes,
     box_histograms,
     color_integral_histogram,
@@ -16,9 +20,16 @@ from saltorch.likelihood import (
     log_weights_exponential,
     log_weights_product,
     object_description,
+    particle_log_likelihood,
     spatial_coherence,
     temporal_coherence,
 )
+
+
+def likelihood(**keys) -> LikelihoodConfig:
+    """The likelihood section with the gains named as in the paper (a, b, beta1, beta2)."""
+    names = {"a": "object_gain", "b": "spatial_gain", "beta1": "displacement_gain", "beta2": "histogram_gain"}
+    return LikelihoodConfig(**{names.get(key, key): value for key, value in keys.items()})
 
 
 def test_object_description_eq12():
@@ -269,13 +280,13 @@ def test_box_scorer_soft_histograms_option():
     previous_box = torch.tensor([[4.0, 5.0, 10.0, 9.0]])
     particles = (previous_box.unsqueeze(1) + torch.randn(1, 20, 4, generator=generator)).double()
     hard_first = BoxScorer(saliency, frames)
-    assert not hard_first.soft_histograms  # the default stays the hard bins
+    assert not hard_first.config.soft_histograms  # the default stays the hard bins
     previous = hard_first.histograms(previous_box.unsqueeze(1))[:, 0].double()
     hard = BoxScorer(saliency, frames, previous_box=previous_box, previous_histogram=previous)
     assert torch.equal(hard.histogram_integral, color_integral_histogram(frames, 4, 2))
     colours = frames.double().requires_grad_(True)
-    soft = BoxScorer(saliency.double(), colours, beta1=5.0, beta2=20.0, previous_box=previous_box,
-                     previous_histogram=previous, soft_histograms=True)
+    soft = BoxScorer(saliency.double(), colours, likelihood(beta1=5.0, beta2=20.0, soft_histograms=True),
+                     previous_box=previous_box, previous_histogram=previous)
     assert torch.allclose(soft.histogram_integral, color_integral_histogram(colours, 4, 2, soft=True))
     chi2 = chi_square_distance(box_histograms(soft.histogram_integral, particles, stride=2), previous.unsqueeze(1))
     moved = displacement(particles, previous_box.double())
@@ -283,8 +294,8 @@ def test_box_scorer_soft_histograms_option():
     soft(particles).sum().backward()  # the chi2 term now reaches the colours (the Sobel edges do too)
     assert torch.isfinite(colours.grad).all() and colours.grad.abs().sum() > 0
     colours.grad = None
-    no_edges = BoxScorer(saliency.double(), colours, b=0.0, previous_box=previous_box, previous_histogram=previous,
-                         soft_histograms=True)
+    no_edges = BoxScorer(saliency.double(), colours, likelihood(b=0.0, soft_histograms=True),
+                         previous_box=previous_box, previous_histogram=previous)
     no_edges(particles).sum().backward()  # only the colour histograms left between the score and the colours
     assert colours.grad.abs().sum() > 0
 
@@ -299,10 +310,10 @@ def test_likelihood_terms_on_cuda_match_cpu():
     for soft in (False, True):
         results = []
         for device in ("cpu", "cuda"):
-            first = BoxScorer(saliency.to(device), frames.to(device), soft_histograms=soft)
+            first = BoxScorer(saliency.to(device), frames.to(device), likelihood(soft_histograms=soft))
             previous = first.histograms(previous_box.to(device).unsqueeze(1))[:, 0]
-            scorer = BoxScorer(saliency.to(device), frames.to(device), previous_box=previous_box.to(device),
-                               previous_histogram=previous, soft_histograms=soft)
+            scorer = BoxScorer(saliency.to(device), frames.to(device), likelihood(soft_histograms=soft),
+                               previous_box=previous_box.to(device), previous_histogram=previous)
             results.append(scorer(boxes.to(device)))
         assert results[1].device.type == "cuda" and torch.allclose(results[1].cpu(), results[0], atol=1e-4)
 
@@ -414,8 +425,8 @@ def test_no_nan_for_degenerate_boxes():
     assert torch.isfinite(temporal_coherence(boxes, previous_box, histograms, histograms[:, 0], 1.0, 1.0)).all()
     previous = BoxScorer(frames[:, :1], frames).histograms(torch.tensor([[[3.0, 3.0, 8.0, 8.0]]]))[:, 0]
     for form in PARTICLE_WEIGHTS:
-        scorer = BoxScorer(frames[:, :1], frames, form=form, previous_box=torch.tensor([[3.0, 3.0, 8.0, 8.0]]),
-                           previous_histogram=previous)
+        scorer = BoxScorer(frames[:, :1], frames, likelihood(form=form),
+                           previous_box=torch.tensor([[3.0, 3.0, 8.0, 8.0]]), previous_histogram=previous)
         assert torch.isfinite(scorer(boxes)).all(), form
 
 
@@ -428,8 +439,8 @@ def test_box_scorer_combines_the_terms():
     first = BoxScorer(saliency, frames)
     previous_histogram = first.histograms(previous_box.unsqueeze(1))[:, 0]
     assert previous_histogram.shape == (2, 64)
-    scorer = BoxScorer(saliency, frames, a=3.0, b=4.0, beta1=1.5, beta2=2.5, band=1.5,
-                       previous_box=previous_box, previous_histogram=previous_histogram)
+    settings = likelihood(a=3.0, b=4.0, beta1=1.5, beta2=2.5, band=1.5)
+    scorer = BoxScorer(saliency, frames, settings, previous_box=previous_box, previous_histogram=previous_histogram)
     scores = scorer(particles)
     assert scores.shape == (2, 50) and scores.dtype == torch.float64
     f = object_description(integral_image(saliency**2), particles)
@@ -438,27 +449,32 @@ def test_box_scorer_combines_the_terms():
     tc = temporal_coherence(particles, previous_box, hist, previous_histogram, 1.5, 2.5)
     assert torch.allclose(scores, 3.0 * f + 4.0 * sc - tc.double(), atol=1e-5)
     # frame by frame, the same as a batch of one
-    alone = BoxScorer(saliency[1:], frames[1:], a=3.0, b=4.0, beta1=1.5, beta2=2.5, band=1.5,
-                      previous_box=previous_box[1:], previous_histogram=previous_histogram[1:])
+    alone = BoxScorer(saliency[1:], frames[1:], settings, previous_box=previous_box[1:],
+                      previous_histogram=previous_histogram[1:])
     assert torch.allclose(alone(particles[1:]), scores[1:], atol=1e-5)
-    product = BoxScorer(saliency, frames, form="product", band=1.5, beta1=1.5, beta2=2.5, a=1.0, b=1.0,
+    product = BoxScorer(saliency, frames, likelihood(form="product", band=1.5, beta1=1.5, beta2=2.5, a=1.0, b=1.0),
                         previous_box=previous_box, previous_histogram=previous_histogram)
     assert torch.allclose(product(particles), log_weights_product(f, sc, tc.double()), atol=1e-5)
+    # the one score: tensor gains (the differentiable twin's) give what the numbers give
+    tables = ScoreTables(scorer.object_integral, scorer.edge_integral, scorer.histogram_integral)
+    gains = {"a": torch.tensor(3.0), "b": torch.tensor(4.0), "beta1": torch.tensor(1.5), "beta2": torch.tensor(2.5)}
+    learned = particle_log_likelihood(tables, particles, settings, previous_box.double(), previous_histogram, gains)
+    assert torch.allclose(learned, scores, atol=1e-9)
 
 
 def test_box_scorer_leaves_out_terms_it_cannot_compute():
     frames = torch.rand(1, 3, 20, 20, generator=torch.Generator().manual_seed(8))
     saliency = torch.rand(1, 1, 20, 20, generator=torch.Generator().manual_seed(9))
     particles = torch.tensor([[[2.0, 3.0, 8.0, 9.0], [5.0, 5.0, 10.0, 6.0]]])
-    only_f = BoxScorer(saliency, a=2.0, b=0.0)  # no frames needed: no edges, no previous box
+    only_f = BoxScorer(saliency, config=likelihood(a=2.0, b=0.0))  # no frames needed: no edges, no previous box
     assert torch.allclose(only_f(particles), 2.0 * object_description(integral_image(saliency**2), particles))
     assert only_f.edge_integral is None and only_f._histogram_integral is None
-    terms = BoxScorer(saliency, frames, previous_box=particles[:, 0], beta2=0.0).terms(particles)
+    terms = BoxScorer(saliency, frames, likelihood(beta2=0.0), previous_box=particles[:, 0]).terms(particles)
     assert terms["temporal"][0, 0] == 0.0 and terms["temporal"][0, 1] > 0
     with pytest.raises(ValueError, match="frames"):
         BoxScorer(saliency)  # b != 0 needs the edges
-    with pytest.raises(ValueError, match="form"):
-        BoxScorer(saliency, frames, form="sum")
+    with pytest.raises(ConfigError, match="likelihood.form: got 'sum', allowed: one of 'exponential', 'product'"):
+        BoxScorer(saliency, frames, likelihood(form="sum"))
     with pytest.raises(ValueError, match="previous_histogram"):
         BoxScorer(saliency, frames, previous_box=particles[:, 0], previous_histogram=torch.full((1, 27), 1 / 27))
     with pytest.raises(ValueError, match="particles"):
@@ -491,3 +507,21 @@ def test_input_errors():
         color_integral_histogram(torch.rand(1, 3, 4, 4), stride=0)
     with pytest.raises(ValueError, match="histogram_integral"):
         box_histograms(torch.zeros(1, 8, 5), torch.zeros(1, 2, 4))
+
+
+def test_region_scorer_equals_the_whole_frame_scorer():
+    generator = torch.Generator().manual_seed(0)
+    frames = torch.rand(1, 3, 60, 80, generator=generator)
+    saliency = torch.rand(1, 1, 60, 80, generator=generator)
+    previous = torch.tensor([30.0, 20.0, 16.0, 12.0])
+    history = torch.full((1, 64), 1 / 64)
+    whole = BoxScorer(saliency, frames, previous_box=previous.view(1, 4), previous_histogram=history)
+    region = RegionScorer(saliency, frames, previous_box=previous, previous_histogram=history)
+    near = previous + torch.randn(1, 50, 4, generator=generator) * torch.tensor([3.0, 3.0, 1.0, 1.0])
+    assert torch.allclose(region(near), whole(near), atol=1e-6)
+    assert region._region[2] - region._region[0] < 80  # built on a part of the frame
+    # boxes at the frame's edge and far from the first ones: the region grows to hold them
+    far = torch.tensor([[[-4.0, 50.0, 10.0, 12.0], [70.0, -3.0, 12.0, 8.0]]])
+    assert torch.allclose(region(far), whole(far), atol=1e-6)
+    assert torch.allclose(region.histograms(near), whole.histograms(near), atol=1e-6)
+    assert torch.allclose(region.object_scores(far), object_description(whole.object_integral, far), atol=1e-9)

@@ -4,8 +4,10 @@ import torch
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip, open_clip
 from saltorch.errors import ConfigError
+from saltorch.filter import RESAMPLERS
 from saltorch.metrics import iou, success_auc
-from saltorch.tracker import ESTABLISHING, FOLLOWING, SEARCHING, SalientTracker
+from saltorch.attention import ESTABLISHING, FOLLOWING, SEARCHING
+from saltorch.tracker import SalientTracker
 
 
 def config(*overrides: str):
@@ -62,7 +64,7 @@ def test_same_seed_same_track_other_seed_other_track(moving_clip):
     assert not torch.equal(first, SalientTracker(config("seed=6")).run(moving_clip).boxes)
 
 
-@pytest.mark.parametrize("resample", ["multinomial", "stratified", "residual"])
+@pytest.mark.parametrize("resample", sorted(set(RESAMPLERS) - {"systematic"}))
 def test_every_resampler_tracks(moving_clip, resample):
     result = SalientTracker(config(f"tracker.resample={resample}", "tracker.estimate=best", STATIC)).run(moving_clip)
     assert success_auc(result.boxes, moving_clip.groundtruth) > 0.5
@@ -147,31 +149,6 @@ def test_real_clip_reaches_its_measured_auc(shared_data):
     clip = open_clip(str(shared_data / "tracking" / "RedTeam"))
     result = SalientTracker(config()).run(clip.slice(0, 150))
     assert success_auc(result.boxes, clip.groundtruth[:150]) > 0.6
-
-
-def test_region_scorer_equals_the_whole_frame_scorer():
-    from saltorch.likelihood import BoxScorer, RegionScorer, edge_map, object_description
-
-    generator = torch.Generator().manual_seed(0)
-    frames = torch.rand(1, 3, 60, 80, generator=generator)
-    saliency = torch.rand(1, 1, 60, 80, generator=generator)
-    previous = torch.tensor([30.0, 20.0, 16.0, 12.0])
-    history = torch.full((1, 64), 1 / 64)
-    settings = dict(previous_histogram=history, histogram_stride=2)
-    whole = BoxScorer(saliency, frames, previous_box=previous.view(1, 4), **settings)
-
-    def build(crop, crop_frames, edges, shifted):
-        return BoxScorer(crop, crop_frames, edges=edges, previous_box=shifted.view(1, 4), **settings)
-
-    region = RegionScorer(build, saliency, frames, previous, margin=6.0, stride=2, edges=edge_map(frames))
-    near = previous + torch.randn(1, 50, 4, generator=generator) * torch.tensor([3.0, 3.0, 1.0, 1.0])
-    assert torch.allclose(region(near), whole(near), atol=1e-6)
-    assert region._region[2] - region._region[0] < 80  # built on a part of the frame
-    # boxes at the frame's edge and far from the first ones: the region grows to hold them
-    far = torch.tensor([[[-4.0, 50.0, 10.0, 12.0], [70.0, -3.0, 12.0, 8.0]]])
-    assert torch.allclose(region(far), whole(far), atol=1e-6)
-    assert torch.allclose(region.histograms(near), whole.histograms(near), atol=1e-6)
-    assert torch.allclose(region.object_scores(far), object_description(whole.object_integral, far), atol=1e-9)
 
 
 def test_a_learned_map_joins_the_tracker_fusion(tmp_path, moving_clip):
