@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch.utils.benchmark import Timer
 
+from saltorch.config import TrackerConfig
 from saltorch.filter import ParticleFilter
 from saltorch.likelihood import (
     BoxScorer,
@@ -104,7 +105,7 @@ def main() -> None:
     arguments = dict(previous_box=previous_box, previous_histogram=previous_histogram)
     build = median_ms("BoxScorer(saliency, frame, **arguments)", t, BoxScorer=BoxScorer, saliency=saliency,
                       frame=frame, arguments=arguments)
-    print(f"| all of BoxScorer's defaults (F^2, Sobel, 4^3 bins at stride 2) | | {build:.2f} |")
+    print(f"| all of BoxScorer's defaults (the default config: F^2, Sobel, 4^3 bins at stride 2) | | {build:.2f} |")
 
     scorer = BoxScorer(saliency, frame, **arguments)
     print("\n## per frame, scoring N particles (ms)\n")
@@ -121,10 +122,11 @@ def main() -> None:
         sc_ms = median_ms("spatial_coherence(s.edge_integral, p)", t, spatial_coherence=spatial_coherence,
                           s=scorer, p=particles)
         h_ms = median_ms("s.histograms(p)", t, s=scorer, p=particles)
-        tc_ms = median_ms("temporal_coherence(p, b, h, ph, 5.0, 20.0)", t, temporal_coherence=temporal_coherence,
-                          p=particles, b=previous_box, h=hists, ph=previous_histogram)
+        tc_ms = median_ms("temporal_coherence(p, b, h, ph, c.displacement_gain, c.histogram_gain)", t,
+                          temporal_coherence=temporal_coherence, p=particles, b=previous_box, h=hists,
+                          ph=previous_histogram, c=scorer.config)
         all_ms = median_ms("s(p)", t, s=scorer, p=particles)
-        pf = ParticleFilter(previous_box, n, torch.tensor([0.08, 0.08, 0.005, 0.005]), (height, width),
+        pf = ParticleFilter(previous_box, (height, width), TrackerConfig(particles=n),
                             generator=torch.Generator().manual_seed(0))
         step_ms = median_ms("pf.step(s)", t, pf=pf, s=scorer)
         total = step_ms + build

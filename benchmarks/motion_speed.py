@@ -7,7 +7,7 @@ Speed (default): 320x240 frames (David, or a synthetic clip when ../shared/data 
 points per frame, batch 1 and batch 8: the dense motion field (:func:`saltorch.features.flow.motion_field`:
 points, Lucas-Kanade with the torch or the OpenCV backend, splat) per frame pair; each motion feature map of
 :data:`saltorch.fusion.MOTION_FEATURES` and all of them together (:meth:`MotionSaliency.feature_maps`) on those
-fields, with the default :class:`MotionFeatureSettings`; the selection statistics and the saliency-ratio weights.
+fields, with the default config's ``flow`` and ``features.motion`` sections; the selection statistics and the saliency-ratio weights.
 The cases run interleaved, round after round, so that a change in machine load hits all of them alike; each
 figure is the median over rounds in ms per frame (pair), the minimum beside it. The load average is printed
 before and after. The team target: all motion maps together under 25 ms per 320x240 frame at batch 1.
@@ -35,7 +35,6 @@ from saltorch.fusion import (
     DEFAULT_WHOLE_THRESHOLD,
     MOTION,
     MOTION_FEATURES,
-    MotionFeatureSettings,
     MotionSaliency,
     frame_difference_motion,
     saliency_ratio_weights,
@@ -60,10 +59,10 @@ def rgb_frames(count: int) -> torch.Tensor:
 def speed(args: argparse.Namespace) -> None:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
-    settings = MotionFeatureSettings()
     video = rgb_frames(8)
     prev, next = video[:-1], video[1:]
-    saliency = MotionSaliency(settings)
+    saliency = MotionSaliency()  # what configs/default.yaml runs
+    settings = (saliency.flow, saliency.motion)
     grey_prev, grey_next = (0.299 * f[:, :1] + 0.587 * f[:, 1:2] + 0.114 * f[:, 2:] for f in (prev, next))
     fields = saliency.motion_field(prev, next)
     boxes = torch.tensor([[120.0, 60.0, 60.0, 90.0]]).repeat(8, 1)

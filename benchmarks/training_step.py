@@ -8,7 +8,7 @@ On a synthetic 320x240 clip (``moving_object``; its static feature maps computed
 * training step: :class:`saltorch.learning.LearnableTracker` forward over the clip plus the backward of
   :func:`~saltorch.learning.tracking_loss`, with the frame tables (edges, colour integral histograms) built
   inside the step and, as ``experiments/learn_weights.py`` does, built once beforehand;
-* the per-frame filter step (:meth:`LearnableTracker.step`, no grad) eager and through ``torch.compile``
+* the per-frame filter step (:meth:`LearnableTracker.filter_step`, no grad) eager and through ``torch.compile``
   (median of torch.utils.benchmark's blocked_autorange), with the compile time and the largest box difference
   between the two tracks;
 * the training step with the compiled per-frame step (forward and backward compiled), unless
@@ -80,7 +80,7 @@ def main() -> None:
         state = tracker.initial_state(inputs, truth[0], draws.walk[0])
         frame = (inputs.object_integral[1:2], inputs.edge_integral[1:2], inputs.histogram_integral[1:2],
                  draws.walk[1], draws.offsets[1])
-        eager_ms = Timer("step(state, *frame)", globals=dict(step=tracker.step, state=state, frame=frame)
+        eager_ms = Timer("step(state, *frame)", globals=dict(step=tracker.filter_step, state=state, frame=frame)
                          ).blocked_autorange(min_run_time=2.0).median * 1000
         eager_boxes = tracker(maps, frames, truth[0], draws=draws, tables=tables)
         started = time.perf_counter()
