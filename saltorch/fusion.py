@@ -271,10 +271,11 @@ class StaticSaliency(torch.nn.Module):
                 prepared[key] = feature.prepare(frames)
             maps.append(feature.finish(prepared[key], size))
         if self.learned_map is not None:
-            maps.append(self._learned(frames))
+            maps.append(self.learned_feature(frames))
         return torch.cat(maps, dim=1)
 
-    def _learned(self, frames: torch.Tensor) -> torch.Tensor:
+    def learned_feature(self, frames: torch.Tensor) -> torch.Tensor:
+        """``(B, 1, H, W)``: the learned map of frames ``(B, 3, H, W)`` (``fusion.learned``), checked."""
         learned = self.learned_map(frames)
         expected = (frames.shape[0], 1, *frames.shape[-2:])
         if not isinstance(learned, torch.Tensor) or tuple(learned.shape) != expected:

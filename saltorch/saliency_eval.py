@@ -32,13 +32,14 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from saltorch.config import Config, load_config
-from saltorch.detection import detect_salient_object, salient_box
+from saltorch.detection import SalientObjectDetector, salient_box
 from saltorch.errors import SaltorchError
-from saltorch.fusion import StaticSaliency, fuse_maps
+from saltorch.fusion import STATIC_FEATURES, StaticSaliency, fuse_maps
 from saltorch.metrics import box_pixel_scores, max_f_measure, mean_absolute_error, roc_auc
 from saltorch.outputs import write_text
 
-FEATURE_MAPS = ("contrast", "center_surround", "distribution_segmentation", "distribution_gmm")
+# every static feature of the registry; "distribution" names the configured method's, which has a row of its own
+FEATURE_MAPS = tuple(name for name in STATIC_FEATURES if name != "distribution")
 ALL_MAPS = FEATURE_MAPS + ("fused", "crf", "opencv_spectral_residual")
 SCORES = ("mae", "max_f", "roc_auc")
 BOX_SCORES = ("box_precision", "box_recall", "box_f")
@@ -91,20 +92,33 @@ def mask_box(mask: np.ndarray) -> torch.Tensor:
 
 
 class SaliencyEvaluator:
-    """Computes every map of :data:`ALL_MAPS` for one image, at a working size, back at the image's size."""
+    """Computes every map of :data:`ALL_MAPS` for one image, at a working size, back at the image's size.
+
+    ``fused`` and ``crf`` are the tracker's own: :meth:`StaticSaliency.from_config
+    <saltorch.fusion.StaticSaliency.from_config>` (``fusion.features`` with ``fusion.weights``, and
+    ``fusion.learned`` when it names a module, whose map then gets a row of its own under its name) and the
+    :class:`~saltorch.detection.SalientObjectDetector` of the ``detection`` section.
+    """
 
     def __init__(self, config: Config, max_side: int | None = 320, maps: Sequence[str] = ALL_MAPS) -> None:
         unknown = sorted(set(maps) - set(ALL_MAPS))
         if unknown:
             raise EvalError(f"maps: unknown {unknown}, known: {', '.join(ALL_MAPS)}")
         self.config, self.max_side, self.maps = config, max_side, list(maps)
-        method = config.features.distribution.method
-        # fusion names "distribution" after the configured method; the table shows both methods apart
-        self.fusion_names = [f"distribution_{method}" if n == "distribution" else n for n in config.fusion.features]
-        needed = [n for n in FEATURE_MAPS if n in self.maps or n in self.fusion_names and {"fused", "crf"} & set(self.maps)]
-        self.saliency = StaticSaliency(config.features, needed, [1.0] * len(needed)) if needed else None
+        self.fusion: StaticSaliency | None = None
+        self.rows: dict[str, str] = {}  # the fusion's feature name -> the row its map is scored on
+        if {"fused", "crf"} & set(self.maps):
+            self.fusion = StaticSaliency.from_config(config)
+            method = config.features.distribution.method
+            self.rows = {n: f"distribution_{method}" if n == "distribution" else n for n in self.fusion.names}
+            if self.fusion.learned_map is not None:
+                self.maps.insert(len([m for m in self.maps if m in FEATURE_MAPS]), self.fusion.names[-1])
+        extra = [n for n in FEATURE_MAPS if n in self.maps and n not in self.rows.values()]
+        self.extra = StaticSaliency(config.features, extra, [1.0] * len(extra)) if extra else None
+        self.detector = SalientObjectDetector(config.detection)
         self.spectral_residual = cv2.saliency.StaticSaliencySpectralResidual_create()
 
+    @torch.no_grad()
     def __call__(self, image: np.ndarray) -> tuple[dict[str, torch.Tensor], torch.Tensor | None, dict[str, float]]:
         """Maps ``{name: (H, W) float in [0, 1]}`` at the image's size, the detected box (image pixels) and the
         milliseconds each map took."""
@@ -117,33 +131,34 @@ class SaliencyEvaluator:
         frame = torch.from_numpy(working).permute(2, 0, 1).float().div(255)[None]
         out: dict[str, torch.Tensor] = {}
         millis: dict[str, float] = {}
-        features: dict[str, torch.Tensor] = {}
-        if self.saliency is not None:
-            for name, operator in self.saliency.operators.items():
-                started = time.perf_counter()
-                features[name] = operator(frame)
-                millis[name] = (time.perf_counter() - started) * 1000
-        out.update({name: features[name] for name in FEATURE_MAPS if name in self.maps})
-        box = None
-        if {"fused", "crf"} & set(self.maps):
-            stack = torch.cat([features[name] for name in self.fusion_names], dim=1)
+
+        def timed(name: str, compute) -> torch.Tensor:
             started = time.perf_counter()
-            fused = fuse_maps(stack, torch.tensor(self.config.fusion.weights))
-            millis["fused"] = (time.perf_counter() - started) * 1000
+            value = compute()
+            millis[name] = (time.perf_counter() - started) * 1000
+            return value
+
+        for stage, rows in ((self.extra, None), (self.fusion, self.rows)):
+            if stage is None:
+                continue
+            for name, operator in stage.operators.items():
+                row = name if rows is None else rows[name]
+                out[row] = timed(row, lambda op=operator: op(frame))
+            if stage.learned_map is not None:
+                name = stage.names[-1]
+                out[name] = timed(name, lambda: stage.learned_feature(frame))
+        box = None
+        if self.fusion is not None:
+            stack = torch.cat([out[self.rows.get(name, name)] for name in self.fusion.names], dim=1)
+            weights = self.fusion.weights
+            fused = timed("fused", lambda: fuse_maps(stack, weights))
             if "fused" in self.maps:
                 out["fused"] = fused
             if "crf" in self.maps:
-                detection = self.config.detection
-                started = time.perf_counter()
-                mask, boxes = detect_salient_object(
-                    stack, frame, self.config.fusion.weights, solver=detection.solver,
-                    pairwise_weight=detection.pairwise_weight, box_fraction=detection.box_fraction,
-                    iterations=detection.iterations, temperature=detection.temperature,
-                    unit_peak=detection.unit_peak,
-                )
-                millis["crf"] = (time.perf_counter() - started) * 1000
+                mask, boxes = timed("crf", lambda: self.detector(stack, frame, weights))
                 out["crf"] = mask.float()
                 box = boxes[0].double() / scale
+        out = {name: value for name, value in out.items() if name in self.maps}
         if "opencv_spectral_residual" in self.maps:
             started = time.perf_counter()
             ok, residual = self.spectral_residual.computeSaliency(cv2.cvtColor(working, cv2.COLOR_RGB2BGR))

@@ -5,6 +5,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import torch
 
 from saltorch.saliency_eval import ALL_MAPS, main
 
@@ -79,3 +80,32 @@ def test_real_images_beat_spectral_residual(tmp_path, shared_data):
     table = read_table(out / "table.csv")
     assert float(table["fused"]["max_f"]) > float(table["opencv_spectral_residual"]["max_f"])
     assert 0 <= float(table["crf"]["box_f"]) <= 1
+
+
+class CornerMap(torch.nn.Module):
+    """A learned map that is always wrong: the frame's top-left quarter (the ellipses lie elsewhere)."""
+
+    def forward(self, frames):
+        out = torch.zeros(frames.shape[0], 1, *frames.shape[-2:])
+        out[..., : frames.shape[-2] // 2, : frames.shape[-1] // 3] = 1.0
+        return out
+
+
+def test_learned_map_config_scores_the_fused_map_with_the_learned_map_in_it(tmp_path, blob_images):
+    images, masks = blob_images(tmp_path)
+    config = Path(__file__).resolve().parents[1] / "configs" / "learned_map.yaml"
+    base = ["--images", str(images), "--masks", str(masks), "--quiet", "--save-maps"]
+    assert main(base + ["--out", str(tmp_path / "plain")]) == 0
+    assert main(base + ["--out", str(tmp_path / "learned"), "--config", str(config),
+                        f"fusion.learned.module={__name__}:CornerMap", "fusion.learned.checkpoint=null",
+                        "fusion.learned.weight=1.0"]) == 0
+    plain, learned = read_table(tmp_path / "plain" / "table.csv"), read_table(tmp_path / "learned" / "table.csv")
+    assert "learned" in learned and "learned" not in plain  # the learned map is scored on a row of its own
+    assert float(learned["fused"]["max_f"]) < float(plain["fused"]["max_f"]) - 0.05  # the wrong map pulls it down
+    # the fused map is the tracker's: the four maps with weights 0.3 / 0.45 / 0.25 / 1.0, renormalised
+    names = ("contrast", "center_surround", "distribution_segmentation", "learned")
+    maps = {name: cv2.imread(str(tmp_path / "learned" / "maps" / name / "0000.png"), cv2.IMREAD_UNCHANGED) / 255.0
+            for name in names + ("fused",)}
+    weighted = sum(w * maps[n] for n, w in zip(names, (0.3, 0.45, 0.25, 1.0)))
+    expected = (weighted - weighted.min()) / (weighted.max() - weighted.min())
+    assert np.abs(maps["fused"] - expected).mean() < 0.01  # 8-bit rounding of the saved maps
