@@ -1,11 +1,24 @@
 """Timing shared by the benchmark scripts: cases run interleaved, round after round, so that a change in the
-machine's load hits all of them alike."""
+machine's load hits all of them alike; and the ``--threads`` option of the scripts that take no other."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import time
 from collections.abc import Callable
+
+import torch
+
+
+def parse_threads(description: str) -> int:
+    """Parse a benchmark's command line, whose only option is ``--threads`` (default: torch's count), set
+    torch's intra-op threads to it and return it."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    threads = parser.parse_args().threads
+    torch.set_num_threads(threads)
+    return threads
 
 
 def interleaved_times(

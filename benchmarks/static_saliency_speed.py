@@ -10,7 +10,6 @@ benchmarks/distribution_choices.py.
 
 from __future__ import annotations
 
-import argparse
 import platform
 
 import cv2
@@ -22,6 +21,7 @@ from saltorch.data import SyntheticClip
 from saltorch.detection import detect_salient_object
 from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.experiment import ECSSD
+from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
 
 SHARED = ECSSD / "images"
 FEATURES = ("contrast", "center_surround", "distribution_segmentation", "distribution_gmm")
@@ -41,11 +41,8 @@ def median_ms(function, *args) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    print(f"# {platform.machine()}, {args.threads} torch threads, torch {torch.__version__}, defaults of saltorch.config")
+    threads = parse_threads(__doc__.splitlines()[0])
+    print(f"# {platform.machine()}, {threads} torch threads, torch {torch.__version__}, defaults of saltorch.config")
     config = Config()
     model = StaticSaliency(config.features, list(FEATURES), [1.0] * len(FEATURES))
     fusion = StaticSaliency(config.features, config.fusion.features, config.fusion.weights)

@@ -10,7 +10,6 @@ processes share the cores.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import statistics
 import time
@@ -22,6 +21,7 @@ from saltorch.config import load_config
 from saltorch.data import SyntheticClip, open_clip
 from saltorch.tracker import SalientTracker
 from saltorch.experiment import TRACKING_CLIPS
+from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
 
 
 DAVID = TRACKING_CLIPS / "David"
@@ -48,11 +48,8 @@ def median_ms(stmt: str, **globals_) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    print(f"# {platform.processor() or platform.machine()}, {args.threads} torch threads, torch {torch.__version__}")
+    threads = parse_threads(__doc__.splitlines()[0])
+    print(f"# {platform.processor() or platform.machine()}, {threads} torch threads, torch {torch.__version__}")
     tracker = SalientTracker(load_config(None))
     print("\n| stage | size | batch | ms per frame |\n|---|---|---|---|")
     for height, width in [(240, 320), (480, 640)]:

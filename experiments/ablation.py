@@ -25,15 +25,19 @@ import io
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import TrackerSpec, evaluate_trackers, tracker_means  # noqa: E402
-from saltorch.experiment import RESUMES, command, experiment_parser, left_out_notes, publish_experiment  # noqa: E402
-from saltorch.viz import save_figure  # noqa: E402
+from saltorch.errors import SaltorchError
+from saltorch.evaluate import TrackerSpec, evaluate_trackers, tracker_means
+from saltorch.experiment import (
+    RESUMES,
+    command,
+    experiment_parser,
+    left_out_notes,
+    markdown_table,
+    publish_experiment,
+    save_experiment_figure,
+    scored_note,
+)
+from saltorch.viz import plt
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
@@ -107,12 +111,10 @@ def table_csv(table: list[dict]) -> str:
 def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
     clips = max((e["clips"] for e in table), default=0)
     cut = f", first {max_frames} frames" if max_frames else ""
-    lines = [f"Mean over {clips} clips{cut}, from the first ground-truth box.", "",
-             "| variant | what changes | mean AUC | AUC vs full | mean precision@20 |", "|---|---|---|---|---|"]
-    for e in table:
-        note = f" [{e['clips_scored']} of {e['clips']} clips]" if e["clips_scored"] < e["clips"] else ""
-        lines.append(f"| {e['variant']}{note} | {e['change']} | {_number(e['auc'], 3)} | "
-                     f"{_number(e['auc_change'], 3, sign=True)} | {_number(e['precision_20'], 3)} |")
+    lines = [f"Mean over {clips} clips{cut}, from the first ground-truth box.", ""]
+    lines += markdown_table(["variant", "what changes", "mean AUC", "AUC vs full", "mean precision@20"], (
+        [e["variant"] + scored_note(e), e["change"], _number(e["auc"], 3), _number(e["auc_change"], 3, sign=True),
+         _number(e["precision_20"], 3)] for e in table))
     lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
@@ -135,8 +137,7 @@ def plot(path: Path, table: list[dict]) -> None:
     axis.set(xlim=(0, 1), xlabel="score", title="ablation (dashed: full's AUC)")
     axis.grid(axis="x", alpha=0.3)
     axis.legend(fontsize=7, loc="lower right")
-    figure.tight_layout()
-    save_figure(figure, path, dpi=80)
+    save_experiment_figure(figure, path)
 
 
 def build_parser():

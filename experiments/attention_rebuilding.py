@@ -34,21 +34,24 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import torch
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from saltorch.data import SyntheticClip, open_clip, read_groundtruth  # noqa: E402
-from saltorch.data.transforms import splice_clips, write_clip  # noqa: E402
-from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise  # noqa: E402
-from saltorch.experiment import RESUMES_CLIPS, at_least, command, experiment_parser, publish_experiment  # noqa: E402
-from saltorch.metrics import iou  # noqa: E402
-from saltorch.viz import save_figure  # noqa: E402
+from saltorch.data import SyntheticClip, open_clip, read_groundtruth
+from saltorch.data.transforms import splice_clips, write_clip
+from saltorch.errors import SaltorchError
+from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise
+from saltorch.experiment import (
+    RESUMES_CLIPS,
+    at_least,
+    command,
+    experiment_parser,
+    publish_experiment,
+    save_experiment_figure,
+)
+from saltorch.metrics import iou
+from saltorch.viz import plt
 
 TRACKERS = "saltorch,csrt"
 HOLD_FRAMES = 3
@@ -253,8 +256,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         plot_example(axis, entry)
         if row == len(examples) - 1:
             axis.set_xlabel("frame")
-    figure.tight_layout()
-    save_figure(figure, path, dpi=80)
+    save_experiment_figure(figure, path)
 
 
 def build_parser() -> argparse.ArgumentParser:

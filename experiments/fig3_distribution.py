@@ -16,14 +16,10 @@ import csv
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from saltorch.config import load_config  # noqa: E402
-from saltorch.experiment import ECSSD, add_arguments, command  # noqa: E402
-from saltorch.saliency_eval import evaluate_folder  # noqa: E402
+from saltorch.config import load_config
+from saltorch.experiment import ECSSD, add_arguments, command
+from saltorch.saliency_eval import evaluate_folder
+from saltorch.viz import plt
 
 MAPS = ("distribution_segmentation", "distribution_gmm")
 

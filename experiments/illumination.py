@@ -24,25 +24,22 @@ import io
 import sys
 from pathlib import Path
 
-import matplotlib
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from saltorch.data import open_clip  # noqa: E402
-from saltorch.data.transforms import illumination_ramp_clip, write_clip  # noqa: E402
-from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise  # noqa: E402
-from saltorch.experiment import (  # noqa: E402
+from saltorch.data import open_clip
+from saltorch.data.transforms import illumination_ramp_clip, write_clip
+from saltorch.errors import SaltorchError
+from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise
+from saltorch.experiment import (
     RESUMES_CLIPS,
     at_least,
     command,
     experiment_parser,
     left_out_notes,
     publish_experiment,
+    save_experiment_figure,
 )
-from saltorch.viz import save_figure  # noqa: E402
+from saltorch.viz import plt
 
 TRACKERS = "saltorch,meanshift,kcf"
 GAINS = "1,0.6,0.35,0.2"
@@ -157,8 +154,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         axis.set(xlabel=f"{kind} on the last frame", ylabel="mean success AUC", title=KIND_TITLES[kind], ylim=(0, 1))
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
-    figure.tight_layout()
-    save_figure(figure, path, dpi=80)
+    save_experiment_figure(figure, path)
 
 
 def build_parser():

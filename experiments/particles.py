@@ -24,23 +24,21 @@ import statistics
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import find_clips, plan_jobs, run_job_groups  # noqa: E402
-from saltorch.experiment import (  # noqa: E402
+from saltorch.errors import SaltorchError
+from saltorch.evaluate import find_clips, plan_jobs, run_job_groups
+from saltorch.experiment import (
     RESUMES,
     at_least,
     command,
     experiment_parser,
     left_out_notes,
+    markdown_table,
     publish_experiment,
+    save_experiment_figure,
+    scored_note,
 )
-from saltorch.trackers import SALTORCH  # noqa: E402
-from saltorch.viz import save_figure  # noqa: E402
+from saltorch.trackers import SALTORCH
+from saltorch.viz import plt
 
 PARTICLES = "10,30,100,300,1000,3000,10000"
 
@@ -91,12 +89,10 @@ def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
     clips = max((e["clips"] for e in table), default=0)
     cut = f", first {max_frames} frames" if max_frames else ""
     lines = [f"saltorch with N particles on {clips} clips{cut}, from the first ground-truth box; ms per frame: the "
-             "median over clips of the mean per frame (one torch thread per worker).", "",
-             "| particles | mean AUC | mean precision@20 | ms per frame |", "|---|---|---|---|"]
-    for e in table:
-        note = f" [{e['clips_scored']} of {e['clips']} clips]" if e["clips_scored"] < e["clips"] else ""
-        lines.append(f"| {e['particles']}{note} | {_number(e['auc'], 3)} | {_number(e['precision_20'], 3)} "
-                     f"| {_number(e['ms_per_frame'], 1)} |")
+             "median over clips of the mean per frame (one torch thread per worker).", ""]
+    lines += markdown_table(["particles", "mean AUC", "mean precision@20", "ms per frame"], (
+        [f"{e['particles']}{scored_note(e)}", _number(e["auc"], 3), _number(e["precision_20"], 3),
+         _number(e["ms_per_frame"], 1)] for e in table))
     lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
@@ -117,8 +113,7 @@ def plot(path: Path, table: list[dict]) -> None:
         axis.axvline(100, color="grey", ls="--", lw=0.8)  # the paper's count
         axis.grid(alpha=0.3)
     speed.set_ylim(bottom=0)
-    figure.tight_layout()
-    save_figure(figure, path, dpi=80)
+    save_experiment_figure(figure, path)
 
 
 def build_parser():

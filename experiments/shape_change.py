@@ -27,28 +27,26 @@ import math
 import sys
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import torch
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from saltorch.data import SyntheticClip, open_clip, read_groundtruth  # noqa: E402
-from saltorch.data.transforms import write_clip  # noqa: E402
-from saltorch.errors import SaltorchError  # noqa: E402
-from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_job_groups  # noqa: E402
-from saltorch.experiment import (  # noqa: E402
+from saltorch.data import SyntheticClip, open_clip, read_groundtruth
+from saltorch.data.transforms import write_clip
+from saltorch.errors import SaltorchError
+from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_job_groups
+from saltorch.experiment import (
     RESUMES_CLIPS,
     at_least,
     command,
     experiment_parser,
     left_out_notes,
     publish_experiment,
+    save_experiment_figure,
+    scored_note,
 )
-from saltorch.metrics import iou  # noqa: E402
-from saltorch.viz import save_figure  # noqa: E402
+from saltorch.metrics import iou
+from saltorch.viz import plt
 
 TRACKERS = "saltorch,meanshift,camshift,kcf"
 AREA_EDGES = (0.5, 0.8, 1.25, 2.0)
@@ -139,8 +137,7 @@ def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
                   "|---|---|---|" + "---|" * len(BIN_LABELS)]
         for e in mine:
             cells = [_number(v, 3) for v in e["iou"]]
-            note = f" [{e['clips_scored']} of {e['clips']} clips]" if e["clips_scored"] < e["clips"] else ""
-            lines.append(f"| {e['tracker']}{note} | {_number(e['auc'], 3)} | {_number(e['precision_20'], 3)} | "
+            lines.append(f"| {e['tracker']}{scored_note(e)} | {_number(e['auc'], 3)} | {_number(e['precision_20'], 3)} | "
                          + " | ".join(cells) + " |")
     lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
@@ -163,8 +160,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         axis.set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
         axis.grid(axis="y", alpha=0.3)
         axis.legend(fontsize=7, ncol=2, loc="upper center")  # above the bars: IoU is at most 1
-    figure.tight_layout()
-    save_figure(figure, path, dpi=80)
+    save_experiment_figure(figure, path)
 
 
 def build_parser():

@@ -16,18 +16,19 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import torch
 
 from saltorch.errors import SaltorchError
 from saltorch.outputs import write_text
+from saltorch.viz import save_figure
 
 __all__ = [
     "ECSSD", "OMIT", "REQUIRED", "RESUMES", "RESUMES_CLIPS", "SHARED_DATA", "TRACKING_CLIPS", "add_arguments",
     "at_least", "command", "experiment_parser", "failure_message", "left_out_notes", "publish_experiment",
-    "report_failures", "run_command", "set_threads",
+    "markdown_table", "report_failures", "run_command", "save_experiment_figure", "scored_note", "set_threads",
 ]
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -201,6 +202,31 @@ def left_out_notes(rows: Sequence, heading: str = "Left out:") -> list[str]:
     if not left_out:
         return []
     return ["", heading, ""] + [f"- {r.tracker} / {r.clip}: {r.status} ({r.note})" for r in left_out]
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
+    """The lines of a Markdown table: the header, the rule, a line per row of cells.
+
+    >>> markdown_table(["tracker", "AUC"], [["saltorch", "0.612"], ["kcf", ""]])
+    ['| tracker | AUC |', '|---|---|', '| saltorch | 0.612 |', '| kcf |  |']
+    """
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(cells) + " |"
+                                                                            for cells in rows]
+
+
+def scored_note(entry: dict) -> str:
+    """`` [k of n clips]`` for a table entry whose ``clips_scored`` is short of its ``clips``, else ``""``.
+
+    >>> scored_note({"clips_scored": 2, "clips": 3}), scored_note({"clips_scored": 3, "clips": 3})
+    (' [2 of 3 clips]', '')
+    """
+    return f" [{entry['clips_scored']} of {entry['clips']} clips]" if entry["clips_scored"] < entry["clips"] else ""
+
+
+def save_experiment_figure(figure, path: Path) -> None:
+    """An experiment's ``figure.png``: laid out tight, written atomically at 80 dpi, closed."""
+    figure.tight_layout()
+    save_figure(figure, path, dpi=80)
 
 
 def publish_experiment(out: Path, table_csv: str, markdown: str, plot: Callable[[Path], None], rows: Sequence,
