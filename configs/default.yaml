@@ -52,8 +52,9 @@ features:
   motion:                        # the same operators on the dense motion field (eqs. 7-9)
     min_relative_motion: 0.5     # px: a field that moves less than this against its mean gives zero maps
     contrast: {levels: 6, window: 3, working_side: 160}
-    center_surround: {range: 6.0, bins: 7, mode: joint, working_side: 64, stride: 2}
-    distribution: {components: 5, iterations: 5, working_side: 64}
+    center_surround: {range: 6.0, bins: 7, mode: joint, working_side: 64, stride: 2,
+                      sizes: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], aspect_ratios: [0.5, 0.75, 1.0, 1.5, 2.0]}
+    distribution: {components: 5, iterations: 5, working_side: 64, center_weighting: false}
 
 flow:                            # the motion field: pyramidal Lucas-Kanade, then the Gaussian "lighting" splat
   backend: opencv                # opencv (cv2.calcOpticalFlowPyrLK, the reference) | torch (batched, GPU)
@@ -100,6 +101,9 @@ likelihood:                      # particle weights, eqs. 3 and 12-16 (a gain of
   histogram_gain: 60.0           # beta2: chi2 between colour histograms of the box and the last box (eq. 14)
   histogram_bins: 4              # per RGB channel
   histogram_stride: 2
+  soft_histograms: false         # linear colour binning (the chi2 differentiable in the colours too)
+  inside_only: false             # the border band of eq. 13 only inside the box
+  displacement_scale: box        # box (the move in box sizes) | pixels
 
 tracker:
   init: saliency                 # saliency (the CRF detection on frame 1) | groundtruth (its true box)
