@@ -75,11 +75,11 @@ class ContrastConfig:
     """Multi-scale contrast (eq. 4)."""
 
     levels: int = _bounded(6, 1, 12)  # Gaussian pyramid levels, the original included ([Liu07]: 6)
-    # square neighbourhood side: 3 is the paper's 8-neighbourhood, 9 [Liu07]'s window; with Lab, 9 lifts the
-    # fused map's max F on ECSSD from 0.690 to 0.698 (100 images)
+    # square neighbourhood side: 3 is the paper's 8-neighbourhood, 9 [Liu07]'s window, the better fused map on
+    # ECSSD with Lab (docs/settings.md)
     window: int = _bounded(9, 3, 31, odd=True)
     color_space: Literal["rgb", "lab"] = "lab"
-    # long side the image is shrunk to first (None: full size): 160 costs a quarter and no max F on ECSSD
+    # long side the image is shrunk to first (None: full size): a quarter of the cost, the same max F on ECSSD
     working_side: int | None = _bounded(160, 16, 8192)
 
 
@@ -87,11 +87,11 @@ class ContrastConfig:
 class CenterSurroundConfig:
     """Center-surround histogram (eq. 5), computed on integral histograms at a reduced resolution."""
 
-    color_space: Literal["rgb", "lab"] = "lab"  # Lab: +0.04 max-F on ECSSD (benchmarks/center_surround_tradeoff.py)
+    color_space: Literal["rgb", "lab"] = "lab"  # Lab: a better max F on ECSSD than RGB (docs/settings.md)
     bins: int = _bounded(4, 2, 16)  # per channel
     mode: Literal["joint", "per_channel"] = "joint"  # joint: bins ** 3 colour bins
-    # long side the field is resized to (None: full size): 80 instead of 64 adds 0.008 to the fused max F on
-    # ECSSD, 96 another 0.004 for 6 ms more
+    # long side the field is resized to (None: full size): 80 is where a larger side stops paying for its cost
+    # in fused max F on ECSSD (docs/settings.md)
     working_side: int | None = _bounded(80, 8, 4096)
     stride: int = _bounded(2, 1, 64)  # grid step of the rectangle centres, working pixels
     sizes: list[float] = _bounded([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], 0.01, 1.0)  # of min(H, W) ([Liu07])
@@ -185,7 +185,7 @@ class FeaturesConfig:
 class FlowConfig:
     """The motion field (section 2): pyramidal Lucas-Kanade on sparse points, splatted into a dense field."""
 
-    backend: Literal["torch", "opencv"] = "opencv"  # opencv: 36 ms per pair on the CPU against 62 for torch
+    backend: Literal["torch", "opencv"] = "opencv"  # opencv: the faster on the CPU (README, "Motion")
     points: Literal["shi_tomasi", "grid"] = "shi_tomasi"
     max_points: int = _bounded(500, 1, 100_000)  # Shi-Tomasi corners per frame
     spacing: float = _bounded(8.0, 1.0, 1000.0)  # grid spacing, pixels
@@ -263,8 +263,8 @@ class LikelihoodConfig:
 
     form: str = _choice("exponential", "saltorch.likelihood:PARTICLE_WEIGHTS")
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a: eq. 12, the saliency inside the box
-    # the coherence gains: measured on the first 150 frames of the real clips from the true first box, eq. 12
-    # alone gives a mean AUC of 0.268, these 0.329
+    # the coherence gains were picked on the first 150 frames of the real clips from the true first box
+    # (docs/settings.md)
     spatial_gain: float = _bounded(10.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border
     band: float = _bounded(2.0, 0.0, 1000.0)  # half-width of the border band (pixels, or a fraction of min(w, h))
     band_unit: str = _choice("pixels", "saltorch.likelihood:BAND_UNITS")

@@ -524,10 +524,8 @@ FEATURE_SETS = ("static", "motion", "both")
 
 DEFAULT_BAND = 0.1
 DEFAULT_SMOOTHING = 2.0
-# measured with `benchmarks/motion_speed.py --selection` (median border difference per clip): still cameras
-# 0 (synthetic, no sensor noise), 0.0004 (vot_ball1), 0.0023 (Crossing: JPEG noise, cars crossing the band);
-# moving cameras 0.0045 to 0.005 (synthetic camera_pan, the low-texture aerial tlp_CarChase2 and uav_boat1),
-# 0.012 to 0.07 (the hand-held OTB clips); see select_features
+# between the still and the moving cameras' border differences (`benchmarks/motion_speed.py --selection`;
+# the figures in docs/settings.md); see select_features
 DEFAULT_BORDER_THRESHOLD = 0.003
 DEFAULT_WHOLE_THRESHOLD = 0.0001
 
@@ -600,25 +598,11 @@ def select_features(
     to see in motion; both moving: the camera moves and the motion field is mostly the camera's).
     ``'static'``, ``'motion'``, ``'both'`` force that set for every frame. ``FEATURE_SETS[code]`` names a code.
 
-    Default thresholds (smoothing 2 px, band 0.1 of the short side, grey levels in [0, 1]), chosen on the
-    statistics of ``benchmarks/motion_speed.py --selection`` (share of frames choosing motion in brackets):
-
-    * synthetic, still camera: ``border`` is 0 exactly and ``whole`` 2e-4 to 1.3e-3 (5-95 %) while the object
-      moves: ``moving_object`` [1.00], ``shape_scale_change``, ``multi_object`` [1.00], ``attention_shift``
-      [0.92] (no object in view: ``whole`` 0, static); ``whole_threshold`` 1e-4 sits under them (3e-4 would
-      miss 8 % of the moving_object frames) and above the exact 0 of a still synthetic pair. Real frames never
-      go under it (JPEG and sensor noise: ``whole`` above 0.001 on 95 % of the frames), so there the border
-      test alone decides;
-    * synthetic ``camera_pan``: ``border`` 0.005 median, under 0.003 only at the slow start and end of the eased
-      pan (under ~1 px per frame) [0.27, 0.31: static on 69-73 % of the frames];
-    * synthetic ``illumination_ramp``: the global brightness change moves every pixel, the border included
-      (``border`` ~0.011 while the light changes), so the static set is chosen (the features that are robust to
-      the light) except on the frames at the ends of the ramp, where the light is steady [0.20];
-    * real still cameras: vot_ball1 (``border`` 0.0004) [1.00], Crossing (0.0023; cars entering the band push it
-      to 0.004) [0.79]; real moving cameras: Couple, David, MotorRolling, RedTeam, Woman, uav_car14 [0.00],
-      DragonBaby [0.18], and the low-texture aerial clips tlp_CarChase2 [0.09] and uav_boat1 [0.28], where
-      water and road leave the mean difference low under camera motion. 0.002 would lose Crossing (0.10);
-      0.005 would send most of the aerial and pan frames to motion (0.51 to 0.61).
+    The default thresholds (smoothing 2 px, band 0.1 of the short side, grey levels in [0, 1]) sit between
+    the still and the moving cameras' statistics of ``benchmarks/motion_speed.py --selection``: ``border``
+    is 0 on a still synthetic camera and small on real still cameras (JPEG and sensor noise), larger under any
+    camera motion or a global change of light; ``whole`` is above 1e-4 whenever anything moves. The figures,
+    per clip, are in docs/settings.md.
 
     Args:
         border: ``(B,)`` mean smoothed frame difference over the border band (:func:`frame_difference_motion`).

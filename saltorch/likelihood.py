@@ -303,10 +303,8 @@ def color_integral_histogram(
     with ``stride=``): exact for boxes on the block grid, bilinear (partial blocks count by the area covered)
     elsewhere.
 
-    Memory and time to build (float32, one 320 x 240 frame, one core; benchmarks/likelihood_speed.py): 64 bins
-    at stride 1: 20 MB, 27 ms; stride 2 (BoxScorer's default): 5 MB, 8 ms; stride 4: 1.3 MB, 3.5 ms. 216 bins:
-    67 MB, 95 ms at stride 1; 17 MB, 20 ms at stride 2. 512 bins: 158 MB at stride 1; 40 MB, 167 ms at stride 2.
-    The two cumulative sums take about half of it.
+    Memory grows as ``bins ** 3 * H * W / stride ** 2``; the memory and time of each setting are in
+    docs/settings.md (``benchmarks/likelihood_speed.py``). The two cumulative sums take about half of the time.
 
     Soft binning (``soft=True``): each channel's value is split linearly between its two nearest bin centres
     (``(k + 0.5) / bins`` of the range; below the first centre or above the last, all of it goes to that end
@@ -345,7 +343,7 @@ def color_integral_histogram(
     low, high = (_check_number(v, "value_range") for v in value_range)
     if not low < high:
         raise ValueError(f"value_range: expected (low, high) with low < high, got {value_range!r}")
-    # quantize_field's bins (channel 0 most significant), in the frames' dtype rather than float64: 10x faster
+    # quantize_field's bins (channel 0 most significant), in the frames' dtype rather than float64: much faster
     # at 320 x 240, and the same indices for power-of-two bins over (0, 1) (elsewhere a value within rounding
     # of a bin edge may land in the next bin)
     position = (frames - low) / (high - low)
