@@ -14,8 +14,8 @@ import torch
 from saltorch.data.clips import FolderClip, GlobClip, VideoClip, natural_sort_key, open_clip
 from saltorch.data.groundtruth import read_groundtruth
 from saltorch.errors import ClipError
+from saltorch.experiment import SHARED_DATA
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
 # -- helpers ---------------------------------------------------------------------------------------------
@@ -130,6 +130,23 @@ def test_folder_clip_groundtruth_file_choice(tmp_path):
     other = tmp_path / "other.txt"
     other.write_text("5,5,2,2\n5,5,2,2\n")
     assert FolderClip(tmp_path / "seq", groundtruth=other).groundtruth[0, 0] == 4
+
+
+def test_boxes_go_back_to_the_original_pixels_in_one_place(tmp_path):
+    make_folder(tmp_path / "seq", num_frames=2, size=(33, 100))
+    (tmp_path / "seq" / "groundtruth_rect.txt").write_text("11,4,20,10\n1.5,2,30,7\n")
+    native = read_groundtruth(tmp_path / "seq" / "groundtruth_rect.txt")
+    clip = FolderClip(tmp_path / "seq", max_side=50)  # factors 0.5 and 16 / 33
+    assert clip.native_groundtruth.dtype == torch.float64
+    assert torch.equal(clip.native_groundtruth, torch.from_numpy(native))  # the file's boxes, no round trip
+    back = clip.to_native(clip.groundtruth)
+    assert back.dtype == torch.float64 and back.shape == (2, 4)
+    torch.testing.assert_close(back, torch.from_numpy(native), rtol=0, atol=1e-5)  # float32 working boxes
+    per_object = clip.to_native(torch.ones(3, 2, 4))  # any leading shape, e.g. (T, K, 4)
+    assert per_object[0, 0].tolist() == [2.0, 33 / 16, 2.0, 33 / 16]
+    assert FolderClip(tmp_path / "seq").to_native(clip.groundtruth).dtype == torch.float64
+    make_folder(tmp_path / "bare", num_frames=2)
+    assert FolderClip(tmp_path / "bare").native_groundtruth is None
 
 
 def test_folder_clip_max_side_scales_frames_and_boxes_exactly(tmp_path):
