@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import importlib
+import inspect
 import io
 import types
 import typing
@@ -499,6 +500,24 @@ def check_section(section: Any, key: str) -> Any:
         else:
             _coerce(value, hints[item.name], dict(item.metadata), name)
     return section
+
+
+def section_arguments(function: Any, section: Any) -> dict[str, Any]:
+    """The keyword arguments of ``function`` that a config section holds: every field of ``section`` named
+    like one of ``function``'s parameters (lists as tuples, hashable). A stage calls its operator with them,
+    so a setting is written once, in the section, and reaches the operator by its name.
+
+    Example:
+        >>> def contrast(field, levels=3, window=3): ...
+        >>> section_arguments(contrast, ContrastConfig())
+        {'levels': 6, 'window': 9}
+    """
+    parameters = inspect.signature(function).parameters
+    return {
+        item.name: tuple(value) if isinstance(value := getattr(section, item.name), list) else value
+        for item in dataclasses.fields(section)
+        if item.name in parameters
+    }
 
 
 def parse_override(text: str) -> tuple[str, Any]:

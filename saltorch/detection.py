@@ -46,6 +46,7 @@ import maxflow
 import numpy as np
 import torch
 
+from saltorch.config import DetectionConfig, check_section, section_arguments
 from saltorch.features.utils import check_field
 from saltorch.fusion import fuse_maps
 
@@ -601,9 +602,7 @@ class SalientObjectDetector:
     """
 
     def __init__(self, config=None, single_component: bool = False) -> None:
-        from saltorch import config as schema  # the config's defaults; it reads this module's registries
-
-        self.config = schema.check_section(schema.DetectionConfig() if config is None else config, "detection")
+        self.config = check_section(DetectionConfig() if config is None else config, "detection")
         self.single_component = bool(single_component)
 
     @classmethod
@@ -621,15 +620,5 @@ class SalientObjectDetector:
             level = otsu_threshold(fused) if settings.threshold is None else torch.full((len(fused),), settings.threshold)
             mask = fused > level.to(fused)[:, None, None, None]  # as detect_salient_box
             return mask, salient_box(mask, settings.box_fraction)
-        return detect_salient_object(
-            maps,
-            frames,
-            weights,
-            solver=settings.solver,
-            pairwise_weight=settings.pairwise_weight,
-            box_fraction=settings.box_fraction,
-            iterations=settings.iterations,
-            temperature=settings.temperature,
-            unit_peak=settings.unit_peak,
-            single_component=self.single_component,
-        )
+        return detect_salient_object(maps, frames, weights, single_component=self.single_component,
+                                     **section_arguments(detect_salient_object, settings))

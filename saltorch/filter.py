@@ -17,6 +17,8 @@ from collections.abc import Callable
 
 import torch
 
+from saltorch.config import TrackerConfig, check_section
+
 __all__ = [
     "ESTIMATORS",
     "RESAMPLERS",
@@ -333,9 +335,7 @@ class ParticleFilter:
         estimator: Estimator | None = None,
         soft_alpha: float | None = None,
     ) -> None:
-        from saltorch import config as schema  # the config's defaults; it reads this module's registries
-
-        settings = schema.check_section(schema.TrackerConfig() if config is None else config, "tracker")
+        settings = check_section(TrackerConfig() if config is None else config, "tracker")
         if boxes.dim() != 2 or boxes.shape[-1] != 4:
             raise ValueError(f"boxes: expected (B, 4), got {tuple(boxes.shape)}")
         if not torch.isfinite(boxes).all() or (boxes[:, 2:] <= 0).any():

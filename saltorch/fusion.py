@@ -28,6 +28,14 @@ import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
 from kornia.filters import gaussian_blur2d
 
+from saltorch.config import (
+    FeaturesConfig,
+    FlowConfig,
+    FusionConfig,
+    MotionFeaturesConfig,
+    check_section,
+    section_arguments,
+)
 from saltorch.errors import ConfigError
 from saltorch.features.color import to_color_space
 from saltorch.features.contrast import multi_scale_contrast
@@ -92,53 +100,26 @@ class ColourFeature:
 
 def _contrast(features) -> FeatureOperator:
     settings = features.contrast
-    operator = partial(
-        multi_scale_contrast, levels=settings.levels, window=settings.window, working_side=settings.working_side
-    )
+    operator = partial(multi_scale_contrast, **section_arguments(multi_scale_contrast, settings))
     return ColourFeature(operator, settings.color_space, settings.working_side)
 
 
 def _center_surround(features) -> FeatureOperator:
     settings = features.center_surround
-    operator = partial(
-        center_surround_histogram,
-        value_range=_COLOR_RANGES[settings.color_space],
-        bins=settings.bins,
-        mode=settings.mode,
-        sizes=tuple(settings.sizes),
-        aspect_ratios=tuple(settings.aspect_ratios),
-        stride=settings.stride,
-        working_side=settings.working_side,
-    )
+    operator = partial(center_surround_histogram, value_range=_COLOR_RANGES[settings.color_space],
+                       **section_arguments(center_surround_histogram, settings))
     return ColourFeature(operator, settings.color_space, settings.working_side)
 
 
 def _distribution_segmentation(features) -> FeatureOperator:
     settings = features.distribution.segmentation
-    operator = partial(
-        color_spatial_distribution,
-        sigma=settings.sigma,
-        k=settings.k,
-        min_size=settings.min_size,
-        per_channel=settings.per_channel,
-        palette_levels=settings.palette_levels,
-        working_side=settings.working_side,
-        spread=settings.spread,
-        score=settings.score,
-        center_weighting=settings.center_weighting,
-    )
+    operator = partial(color_spatial_distribution, **section_arguments(color_spatial_distribution, settings))
     return ColourFeature(operator, "rgb")  # the paper segments the R, G and B channels
 
 
 def _distribution_gmm(features) -> FeatureOperator:
     settings = features.distribution.gmm
-    operator = partial(
-        gmm_spatial_distribution,
-        components=settings.components,
-        iterations=settings.iterations,
-        center_weighting=settings.center_weighting,
-        working_side=settings.working_side,
-    )
+    operator = partial(gmm_spatial_distribution, **section_arguments(gmm_spatial_distribution, settings))
     return ColourFeature(operator, settings.color_space, settings.working_side)
 
 
@@ -224,10 +205,8 @@ class StaticSaliency(torch.nn.Module):
         self, features=None, names: Sequence[str] | None = None, weights: Sequence[float] | None = None, learned=None
     ) -> None:
         super().__init__()
-        from saltorch import config as schema  # the config's defaults; it reads this module's registries
-
-        features = schema.check_section(schema.FeaturesConfig() if features is None else features, "features")
-        defaults = schema.FusionConfig()
+        features = check_section(FeaturesConfig() if features is None else features, "features")
+        defaults = FusionConfig()
         names = defaults.features if names is None else names
         weights = defaults.weights if weights is None and len(names) == len(defaults.features) else weights
         unknown = [name for name in names if name not in STATIC_FEATURES]
@@ -360,37 +339,20 @@ class _GatedOperator:
 
 
 def _motion_contrast(motion) -> FeatureOperator:
-    settings = motion.contrast
-    operator = partial(
-        multi_scale_contrast, levels=settings.levels, window=settings.window, working_side=settings.working_side
-    )
+    operator = partial(multi_scale_contrast, **section_arguments(multi_scale_contrast, motion.contrast))
     return _GatedOperator(operator, motion.min_relative_motion)
 
 
 def _motion_center_surround(motion) -> FeatureOperator:
     settings = motion.center_surround
-    operator = partial(
-        center_surround_histogram,
-        value_range=(-settings.range, settings.range),
-        bins=settings.bins,
-        mode=settings.mode,
-        sizes=tuple(settings.sizes),
-        aspect_ratios=tuple(settings.aspect_ratios),
-        stride=settings.stride,
-        working_side=settings.working_side,
-    )
+    operator = partial(center_surround_histogram, value_range=(-settings.range, settings.range),
+                       **section_arguments(center_surround_histogram, settings))
     return _GatedOperator(operator, motion.min_relative_motion)
 
 
 def _motion_distribution(motion) -> FeatureOperator:
     settings = motion.distribution
-    operator = partial(
-        gmm_spatial_distribution,
-        components=settings.components,
-        iterations=settings.iterations,
-        center_weighting=settings.center_weighting,
-        working_side=settings.working_side,
-    )
+    operator = partial(gmm_spatial_distribution, **section_arguments(gmm_spatial_distribution, settings))
     return _GatedOperator(operator, motion.min_relative_motion)
 
 
@@ -458,13 +420,11 @@ class MotionSaliency(torch.nn.Module):
 
     def __init__(self, flow=None, motion=None, names: Sequence[str] | None = None) -> None:
         super().__init__()
-        from saltorch import config as schema  # the config's defaults; it reads this module's registries
-
-        self.flow = schema.check_section(schema.FlowConfig() if flow is None else flow, "flow")
-        self.motion = schema.check_section(
-            schema.MotionFeaturesConfig() if motion is None else motion, "features.motion"
+        self.flow = check_section(FlowConfig() if flow is None else flow, "flow")
+        self.motion = check_section(
+            MotionFeaturesConfig() if motion is None else motion, "features.motion"
         )
-        names = schema.FusionConfig().motion_features if names is None else names
+        names = FusionConfig().motion_features if names is None else names
         unknown = [name for name in names if name not in MOTION_FEATURES]
         if unknown or not names:
             raise ValueError(f"names: expected one or more of {sorted(MOTION_FEATURES)}, got {list(names)}")

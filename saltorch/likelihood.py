@@ -34,6 +34,7 @@ import kornia
 import torch
 import torch.nn.functional as F
 
+from saltorch.config import LikelihoodConfig, check_section
 from saltorch.features.histogram import chi_square_distance
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.features.utils import check_field, min_max_normalize
@@ -705,9 +706,7 @@ class BoxScorer:
         previous_box: torch.Tensor | None = None,
         previous_histogram: torch.Tensor | None = None,
     ) -> None:
-        from saltorch import config as schema  # the config's defaults; it reads this module's registries
-
-        self.config = schema.check_section(schema.LikelihoodConfig() if config is None else config, "likelihood")
+        self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         check_field(saliency, "saliency")
         if saliency.shape[1] != 1:
@@ -804,9 +803,7 @@ class RegionScorer:
 
     def __init__(self, saliency: torch.Tensor, frames: torch.Tensor, config=None, previous_box: torch.Tensor | None = None,
                  previous_histogram: torch.Tensor | None = None, edges: torch.Tensor | None = None) -> None:
-        from saltorch import config as schema
-
-        self.config = schema.check_section(schema.LikelihoodConfig() if config is None else config, "likelihood")
+        self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         if edges is None and settings.spatial_gain != 0:
             edges = edge_map(frames, settings.edges)
