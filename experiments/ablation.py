@@ -27,16 +27,7 @@ from pathlib import Path
 
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import TrackerSpec, evaluate_trackers, tracker_means
-from saltorch.experiment import (
-    RESUMES,
-    command,
-    experiment_parser,
-    left_out_notes,
-    markdown_table,
-    publish_experiment,
-    save_experiment_figure,
-    scored_note,
-)
+from saltorch.experiment import command, experiment_parser, markdown_table, publish_experiment, scored_note, write_figure
 from saltorch.viz import plt
 
 REPO = Path(__file__).resolve().parents[1]
@@ -108,14 +99,13 @@ def table_csv(table: list[dict]) -> str:
     return stream.getvalue()
 
 
-def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
+def table_markdown(table: list[dict], max_frames: int | None) -> str:
     clips = max((e["clips"] for e in table), default=0)
     cut = f", first {max_frames} frames" if max_frames else ""
     lines = [f"Mean over {clips} clips{cut}, from the first ground-truth box.", ""]
     lines += markdown_table(["variant", "what changes", "mean AUC", "AUC vs full", "mean precision@20"], (
         [e["variant"] + scored_note(e), e["change"], _number(e["auc"], 3), _number(e["auc_change"], 3, sign=True),
          _number(e["precision_20"], 3)] for e in table))
-    lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
 
@@ -137,7 +127,7 @@ def plot(path: Path, table: list[dict]) -> None:
     axis.set(xlim=(0, 1), xlabel="score", title="ablation (dashed: full's AUC)")
     axis.grid(axis="x", alpha=0.3)
     axis.legend(fontsize=7, loc="lower right")
-    save_experiment_figure(figure, path)
+    write_figure(figure, path)
 
 
 def build_parser():
@@ -147,7 +137,7 @@ def build_parser():
     return parser
 
 
-@command(RESUMES)
+@command()
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
     variants = parse_variants(args.variants)
@@ -155,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
                              overrides=args.overrides, max_frames=args.max_frames, workers=args.workers,
                              progress=not args.quiet)
     table = variant_table(variants, rows)
-    markdown = table_markdown(table, rows, args.max_frames)
+    markdown = table_markdown(table, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table), rows)
 
 

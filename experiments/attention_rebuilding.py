@@ -42,14 +42,7 @@ from saltorch.data import SyntheticClip, open_clip, read_groundtruth
 from saltorch.data.transforms import splice_clips, write_clip
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise
-from saltorch.experiment import (
-    RESUMES_CLIPS,
-    at_least,
-    command,
-    experiment_parser,
-    publish_experiment,
-    save_experiment_figure,
-)
+from saltorch.experiment import RESUMES_CLIPS, at_least, command, experiment_parser, publish_experiment, write_figure
 from saltorch.metrics import iou
 from saltorch.viz import plt
 
@@ -256,7 +249,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         plot_example(axis, entry)
         if row == len(examples) - 1:
             axis.set_xlabel("frame")
-    save_experiment_figure(figure, path)
+    write_figure(figure, path)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -293,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     table = hold_table(clips, jobs, rows)
     markdown = table_markdown(table, trackers, rows)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows,
-                              summary="\n".join(summary_lines(table, trackers)))
+                              summary="\n".join(summary_lines(table, trackers)), left_out=None)
 
 
 if __name__ == "__main__":

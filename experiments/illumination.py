@@ -30,15 +30,7 @@ from saltorch.data import open_clip
 from saltorch.data.transforms import illumination_ramp_clip, write_clip
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise
-from saltorch.experiment import (
-    RESUMES_CLIPS,
-    at_least,
-    command,
-    experiment_parser,
-    left_out_notes,
-    publish_experiment,
-    save_experiment_figure,
-)
+from saltorch.experiment import RESUMES_CLIPS, at_least, command, experiment_parser, publish_experiment, write_figure
 from saltorch.viz import plt
 
 TRACKERS = "saltorch,meanshift,kcf"
@@ -120,7 +112,7 @@ def table_csv(table: list[dict]) -> str:
     return stream.getvalue()
 
 
-def table_markdown(table: list[dict], trackers: list[str], rows, frames: int | None) -> str:
+def table_markdown(table: list[dict], trackers: list[str], frames: int | None) -> str:
     clips = max((r["clips"] for r in table), default=0)
     cut = f" (first {frames} frames)" if frames else ""
     lines = [f"Mean success AUC (precision at 20 px) over {clips} clips{cut}, every tracker from the first "
@@ -136,7 +128,6 @@ def table_markdown(table: list[dict], trackers: list[str], rows, frames: int | N
                     cell += f" [{row['clips_scored']} of {row['clips']} clips]"
                 cells.append(cell)
             lines.append(f"| {strength:g} | " + " | ".join(cells) + " |")
-    lines += left_out_notes(rows, "Left out of the means:")
     return "\n".join(lines) + "\n"
 
 
@@ -154,7 +145,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         axis.set(xlabel=f"{kind} on the last frame", ylabel="mean success AUC", title=KIND_TITLES[kind], ylim=(0, 1))
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
-    save_experiment_figure(figure, path)
+    write_figure(figure, path)
 
 
 def build_parser():
@@ -181,8 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = run_jobs(jobs, args.workers, progress=not args.quiet)
     summarise(rows, args.out / "runs")
     table = mean_scores(rows, variants, trackers)
-    markdown = table_markdown(table, trackers, rows, args.max_frames)
-    return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows)
+    markdown = table_markdown(table, trackers, args.max_frames)
+    return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows,
+                              left_out="Left out of the means:")
 
 
 if __name__ == "__main__":

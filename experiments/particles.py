@@ -26,17 +26,7 @@ from pathlib import Path
 
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips, plan_jobs, run_job_groups
-from saltorch.experiment import (
-    RESUMES,
-    at_least,
-    command,
-    experiment_parser,
-    left_out_notes,
-    markdown_table,
-    publish_experiment,
-    save_experiment_figure,
-    scored_note,
-)
+from saltorch.experiment import command, experiment_parser, markdown_table, publish_experiment, scored_note, write_figure
 from saltorch.trackers import SALTORCH
 from saltorch.viz import plt
 
@@ -85,7 +75,7 @@ def table_csv(table: list[dict]) -> str:
     return stream.getvalue()
 
 
-def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
+def table_markdown(table: list[dict], max_frames: int | None) -> str:
     clips = max((e["clips"] for e in table), default=0)
     cut = f", first {max_frames} frames" if max_frames else ""
     lines = [f"saltorch with N particles on {clips} clips{cut}, from the first ground-truth box; ms per frame: the "
@@ -93,7 +83,6 @@ def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
     lines += markdown_table(["particles", "mean AUC", "mean precision@20", "ms per frame"], (
         [f"{e['particles']}{scored_note(e)}", _number(e["auc"], 3), _number(e["precision_20"], 3),
          _number(e["ms_per_frame"], 1)] for e in table))
-    lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
 
@@ -113,7 +102,7 @@ def plot(path: Path, table: list[dict]) -> None:
         axis.axvline(100, color="grey", ls="--", lw=0.8)  # the paper's count
         axis.grid(alpha=0.3)
     speed.set_ylim(bottom=0)
-    save_experiment_figure(figure, path)
+    write_figure(figure, path)
 
 
 def build_parser():
@@ -123,10 +112,9 @@ def build_parser():
     return parser
 
 
-@command(RESUMES)
+@command()
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_intermixed_args(argv)
-    at_least(args.workers, 1, "--workers")
     counts = parse_counts(args.particles)
     folders = find_clips(args.clips)
     # the count last: it wins over a tracker.particles in the overrides
@@ -139,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [dataclasses.replace(rows_by_count[count][index], tracker=f"particles_{count}")
             for index in range(len(folders)) for count in counts]
     table = count_table(counts, rows_by_count)
-    markdown = table_markdown(table, rows, args.max_frames)
+    markdown = table_markdown(table, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table), rows)
 
 

@@ -40,10 +40,9 @@ from saltorch.experiment import (
     at_least,
     command,
     experiment_parser,
-    left_out_notes,
     publish_experiment,
-    save_experiment_figure,
     scored_note,
+    write_figure,
 )
 from saltorch.metrics import iou
 from saltorch.viz import plt
@@ -120,7 +119,7 @@ def table_csv(table: list[dict]) -> str:
     return stream.getvalue()
 
 
-def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
+def table_markdown(table: list[dict], max_frames: int | None) -> str:
     lines = ["Success AUC, precision at 20 px and the mean IoU of the frames in each bin of the ground-truth box's "
              "area over the first frame's (frames in the bin in brackets); every tracker from the first box."]
     for kind in SETS:
@@ -139,7 +138,6 @@ def table_markdown(table: list[dict], rows, max_frames: int | None) -> str:
             cells = [_number(v, 3) for v in e["iou"]]
             lines.append(f"| {e['tracker']}{scored_note(e)} | {_number(e['auc'], 3)} | {_number(e['precision_20'], 3)} | "
                          + " | ".join(cells) + " |")
-    lines += left_out_notes(rows)
     return "\n".join(lines) + "\n"
 
 
@@ -160,7 +158,7 @@ def plot(path: Path, table: list[dict], trackers: list[str]) -> None:
         axis.set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
         axis.grid(axis="y", alpha=0.3)
         axis.legend(fontsize=7, ncol=2, loc="upper center")  # above the bars: IoU is at most 1
-    save_experiment_figure(figure, path)
+    write_figure(figure, path)
 
 
 def build_parser():
@@ -197,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     kinds = [kind for kind in SETS for _ in groups[kind]]
     rows = [row for kind in SETS for row in rows_by_set[kind]]
     table = scores_table(jobs, kinds, rows, trackers)
-    markdown = table_markdown(table, rows, args.max_frames)
+    markdown = table_markdown(table, args.max_frames)
     return publish_experiment(args.out, table_csv(table), markdown, lambda path: plot(path, table, trackers), rows)
 
 

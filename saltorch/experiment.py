@@ -28,7 +28,7 @@ from saltorch.viz import save_figure
 __all__ = [
     "ECSSD", "OMIT", "REQUIRED", "RESUMES", "RESUMES_CLIPS", "SHARED_DATA", "TRACKING_CLIPS", "add_arguments",
     "at_least", "command", "experiment_parser", "failure_message", "left_out_notes", "publish_experiment",
-    "markdown_table", "report_failures", "run_command", "save_experiment_figure", "scored_note", "set_threads",
+    "markdown_table", "report_failures", "run_command", "write_figure", "scored_note", "set_threads",
 ]
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -223,17 +223,20 @@ def scored_note(entry: dict) -> str:
     return f" [{entry['clips_scored']} of {entry['clips']} clips]" if entry["clips_scored"] < entry["clips"] else ""
 
 
-def save_experiment_figure(figure, path: Path) -> None:
+def write_figure(figure, path: Path) -> None:
     """An experiment's ``figure.png``: laid out tight, written atomically at 80 dpi, closed."""
     figure.tight_layout()
     save_figure(figure, path, dpi=80)
 
 
 def publish_experiment(out: Path, table_csv: str, markdown: str, plot: Callable[[Path], None], rows: Sequence,
-                       summary: str | None = None) -> int:
-    """The end of every experiment script: ``table.csv``, ``table.md`` (atomically) and ``figure.png`` into
-    ``out``, the summary printed (default: the Markdown before its "Left out" notes), and the exit code: 1,
-    with one line naming them, when jobs failed, else 0."""
+                       summary: str | None = None, left_out: str | None = "Left out:") -> int:
+    """The end of every experiment script: ``table.csv``, ``table.md`` (``markdown`` then, under the heading
+    ``left_out``, the :func:`left_out_notes` of ``rows``; None: no notes) and ``figure.png`` into ``out``, all
+    atomically; the summary printed (default: the Markdown without the notes); and the exit code: 1, with one
+    line naming them, when jobs failed, else 0."""
+    notes = left_out_notes(rows, left_out) if left_out is not None else []
+    markdown = "\n".join([markdown.removesuffix("\n"), *notes]) + "\n"
     write_text(out / "table.csv", table_csv)
     write_text(out / "table.md", markdown)
     plot(out / "figure.png")
