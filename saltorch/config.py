@@ -29,6 +29,37 @@ from saltorch.data.synthetic import SCENARIOS
 from saltorch.errors import ConfigError
 
 
+__all__ = [
+    "AttentionConfig",
+    "CenterSurroundConfig",
+    "Config",
+    "ContrastConfig",
+    "DataConfig",
+    "DetectionConfig",
+    "DistributionConfig",
+    "FeaturesConfig",
+    "FlowConfig",
+    "FusionConfig",
+    "GmmDistributionConfig",
+    "LearnedMapConfig",
+    "LikelihoodConfig",
+    "MotionContrastConfig",
+    "MotionDistributionConfig",
+    "MotionFeaturesConfig",
+    "MotionHistogramConfig",
+    "OutputConfig",
+    "SegmentationDistributionConfig",
+    "SyntheticConfig",
+    "TrackerConfig",
+    "check_section",
+    "config_to_dict",
+    "dump_config",
+    "load_config",
+    "parse_override",
+    "registry_names",
+    "section_arguments",
+]
+
 def _bounded(default: Any, minimum: float | None = None, maximum: float | None = None, odd: bool = False,
              **kwargs: Any) -> Any:
     metadata = {"min": minimum, "max": maximum, "odd": odd}

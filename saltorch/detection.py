@@ -55,6 +55,25 @@ from saltorch.fusion import fuse_maps
 # ---------------------------------------------------------------------------------------------------------
 
 
+__all__ = [
+    "DEFAULT_MAP_WEIGHTS",
+    "NEIGHBOUR_DISTANCE_WEIGHTS",
+    "NEIGHBOUR_OFFSETS",
+    "SOLVERS",
+    "SalientObjectDetector",
+    "contrast_weights",
+    "crf_energy",
+    "crf_mean_field",
+    "crf_min_cut",
+    "crf_unary",
+    "detect_salient_box",
+    "detect_salient_object",
+    "most_salient_component",
+    "otsu_threshold",
+    "salient_box",
+    "scale_to_unit_peak",
+]
+
 def otsu_threshold(maps: torch.Tensor, bins: int = 256) -> torch.Tensor:
     """Otsu's threshold of each map in [0, 1]: the level maximising the between-class variance.
 

@@ -45,6 +45,30 @@ from saltorch.features.histogram import center_surround_histogram
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.features.utils import check_field, min_max_normalize, shrink_to_side
 
+__all__ = [
+    "BOTH",
+    "DEFAULT_BAND",
+    "DEFAULT_BORDER_THRESHOLD",
+    "DEFAULT_SMOOTHING",
+    "DEFAULT_WHOLE_THRESHOLD",
+    "FEATURE_SETS",
+    "MOTION",
+    "MOTION_FEATURES",
+    "STATIC",
+    "STATIC_FEATURES",
+    "ColourFeature",
+    "MotionSaliency",
+    "StaticSaliency",
+    "adaptive_fuse",
+    "enlarge_boxes",
+    "frame_difference_motion",
+    "fuse_maps",
+    "load_learned_map",
+    "relative_motion",
+    "saliency_ratio_weights",
+    "select_features",
+]
+
 FeatureOperator = Callable[[torch.Tensor], torch.Tensor]
 
 # value ranges of the colour spaces of saltorch.features.color, for the histogram bins

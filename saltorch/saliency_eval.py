@@ -39,6 +39,26 @@ from saltorch.metrics import box_pixel_scores, max_f_measure, mean_absolute_erro
 from saltorch.outputs import write_text
 
 # every static feature of the registry; "distribution" names the configured method's, which has a row of its own
+__all__ = [
+    "ALL_MAPS",
+    "BOX_SCORES",
+    "FEATURE_MAPS",
+    "IMAGE_EXTENSIONS",
+    "SCORES",
+    "EvalError",
+    "SaliencyEvaluator",
+    "evaluate_folder",
+    "find_pairs",
+    "main",
+    "mask_box",
+    "read_pair",
+    "save_figure",
+    "score_maps",
+    "summarise",
+    "table_csv",
+    "table_markdown",
+]
+
 FEATURE_MAPS = tuple(name for name in STATIC_FEATURES if name != "distribution")
 ALL_MAPS = FEATURE_MAPS + ("fused", "crf", "opencv_spectral_residual")
 SCORES = ("mae", "max_f", "roc_auc")
