@@ -11,7 +11,7 @@ Adding a tracker to the evaluation is one entry here (or, from outside saltorch,
 command line: ``--trackers saltorch,mypkg.trackers:HoldStill``).
 
 >>> sorted(TRACKERS)
-['camshift', 'csrt', 'kcf', 'meanshift', 'mil', 'saltorch']
+['camshift', 'csrt', 'kcf', 'learnable', 'meanshift', 'mil', 'saltorch']
 >>> takes_config(TRACKERS["saltorch"]), takes_config(TRACKERS["kcf"])
 (True, False)
 """
@@ -27,6 +27,7 @@ import torch
 from saltorch.baselines import BASELINES
 from saltorch.config import Config
 from saltorch.errors import SaltorchError
+from saltorch.learning import LearnableTracker
 from saltorch.protocol import Tracker, TrackResult, track_clip
 from saltorch.tracker import SalientTracker
 
@@ -35,9 +36,11 @@ __all__ = ["SALTORCH", "TRACKERS", "build_tracker", "is_user_tracker", "load_use
 
 SALTORCH = "saltorch"
 
-TRACKERS: dict[str, Callable[..., Tracker]] = {SALTORCH: SalientTracker, **BASELINES}
-"""Tracker name -> factory: ``saltorch`` (:class:`~saltorch.tracker.SalientTracker`, built from the config)
-and the comparison trackers of :data:`saltorch.baselines.BASELINES` (built with no arguments)."""
+TRACKERS: dict[str, Callable[..., Tracker]] = {SALTORCH: SalientTracker, "learnable": LearnableTracker, **BASELINES}
+"""Tracker name -> factory: ``saltorch`` (:class:`~saltorch.tracker.SalientTracker`) and ``learnable`` (its
+differentiable twin :class:`~saltorch.learning.LearnableTracker`, with the config's values before any
+fitting; it needs a start box), both built from the config, and the comparison trackers of
+:data:`saltorch.baselines.BASELINES` (built with no arguments)."""
 
 PROTOCOL_METHODS = ("init", "step")
 

@@ -72,6 +72,17 @@ def test_every_registered_tracker_follows_the_protocol():
     assert set(BASELINES) < set(TRACKERS) and TRACKERS["saltorch"] is SalientTracker
 
 
+def test_the_twin_runs_in_the_evaluation(tmp_path):
+    from test_evaluate import write_clip
+
+    from saltorch.evaluate import SCORED, evaluate_trackers
+
+    write_clip(tmp_path / "clips" / "clip0", frames=6)
+    (row,) = evaluate_trackers(tmp_path / "clips", "learnable", tmp_path / "out", overrides=["tracker.particles=20"],
+                               progress=False)
+    assert row.status == SCORED and row.auc > 0.3, row
+
+
 # -- the registry -------------------------------------------------------------------------------------------------
 
 
