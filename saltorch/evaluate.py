@@ -64,6 +64,40 @@ from saltorch.trackers import (
 )
 from saltorch.viz import plot_precision_comparison, plot_success_comparison
 
+__all__ = [
+    "BACKENDS",
+    "FAILED",
+    "SCORED",
+    "SKIPPED",
+    "SUMMARY_COLUMNS",
+    "UNSCORED",
+    "Job",
+    "Row",
+    "TrackerSpec",
+    "build_parser",
+    "errors_csv",
+    "evaluate_from_args",
+    "evaluate_trackers",
+    "find_clips",
+    "is_finished",
+    "main",
+    "open_job_clip",
+    "plan_jobs",
+    "report",
+    "resolve_tracker",
+    "resolve_trackers",
+    "run_job",
+    "run_job_groups",
+    "run_jobs",
+    "score_job",
+    "start_box",
+    "summarise",
+    "summary_csv",
+    "summary_markdown",
+    "track",
+    "tracker_means",
+]
+
 BACKENDS = ("local", "ray")
 SUMMARY_COLUMNS = ("tracker", "clip", "auc", "precision_20", "center_error", "fps")
 

@@ -34,6 +34,14 @@ from saltorch.protocol import TrackResult, result_of_steps
 from saltorch.tracker import SalientTracker
 from saltorch.viz import plot_curves, to_uint8_image, write_overlay_video
 
+__all__ = [
+    "main",
+    "track_clip",
+    "track_stream",
+    "write_object_tracks",
+    "write_results",
+]
+
 
 def write_results(folder: Path, clip: Clip, config: Config, result: TrackResult) -> dict:
     """Write every result file of one tracked clip into ``folder`` (which must exist); returns the metrics."""

@@ -51,6 +51,31 @@ from saltorch.trackers import SALTORCH
 from saltorch.outputs import write_text
 from saltorch.viz import plot_sweep
 
+__all__ = [
+    "MAX_POINTS",
+    "MODES",
+    "SPEC_KEYS",
+    "Parameter",
+    "SweepRow",
+    "SweepSpec",
+    "check_points",
+    "expand_points",
+    "grid_values",
+    "load_sweep_spec",
+    "main",
+    "override_text",
+    "parse_spec",
+    "point_ids",
+    "point_overrides",
+    "run_sweep",
+    "sample_value",
+    "simplex_grid",
+    "simplex_neighbourhood",
+    "sweep_csv",
+    "sweep_markdown",
+    "write_sweep",
+]
+
 MODES = ("grid", "random")
 SPEC_KEYS = ("base", "overrides", "mode", "samples", "seed", "parameters")
 MAX_POINTS = 10_000  # a grid larger than this is almost surely a typo (a tiny simplex step)

@@ -13,6 +13,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from saltorch.experiment import TRACKING_CLIPS
 from saltorch.features.flow import (
     LucasKanade,
     MotionField,
@@ -27,7 +28,7 @@ from saltorch.features.flow import (
     track_points,
 )
 
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
+TRACKING = TRACKING_CLIPS
 CLIPS = ["David", "Woman", "Crossing", "MotorRolling"]
 
 

@@ -20,12 +20,13 @@ from pathlib import Path
 import pytest
 import torch
 
+from saltorch.experiment import TRACKING_CLIPS
 from saltorch.config import load_config
 from saltorch.data import load_clip
 from saltorch.tracker import SalientTracker
 
 PINS = Path(__file__).resolve().parent / "data" / "pinned_tracks.json"
-TRACKING = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tracking"
+TRACKING = TRACKING_CLIPS
 CLIP_FRAMES = 30  # of each dev clip: every phase of the default config's start, 21 clips in about a minute
 
 SYNTHETIC = {

@@ -17,6 +17,12 @@ import torch
 
 from saltorch.errors import ClipError
 
+__all__ = [
+    "Clip",
+    "ClipSlice",
+    "resized_size",
+]
+
 
 def resized_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
     """The ``(H, W)`` a frame of ``height x width`` gets when its long side is capped at ``max_side``.

@@ -15,6 +15,11 @@ import torch
 from saltorch.data.base import resized_size
 from saltorch.errors import ClipError
 
+__all__ = [
+    "CameraStream",
+    "parse_source",
+]
+
 
 def parse_source(text: str) -> int | str:
     """A webcam index for an all-digit ``text`` (``"0"``), else the text itself (a path or a URL)."""

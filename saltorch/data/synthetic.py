@@ -35,6 +35,39 @@ import torch
 from saltorch.data.base import Clip
 from saltorch.errors import ClipError
 
+__all__ = [
+    "ASPECT_RANGE",
+    "EXIT_SPEED",
+    "GAP_FRAMES",
+    "ILLUMINATION_LOW",
+    "LEAVE_AT",
+    "MAX_SPEED",
+    "OCCLUDER_WIDTH",
+    "OUTLINE_POINTS",
+    "PAN_SPEED",
+    "REFERENCE_SIDE",
+    "SCALE_RANGE",
+    "SCENARIOS",
+    "SUPERSAMPLE",
+    "Occluder",
+    "Palette",
+    "SalientObject",
+    "SyntheticClip",
+    "circumradius",
+    "clip_polygon",
+    "distinct_hues",
+    "illumination_ramp",
+    "multiscale_noise",
+    "muted_palette",
+    "object_outline",
+    "outline_boxes",
+    "polygon_coverage",
+    "render_background",
+    "shaded_fill",
+    "sinusoid_path",
+    "smooth_noise",
+]
+
 SCENARIOS: tuple[str, ...] = (
     "moving_object",
     "camera_pan",
