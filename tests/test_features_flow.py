@@ -5,7 +5,6 @@ Accuracy figures are printed (``pytest -s``) as well as asserted.
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import cv2
 import numpy as np
