@@ -42,8 +42,8 @@ def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:
     return saliency_max_f(torch.from_numpy(np.clip(saliency, 0.0, 1.0)), torch.from_numpy(mask))
 
 
-def to_field(image: torch.Tensor, colour: str) -> tuple[torch.Tensor, tuple]:
-    if colour == "lab":
+def to_field(image: torch.Tensor, color: str) -> tuple[torch.Tensor, tuple]:
+    if color == "lab":
         return kornia.color.rgb_to_lab(image), LAB_RANGE
     return image, ((0.0, 1.0),) * 3
 
@@ -73,13 +73,13 @@ def main() -> None:
         single = median_ms(frame, **options)
         batch = median_ms(frame.expand(8, -1, -1, -1).contiguous(), **options) / 8
         scores = {}
-        for colour in ("rgb", "lab"):
+        for color in ("rgb", "lab"):
             per_image = []
             for image, mask in pairs:
-                field, value_range = to_field(image, colour)
+                field, value_range = to_field(image, color)
                 saliency = center_surround_histogram(field, value_range=value_range, **options)
                 per_image.append(max_f_measure(saliency[0, 0].numpy(), mask))
-            scores[colour] = np.mean(per_image)
+            scores[color] = np.mean(per_image)
         print(f"| {working_side} | {stride} | {bins}^3 = {bins ** 3} | {single:.1f} | {batch:.1f} | "
               f"{scores['rgb']:.3f} | {scores['lab']:.3f} |", flush=True)
     print(

@@ -63,13 +63,13 @@ def speed(args: argparse.Namespace) -> None:
     prev, next = video[:-1], video[1:]
     saliency = MotionSaliency()  # what configs/default.yaml runs
     settings = (saliency.flow, saliency.motion)
-    grey_prev, grey_next = (0.299 * f[:, :1] + 0.587 * f[:, 1:2] + 0.114 * f[:, 2:] for f in (prev, next))
+    gray_prev, gray_next = (0.299 * f[:, :1] + 0.587 * f[:, 1:2] + 0.114 * f[:, 2:] for f in (prev, next))
     fields = saliency.motion_field(prev, next)
     boxes = torch.tensor([[120.0, 60.0, 60.0, 90.0]]).repeat(8, 1)
     maps = saliency.feature_maps(fields)
 
     def field_of(batch: int, backend: str):
-        return lambda: motion_field(grey_prev[:batch], grey_next[:batch], "shi_tomasi", backend, max_points=500)
+        return lambda: motion_field(gray_prev[:batch], gray_next[:batch], "shi_tomasi", backend, max_points=500)
 
     cases = {}  # name: (callable, frame pairs it handles)
     for batch in (1, 8):
@@ -133,8 +133,8 @@ def selection(args: argparse.Namespace) -> None:
         name = clip.name.replace("synthetic-", "")
         print(f"  {name:24s} border [{_quantiles(border)}]  whole [{_quantiles(whole)}]  motion {' '.join(shares)}")
         if isinstance(clip, SyntheticClip) and clip.scenario in ("moving_object", "camera_pan"):
-            centres = clip.groundtruth[: len(border) + 1, :2] + clip.groundtruth[: len(border) + 1, 2:] / 2
-            speed_px = (centres[1:] - centres[:-1]).norm(dim=-1).numpy()
+            centers = clip.groundtruth[: len(border) + 1, :2] + clip.groundtruth[: len(border) + 1, 2:] / 2
+            speed_px = (centers[1:] - centers[:-1]).norm(dim=-1).numpy()
             codes = select_features(torch.from_numpy(border), torch.from_numpy(whole)).numpy()
             moving = speed_px > 0.5
             print(f"  {'':24s} object moving > 0.5 px on {moving.mean():.2f} of the pairs; motion chosen on "

@@ -31,7 +31,7 @@ def sequential_ms(tracker: SalientTracker, clip) -> float:
     """Mean ms per frame of the tracker with no overlap: each batch's maps, then its frames' steps."""
     started, previous, done = time.perf_counter(), None, 0
     for frames in clip.batches(tracker.config.tracker.batch_frames):
-        batch = tracker.analyse(frames, previous)
+        batch = tracker.analyze(frames, previous)
         for index, frame in enumerate(frames):
             start = tracker.initial_box(clip) if done == 0 else None
             if done == 0:
@@ -59,7 +59,7 @@ def main() -> None:
             print(f"| saliency maps (fused) | {width}x{height} | {batch} | {ms:.2f} |")
     clip = SyntheticClip("moving_object", seed=0, frames=2)
     frame = clip.frame(1)
-    analysis = tracker.analyse(frame[None])
+    analysis = tracker.analyze(frame[None])
     for particles in (100, 1000, 10000):
         tracker = SalientTracker(load_config(None, [f"tracker.particles={particles}"]))
         tracker.init(clip.frame(0), clip.groundtruth[0])

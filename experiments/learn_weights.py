@@ -71,7 +71,7 @@ class ClipData:
     """One clip, read once: frames ``(T, 3, H, W)``, ground truth ``(T, 4)`` (working pixels), the plain
     tracker's analysis (the static maps), the twin's frame tables and the scale back to original pixels."""
 
-    def __init__(self, folder: Path, config, max_frames: int, analyser: SalientTracker, twin: LearnableTracker):
+    def __init__(self, folder: Path, config, max_frames: int, analyzer: SalientTracker, twin: LearnableTracker):
         clip = open_clip(str(folder), max_side=config.data.max_side)
         if max_frames < len(clip):
             clip = clip.slice(0, max_frames)
@@ -82,7 +82,7 @@ class ClipData:
         sx, sy = clip.scale
         self.scale = torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
         with torch.no_grad():
-            self.analysis = analyser.analyse(self.frames)
+            self.analysis = analyzer.analyze(self.frames)
             self.tables = twin.frame_tables(self.frames)
 
     @property
@@ -139,7 +139,7 @@ def split_clips(folders: list[Path], fraction: float, seed: int) -> tuple[list[P
 
 def train(twin: LearnableTracker, training: list[ClipData], held_out: list[ClipData], args, out: Path) -> list[dict]:
     """Adam on the mean clip loss, resumable from ``training.pt``; returns the log (one dict per step)."""
-    optimiser = torch.optim.Adam(twin.parameters(), lr=args.lr)
+    optimizer = torch.optim.Adam(twin.parameters(), lr=args.lr)
     state_path = out / "training.pt"
     fingerprint = _key(args.fingerprint, [d.name for d in training])
     log: list[dict] = []
@@ -147,7 +147,7 @@ def train(twin: LearnableTracker, training: list[ClipData], held_out: list[ClipD
         saved = torch.load(state_path, weights_only=True)
         if saved["fingerprint"] == fingerprint:
             twin.load_state_dict(saved["model"])
-            optimiser.load_state_dict(saved["optimiser"])
+            optimizer.load_state_dict(saved["optimiser"])
             log = saved["log"]
     generator = torch.Generator().manual_seed(args.seed)
     held_draws = {d.name: draw_noise(len(d.frames), twin.num_particles, torch.Generator().manual_seed(args.seed + 1))
@@ -157,7 +157,7 @@ def train(twin: LearnableTracker, training: list[ClipData], held_out: list[ClipD
             draw_noise(len(data.frames), twin.num_particles, generator)
     bar = tqdm(total=args.steps, initial=min(len(log), args.steps), desc="training", unit="step")
     while len(log) < args.steps:
-        optimiser.zero_grad()
+        optimizer.zero_grad()
         losses = []
         for data in training:
             draws = draw_noise(len(data.frames), twin.num_particles, generator)
@@ -172,10 +172,10 @@ def train(twin: LearnableTracker, training: list[ClipData], held_out: list[ClipD
                 for d in held_out
             ]
         entry = {"step": len(log), "train_loss": sum(losses) / len(losses), "holdout_loss": sum(held) / len(held)}
-        optimiser.step()
+        optimizer.step()
         log.append(entry)
         temporary = state_path.with_name(f".{state_path.name}.partial")
-        torch.save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimiser.state_dict(),
+        torch.save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
                     "log": log}, temporary)
         os.replace(temporary, state_path)
         bar.update()
@@ -238,10 +238,10 @@ def main(argv: list[str] | None = None) -> int:
     folders = find_clips(args.clips)
     training_folders, held_folders = split_clips(folders, args.holdout_fraction, args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
-    analyser = SalientTracker(config)
+    analyzer = SalientTracker(config)
     datasets = {}
     for folder in tqdm(folders, desc="maps", unit="clip"):
-        datasets[folder.name] = ClipData(folder, config, args.max_frames, analyser, twin)
+        datasets[folder.name] = ClipData(folder, config, args.max_frames, analyzer, twin)
     training = [datasets[f.name] for f in training_folders]
     held_out = [datasets[f.name] for f in held_folders]
     args.fingerprint = [str(args.config), base, args.alpha, args.loss, args.lr, args.seed, args.max_frames]

@@ -117,7 +117,7 @@ def train(
     done. With ``validation`` (frames, masks) the weights of the best validation max F, checked every
     ``every`` steps and at the end, are kept (a tiny set overfits: on 80 ECSSD images the held-out max F
     falls after about a thousand steps); without, the last ones."""
-    optimiser = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    optimizer = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     net.train()
     started, done, lines = time.perf_counter(), 0, ["step,loss,validation_max_f"]
     best, best_state = -1.0, None
@@ -139,10 +139,10 @@ def train(
         while done < steps and time.perf_counter() - started < seconds:
             pick = torch.randint(0, len(frames), (min(batch_size, len(frames)),), generator=generator)
             batch, target = augment(frames[pick], masks[pick], generator)
-            optimiser.zero_grad()
+            optimizer.zero_grad()
             loss = saliency_loss(net.logits(batch), target)
             loss.backward()
-            optimiser.step()
+            optimizer.step()
             done += 1
             bar.update()
             if done % 10 == 0:

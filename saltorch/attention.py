@@ -76,8 +76,8 @@ def suppress_boxes(maps: torch.Tensor, boxes: torch.Tensor, enlarge: float = 1.0
         return maps
     height, width = maps.shape[-2:]
     boxes = boxes.to(maps.device, maps.dtype).view(-1, 4)
-    centre, size = boxes[:, :2] + boxes[:, 2:] / 2, boxes[:, 2:] * enlarge
-    low, high = centre - size / 2, centre + size / 2
+    center, size = boxes[:, :2] + boxes[:, 2:] / 2, boxes[:, 2:] * enlarge
+    low, high = center - size / 2, center + size / 2
 
     def coverage(count: int, axis: int) -> torch.Tensor:  # (M, count): the part of each pixel inside
         start = torch.arange(count, device=maps.device, dtype=maps.dtype)

@@ -57,8 +57,8 @@ from saltorch.fusion import fuse_maps
 
 __all__ = [
     "DEFAULT_MAP_WEIGHTS",
-    "NEIGHBOUR_DISTANCE_WEIGHTS",
-    "NEIGHBOUR_OFFSETS",
+    "NEIGHBOR_DISTANCE_WEIGHTS",
+    "NEIGHBOR_OFFSETS",
     "SOLVERS",
     "SalientObjectDetector",
     "contrast_weights",
@@ -226,10 +226,10 @@ def detect_salient_box(
 
 #: The 4 edge directions (dy, dx) of the 8-neighbourhood, each unordered pair counted once: the edge of
 #: direction d at pixel p joins p and p + (dy, dx). Right, down, down-right, down-left.
-NEIGHBOUR_OFFSETS: tuple[tuple[int, int], ...] = ((0, 1), (1, 0), (1, 1), (1, -1))
+NEIGHBOR_OFFSETS: tuple[tuple[int, int], ...] = ((0, 1), (1, 0), (1, 1), (1, -1))
 
-#: 1 / pixel distance of each direction of :data:`NEIGHBOUR_OFFSETS` (1 axial, 1 / sqrt(2) diagonal).
-NEIGHBOUR_DISTANCE_WEIGHTS: tuple[float, ...] = (1.0, 1.0, 1 / math.sqrt(2), 1 / math.sqrt(2))
+#: 1 / pixel distance of each direction of :data:`NEIGHBOR_OFFSETS` (1 axial, 1 / sqrt(2) diagonal).
+NEIGHBOR_DISTANCE_WEIGHTS: tuple[float, ...] = (1.0, 1.0, 1 / math.sqrt(2), 1 / math.sqrt(2))
 
 #: The paper's manual lambda for the local / regional / global maps.
 DEFAULT_MAP_WEIGHTS: tuple[float, ...] = (0.3, 0.45, 0.25)
@@ -285,12 +285,12 @@ def _check_pairwise_weight(pairwise_weight: float) -> None:
 
 def _edge_slices(dy: int, dx: int, height: int, width: int) -> tuple[slice, slice, slice, slice]:
     """Rows and columns of the pixels p whose neighbour p + (dy, dx) is inside, and of those neighbours."""
-    rows, neighbour_rows = slice(0, max(height - dy, 0)), slice(dy, height)
+    rows, neighbor_rows = slice(0, max(height - dy, 0)), slice(dy, height)
     if dx >= 0:
-        cols, neighbour_cols = slice(0, max(width - dx, 0)), slice(dx, width)
+        cols, neighbor_cols = slice(0, max(width - dx, 0)), slice(dx, width)
     else:
-        cols, neighbour_cols = slice(-dx, width), slice(0, max(width + dx, 0))
-    return rows, cols, neighbour_rows, neighbour_cols
+        cols, neighbor_cols = slice(-dx, width), slice(0, max(width + dx, 0))
+    return rows, cols, neighbor_rows, neighbor_cols
 
 
 def crf_unary(
@@ -324,13 +324,13 @@ def contrast_weights(image: torch.Tensor) -> torch.Tensor:
     beta = 1 / (2 <||I_p - I_p'||^2>), the mean taken per frame over every neighbour pair (each unordered
     pair once, axial and diagonal alike); it is guarded so a constant image gives finite beta and weights 1.
     The colour scale of ``image`` does not matter (beta normalises it). The 1 / distance factor of the
-    diagonals is *not* included (see :data:`NEIGHBOUR_DISTANCE_WEIGHTS`).
+    diagonals is *not* included (see :data:`NEIGHBOR_DISTANCE_WEIGHTS`).
 
     Args:
         image: ``(B, 3, H, W)`` float colour frames (any range, e.g. RGB or Lab).
 
     Returns:
-        ``(B, 4, H, W)``: channel d is the weight of the edge from p to p + ``NEIGHBOUR_OFFSETS[d]``,
+        ``(B, 4, H, W)``: channel d is the weight of the edge from p to p + ``NEIGHBOR_OFFSETS[d]``,
         0 where that neighbour is outside the frame. Same dtype and device as ``image``.
 
     Example:
@@ -341,11 +341,11 @@ def contrast_weights(image: torch.Tensor) -> torch.Tensor:
     """
     _check_image(image)
     batch, _, height, width = image.shape
-    squared = image.new_zeros(batch, len(NEIGHBOUR_OFFSETS), height, width)
-    valid = torch.zeros(1, len(NEIGHBOUR_OFFSETS), height, width, dtype=torch.bool, device=image.device)
-    for d, (dy, dx) in enumerate(NEIGHBOUR_OFFSETS):
-        rows, cols, neighbour_rows, neighbour_cols = _edge_slices(dy, dx, height, width)
-        difference = image[:, :, rows, cols] - image[:, :, neighbour_rows, neighbour_cols]
+    squared = image.new_zeros(batch, len(NEIGHBOR_OFFSETS), height, width)
+    valid = torch.zeros(1, len(NEIGHBOR_OFFSETS), height, width, dtype=torch.bool, device=image.device)
+    for d, (dy, dx) in enumerate(NEIGHBOR_OFFSETS):
+        rows, cols, neighbor_rows, neighbor_cols = _edge_slices(dy, dx, height, width)
+        difference = image[:, :, rows, cols] - image[:, :, neighbor_rows, neighbor_cols]
         squared[:, d, rows, cols] = difference.pow(2).sum(dim=1)
         valid[:, d, rows, cols] = True
     pairs = valid.sum()
@@ -357,7 +357,7 @@ def contrast_weights(image: torch.Tensor) -> torch.Tensor:
 
 def _pairwise_weights(image: torch.Tensor, pairwise_weight: float, dtype: torch.dtype) -> torch.Tensor:
     """``(B, 4, H, W)`` full edge weights gamma * exp(-beta ||dI||^2) / distance, shared by both solvers."""
-    distance = torch.tensor(NEIGHBOUR_DISTANCE_WEIGHTS, dtype=dtype, device=image.device).view(1, -1, 1, 1)
+    distance = torch.tensor(NEIGHBOR_DISTANCE_WEIGHTS, dtype=dtype, device=image.device).view(1, -1, 1, 1)
     return pairwise_weight * distance * contrast_weights(image).to(dtype)
 
 
@@ -388,9 +388,9 @@ def crf_energy(
     edges = _pairwise_weights(image, pairwise_weight, maps.dtype)
     _, _, height, width = maps.shape
     pairwise = torch.zeros_like(unary)
-    for d, (dy, dx) in enumerate(NEIGHBOUR_OFFSETS):
-        rows, cols, neighbour_rows, neighbour_cols = _edge_slices(dy, dx, height, width)
-        cut = (salient[:, 0, rows, cols] - salient[:, 0, neighbour_rows, neighbour_cols]).abs()
+    for d, (dy, dx) in enumerate(NEIGHBOR_OFFSETS):
+        rows, cols, neighbor_rows, neighbor_cols = _edge_slices(dy, dx, height, width)
+        cut = (salient[:, 0, rows, cols] - salient[:, 0, neighbor_rows, neighbor_cols]).abs()
         pairwise = pairwise + (cut * edges[:, d, rows, cols]).flatten(1).sum(dim=1)
     return unary + pairwise
 
@@ -435,7 +435,7 @@ def crf_min_cut(
     batch, _, height, width = maps.shape
     masks = np.zeros((batch, 1, height, width), dtype=bool)
     structures = []
-    for dy, dx in NEIGHBOUR_OFFSETS:
+    for dy, dx in NEIGHBOR_OFFSETS:
         structure = np.zeros((3, 3))
         structure[1 + dy, 1 + dx] = 1  # one edge p -> p + (dy, dx); symmetric=True adds the way back
         structures.append(structure)
@@ -507,7 +507,7 @@ def crf_mean_field(
     for _ in range(iterations):
         spin = 2 * q - 1  # E[2 a - 1]: +1 salient, -1 background
         message = torch.zeros_like(q)
-        for d, (dy, dx) in enumerate(NEIGHBOUR_OFFSETS):
+        for d, (dy, dx) in enumerate(NEIGHBOR_OFFSETS):
             edge = edges[:, d : d + 1]
             # edge d at p joins p and p + (dy, dx); it is 0 where the neighbour is outside, so the values
             # torch.roll wraps around always meet a zero weight

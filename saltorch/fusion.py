@@ -56,7 +56,7 @@ __all__ = [
     "MOTION_FEATURES",
     "STATIC",
     "STATIC_FEATURES",
-    "ColourFeature",
+    "ColorFeature",
     "MotionSaliency",
     "StaticSaliency",
     "adaptive_fuse",
@@ -98,7 +98,7 @@ def fuse_maps(maps: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return min_max_normalize(fused)
 
 
-class ColourFeature:
+class ColorFeature:
     """A static feature operator that reads the frames in one colour space at a working size.
 
     The frames are shrunk to ``working_side`` first and converted there (Lab conversion of a full frame
@@ -125,26 +125,26 @@ class ColourFeature:
 def _contrast(features) -> FeatureOperator:
     settings = features.contrast
     operator = partial(multi_scale_contrast, **section_arguments(multi_scale_contrast, settings))
-    return ColourFeature(operator, settings.color_space, settings.working_side)
+    return ColorFeature(operator, settings.color_space, settings.working_side)
 
 
 def _center_surround(features) -> FeatureOperator:
     settings = features.center_surround
     operator = partial(center_surround_histogram, value_range=_COLOR_RANGES[settings.color_space],
                        **section_arguments(center_surround_histogram, settings))
-    return ColourFeature(operator, settings.color_space, settings.working_side)
+    return ColorFeature(operator, settings.color_space, settings.working_side)
 
 
 def _distribution_segmentation(features) -> FeatureOperator:
     settings = features.distribution.segmentation
     operator = partial(color_spatial_distribution, **section_arguments(color_spatial_distribution, settings))
-    return ColourFeature(operator, "rgb")  # the paper segments the R, G and B channels
+    return ColorFeature(operator, "rgb")  # the paper segments the R, G and B channels
 
 
 def _distribution_gmm(features) -> FeatureOperator:
     settings = features.distribution.gmm
     operator = partial(gmm_spatial_distribution, **section_arguments(gmm_spatial_distribution, settings))
-    return ColourFeature(operator, settings.color_space, settings.working_side)
+    return ColorFeature(operator, settings.color_space, settings.working_side)
 
 
 def _distribution(features) -> FeatureOperator:
@@ -679,7 +679,7 @@ def _saliency_ratios(maps: torch.Tensor, boxes: torch.Tensor, enlarge: float) ->
     return inside.clamp(min=0.0) / outside
 
 
-def _normalised_or(ratios: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+def _normalized_or(ratios: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
     """Rows of ``ratios`` (B, K) normalised to sum 1; rows that sum to 0 take ``fallback`` (B, K)."""
     total = ratios.sum(dim=-1, keepdim=True)
     return torch.where(total > 0, ratios / total.clamp(min=1e-300), fallback)
@@ -711,7 +711,7 @@ def saliency_ratio_weights(maps: torch.Tensor, boxes: torch.Tensor, enlarge: flo
     boxes = _check_boxes(boxes, maps.shape[0])
     ratios = _saliency_ratios(maps, boxes, enlarge)
     uniform = torch.full_like(ratios, 1.0 / max(ratios.shape[1], 1))
-    return _normalised_or(ratios, uniform).to(maps.dtype)
+    return _normalized_or(ratios, uniform).to(maps.dtype)
 
 
 def adaptive_fuse(
@@ -763,6 +763,6 @@ def adaptive_fuse(
         safe = torch.where(known.unsqueeze(-1), boxes, torch.zeros_like(boxes))
         ratios = _saliency_ratios(maps, safe, enlarge)
         ratios = torch.where(known.unsqueeze(-1), ratios, torch.zeros_like(ratios))
-        weights = _normalised_or(ratios, fallback)
+        weights = _normalized_or(ratios, fallback)
     weights = weights.to(maps.dtype)
     return fuse_maps(maps, weights), weights

@@ -173,9 +173,9 @@ def edge_map(
         raise ValueError(f"frames: expected (B, 3, H, W) RGB or (B, 1, H, W) grey, got {tuple(frames.shape)}")
     _check_choice(method, "method", EDGE_METHODS)
     _check_choice(canny_output, "canny_output", ("edges", "magnitude"))
-    grey = kornia.color.rgb_to_grayscale(frames) if frames.shape[1] == 3 else frames
+    gray = kornia.color.rgb_to_grayscale(frames) if frames.shape[1] == 3 else frames
     if method == "sobel":
-        return min_max_normalize(kornia.filters.sobel(grey))
+        return min_max_normalize(kornia.filters.sobel(gray))
     if isinstance(kernel_size, bool) or not isinstance(kernel_size, numbers.Integral) or kernel_size % 2 != 1:
         raise ValueError(f"kernel_size: expected an odd integer >= 1, got {kernel_size!r}")
     sigma = _check_number(sigma, "sigma", 0.0, low_inclusive=False)
@@ -183,7 +183,7 @@ def edge_map(
     high = _check_number(high_threshold, "high_threshold", 0.0)
     if low > high:
         raise ValueError(f"low_threshold: expected <= high_threshold ({high}), got {low}")
-    magnitude, edges = kornia.filters.canny(grey, low, high, (kernel_size, kernel_size), (sigma, sigma))
+    magnitude, edges = kornia.filters.canny(gray, low, high, (kernel_size, kernel_size), (sigma, sigma))
     if canny_output == "edges":
         return (edges > 0).to(frames.dtype)
     return min_max_normalize(magnitude).to(frames.dtype)
@@ -379,9 +379,9 @@ def _soft_integral_histogram(
     batch, channels = position.shape[:2]
     dtype = torch.float64 if position.dtype == torch.float64 else torch.float32
     # bin units from the first bin centre: bin k's centre sits at k; lower neighbour and the share of the upper
-    centred = (position.to(dtype) * bins - 0.5).clamp(0, bins - 1)
-    lower = centred.detach().floor().clamp(max=bins - 2).long()
-    upper_share = centred - lower
+    centered = (position.to(dtype) * bins - 0.5).clamp(0, bins - 1)
+    lower = centered.detach().floor().clamp(max=bins - 2).long()
+    upper_share = centered - lower
     joint = torch.zeros_like(lower[:, :1])  # (B, 1, H, W): the joint index and share of each of the 2 ** C corners
     share = torch.ones_like(upper_share[:, :1])
     for c in range(channels):

@@ -80,9 +80,9 @@ def center_error(boxes1: torch.Tensor, boxes2: torch.Tensor) -> torch.Tensor:
         tensor([0., 5.], dtype=torch.float64)
     """
     a, b = _as_boxes(boxes1, "boxes1"), _as_boxes(boxes2, "boxes2")
-    centre_a = a[..., :2] + a[..., 2:] / 2
-    centre_b = b[..., :2] + b[..., 2:] / 2
-    out = torch.linalg.vector_norm(centre_a - centre_b, dim=-1)
+    center_a = a[..., :2] + a[..., 2:] / 2
+    center_b = b[..., :2] + b[..., 2:] / 2
+    out = torch.linalg.vector_norm(center_a - center_b, dim=-1)
     return torch.where(torch.isnan(out), torch.full_like(out, math.inf), out)
 
 

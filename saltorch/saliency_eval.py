@@ -201,11 +201,11 @@ def score_maps(maps: dict[str, torch.Tensor], mask: np.ndarray, box: torch.Tenso
     rows = {}
     for name, value in maps.items():
         # maps are scored as the 8-bit images they are saved as
-        quantised = (value * 255).round() / 255
+        quantized = (value * 255).round() / 255
         rows[name] = {
-            "mae": mean_absolute_error(quantised, truth),
-            "max_f": max_f_measure(quantised, truth),
-            "roc_auc": roc_auc(quantised, truth),
+            "mae": mean_absolute_error(quantized, truth),
+            "max_f": max_f_measure(quantized, truth),
+            "roc_auc": roc_auc(quantized, truth),
         }
     if box is not None and "crf" in rows:
         rows["crf"].update(box_pixel_scores(box, mask_box(mask)))

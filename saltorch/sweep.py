@@ -70,7 +70,7 @@ __all__ = [
     "run_sweep",
     "sample_value",
     "simplex_grid",
-    "simplex_neighbourhood",
+    "simplex_neighborhood",
     "sweep_csv",
     "sweep_markdown",
     "write_sweep",
@@ -253,7 +253,7 @@ def simplex_grid(parts: int, step: float) -> list[list[float]]:
     return points
 
 
-def simplex_neighbourhood(around: Sequence[float], step: float, radius: int = 1) -> list[list[float]]:
+def simplex_neighborhood(around: Sequence[float], step: float, radius: int = 1) -> list[list[float]]:
     """``around`` and the weight vectors reached from it by moving ``step`` from one weight to another at most
     ``radius`` times (on the simplex, every weight >= 0); ``around`` first, then in lexicographic order of the
     moves."""
@@ -274,7 +274,7 @@ def grid_values(parameter: Parameter) -> list:
         return list(parameter.values)
     if parameter.kind == "simplex":
         if parameter.around is not None:
-            return simplex_neighbourhood(parameter.around, parameter.step, parameter.radius)
+            return simplex_neighborhood(parameter.around, parameter.step, parameter.radius)
         return simplex_grid(parameter.parts, parameter.step)
     space = np.geomspace if parameter.log else np.linspace
     values = [_tidy(v) for v in space(parameter.low, parameter.high, parameter.num)]

@@ -102,7 +102,7 @@ class SalientTracker:
         return self.objects[0].filter if self.objects else None
 
     # -- the maps of every frame -------------------------------------------------------------------------
-    def analyse(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> FrameSaliency:
+    def analyze(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> FrameSaliency:
         """The selected feature maps of frames ``(B, 3, H, W)``; ``previous`` ``(3, H, W)`` is the frame before
         ``frames[0]`` (``None``: the first frame has no motion and uses the static set)."""
         settings = self.config.fusion
@@ -155,7 +155,7 @@ class SalientTracker:
 
     def saliency_maps(self, frames: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
         """The fused maps ``(B, 1, H, W)`` of frames with fixed weights (no previous box)."""
-        analysis = self.analyse(frames, previous)
+        analysis = self.analyze(frames, previous)
         return torch.cat([self.fuse(analysis.frame(i), None)[0] for i in range(len(frames))])
 
     def detect(self, frame: torch.Tensor, analysis: FrameSaliency, suppress: torch.Tensor | None = None) -> torch.Tensor:
@@ -256,7 +256,7 @@ class SalientTracker:
             for index, start in enumerate(given):
                 starts[index] = start
         if analysis is None:
-            analysis = self.analyse(frame)
+            analysis = self.analyze(frame)
         return self._frame_step(frame, analysis, starts)
 
     def step(self, frame: torch.Tensor, analysis: FrameSaliency | None = None) -> TrackStep:
@@ -268,7 +268,7 @@ class SalientTracker:
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
         if analysis is None:
-            analysis = self.analyse(frame, self._previous_frame)
+            analysis = self.analyze(frame, self._previous_frame)
         return self._frame_step(frame, analysis, None)
 
     # -- batched API -------------------------------------------------------------------------------------
@@ -304,13 +304,13 @@ class SalientTracker:
         # many small ops leave a core idle that the maps' big ones can use (same results: nothing is shared
         # but the stateless feature operators)
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="saliency") as pool:
-            pending = None if frames is None else pool.submit(self.analyse, frames, None)
+            pending = None if frames is None else pool.submit(self.analyze, frames, None)
             last = time.perf_counter()
             while frames is not None:
                 batch = pending.result()
                 upcoming = next(batches, None)
                 if upcoming is not None:
-                    pending = pool.submit(self.analyse, upcoming, frames[-1])
+                    pending = pool.submit(self.analyze, upcoming, frames[-1])
                 for index, frame in enumerate(frames):
                     analysis = batch.frame(index)
                     if not steps:

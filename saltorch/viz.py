@@ -18,8 +18,8 @@ import torch  # noqa: E402
 from saltorch.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS  # noqa: E402
 
 __all__ = [
-    "GROUNDTRUTH_COLOUR",
-    "PREDICTION_COLOUR",
+    "GROUNDTRUTH_COLOR",
+    "PREDICTION_COLOR",
     "draw_box",
     "plot_curves",
     "plot_precision_comparison",
@@ -30,8 +30,8 @@ __all__ = [
     "write_overlay_video",
 ]
 
-PREDICTION_COLOUR = (255, 64, 32)  # RGB
-GROUNDTRUTH_COLOUR = (40, 220, 60)
+PREDICTION_COLOR = (255, 64, 32)  # RGB
+GROUNDTRUTH_COLOR = (40, 220, 60)
 
 
 def to_uint8_image(frame: torch.Tensor) -> np.ndarray:
@@ -39,12 +39,12 @@ def to_uint8_image(frame: torch.Tensor) -> np.ndarray:
     return (frame.clamp(0, 1) * 255).round().byte().permute(1, 2, 0).cpu().numpy()
 
 
-def draw_box(image: np.ndarray, box: torch.Tensor | np.ndarray, colour: tuple[int, int, int], thickness: int = 2) -> None:
+def draw_box(image: np.ndarray, box: torch.Tensor | np.ndarray, color: tuple[int, int, int], thickness: int = 2) -> None:
     """Draw ``box`` ``(x, y, w, h)`` on ``image`` ``(H, W, 3)`` RGB in place; a NaN box draws nothing."""
     x, y, w, h = (float(v) for v in box)
     if any(math.isnan(v) for v in (x, y, w, h)):
         return
-    cv2.rectangle(image, (round(x), round(y)), (round(x + w) - 1, round(y + h) - 1), colour, thickness, cv2.LINE_AA)
+    cv2.rectangle(image, (round(x), round(y)), (round(x + w) - 1, round(y + h) - 1), color, thickness, cv2.LINE_AA)
 
 
 def write_overlay_video(
@@ -73,9 +73,9 @@ def write_overlay_video(
                 if not writer.isOpened():
                     raise OSError(f"{path}: OpenCV cannot open an mp4 writer")
             if groundtruth is not None:
-                draw_box(image, groundtruth[index], GROUNDTRUTH_COLOUR)
+                draw_box(image, groundtruth[index], GROUNDTRUTH_COLOR)
             for box in predicted[index].reshape(-1, 4):  # (T, 4), or (T, K, 4) for several objects
-                draw_box(image, box, PREDICTION_COLOUR)
+                draw_box(image, box, PREDICTION_COLOR)
             text = f"{index + 1}" + (f" {labels[index]}" if labels else "")
             cv2.putText(image, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
             writer.write(cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
@@ -124,11 +124,11 @@ def _comparison_plot(path, thresholds, curves, score, xlabel, ylabel, title, xli
     figure, axis = plt.subplots(figsize=(5.2, 4.2))
     # the OTB toolkits list the legend best first, with the score in brackets
     # colours follow the given order, so a tracker has the same colour on every plot
-    colours = {name: index for index, name in enumerate(curves)}
+    colors = {name: index for index, name in enumerate(curves)}
     ranked = sorted(curves.items(), key=lambda item: -score(item[1]))
     for name, curve in ranked:
         curve = torch.as_tensor(curve, dtype=torch.float64)
-        index = colours[name]
+        index = colors[name]
         axis.plot(thresholds.numpy(), curve.numpy(), lw=1.8, color=f"C{index % 10}",
                   ls="-" if index < 10 else "--", label=f"{name} [{score(curve):.3f}]")
     if marker_at is not None:

@@ -33,15 +33,15 @@ def write_square_clips(root: Path, squares: list[tuple[tuple[int, int, int], int
     ``speed`` px right per frame over blurred grey noise of ``size`` (H, W), PNG frames and 1-based boxes."""
     rng = np.random.default_rng(0)
     height, width = size
-    for k, (colour, x0, y0) in enumerate(squares):
+    for k, (color, x0, y0) in enumerate(squares):
         folder = root / f"clip{k}"
         (folder / "img").mkdir(parents=True)
         lines = []
         for i in range(frames):
-            grey = cv2.GaussianBlur(rng.integers(90, 150, (height, width, 1)).astype(np.uint8), (0, 0), 2)
-            image = np.repeat(grey[..., None], 3, axis=2)
+            gray = cv2.GaussianBlur(rng.integers(90, 150, (height, width, 1)).astype(np.uint8), (0, 0), 2)
+            image = np.repeat(gray[..., None], 3, axis=2)
             x, y = x0 + speed * i, y0
-            image[y : y + side, x : x + side] = colour
+            image[y : y + side, x : x + side] = color
             cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), image)
             lines.append(f"{x + 1},{y + 1},{side},{side}")
         (folder / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n")

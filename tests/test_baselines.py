@@ -32,7 +32,7 @@ def test_int_box_stays_inside_the_frame():
     assert _int_box(torch.tensor([29.7, 19.9, 5.0, 5.0]), (20, 30)) == (29, 19, 1, 1)
 
 
-def test_camshift_keeps_its_box_when_the_colour_disappears(clip):
+def test_camshift_keeps_its_box_when_the_color_disappears(clip):
     tracker = make_baseline("camshift")
     start = tracker.init(clip.frame(0), clip.groundtruth[0])
     assert isinstance(start, TrackStep) and start.phase == "tracking" and start.score == 1.0

@@ -19,7 +19,7 @@ from saltorch.experiment import SHARED_DATA
 
 
 # -- helpers ---------------------------------------------------------------------------------------------
-def frame_colour(index: int) -> tuple[int, int, int]:
+def frame_color(index: int) -> tuple[int, int, int]:
     """A distinct RGB colour per frame index, so frame order and channel order can both be checked."""
     return (10 * index + 5, 200 - 7 * index, 3 * index)
 
@@ -38,15 +38,15 @@ def solid(height: int, width: int, rgb: tuple[int, int, int]) -> np.ndarray:
 def make_folder(
     root: Path, num_frames: int = 3, size: tuple[int, int] = (24, 32), subfolder: str = "img", names=None
 ) -> Path:
-    """A folder of solid PNG frames, frame i coloured :func:`frame_colour` (i), lossless."""
+    """A folder of solid PNG frames, frame i coloured :func:`frame_color` (i), lossless."""
     names = names or [f"{i + 1:04d}.png" for i in range(num_frames)]
     for index, name in enumerate(names):
-        write_rgb(root / subfolder / name, solid(*size, frame_colour(index)))
+        write_rgb(root / subfolder / name, solid(*size, frame_color(index)))
     return root
 
 
 def expected_tensor(index: int) -> torch.Tensor:
-    return torch.tensor(frame_colour(index), dtype=torch.float32) / 255
+    return torch.tensor(frame_color(index), dtype=torch.float32) / 255
 
 
 # -- natural order ---------------------------------------------------------------------------------------
@@ -332,7 +332,7 @@ def video(tmp_path) -> Path:
     return path
 
 
-def test_video_clip_count_size_fps_and_colour(video):
+def test_video_clip_count_size_fps_and_color(video):
     clip = VideoClip(video)
     assert clip.name == "drive"
     assert len(clip) == 12
@@ -341,11 +341,11 @@ def test_video_clip_count_size_fps_and_colour(video):
     frames = clip.batch()
     assert frames.shape == (12, 3, *VIDEO_SIZE)
     # Lossy compression: colours only approximately, but clearly red first and blue later (RGB order).
-    centre = frames[:, :, 24, 32]
-    torch.testing.assert_close(centre[0], torch.tensor(RED) / 255, rtol=0, atol=0.08)
-    torch.testing.assert_close(centre[11], torch.tensor(BLUE) / 255, rtol=0, atol=0.08)
-    assert (centre[:5, 0] > 0.7).all() and (centre[:5, 2] < 0.3).all()
-    assert (centre[7:, 2] > 0.7).all() and (centre[7:, 0] < 0.3).all()
+    center = frames[:, :, 24, 32]
+    torch.testing.assert_close(center[0], torch.tensor(RED) / 255, rtol=0, atol=0.08)
+    torch.testing.assert_close(center[11], torch.tensor(BLUE) / 255, rtol=0, atol=0.08)
+    assert (center[:5, 0] > 0.7).all() and (center[:5, 2] < 0.3).all()
+    assert (center[7:, 2] > 0.7).all() and (center[7:, 0] < 0.3).all()
 
 
 def test_video_clip_ranges_in_any_order_match_the_whole(video):

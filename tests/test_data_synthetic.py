@@ -158,8 +158,8 @@ def test_groundtruth_follows_the_target_objects_boxes(clips) -> None:
 def test_boxes_from_geometry_match_a_circle() -> None:
     # A circle of radius 10 centred at (50.3, 40.7): its box is (40.3, 30.7, 20, 20), clipped when it leaves.
     outline = object_outline(np.full(3, 10.0), np.full(3, 10.0), np.full(3, 2.0), np.zeros(3), points=720)
-    centres = np.array([[50.3, 40.7], [5.0, 40.0], [-11.0, 40.0]])
-    boxes = outline_boxes(outline + centres[:, None, :], 100, 100)
+    centers = np.array([[50.3, 40.7], [5.0, 40.0], [-11.0, 40.0]])
+    boxes = outline_boxes(outline + centers[:, None, :], 100, 100)
     np.testing.assert_allclose(boxes[0], [40.3, 30.7, 20.0, 20.0], atol=1e-3)
     np.testing.assert_allclose(boxes[1], [0.0, 30.0, 15.0, 20.0], atol=1e-3)
     assert np.isnan(boxes[2]).all()
@@ -179,8 +179,8 @@ def test_objects_stay_reasonably_sized_and_slow(scenario: str, clips) -> None:
     full = np.all(boxes[..., :2] > 0, -1) & (boxes[..., 0] + boxes[..., 2] < 320) & (boxes[..., 1] + boxes[..., 3] < 240)
     assert np.nanmin(np.where(full, sizes, np.nan)) > 0.08 * 240
     assert np.nanmax(np.where(full, sizes, np.nan)) < 0.4 * 240
-    centres = boxes[..., :2] + boxes[..., 2:] / 2
-    fully_inside_steps = np.diff(centres, axis=0)[(full[1:] & full[:-1])]
+    centers = boxes[..., :2] + boxes[..., 2:] / 2
+    fully_inside_steps = np.diff(centers, axis=0)[(full[1:] & full[:-1])]
     assert np.linalg.norm(fully_inside_steps, axis=-1).max() < 7.0
 
 
@@ -201,16 +201,16 @@ def test_object_is_salient_and_background_textured(scenario: str, clips, batches
                 x, y, w, h = box.tolist()
                 objects[math.floor(y): math.ceil(y + h), math.floor(x): math.ceil(x + w)] = True
         background = ~objects
-        object_colour = frame[:, visible].mean(1)
-        background_colour = frame[:, background].mean(1)
-        assert (object_colour - background_colour).norm() > 0.2, (scenario, i)
+        object_color = frame[:, visible].mean(1)
+        background_color = frame[:, background].mean(1)
+        assert (object_color - background_color).norm() > 0.2, (scenario, i)
         # Distance to the frame's mean colour: the object beats 99 % of background pixels.
         distance = (frame - frame.mean((1, 2), keepdim=True)).norm(dim=0)
         assert distance[visible].median() > distance[background].quantile(0.99), (scenario, i)
         # Not flat: luminance varies and there are edges.
-        grey = frame.mean(0)
-        assert grey[background].std() > 0.02 * max(1.0, float(clip.illumination[i].mean()))
-        gradient = np.abs(np.diff(grey.numpy(), axis=1))[:, :-1][background.numpy()[:, 1:-1]]
+        gray = frame.mean(0)
+        assert gray[background].std() > 0.02 * max(1.0, float(clip.illumination[i].mean()))
+        gradient = np.abs(np.diff(gray.numpy(), axis=1))[:, :-1][background.numpy()[:, 1:-1]]
         assert np.quantile(gradient, 0.95) > 0.004 * float(clip.illumination[i].mean())
 
 
@@ -333,8 +333,8 @@ def test_multi_object(clips) -> None:
     area = (boxes[..., 2] * boxes[..., 3]).mean(0)
     assert int(area.argmax()) == 0
     assert torch.equal(clip.groundtruth, boxes[:, 0])
-    centres = boxes[..., :2] + boxes[..., 2:] / 2
-    assert (centres[1:] - centres[:-1]).norm(dim=-1).mean(0).min() > 0.3  # all of them move
+    centers = boxes[..., :2] + boxes[..., 2:] / 2
+    assert (centers[1:] - centers[:-1]).norm(dim=-1).mean(0).min() > 0.3  # all of them move
 
 
 # -- resizing and arguments -------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from saltorch.detection import (
     detect_salient_object,
 )
 
-EIGHT_NEIGHBOURS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
+EIGHT_NEIGHBORS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
 
 
 def plain_edges(image: torch.Tensor, pairwise_weight: float) -> list[tuple[int, int, float]]:
@@ -25,7 +25,7 @@ def plain_edges(image: torch.Tensor, pairwise_weight: float) -> list[tuple[int, 
     _, height, width = image.shape
     pairs = []
     for y, x in itertools.product(range(height), range(width)):
-        for dy, dx in EIGHT_NEIGHBOURS:
+        for dy, dx in EIGHT_NEIGHBORS:
             ny, nx = y + dy, x + dx
             if 0 <= ny < height and 0 <= nx < width and (y, x) < (ny, nx):
                 squared = sum((image[c, y, x].item() - image[c, ny, nx].item()) ** 2 for c in range(3))

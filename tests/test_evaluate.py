@@ -80,7 +80,7 @@ def test_end_to_end_scores_match_metrics_on_the_written_boxes(clips, tmp_path):
     lines = (out / "summary.csv").read_text().splitlines()
     assert lines[0] == "tracker,clip,auc,precision_20,center_error,fps" and len(lines) == 5
     for line in lines[1:]:
-        tracker, clip, auc, precision, centre, fps = line.split(",")
+        tracker, clip, auc, precision, center, fps = line.split(",")
         boxes = read_groundtruth(out / tracker / f"{clip}.txt")
         truth = read_groundtruth(clips / clip / "groundtruth_rect.txt")
         assert np.allclose(boxes[0], truth[0], atol=1e-3)  # started from the first true box, original pixels
@@ -89,7 +89,7 @@ def test_end_to_end_scores_match_metrics_on_the_written_boxes(clips, tmp_path):
         reference = evaluate(torch.from_numpy(boxes), torch.from_numpy(truth), seconds)
         assert float(auc) == pytest.approx(reference["auc"], abs=1e-6)
         assert float(precision) == pytest.approx(reference["precision_20"], abs=1e-6)
-        assert float(centre) == pytest.approx(reference["center_error"], abs=1e-3)
+        assert float(center) == pytest.approx(reference["center_error"], abs=1e-3)
         assert float(fps) == pytest.approx(reference["fps"], rel=1e-3)
     assert all(float(line.split(",")[2]) > 0.3 for line in lines[1:])  # a lone salient object: both follow it
     markdown = (out / "summary.md").read_text()

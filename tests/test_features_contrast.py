@@ -3,10 +3,10 @@ import torch
 import torch.nn.functional as F
 from kornia.geometry.transform import build_pyramid
 
-from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast, neighbourhood_contrast
+from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast, neighborhood_contrast
 
 
-def brute_force_neighbourhood(field: torch.Tensor, window: int) -> torch.Tensor:
+def brute_force_neighborhood(field: torch.Tensor, window: int) -> torch.Tensor:
     """Plain double loop over the window's offsets, borders replicated."""
     radius = window // 2
     padded = F.pad(field, (radius,) * 4, mode="replicate")
@@ -20,16 +20,16 @@ def brute_force_neighbourhood(field: torch.Tensor, window: int) -> torch.Tensor:
 
 
 @pytest.mark.parametrize("window", [3, 5, 9])
-def test_neighbourhood_matches_brute_force(window):
+def test_neighborhood_matches_brute_force(window):
     field = torch.rand(2, 3, 13, 17, dtype=torch.float64)
-    assert torch.allclose(neighbourhood_contrast(field, window), brute_force_neighbourhood(field, window), atol=1e-10)
+    assert torch.allclose(neighborhood_contrast(field, window), brute_force_neighborhood(field, window), atol=1e-10)
 
 
-def test_eight_neighbourhood_by_hand():
+def test_eight_neighborhood_by_hand():
     # one bright pixel: it differs from its 8 neighbours by 1 each; each neighbour differs from it once
     field = torch.zeros(1, 1, 5, 5, dtype=torch.float64)
     field[0, 0, 2, 2] = 1.0
-    contrast = neighbourhood_contrast(field, 3)[0, 0]
+    contrast = neighborhood_contrast(field, 3)[0, 0]
     assert contrast[2, 2] == 8.0
     assert contrast[1, 1] == 1.0 and contrast[2, 3] == 1.0
     assert contrast[0, 0] == 0.0
@@ -39,12 +39,12 @@ def test_multi_scale_is_sum_of_resized_levels():
     field = torch.rand(1, 3, 32, 48, dtype=torch.float64)
     expected = torch.zeros(1, 1, 32, 48, dtype=torch.float64)
     for level in build_pyramid(field, 3):
-        level_map = brute_force_neighbourhood(level, 3)
+        level_map = brute_force_neighborhood(level, 3)
         expected += F.interpolate(level_map, size=(32, 48), mode="bilinear", align_corners=False)
     assert torch.allclose(multi_scale_contrast(field, levels=3, normalize=False), expected, atol=1e-10)
 
 
-def test_salient_square_stands_out_and_map_is_normalised():
+def test_salient_square_stands_out_and_map_is_normalized():
     image = torch.full((2, 3, 64, 64), 0.3)
     image[:, 0, 24:40, 24:40] = 1.0
     contrast = multi_scale_contrast(image)
@@ -92,7 +92,7 @@ def test_module_and_errors():
     with pytest.raises(ValueError, match="NaN"):
         multi_scale_contrast(torch.full((1, 3, 8, 8), float("nan")))
     with pytest.raises(ValueError, match="odd side"):
-        neighbourhood_contrast(image, 4)
+        neighborhood_contrast(image, 4)
     with pytest.raises(ValueError, match="floating"):
         multi_scale_contrast(torch.zeros(1, 3, 8, 8, dtype=torch.uint8))
 

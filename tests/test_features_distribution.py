@@ -22,7 +22,7 @@ from saltorch.features.distribution import (
 # --------------------------------------------------------------------------------------------------------------
 
 
-def three_colour_index() -> torch.Tensor:
+def three_color_index() -> torch.Tensor:
     """10 x 10: colour 1 a 3x3 square (rows/cols 2..4), colour 2 a 1x8 bar (row 8, cols 1..8), colour 0 the rest."""
     index = torch.zeros(1, 10, 10, dtype=torch.long)
     index[0, 2:5, 2:5] = 1
@@ -30,11 +30,11 @@ def three_colour_index() -> torch.Tensor:
     return index
 
 
-def brute_force_statistics(index: np.ndarray, colour: int) -> tuple[int, float, float]:
+def brute_force_statistics(index: np.ndarray, color: int) -> tuple[int, float, float]:
     """(pixel count, total |dx| + |dy| deviation, mean distance to centre) in normalised coordinates."""
     height, width = index.shape
     points = [
-        ((j + 0.5) / width, (i + 0.5) / height) for i in range(height) for j in range(width) if index[i, j] == colour
+        ((j + 0.5) / width, (i + 0.5) / height) for i in range(height) for j in range(width) if index[i, j] == color
     ]
     mean_x = sum(p[0] for p in points) / len(points)
     mean_y = sum(p[1] for p in points) / len(points)
@@ -45,10 +45,10 @@ def brute_force_statistics(index: np.ndarray, colour: int) -> tuple[int, float, 
 
 def test_square_spread_by_hand():
     # colour 1: x, y in {0.25, 0.35, 0.45}, mean 0.35: |dx| = 0.1, 0, 0.1 per row, 3 rows -> 0.6; same in y
-    stats = index_statistics(three_colour_index(), n_colours=4, spread="sum", dtype=torch.float64)
+    stats = index_statistics(three_color_index(), n_colors=4, spread="sum", dtype=torch.float64)
     assert stats.count[0].tolist() == [83.0, 9.0, 8.0, 0.0]
     assert stats.spread[0, 1].item() == pytest.approx(1.2 / 100)  # sum mode: divided by H W
-    mean_stats = index_statistics(three_colour_index(), n_colours=4, spread="mean", dtype=torch.float64)
+    mean_stats = index_statistics(three_color_index(), n_colors=4, spread="mean", dtype=torch.float64)
     assert mean_stats.spread[0, 1].item() == pytest.approx(1.2 / 9)
     # colour 2, the bar: y constant; x in 0.15..0.85 step 0.1, |dx| = 0.35, 0.25, 0.15, 0.05 twice -> 1.6
     assert mean_stats.spread[0, 2].item() == pytest.approx(1.6 / 8)
@@ -56,55 +56,55 @@ def test_square_spread_by_hand():
 
 
 def test_spreads_and_distances_match_brute_force():
-    index = three_colour_index()
+    index = three_color_index()
     for spread in ("sum", "mean"):
         stats = index_statistics(index, 3, spread=spread, dtype=torch.float64)
-        for colour in range(3):
-            count, deviation, distance = brute_force_statistics(index[0].numpy(), colour)
+        for color in range(3):
+            count, deviation, distance = brute_force_statistics(index[0].numpy(), color)
             expected = deviation / (count if spread == "mean" else 100)
-            assert stats.spread[0, colour].item() == pytest.approx(expected, abs=1e-12)
-            assert stats.center_distance[0, colour].item() == pytest.approx(distance, abs=1e-12)
+            assert stats.spread[0, color].item() == pytest.approx(expected, abs=1e-12)
+            assert stats.center_distance[0, color].item() == pytest.approx(distance, abs=1e-12)
 
 
 @pytest.mark.parametrize("spread", ["sum", "mean"])
 @pytest.mark.parametrize("score", ["inverse", "complement"])
 @pytest.mark.parametrize("center_weighting", [False, True])
 def test_indexed_map_by_hand(spread, score, center_weighting):
-    index = three_colour_index()
-    stats = [brute_force_statistics(index[0].numpy(), colour) for colour in range(3)]
+    index = three_color_index()
+    stats = [brute_force_statistics(index[0].numpy(), color) for color in range(3)]
     spreads = np.array([d / (n if spread == "mean" else 100) for n, d, _ in stats])
     distances = np.array([dist for _, _, dist in stats])
     if score == "inverse":
-        colour_score = 1.0 / (spreads + 1e-3)
+        color_score = 1.0 / (spreads + 1e-3)
     else:
-        colour_score = 1.0 - (spreads - spreads.min()) / (spreads.max() - spreads.min())
+        color_score = 1.0 - (spreads - spreads.min()) / (spreads.max() - spreads.min())
     if center_weighting:
-        colour_score = colour_score * (1.0 - (distances - distances.min()) / (distances.max() - distances.min()))
-    expected = (colour_score - colour_score.min()) / (colour_score.max() - colour_score.min())
+        color_score = color_score * (1.0 - (distances - distances.min()) / (distances.max() - distances.min()))
+    expected = (color_score - color_score.min()) / (color_score.max() - color_score.min())
     saliency = indexed_spatial_distribution(
         index, 3, spread=spread, score=score, center_weighting=center_weighting, eps=1e-3, dtype=torch.float64
     )
     assert saliency.shape == (1, 1, 10, 10)
-    for colour in range(3):
-        values = saliency[0, 0][index[0] == colour]
-        assert torch.allclose(values, torch.full_like(values, expected[colour]), atol=1e-12)
+    for color in range(3):
+        values = saliency[0, 0][index[0] == color]
+        assert torch.allclose(values, torch.full_like(values, expected[color]), atol=1e-12)
 
 
-def test_compact_colour_beats_colour_spread_over_the_image():
+def test_compact_color_beats_color_spread_over_the_image():
     # mean / complement (the default): the background spreads most -> 0; the compact square -> 1
-    saliency = indexed_spatial_distribution(three_colour_index(), 3)
+    saliency = indexed_spatial_distribution(three_color_index(), 3)
     assert saliency[0, 0, 3, 3] == 1.0 and saliency[0, 0, 0, 0] == 0.0
     assert 0.0 < saliency[0, 0, 8, 4] < 1.0
 
 
-def test_one_colour_indexed_image_is_zero():
+def test_one_color_indexed_image_is_zero():
     saliency = indexed_spatial_distribution(torch.full((2, 6, 5), 7, dtype=torch.long), 8)
     assert torch.equal(saliency, torch.zeros(2, 1, 6, 5))
 
 
-def test_palette_index_quantises_each_channel():
-    colours = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.13, 0.5, 0.99], [0.124, 0.126, 0.0]])
-    index = palette_index(colours.T.reshape(1, 3, 1, 4), levels=8)
+def test_palette_index_quantizes_each_channel():
+    colors = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.13, 0.5, 0.99], [0.124, 0.126, 0.0]])
+    index = palette_index(colors.T.reshape(1, 3, 1, 4), levels=8)
     # q = floor(8 x) clamped to 7: (1, 4, 7) -> 1 * 64 + 4 * 8 + 7; (0, 1, 0) -> 8
     assert index[0, 0].tolist() == [0, 511, 64 + 32 + 7, 8]
 

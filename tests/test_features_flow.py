@@ -31,7 +31,7 @@ TRACKING = TRACKING_CLIPS
 CLIPS = ["David", "Woman", "Crossing", "MotorRolling"]
 
 
-def read_grey(clip: str, frame: int) -> np.ndarray:
+def read_gray(clip: str, frame: int) -> np.ndarray:
     path = TRACKING / clip / "img" / f"{frame:04d}.jpg"
     if not path.is_file():
         pytest.skip(f"{path} not found: the real-data flow tests need ../shared/data/tracking beside the repo")
@@ -44,7 +44,7 @@ def to_frames(*images: np.ndarray) -> torch.Tensor:
 
 def smooth_frame(clip: str = "Crossing") -> np.ndarray:
     """A real frame in [0, 1], float64, blurred so that sub-pixel shifts of it are well defined."""
-    return cv2.GaussianBlur(read_grey(clip, 1).astype(np.float64) / 255.0, (0, 0), 1.5)
+    return cv2.GaussianBlur(read_gray(clip, 1).astype(np.float64) / 255.0, (0, 0), 1.5)
 
 
 def fourier_shift(image: np.ndarray, dx: float, dy: float) -> np.ndarray:
@@ -88,8 +88,8 @@ def test_pyramid_and_scharr_match_opencv_exactly():
 @pytest.mark.parametrize("clip", CLIPS)
 def test_torch_matches_opencv_on_real_frames(clip):
     pairs = [(1, 2), (30, 31)]
-    prev = to_frames(*[read_grey(clip, a) for a, _ in pairs]) / 255.0
-    next = to_frames(*[read_grey(clip, b) for _, b in pairs]) / 255.0
+    prev = to_frames(*[read_gray(clip, a) for a, _ in pairs]) / 255.0
+    next = to_frames(*[read_gray(clip, b) for _, b in pairs]) / 255.0
     points, valid = shi_tomasi_points(prev, max_points=500, quality=0.001)
     ours, ours_ok = track_points(prev, next, points, backend="torch")
     theirs, theirs_ok = track_points(prev, next, points, backend="opencv")
@@ -105,8 +105,8 @@ def test_torch_matches_opencv_on_real_frames(clip):
 
 
 def test_kornia_pyramid_also_matches_opencv():
-    prev = to_frames(read_grey("Woman", 1)) / 255.0
-    next = to_frames(read_grey("Woman", 2)) / 255.0
+    prev = to_frames(read_gray("Woman", 1)) / 255.0
+    next = to_frames(read_gray("Woman", 2)) / 255.0
     points, valid = shi_tomasi_points(prev, max_points=300, quality=0.001)
     ours, ours_ok = pyramidal_lucas_kanade(prev, next, points, pyramid="kornia")
     theirs, theirs_ok = track_points(prev, next, points, backend="opencv")
@@ -133,7 +133,7 @@ def test_subpixel_shift_of_a_real_frame(shift):
     assert median < 0.05 and p90 < 0.15
 
 
-def test_zoom_about_the_centre():
+def test_zoom_about_the_center():
     image = smooth_frame()
     height, width = image.shape
     scale, cx, cy = 1.05, (width - 1) / 2, (height - 1) / 2
@@ -258,7 +258,7 @@ def test_shi_tomasi_points():
     corners = points[0, valid[0]]
     for corner in ([10, 10], [29, 10], [10, 29], [29, 29]):
         assert (corners - torch.tensor(corner, dtype=torch.float32)).abs().max(-1).values.min() <= 1.5
-    real = to_frames(read_grey("Woman", 1)) / 255.0
+    real = to_frames(read_gray("Woman", 1)) / 255.0
     points, valid = shi_tomasi_points(real, max_points=300, quality=0.001, min_distance=5, margin=12)
     kept = points[0, valid[0]]
     assert valid.sum() > 200
@@ -304,8 +304,8 @@ def test_motion_field_of_a_translation():
     prev, next = textured(96, 128), textured(96, 128, shift=(2.0, -1.0))
     field, points, tracked, status = motion_field(prev, next, points="grid", spacing=8, margin=12, sigma=6.0)
     assert field.shape == (1, 2, 96, 128) and points.shape == tracked.shape and status.float().mean() > 0.9
-    centre = field[0, :, 30:66, 40:88]
-    assert (centre[0] - 2.0).abs().max() < 0.05 and (centre[1] + 1.0).abs().max() < 0.05
+    center = field[0, :, 30:66, 40:88]
+    assert (center[0] - 2.0).abs().max() < 0.05 and (center[1] + 1.0).abs().max() < 0.05
     # the modules give the same
     module_field = MotionField(points="grid", sigma=6.0, spacing=8, margin=12)(prev, next)[0]
     assert torch.allclose(module_field, field)

@@ -7,7 +7,7 @@ import torch
 from saltorch.features.histogram import (
     CenterSurroundHistogram,
     center_surround_histogram,
-    centre_grid,
+    center_grid,
     chi_square_distance,
     integral_histogram,
     quantize_field,
@@ -98,9 +98,9 @@ def reference_center_surround(image, bins, value_range, mode, sizes, aspect_rati
                     continue  # [Liu07]: only rectangles (with their surround) inside the image
                 inner = (slice(cy - ry, cy + ry + 1), slice(cx - rx, cx + rx + 1))
                 outer = (slice(cy - ory, cy + ory + 1), slice(cx - orx, cx + orx + 1))
-                centre_hist = reference_histogram(labels, num_bins, mode, *inner)
+                center_hist = reference_histogram(labels, num_bins, mode, *inner)
                 ring_hist = reference_histogram(labels, num_bins, mode, *outer, ring_of=inner)
-                chi2 = reference_chi2(centre_hist, ring_hist)
+                chi2 = reference_chi2(center_hist, ring_hist)
                 if chi2 > best:  # strict: the first of equal maxima wins
                     best, best_shape = chi2, (rx, ry)
             if best_shape is None:
@@ -135,11 +135,11 @@ def test_matches_brute_force(mode, bins, channels, value_range):
     )
     assert raw.shape == (1, 1, 24, 32)
     assert np.allclose(raw[0, 0].numpy(), expected, atol=1e-5)
-    normalised = center_surround_histogram(
+    normalized = center_surround_histogram(
         image, value_range=value_range, bins=bins, mode=mode, working_side=None, **options
     )
     scaled = (expected - expected.min()) / (expected.max() - expected.min())
-    assert np.allclose(normalised[0, 0].numpy(), scaled, atol=1e-5)
+    assert np.allclose(normalized[0, 0].numpy(), scaled, atol=1e-5)
 
 
 def test_float32_matches_float64():
@@ -206,7 +206,7 @@ def test_rectangle_shapes_and_grid_follow_the_rule():
     assert shapes == [tuple(s) for s in reference_shapes(48, 64, (0.1, 0.5), (1.0, 2.0))]
     # 0.5 * 48 = 24 px square -> 25 px (rx 12); outer 25 sqrt(2) = 35.4 -> 35 px (rx 17)
     assert shapes[2] == (12, 12, 17, 17)
-    assert centre_grid(10, 3).tolist() == [0, 3, 6, 9] and centre_grid(12, 3).tolist() == [1, 4, 7, 10]
+    assert center_grid(10, 3).tolist() == [0, 3, 6, 9] and center_grid(12, 3).tolist() == [1, 4, 7, 10]
 
 
 # ------------------------------------------------------------------------------------------------------------

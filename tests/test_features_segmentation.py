@@ -7,7 +7,7 @@ from saltorch.features.segmentation import (
     GraphSegmentation,
     graph_segmentation,
     merge_label_maps,
-    segment_mean_colours,
+    segment_mean_colors,
 )
 
 
@@ -67,7 +67,7 @@ def test_per_channel_merge_matches_brute_force_on_opencv_labels():
         assert len(np.unique(expected)) >= len(np.unique(channel))
 
 
-def test_colour_at_once_matches_opencv():
+def test_color_at_once_matches_opencv():
     image = blocky_image(seed=1)
     labels = graph_segmentation(image, k=50, min_size=4, per_channel=False)
     segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(0.5, 50.0, 4)
@@ -96,12 +96,12 @@ def test_batch_equals_single_frames_and_module():
     assert torch.equal(GraphSegmentation(k=50, min_size=4)(frames), batched)
 
 
-def test_segment_mean_colours_match_numpy():
+def test_segment_mean_colors_match_numpy():
     generator = torch.Generator().manual_seed(3)
     image = torch.rand(2, 3, 8, 10, generator=generator, dtype=torch.float64)
     labels = torch.randint(0, 5, (2, 8, 10), generator=generator)
     labels[1] = labels[1] * 2  # gaps in the labels (no label 1, 3, ...) must not matter
-    painted = segment_mean_colours(image, labels)
+    painted = segment_mean_colors(image, labels)
     image_np, labels_np = image.numpy(), labels.numpy()
     expected = np.zeros_like(image_np)
     for b in range(2):
@@ -113,10 +113,10 @@ def test_segment_mean_colours_match_numpy():
     np.testing.assert_allclose(painted.numpy(), expected, atol=1e-12)
 
 
-def test_segment_mean_colours_carry_gradient_for_fixed_labels():
+def test_segment_mean_colors_carry_gradient_for_fixed_labels():
     image = torch.rand(1, 3, 4, 4, dtype=torch.float64, requires_grad=True)
     labels = torch.tensor([[[0, 0, 1, 1]] * 4])
-    assert torch.autograd.gradcheck(lambda x: segment_mean_colours(x, labels), (image,))
+    assert torch.autograd.gradcheck(lambda x: segment_mean_colors(x, labels), (image,))
 
 
 @pytest.mark.parametrize(
@@ -136,10 +136,10 @@ def test_bad_images_raise_naming_the_argument(image, word):
 def test_bad_labels_raise():
     image = torch.rand(1, 3, 4, 4)
     with pytest.raises(ValueError, match="labels"):
-        segment_mean_colours(image, torch.zeros(1, 4, 5, dtype=torch.long))
+        segment_mean_colors(image, torch.zeros(1, 4, 5, dtype=torch.long))
     with pytest.raises(ValueError, match="labels"):
-        segment_mean_colours(image, torch.zeros(1, 4, 4))
+        segment_mean_colors(image, torch.zeros(1, 4, 4))
     with pytest.raises(ValueError, match="labels"):
-        segment_mean_colours(image, -torch.ones(1, 4, 4, dtype=torch.long))
+        segment_mean_colors(image, -torch.ones(1, 4, 4, dtype=torch.long))
     with pytest.raises(ValueError, match="k"):
         graph_segmentation(image, k=0)

@@ -88,7 +88,7 @@ def test_random_walk_spread_scales_with_the_box():
     assert (moved - particles).mean(dim=1).abs().max() < 0.1
 
 
-def test_clamp_keeps_centres_in_frame_and_minimum_size():
+def test_clamp_keeps_centers_in_frame_and_minimum_size():
     boxes = torch.tensor([[[-50.0, 10, 20, 20], [90, 95, 20, 20], [10, 10, 0.5, 500]]])
     clamped = clamp_boxes(boxes, (100, 120), 4.0)[0]
     assert clamped[0].tolist() == [-10.0, 10.0, 20.0, 20.0]  # centre at x = 0

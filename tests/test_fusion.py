@@ -40,7 +40,7 @@ from saltorch.fusion import (
 # ------------------------------------------------------------------------------------------ fixed-weight fusion
 
 
-def test_fuse_maps_hand_case_and_weight_normalisation():
+def test_fuse_maps_hand_case_and_weight_normalization():
     maps = torch.zeros(1, 2, 2, 2)
     maps[0, 0] = torch.tensor([[1.0, 0.0], [0.0, 0.0]])
     maps[0, 1] = torch.tensor([[0.0, 1.0], [1.0, 0.0]])
@@ -160,8 +160,8 @@ def test_frame_difference_motion_by_hand_and_checks():
     frames[1, :, :2, :] = 1.0  # the top two rows change: 80 of the band's 576 pixels
     border, whole = frame_difference_motion(prev, frames, band=0.1, sigma=0.0)
     assert torch.allclose(border, torch.tensor([0.0, 80 / 576])) and torch.allclose(whole, torch.tensor([0.0625, 0.05]))
-    grey_border, _ = frame_difference_motion(prev[:, :1], frames[:, :1], sigma=0.0)  # grey input works too
-    assert torch.allclose(grey_border, border)
+    gray_border, _ = frame_difference_motion(prev[:, :1], frames[:, :1], sigma=0.0)  # grey input works too
+    assert torch.allclose(gray_border, border)
     smoothed, smoothed_whole = frame_difference_motion(prev, frames, sigma=2.0)
     # the blur (reach 6 px) keeps the sum away from the edges and does not carry the centre patch into the band
     assert smoothed[0] == 0 and smoothed[1] > 0 and torch.allclose(smoothed_whole[0], whole[0], atol=1e-4)

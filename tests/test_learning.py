@@ -101,13 +101,13 @@ def test_adam_steps_lower_the_loss_and_move_weight_to_the_informative_map():
     maps, frames, truth = synthetic_clip(12)
     tracker = twin("tracker.particles=24", alpha=0.5)
     draws = draw_noise(12, 24, torch.Generator().manual_seed(3))  # fixed: a deterministic objective
-    optimiser = torch.optim.Adam(tracker.parameters(), lr=0.1)
+    optimizer = torch.optim.Adam(tracker.parameters(), lr=0.1)
     losses = []
     for _ in range(6):
-        optimiser.zero_grad()
+        optimizer.zero_grad()
         loss = tracking_loss(tracker(maps, frames, truth[0], draws=draws), truth)
         loss.backward()
-        optimiser.step()
+        optimizer.step()
         losses.append(loss.item())
     with torch.no_grad():
         final = tracking_loss(tracker(maps, frames, truth[0], draws=draws), truth).item()
@@ -147,8 +147,8 @@ def test_tracking_loss_by_hand():
     assert torch.isfinite(boxes.grad).all() and torch.equal(boxes.grad[2], torch.zeros(4, dtype=torch.float64))
     # d(1 - IoU)/dx at x = 1 for 2x2 boxes: inter = 2 (2 - x), union = 8 - inter -> d IoU/dx = -16/36 / 2 frames
     assert boxes.grad[0, 0].item() == pytest.approx(16 / 36 / 2)
-    centre = tracking_loss(boxes.detach(), truth, "center")  # centres 1 px apart, then 0
-    assert centre.item() == pytest.approx(0.5)
+    center = tracking_loss(boxes.detach(), truth, "center")  # centres 1 px apart, then 0
+    assert center.item() == pytest.approx(0.5)
     nothing = tracking_loss(boxes.detach(), torch.full_like(truth, math.nan))
     assert nothing.item() == 0.0
     with pytest.raises(ValueError, match="kind"):
@@ -214,7 +214,7 @@ def test_compiled_step_gives_the_same_boxes():
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_cuda_track_matches_cpu_without_host_synchronisation():
+def test_cuda_track_matches_cpu_without_host_synchronization():
     maps, frames, truth = synthetic_clip(8)
     draws = draw_noise(8, 32, torch.Generator().manual_seed(7))
     cpu_tracker = twin("tracker.particles=32")

@@ -232,7 +232,7 @@ def test_soft_histograms_match_the_linear_binning_definition(stride):
             assert torch.allclose(histograms[b, i], expected / expected.sum(), atol=1e-12), (b, box)
 
 
-def test_soft_histograms_equal_hard_ones_on_bin_centres():
+def test_soft_histograms_equal_hard_ones_on_bin_centers():
     # a colour on a bin centre counts wholly in its bin: the same integral as the hard bins
     generator = torch.Generator().manual_seed(11)
     frames = (torch.randint(0, 4, (2, 3, 9, 11), generator=generator).float() + 0.5) / 4
@@ -284,20 +284,20 @@ def test_box_scorer_soft_histograms_option():
     previous = hard_first.histograms(previous_box.unsqueeze(1))[:, 0].double()
     hard = BoxScorer(saliency, frames, previous_box=previous_box, previous_histogram=previous)
     assert torch.equal(hard.histogram_integral, color_integral_histogram(frames, 4, 2))
-    colours = frames.double().requires_grad_(True)
-    soft = BoxScorer(saliency.double(), colours, likelihood(beta1=5.0, beta2=20.0, soft_histograms=True),
+    colors = frames.double().requires_grad_(True)
+    soft = BoxScorer(saliency.double(), colors, likelihood(beta1=5.0, beta2=20.0, soft_histograms=True),
                      previous_box=previous_box, previous_histogram=previous)
-    assert torch.allclose(soft.histogram_integral, color_integral_histogram(colours, 4, 2, soft=True))
+    assert torch.allclose(soft.histogram_integral, color_integral_histogram(colors, 4, 2, soft=True))
     chi2 = chi_square_distance(box_histograms(soft.histogram_integral, particles, stride=2), previous.unsqueeze(1))
     moved = displacement(particles, previous_box.double())
     assert torch.allclose(soft.terms(particles)["temporal"], 5.0 * moved + 20.0 * chi2, atol=1e-9)
     soft(particles).sum().backward()  # the chi2 term now reaches the colours (the Sobel edges do too)
-    assert torch.isfinite(colours.grad).all() and colours.grad.abs().sum() > 0
-    colours.grad = None
-    no_edges = BoxScorer(saliency.double(), colours, likelihood(b=0.0, soft_histograms=True),
+    assert torch.isfinite(colors.grad).all() and colors.grad.abs().sum() > 0
+    colors.grad = None
+    no_edges = BoxScorer(saliency.double(), colors, likelihood(b=0.0, soft_histograms=True),
                          previous_box=previous_box, previous_histogram=previous)
     no_edges(particles).sum().backward()  # only the colour histograms left between the score and the colours
-    assert colours.grad.abs().sum() > 0
+    assert colors.grad.abs().sum() > 0
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
@@ -341,9 +341,9 @@ def test_temporal_coherence_by_hand():
     assert torch.allclose(pixels, torch.tensor([[5.0, math.hypot(8, 4)], [0.0, 5.0]]))
     hist = torch.full((2, 2, 3), 1 / 3)
     other = torch.tensor([[1.0, 0.0, 0.0], [1 / 3, 1 / 3, 1 / 3]])
-    with_colour = temporal_coherence(boxes, previous_box, hist, other, beta1=2.0, beta2=5.0)
+    with_color = temporal_coherence(boxes, previous_box, hist, other, beta1=2.0, beta2=5.0)
     chi2 = 0.5 * ((2 / 3) ** 2 / (4 / 3) + 2 * (1 / 3))
-    assert torch.allclose(with_colour, cost + torch.tensor([[5 * chi2, 5 * chi2], [0.0, 0.0]]))
+    assert torch.allclose(with_color, cost + torch.tensor([[5 * chi2, 5 * chi2], [0.0, 0.0]]))
 
 
 def test_temporal_coherence_gradcheck():

@@ -21,7 +21,7 @@ from saltorch.sweep import (
     parse_spec,
     run_sweep,
     simplex_grid,
-    simplex_neighbourhood,
+    simplex_neighborhood,
 )
 from test_evaluate import FAST, write_clip
 
@@ -42,13 +42,13 @@ def test_simplex_grid_by_hand():
     assert [0.3, 0.45, 0.25] in fine  # the paper's weights lie on the 0.05 grid
 
 
-def test_simplex_neighbourhood_by_hand():
-    assert simplex_neighbourhood([0.3, 0.45, 0.25], 0.15) == [
+def test_simplex_neighborhood_by_hand():
+    assert simplex_neighborhood([0.3, 0.45, 0.25], 0.15) == [
         [0.3, 0.45, 0.25],
         [0.15, 0.45, 0.4], [0.15, 0.6, 0.25], [0.3, 0.3, 0.4], [0.3, 0.6, 0.1], [0.45, 0.3, 0.25], [0.45, 0.45, 0.1]]
     # near an edge, the moves that would make a weight negative are left out
-    assert simplex_neighbourhood([0.1, 0.9, 0.0], 0.15) == [[0.1, 0.9, 0.0], [0.1, 0.75, 0.15], [0.25, 0.75, 0.0]]
-    assert len(simplex_neighbourhood([0.4, 0.3, 0.3], 0.1, radius=2)) == 19  # the hexagon of radius 2: 1 + 6 + 12
+    assert simplex_neighborhood([0.1, 0.9, 0.0], 0.15) == [[0.1, 0.9, 0.0], [0.1, 0.75, 0.15], [0.25, 0.75, 0.0]]
+    assert len(simplex_neighborhood([0.4, 0.3, 0.3], 0.1, radius=2)) == 19  # the hexagon of radius 2: 1 + 6 + 12
 
 
 def test_grid_is_the_product_of_every_parameter():

@@ -223,13 +223,13 @@ def render_background(
     blobs = np.zeros_like(image)
     inside = np.zeros((height, width), np.float32)
     for _ in range(int(rng.integers(8, 15)) * max(1, round(height * width / (240 * 320)))):
-        centre = (int(rng.uniform(0, width)), int(rng.uniform(0, height)))
+        center = (int(rng.uniform(0, width)), int(rng.uniform(0, height)))
         axes = (int(rng.uniform(0.03, 0.15) * short_side) + 1, int(rng.uniform(0.03, 0.15) * short_side) + 1)
         angle = float(rng.uniform(0.0, 180.0))
         source = palette.first if rng.random() < 0.5 else palette.second
-        colour = np.clip(source * rng.uniform(0.94, 1.06), 0.0, 1.0)
-        cv2.ellipse(blobs, centre, axes, angle, 0, 360, tuple(float(c) for c in colour), -1)
-        cv2.ellipse(inside, centre, axes, angle, 0, 360, 1.0, -1)
+        color = np.clip(source * rng.uniform(0.94, 1.06), 0.0, 1.0)
+        cv2.ellipse(blobs, center, axes, angle, 0, 360, tuple(float(c) for c in color), -1)
+        cv2.ellipse(inside, center, axes, angle, 0, 360, 1.0, -1)
     # Blurring colour * indicator and the indicator alike keeps blob colours exact where they are opaque.
     sigma = max(0.7, 0.004 * short_side)  # soft but real edges: clutter for the edge term
     blobs = cv2.GaussianBlur(blobs, (0, 0), sigma)
@@ -247,10 +247,10 @@ class SalientObject:
 
     The outline is a superellipse ``|u / a|^n + |v / b|^n = 1`` in the object's frame, its radius modulated by
     ``1 + wobble_amplitude * cos(wobble_lobes * theta + wobble_phase)``, rotated by ``angle`` and centred at
-    ``(centre_x, centre_y)``.
+    ``(center_x, center_y)``.
 
     Attributes:
-        centre_x, centre_y: centre in pixels, ``(T,)``.
+        center_x, center_y: centre in pixels, ``(T,)``.
         semi_a, semi_b: semi-axes in pixels, ``(T,)``.
         angle: rotation in radians, ``(T,)``.
         exponent: superellipse exponent ``n``, ``(T,)``: 2 an ellipse, 4 and up a rounded rectangle.
@@ -258,8 +258,8 @@ class SalientObject:
         shading: relative brightness change from the object's centre to its rim along ``light_angle``.
     """
 
-    centre_x: np.ndarray
-    centre_y: np.ndarray
+    center_x: np.ndarray
+    center_y: np.ndarray
     semi_a: np.ndarray
     semi_b: np.ndarray
     angle: np.ndarray
@@ -267,7 +267,7 @@ class SalientObject:
     wobble_amplitude: float
     wobble_lobes: int
     wobble_phase: float
-    colour: np.ndarray
+    color: np.ndarray
     shading: float
     light_angle: float
 
@@ -308,8 +308,8 @@ def _outlines(obj: SalientObject, frames: slice | np.ndarray) -> np.ndarray:
         obj.semi_a[frames], obj.semi_b[frames], obj.exponent[frames], obj.angle[frames],
         obj.wobble_amplitude, obj.wobble_lobes, obj.wobble_phase,
     )
-    centres = np.stack([obj.centre_x[frames], obj.centre_y[frames]], axis=-1)
-    return offsets + centres[:, None, :]
+    centers = np.stack([obj.center_x[frames], obj.center_y[frames]], axis=-1)
+    return offsets + centers[:, None, :]
 
 
 def circumradius(obj_shape: dict, frames: int) -> float:
@@ -427,18 +427,18 @@ def shaded_fill(obj: SalientObject, index: int, window: tuple[int, int, int, int
     Mild (``obj.shading``, about +-12 %) so the object reads as one compact colour, yet not perfectly flat.
     """
     x0, y0, x1, y1 = window
-    xs = np.arange(x0, x1, dtype=np.float32) + 0.5 - obj.centre_x[index]
-    ys = np.arange(y0, y1, dtype=np.float32) + 0.5 - obj.centre_y[index]
+    xs = np.arange(x0, x1, dtype=np.float32) + 0.5 - obj.center_x[index]
+    ys = np.arange(y0, y1, dtype=np.float32) + 0.5 - obj.center_y[index]
     along = (xs[None, :] * math.cos(obj.light_angle) + ys[:, None] * math.sin(obj.light_angle)) / radius
     factor = 1.0 + obj.shading * np.clip(along, -1.0, 1.0)
-    return np.clip(obj.colour[None, None, :] * factor[..., None], 0.0, 1.0).astype(np.float32)
+    return np.clip(obj.color[None, None, :] * factor[..., None], 0.0, 1.0).astype(np.float32)
 
 
 # -- trajectories -----------------------------------------------------------------------------------------------
 
 
 def sinusoid_path(
-    rng: np.random.Generator, frames: int, centre: float, amplitude: float, max_speed: float
+    rng: np.random.Generator, frames: int, center: float, amplitude: float, max_speed: float
 ) -> np.ndarray:
     """A smooth 1-D path: two sinusoids of random period (70 to 160 frames, and 1.5 to 2.5 times shorter).
 
@@ -458,7 +458,7 @@ def sinusoid_path(
     if speed > max_speed:
         amplitudes *= max_speed / speed
     waves = amplitudes[:, None] * np.sin(2.0 * math.pi * t[None, :] / periods[:, None] + phases[:, None])
-    return centre + waves.sum(0)
+    return center + waves.sum(0)
 
 
 def _softplus(x: np.ndarray) -> np.ndarray:
@@ -493,12 +493,12 @@ class Occluder:
     Attributes:
         left: ``(T,)`` x of its left edge in pixels.
         width: its width in pixels.
-        row_colours: ``(H, 3)`` float32 RGB down the bar (a 1-D texture, so it needs no horizontal resampling).
+        row_colors: ``(H, 3)`` float32 RGB down the bar (a 1-D texture, so it needs no horizontal resampling).
     """
 
     left: np.ndarray
     width: float
-    row_colours: np.ndarray
+    row_colors: np.ndarray
 
     def coverage(self, index: int, frame_width: int) -> np.ndarray:
         """``(frame_width,)`` float32 fraction of each pixel column the bar covers in frame ``index``."""
@@ -514,9 +514,9 @@ class Occluder:
             return
         across = (columns + 0.5 - self.left[index]) / self.width
         shade = (0.85 + 0.15 * np.sin(math.pi * np.clip(across, 0.0, 1.0))).astype(np.float32)
-        colour = self.row_colours[:, None, :] * shade[None, :, None]
+        color = self.row_colors[:, None, :] * shade[None, :, None]
         a = alpha[columns][None, :, None]
-        image[:, columns] = image[:, columns] * (1.0 - a) + colour * a
+        image[:, columns] = image[:, columns] * (1.0 - a) + color * a
 
 
 # -- the clip ---------------------------------------------------------------------------------------------------
@@ -628,13 +628,13 @@ class SyntheticClip(Clip):
         }
 
     def _make_object(
-        self, rng: np.random.Generator, shape: dict, hue: float, centre_x: np.ndarray, centre_y: np.ndarray
+        self, rng: np.random.Generator, shape: dict, hue: float, center_x: np.ndarray, center_y: np.ndarray
     ) -> SalientObject:
-        colour = _hsv_to_rgb(hue, rng.uniform(0.75, 0.95), rng.uniform(0.8, 0.95))
+        color = _hsv_to_rgb(hue, rng.uniform(0.75, 0.95), rng.uniform(0.8, 0.95))
         return SalientObject(
-            centre_x=np.asarray(centre_x, np.float64),
-            centre_y=np.asarray(centre_y, np.float64),
-            colour=colour,
+            center_x=np.asarray(center_x, np.float64),
+            center_y=np.asarray(center_y, np.float64),
+            color=color,
             shading=float(rng.uniform(0.08, 0.14)),
             light_angle=float(rng.uniform(0.0, 2.0 * math.pi)),
             **shape,
@@ -645,9 +645,9 @@ class SyntheticClip(Clip):
         height, width = self.native_size
         room = circumradius(shape, self._length) + 0.03 * self._short_side
         axis_speed = MAX_SPEED * self._unit / math.sqrt(2.0)
-        centre_x = sinusoid_path(rng, self._length, width / 2.0, width / 2.0 - room, axis_speed)
-        centre_y = sinusoid_path(rng, self._length, height / 2.0, height / 2.0 - room, axis_speed)
-        return self._make_object(rng, shape, hue, centre_x, centre_y)
+        center_x = sinusoid_path(rng, self._length, width / 2.0, width / 2.0 - room, axis_speed)
+        center_y = sinusoid_path(rng, self._length, height / 2.0, height / 2.0 - room, axis_speed)
+        return self._make_object(rng, shape, hue, center_x, center_y)
 
     def _single_wanderer(self, rng: np.random.Generator) -> None:
         (hue,) = self._object_hues(rng, 1)
@@ -693,13 +693,13 @@ class SyntheticClip(Clip):
         passage = box_width + bar + 4.0 * self._unit  # relative travel from touching to clear
         relative_speed = float(np.clip(passage / (0.35 * frames), 0.5 * self._unit, 4.0 * self._unit))
         relative = relative_speed * (np.arange(frames) - middle) * (1.0 if rng.random() < 0.5 else -1.0)
-        left = obj.centre_x + relative - bar / 2.0
+        left = obj.center_x + relative - bar / 2.0
 
         height = self.native_size[0]
         grain = smooth_noise(rng, height, 1, 0.05 * self._short_side)[:, 0]
         base = 0.8 * (self._palette.first + self._palette.second) / 2.0
-        row_colours = np.clip(base[None, :] * (1.0 + 0.08 * grain[:, None]), 0.0, 1.0).astype(np.float32)
-        self._occluder = Occluder(left=left, width=bar, row_colours=row_colours)
+        row_colors = np.clip(base[None, :] * (1.0 + 0.08 * grain[:, None]), 0.0, 1.0).astype(np.float32)
+        self._occluder = Occluder(left=left, width=bar, row_colors=row_colors)
 
     def _build_shape_scale_change(self, rng: np.random.Generator) -> None:
         """Scale sweeps 1 -> 1.6 -> 0.6 -> 1 (log-sinusoid); aspect and roundness go ellipse -> elongated box."""
@@ -778,12 +778,12 @@ class SyntheticClip(Clip):
         along_b = inward if enter_side in ("left", "top") else length_b - inward
         across_b = across_path(entering_shape, axis_b)
 
-        def centres(axis: int, along: np.ndarray, across: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def centers(axis: int, along: np.ndarray, across: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             return (along, across) if axis == 0 else (across, along)
 
         self._objects = [
-            self._make_object(rng, leaving_shape, hues[0], *centres(axis_a, along_a, across_a)),
-            self._make_object(rng, entering_shape, hues[1], *centres(axis_b, along_b, across_b)),
+            self._make_object(rng, leaving_shape, hues[0], *centers(axis_a, along_a, across_a)),
+            self._make_object(rng, entering_shape, hues[1], *centers(axis_b, along_b, across_b)),
         ]
 
     def _build_multi_object(self, rng: np.random.Generator) -> None:
@@ -804,9 +804,9 @@ class SyntheticClip(Clip):
             room = circumradius(shape, self._length) + 0.03 * self._short_side
             home = (column + 0.5) * width / count
             reach = min(width / (2.0 * count), home - room, width - room - home)
-            centre_x = sinusoid_path(rng, self._length, home, reach, axis_speed)
-            centre_y = sinusoid_path(rng, self._length, height / 2.0, height / 2.0 - room, axis_speed)
-            objects.append(self._make_object(rng, shape, hue, centre_x, centre_y))
+            center_x = sinusoid_path(rng, self._length, home, reach, axis_speed)
+            center_y = sinusoid_path(rng, self._length, height / 2.0, height / 2.0 - room, axis_speed)
+            objects.append(self._make_object(rng, shape, hue, center_x, center_y))
         self._objects = objects
 
     def _finish_annotations(self) -> None:
@@ -919,8 +919,8 @@ class SyntheticClip(Clip):
             return self._background.copy()
         offset_x, offset_y = self._camera[index]
         # getRectSubPix samples bilinearly around a centre given in OpenCV's integer-centred pixel coordinates.
-        centre = (float(offset_x + (width - 1) / 2.0), float(offset_y + (height - 1) / 2.0))
-        return cv2.getRectSubPix(self._background, (width, height), centre)
+        center = (float(offset_x + (width - 1) / 2.0), float(offset_y + (height - 1) / 2.0))
+        return cv2.getRectSubPix(self._background, (width, height), center)
 
     def render(self, index: int) -> np.ndarray:
         """Frame ``index`` as an ``(H, W, 3)`` uint8 RGB array at native size, from its own parameters alone."""

@@ -2,7 +2,7 @@
 operator serves both the static and the motion version of a feature."""
 
 from saltorch.features.color import to_color_space
-from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast, neighbourhood_contrast
+from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast, neighborhood_contrast
 from saltorch.features.distribution import (
     ColorSpatialDistribution,
     GmmSpatialDistribution,
@@ -12,7 +12,7 @@ from saltorch.features.distribution import (
 from saltorch.features.flow import motion_field, pyramidal_lucas_kanade, shi_tomasi_points, splat_flow, track_points
 from saltorch.features.histogram import CenterSurroundHistogram, center_surround_histogram, integral_histogram
 from saltorch.features.integral import box_sum, integral_image
-from saltorch.features.segmentation import graph_segmentation, segment_mean_colours
+from saltorch.features.segmentation import graph_segmentation, segment_mean_colors
 from saltorch.features.utils import min_max_normalize
 
 __all__ = [
@@ -30,9 +30,9 @@ __all__ = [
     "min_max_normalize",
     "motion_field",
     "multi_scale_contrast",
-    "neighbourhood_contrast",
+    "neighborhood_contrast",
     "pyramidal_lucas_kanade",
-    "segment_mean_colours",
+    "segment_mean_colors",
     "shi_tomasi_points",
     "splat_flow",
     "to_color_space",

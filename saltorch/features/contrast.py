@@ -19,7 +19,7 @@ __all__ = [
     "MultiScaleContrast",
     "gaussian_pyramid",
     "multi_scale_contrast",
-    "neighbourhood_contrast",
+    "neighborhood_contrast",
 ]
 
 # pyramid levels stop before a side would drop under this: a 3x3 neighbourhood needs some pixels
@@ -67,7 +67,7 @@ def _window_sum(field: torch.Tensor, window: int) -> torch.Tensor:
     return sum(rows[..., j : j + width] for j in range(window))
 
 
-def neighbourhood_contrast(field: torch.Tensor, window: int = 3) -> torch.Tensor:
+def neighborhood_contrast(field: torch.Tensor, window: int = 3) -> torch.Tensor:
     """Sum of squared differences between each pixel and every pixel of its ``window x window`` neighbourhood.
 
     Computed in O(1) per pixel from two box sums,
@@ -131,9 +131,9 @@ def multi_scale_contrast(
     while usable < levels and min(height, width) >> usable >= _MIN_LEVEL_SIDE:
         usable += 1
     pyramid = gaussian_pyramid(field, usable)
-    total = neighbourhood_contrast(pyramid[0], window)
+    total = neighborhood_contrast(pyramid[0], window)
     for level in pyramid[1:]:
-        level_map = neighbourhood_contrast(level, window)
+        level_map = neighborhood_contrast(level, window)
         total = total + F.interpolate(level_map, size=(height, width), mode="bilinear", align_corners=False)
     return min_max_normalize(total) if normalize else total
 

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import torch
 import torch.nn.functional as F
 
-from saltorch.features.segmentation import _check_image, graph_segmentation, segment_mean_colours
+from saltorch.features.segmentation import _check_image, graph_segmentation, segment_mean_colors
 from saltorch.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
 
 __all__ = [
@@ -62,7 +62,7 @@ def _check_positive_int(value: int, name: str, minimum: int = 1) -> None:
         raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
 
 
-def _normalised_coordinates(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _normalized_coordinates(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Pixel-centre coordinates in [0, 1], each flattened to ``(H W,)`` in raster order."""
     ys = (torch.arange(height, dtype=like.dtype, device=like.device) + 0.5) / height
     xs = (torch.arange(width, dtype=like.dtype, device=like.device) + 0.5) / width
@@ -90,7 +90,7 @@ def _masked_min_max(values: torch.Tensor, mask: torch.Tensor, outside: float) ->
 # --------------------------------------------------------------------------------------------------------------
 
 
-def palette_index(colours: torch.Tensor, levels: int = 8) -> torch.Tensor:
+def palette_index(colors: torch.Tensor, levels: int = 8) -> torch.Tensor:
     """Indexed-colour image: quantise each channel to ``levels`` levels, one index per quantised colour.
 
     Args:
@@ -104,14 +104,14 @@ def palette_index(colours: torch.Tensor, levels: int = 8) -> torch.Tensor:
         >>> palette_index(torch.tensor([0.0, 0.5, 1.0]).view(1, 3, 1, 1), levels=2)
         tensor([[[3]]])
     """
-    _check_image(colours, "colours")
+    _check_image(colors, "colors")
     _check_positive_int(levels, "levels")
-    quantised = (colours.detach() * levels).floor().clamp(0, levels - 1).long()
-    return (quantised[:, 0] * levels + quantised[:, 1]) * levels + quantised[:, 2]
+    quantized = (colors.detach() * levels).floor().clamp(0, levels - 1).long()
+    return (quantized[:, 0] * levels + quantized[:, 1]) * levels + quantized[:, 2]
 
 
 class IndexStatistics(NamedTuple):
-    """Per palette colour statistics of an indexed image, each ``(B, n_colours)``."""
+    """Per palette colour statistics of an indexed image, each ``(B, n_colors)``."""
 
     count: torch.Tensor  # pixels of the colour
     spread: torch.Tensor  # spatial spread, as chosen by ``spread``
@@ -119,7 +119,7 @@ class IndexStatistics(NamedTuple):
 
 
 def index_statistics(
-    index: torch.Tensor, n_colours: int, spread: str = "mean", dtype: torch.dtype = torch.float32
+    index: torch.Tensor, n_colors: int, spread: str = "mean", dtype: torch.dtype = torch.float32
 ) -> IndexStatistics:
     """Spatial spread of every colour of an indexed image (batched scatter-adds, no loop over colours).
 
@@ -131,8 +131,8 @@ def index_statistics(
       measure of compactness, independent of the colour's area.
 
     Args:
-        index: ``(B, H, W)`` int64 in ``[0, n_colours)``.
-        n_colours: palette size.
+        index: ``(B, H, W)`` int64 in ``[0, n_colors)``.
+        n_colors: palette size.
         spread: ``"sum"`` or ``"mean"``.
         dtype: floating dtype of the statistics.
 
@@ -144,31 +144,31 @@ def index_statistics(
     if spread not in SPREAD_MODES:
         raise ValueError(f"spread: expected one of {SPREAD_MODES}, got {spread!r}")
     batch, height, width = index.shape
-    if index.numel() and (int(index.min()) < 0 or int(index.max()) >= n_colours):
-        raise ValueError(f"index: expected values in [0, {n_colours}), got [{int(index.min())}, {int(index.max())}]")
-    grid_x, grid_y = _normalised_coordinates(height, width, torch.empty(0, dtype=dtype, device=index.device))
+    if index.numel() and (int(index.min()) < 0 or int(index.max()) >= n_colors):
+        raise ValueError(f"index: expected values in [0, {n_colors}), got [{int(index.min())}, {int(index.max())}]")
+    grid_x, grid_y = _normalized_coordinates(height, width, torch.empty(0, dtype=dtype, device=index.device))
     # one slot per (frame, colour), so frames never mix in the scatter
-    keys = (index.long() + n_colours * torch.arange(batch, device=index.device).view(batch, 1, 1)).reshape(-1)
+    keys = (index.long() + n_colors * torch.arange(batch, device=index.device).view(batch, 1, 1)).reshape(-1)
     xs, ys = grid_x.repeat(batch), grid_y.repeat(batch)
-    slots = batch * n_colours
+    slots = batch * n_colors
 
-    def per_colour_sum(values: torch.Tensor) -> torch.Tensor:
+    def per_color_sum(values: torch.Tensor) -> torch.Tensor:
         return values.new_zeros(slots).index_add(0, keys, values)
 
-    count = per_colour_sum(torch.ones_like(xs))
+    count = per_color_sum(torch.ones_like(xs))
     safe_count = count.clamp(min=1.0)
-    mean_x, mean_y = per_colour_sum(xs) / safe_count, per_colour_sum(ys) / safe_count
+    mean_x, mean_y = per_color_sum(xs) / safe_count, per_color_sum(ys) / safe_count
     deviation = (xs - mean_x[keys]).abs() + (ys - mean_y[keys]).abs()
-    total_deviation = per_colour_sum(deviation)
+    total_deviation = per_color_sum(deviation)
     spread_values = total_deviation / safe_count if spread == "mean" else total_deviation / float(height * width)
-    center_distance = per_colour_sum(torch.sqrt((xs - 0.5) ** 2 + (ys - 0.5) ** 2)) / safe_count
-    shape = (batch, n_colours)
+    center_distance = per_color_sum(torch.sqrt((xs - 0.5) ** 2 + (ys - 0.5) ** 2)) / safe_count
+    shape = (batch, n_colors)
     return IndexStatistics(count.view(shape), spread_values.view(shape), center_distance.view(shape))
 
 
 def indexed_spatial_distribution(
     index: torch.Tensor,
-    n_colours: int,
+    n_colors: int,
     spread: str = "mean",
     score: str = "complement",
     center_weighting: bool = False,
@@ -190,8 +190,8 @@ def indexed_spatial_distribution(
     then min-max normalised (one colour only: all zeros).
 
     Args:
-        index: ``(B, H, W)`` int64 palette indices in ``[0, n_colours)``.
-        n_colours: palette size.
+        index: ``(B, H, W)`` int64 palette indices in ``[0, n_colors)``.
+        n_colors: palette size.
         spread: ``"sum"`` or ``"mean"``.
         score: ``"inverse"`` or ``"complement"``.
         center_weighting: also weight by ``1 - D(c)`` (off here: the plain eq. 6;
@@ -204,22 +204,22 @@ def indexed_spatial_distribution(
 
     Example:
         >>> index = torch.zeros(1, 8, 8, dtype=torch.long); index[:, 3:5, 3:5] = 1
-        >>> saliency = indexed_spatial_distribution(index, n_colours=2)
+        >>> saliency = indexed_spatial_distribution(index, n_colors=2)
         >>> float(saliency[0, 0, 3, 3]), float(saliency[0, 0, 0, 0])
         (1.0, 0.0)
     """
     if score not in SCORE_MODES:
         raise ValueError(f"score: expected one of {SCORE_MODES}, got {score!r}")
-    stats = index_statistics(index, n_colours, spread, dtype)
+    stats = index_statistics(index, n_colors, spread, dtype)
     present = stats.count > 0
     if score == "inverse":
-        colour_score = 1.0 / (stats.spread + eps)
+        color_score = 1.0 / (stats.spread + eps)
     else:
-        colour_score = 1.0 - _masked_min_max(stats.spread, present, outside=1.0)
+        color_score = 1.0 - _masked_min_max(stats.spread, present, outside=1.0)
     if center_weighting:
-        colour_score = colour_score * (1.0 - _masked_min_max(stats.center_distance, present, outside=1.0))
+        color_score = color_score * (1.0 - _masked_min_max(stats.center_distance, present, outside=1.0))
     batch, height, width = index.shape
-    per_pixel = torch.gather(colour_score, 1, index.long().reshape(batch, -1)).view(batch, 1, height, width)
+    per_pixel = torch.gather(color_score, 1, index.long().reshape(batch, -1)).view(batch, 1, height, width)
     return min_max_normalize(per_pixel)
 
 
@@ -291,8 +291,8 @@ def color_spatial_distribution(
     with torch.no_grad():
         working = shrink_to_side(image, working_side)
         labels = graph_segmentation(working, sigma, k, min_size, per_channel)
-        mean_colours = segment_mean_colours(working, labels)
-        index = palette_index(mean_colours, palette_levels)
+        mean_colors = segment_mean_colors(working, labels)
+        index = palette_index(mean_colors, palette_levels)
         saliency = indexed_spatial_distribution(
             index, palette_levels**3, spread, score, center_weighting, dtype=image.dtype
         )
@@ -390,12 +390,12 @@ def _cluster_means(samples: torch.Tensor, assignment: torch.Tensor, components: 
     return means
 
 
-def _nearest_centre(samples: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+def _nearest_center(samples: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
     """Index of the nearest centre (B, N) for samples (B, C, N) and centres (B, K, C).
 
     ``|x - c|^2 = |c|^2 - 2 c . x + |x|^2``; the last term is the same for every centre, so it is dropped.
     """
-    distances = (centres * centres).sum(-1, keepdim=True) - 2.0 * centres @ samples  # (B, K, N)
+    distances = (centers * centers).sum(-1, keepdim=True) - 2.0 * centers @ samples  # (B, K, N)
     return distances.min(dim=1).indices  # (min's indices: faster than argmin over a middle dim on the CPU)
 
 
@@ -419,14 +419,14 @@ def _kmeans_plus_plus_init(samples: torch.Tensor, components: int, generator: to
     points = samples.transpose(1, 2)  # (B, N, C)
     frames = torch.arange(batch, device=samples.device)
     first = torch.randint(n, (batch,), generator=generator, device=generator.device).to(samples.device)
-    centres = [points[frames, first]]
-    closest = ((points - centres[0].unsqueeze(1)) ** 2).sum(-1)  # (B, N)
+    centers = [points[frames, first]]
+    closest = ((points - centers[0].unsqueeze(1)) ** 2).sum(-1)  # (B, N)
     for _ in range(1, components):
         weights = closest + 1e-12  # all-equal samples: a uniform draw instead of an all-zero distribution
         pick = torch.multinomial(weights.cpu(), 1, generator=generator).squeeze(1).to(samples.device)
-        centres.append(points[frames, pick])
-        closest = torch.minimum(closest, ((points - centres[-1].unsqueeze(1)) ** 2).sum(-1))
-    return torch.stack(centres, dim=1)
+        centers.append(points[frames, pick])
+        closest = torch.minimum(closest, ((points - centers[-1].unsqueeze(1)) ** 2).sum(-1))
+    return torch.stack(centers, dim=1)
 
 
 def fit_gmm(
@@ -479,12 +479,12 @@ def _fit_gmm(working: torch.Tensor, components: int, iterations: int, generator)
     with torch.no_grad():
         plain = samples.detach()
         if generator is None:
-            centres = _deterministic_init(plain, components)
+            centers = _deterministic_init(plain, components)
         else:
-            centres = _kmeans_plus_plus_init(plain, components, generator)
+            centers = _kmeans_plus_plus_init(plain, components, generator)
         for _ in range(_KMEANS_STEPS):
-            centres = _cluster_means(plain, _nearest_centre(plain, centres), components, fallback=centres)
-        resp = F.one_hot(_nearest_centre(plain, centres), components).to(samples.dtype).transpose(1, 2)
+            centers = _cluster_means(plain, _nearest_center(plain, centers), components, fallback=centers)
+        resp = F.one_hot(_nearest_center(plain, centers), components).to(samples.dtype).transpose(1, 2)
     lifted = _lifted(samples)
     for _ in range(iterations):
         means, variances, log_weights = _m_step(lifted, resp)
@@ -581,7 +581,7 @@ def gmm_spatial_distribution(
 def _component_scores(resp: torch.Tensor, center_weighting: bool) -> torch.Tensor:
     """``1 - V(c)`` [``x (1 - D(c))``] per component (B, K) from responsibilities ``(B, K, H, W)``."""
     height, width = resp.shape[-2:]
-    grid_x, grid_y = _normalised_coordinates(height, width, resp)
+    grid_x, grid_y = _normalized_coordinates(height, width, resp)
     center_distance = torch.sqrt((grid_x - 0.5) ** 2 + (grid_y - 0.5) ** 2)
     # every weighted moment in one matmul; var = E[x^2] - E[x]^2 is safe here: coordinates are in [0, 1]
     moments = torch.stack([torch.ones_like(grid_x), grid_x, grid_y, grid_x**2 + grid_y**2, center_distance], 1)

@@ -998,8 +998,8 @@ def motion_field(
     next_points, status = track_points(prev, next, points, backend, **lk_kwargs)
     status = status & valid
     displacements = next_points - torch.nan_to_num(points)
-    centres = next_points if splat_at == "next" else points
-    field = splat_flow(centres, displacements, status, (height, width), sigma, min_weight)
+    centers = next_points if splat_at == "next" else points
+    field = splat_flow(centers, displacements, status, (height, width), sigma, min_weight)
     return field, points, next_points, status
 
 

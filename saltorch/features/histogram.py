@@ -53,7 +53,7 @@ __all__ = [
     "CenterSurroundHistogram",
     "ValueRange",
     "center_surround_histogram",
-    "centre_grid",
+    "center_grid",
     "chi_square_distance",
     "integral_histogram",
     "quantize_field",
@@ -270,7 +270,7 @@ def rectangle_shapes(
     return shapes
 
 
-def centre_grid(length: int, stride: int) -> torch.Tensor:
+def center_grid(length: int, stride: int) -> torch.Tensor:
     """Centre coordinates along one axis: every ``stride``-th pixel, the grid centred in ``[0, length)``."""
     start = ((length - 1) % stride) // 2
     return torch.arange(start, length, stride)
@@ -282,22 +282,22 @@ def _pair_geometry(
 ) -> dict[str, torch.Tensor]:
     """Everything about the (centre, rectangle) pairs that depends only on the working size and options.
 
-    Returns CPU tensors: ``centres_x (NX,)``, ``centres_y (NY,)``; ``half_x``, ``half_y`` ``(S,)`` (centre
-    rectangles); ``pair_centre``, ``pair_shape`` ``(P,)`` for the P pairs whose surround fits in the image
+    Returns CPU tensors: ``centers_x (NX,)``, ``centers_y (NY,)``; ``half_x``, ``half_y`` ``(S,)`` (centre
+    rectangles); ``pair_center``, ``pair_shape`` ``(P,)`` for the P pairs whose surround fits in the image
     (centre index ``iy * NX + ix``); and the look-ups that turn the integral histogram, flattened to rows
     ``j * (W + 1) + i``, into bin counts: ``bag_rows (12 P,)``, ``bag_signs (12 P,)``, ``bag_offsets (2 P,)``:
     bag ``k < P`` is pair ``k``'s centre rectangle (4 corners, +-1), bag ``P + k`` its ring (the outer
     rectangle's 4 corners and the centre one's, with opposite signs); ``area (2, P)`` float64 (centre
     rectangle, ring) turns the counts into histograms normalised to 1.
     """
-    centres_x, centres_y = centre_grid(width, stride), centre_grid(height, stride)
+    centers_x, centers_y = center_grid(width, stride), center_grid(height, stride)
     shapes = torch.tensor(rectangle_shapes(height, width, sizes, aspect_ratios), dtype=torch.long).view(-1, 4)
-    grid_y, grid_x = torch.meshgrid(centres_y, centres_x, indexing="ij")
+    grid_y, grid_x = torch.meshgrid(centers_y, centers_x, indexing="ij")
     cx, cy = grid_x.reshape(-1, 1), grid_y.reshape(-1, 1)  # (N, 1) against shapes (S,)
     rx, ry, outer_rx, outer_ry = shapes.unbind(dim=1)
     fits = (cx - outer_rx >= 0) & (cx + outer_rx <= width - 1) & (cy - outer_ry >= 0) & (cy + outer_ry <= height - 1)
-    pair_centre, pair_shape = fits.nonzero(as_tuple=True)
-    cx, cy = cx[pair_centre, 0], cy[pair_centre, 0]
+    pair_center, pair_shape = fits.nonzero(as_tuple=True)
+    cx, cy = cx[pair_center, 0], cy[pair_center, 0]
     cols = width + 1
 
     def box_corners(half_x: torch.Tensor, half_y: torch.Tensor) -> torch.Tensor:
@@ -312,16 +312,16 @@ def _pair_geometry(
     inner_area = ((2 * inner_rx + 1) * (2 * inner_ry + 1)).to(torch.float64).unsqueeze(1)
     ring_area = ((2 * wide_rx + 1) * (2 * wide_ry + 1)).to(torch.float64).unsqueeze(1) - inner_area
     inner_corners, outer_corners = box_corners(inner_rx, inner_ry), box_corners(wide_rx, wide_ry)
-    num_pairs = pair_centre.numel()
+    num_pairs = pair_center.numel()
     bag_rows = torch.cat([inner_corners.reshape(-1), torch.cat([outer_corners, inner_corners], 1).reshape(-1)])
     bag_signs = torch.cat([signs.repeat(num_pairs), torch.cat([signs, -signs]).repeat(num_pairs)])
     bag_offsets = torch.cat([torch.arange(num_pairs) * 4, 4 * num_pairs + torch.arange(num_pairs) * 8])
     return {
-        "centres_x": centres_x,
-        "centres_y": centres_y,
+        "centers_x": centers_x,
+        "centers_y": centers_y,
         "half_x": rx,
         "half_y": ry,
-        "pair_centre": pair_centre,
+        "pair_center": pair_center,
         "pair_shape": pair_shape,
         "bag_rows": bag_rows,
         "bag_signs": bag_signs,
@@ -351,10 +351,10 @@ def _device_geometry(
     grid_points = (height + 1) * (width + 1)
     frame = torch.arange(batch).view(-1, 1)
     rows, offsets = base["bag_rows"], base["bag_offsets"]
-    grid_y, grid_x = torch.meshgrid(base["centres_y"], base["centres_x"], indexing="ij")
+    grid_y, grid_x = torch.meshgrid(base["centers_y"], base["centers_x"], indexing="ij")
     geometry = {
-        "pair_centre": base["pair_centre"],
-        "pair_slot": base["pair_centre"] * base["half_x"].numel() + base["pair_shape"],
+        "pair_center": base["pair_center"],
+        "pair_slot": base["pair_center"] * base["half_x"].numel() + base["pair_shape"],
         "half_x": base["half_x"].to(dtype),
         "half_y": base["half_y"].to(dtype),
         "area": base["area"].to(dtype),
@@ -455,7 +455,7 @@ def center_surround_histogram(
     geometry = _device_geometry(
         work_height, work_width, stride, sizes, aspect_ratios, batch, compute_dtype, field.device
     )
-    num_pairs = geometry["pair_centre"].numel()
+    num_pairs = geometry["pair_center"].numel()
     saliency = torch.zeros(batch, work_height, work_width, dtype=compute_dtype, device=field.device)
     if num_pairs:
         # the bin counts of every (centre, rectangle) pair of every frame in one signed gather-and-sum over
@@ -474,11 +474,11 @@ def center_surround_histogram(
         histograms.div_(geometry["area"].view(1, 2, num_pairs, 1))
         chi2 = _chi_square_in_place(histograms[:, 0], histograms[:, 1])  # (B, P)
 
-        num_centres, num_shapes = geometry["offset_x"].shape[-1], geometry["half_x"].numel()
+        num_centers, num_shapes = geometry["offset_x"].shape[-1], geometry["half_x"].numel()
         # -1 marks the rectangles that do not fit: below any chi2, so never the maximum of a centre with a fit
-        table = torch.full((batch, num_centres * num_shapes), -1.0, dtype=compute_dtype, device=field.device)
+        table = torch.full((batch, num_centers * num_shapes), -1.0, dtype=compute_dtype, device=field.device)
         table[:, geometry["pair_slot"]] = chi2
-        best_chi2, best_shape = table.view(batch, num_centres, num_shapes).max(dim=-1)
+        best_chi2, best_shape = table.view(batch, num_centers, num_shapes).max(dim=-1)
         best_chi2 = best_chi2.clamp_(min=0.0)  # a centre with no fitting rectangle adds nothing
 
         half_x = geometry["half_x"][best_shape].unsqueeze(1)  # (B, 1, N)

@@ -3,7 +3,7 @@ paper's colour spatial distribution (eq. 6 of PAPER.md).
 
 The paper segments each RGB channel on its own and merges the three results: two pixels share a segment only
 if they share one in every channel. :func:`graph_segmentation` does that (or segments the colour image at
-once); :func:`segment_mean_colours` paints each segment with its mean colour.
+once); :func:`segment_mean_colors` paints each segment with its mean colour.
 
 The segmentation itself is a discrete graph algorithm run in OpenCV on 8-bit copies of the frames: it is not
 differentiable and its labels carry no gradient.
@@ -24,7 +24,7 @@ __all__ = [
     "GraphSegmentation",
     "graph_segmentation",
     "merge_label_maps",
-    "segment_mean_colours",
+    "segment_mean_colors",
 ]
 
 
@@ -141,7 +141,7 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL
 
 
-def segment_mean_colours(image: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+def segment_mean_colors(image: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """Paint every pixel with the mean colour of its segment.
 
     Batched scatter-add over ``(frame, label)`` pairs; differentiable in ``image`` for fixed ``labels``.
@@ -156,7 +156,7 @@ def segment_mean_colours(image: torch.Tensor, labels: torch.Tensor) -> torch.Ten
     Example:
         >>> image = torch.tensor([[[[0.0, 1.0], [0.5, 0.5]]]]).expand(1, 3, 2, 2)
         >>> labels = torch.tensor([[[0, 0], [1, 1]]])
-        >>> segment_mean_colours(image, labels)[0, 0]
+        >>> segment_mean_colors(image, labels)[0, 0]
         tensor([[0.5000, 0.5000],
                 [0.5000, 0.5000]])
     """
