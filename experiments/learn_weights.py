@@ -31,9 +31,8 @@ interruption: the training state is saved after every step (``training.pt``) and
 track's scores are kept in ``scores.json`` under a key of its settings, so a rerun redoes only what is missing
 or changed.
 
-Cost (2-core CPU, ``--threads 1``, the defaults: 11 clips, 8 training): about 25 s of maps, 6 s per training
-step, 4 s per grid point. torch's intra-op threads slow down many times over when other processes share the
-cores: on a shared machine use ``--threads 1``.
+torch's intra-op threads slow down many times over when other processes share the cores: on a shared machine
+use ``--threads 1`` (its cost is in the README, "Differentiable tracking and learning").
 """
 
 from __future__ import annotations
