@@ -163,7 +163,8 @@ class ObjectAttention:
         settings: the ``attention`` config section (:class:`~saltorch.config.AttentionConfig`).
         new_filter: ``new_filter(box (4,), frame_size) -> ParticleFilter`` started on a box.
         min_size: smallest box side, pixels (``tracker.min_size``).
-        suppress_enlarge: the other objects' boxes are zeroed grown by this (``attention.suppress_enlarge``).
+
+    The other objects' boxes are zeroed in its map, grown by ``attention.suppress_enlarge``.
 
     :meth:`on_frame` is the whole per-frame policy: establish (no filter), or follow then check; a lost
     object goes to its :class:`ShiftPolicy` (``attention.shift``, from :data:`SHIFT_POLICIES`).

@@ -71,10 +71,10 @@ class SalientTracker:
 
     Every frame: the frame difference picks the static or the motion feature set (``fusion.selection``), the
     selected maps are fused with saliency-ratio weights from object 0's previous box (``fusion.weighting``),
-    every object's particle filter scores its particles on the fused map with the other objects' boxes
-    suppressed, and the attention check (:func:`attention_check`) decides whether each object is still
-    there; a lost object shifts (``attention.shift``). A track starts from the given box or the CRF detection
-    on the static maps with the fixed weights.
+    and every object's :class:`~saltorch.attention.ObjectAttention` steps its particle filter on the fused map
+    with the other objects' boxes suppressed, checks whether its object is still there and, when it is lost,
+    shifts (``attention.shift``, a policy of :data:`~saltorch.attention.SHIFT_POLICIES`). A track starts from
+    the given box or the detection on the static maps with the fixed weights.
 
     Args:
         config: the resolved :class:`~saltorch.config.Config`; the tracker reads ``seed``, ``device``,
