@@ -4,12 +4,14 @@
 # python -m saltorch.run configs/default.yaml tracker.particles=200 data.path=../shared/data/tracking/David
 seed: 0
 device: cpu                      # cpu | cuda | cuda:N
+threads: 2                       # torch threads while tracking (the boxes depend on the count: part of the config)
 
 data:
   path: ""                       # clip folder (OTB style), video file or image glob; "" = built-in synthetic clip
   groundtruth: ""                # ground truth for a video or a glob (OTB text, 1-based x,y,w,h per line)
   max_side: 320                  # frames with a longer side are shrunk (boxes scaled); null keeps the size
   max_frames: null               # track only the first N frames; null = all
+  on_bad_frame: stop             # a frame that does not decode mid-clip: stop | skip | hold (see README)
   synthetic:
     scenario: moving_object      # moving_object | camera_pan | illumination_ramp | partial_occlusion |
                                  # shape_scale_change | attention_shift | multi_object
@@ -131,5 +133,6 @@ attention:                       # attention shifting (section 7): is the held o
 
 output:
   dir: results
+  name: ""                       # run folder under dir; "" = <config file stem>-<clip name>
   video: true
   plots: true

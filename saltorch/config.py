@@ -99,6 +99,9 @@ class DataConfig:
     groundtruth: str = ""  # ground truth for a video or a glob (a folder finds its own)
     max_side: int | None = _bounded(320, 16, 8192)  # frames larger than this are shrunk, boxes scaled
     max_frames: int | None = _bounded(None, 1, 10_000_000)  # track only the first frames; None: all
+    # a frame that does not decode (or has another size) mid-clip: stop with its name, skip it (not tracked,
+    # its row repeats the last box) or hold (the last good frame is tracked again); marked in track.csv
+    on_bad_frame: Literal["stop", "skip", "hold"] = "stop"
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
 
@@ -356,6 +359,7 @@ class AttentionConfig:
 @dataclass
 class OutputConfig:
     dir: str = "results"
+    name: str = ""  # the run folder under dir; empty: <config file stem>-<clip name>
     video: bool = True  # overlay.mp4
     plots: bool = True  # curves.png
 
@@ -364,6 +368,10 @@ class OutputConfig:
 class Config:
     seed: int = _bounded(0, 0, 2**63 - 1)
     device: str = "cpu"
+    # torch's intra-op threads while tracking: PyTorch's CPU kernels (bilinear resizing among them) split their
+    # work by thread and round differently at each count, so the boxes depend on it; it is part of the config
+    # (and of every result's config.yaml) so that one config gives one track whoever runs it
+    threads: int = _bounded(2, 1, 1024)
     data: DataConfig = field(default_factory=DataConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)

@@ -192,6 +192,12 @@ class SalientTracker:
         held = [o.box for o in self.objects if o is not target and o.holds and o.box is not None]
         return torch.stack(held) if held else None
 
+    def _use_threads(self) -> None:
+        """Track at ``config.threads`` torch threads (process-wide: torch has one intra-op pool): the boxes
+        depend on the count, so the config owns it."""
+        if torch.get_num_threads() != self.config.threads:
+            torch.set_num_threads(self.config.threads)
+
     def _frame_step(
         self, frame: torch.Tensor, analysis: FrameSaliency, starts: list[torch.Tensor | None] | None
     ) -> TrackStep:
@@ -237,9 +243,11 @@ class SalientTracker:
                 groundtruth``); the other objects start from the detection.
             analysis: the frame's maps when already computed.
 
-        Resets the random generator to the config's seed. When nothing is salient the objects search, and the
+        Resets the random generator to the config's seed and sets torch's threads to ``config.threads``
+        (process-wide). When nothing is salient the objects search, and the
         detection is retried on every later frame (``step``).
         """
+        self._use_threads()
         frame = _as_batch(frame).to(self.device)
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
@@ -297,6 +305,7 @@ class SalientTracker:
         """
         if init_box is None:
             init_box = self.initial_box(clip)
+        self._use_threads()  # before the first batch's maps, computed in a second thread
         steps, seconds = [], []
         batches = _batches(clip, self.config.tracker.batch_frames)
         frames = next(batches, None)

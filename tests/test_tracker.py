@@ -1,8 +1,8 @@
 import pytest
 import torch
 
-from saltorch.config import load_config
-from saltorch.data import SyntheticClip, open_clip
+from saltorch.config import dump_config, load_config
+from saltorch.data import SyntheticClip, load_clip, open_clip
 from saltorch.errors import ConfigError
 from saltorch.filter import RESAMPLERS
 from saltorch.metrics import iou, success_auc
@@ -165,3 +165,22 @@ def test_a_learned_map_joins_the_tracker_fusion(tmp_path, moving_clip):
     assert result.weights[0]["learned"] == pytest.approx(0.5 / 1.5)
     assert set(result.weights[1]) == {"contrast", "center_surround", "distribution", "learned"}
     assert torch.isfinite(result.boxes).all()
+
+
+@pytest.mark.slow
+def test_the_config_owns_the_thread_count(shared_data):
+    # PyTorch's CPU kernels round differently at each thread count (Crossing's tracks part at frame 1 between
+    # 1 and 2 threads), so the count is a config key: whatever the caller's torch threads, one config gives one
+    # track, and the count is recorded in the resolved config
+    overrides = [f"data.path={shared_data / 'tracking' / 'Crossing'}", "data.max_frames=12", "tracker.init=groundtruth"]
+    tracks = {}
+    for caller in (1, 2):
+        torch.set_num_threads(caller)
+        for threads in (1, 2):
+            config = load_config(None, [*overrides, f"threads={threads}"])
+            tracks[caller, threads] = SalientTracker(config).run(load_clip(config.data, config.seed)).boxes
+            assert torch.get_num_threads() == threads
+    assert torch.equal(tracks[1, 1], tracks[2, 1]) and torch.equal(tracks[1, 2], tracks[2, 2])
+    assert not torch.equal(tracks[1, 1], tracks[1, 2])  # the count does matter: it is not a dead key
+    assert "threads: 2" in dump_config(load_config(None, overrides))
+    torch.set_num_threads(2)
