@@ -50,7 +50,8 @@ def median_ms(stmt: str, **globals_) -> float:
 def main() -> None:
     threads = parse_threads(__doc__.splitlines()[0])
     print(f"# {platform.processor() or platform.machine()}, {threads} torch threads, torch {torch.__version__}")
-    tracker = SalientTracker(load_config(None))
+    threading = [f"threads={threads}"]  # the tracker runs at its config's thread count
+    tracker = SalientTracker(load_config(None, threading))
     print("\n| stage | size | batch | ms per frame |\n|---|---|---|---|")
     for height, width in [(240, 320), (480, 640)]:
         for batch in (1, 8):
@@ -61,7 +62,7 @@ def main() -> None:
     frame = clip.frame(1)
     analysis = tracker.analyze(frame[None])
     for particles in (100, 1000, 10000):
-        tracker = SalientTracker(load_config(None, [f"tracker.particles={particles}"]))
+        tracker = SalientTracker(load_config(None, [*threading, f"tracker.particles={particles}"]))
         tracker.init(clip.frame(0), clip.groundtruth[0])
         ms = median_ms("tracker.step(frame, analysis=analysis)", tracker=tracker, frame=frame, analysis=analysis)
         print(f"| filter step ({particles} particles, scoring included) | 320x240 | 1 | {ms:.2f} |")
@@ -76,7 +77,7 @@ def main() -> None:
     for name, clip, overrides in clips:
         reference = None
         for particles in (100, 1000, 10000):
-            tracker = SalientTracker(load_config(None, [*overrides, f"tracker.particles={particles}"]))
+            tracker = SalientTracker(load_config(None, [*threading, *overrides, f"tracker.particles={particles}"]))
             tracker.run(clip.slice(0, 3))  # warm-up
             seconds = tracker.run(clip).seconds[1:]
             mean = statistics.fmean(seconds) * 1000

@@ -222,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 < args.grid_step <= 1.0 or abs(1 / args.grid_step - round(1 / args.grid_step)) > 1e-9:
         raise SaltorchError(f"--grid-step: got {args.grid_step}, allowed: 1 / n for an integer n >= 1")
     base = [*TWIN_OVERRIDES, f"data.max_side={args.max_side}", *args.overrides, "tracker.init=groundtruth"]
+    if args.threads is not None:  # the plain tracker's analysis and scoring runs at its config's count
+        base.append(f"threads={args.threads}")
     config = load_config(args.config, base)
     if config.fusion.selection != "static":
         raise SaltorchError(f"fusion.selection: got {config.fusion.selection!r}, allowed here: 'static' (the "
