@@ -17,6 +17,7 @@ object. Object 0 is the primary track (``TrackStep.box``, ``TrackResult.boxes``)
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -46,6 +47,8 @@ from saltorch.likelihood import RegionScorer, edge_map
 from saltorch.protocol import TrackResult, TrackStep, result_of_steps
 
 __all__ = ["FrameSaliency", "SalientTracker"]
+
+log = logging.getLogger(__name__)
 
 
 class FrameSaliency(NamedTuple):
@@ -86,6 +89,9 @@ class SalientTracker:
         self.device = _resolve_device(config.device)
         # fusion.learned adds a learned map (and its weight) after the hand-made ones
         self.static = StaticSaliency.from_config(config).to(self.device)
+        if self.static.learned_map is not None and config.fusion.selection != "static":
+            log.warning("fusion.learned joins the static set only: frames that select the motion set "
+                        "(fusion.selection: %s) are fused without it", config.fusion.selection)
         self.motion = MotionSaliency.from_config(config).to(self.device)
         self.detector = SalientObjectDetector.from_config(config)
         self.scene_cut = SceneCut(config.attention)

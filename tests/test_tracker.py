@@ -184,3 +184,12 @@ def test_the_config_owns_the_thread_count(shared_data):
     assert not torch.equal(tracks[1, 1], tracks[1, 2])  # the count does matter: it is not a dead key
     assert "threads: 2" in dump_config(load_config(None, overrides))
     torch.set_num_threads(2)
+
+
+def test_a_learned_map_with_the_motion_set_is_said_in_the_log(caplog):
+    learned = ["fusion.learned.module=torch.nn:Identity"]
+    with caplog.at_level("WARNING", logger="saltorch.tracker"):
+        SalientTracker(config(*learned, STATIC))
+        assert not caplog.records  # the static set only: the learned map is in every frame's fusion
+        SalientTracker(config(*learned))
+    assert "fusion.learned joins the static set only" in caplog.text and "auto" in caplog.text
