@@ -7,6 +7,11 @@ Each follows :class:`saltorch.protocol.Tracker`: ``init(frame, box) -> TrackStep
 itself: ``init`` without a box raises :class:`~saltorch.protocol.StartBoxRequired`. When a tracker reports a
 failure it keeps its last box (the OTB toolkits' convention for trackers without a "lost" state), so every
 frame has a box; that step's phase is ``lost`` and its score 0 (else ``tracking``, 1).
+
+Each states ``min_box_side``, the shortest side (px, in the frames it is given) of a start box it can follow;
+:mod:`saltorch.evaluate` skips a job whose start box is smaller, with that reason. OpenCV's MIL never returns
+from its first ``update`` on a box of 4 px a side or less (measured on Crossing at 320 px: 5 px runs), so its
+minimum is 8 px, with a margin; KCF and CSRT ran on a 2 px box, mean-shift and CamShift on 1 px.
 """
 
 from __future__ import annotations
@@ -52,8 +57,9 @@ def _step(box: torch.Tensor, found: bool = True) -> TrackStep:
 class OpenCVTracker(StepLoop):
     """One of OpenCV's learned-appearance trackers (``cv2.TrackerCSRT_create`` and the like)."""
 
-    def __init__(self, create: Callable[[], object]) -> None:
+    def __init__(self, create: Callable[[], object], min_box_side: float = 2.0) -> None:
         self._create = create
+        self.min_box_side = min_box_side
         self._tracker = None
         self._box: torch.Tensor | None = None
 
@@ -83,6 +89,7 @@ class HueMeanShift(StepLoop):
 
     def __init__(self, camshift: bool = False, bins: int = 16, iterations: int = 10, epsilon: float = 1.0) -> None:
         self.camshift, self.bins = camshift, bins
+        self.min_box_side = 1.0
         self.criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, epsilon)
         self._histogram: np.ndarray | None = None
         self._window: tuple[int, int, int, int] | None = None
@@ -117,13 +124,17 @@ class HueMeanShift(StepLoop):
 
 
 BASELINES: dict[str, Callable[[], StepLoop]] = {
-    "csrt": lambda: OpenCVTracker(cv2.TrackerCSRT_create),
-    "kcf": lambda: OpenCVTracker(cv2.TrackerKCF_create),
-    "mil": lambda: OpenCVTracker(cv2.TrackerMIL_create),
+    "csrt": lambda: OpenCVTracker(cv2.TrackerCSRT_create, min_box_side=2.0),
+    "kcf": lambda: OpenCVTracker(cv2.TrackerKCF_create, min_box_side=2.0),
+    "mil": lambda: OpenCVTracker(cv2.TrackerMIL_create, min_box_side=8.0),  # hangs at 4 px (module docstring)
     "meanshift": lambda: HueMeanShift(camshift=False),
     "camshift": lambda: HueMeanShift(camshift=True),
 }
-"""Comparison tracker name -> a factory of a fresh one (no arguments: none reads saltorch's config)."""
+"""Comparison tracker name -> a factory of a fresh one (no arguments: none reads saltorch's config).
+
+>>> {name: make_baseline(name).min_box_side for name in BASELINES}
+{'csrt': 2.0, 'kcf': 2.0, 'mil': 8.0, 'meanshift': 1.0, 'camshift': 1.0}
+"""
 
 
 def make_baseline(name: str) -> StepLoop:

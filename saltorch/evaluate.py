@@ -1,8 +1,12 @@
 """Several trackers on a folder of annotated clips, scored the OTB way.
 
-    python -m saltorch.evaluate --clips DIR --trackers saltorch,camshift,kcf --out DIR [--config YAML]
-                                [--max-frames N] [--workers W] [--backend local|ray] [--ray-address ADDR]
-                                [key.sub=value ...]
+    python -m saltorch.evaluate (--clips DIR[,DIR...] | --clip-list FILE) --trackers saltorch,camshift,kcf
+                                --out DIR [--config YAML] [--max-frames N] [--workers W] [--job-timeout SECONDS]
+                                [--backend local|ray] [--ray-address ADDR] [--results NAME=DIR ...]
+                                [--overwrite] [key.sub=value ...]
+
+``--clips`` takes a folder of clip folders or a clip folder, several comma-separated; ``--clip-list`` a text
+file of clip folders, one a line (relative to the file's folder, or absolute).
 
 A tracker is a name of the registry :data:`saltorch.trackers.TRACKERS` (``saltorch``: the defaults, or
 ``--config``; the comparison trackers), the path of a saltorch config YAML (saltorch with that config, named
@@ -22,20 +26,41 @@ job counts as finished only when both are whole; a rerun skips finished jobs and
 made with another config). At the end: ``summary.csv`` (``tracker,clip,auc,precision_20,center_error,fps``,
 cells empty where no score is possible), ``summary.md`` (means per tracker, the per-clip table, notes),
 ``errors.csv`` (jobs that raised) and the OTB ``success.png`` and ``precision.png``. A job that raises is
-recorded and the others go on; the run then exits 1 naming the failed jobs.
+recorded and the others go on; the run then exits 1 naming the failed jobs. ``--job-timeout`` stops a job
+that runs longer (each job then runs in a process of its own) and records it as failed; a comparison tracker
+whose start box is under its ``min_box_side`` (:mod:`saltorch.baselines`) is skipped, with a line saying so.
+
+The means (``summary.md``, the plots) are over the clips every tracker scored, their count in every table and
+title; the clips left out are listed with the reason (a comparison tracker cannot start where saltorch starts
+from its own detection, so such a clip is never in the means). Where clips' ``meta.json`` list OTB
+``attributes``: ``attributes.csv``, ``attributes.md`` and ``attributes.png``, the mean success per attribute
+over the common clips that have it. ``--results NAME=DIR`` scores another tracker's saved boxes,
+``DIR/<clip>.txt`` in OTB text (1-based original pixels, the format this tool writes), in the same tables.
+
+One output folder, one run, one config per tracker: a run holds ``<out>/.saltorch.lock`` while it works (a
+second live run on the same ``--out`` stops with one line, exit 2), checks before the first job that every file
+it writes can be written (one line, exit 2, when not), and stops when a tracker's folder holds results of
+another config or ``--max-frames`` of that tracker (``--overwrite`` replaces them; or give that config its own
+name: a config YAML in ``--trackers`` is named by its stem). SIGTERM, like Ctrl-C, ends every worker process,
+keeps the finished jobs and leaves no half-written file.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
+import fcntl
 import hashlib
 import io
 import json
 import math
 import multiprocessing
+import multiprocessing.connection
+import os
 import sys
+import time
 import traceback
 from collections.abc import Hashable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -166,14 +191,64 @@ def _has_images(folder: Path) -> bool:
     return any(p.suffix.lower() in IMAGE_EXTENSIONS and not p.name.startswith(".") for p in images.iterdir())
 
 
-def find_clips(clips_dir: str | Path) -> list[Path]:
-    """The OTB-style clip folders (images directly or in ``img/``) under ``clips_dir``, in natural name order;
-    ``clips_dir`` itself when it is one. Hidden folders are left out.
+def find_clips(clips_dir: str | Path | Sequence[str | Path] | None = None,
+               clip_list: str | Path | None = None) -> list[Path]:
+    """The OTB-style clip folders (images directly or in ``img/``) to evaluate.
+
+    Args:
+        clips_dir: a folder of clip folders (those under it, in natural name order; hidden ones left out) or a
+            clip folder itself; several as a list or a comma-separated string (``--clips A,B``), in that order.
+        clip_list: a text file of clip folders, one a line (relative to the file's folder, or absolute; blank
+            lines and lines starting with ``#`` are left out), in that order (``--clip-list FILE``).
 
     Raises:
-        SaltorchError: ``clips_dir`` is missing, not a folder, or holds no clip folder.
+        SaltorchError: neither or both given, a folder missing, not a folder or holding no clip folder, a line
+            of the list that is not a clip folder, or two clips of one name (results are named by the clip).
     """
-    root = Path(clips_dir)
+    if (clips_dir is None) == (clip_list is None):
+        raise SaltorchError("--clips or --clip-list: give one of them (a folder of clip folders, or a list file)")
+    if clip_list is not None:
+        folders = _read_clip_list(Path(clip_list))
+    else:
+        items = clips_dir
+        if isinstance(items, (str, Path)):
+            text = str(items)
+            items = [text] if Path(text).exists() or "," not in text else [i for i in text.split(",") if i.strip()]
+        folders = [folder for item in items for folder in _find_clips_in(Path(str(item).strip()))]
+    folders = list(dict.fromkeys(folders))
+    names: dict[str, Path] = {}
+    for folder in folders:
+        if folder.name in names:
+            raise SaltorchError(f"--clips: two clips are named {folder.name!r} ({names[folder.name]}, {folder}); "
+                                "results are named by the clip folder's name")
+        names[folder.name] = folder
+    return folders
+
+
+def _read_clip_list(path: Path) -> list[Path]:
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError:
+        raise SaltorchError(f"--clip-list {path}: does not exist") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise SaltorchError(f"--clip-list {path}: cannot read it ({getattr(error, 'strerror', None) or error})") from None
+    folders = []
+    for number, line in enumerate(lines, 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        folder = Path(line).expanduser()
+        folder = folder if folder.is_absolute() else path.parent / folder
+        if not folder.is_dir() or not _has_images(folder):
+            raise SaltorchError(f"--clip-list {path}: line {number}: {line} is not a clip folder (images directly "
+                                "or in img/)")
+        folders.append(folder)
+    if not folders:
+        raise SaltorchError(f"--clip-list {path}: lists no clip folder")
+    return folders
+
+
+def _find_clips_in(root: Path) -> list[Path]:
     if not root.exists():
         raise SaltorchError(f"--clips {root}: does not exist")
     if not root.is_dir():
@@ -323,6 +398,11 @@ def start_box(clip: Clip) -> torch.Tensor | None:
     return clip.groundtruth[0]
 
 
+class BoxTooSmall(SaltorchError):
+    """The start box is smaller than the tracker's ``min_box_side``: the job is skipped (see
+    :mod:`saltorch.baselines`)."""
+
+
 def track(job: Job, clip: Clip) -> tuple[torch.Tensor, list[float], str]:
     """Track ``clip`` with a fresh tracker of the job: boxes ``(T, 4)`` in its working pixels, seconds per
     frame, and what the track started from (``groundtruth``, or ``saliency`` on a clip without a first box:
@@ -330,10 +410,17 @@ def track(job: Job, clip: Clip) -> tuple[torch.Tensor, list[float], str]:
 
     Raises:
         StartBoxRequired: the clip has no first box and the tracker cannot find the object itself.
+        BoxTooSmall: the start box's shorter side (working pixels) is under the tracker's ``min_box_side``.
     """
     box = start_box(clip)
     config = job.config if box is not None else _with_init(job.config, "saliency")
-    result = run_tracker(build_tracker(job.factory, config), clip, box)
+    tracker = build_tracker(job.factory, config)
+    minimum = getattr(tracker, "min_box_side", None)
+    if box is not None and minimum is not None and float(box[2:].min()) < minimum:
+        raise BoxTooSmall(
+            f"start box {float(box[2]):.1f}x{float(box[3]):.1f} px at the working size (data.max_side="
+            f"{job.config.data.max_side}) is under {job.tracker}'s minimum of {minimum:g} px a side: not run")
+    result = run_tracker(tracker, clip, box)
     return result.boxes, result.seconds, "groundtruth" if box is not None else "saliency"
 
 
@@ -402,6 +489,8 @@ def run_job(job: Job, single_thread: bool = False) -> Row:
         except StartBoxRequired:
             return Row(job.tracker, job.clip, status=SKIPPED,
                        note=f"{job.tracker} cannot start on {job.clip}: no ground-truth box on frame 1, no score possible")
+        except BoxTooSmall as error:
+            return Row(job.tracker, job.clip, status=SKIPPED, note=str(error), ran=True)
         job.boxes_path.parent.mkdir(parents=True, exist_ok=True)
         job.record_path.unlink(missing_ok=True)  # an old record must not vouch for the new boxes
         write_groundtruth(job.boxes_path, clip.to_native(boxes))
@@ -454,11 +543,94 @@ def _run_local(pending, jobs, workers, record) -> None:
     except BaseException:
         # Ctrl-C reached the workers too, but they would go on with the jobs already queued to them: stop them
         # (what they were writing is atomic, so nothing half-written is ever taken as finished)
-        for process in list((getattr(executor, "_processes", None) or {}).values()):
+        processes = list((getattr(executor, "_processes", None) or {}).values())
+        for process in processes:
             process.terminate()
+        _wait_for(processes)
         executor.shutdown(wait=False, cancel_futures=True)
         raise
     executor.shutdown(wait=True)
+
+
+def _wait_for(processes, seconds: float = 10.0) -> None:
+    """Join terminated processes; kill those still alive after ``seconds``, so none outlives the run."""
+    deadline = time.monotonic() + seconds
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+            process.join(5)
+
+
+def _isolated_job(job: Job, sender) -> None:
+    """The body of a job's own process (``--job-timeout``): run it, send its row back."""
+    torch.set_num_threads(1)
+    sender.send(run_job(job))
+    sender.close()
+
+
+def _timed_out(job: Job, timeout: float) -> Row:
+    note = f"timed out after {timeout:g} s (--job-timeout): stopped"
+    try:
+        job.error_path.parent.mkdir(parents=True, exist_ok=True)
+        write_text(job.error_path, note + "\n")
+    except OSError:
+        pass
+    return Row(job.tracker, job.clip, status=FAILED, note=note, ran=True)
+
+
+def _run_isolated(pending, jobs, workers, timeout, record) -> None:
+    """Each job in a process of its own (``spawn``), at most ``workers`` at once; a job still running after
+    ``timeout`` seconds is killed (a tracker stuck inside a C++ call included) and recorded as failed."""
+    context = multiprocessing.get_context("spawn")
+    queue = list(pending)
+    running: dict[int, tuple] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                index = queue.pop(0)
+                receiver, sender = context.Pipe(duplex=False)
+                process = context.Process(target=_isolated_job, args=(jobs[index], sender), daemon=True)
+                process.start()
+                sender.close()
+                running[index] = (process, receiver, time.monotonic())
+            multiprocessing.connection.wait([r for _, r, _ in running.values()] + [p.sentinel for p, _, _ in
+                                                                                  running.values()], timeout=0.2)
+            for index, (process, receiver, started) in list(running.items()):
+                job = jobs[index]
+                row = None
+                if receiver.poll():
+                    try:
+                        row = receiver.recv()
+                    except (EOFError, OSError):
+                        row = None
+                if row is None and not process.is_alive():
+                    row = Row(job.tracker, job.clip, status=FAILED, ran=True,
+                              note=f"the job's process died (exit code {process.exitcode})")
+                elif row is None and time.monotonic() - started > timeout:
+                    process.kill()
+                    process.join(5)
+                    _remove_partials([job])
+                    row = _timed_out(job, timeout)
+                if row is not None:
+                    process.join(5)
+                    receiver.close()
+                    del running[index]
+                    record(index, row)
+    except BaseException:
+        processes = [process for process, _, _ in running.values()]
+        for process in processes:
+            process.terminate()
+        _wait_for(processes)
+        raise
+
+
+def _remove_partials(jobs: Sequence[Job]) -> None:
+    """Remove the hidden ``.<name>.partial`` files an interrupted write of these jobs may have left."""
+    for job in jobs:
+        for path in (job.boxes_path, job.record_path, job.error_path):
+            path.with_name(f".{path.name}.partial").unlink(missing_ok=True)
 
 
 def _import_ray():
@@ -509,6 +681,7 @@ def run_jobs(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    job_timeout: float | None = None,
 ) -> list[Row]:
     """Run the jobs not finished yet and score every job; rows in the order of ``jobs``.
 
@@ -518,7 +691,18 @@ def run_jobs(
         backend: ``local`` or ``ray`` (Ray tasks of one CPU each; ``ray_address`` None starts a local Ray, and
             Ray's cluster sets the parallelism, not ``workers``).
         progress: a tqdm bar over the jobs.
+        job_timeout: seconds a job may run (None: no limit); with a limit every job runs in a process of its
+            own (the start of a process per job: a few seconds each), one still running then is killed and
+            recorded as failed, and the run goes on (local backend only).
+
+    An interruption (Ctrl-C, SIGTERM through :func:`saltorch.experiment.run_command`) ends every worker
+    process before it is let through, keeps the finished jobs and removes the half-written files.
     """
+    if job_timeout is not None and not (isinstance(job_timeout, (int, float)) and not isinstance(job_timeout, bool)
+                                        and math.isfinite(job_timeout) and job_timeout > 0):
+        raise SaltorchError(f"--job-timeout: got {job_timeout!r}, allowed: a number of seconds > 0")
+    if job_timeout is not None and backend != "local":
+        raise SaltorchError("--job-timeout: applies to --backend local only")
     if backend not in BACKENDS:
         raise SaltorchError(f"--backend: got {backend!r}, allowed: {', '.join(BACKENDS)}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -540,10 +724,16 @@ def run_jobs(
             bar.set_postfix_str(f"{row.tracker}/{row.clip}" + (" failed" if row.status == FAILED else ""), refresh=False)
             bar.update()
 
-        if backend == "ray":
-            _run_ray(pending, list(jobs), ray_address, record)
-        else:
-            _run_local(pending, list(jobs), workers, record)
+        try:
+            if backend == "ray":
+                _run_ray(pending, list(jobs), ray_address, record)
+            elif job_timeout is not None:
+                _run_isolated(pending, list(jobs), workers, float(job_timeout), record)
+            else:
+                _run_local(pending, list(jobs), workers, record)
+        except BaseException:
+            _remove_partials([jobs[index] for index in pending])
+            raise
     return [rows[index] for index in range(len(jobs))]
 
 
@@ -581,8 +771,108 @@ def run_job_groups(
     return by_group
 
 
+LOCK_NAME = ".saltorch.lock"
+SUMMARY_FILES = ("summary.csv", "summary.md", "errors.csv", "success.png", "precision.png", "attributes.csv",
+                 "attributes.md", "attributes.png")
+
+
+@contextlib.contextmanager
+def output_lock(out: str | Path, option: str = "--out"):
+    """Hold ``<out>/.saltorch.lock`` (an exclusive ``flock``, released when the process ends however it ends)
+    while the block runs, so two live runs never write into one folder; ``out`` is made first. Taking the lock
+    writes this process's id into it, so a location that cannot be written (read-only, full, not a folder)
+    stops here, before any job.
+
+    Raises:
+        SaltorchError: ``<option> <out>: ...`` naming what is wrong, or the process that holds the lock.
+    """
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise SaltorchError(f"{option} {out}: cannot create it ({error.strerror})") from None
+    path = out / LOCK_NAME
+    while True:
+        try:
+            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as error:
+            raise SaltorchError(f"{option} {out}: cannot write there ({error.strerror})") from None
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(descriptor, 64).decode(errors="replace").strip() or "unknown"
+            os.close(descriptor)
+            raise SaltorchError(f"{option} {out}: another run (pid {holder}) is writing into it; wait for it to end "
+                                f"or give another {option}") from None
+        try:
+            same = os.stat(path).st_ino == os.fstat(descriptor).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(descriptor)  # the run that held it removed it meanwhile: lock the file there now
+    try:
+        os.ftruncate(descriptor, 0)
+        os.write(descriptor, f"{os.getpid()}\n".encode())
+        os.fsync(descriptor)
+    except OSError as error:
+        os.close(descriptor)
+        path.unlink(missing_ok=True)
+        raise SaltorchError(f"{option} {out}: cannot write there ({error.strerror})") from None
+    try:
+        yield out
+    finally:
+        path.unlink(missing_ok=True)
+        os.close(descriptor)
+
+
+def check_output(out: str | Path, jobs: Sequence[Job], overwrite: bool = False) -> None:
+    """Before the first job: every file and folder the run writes under ``out`` can be written, and no
+    tracker's folder holds results of another config of it (see the module docstring).
+
+    With ``overwrite``, those results of another config are removed instead.
+
+    Raises:
+        SaltorchError: ``--out <out>: ...``, one line naming the path and the reason.
+    """
+    out = Path(out)
+    for name in SUMMARY_FILES:
+        if (out / name).exists() and not (out / name).is_file():
+            raise SaltorchError(f"--out {out}: {name} is there and is not a file: cannot write the summary")
+    by_folder: dict[Path, list[Job]] = {}
+    for job in jobs:
+        by_folder.setdefault(job.boxes_path.parent, []).append(job)
+    for folder, mine in by_folder.items():
+        probe = folder / ".saltorch-probe"
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            write_text(probe, "probe\n")
+            probe.unlink()
+        except OSError as error:
+            raise SaltorchError(f"--out {out}: cannot write into {folder} ({error.strerror})") from None
+        fingerprints = {job.fingerprint for job in mine}
+        others = []
+        for record_path in sorted(folder.glob("*.json")):
+            try:
+                record = json.loads(record_path.read_text())
+            except (OSError, ValueError):
+                continue
+            if isinstance(record, dict) and "fingerprint" in record and record["fingerprint"] not in fingerprints:
+                others.append(record_path)
+        if not others:
+            continue
+        if not overwrite:
+            raise SaltorchError(
+                f"--out {out}: {folder.name}/ holds results of another config or --max-frames of "
+                f"{mine[0].tracker} ({len(others)} clips, e.g. {others[0].stem}); name this config apart (a config "
+                "YAML in --trackers is named by its stem), give another --out, or --overwrite to replace them")
+        for record_path in others:
+            for suffix in (".json", ".txt", ".error.txt"):
+                record_path.with_name(record_path.stem + suffix).unlink(missing_ok=True)
+
+
 def evaluate_trackers(
-    clips_dir: str | Path,
+    clips_dir: str | Path | Sequence[str | Path] | None,
     trackers: str | Sequence[str | TrackerSpec],
     out: str | Path,
     config: str | Path | None = None,
@@ -593,26 +883,109 @@ def evaluate_trackers(
     ray_address: str | None = None,
     progress: bool = True,
     plots: bool = True,
+    clip_list: str | Path | None = None,
+    overwrite: bool = False,
+    job_timeout: float | None = None,
+    results: Sequence[str] = (),
 ) -> list[Row]:
-    """Every tracker on every clip under ``clips_dir`` (see the module docstring), then :func:`summarise`.
+    """Every tracker on every clip of ``clips_dir`` or ``clip_list`` (see :func:`find_clips` and the module
+    docstring), then :func:`summarise`.
+
+    Args:
+        overwrite: replace results of another config of a tracker in its folder (else the run stops).
+        job_timeout: seconds a job may run (see :func:`run_jobs`).
+        results: ``NAME=DIR`` saved result folders of other trackers, scored beside (see :func:`load_results`).
 
     Returns:
-        One :class:`Row` per tracker and clip, tracker-major, clips in natural name order.
+        One :class:`Row` per tracker and clip, tracker-major, clips in the given order; then the rows of
+        ``results``.
 
     Raises:
-        SaltorchError: bad input (folder, tracker, config, backend), before anything runs. A job that raises
-            does not raise here: its row says ``failed``.
+        SaltorchError: bad input (folder, tracker, config, backend, an output location that cannot be written,
+            another live run on ``out``), before anything runs. A job that raises does not raise here: its row
+            says ``failed``.
     """
-    folders = find_clips(clips_dir)
-    jobs = plan_jobs(folders, resolve_trackers(trackers), out, config, overrides, max_frames)
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise SaltorchError(f"--out {out}: cannot create it ({error.strerror})") from None
-    rows = run_jobs(jobs, workers, backend, ray_address, progress)
-    summarise(rows, out, plots=plots)
+    folders = find_clips(clips_dir, clip_list)
+    specs = resolve_trackers(trackers)
+    saved = parse_results(results, [spec.name for spec in specs])
+    jobs = plan_jobs(folders, specs, out, config, overrides, max_frames)
+    if job_timeout is not None:
+        run_jobs([], job_timeout=job_timeout, backend=backend)  # check the value before anything is written
+    with output_lock(out) as out:
+        check_output(out, jobs, overwrite)
+        loaded = [row for name, directory in saved for row in load_results(name, directory, jobs[:len(folders)])]
+        rows = run_jobs(jobs, workers, backend, ray_address, progress, job_timeout=job_timeout) + loaded
+        summarise(rows, out, plots=plots, attributes=clip_attributes(folders))
     return rows
+
+
+def parse_results(items: Sequence[str], taken: Sequence[str] = ()) -> list[tuple[str, Path]]:
+    """``--results NAME=DIR`` items as ``(name, folder)``; names unique and apart from the trackers' (``taken``).
+
+    >>> parse_results(["old=."])
+    [('old', PosixPath('.'))]
+    """
+    parsed: list[tuple[str, Path]] = []
+    for item in items:
+        name, equals, directory = str(item).partition("=")
+        name = name.strip()
+        if not equals or not name or not directory or "/" in name:
+            raise SaltorchError(f"--results: got {item!r}, allowed: NAME=DIR (a name for the tables, the folder of "
+                                "its <clip>.txt result files)")
+        if name in taken or name in [n for n, _ in parsed]:
+            raise SaltorchError(f"--results: {name!r} names another tracker or result folder already")
+        folder = Path(directory).expanduser()
+        if not folder.is_dir():
+            raise SaltorchError(f"--results {item}: {folder} is not a folder")
+        parsed.append((name, folder))
+    return parsed
+
+
+def load_results(name: str, directory: str | Path, jobs: Sequence[Job]) -> list[Row]:
+    """Score another tracker's saved results, ``<directory>/<clip>.txt`` for each job's clip (OTB text, one
+    ``x,y,w,h`` line per frame, 1-based pixels of the original frames: the layout :mod:`saltorch.evaluate`
+    writes per tracker, and pytracking's), against the clip's ground truth, at the jobs' ``--max-frames``
+    (a longer file is cut to the clip's frames). Rows of tracker ``name``: ``skipped`` where the file is
+    missing, ``failed`` where it does not read or is shorter than the clip; no fps (not timed here)."""
+    rows = []
+    for job in jobs:
+        path = Path(directory) / f"{job.clip}.txt"
+        if not path.is_file():
+            rows.append(Row(name, job.clip, status=SKIPPED, note=f"no result file {path}"))
+            continue
+        try:
+            clip = open_job_clip(job)
+            boxes = torch.from_numpy(read_groundtruth(path))
+            if len(boxes) < len(clip):
+                raise SaltorchError(f"{path}: {len(boxes)} boxes for the {len(clip)} frames of {job.clip}")
+            boxes = boxes[: len(clip)]
+            truth = clip.native_groundtruth
+            if truth is None:
+                rows.append(Row(name, job.clip, status=UNSCORED, note=f"{job.clip} has no ground truth"))
+                continue
+            scores = evaluate(boxes, truth)
+        except Exception as error:
+            rows.append(Row(name, job.clip, status=FAILED, note=f"{type(error).__name__}: {error}".splitlines()[0]))
+            continue
+        rows.append(Row(name, job.clip, auc=scores["auc"], precision_20=scores["precision_20"],
+                        center_error=scores["center_error"], note=f"loaded from {path}",
+                        success=success_curve(boxes, truth), precision=precision_curve(boxes, truth)))
+    return rows
+
+
+def clip_attributes(folders: Sequence[str | Path]) -> dict[str, list[str]]:
+    """Clip name -> its OTB attributes (``IV``, ``SV``, ...) from the ``attributes`` list of its ``meta.json``
+    (none: no file, or no such list)."""
+    attributes = {}
+    for folder in folders:
+        folder = Path(folder)
+        try:
+            meta = json.loads((folder / "meta.json").read_text())
+        except (OSError, ValueError):
+            meta = {}
+        values = meta.get("attributes") if isinstance(meta, dict) else None
+        attributes[folder.name] = [str(v) for v in values] if isinstance(values, list) else []
+    return attributes
 
 
 # -- tables and plots -------------------------------------------------------------------------------------
@@ -622,6 +995,10 @@ def _cell(value: float | None, digits: int) -> str:
     if value is None:
         return ""
     return "inf" if math.isinf(value) else f"{value:.{digits}f}"
+
+
+def _clips(count: int) -> str:
+    return f"{count} clip" if count == 1 else f"{count} clips"
 
 
 def _mean(values) -> float | None:
@@ -640,24 +1017,57 @@ def summary_csv(rows: Sequence[Row]) -> str:
     return stream.getvalue()
 
 
-def tracker_means(rows: Sequence[Row]) -> dict[str, dict]:
-    """Per tracker (in first-seen order): the number of clips scored and the mean of each score over them,
-    and the mean success and precision curves (``None`` when no clip was scored)."""
+def common_clips(rows: Sequence[Row]) -> list[str]:
+    """The clips every tracker scored, in first-seen order: the clips the means are over, so that every
+    tracker's mean is over the same clips. A tracker that scored no clip at all (every job failed or was not
+    run) does not narrow them; it has no mean.
+
+    >>> rows = [Row("a", "c0"), Row("a", "c1"), Row("b", "c0"), Row("b", "c1", status=SKIPPED), Row("c", "c0", status=FAILED)]
+    >>> common_clips(rows)
+    ['c0']
+    """
+    trackers = [name for name in dict.fromkeys(row.tracker for row in rows)
+                if any(row.tracker == name and row.scored for row in rows)]
+    scored = {(row.tracker, row.clip) for row in rows if row.scored}
+    return [clip for clip in dict.fromkeys(row.clip for row in rows)
+            if trackers and all((name, clip) in scored for name in trackers)]
+
+
+def tracker_means(rows: Sequence[Row], clips: Sequence[str] | None = None) -> dict[str, dict]:
+    """Per tracker (in first-seen order): ``clips`` (its rows), ``scored`` (the clips it scored), ``common``
+    (the clips the means are over: ``clips``, default :func:`common_clips`) and the mean of each score over
+    those, with the mean success and precision curves (``None`` when there are none)."""
+    common = set(common_clips(rows) if clips is None else clips)
     means = {}
     for name in dict.fromkeys(row.tracker for row in rows):
         mine = [row for row in rows if row.tracker == name]
         scored = [row for row in mine if row.status == SCORED]
+        over = [row for row in scored if row.clip in common]
         means[name] = {
             "clips": len(mine),
             "scored": len(scored),
-            "auc": _mean(r.auc for r in scored),
-            "precision_20": _mean(r.precision_20 for r in scored),
-            "center_error": _mean(r.center_error for r in scored),
-            "fps": _mean(r.fps for r in mine),
-            "success": torch.stack([r.success for r in scored]).mean(0) if scored else None,
-            "precision": torch.stack([r.precision for r in scored]).mean(0) if scored else None,
+            "common": len(over),
+            "auc": _mean(r.auc for r in over),
+            "precision_20": _mean(r.precision_20 for r in over),
+            "center_error": _mean(r.center_error for r in over),
+            "fps": _mean(r.fps for r in over),
+            "success": torch.stack([r.success for r in over]).mean(0) if over else None,
+            "precision": torch.stack([r.precision for r in over]).mean(0) if over else None,
         }
     return means
+
+
+def left_out_of_means(rows: Sequence[Row]) -> dict[str, str]:
+    """Clip -> why it is not in the means (which tracker did not score it, and how), for the clips outside
+    :func:`common_clips`."""
+    common = set(common_clips(rows))
+    why: dict[str, list[str]] = {}
+    for row in rows:
+        if row.clip not in common:
+            why.setdefault(row.clip, [])
+            if not row.scored:
+                why[row.clip].append(f"{row.tracker}: {row.status}")
+    return {clip: ", ".join(reasons) or "scored by some trackers only" for clip, reasons in why.items()}
 
 
 def summary_markdown(rows: Sequence[Row]) -> str:
@@ -665,8 +1075,15 @@ def summary_markdown(rows: Sequence[Row]) -> str:
     one (no score possible, failed)."""
     means = tracker_means(rows)
     clips = list(dict.fromkeys(row.clip for row in rows))
+    common = common_clips(rows)
+    left_out = left_out_of_means(rows)
     lines = [
-        "| tracker | clips scored | mean AUC | mean precision@20 | mean centre error (px) | mean fps |",
+        f"Means over the {_clips(len(common))} every tracker scored"
+        + (f" ({len(left_out)} of {len(clips)} clips left out: {'; '.join(f'{c} ({w})' for c, w in left_out.items())})"
+           if left_out else "") + ":",
+        "",
+        f"| tracker | clips scored | mean AUC ({_clips(len(common))}) | mean precision@20 | mean centre error (px) "
+        "| mean fps |",
         "|---|---|---|---|---|---|",
     ]
     for name, m in means.items():
@@ -685,7 +1102,7 @@ def summary_markdown(rows: Sequence[Row]) -> str:
                 cells.append(f"{row.auc:.3f} ({row.precision_20:.2f})")
             else:
                 cells.append({UNSCORED: "no score", SKIPPED: "not run", FAILED: "failed"}[row.status])
-        lines.append(f"| {clip} | " + " | ".join(cells) + " |")
+        lines.append(f"| {clip}{'' if clip in common else ' (not in the means)'} | " + " | ".join(cells) + " |")
     notes = [row for row in rows if row.note]
     if notes:
         lines += ["", "Notes:", ""] + [f"- {row.tracker} / {row.clip}: {row.note}" for row in notes]
@@ -702,47 +1119,144 @@ def errors_csv(rows: Sequence[Row]) -> str:
     return stream.getvalue()
 
 
-def summarise(rows: Sequence[Row], out: str | Path, plots: bool = True) -> None:
+def attribute_table(rows: Sequence[Row], attributes: dict[str, Sequence[str]]) -> list[dict]:
+    """Per attribute (sorted), over the clips of :func:`common_clips` that have it: ``attribute``, ``clips``
+    (their names) and ``means`` (:func:`tracker_means` over them). Attributes of no common clip are left out."""
+    common = common_clips(rows)
+    names = sorted({a for clip in common for a in attributes.get(clip, ())})
+    table = []
+    for name in names:
+        clips = [clip for clip in common if name in attributes.get(clip, ())]
+        table.append({"attribute": name, "clips": clips, "means": tracker_means(rows, clips)})
+    return table
+
+
+def attributes_csv(table: Sequence[dict]) -> str:
+    """``attribute,clips,tracker,auc,precision_20``, one line per attribute and tracker."""
+    stream = io.StringIO()
+    writer = csv.writer(stream, lineterminator="\n")
+    writer.writerow(("attribute", "clips", "tracker", "auc", "precision_20"))
+    for entry in table:
+        for tracker, m in entry["means"].items():
+            writer.writerow((entry["attribute"], len(entry["clips"]), tracker, _cell(m["auc"], 6),
+                             _cell(m["precision_20"], 6)))
+    return stream.getvalue()
+
+
+def attributes_markdown(table: Sequence[dict]) -> str:
+    """Mean success AUC per attribute (a line each, with its clip count) and tracker (a column each)."""
+    trackers = list(table[0]["means"]) if table else []
+    lines = ["Mean success AUC per OTB attribute, over the clips every tracker scored that have it:", "",
+             "| attribute | clips | " + " | ".join(trackers) + " |", "|---|---|" + "---|" * len(trackers)]
+    for entry in table:
+        cells = [_cell(entry["means"][t]["auc"], 3) for t in trackers]
+        lines.append(f"| {entry['attribute']} | {len(entry['clips'])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def summarise(rows: Sequence[Row], out: str | Path, plots: bool = True,
+              attributes: dict[str, Sequence[str]] | None = None) -> None:
     """Write ``summary.csv``, ``summary.md``, ``errors.csv`` (header only when nothing failed) and, with
-    ``plots``, ``success.png`` and ``precision.png`` (per tracker, the mean curve over its scored clips)."""
+    ``plots``, ``success.png`` and ``precision.png`` (per tracker, the mean curve over :func:`common_clips`,
+    their count in the title). With ``attributes`` (clip -> OTB attributes, see :func:`clip_attributes`) where
+    a common clip has one: ``attributes.csv``, ``attributes.md`` and (``plots``) ``attributes.png``, the OTB
+    per-attribute success plots."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "summary.csv", summary_csv(rows))
     write_text(out / "summary.md", summary_markdown(rows))
     write_text(out / "errors.csv", errors_csv(rows))
+    count = len(common_clips(rows))
     if plots:
         means = tracker_means(rows)
-        plot_success_comparison(out / "success.png", {n: m["success"] for n, m in means.items() if m["scored"]})
-        plot_precision_comparison(out / "precision.png", {n: m["precision"] for n, m in means.items() if m["scored"]})
+        plot_success_comparison(out / "success.png", {n: m["success"] for n, m in means.items() if m["common"]},
+                                title=f"Success plots of OPE ({_clips(count)})")
+        plot_precision_comparison(out / "precision.png", {n: m["precision"] for n, m in means.items() if m["common"]},
+                                  title=f"Precision plots of OPE ({_clips(count)})")
+    table = attribute_table(rows, attributes or {})
+    if table:
+        write_text(out / "attributes.csv", attributes_csv(table))
+        write_text(out / "attributes.md", attributes_markdown(table))
+        if plots:
+            plot_attribute_success(out / "attributes.png", table)
+
+
+def plot_attribute_success(path: str | Path, table: Sequence[dict]) -> None:
+    """The OTB per-attribute success plots: a panel per attribute of :func:`attribute_table`, titled with it
+    and its clip count, one mean success curve per tracker, the legend ranked by AUC."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from saltorch.metrics import SUCCESS_THRESHOLDS
+    from saltorch.viz import save_figure
+
+    columns = min(3, len(table))
+    lines = math.ceil(len(table) / columns)
+    figure, axes = plt.subplots(lines, columns, figsize=(4.2 * columns, 3.6 * lines), squeeze=False)
+    trackers = list(table[0]["means"])
+    for axis, entry in zip(axes.flat, table):
+        curves = [(t, m["success"]) for t, m in entry["means"].items() if m["success"] is not None]
+        for name, curve in sorted(curves, key=lambda item: -float(item[1].mean())):
+            axis.plot(SUCCESS_THRESHOLDS.numpy(), curve.numpy(), lw=1.6, color=f"C{trackers.index(name) % 10}",
+                      label=f"{name} [{float(curve.mean()):.3f}]")
+        axis.set(title=f"{entry['attribute']} ({_clips(len(entry['clips']))})", xlabel="overlap threshold",
+                 ylabel="success rate", xlim=(0, 1), ylim=(0, 1.02))
+        axis.legend(fontsize=7, loc="lower left")
+    for axis in list(axes.flat)[len(table):]:
+        axis.axis("off")
+    figure.tight_layout()
+    save_figure(figure, Path(path), dpi=80)
 
 
 # -- command line -----------------------------------------------------------------------------------------
 
 
 def build_parser(prog: str = "python -m saltorch.evaluate", clips: Path | None = None, trackers: str | None = None):
-    """The command line of :func:`main`; ``clips`` and ``trackers`` give defaults (else they are required)."""
+    """The command line of :func:`main`; ``clips`` and ``trackers`` give defaults (else ``--trackers`` is
+    required, and ``--clips`` or ``--clip-list``)."""
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    add_arguments(parser, clips=REQUIRED if clips is None else clips, trackers=REQUIRED if trackers is None else trackers,
+    add_arguments(parser, clips=clips, trackers=REQUIRED if trackers is None else trackers,
                   out=True, config="config YAML of the tracker 'saltorch' (default: defaults)", max_frames=None,
                   workers=1)
+    parser.add_argument("--clip-list", type=Path, default=None,
+                        help="text file of clip folders, one a line (relative to the file, or absolute); "
+                             "instead of --clips")
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    parser.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
+                        help="stop a job after this long, record it as failed and go on (each job then runs in a "
+                             "process of its own)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace results of another config of a tracker in its folder (else the run stops)")
+    parser.add_argument("--results", action="append", default=[], metavar="NAME=DIR",
+                        help="another tracker's saved results, DIR/<clip>.txt (OTB text), scored beside; repeatable")
+    parser.set_defaults(clips_default=clips)
     return add_arguments(parser, quiet="no progress bar", overrides="overrides of every saltorch config")
 
 
 def evaluate_from_args(args: argparse.Namespace) -> list[Row]:
     """:func:`evaluate_trackers` on a parsed command line of :func:`build_parser`."""
+    clips = args.clips
+    if args.clip_list is not None and clips is not None and clips == getattr(args, "clips_default", None):
+        clips = None  # a script's default --clips gives way to --clip-list
     return evaluate_trackers(
-        args.clips, args.trackers, args.out, config=args.config, overrides=args.overrides,
+        clips, args.trackers, args.out, config=args.config, overrides=args.overrides,
         max_frames=args.max_frames, workers=args.workers, backend=args.backend,
-        ray_address=args.ray_address, progress=not args.quiet,
+        ray_address=args.ray_address, progress=not args.quiet, clip_list=args.clip_list,
+        overwrite=args.overwrite, job_timeout=args.job_timeout, results=args.results,
     )
+
 
 
 def report(rows: Sequence[Row], out: Path) -> int:
     """Print the per-tracker means and where the results are; the exit code: 1 (with one line naming them)
     when jobs failed, else 0."""
-    print(summary_markdown(rows).split("\n\n")[0])
+    print(summary_markdown(rows).split("\n\nPer clip")[0])
+    for row in rows:
+        if isinstance(row.note, str) and row.status == SKIPPED and "minimum of" in row.note:
+            print(f"skipped {row.tracker}/{row.clip}: {row.note}")
     print(f"-> {out}")
     return report_failures(rows)
 

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import functools
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
@@ -27,7 +29,7 @@ from saltorch.viz import save_figure
 
 __all__ = [
     "ECSSD", "OMIT", "REQUIRED", "RESUMES", "RESUMES_CLIPS", "SHARED_DATA", "TRACKING_CLIPS", "add_arguments",
-    "at_least", "command", "experiment_parser", "failure_message", "left_out_notes", "publish_experiment",
+    "Terminated", "at_least", "command", "experiment_parser", "failure_message", "left_out_notes", "publish_experiment",
     "markdown_table", "report_failures", "run_command", "write_figure", "scored_note", "set_threads",
 ]
 
@@ -82,7 +84,8 @@ def add_arguments(
     """
     if clips is not OMIT:
         parser.add_argument("--clips", type=Path, default=None if clips is REQUIRED else clips,
-                            required=clips is REQUIRED, help="folder of OTB clip folders")
+                            required=clips is REQUIRED,
+                            help="folder of OTB clip folders (or a clip folder; several: A,B)")
     if out:
         parser.add_argument("--out", type=Path, required=True)
     if max_frames is not OMIT:
@@ -136,18 +139,38 @@ def set_threads(threads: int | None) -> None:
         torch.set_num_threads(threads)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread by :func:`run_command`'s handler: a ``KeyboardInterrupt``, so every
+    clean-up that Ctrl-C runs (ending worker processes, removing half-written files) runs for it too."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 def run_command(body: Callable[[], int], interrupted: str = RESUMES) -> int:
     """Run a command line's ``body`` and return its exit code; a :class:`~saltorch.errors.SaltorchError` (the
     user's mistake) becomes ``saltorch: error: <message>`` on stderr and exit 2, Ctrl-C
-    ``saltorch: interrupted; <interrupted>`` and exit 130. Anything else is a bug and keeps its traceback."""
+    ``saltorch: interrupted; <interrupted>`` and exit 130, SIGTERM (turned into :class:`Terminated` while the
+    body runs, in the main thread) ``saltorch: terminated; <interrupted>`` and exit 143. Anything else is a bug
+    and keeps its traceback."""
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return body()
     except SaltorchError as error:
         print(f"saltorch: error: {error}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"saltorch: terminated; {interrupted}", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"saltorch: interrupted; {interrupted}", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def command(interrupted: str = RESUMES) -> Callable[[Callable[..., int]], Callable[..., int]]:

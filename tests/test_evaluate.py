@@ -119,7 +119,7 @@ def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, referen
     assert (out / "saltorch" / "clip0.json").is_file() and not (out / "saltorch" / "clip1.json").exists()
     assert not (out / "summary.csv").exists()
     # a half-made result (boxes, no record) from some earlier crash must not count as finished
-    (out / "kcf").mkdir()
+    (out / "kcf").mkdir(exist_ok=True)  # made (and checked) before the first job
     (out / "kcf" / "clip0.txt").write_text("1,1,5,5\n")
 
     def counted(job, clip):
@@ -133,10 +133,15 @@ def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, referen
     assert [r.ran for r in rows] == [False, True, True, True]
     assert table(out) == table(reference)  # the same table as a run that was never interrupted
 
-    calls.clear()  # nothing left to do; then another saltorch config reruns saltorch's jobs only
+    calls.clear()  # nothing left to do; then another saltorch config under the same name stops before any job
     evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
     assert calls == []
-    evaluate_trackers(clips, "saltorch,kcf", out, overrides=[*FAST, "tracker.particles=31"], progress=False)
+    with pytest.raises(SaltorchError, match=r"saltorch/ holds results of another config or --max-frames of saltorch"):
+        evaluate_trackers(clips, "saltorch,kcf", out, overrides=[*FAST, "tracker.particles=31"], progress=False)
+    assert calls == [] and table(out) == table(reference)
+    # asked to (--overwrite), it replaces them: saltorch's jobs only are run again
+    evaluate_trackers(clips, "saltorch,kcf", out, overrides=[*FAST, "tracker.particles=31"], progress=False,
+                      overwrite=True)
     assert calls == [("saltorch", "clip0"), ("saltorch", "clip1")]
     calls.clear()  # a result that no longer fits its clip (here: boxes for 1 of 15 frames) is made again
     (out / "kcf" / "clip1.txt").write_text("1,1,5,5\n")
@@ -191,7 +196,7 @@ def test_clip_without_ground_truth(clips, tmp_path):
     assert any(line.startswith("saltorch,bare,,,,") and line.split(",")[5] for line in lines)
     assert by_name["camshift", "annotated"].status == SCORED
     markdown = (out / "summary.md").read_text()
-    assert "| saltorch | 1 of 2 |" in markdown and "| bare | no score | not run |" in markdown
+    assert "| saltorch | 1 of 2 |" in markdown and "| bare (not in the means) | no score | not run |" in markdown
     assert "camshift / bare: camshift cannot start on bare" in markdown
     assert (out / "errors.csv").read_text() == "tracker,clip,error\n"  # not an error: nothing to start from
 
@@ -315,10 +320,12 @@ def test_summarise_by_hand(tmp_path):
         "b,c0,,,,",
     ]
     markdown = (tmp_path / "summary.md").read_text()
-    # means over the 2 scored clips; the centre error over the finite one; fps over all 3 that ran
-    assert "| a | 2 of 3 | 0.300 | 0.750 | 10.0 | 4.7 |" in markdown
+    # means over the 2 clips a scored (b scored none, so it does not narrow them); the centre error over the
+    # finite one; fps over the same 2 clips
+    assert "Means over the 2 clips every tracker scored (1 of 3 clips left out: c2 (a: unscored)):" in markdown
+    assert "| a | 2 of 3 | 0.300 | 0.750 | 10.0 | 3.0 |" in markdown
     assert "| b | 0 of 1 |  |  |  |  |" in markdown
-    assert "| c0 | 0.200 (0.50) | failed |" in markdown and "| c2 | no score |  |" in markdown
+    assert "| c0 | 0.200 (0.50) | failed |" in markdown and "| c2 (not in the means) | no score |  |" in markdown
     assert "- b / c0: ValueError: bad" in markdown
     assert (tmp_path / "errors.csv").read_text().splitlines() == ["tracker,clip,error", "b,c0,ValueError: bad"]
     assert_png(tmp_path / "success.png")
