@@ -24,9 +24,11 @@ from dataclasses import dataclass
 
 import torch
 
+from saltorch.config import Config
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.filter import clamp_boxes
 from saltorch.metrics import iou
+from saltorch.target import TargetColorModel
 
 __all__ = [
     "ESTABLISHING",
@@ -160,9 +162,11 @@ class ObjectAttention:
 
     Args:
         id: the object's number (0: the primary track).
-        settings: the ``attention`` config section (:class:`~saltorch.config.AttentionConfig`).
         new_filter: ``new_filter(box (4,), frame_size) -> ParticleFilter`` started on a box.
-        min_size: smallest box side, pixels (``tracker.min_size``).
+        config: the :class:`~saltorch.config.Config` (``None``: the defaults); it reads ``attention``,
+            ``tracker.min_size``, and, beyond the paper, ``fusion.target`` (the target's colour map mixed into
+            its map), ``likelihood.reference`` (eq. 14's colour reference) and ``tracker.speed_noise_gain``
+            (the walk widened to the recent speed).
 
     The other objects' boxes are zeroed in its map, grown by ``attention.suppress_enlarge``.
 
@@ -170,12 +174,19 @@ class ObjectAttention:
     object goes to its :class:`ShiftPolicy` (``attention.shift``, from :data:`SHIFT_POLICIES`).
     """
 
-    def __init__(self, id: int, settings, new_filter: Callable, min_size: float) -> None:
-        self.id, self.settings, self.new_filter, self.min_size = id, settings, new_filter, float(min_size)
-        self.policy: ShiftPolicy = SHIFT_POLICIES[settings.shift]()
+    def __init__(self, id: int, new_filter: Callable, config: Config | None = None) -> None:
+        config = Config() if config is None else config
+        self.id, self.new_filter, self.settings = id, new_filter, config.attention
+        self.min_size = float(config.tracker.min_size)
+        self.policy: ShiftPolicy = SHIFT_POLICIES[self.settings.shift]()
+        self.target = TargetColorModel(config.fusion.target) if config.fusion.target.mix > 0 else None
+        self.mix = config.fusion.target.mix
+        self.reference, self.reference_rate = config.likelihood.reference, config.likelihood.reference_rate
+        self.speed_gain, self.max_noise = config.tracker.speed_noise_gain, config.tracker.max_motion_noise
+        self.speed = 0.0  # running mean of the estimate's move, in box sizes per frame
         self.filter = None
         self.box: torch.Tensor | None = None  # (4,) the last estimate, on the device
-        self.histogram: torch.Tensor | None = None  # (1, K) its colour histogram, for eq. 14
+        self.histogram: torch.Tensor | None = None  # (1, K) eq. 14's colour reference
         self.level = math.nan  # running level of F(estimate)
         self.low_frames = 0
         self.held = False  # has held an object before: a new one is a shift
@@ -264,6 +275,7 @@ class ObjectAttention:
                 self.level = value
             elif value >= settings.drop_ratio * self.level:
                 self.level = settings.momentum * self.level + (1 - settings.momentum) * value
+            self.adapt(view, box)
             self.remember(box, scorer)
             return box, value, SHIFTING if self.settling > 0 else FOLLOWING
         events.append(self.event(view, "lost", reason=reason, box=box))
@@ -291,9 +303,27 @@ class ObjectAttention:
         """A new filter on ``box`` (clamped to the frame and the minimum size): the box and its F."""
         box = clamp_boxes(box, view.size, self.min_size)
         self.filter = self.new_filter(box, view.size)
+        self.speed, self.histogram = 0.0, None  # a new object: no reference, no speed yet
+        if self.target is not None:
+            self.target.fit(view.frame, box)
+            mine = self.own_map(view)
         scorer = self.scorer(view, mine, coherent=False)
         self.remember(box, scorer)
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
+
+    def adapt(self, view: FrameView, box: torch.Tensor) -> None:
+        """After a confident estimate (the object is still there): blend the target model with its box, and
+        widen the walk to the recent speed (``tracker.speed_noise_gain``; both beyond the paper, off by
+        default)."""
+        if self.target is not None:
+            self.target.update(view.frame, box)
+        if self.speed_gain > 0 and self.box is not None:
+            size = self.box[2:].clamp(min=1.0)
+            moved = float(((box[:2] - self.box[:2]) / size).norm())
+            self.speed = 0.5 * self.speed + 0.5 * moved  # the last few frames' speed
+            base = self.filter.base_noise[:2]
+            widened = torch.full_like(base, self.speed_gain * self.speed)
+            self.filter.noise[:2] = torch.maximum(widened, base).clamp(max=self.max_noise)
 
     def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True):
         """The particle score of this frame against the last estimate and its histogram (``coherent=False``:
@@ -304,15 +334,26 @@ class ObjectAttention:
     def remember(self, box: torch.Tensor, scorer) -> None:
         """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
         self.box = box
-        self.histogram = None
-        if scorer.config.histogram_gain > 0:
-            self.histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
+        if scorer.config.histogram_gain <= 0:
+            self.histogram = None
+            return
+        if self.reference == "first" and self.histogram is not None:
+            return
+        histogram = scorer.histograms(box.view(1, 1, 4).double())[:, 0]
+        if self.reference == "running" and self.histogram is not None:
+            histogram = (1 - self.reference_rate) * self.histogram + self.reference_rate * histogram
+        self.histogram = histogram
 
     def own_map(self, view: FrameView) -> torch.Tensor:
-        """The fused map with the boxes the other objects hold zeroed."""
+        """The fused map (with the target map mixed in, ``fusion.target.mix``) with the boxes the other objects
+        hold zeroed."""
+        fused = view.fused
+        target = None if self.target is None else self.target.map(view.frame)
+        if target is not None:
+            fused = (1 - self.mix) * fused + self.mix * target.to(fused)
         if view.others is None:
-            return view.fused
-        return suppress_boxes(view.fused, view.others, self.settings.suppress_enlarge)
+            return fused
+        return suppress_boxes(fused, view.others, self.settings.suppress_enlarge)
 
     def event(self, view: FrameView, kind: str, **details) -> dict:
         event = {"frame": view.index, "event": kind, "object": self.id}

@@ -50,6 +50,7 @@ __all__ = [
     "OutputConfig",
     "SegmentationDistributionConfig",
     "SyntheticConfig",
+    "TargetConfig",
     "TrackerConfig",
     "check_section",
     "config_to_dict",
@@ -250,6 +251,20 @@ class LearnedMapConfig:
 
 
 @dataclass
+class TargetConfig:
+    """A target-specific (top-down) saliency map mixed into F, beyond the paper (saltorch.target): each pixel's
+    ``P(object | colour)`` from the object's box against its surround (DAT, Possegger et al. 2015), learnt on
+    the first box and blended with each confident estimate's. ``mix: 0`` is the paper's F (the map is not
+    built); 1 replaces F by the target map; in between, ``(1 - mix) F + mix P``. The defaults are DAT's
+    published ones (16 bins per channel, the surround 1.9 times the box, model update 0.05)."""
+
+    mix: float = _bounded(0.0, 0.0, 1.0)
+    bins: int = _bounded(16, 2, 32)
+    surround: float = _bounded(1.9, 1.05, 10.0)
+    update: float = _bounded(0.05, 0.0, 1.0)
+
+
+@dataclass
 class FusionConfig:
     """Which feature maps make the fused map F (eq. 10) and how they are weighted.
 
@@ -274,6 +289,7 @@ class FusionConfig:
     border_threshold: float = _bounded(0.003, 0.0, 1.0)  # mean |grey difference| in the band: still under it
     whole_threshold: float = _bounded(0.0001, 0.0, 1.0)  # over the whole image: moving above it
     learned: LearnedMapConfig = field(default_factory=LearnedMapConfig)  # a learned map as one more feature
+    target: TargetConfig = field(default_factory=TargetConfig)  # beyond the paper: the target's colour map
 
 
 @dataclass
@@ -313,6 +329,10 @@ class LikelihoodConfig:
     soft_histograms: bool = False  # linear colour binning: the chi2 differentiable in the colours too
     inside_only: bool = False  # eq. 13's band only inside the box
     displacement_scale: str = _choice("box", "saltorch.likelihood:DISPLACEMENT_SCALES")  # eq. 14's move relative to the box size, or pixels
+    # eq. 14's colour reference: "last" (the paper: the last estimate's histogram, so drift becomes the
+    # reference), "first" (the first box's), "running" (blended with each estimate's at reference_rate)
+    reference: Literal["last", "first", "running"] = "last"
+    reference_rate: float = _bounded(0.05, 0.0, 1.0)
 
 
 @dataclass
@@ -322,6 +342,10 @@ class TrackerConfig:
     particles: int = _bounded(100, 1, 100_000)
     # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
     motion_noise: list[float] = _bounded([0.08, 0.08, 0.005, 0.005], 0.0, 1.0)
+    # beyond the paper: the x / y walk widened to speed_noise_gain times the recent speed (box sizes per frame,
+    # a running mean), at most max_motion_noise; 0: the fixed walk of eq. 15
+    speed_noise_gain: float = _bounded(0.0, 0.0, 100.0)
+    max_motion_noise: float = _bounded(0.3, 0.0, 1.0)
     min_size: float = _bounded(4.0, 1.0, 4096.0)  # smallest box side, pixels
     resample: str = _choice("systematic", "saltorch.filter:RESAMPLERS")
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)

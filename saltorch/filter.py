@@ -343,6 +343,7 @@ class ParticleFilter:
         if len(settings.motion_noise) != 4:
             raise ValueError(f"tracker.motion_noise: expected 4 numbers (x, y, w, h), got {settings.motion_noise}")
         self.noise = torch.tensor(settings.motion_noise, dtype=boxes.dtype, device=boxes.device)
+        self.base_noise = self.noise.clone()  # eq. 15's walk; a policy may widen noise from it
         self.frame_size, self.min_size = frame_size, settings.min_size
         self.resampler = RESAMPLERS[settings.resample] if resampler is None else resampler
         self.estimator = ESTIMATORS[settings.estimate] if estimator is None else estimator

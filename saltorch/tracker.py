@@ -260,8 +260,7 @@ class SalientTracker:
         self._frame_index = 0
         self._edges = None
         self.scene_cut.reset()
-        attention, tracker = self.config.attention, self.config.tracker
-        self.objects = [ObjectAttention(k, attention, self._new_filter, tracker.min_size) for k in range(tracker.objects)]
+        self.objects = [ObjectAttention(k, self._new_filter, self.config) for k in range(self.config.tracker.objects)]
         starts: list[torch.Tensor | None] = [None] * len(self.objects)
         if box is not None:
             given = torch.as_tensor(box, dtype=torch.float32).reshape(-1, 4)

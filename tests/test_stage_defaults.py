@@ -79,8 +79,9 @@ def test_detection(default, frames):
 
 
 def test_attention_policy(default):
-    attention = ObjectAttention(0, default.attention, new_filter=None, min_size=default.tracker.min_size)
+    attention = ObjectAttention(0, new_filter=None)
     assert isinstance(attention.policy, Redetect) and default.attention.shift == "redetect"
+    assert attention.settings == default.attention and attention.target is None  # the paper: no target map
 
 
 def test_differentiable_twin(default):

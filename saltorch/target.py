@@ -1,0 +1,130 @@
+"""Target saliency (top-down): how much each pixel's colour belongs to the tracked object rather than to what
+surrounds it, beyond the paper.
+
+The paper's F is bottom-up: it finds what stands out in the scene, which is the target only where the target
+is the scene's most salient thing. A target-specific map follows the distractor-aware tracker's colour model
+(DAT, Possegger et al., CVPR 2015): with ``H_O`` the joint RGB histogram of the object's box and ``H_S`` that
+of its surround (the box enlarged by ``surround``, the box itself left out),
+``P(object | colour) = H_O(colour) / (H_O(colour) + H_S(colour))``, 0.5 for a colour seen in neither; the
+model is learnt on the first box and blended with each confident estimate's at ``update``
+(``P_t = (1 - update) P_{t-1} + update P``).
+
+Shapes: frames ``(B, 3, H, W)`` RGB in [0, 1]; boxes ``(B, 4)`` ``(x, y, w, h)`` pixels; a model is a table
+``(B, bins ** 3)`` of probabilities; maps ``(B, 1, H, W)`` in [0, 1]. The counts and the look-up are batched
+over frames; the quantisation is not differentiable (the map is, in the table).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from saltorch.config import TargetConfig, check_section
+from saltorch.features.histogram import quantize_field
+from saltorch.features.utils import check_field
+
+__all__ = ["TargetColorModel", "object_surround_likelihood", "region_masks", "target_probability_map"]
+
+
+def region_masks(size: tuple[int, int], boxes: torch.Tensor, surround: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pixels whose centre lies in each box, and in its surround (the box grown ``surround`` times about its
+    centre, clipped to the frame, the box left out): two ``(B, H, W)`` bool masks."""
+    height, width = size
+    boxes = boxes.to(torch.float64)
+    x0, y0, w, h = boxes.unbind(-1)
+    cx, cy = x0 + w / 2, y0 + h / 2
+    xs = torch.arange(width, dtype=torch.float64, device=boxes.device) + 0.5
+    ys = torch.arange(height, dtype=torch.float64, device=boxes.device) + 0.5
+
+    def inside(half_w: torch.Tensor, half_h: torch.Tensor) -> torch.Tensor:
+        in_x = (xs[None] - cx[:, None]).abs() < half_w[:, None]
+        in_y = (ys[None] - cy[:, None]).abs() < half_h[:, None]
+        return in_y[:, :, None] & in_x[:, None, :]
+
+    box = inside(w / 2, h / 2)
+    return box, inside(w * surround / 2, h * surround / 2) & ~box
+
+
+def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: int = 16,
+                               surround: float = 1.9) -> tuple[torch.Tensor, torch.Tensor]:
+    """DAT's object-vs-surround colour likelihood of each frame's box: ``P(object | colour)`` per joint bin.
+
+    Args:
+        frames: ``(B, 3, H, W)`` RGB in [0, 1]; boxes: ``(B, 4)``.
+        bins: bins per RGB channel (joint: ``bins ** 3``; DAT: 16).
+        surround: the surround is the box grown this many times (DAT: 1.9 on each side's length).
+
+    Returns:
+        ``(table (B, bins ** 3), has_surround (B,) bool)``: ``H_O / (H_O + H_S)`` from raw pixel counts, 0.5
+        where a colour is in neither region; ``has_surround`` is False where the surround holds no pixel (a box
+        that fills the frame), whose table then says nothing (0.5, or 1 on the object's colours).
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 20, 20); frames[:, 0, 5:15, 5:15] = 1.0  # a red square on black
+        >>> table, ok = object_surround_likelihood(frames, torch.tensor([[5.0, 5.0, 10.0, 10.0]]), bins=2)
+        >>> table[0, [0, 4, 7]].tolist(), ok.tolist()  # black: surround only; red: object only; white: unseen
+        ([0.0, 1.0, 0.5], [True])
+    """
+    check_field(frames, "frames")
+    if frames.shape[1] != 3 or boxes.shape != (frames.shape[0], 4):
+        raise ValueError(f"frames, boxes: expected (B, 3, H, W) and (B, 4), got {tuple(frames.shape)}, {tuple(boxes.shape)}")
+    batch = frames.shape[0]
+    index = quantize_field(frames, bins).flatten(1)  # (B, H W)
+    box, ring = region_masks(tuple(frames.shape[-2:]), boxes, surround)
+    num_bins = bins ** 3
+    counts = frames.new_zeros(2, batch, num_bins, dtype=torch.float64)
+    counts[0].scatter_add_(1, index, box.flatten(1).to(torch.float64))
+    counts[1].scatter_add_(1, index, ring.flatten(1).to(torch.float64))
+    total = counts[0] + counts[1]
+    table = torch.where(total > 0, counts[0] / total.clamp(min=1.0), torch.full_like(total, 0.5))
+    return table.to(frames.dtype), ring.flatten(1).any(dim=1)
+
+
+def target_probability_map(frames: torch.Tensor, table: torch.Tensor, bins: int) -> torch.Tensor:
+    """Each pixel's ``P(object | colour)``: the table ``(B, bins ** 3)`` looked up at the frames' joint bins,
+    ``(B, 1, H, W)`` in [0, 1] (differentiable in the table)."""
+    check_field(frames, "frames")
+    index = quantize_field(frames, bins).flatten(1)
+    return table.gather(1, index).view(frames.shape[0], 1, *frames.shape[-2:])
+
+
+class TargetColorModel:
+    """One object's colour model (the ``fusion.target`` section): learnt on a box, blended with each confident
+    estimate's, and the frame's target map from it.
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 20, 20); frames[:, 0, 5:15, 5:15] = 1.0
+        >>> model = TargetColorModel()
+        >>> model.fit(frames, torch.tensor([5.0, 5.0, 10.0, 10.0]))
+        >>> probability = model.map(frames)
+        >>> float(probability[0, 0, 10, 10]), float(probability[0, 0, 0, 0])
+        (1.0, 0.0)
+    """
+
+    def __init__(self, config=None) -> None:
+        self.config = check_section(TargetConfig() if config is None else config, "fusion.target")
+        self.table: torch.Tensor | None = None  # (1, bins ** 3)
+
+    def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
+        """Learn the model on ``frame`` ``(1, 3, H, W)`` and ``box`` ``(4,)`` afresh (a new object)."""
+        table, has_surround = self._table(frame, box)
+        self.table = table if bool(has_surround.all()) else None
+
+    def update(self, frame: torch.Tensor, box: torch.Tensor) -> None:
+        """Blend in the model of a confident estimate ``box`` on ``frame`` at ``update``."""
+        if self.table is None:
+            self.fit(frame, box)
+            return
+        table, has_surround = self._table(frame, box)
+        if bool(has_surround.all()):
+            rate = self.config.update
+            self.table = (1 - rate) * self.table + rate * table
+
+    def map(self, frame: torch.Tensor) -> torch.Tensor | None:
+        """The target map ``(1, 1, H, W)`` of ``frame``; None without a model (a box with no surround)."""
+        if self.table is None:
+            return None
+        return target_probability_map(frame, self.table.to(frame), self.config.bins)
+
+    def _table(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return object_surround_likelihood(frame, box.reshape(1, 4).to(frame.device), self.config.bins,
+                                          self.config.surround)
