@@ -81,6 +81,11 @@ fusion:                          # F = sum_k w_k f_k (eq. 10)
   smoothing: 2.0                 # Gaussian sigma of the frames before the difference, px
   border_threshold: 0.003        # background still: mean |difference| in the band below this
   whole_threshold: 0.0001        # scene moving: mean |difference| over the image above this
+  target:                        # beyond the paper (configs/target_aware.yaml): the target's colour map in F
+    mix: 0.0                     # 0: the paper's F | 1: the target map replaces F | between: a mix
+    bins: 16                     # per RGB channel (DAT)
+    surround: 1.9                # the surround is the box grown this many times (DAT)
+    update: 0.05                 # model update rate from confident estimates (DAT)
 
 detection:                       # attention establishing (tracker.init: saliency), section 6
   method: crf                    # crf | threshold (the fused map, Otsu or detection.threshold)
@@ -106,11 +111,15 @@ likelihood:                      # particle weights, eqs. 3 and 12-16 (a gain of
   soft_histograms: false         # linear colour binning (the chi2 differentiable in the colours too)
   inside_only: false             # the border band of eq. 13 only inside the box
   displacement_scale: box        # box (the move in box sizes) | pixels
+  reference: last                # eq. 14's colour reference: last (the paper) | first | running
+  reference_rate: 0.05           # running: blended with each estimate's at this rate
 
 tracker:
   init: saliency                 # saliency (the CRF detection on frame 1) | groundtruth (its true box)
   particles: 100
   motion_noise: [0.08, 0.08, 0.005, 0.005]   # random-walk std of x, y, w, h as fractions of box w, h
+  speed_noise_gain: 0.0          # beyond the paper: x, y walk widened to this x the recent speed (0: eq. 15)
+  max_motion_noise: 0.3          # ... at most this
   min_size: 4.0
   resample: systematic           # systematic | multinomial | stratified | residual
   ess_fraction: 1.0              # resample when ESS < fraction * N (1.0: every frame)
