@@ -2,20 +2,31 @@
 
 A rename within a folder is atomic, so a result file is either the old one, the new one, or absent; an
 interrupted run leaves at most a hidden ``.name.partial`` that nothing reads. Folders of results are staged
-the same way and moved into place by :func:`publish_folder`.
+the same way and moved into place by :func:`publish_folder`; :func:`folder_lock` keeps two live runs from
+publishing into one folder.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import os
 import secrets
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 __all__ = [
+    "FolderBusy",
+    "folder_lock",
     "publish_folder",
     "write_text",
 ]
+
+
+class FolderBusy(OSError):
+    """Another live process holds the lock of the folder (see :func:`folder_lock`)."""
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
@@ -26,10 +37,70 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     os.replace(temporary, path)
 
 
-def publish_folder(staging: str | os.PathLike, target: str | os.PathLike) -> None:
+def lock_path(target: str | os.PathLike) -> Path:
+    """The hidden lock file beside ``target``: ``.<name>.lock`` in the same folder."""
+    target = Path(target)
+    return target.with_name(f".{target.name}.lock")
+
+
+@contextlib.contextmanager
+def folder_lock(target: str | os.PathLike) -> Iterator[Path]:
+    """Hold the lock of the result folder ``target`` (an exclusive ``flock`` on :func:`lock_path`, which
+    exists only while held) for the ``with`` block; the parent folder must exist. The kernel drops the lock
+    when the process dies, so a killed run never blocks the next one.
+
+    Raises:
+        FolderBusy: another process (or another holder in this one) has it.
+
+    >>> import tempfile
+    >>> root = Path(tempfile.mkdtemp())
+    >>> with folder_lock(root / "run"):
+    ...     try:
+    ...         with folder_lock(root / "run"):
+    ...             pass
+    ...     except FolderBusy as busy:
+    ...         print("busy")
+    busy
+    >>> sorted(p.name for p in root.iterdir())  # the lock file goes with the lock
+    []
+    """
+    path = lock_path(target)
+    while True:
+        handle = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            os.close(handle)
+            if error.errno in (errno.EAGAIN, errno.EACCES):
+                raise FolderBusy(errno.EBUSY, "another run is writing it now", str(target)) from None
+            raise
+        try:
+            same = os.path.samestat(os.fstat(handle), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(handle)  # the holder before us removed the file after we opened it: lock the new one
+    try:
+        os.ftruncate(handle, 0)
+        os.write(handle, f"{os.getpid()}\n".encode())
+        yield path
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        os.close(handle)
+
+
+def publish_folder(staging: str | os.PathLike, target: str | os.PathLike, replace: bool = True) -> None:
     """Move a finished ``staging`` folder to ``target``, replacing an older ``target`` only once the new one is
-    whole (the old one is moved aside first, then removed)."""
+    whole (the old one is moved aside first, then removed).
+
+    Args:
+        replace: False raises :class:`FileExistsError` when ``target`` exists (and leaves both as they are).
+    """
     staging, target = Path(staging), Path(target)
+    if target.exists() and not replace:
+        raise FileExistsError(errno.EEXIST, "exists", str(target))
     if target.exists():
         old = target.with_name(f".{target.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
         os.replace(target, old)

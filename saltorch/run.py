@@ -1,22 +1,31 @@
 """Track one clip and write its results: ``python -m saltorch.run CONFIG [key.sub=value ...]``.
 
-Writes ``<output.dir>/<clip name>/``: ``boxes.txt`` (OTB format, 1-based pixels of the original frames),
-``track.csv`` (box, score and phase per frame), ``fusion.csv`` (the feature set and the fusion weight of
-each map per frame), ``metrics.json``, ``config.yaml`` (the resolved config),
-``overlay.mp4`` and ``curves.png``. The folder appears only when everything in it is written: results go to
-a hidden temporary folder that is renamed into place at the end, so a failed or interrupted run never leaves
-a result that looks complete.
+Writes ``<output.dir>/<run name>/``, the run name being ``output.name`` or ``<config file stem>-<clip name>``:
+``boxes.txt`` (OTB format), ``track.csv`` (box, score, phase and whether the frame decoded, per frame),
+``fusion.csv`` (the feature set and the fusion weight of each map per frame), ``events.json``,
+``metrics.json``, ``config.yaml`` (the resolved config), ``overlay.mp4``, and ``curves.png`` (with ground
+truth) or ``timeline.png`` (without). Every box in them is in the original frames' pixels, 1-based (the OTB
+convention; the CSV columns say ``x_1based``, ``y_1based``).
+
+A finished folder is never replaced unless ``--overwrite`` says so, and a lock beside it keeps two live runs
+from writing one folder. The folder appears only when everything in it is written: results go to a hidden
+temporary folder that is renamed into place at the end, so a failed, interrupted (Ctrl-C) or terminated
+(SIGTERM) run never leaves a result that looks complete, nor the temporary folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import json
 import math
 import shutil
+import signal
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -29,32 +38,224 @@ from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
 from saltorch.experiment import add_arguments, command
 from saltorch.metrics import evaluate, precision_curve, success_curve
-from saltorch.outputs import publish_folder
+from saltorch.outputs import FolderBusy, folder_lock, publish_folder
 from saltorch.protocol import TrackResult, result_of_steps
 from saltorch.tracker import SalientTracker
-from saltorch.viz import plot_curves, to_uint8_image, write_overlay_video
+from saltorch.viz import plot_curves, plot_timeline, write_overlay_video
 
 __all__ = [
+    "MIN_FREE_BYTES",
+    "Terminated",
     "main",
+    "parse_box",
+    "run_name",
     "track_clip",
     "track_stream",
     "write_object_tracks",
     "write_results",
 ]
 
+MIN_FREE_BYTES = 16 * 2**20  # an output location with less free space is refused before the first frame
+# an OSError with one of these while writing the results is the output location's fault, not a bug
+_LOCATION_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM}
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread: the run ends as on Ctrl-C (staging folder removed, lock released)."""
+
+
+def run_name(config: Config, config_file: str | None, clip_name: str) -> str:
+    """The result folder's name: ``output.name``, else ``<config file stem>-<clip name>`` (the clip name alone
+    without a config file), so that two configs run on one clip never share a folder.
+
+    >>> from saltorch.config import load_config
+    >>> config = load_config(None)
+    >>> run_name(config, "configs/fixed_weights.yaml", "Woman")
+    'fixed_weights-Woman'
+    >>> config.output.name = "mine"
+    >>> run_name(config, "configs/fixed_weights.yaml", "Woman")
+    'mine'
+    """
+    name = config.output.name
+    if name:
+        if "/" in name or "\\" in name or name.startswith("."):
+            raise SaltorchError(f"output.name: got {name!r}, allowed: a folder name (no '/', not starting with '.')")
+        return name
+    return f"{Path(config_file).stem}-{clip_name}" if config_file else clip_name
+
+
+def parse_box(text: str) -> list[float]:
+    """``--init-box``'s ``x,y,w,h``: four numbers, ``w`` and ``h`` positive (1-based pixels of the original
+    frames, as in a ground-truth file).
+
+    >>> parse_box("11, 21, 30, 40")
+    [11.0, 21.0, 30.0, 40.0]
+    """
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 4 or not all(math.isfinite(v) for v in values) or values[2] <= 0 or values[3] <= 0:
+        raise SaltorchError(
+            f"--init-box: got {text!r}, allowed: x,y,w,h (1-based pixels of the original frames, w and h > 0)"
+        )
+    return values
+
+
+def _start_box(box: list[float], native_size: tuple[int, int], scale: tuple[float, float]) -> torch.Tensor:
+    """``--init-box`` (1-based original pixels) as the tracker's ``(4,)`` box in 0-based working pixels."""
+    x, y, w, h = box
+    height, width = native_size
+    if x - 1 >= width or y - 1 >= height or x - 1 + w <= 0 or y - 1 + h <= 0:
+        text = ",".join(f"{v:g}" for v in box)
+        raise SaltorchError(f"--init-box: got {text}, which is outside the {width}x{height} frame")
+    sx, sy = scale
+    return torch.tensor([(x - 1) * sx, (y - 1) * sy, w * sx, h * sy], dtype=torch.float32)
+
+
+@contextlib.contextmanager
+def _result_folder(config: Config, name: str, overwrite: bool) -> Iterator[tuple[Path, Path]]:
+    """Lock ``<output.dir>/<name>``, check the location can take a result, and yield ``(staging, target)``:
+    the hidden folder to write in and where :func:`publish_folder` puts it. Every check comes before the first
+    frame; the staging folder and the lock go however the block ends."""
+    out_root = Path(config.output.dir)
+    target = out_root / name
+    try:
+        out_root.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise SaltorchError(f"output.dir: cannot create {out_root} ({error.strerror})") from None
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(folder_lock(target))
+        except FolderBusy:
+            raise SaltorchError(
+                f"{target}: another run is writing this result folder now; wait for it, or set output.name"
+            ) from None
+        except OSError as error:
+            raise SaltorchError(f"output.dir: cannot write to {out_root} ({error.strerror})") from None
+        if target.exists() and not overwrite:
+            raise SaltorchError(
+                f"{target}: a finished result is there; --overwrite replaces it, output.name=... writes another"
+            )
+        free = shutil.disk_usage(out_root).free
+        if free < MIN_FREE_BYTES:
+            raise SaltorchError(
+                f"output.dir: {out_root} has {free / 2**20:.1f} MiB free; a result needs {MIN_FREE_BYTES // 2**20} MiB"
+            )
+        try:
+            staging = Path(tempfile.mkdtemp(prefix=f".{name}.partial-", dir=out_root))
+        except OSError as error:
+            raise SaltorchError(f"output.dir: cannot write to {out_root} ({error.strerror})") from None
+        try:
+            yield staging, target
+        except OSError as error:
+            if error.errno in _LOCATION_ERRORS:
+                raise SaltorchError(
+                    f"output.dir: writing the results to {out_root} failed ({error.strerror}); nothing was kept"
+                ) from None
+            raise
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)  # published: already gone
+
+
+class _MapWriter:
+    """Stands in for a tracker's ``fuse`` and writes each fused map it returns as ``<folder>/<frame>.png``
+    (8-bit grey, resized to the original frames): an observer only, the track is the same without it."""
+
+    def __init__(self, tracker: SalientTracker, folder: Path, native_size: tuple[int, int], clip: Clip | None = None):
+        self.fuse, self.folder, self.native_size, self.clip, self.count = tracker.fuse, folder, native_size, clip, 0
+        folder.mkdir()
+        tracker.fuse = self  # the instance attribute shadows the method
+
+    def __call__(self, analysis, previous_box):
+        fused, feature_set, weights = self.fuse(analysis, previous_box)
+        frame = self.count if self.clip is None else _clip_index(self.clip, self.count)
+        self.count += 1
+        image = (fused[0, 0].detach().clamp(0, 1) * 255).round().byte().cpu().numpy()
+        height, width = self.native_size
+        if image.shape != (height, width):
+            image = cv2.resize(image, (width, height), interpolation=cv2.INTER_LINEAR)
+        path = self.folder / f"{frame + 1:04d}.png"
+        if not cv2.imwrite(str(path), image):
+            raise OSError(errno.EIO, "cannot write the map", str(path))
+        return fused, feature_set, weights
+
+
+def _clip_index(clip: Clip, tracked: int) -> int:
+    """The clip's frame index of the ``tracked``-th frame the tracker saw (they differ after skipped frames)."""
+    for index in sorted(i for i, s in clip.bad_frames.items() if s == "skipped"):
+        if index > tracked:
+            break
+        tracked += 1
+    return tracked
+
+
+def _frame_status(clip: Clip, tracked: int) -> list[str]:
+    """Per clip frame: ``ok``, ``held`` or ``skipped`` (``data.on_bad_frame``)."""
+    bad = clip.bad_frames
+    total = tracked + sum(1 for s in bad.values() if s == "skipped")
+    return [bad.get(index, "ok") for index in range(total)]
+
+
+def _with_skipped(result: TrackResult, status: list[str]) -> TrackResult:
+    """``result`` with a row for every skipped frame: the box and phase of the frame before, a NaN score, no
+    fusion weights, feature set ``skipped`` (so that every file keeps one line per clip frame)."""
+    if "skipped" not in status:
+        return result
+    rows, row = [], -1
+    for state in status:
+        row += state != "skipped"
+        rows.append(max(row, 0))
+    tracked = [index for index, state in enumerate(status) if state != "skipped"]
+    skipped = torch.tensor([state == "skipped" for state in status])
+    take = torch.tensor(rows)
+    scores, object_scores = result.scores[take].clone(), result.object_scores[take].clone()
+    scores[skipped], object_scores[skipped] = math.nan, math.nan
+    return TrackResult(
+        boxes=result.boxes[take],
+        scores=scores,
+        phases=[result.phases[r] for r in rows],
+        seconds=[0.0 if s == "skipped" else result.seconds[r] for r, s in zip(rows, status)],
+        feature_sets=[("skipped" if s == "skipped" else result.feature_sets[r]) for r, s in zip(rows, status)],
+        weights=[({} if s == "skipped" else result.weights[r]) for r, s in zip(rows, status)],
+        events=[{**event, "frame": tracked[event["frame"]]} for event in result.events],
+        object_boxes=result.object_boxes[take],
+        object_scores=object_scores,
+        object_phases=[result.object_phases[r] for r in rows],
+    )
+
+
+def _native_event(clip: Clip, event: dict) -> dict:
+    """An event as written: 1-based frame, its box (if any) 1-based in the original frames' pixels."""
+    written = {**event, "frame": event["frame"] + 1}
+    if "box" in event:
+        x, y, w, h = clip.to_native(torch.tensor(event["box"], dtype=torch.float64)).tolist()
+        written["box"] = [round(x + 1, 2), round(y + 1, 2), round(w, 2), round(h, 2)]
+    return written
+
 
 def write_results(folder: Path, clip: Clip, config: Config, result: TrackResult) -> dict:
-    """Write every result file of one tracked clip into ``folder`` (which must exist); returns the metrics."""
+    """Write every result file of one tracked clip into ``folder`` (which must exist); returns the metrics.
+
+    ``result`` is the tracker's, in ``clip``'s working pixels, a row per frame it saw; every file gets a row
+    per clip frame (a skipped frame, ``data.on_bad_frame: skip``, repeats the box before it) and every box
+    in the original frames' pixels, 1-based: ``boxes.txt``, the ``x_1based``, ``y_1based``, ``w``, ``h``
+    columns of ``track.csv`` and ``objects.csv``, the events' ``box``. Frames are 1-based too."""
+    status = _frame_status(clip, len(result.boxes))
+    seen = result  # what the tracker saw, drawn on the frames it saw
+    result = _with_skipped(result, status)
     boxes = clip.to_native(result.boxes)
     groundtruth = clip.native_groundtruth
     write_groundtruth(folder / "boxes.txt", boxes)
     with open(folder / "track.csv", "w") as out:
-        out.write("frame,x,y,w,h,score,phase\n")
-        for index, (box, score, phase) in enumerate(zip(boxes.tolist(), result.scores.tolist(), result.phases)):
-            out.write(f"{index + 1},{box[0]:.2f},{box[1]:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},{phase}\n")
+        out.write("frame,x_1based,y_1based,w,h,score,phase,frame_status\n")
+        rows = zip(boxes.tolist(), result.scores.tolist(), result.phases, status)
+        for index, (box, score, phase, state) in enumerate(rows):
+            out.write(f"{index + 1},{box[0] + 1:.2f},{box[1] + 1:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},"
+                      f"{phase},{state}\n")
     if result.num_objects > 1:
         write_object_tracks(folder, clip.to_native(result.object_boxes), result)
-    events = [{**event, "frame": event["frame"] + 1} for event in result.events]  # 1-based, as the csv files
+    events = [_native_event(clip, event) for event in result.events]
     (folder / "events.json").write_text(json.dumps(events, indent=1) + "\n")
     names = list(dict.fromkeys(name for weights in result.weights for name in weights))
     with open(folder / "fusion.csv", "w") as out:
@@ -72,106 +273,126 @@ def write_results(folder: Path, clip: Clip, config: Config, result: TrackResult)
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     (folder / "config.yaml").write_text(dump_config(config))
     if config.output.video:
-        # boxes are drawn on the working-size frames the tracker saw
+        # boxes are drawn on the working-size frames the tracker saw (a skipped frame is not in the video)
+        shown = clip.groundtruth
+        if shown is not None and len(shown) != len(seen.boxes):
+            shown = shown[[index for index, state in enumerate(status) if state != "skipped"]]
         write_overlay_video(
             folder / "overlay.mp4",
             clip.frames(),
-            result.boxes if result.num_objects == 1 else result.object_boxes,
-            clip.groundtruth,
+            seen.boxes if seen.num_objects == 1 else seen.object_boxes,
+            shown,
             fps=getattr(clip, "fps", None) or 25.0,
-            labels=result.phases,
+            labels=seen.phases,
         )
     if config.output.plots:
         if groundtruth is not None:
             success, precision = success_curve(boxes, groundtruth), precision_curve(boxes, groundtruth)
-        else:
-            success, precision = torch.zeros(21, dtype=torch.float64), torch.zeros(51, dtype=torch.float64)
-        plot_curves(folder / "curves.png", success, precision, title=clip.name)
+            plot_curves(folder / "curves.png", success, precision, title=clip.name)
+        else:  # no ground truth, no curves: the score and the phase over time
+            plot_timeline(folder / "timeline.png", result.scores.tolist(), result.phases, title=clip.name)
     return metrics
 
 
 def write_object_tracks(folder: Path, boxes: torch.Tensor, result: TrackResult) -> None:
-    """Several objects: ``objects.csv`` (a row per frame and object id) and ``object_<id>.txt`` (OTB text)."""
+    """Several objects: ``objects.csv`` (a row per frame and object id) and ``object_<id>.txt`` (OTB text);
+    ``boxes`` ``(T, K, 4)`` 0-based in the original pixels, written 1-based."""
     with open(folder / "objects.csv", "w") as out:
-        out.write("frame,object,x,y,w,h,score,phase\n")
+        out.write("frame,object,x_1based,y_1based,w,h,score,phase\n")
         for index, (row, scores, phases) in enumerate(zip(boxes.tolist(), result.object_scores.tolist(), result.object_phases)):
             for k, (box, score, phase) in enumerate(zip(row, scores, phases)):
-                out.write(f"{index + 1},{k},{box[0]:.2f},{box[1]:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},{phase}\n")
+                out.write(f"{index + 1},{k},{box[0] + 1:.2f},{box[1] + 1:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},"
+                          f"{phase}\n")
     for k in range(boxes.shape[1]):
         write_groundtruth(folder / f"object_{k}.txt", boxes[:, k])
 
 
-def track_clip(config: Config, show_progress: bool = True) -> tuple[Path, dict]:
-    """Track the clip of ``config`` and write its result folder; returns the folder and the metrics."""
+def track_clip(
+    config: Config,
+    show_progress: bool = True,
+    *,
+    config_file: str | None = None,
+    overwrite: bool = False,
+    init_box: list[float] | None = None,
+    save_maps: bool = False,
+) -> tuple[Path, dict]:
+    """Track the clip of ``config`` and write its result folder; returns the folder and the metrics.
+
+    Args:
+        config_file: the config's file, whose stem starts the folder's name (:func:`run_name`).
+        overwrite: replace a finished folder of the same name (else refused with a :class:`SaltorchError`).
+        init_box: ``x,y,w,h`` in 1-based original pixels to start from instead of ``tracker.init``.
+        save_maps: also write each frame's fused map as ``maps/<frame>.png``.
+    """
     torch.manual_seed(config.seed)
     clip = load_clip(config.data, seed=config.seed)
     tracker = SalientTracker(config)
-    init_box = tracker.initial_box(clip)
-    out_root = Path(config.output.dir)
-    try:
-        out_root.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise SaltorchError(f"output.dir: cannot create {out_root} ({error.strerror})") from None
-    staging = Path(tempfile.mkdtemp(prefix=f".{clip.name}.partial-", dir=out_root))
-    try:
+    start = tracker.initial_box(clip) if init_box is None else _start_box(init_box, clip.native_size, clip.scale)
+    with _result_folder(config, run_name(config, config_file, clip.name), overwrite) as (staging, target):
+        if save_maps:
+            _MapWriter(tracker, staging / "maps", clip.native_size, clip)
         with tqdm(total=len(clip), desc=clip.name, unit="frame", disable=not show_progress, leave=False) as bar:
-            result = tracker.run(clip, init_box, progress=lambda done: bar.update(done - bar.n))
+            result = tracker.run(clip, start, progress=lambda done: bar.update(done - bar.n))
         if show_progress:
-            for event in result.events:
+            for event in _with_skipped(result, _frame_status(clip, len(result.boxes))).events:
                 if event["event"] != "established":
                     print(_describe_event(event), file=sys.stderr)
         metrics = write_results(staging, clip, config, result)
-        target = out_root / clip.name
-        publish_folder(staging, target)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+        publish_folder(staging, target, replace=overwrite)
     return target, metrics
 
 
-def track_stream(config: Config, source: int | str, show_progress: bool = True) -> tuple[Path, dict]:
+def track_stream(
+    config: Config,
+    source: int | str,
+    show_progress: bool = True,
+    *,
+    config_file: str | None = None,
+    overwrite: bool = False,
+    init_box: list[float] | None = None,
+    save_maps: bool = False,
+) -> tuple[Path, dict]:
     """Track a live source (a webcam index or a stream address) frame by frame with the streaming API until
-    it ends, ``data.max_frames`` is reached or the user stops it (Ctrl-C): what was tracked is kept. The
-    frames are saved as ``input.mp4`` beside the results (so the run can be replayed as a clip)."""
+    it ends, ``data.max_frames`` is reached or the user stops it (Ctrl-C, or SIGTERM): what was tracked is
+    kept. The frames are saved as read (original size) as ``input.mp4`` beside the results, so the run can be
+    replayed as a clip and its boxes are in the original pixels. The other arguments are
+    :func:`track_clip`'s; a live source has no ground truth, so it starts from ``init_box`` or the detection."""
     torch.manual_seed(config.seed)
     stream = CameraStream(source, max_side=config.data.max_side, max_frames=config.data.max_frames)
-    tracker = SalientTracker(config)
-    out_root = Path(config.output.dir)
     try:
-        out_root.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        stream.close()
-        raise SaltorchError(f"output.dir: cannot create {out_root} ({error.strerror})") from None
-    staging = Path(tempfile.mkdtemp(prefix=f".{stream.name}.partial-", dir=out_root))
-    steps, seconds = [], []
-    height, width = stream.frame_size
-    fps = stream.fps or 25.0
-    writer = cv2.VideoWriter(str(staging / "input.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
-    try:
-        with tqdm(desc=stream.name, unit="frame", disable=not show_progress, leave=False) as bar:
+        tracker = SalientTracker(config)
+        start = None if init_box is None else _start_box(init_box, stream.native_size, stream.scale)
+        with _result_folder(config, run_name(config, config_file, stream.name), overwrite) as (staging, target):
+            if save_maps:
+                _MapWriter(tracker, staging / "maps", stream.native_size)
+            steps, seconds = [], []
+            height, width = stream.native_size
+            fps = stream.fps or 25.0
+            writer = cv2.VideoWriter(str(staging / "input.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
             try:
-                for frame in stream:
-                    started = time.perf_counter()
-                    steps.append(tracker.init(frame) if not steps else tracker.step(frame))
-                    seconds.append(time.perf_counter() - started)
-                    writer.write(cv2.cvtColor(to_uint8_image(frame), cv2.COLOR_RGB2BGR))
-                    for event in steps[-1].events:
-                        bar.write(_describe_event(event))
-                    bar.update(1)
-            except KeyboardInterrupt:
-                pass  # stopping a live source is how it ends: keep what was tracked
-        writer.release()
-        if not steps:
-            raise SaltorchError(f"{stream.name}: no frame was tracked")
-        clip = open_clip(str(staging / "input.mp4"))
-        clip.name = stream.name
-        metrics = write_results(staging, clip, config, result_of_steps(steps, seconds))
-        target = out_root / stream.name
-        publish_folder(staging, target)
-    except BaseException:
-        writer.release()
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+                with tqdm(desc=stream.name, unit="frame", disable=not show_progress, leave=False) as bar:
+                    try:
+                        for frame in stream:
+                            started = time.perf_counter()
+                            steps.append(tracker.init(frame, start) if not steps else tracker.step(frame))
+                            seconds.append(time.perf_counter() - started)
+                            writer.write(stream.native_frame)
+                            for event in steps[-1].events:
+                                bar.write(_describe_event(event))
+                            bar.update(1)
+                    except KeyboardInterrupt:
+                        pass  # stopping a live source is how it ends: keep what was tracked
+            finally:
+                writer.release()
+            if not steps:
+                raise SaltorchError(f"{stream.name}: no frame was tracked")
+            clip = open_clip(str(staging / "input.mp4"), max_side=config.data.max_side)
+            clip.name = stream.name
+            if len(clip) != len(steps) or clip.frame_size != stream.frame_size:
+                raise RuntimeError(f"input.mp4 has {len(clip)} frames of {clip.frame_size}, not {len(steps)} of "
+                                   f"{stream.frame_size}")
+            metrics = write_results(staging, clip, config, result_of_steps(steps, seconds))
+            publish_folder(staging, target, replace=overwrite)
     finally:
         stream.close()
     return target, metrics
@@ -194,9 +415,28 @@ def _summary(folder: Path, metrics: dict) -> str:
     )
 
 
+def _raise_terminated(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up must not be cut short
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_ends_cleanly() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` in the main thread for the block (outside the main thread: unchanged)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
 @command("no result was written")
 def main(argv: list[str] | None = None) -> int:
-    """Exit 0, 2 for bad input (one line), 130 interrupted."""
+    """Exit 0, 2 for bad input (one line), 130 interrupted, 143 terminated (SIGTERM)."""
     parser = argparse.ArgumentParser(
         prog="python -m saltorch.run",
         description="Track the salient object of a clip (Zhang et al., ACCV 2009) and write its results.",
@@ -208,15 +448,46 @@ def main(argv: list[str] | None = None) -> int:
         help="track a live source instead of data.path: a webcam index (0 = the first camera) or a stream "
         "address; runs until it ends, data.max_frames, or Ctrl-C",
     )
+    parser.add_argument(
+        "--init-box", metavar="X,Y,W,H",
+        help="start from this box (1-based pixels of the original frames, as in a ground-truth file) instead of "
+        "tracker.init: how a live source starts from a chosen object",
+    )
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace a finished result folder of the same name (refused otherwise)")
+    parser.add_argument("--save-maps", action="store_true",
+                        help="also write each frame's fused saliency map as maps/NNNN.png (original size)")
     args = parser.parse_intermixed_args(argv)
     started = time.perf_counter()
+    init_box = None if args.init_box is None else parse_box(args.init_box)
     config = load_config(args.config, args.overrides)
-    if args.source is not None:
-        folder, metrics = track_stream(config, parse_source(args.source), show_progress=not args.quiet)
-    else:
-        folder, metrics = track_clip(config, show_progress=not args.quiet)
+    options = dict(show_progress=not args.quiet, config_file=args.config, overwrite=args.overwrite,
+                   init_box=init_box, save_maps=args.save_maps)
+    with _sigterm_ends_cleanly():
+        try:
+            if args.source is not None:
+                for warning in _source_warnings(config, init_box):
+                    print(f"saltorch: warning: {warning}", file=sys.stderr)
+                folder, metrics = track_stream(config, parse_source(args.source), **options)
+            else:
+                folder, metrics = track_clip(config, **options)
+        except Terminated:
+            print("saltorch: terminated (SIGTERM); no result was written", file=sys.stderr)
+            return 143
     print(_summary(folder, metrics) + f" ({time.perf_counter() - started:.1f} s)")
     return 0
+
+
+def _source_warnings(config: Config, init_box: list[float] | None) -> list[str]:
+    """What ``--source`` ignores in the config, one line each (a live source has no ground truth)."""
+    warnings = []
+    if config.tracker.init == "groundtruth" and init_box is None:
+        warnings.append("--source has no ground truth: tracker.init=groundtruth is ignored and the track starts "
+                        "from the detection; give --init-box x,y,w,h to start from a box")
+    if config.data.groundtruth:
+        warnings.append(f"--source: data.groundtruth={config.data.groundtruth} is ignored (a live source is not "
+                        "scored)")
+    return warnings
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Pictures of a track: the overlay video and the success / precision plots."""
+"""Pictures of a track: the overlay video, the success / precision plots and, without ground truth, the
+score and phase over time."""
 
 from __future__ import annotations
 
@@ -19,12 +20,16 @@ from saltorch.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS  # noqa: E
 
 __all__ = [
     "GROUNDTRUTH_COLOR",
+    "OBJECT_COLORS",
     "PREDICTION_COLOR",
     "draw_box",
+    "draw_objects",
+    "object_color",
     "plot_curves",
     "plot_precision_comparison",
     "plot_success_comparison",
     "plot_sweep",
+    "plot_timeline",
     "save_figure",
     "to_uint8_image",
     "write_overlay_video",
@@ -32,6 +37,18 @@ __all__ = [
 
 PREDICTION_COLOR = (255, 64, 32)  # RGB
 GROUNDTRUTH_COLOR = (40, 220, 60)
+# one colour per object id (RGB), object 0 in the prediction colour; none is near the ground truth's green
+OBJECT_COLORS = (PREDICTION_COLOR, (40, 120, 255), (250, 210, 0), (230, 40, 230), (0, 230, 230), (255, 255, 255),
+                 (150, 80, 20), (120, 0, 200))
+
+
+def object_color(index: int) -> tuple[int, int, int]:
+    """The RGB colour of object ``index`` (the palette repeats after ``len(OBJECT_COLORS)`` objects).
+
+    >>> object_color(0) == PREDICTION_COLOR, object_color(1) != object_color(0), object_color(8) == object_color(0)
+    (True, True, True)
+    """
+    return OBJECT_COLORS[index % len(OBJECT_COLORS)]
 
 
 def to_uint8_image(frame: torch.Tensor) -> np.ndarray:
@@ -47,6 +64,20 @@ def draw_box(image: np.ndarray, box: torch.Tensor | np.ndarray, color: tuple[int
     cv2.rectangle(image, (round(x), round(y)), (round(x + w) - 1, round(y + h) - 1), color, thickness, cv2.LINE_AA)
 
 
+def draw_objects(image: np.ndarray, boxes: torch.Tensor | np.ndarray, thickness: int = 2) -> None:
+    """Draw every object's box ``(K, 4)`` on ``image`` ``(H, W, 3)`` RGB in place, each in its own
+    :func:`object_color` and, when there are several, with its id above the box; NaN boxes draw nothing."""
+    boxes = torch.as_tensor(boxes).reshape(-1, 4)
+    for k, box in enumerate(boxes):
+        color = object_color(k)
+        draw_box(image, box, color, thickness)
+        x, y = float(box[0]), float(box[1])
+        if len(boxes) > 1 and not (math.isnan(x) or math.isnan(y)):
+            height = image.shape[0]
+            anchor = (max(0, round(x)), min(height - 2, max(11, round(y) - 3)))
+            cv2.putText(image, str(k), anchor, cv2.FONT_HERSHEY_SIMPLEX, 0.4, color, 1, cv2.LINE_AA)
+
+
 def write_overlay_video(
     path: str | Path,
     frames: Iterable[torch.Tensor],
@@ -59,7 +90,8 @@ def write_overlay_video(
 
     Args:
         frames: streamed ``(3, H, W)`` frames in [0, 1]; only one is held at a time.
-        predicted: ``(T, 4)`` boxes in the frames' pixels, or ``(T, K, 4)`` (every box drawn).
+        predicted: ``(T, 4)`` boxes in the frames' pixels, or ``(T, K, 4)``: every object in its own colour
+            with its id (:func:`draw_objects`).
         groundtruth: ``(T, 4)`` or None.
         labels: optional text per frame (e.g. the phase), drawn in the top-left corner.
     """
@@ -74,8 +106,7 @@ def write_overlay_video(
                     raise OSError(f"{path}: OpenCV cannot open an mp4 writer")
             if groundtruth is not None:
                 draw_box(image, groundtruth[index], GROUNDTRUTH_COLOR)
-            for box in predicted[index].reshape(-1, 4):  # (T, 4), or (T, K, 4) for several objects
-                draw_box(image, box, PREDICTION_COLOR)
+            draw_objects(image, predicted[index])  # (T, 4), or (T, K, 4) for several objects
             text = f"{index + 1}" + (f" {labels[index]}" if labels else "")
             cv2.putText(image, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
             writer.write(cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
@@ -102,6 +133,25 @@ def plot_curves(path: str | Path, success: torch.Tensor, precision: torch.Tensor
     figure.tight_layout()
     figure.savefig(path, dpi=100)
     plt.close(figure)
+
+
+def plot_timeline(path: str | Path, scores: Iterable[float], phases: list[str], title: str = "") -> None:
+    """Without ground truth there are no success or precision curves: the score of the estimate (eq. 12 F)
+    per frame instead, each frame's phase shaded behind it. Written atomically (:func:`save_figure`)."""
+    scores = np.asarray(list(scores), dtype=float)
+    frames = np.arange(1, len(scores) + 1)
+    figure, axis = plt.subplots(figsize=(9, 3.2))
+    for k, name in enumerate(dict.fromkeys(phases)):
+        where = np.array([phase == name for phase in phases])
+        axis.fill_between(frames, 0, 1, where=where, step="mid", color=f"C{k + 1}", alpha=0.2, lw=0,
+                          transform=axis.get_xaxis_transform(), label=name)
+    axis.plot(frames, scores, color="tab:red", lw=1.2, label="score")
+    axis.set(xlabel="frame", ylabel="score (eq. 12 F)", xlim=(1, max(len(scores), 2)),
+             title=(f"{title}: " if title else "") + "no ground truth, so no success / precision curves")
+    axis.grid(alpha=0.3)
+    axis.legend(loc="upper right", fontsize=8)
+    figure.tight_layout()
+    save_figure(figure, path)
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ __all__ = [
 def load_clip(data, seed: int = 0) -> Clip:
     """The clip a :class:`~saltorch.config.DataConfig` names: ``data.path`` opened by :func:`open_clip`, or
     the built-in synthetic clip (``data.synthetic``, rendered from ``seed``) when the path is empty; cut to
-    ``data.max_frames`` frames."""
+    ``data.max_frames`` frames; ``data.on_bad_frame`` says what a frame that does not decode does."""
     if not data.path:
         synthetic = data.synthetic
         clip: Clip = SyntheticClip(
@@ -34,6 +34,7 @@ def load_clip(data, seed: int = 0) -> Clip:
         )
     else:
         clip = open_clip(data.path, max_side=data.max_side, groundtruth=data.groundtruth or None)
+    clip.on_bad_frame = getattr(data, "on_bad_frame", "stop")
     if data.max_frames is not None and data.max_frames < len(clip):
         clip = clip.slice(0, data.max_frames)
     return clip

@@ -4,6 +4,10 @@ A clip streams its frames: only the frames asked for are decoded, so a long clip
 whole. Frames come out as float32 RGB tensors in [0, 1], shape ``(3, H, W)`` one at a time or ``(B, 3, H, W)``
 as a batch, already resized to the clip's ``max_side``. Ground truth is a ``(T, 4)`` float32 tensor of
 ``(x, y, w, h)`` boxes in 0-based pixels of the resized frames, a row of NaN where the target is absent.
+
+A frame that does not decode in the middle of a clip stops the read with a :class:`ClipError` naming it, or,
+with :attr:`Clip.on_bad_frame` ``"skip"`` or ``"hold"`` (the config's ``data.on_bad_frame``), is left out of
+what :meth:`Clip.frames` yields or replaced by the last good frame; :attr:`Clip.bad_frames` records which.
 """
 
 from __future__ import annotations
@@ -18,10 +22,13 @@ import torch
 from saltorch.errors import ClipError
 
 __all__ = [
+    "ON_BAD_FRAME",
     "Clip",
     "ClipSlice",
     "resized_size",
 ]
+
+ON_BAD_FRAME = ("stop", "skip", "hold")  # what a frame that does not decode does (data.on_bad_frame)
 
 
 def resized_size(height: int, width: int, max_side: int | None) -> tuple[int, int]:
@@ -49,6 +56,7 @@ class Clip(abc.ABC):
     name: str
     native_size: tuple[int, int]
     _native_groundtruth: np.ndarray | None = None
+    on_bad_frame: str = "stop"  # one of ON_BAD_FRAME
 
     def __init__(self, max_side: int | None = None) -> None:
         if max_side is not None and max_side < 16:
@@ -66,6 +74,36 @@ class Clip(abc.ABC):
     def _read_mask(self, index: int) -> np.ndarray | None:
         """The ``(H, W)`` bool mask of frame ``index`` at native size, or ``None`` when the clip has none."""
         return None
+
+    # -- frames that do not decode -----------------------------------------------------------------------
+    @property
+    def bad_frames(self) -> dict[int, str]:
+        """The frames read so far that did not decode: 0-based index -> ``"skipped"`` or ``"held"``."""
+        return self.__dict__.setdefault("_bad_frames", {})
+
+    def _on_bad_frame(self, index: int, error: ClipError, held: np.ndarray | None) -> np.ndarray | None:
+        """What a subclass's :meth:`_read` yields for frame ``index`` that failed with ``error``: raise
+        (``stop``), nothing (``skip``) or the last good frame (``hold``: ``held``, else the nearest good
+        frame before ``index``)."""
+        if self.on_bad_frame not in ON_BAD_FRAME:
+            raise ClipError(f"on_bad_frame: got {self.on_bad_frame!r}, allowed: one of {ON_BAD_FRAME}")
+        if self.on_bad_frame == "stop":
+            raise ClipError(f"{error} (frame {index + 1} of {self.name}; data.on_bad_frame: skip or hold go on)") from None
+        if self.on_bad_frame == "skip":
+            self.bad_frames[index] = "skipped"
+            return None
+        if held is None:
+            held = self._good_frame_before(index, error)
+        self.bad_frames[index] = "held"
+        return held
+
+    def _good_frame_before(self, index: int, error: ClipError) -> np.ndarray:
+        for earlier in range(index - 1, -1, -1):
+            if earlier not in self.bad_frames:
+                frames = list(self._read(earlier, earlier + 1))
+                if frames and earlier not in self.bad_frames:
+                    return frames[0]
+        raise ClipError(f"{error} (frame {index + 1}; data.on_bad_frame: hold, but no earlier frame decodes)")
 
     # -- derived, shared by every source -----------------------------------------------------------------
     @property
@@ -139,16 +177,21 @@ class Clip(abc.ABC):
 
     def frame(self, index: int) -> torch.Tensor:
         """Frame ``index`` as ``(3, H, W)`` float32 in [0, 1]."""
-        return next(self.frames(index, index + 1))
+        frame = next(self.frames(index, index + 1), None)
+        if frame is None:  # on_bad_frame: skip
+            raise ClipError(f"{self.name}: frame {index + 1} does not decode (skipped)")
+        return frame
 
     def batch(self, start: int = 0, stop: int | None = None) -> torch.Tensor:
-        """Frames ``start .. stop - 1`` stacked as ``(B, 3, H, W)`` float32 in [0, 1]."""
+        """Frames ``start .. stop - 1`` stacked as ``(B, 3, H, W)`` float32 in [0, 1] (fewer than ``stop - start``
+        when ``on_bad_frame`` is ``"skip"`` and some did not decode)."""
         start, stop = self._check_range(start, stop)
         height, width = self.frame_size
         out = torch.empty(stop - start, 3, height, width)
-        for i, frame in enumerate(self.frames(start, stop)):
-            out[i] = frame
-        return out
+        count = 0
+        for count, frame in enumerate(self.frames(start, stop), start=1):
+            out[count - 1] = frame
+        return out if count == stop - start else out[:count]
 
     def batches(self, batch_size: int) -> Iterator[torch.Tensor]:
         """Stream the whole clip as consecutive ``(B, 3, H, W)`` batches of at most ``batch_size`` frames."""
@@ -193,6 +236,18 @@ class ClipSlice(Clip):
 
     def __len__(self) -> int:
         return self.stop - self.start
+
+    @property
+    def on_bad_frame(self) -> str:  # the parent reads the frames
+        return self.parent.on_bad_frame
+
+    @on_bad_frame.setter
+    def on_bad_frame(self, value: str) -> None:
+        self.parent.on_bad_frame = value
+
+    @property
+    def bad_frames(self) -> dict[int, str]:
+        return {i - self.start: s for i, s in self.parent.bad_frames.items() if self.start <= i < self.stop}
 
     def _read(self, start: int, stop: int) -> Iterator[np.ndarray]:
         return self.parent._read(self.start + start, self.start + stop)

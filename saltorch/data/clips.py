@@ -110,8 +110,17 @@ class _ImageListClip(Clip):
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
     def _read(self, start: int, stop: int) -> Iterator[np.ndarray]:
+        held = None  # the last good frame of this read (on_bad_frame: hold)
         for index in range(start, stop):
-            yield self._decode_frame(index)
+            try:
+                frame = self._decode_frame(index)
+            except ClipError as error:
+                frame = self._on_bad_frame(index, error, held)
+                if frame is None:
+                    continue
+            else:
+                held = frame
+            yield frame
 
 
 class FolderClip(_ImageListClip):
@@ -297,19 +306,26 @@ class VideoClip(Clip):
         try:
             while position < start:
                 if not capture.grab():
-                    raise ClipError(f"{self.path}: frame {position} does not decode (the video ended early)")
+                    raise ClipError(f"{self.path}: frame {position + 1} does not decode (the video ended early)")
                 position += 1
+            held = None  # the last good frame of this read (on_bad_frame: hold)
             while position < stop:
                 ok, bgr = capture.read()
-                if not ok or bgr is None:
-                    raise ClipError(f"{self.path}: frame {position} does not decode (the video ended early)")
                 position += 1
-                if bgr.shape[:2] != self.native_size:
-                    raise ClipError(
-                        f"{self.path}: frame {position - 1} is {bgr.shape[1]}x{bgr.shape[0]}, but the first frame "
+                if not ok or bgr is None:
+                    error = ClipError(f"{self.path}: frame {position} does not decode (the video ended early)")
+                elif bgr.shape[:2] != self.native_size:
+                    error = ClipError(
+                        f"{self.path}: frame {position} is {bgr.shape[1]}x{bgr.shape[0]}, but the first frame "
                         f"is {self.native_size[1]}x{self.native_size[0]}"
                     )
-                yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+                else:
+                    held = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+                    yield held
+                    continue
+                frame = self._on_bad_frame(position - 1, error, held)
+                if frame is not None:
+                    yield frame
         except GeneratorExit:
             # The reader stopped early (e.g. Clip.frame): the position is still exact, keep the capture.
             self._park_capture(capture, position)

@@ -36,6 +36,10 @@ class CameraStream:
         max_side: cap on the long side of the yielded frames.
         max_frames: stop after this many frames (``None``: until the source ends or the reader stops).
 
+    Attributes:
+        native_frame: the last frame yielded, as read: ``(H, W, 3)`` uint8 BGR at native size (what a
+            recording of the source keeps, so that its boxes are in the original pixels).
+
     Raises:
         ClipError: the source cannot be opened or gives no first frame.
     """
@@ -61,6 +65,7 @@ class CameraStream:
             self._capture.release()
             raise ClipError(f"{self.name}: opened, but gave no frame")
         self._first: np.ndarray | None = first
+        self.native_frame: np.ndarray = first
         self.native_size = first.shape[:2]
         self.fps = float(self._capture.get(cv2.CAP_PROP_FPS) or 0.0) or None
         self.groundtruth = None
@@ -96,6 +101,7 @@ class CameraStream:
                     if frame.shape[:2] != self.native_size:
                         raise ClipError(f"{self.name}: frame {count + 1} changed size to {frame.shape[:2]}")
                 count += 1
+                self.native_frame = frame
                 yield self._to_tensor(frame)
         finally:
             self.close()
