@@ -580,6 +580,13 @@ def _timed_out(job: Job, timeout: float) -> Row:
     return Row(job.tracker, job.clip, status=FAILED, note=note, ran=True)
 
 
+def _receive(receiver) -> Row | None:
+    try:
+        return receiver.recv() if receiver.poll() else None
+    except (EOFError, OSError):
+        return None
+
+
 def _run_isolated(pending, jobs, workers, timeout, record) -> None:
     """Each job in a process of its own (``spawn``), at most ``workers`` at once; a job still running after
     ``timeout`` seconds is killed (a tracker stuck inside a C++ call included) and recorded as failed."""
@@ -599,13 +606,9 @@ def _run_isolated(pending, jobs, workers, timeout, record) -> None:
                                                                                   running.values()], timeout=0.2)
             for index, (process, receiver, started) in list(running.items()):
                 job = jobs[index]
-                row = None
-                if receiver.poll():
-                    try:
-                        row = receiver.recv()
-                    except (EOFError, OSError):
-                        row = None
-                if row is None and not process.is_alive():
+                alive = process.is_alive()  # before the poll: a process that sent its row and ended is read
+                row = _receive(receiver)
+                if row is None and not alive:
                     row = Row(job.tracker, job.clip, status=FAILED, ran=True,
                               note=f"the job's process died (exit code {process.exitcode})")
                 elif row is None and time.monotonic() - started > timeout:

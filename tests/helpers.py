@@ -78,3 +78,26 @@ class NoStep:
 
     def init(self, frame, box=None):
         return TrackStep(torch.zeros(4), 0.0, "tracking")
+
+
+class SlowHold(HoldFirstBox):
+    """A user's tracker that takes ``SLOW_SECONDS`` per frame (for time limits and signals)."""
+
+    SLOW_SECONDS = 0.3
+
+    def step(self, frame: torch.Tensor) -> TrackStep:
+        import time
+
+        time.sleep(self.SLOW_SECONDS)
+        return TrackStep(self.box, 1.0, "tracking")
+
+
+class Hangs(HoldFirstBox):
+    """A user's tracker stuck in its first step, as OpenCV's MIL is on a tiny box (a C-level wait that no
+    Python signal handler interrupts: only ending its process stops it)."""
+
+    def step(self, frame: torch.Tensor) -> TrackStep:
+        import threading
+
+        threading.Event().wait()
+        return TrackStep(self.box, 1.0, "tracking")
