@@ -387,7 +387,7 @@ class OutputConfig:
     dir: str = "results"
     name: str = ""  # the run folder under dir; empty: <config file stem>-<clip name>
     video: bool = True  # overlay.mp4
-    plots: bool = True  # curves.png
+    plots: bool = True  # curves.png (with ground truth) or timeline.png (without)
 
 
 @dataclass
