@@ -447,9 +447,11 @@ def test_a_bad_frame_stops_by_default_naming_it(tmp_path, capsys):
 def test_a_bad_frame_is_held_or_skipped_and_marked(tmp_path, policy):
     clip = clip_with_a_bad_frame(tmp_path / "seq")
     args = [DEFAULT, "--quiet", f"data.path={clip}", f"data.on_bad_frame={policy}", "tracker.init=groundtruth",
-            f"output.dir={tmp_path / 'out'}", "output.name=run"]
+            f"output.dir={tmp_path / 'out'}", "output.name=run", "--save-maps"]
     assert main(args) == 0
     folder = tmp_path / "out" / "run"
+    maps = sorted(p.name for p in (folder / "maps").iterdir())  # named by the clip's frame, skipped or not
+    assert maps == [f"{i:04d}.png" for i in (1, 2, 3, 4, 5, 6) if policy == "hold" or i != 3]
     rows = [row.split(",") for row in (folder / "track.csv").read_text().splitlines()[1:]]
     assert [row[-1] for row in rows] == ["ok", "ok", "held" if policy == "hold" else "skipped", "ok", "ok", "ok"]
     boxes = np.loadtxt(folder / "boxes.txt", delimiter=",")
