@@ -23,7 +23,9 @@ Each point runs :mod:`saltorch.evaluate` with saltorch from the first ground-tru
 ``<out>/points/<id>/`` (so an interrupted sweep resumes: finished jobs are kept). Its score is the mean
 success AUC over the clips (also the mean precision at 20 px). Out: ``sweep.csv`` (point, each swept value, a
 column per component for vectors, auc, precision_20; best first), ``sweep.md``, ``sweep.png`` (the score
-against each swept key) and ``best.yaml`` (the best point's full config).
+against each swept key) and ``best.yaml`` (the best point's full config as it was scored: ``tracker.init:
+groundtruth``, and ``data.max_frames`` when ``--max-frames`` was given, so ``python -m saltorch.run best.yaml
+data.path=CLIP`` reproduces the point's score on each clip).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ import yaml
 
 from saltorch.config import dump_config, load_config
 from saltorch.errors import ConfigError, SaltorchError
-from saltorch.evaluate import BACKENDS, find_clips, plan_jobs, run_job_groups
+from saltorch.evaluate import BACKENDS, find_clips, output_lock, plan_jobs, run_job_groups
 from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command
 from saltorch.trackers import SALTORCH
 from saltorch.outputs import write_text
@@ -68,6 +70,7 @@ __all__ = [
     "point_ids",
     "point_overrides",
     "run_sweep",
+    "scored_overrides",
     "sample_value",
     "simplex_grid",
     "simplex_neighborhood",
@@ -392,6 +395,11 @@ def run_sweep(
     check_points(spec, points)
     folders = find_clips(clips_dir)
     out = Path(out)
+    with output_lock(out):  # one live sweep per --out
+        return _sweep_points(spec, points, folders, out, workers, backend, max_frames, ray_address, progress)
+
+
+def _sweep_points(spec, points, folders, out, workers, backend, max_frames, ray_address, progress) -> list[SweepRow]:
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -422,7 +430,7 @@ def run_sweep(
             row.clips = len(scored)
         rows.append(row)
     rows.sort(key=lambda r: (r.auc is None, -(r.auc or 0.0), r.point))
-    write_sweep(rows, spec, out)
+    write_sweep(rows, spec, out, max_frames=max_frames)
     return rows
 
 
@@ -485,8 +493,19 @@ def sweep_markdown(spec: SweepSpec, rows: Sequence[SweepRow]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_sweep(rows: Sequence[SweepRow], spec: SweepSpec, out: str | Path) -> None:
-    """``sweep.csv``, ``sweep.md``, ``sweep.png`` and (when a point has a score) ``best.yaml``."""
+def scored_overrides(overrides: Sequence[str], max_frames: int | None = None) -> list[str]:
+    """A point's overrides and what the sweep scored it with: from the first ground-truth box, on the first
+    ``max_frames`` frames (a config run this way gets the point's score).
+
+    >>> scored_overrides(["tracker.particles=50"], 30)
+    ['tracker.particles=50', 'tracker.init=groundtruth', 'data.max_frames=30']
+    """
+    return [*overrides, "tracker.init=groundtruth", *([] if max_frames is None else [f"data.max_frames={max_frames}"])]
+
+
+def write_sweep(rows: Sequence[SweepRow], spec: SweepSpec, out: str | Path, max_frames: int | None = None) -> None:
+    """``sweep.csv``, ``sweep.md``, ``sweep.png`` and (when a point has a score) ``best.yaml``, the best point's
+    config as it was scored (:func:`scored_overrides`)."""
     out = Path(out)
     write_text(out / "sweep.csv", sweep_csv(spec, rows))
     write_text(out / "sweep.md", sweep_markdown(spec, rows))
@@ -498,9 +517,11 @@ def write_sweep(rows: Sequence[SweepRow], spec: SweepSpec, out: str | Path) -> N
     )
     best = rows[0] if rows and rows[0].auc is not None else None
     if best is not None:
-        config = load_config(spec.base, best.overrides)
+        scored = scored_overrides(best.overrides, max_frames)
+        config = load_config(spec.base, scored)
         header = (f"# best point {best.point} of the sweep {spec.source}: mean success AUC {best.auc:.4f}, "
-                  f"precision@20 {best.precision_20:.4f} over {best.clips} clips\n# {' '.join(best.overrides)}\n")
+                  f"precision@20 {best.precision_20:.4f} over {best.clips} clips, scored from the first "
+                  f"ground-truth box\n# {' '.join(scored)}\n")
         write_text(out / "best.yaml", header + dump_config(config))
 
 

@@ -164,7 +164,7 @@ def test_tiny_sweep_end_to_end(tmp_path, monkeypatch):
     best = load_config(out / "best.yaml")
     assert best.fusion.weights == [float(rows[0][f"fusion.weights[{i}]"]) for i in range(3)]
     assert best.fusion.weighting == "fixed" and best.tracker.particles == 30
-    assert best.tracker.init == "saliency"  # the swept config as given; only the evaluation starts from the truth
+    assert best.tracker.init == "groundtruth"  # as every point was scored
     image = out / "sweep.png"
     assert image.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and cv2.imread(str(image)) is not None
     assert "**" in (out / "sweep.md").read_text()
@@ -174,3 +174,34 @@ def test_tiny_sweep_end_to_end(tmp_path, monkeypatch):
     before = (out / "sweep.csv").read_text()
     run_sweep(load_sweep_spec(spec_path), clips, out, progress=False)
     assert calls == [] and (out / "sweep.csv").read_text() == before
+
+
+def test_best_yaml_reproduces_its_score_when_run(tmp_path):
+    """``python -m saltorch.run best.yaml data.path=CLIP`` on each clip gives the score the sweep gave it."""
+    from saltorch.run import track_clip
+    from saltorch.sweep import run_sweep
+
+    clips = tmp_path / "clips"
+    write_clip(clips / "clip0", "moving_object", seed=0, frames=12)
+    write_clip(clips / "clip1", "shape_scale_change", seed=1, frames=12)
+    spec = parse_spec({"overrides": [*FAST, "output.video=false"], "parameters": {"tracker.particles": [30, 40]}})
+    out = tmp_path / "out"
+    rows = run_sweep(spec, clips, out, max_frames=8, progress=False)
+    best_path = out / "best.yaml"
+    assert f"over 2 clips, scored from the first ground-truth box" in best_path.read_text()
+    import torch
+
+    from saltorch.data import read_groundtruth
+    from saltorch.metrics import evaluate
+
+    aucs = []
+    for clip in ("clip0", "clip1"):
+        config = load_config(best_path, [f"data.path={clips / clip}", f"output.dir={tmp_path / 'runs'}"])
+        assert config.tracker.init == "groundtruth" and config.data.max_frames == 8
+        folder, _ = track_clip(config, show_progress=False, config_file=str(best_path))
+        boxes = read_groundtruth(folder / "boxes.txt")
+        # the same track as the sweep's, box for box
+        assert np.array_equal(boxes, read_groundtruth(out / "points" / rows[0].point / "saltorch" / f"{clip}.txt"))
+        truth = read_groundtruth(clips / clip / "groundtruth_rect.txt")[:8]
+        aucs.append(evaluate(torch.from_numpy(boxes), torch.from_numpy(truth))["auc"])
+    assert np.mean(aucs) == pytest.approx(rows[0].auc, abs=1e-9)
