@@ -59,6 +59,7 @@ import math
 import multiprocessing
 import multiprocessing.connection
 import os
+import pickle
 import sys
 import time
 import traceback
@@ -566,7 +567,9 @@ def _wait_for(processes, seconds: float = 10.0) -> None:
 def _isolated_job(job: Job, sender) -> None:
     """The body of a job's own process (``--job-timeout``): run it, send its row back."""
     torch.set_num_threads(1)
-    sender.send(run_job(job))
+    # plain pickle bytes: torch's reducers would pass the curves' storage through shared memory, gone with
+    # this process when it ends
+    sender.send_bytes(pickle.dumps(run_job(job)))
     sender.close()
 
 
@@ -582,7 +585,7 @@ def _timed_out(job: Job, timeout: float) -> Row:
 
 def _receive(receiver) -> Row | None:
     try:
-        return receiver.recv() if receiver.poll() else None
+        return pickle.loads(receiver.recv_bytes()) if receiver.poll() else None
     except (EOFError, OSError):
         return None
 

@@ -188,7 +188,6 @@ def test_best_yaml_reproduces_its_score_when_run(tmp_path):
     out = tmp_path / "out"
     rows = run_sweep(spec, clips, out, max_frames=8, progress=False)
     best_path = out / "best.yaml"
-    assert f"over 2 clips, scored from the first ground-truth box" in best_path.read_text()
     import torch
 
     from saltorch.data import read_groundtruth
@@ -205,3 +204,4 @@ def test_best_yaml_reproduces_its_score_when_run(tmp_path):
         truth = read_groundtruth(clips / clip / "groundtruth_rect.txt")[:8]
         aucs.append(evaluate(torch.from_numpy(boxes), torch.from_numpy(truth))["auc"])
     assert np.mean(aucs) == pytest.approx(rows[0].auc, abs=1e-9)
+    assert "over 2 clips, scored from the first ground-truth box" in best_path.read_text()
