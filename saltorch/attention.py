@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -370,7 +371,7 @@ def _whole_frame(view: FrameView) -> torch.Tensor:
 
 
 # -- what a lost object does: attention.shift ------------------------------------------------------------
-class ShiftPolicy:
+class ShiftPolicy(ABC):
     """What an object's attention does once the held object is lost (``attention.shift``).
 
     A policy is one class in :data:`SHIFT_POLICIES`: :meth:`shift` returns the object's box, score and
@@ -379,9 +380,10 @@ class ShiftPolicy:
 
     lets_go = True
 
+    @abstractmethod
     def shift(self, attention: ObjectAttention, view: FrameView, mine: torch.Tensor, box: torch.Tensor,
               events: list[dict]) -> Step:
-        raise NotImplementedError
+        """The object's step on the frame its object was lost (``box``: the estimate that was lost)."""
 
 
 class Redetect(ShiftPolicy):
@@ -423,9 +425,15 @@ class SpreadParticles(ShiftPolicy):
 
 
 class NeverShift(ShiftPolicy):
-    """``none``: attention never lets go of the held object."""
+    """``none``: attention never lets go of the held object (no loss is declared, so :meth:`shift` only keeps
+    following, should a caller report one)."""
 
     lets_go = False
+
+    def shift(self, attention, view, mine, box, events):
+        value = attention.scorer(view, mine).object_scores(box.view(1, 1, 4)).item()
+        attention.box = box
+        return box, value, FOLLOWING
 
 
 SHIFT_POLICIES: dict[str, type[ShiftPolicy]] = {

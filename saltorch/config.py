@@ -506,7 +506,7 @@ def _build(cls: type, values: Any, prefix: str) -> Any:
         values = {}
     if not isinstance(values, dict):
         raise ConfigError(f"{prefix.rstrip('.') or 'config'}: got {values!r}, allowed: a mapping of keys")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
@@ -541,11 +541,17 @@ def _field_hint(key: str) -> Any:
     for part in key.split("."):
         if not dataclasses.is_dataclass(cls):
             return None
-        hints = typing.get_type_hints(cls)
+        hints = _type_hints(cls)
         if part not in hints:
             return None
         hint = cls = hints[part]
     return hint
+
+
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    # resolving the string annotations is most of a section check's cost; stages check theirs per frame
+    return typing.get_type_hints(cls)
 
 
 def check_section(section: Any, key: str) -> Any:
@@ -557,7 +563,7 @@ def check_section(section: Any, key: str) -> Any:
     """
     if not dataclasses.is_dataclass(section) or isinstance(section, type):
         raise ConfigError(f"{key}: got {section!r}, allowed: a config section ({type(section).__name__} is not one)")
-    hints = typing.get_type_hints(type(section))
+    hints = _type_hints(type(section))
     for item in dataclasses.fields(section):
         value, name = getattr(section, item.name), f"{key}.{item.name}"
         if dataclasses.is_dataclass(hints[item.name]):

@@ -16,6 +16,8 @@ over frames; the quantisation is not differentiable (the map is, in the table).
 
 from __future__ import annotations
 
+import logging
+
 import torch
 
 from saltorch.config import TargetConfig, check_section
@@ -23,6 +25,8 @@ from saltorch.features.histogram import quantize_field
 from saltorch.features.utils import check_field
 
 __all__ = ["TargetColorModel", "object_surround_likelihood", "region_masks", "target_probability_map"]
+
+log = logging.getLogger(__name__)
 
 
 def region_masks(size: tuple[int, int], boxes: torch.Tensor, surround: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -108,6 +112,9 @@ class TargetColorModel:
         """Learn the model on ``frame`` ``(1, 3, H, W)`` and ``box`` ``(4,)`` afresh (a new object)."""
         table, has_surround = self._table(frame, box)
         self.table = table if bool(has_surround.all()) else None
+        if self.table is None:
+            log.warning("fusion.target: the box %s fills the frame (no surround to learn against): this object "
+                        "keeps the paper's F until a confident estimate has a surround", box.tolist())
 
     def update(self, frame: torch.Tensor, box: torch.Tensor) -> None:
         """Blend in the model of a confident estimate ``box`` on ``frame`` at ``update``."""

@@ -70,6 +70,8 @@ def test_every_shift_policy_is_a_registered_class():
     with pytest.raises(Exception, match="allowed: one of 'redetect', 'filter', 'none'"):
         load_config(None, ["attention.shift=sometimes"])
     assert [name for name, policy in SHIFT_POLICIES.items() if not policy.lets_go] == ["none"]
+    with pytest.raises(TypeError):  # a policy must say what it does on a loss
+        type("Incomplete", (ShiftPolicy,), {})()
 
 
 def default(*overrides: str):
@@ -187,3 +189,19 @@ def test_a_scene_cut_loses_every_object_and_re_detects(shared_data):
     # without the cut test the filter stays where the old object was
     kept = SalientTracker(default("tracker.init=groundtruth", "attention.cut_ratio=0")).run(clip)
     assert not any(e.get("reason") == "scene_cut" for e in kept.events)
+
+
+def test_never_shift_keeps_following_the_lost_box():
+    from saltorch.attention import FOLLOWING, FrameView
+
+    clip = SyntheticClip("moving_object", seed=0, frames=2)
+    tracker = SalientTracker(load_config(None, ["tracker.init=groundtruth", "attention.shift=none"]))
+    tracker.init(clip.frame(0), clip.groundtruth[0])
+    target = tracker.objects[0]
+    frame = clip.frame(1)[None]
+    fused = tracker.fuse(tracker.analyze(frame, clip.frame(0)), target.box)[0]
+    view = FrameView(frame, fused, None, 1, lambda suppress: None,
+                     lambda saliency, box, histogram: tracker._scorer(saliency, frame, box, histogram))
+    box = target.box + 1.0
+    held, score, phase = target.policy.shift(target, view, fused, box, [])
+    assert phase == FOLLOWING and torch.equal(held, box) and target.box is box and score > 0

@@ -45,8 +45,10 @@ def test_box_filling_the_frame_has_no_surround_and_no_model(caplog):
     box, ring = region_masks((10, 10), torch.tensor([[0.0, 0.0, 10.0, 10.0]]), 1.9)
     assert box.all() and not ring.any()
     model = TargetColorModel()
-    model.fit(frames, torch.tensor([0.0, 0.0, 10.0, 10.0]))
+    with caplog.at_level("WARNING", logger="saltorch.target"):
+        model.fit(frames, torch.tensor([0.0, 0.0, 10.0, 10.0]))
     assert model.map(frames) is None  # the tracker then keeps the paper's F for this object
+    assert "no surround" in caplog.text
 
 
 def test_update_blends_at_the_rate():
