@@ -51,14 +51,12 @@ import argparse
 import contextlib
 import csv
 import dataclasses
-import fcntl
 import hashlib
 import io
 import json
 import math
 import multiprocessing
 import multiprocessing.connection
-import os
 import pickle
 import sys
 import time
@@ -77,7 +75,7 @@ from saltorch.data.clips import IMAGE_EXTENSIONS, natural_sort_key
 from saltorch.errors import SaltorchError
 from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command, report_failures
 from saltorch.metrics import evaluate, precision_curve, success_curve
-from saltorch.outputs import write_text
+from saltorch.outputs import FolderBusy, file_lock, write_text
 from saltorch.protocol import StartBoxRequired
 from saltorch.trackers import (
     SALTORCH,
@@ -797,39 +795,15 @@ def output_lock(out: str | Path, option: str = "--out"):
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise SaltorchError(f"{option} {out}: cannot create it ({error.strerror})") from None
-    path = out / LOCK_NAME
-    while True:
+    with contextlib.ExitStack() as stack:
         try:
-            descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            stack.enter_context(file_lock(out / LOCK_NAME))
+        except FolderBusy as busy:
+            raise SaltorchError(f"{option} {out}: another run (pid {busy.holder}) is writing into it; wait for it "
+                                f"to end or give another {option}") from None
         except OSError as error:
             raise SaltorchError(f"{option} {out}: cannot write there ({error.strerror})") from None
-        try:
-            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.read(descriptor, 64).decode(errors="replace").strip() or "unknown"
-            os.close(descriptor)
-            raise SaltorchError(f"{option} {out}: another run (pid {holder}) is writing into it; wait for it to end "
-                                f"or give another {option}") from None
-        try:
-            same = os.stat(path).st_ino == os.fstat(descriptor).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            break
-        os.close(descriptor)  # the run that held it removed it meanwhile: lock the file there now
-    try:
-        os.ftruncate(descriptor, 0)
-        os.write(descriptor, f"{os.getpid()}\n".encode())
-        os.fsync(descriptor)
-    except OSError as error:
-        os.close(descriptor)
-        path.unlink(missing_ok=True)
-        raise SaltorchError(f"{option} {out}: cannot write there ({error.strerror})") from None
-    try:
         yield out
-    finally:
-        path.unlink(missing_ok=True)
-        os.close(descriptor)
 
 
 def check_output(out: str | Path, jobs: Sequence[Job], overwrite: bool = False) -> None:

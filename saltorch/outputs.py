@@ -19,6 +19,7 @@ from pathlib import Path
 
 __all__ = [
     "FolderBusy",
+    "file_lock",
     "folder_lock",
     "publish_folder",
     "write_text",
@@ -26,7 +27,9 @@ __all__ = [
 
 
 class FolderBusy(OSError):
-    """Another live process holds the lock of the folder (see :func:`folder_lock`)."""
+    """Another live process holds the lock of the folder (see :func:`file_lock`); ``holder``: its process id."""
+
+    holder = "unknown"
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
@@ -44,10 +47,55 @@ def lock_path(target: str | os.PathLike) -> Path:
 
 
 @contextlib.contextmanager
-def folder_lock(target: str | os.PathLike) -> Iterator[Path]:
-    """Hold the lock of the result folder ``target`` (an exclusive ``flock`` on :func:`lock_path`, which
-    exists only while held) for the ``with`` block; the parent folder must exist. The kernel drops the lock
-    when the process dies, so a killed run never blocks the next one.
+def file_lock(path: str | os.PathLike) -> Iterator[Path]:
+    """Hold an exclusive ``flock`` on the file ``path`` (made for it, this process's id written and synced in
+    it, removed when the block ends) for the ``with`` block. The kernel drops the lock when the process dies,
+    so a killed run never blocks the next one.
+
+    Raises:
+        FolderBusy: another process (or another holder in this one) has it; ``holder`` is its process id as
+            written in the file ("unknown" when unreadable).
+        OSError: the file cannot be made or written (a read-only or full location).
+    """
+    path = Path(path)
+    while True:
+        handle = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            holder = os.read(handle, 64).decode(errors="replace").strip() or "unknown"
+            os.close(handle)
+            if error.errno in (errno.EAGAIN, errno.EACCES):
+                busy = FolderBusy(errno.EBUSY, f"another run (pid {holder}) holds it", str(path))
+                busy.holder = holder
+                raise busy from None
+            raise
+        try:
+            same = os.path.samestat(os.fstat(handle), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(handle)  # the holder before us removed the file after we opened it: lock the new one
+    try:
+        try:
+            os.ftruncate(handle, 0)
+            os.write(handle, f"{os.getpid()}\n".encode())
+            os.fsync(handle)  # a full location fails here, before any work
+        except OSError:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
+            raise
+        yield path
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        os.close(handle)
+
+
+def folder_lock(target: str | os.PathLike) -> contextlib.AbstractContextManager[Path]:
+    """Hold the lock of the result folder ``target`` (:func:`file_lock` on :func:`lock_path`, beside it; the
+    parent folder must exist) for the ``with`` block.
 
     Raises:
         FolderBusy: another process (or another holder in this one) has it.
@@ -64,31 +112,7 @@ def folder_lock(target: str | os.PathLike) -> Iterator[Path]:
     >>> sorted(p.name for p in root.iterdir())  # the lock file goes with the lock
     []
     """
-    path = lock_path(target)
-    while True:
-        handle = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as error:
-            os.close(handle)
-            if error.errno in (errno.EAGAIN, errno.EACCES):
-                raise FolderBusy(errno.EBUSY, "another run is writing it now", str(target)) from None
-            raise
-        try:
-            same = os.path.samestat(os.fstat(handle), os.stat(path))
-        except FileNotFoundError:
-            same = False
-        if same:
-            break
-        os.close(handle)  # the holder before us removed the file after we opened it: lock the new one
-    try:
-        os.ftruncate(handle, 0)
-        os.write(handle, f"{os.getpid()}\n".encode())
-        yield path
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(path)
-        os.close(handle)
+    return file_lock(lock_path(target))
 
 
 def publish_folder(staging: str | os.PathLike, target: str | os.PathLike, replace: bool = True) -> None:

@@ -111,7 +111,7 @@ def test_a_full_disk_stops_before_the_first_job(clips, tmp_path, capsys, monkeyp
     def full(descriptor):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(evaluation.os, "fsync", full)  # what a full disk answers to the lock's write
+    monkeypatch.setattr(os, "fsync", full)  # what a full disk answers to the lock's write
     out = tmp_path / "out"
     assert main(["--clips", str(clips), "--trackers", "kcf", "--out", str(out), "--quiet"]) == 2
     assert f"--out {out}: cannot write there (No space left on device)" in one_error_line(capsys)
