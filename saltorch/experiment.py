@@ -145,6 +145,7 @@ class Terminated(KeyboardInterrupt):
 
 
 def _terminate(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up must not be cut short
     raise Terminated()
 
 
@@ -152,7 +153,7 @@ def run_command(body: Callable[[], int], interrupted: str = RESUMES) -> int:
     """Run a command line's ``body`` and return its exit code; a :class:`~saltorch.errors.SaltorchError` (the
     user's mistake) becomes ``saltorch: error: <message>`` on stderr and exit 2, Ctrl-C
     ``saltorch: interrupted; <interrupted>`` and exit 130, SIGTERM (turned into :class:`Terminated` while the
-    body runs, in the main thread) ``saltorch: terminated; <interrupted>`` and exit 143. Anything else is a bug
+    body runs, in the main thread) ``saltorch: terminated (SIGTERM); <interrupted>`` and exit 143. Anything else is a bug
     and keeps its traceback."""
     previous = None
     if threading.current_thread() is threading.main_thread():
@@ -163,7 +164,7 @@ def run_command(body: Callable[[], int], interrupted: str = RESUMES) -> int:
         print(f"saltorch: error: {error}", file=sys.stderr)
         return 2
     except Terminated:
-        print(f"saltorch: terminated; {interrupted}", file=sys.stderr)
+        print(f"saltorch: terminated (SIGTERM); {interrupted}", file=sys.stderr)
         return 143
     except KeyboardInterrupt:
         print(f"saltorch: interrupted; {interrupted}", file=sys.stderr)

@@ -21,7 +21,6 @@ import errno
 import json
 import math
 import shutil
-import signal
 import sys
 import tempfile
 import time
@@ -45,7 +44,6 @@ from saltorch.viz import plot_curves, plot_timeline, write_overlay_video
 
 __all__ = [
     "MIN_FREE_BYTES",
-    "Terminated",
     "main",
     "parse_box",
     "run_name",
@@ -58,10 +56,6 @@ __all__ = [
 MIN_FREE_BYTES = 16 * 2**20  # an output location with less free space is refused before the first frame
 # an OSError with one of these while writing the results is the output location's fault, not a bug
 _LOCATION_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM}
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread: the run ends as on Ctrl-C (staging folder removed, lock released)."""
 
 
 def run_name(config: Config, config_file: str | None, clip_name: str) -> str:
@@ -415,25 +409,6 @@ def _summary(folder: Path, metrics: dict) -> str:
     )
 
 
-def _raise_terminated(signum, frame) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up must not be cut short
-    raise Terminated()
-
-
-@contextlib.contextmanager
-def _sigterm_ends_cleanly() -> Iterator[None]:
-    """SIGTERM raises :class:`Terminated` in the main thread for the block (outside the main thread: unchanged)."""
-    try:
-        previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    except ValueError:  # not the main thread
-        previous = None
-    try:
-        yield
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-
-
 @command("no result was written")
 def main(argv: list[str] | None = None) -> int:
     """Exit 0, 2 for bad input (one line), 130 interrupted, 143 terminated (SIGTERM)."""
@@ -463,17 +438,14 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config(args.config, args.overrides)
     options = dict(show_progress=not args.quiet, config_file=args.config, overwrite=args.overwrite,
                    init_box=init_box, save_maps=args.save_maps)
-    with _sigterm_ends_cleanly():
-        try:
-            if args.source is not None:
-                for warning in _source_warnings(config, init_box):
-                    print(f"saltorch: warning: {warning}", file=sys.stderr)
-                folder, metrics = track_stream(config, parse_source(args.source), **options)
-            else:
-                folder, metrics = track_clip(config, **options)
-        except Terminated:
-            print("saltorch: terminated (SIGTERM); no result was written", file=sys.stderr)
-            return 143
+    # SIGTERM reaches here as experiment.Terminated, a KeyboardInterrupt: the staging folder and the lock go as
+    # on Ctrl-C, and run_command ends with exit 143
+    if args.source is not None:
+        for warning in _source_warnings(config, init_box):
+            print(f"saltorch: warning: {warning}", file=sys.stderr)
+        folder, metrics = track_stream(config, parse_source(args.source), **options)
+    else:
+        folder, metrics = track_clip(config, **options)
     print(_summary(folder, metrics) + f" ({time.perf_counter() - started:.1f} s)")
     return 0
 

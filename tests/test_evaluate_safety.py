@@ -165,7 +165,7 @@ def test_sigterm_ends_every_worker_keeps_finished_jobs_and_no_partial(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 143 and "saltorch: terminated; finished jobs are kept" in err, err
+    assert process.returncode == 143 and "saltorch: terminated (SIGTERM); finished jobs are kept" in err, err
     time.sleep(1.0)
     assert not [pid for pid in workers if _running(pid)], "a worker outlived the run"
     finished = sorted(p.stem for p in (out / "helpers.SlowHold").glob("*.json"))
