@@ -76,7 +76,7 @@ from saltorch.errors import SaltorchError
 from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command, report_failures
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import FolderBusy, file_lock, write_text
-from saltorch.protocol import StartBoxRequired
+from saltorch.protocol import BadStartBox, StartBoxRequired, check_clip_start_box
 from saltorch.trackers import (
     SALTORCH,
     TRACKERS,
@@ -114,6 +114,7 @@ __all__ = [
     "run_job_groups",
     "run_jobs",
     "score_job",
+    "skip_lines",
     "start_box",
     "summarise",
     "summary_csv",
@@ -409,9 +410,13 @@ def track(job: Job, clip: Clip) -> tuple[torch.Tensor, list[float], str]:
 
     Raises:
         StartBoxRequired: the clip has no first box and the tracker cannot find the object itself.
+        BadStartBox: the first ground-truth box is one no tracker can start from (zero area, outside the frame,
+            1 px a side: :func:`saltorch.protocol.check_start_box`), naming its file and line.
         BoxTooSmall: the start box's shorter side (working pixels) is under the tracker's ``min_box_side``.
     """
     box = start_box(clip)
+    if box is not None:
+        check_clip_start_box(clip)  # as read from the file, before a tracker is built
     config = job.config if box is not None else _with_init(job.config, "saliency")
     tracker = build_tracker(job.factory, config)
     minimum = getattr(tracker, "min_box_side", None)
@@ -488,7 +493,7 @@ def run_job(job: Job, single_thread: bool = False) -> Row:
         except StartBoxRequired:
             return Row(job.tracker, job.clip, status=SKIPPED,
                        note=f"{job.tracker} cannot start on {job.clip}: no ground-truth box on frame 1, no score possible")
-        except BoxTooSmall as error:
+        except (BoxTooSmall, BadStartBox) as error:
             return Row(job.tracker, job.clip, status=SKIPPED, note=str(error), ran=True)
         job.boxes_path.parent.mkdir(parents=True, exist_ok=True)
         job.record_path.unlink(missing_ok=True)  # an old record must not vouch for the new boxes
@@ -1230,13 +1235,35 @@ def evaluate_from_args(args: argparse.Namespace) -> list[Row]:
 
 
 
+def skip_lines(rows: Sequence[Row]) -> list[str]:
+    """A line per job this run decided not to track (``skipped`` after a look at the clip: a start box under a
+    tracker's ``min_box_side``, or one no tracker can start from), ``skipped <tracker>/<clip>: <why>``; several
+    trackers skipped on one clip for one reason (its start box) get one line, ``skipped <clip> (<trackers>):
+    <why>``.
+
+    >>> rows = [Row("kcf", "a", status=SKIPPED, note="gt.txt line 1: bad", ran=True),
+    ...         Row("mil", "a", status=SKIPPED, note="gt.txt line 1: bad", ran=True),
+    ...         Row("mil", "b", status=SKIPPED, note="too small", ran=True), Row("kcf", "b")]
+    >>> skip_lines(rows)
+    ['skipped a (kcf, mil): gt.txt line 1: bad', 'skipped mil/b: too small']
+    """
+    skipped = [row for row in rows if row.status == SKIPPED and row.ran]
+    lines = []
+    for clip in dict.fromkeys(row.clip for row in skipped):
+        mine = [row for row in skipped if row.clip == clip]
+        if len(mine) > 1 and len({row.note for row in mine}) == 1:
+            lines.append(f"skipped {clip} ({', '.join(row.tracker for row in mine)}): {mine[0].note}")
+        else:
+            lines += [f"skipped {row.tracker}/{clip}: {row.note}" for row in mine]
+    return lines
+
+
 def report(rows: Sequence[Row], out: Path) -> int:
     """Print the per-tracker means and where the results are; the exit code: 1 (with one line naming them)
     when jobs failed, else 0."""
     print(summary_markdown(rows).split("\n\nPer clip")[0])
-    for row in rows:
-        if isinstance(row.note, str) and row.status == SKIPPED and "minimum of" in row.note:
-            print(f"skipped {row.tracker}/{row.clip}: {row.note}")
+    for line in skip_lines(rows):
+        print(line)
     print(f"-> {out}")
     return report_failures(rows)
 

@@ -8,12 +8,15 @@ as a :class:`typing.Protocol`; :func:`track_clip` is the one whole-clip loop, fo
 :class:`~saltorch.tracker.SalientTracker`'s batched run).
 
 A tracker that cannot find the object itself raises :class:`StartBoxRequired` from ``init(frame, None)``.
+Every start box goes through :func:`check_start_box` (the one rule: more than :data:`MIN_START_SIDE` px a side
+inside the frame, in original pixels), which raises :class:`BadStartBox`.
 """
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -22,7 +25,7 @@ import torch
 from saltorch.errors import SaltorchError
 
 __all__ = [
-    "StartBoxRequired", "StepLoop", "TrackResult", "TrackStep", "Tracker", "result_of_steps", "track_clip",
+    "MIN_START_SIDE", "BadStartBox", "check_clip_start_box", "check_start_box", "StartBoxRequired", "StepLoop", "TrackResult", "TrackStep", "Tracker", "result_of_steps", "track_clip",
     "track_frames",
 ]
 
@@ -115,6 +118,85 @@ class StartBoxRequired(SaltorchError):
     """Raised by ``init(frame, box=None)`` of a tracker that cannot find the object itself (it needs a box)."""
 
 
+MIN_START_SIDE = 1.0
+"""A start box's part inside the frame must be wider and higher than this, in original pixels: a box of 1 px
+(or a sliver of one left inside the frame) holds no appearance to follow, and OpenCV's trackers and the
+integral-image box sums degenerate on it."""
+
+
+class BadStartBox(SaltorchError, ValueError):
+    """A start box no tracker can start from: not finite, zero area, outside the frame, or at most
+    :data:`MIN_START_SIDE` px a side inside it (see :func:`check_start_box`)."""
+
+
+def check_start_box(box: torch.Tensor | Sequence[float], frame_size: tuple[int, int], where: str,
+                    scale: tuple[float, float] = (1.0, 1.0)) -> None:
+    """Refuse a start box no tracker can start from, with one line naming ``where`` it came from.
+
+    The rule, in the original frames' pixels: the box ``(x, y, w, h)`` must be finite, have ``w > 0`` and
+    ``h > 0``, overlap the frame, and its part inside the frame must be more than :data:`MIN_START_SIDE`
+    (1) px wide and more than 1 px high. A box that only partly leaves the frame passes when what is left
+    inside is larger than that.
+
+    Args:
+        box: ``(4,)`` ``(x, y, w, h)``, 0-based pixels of the frames of ``frame_size``.
+        frame_size: ``(H, W)`` of those frames.
+        where: what the box came from, named first in the message (``"gt.txt line 1"``, ``"--init-box"``).
+        scale: ``(sx, sy)``, those frames' pixels per original pixel (:attr:`Clip.scale
+            <saltorch.data.base.Clip.scale>`); ``(1, 1)`` when ``box`` is in the original frames' pixels.
+
+    Raises:
+        BadStartBox: ``<where>: the start box x,y,w,h = ... (1-based original pixels) ...`` saying which rule
+            it breaks.
+
+    >>> check_start_box([10.0, 10.0, 20.0, 30.0], (48, 64), "--init-box")  # fine: returns None
+    >>> check_start_box([10.0, 10.0, 1.0, 30.0], (48, 64), "gt.txt line 1")
+    Traceback (most recent call last):
+    ...
+    saltorch.protocol.BadStartBox: gt.txt line 1: the start box x,y,w,h = 11,11,1,30 (1-based original pixels) is 1x30 px inside the 64x48 frame; a start box needs more than 1 px a side
+    """
+    values = [float(v) for v in (box.detach().cpu().double().reshape(-1).tolist()
+                                 if isinstance(box, torch.Tensor) else box)]
+    if len(values) != 4:
+        raise BadStartBox(f"{where}: a start box is 4 numbers x,y,w,h, got {len(values)}")
+    sx, sy = scale
+    x, y, w, h = values[0] / sx, values[1] / sy, values[2] / sx, values[3] / sy  # original pixels
+    height, width = round(frame_size[0] / sy), round(frame_size[1] / sx)
+    text = f"{where}: the start box x,y,w,h = {x + 1:g},{y + 1:g},{w:g},{h:g} (1-based original pixels)"
+    if not all(math.isfinite(v) for v in (x, y, w, h)):
+        raise BadStartBox(f"{text} is not finite (a NaN box marks the target absent: nothing to start from)")
+    if w <= 0 or h <= 0:
+        raise BadStartBox(f"{text} has zero area (w and h must be > 0)")
+    inside_w, inside_h = min(x + w, width) - max(x, 0.0), min(y + h, height) - max(y, 0.0)
+    if inside_w <= 0 or inside_h <= 0:
+        raise BadStartBox(f"{text} lies outside the {width}x{height} frame")
+    if inside_w <= MIN_START_SIDE or inside_h <= MIN_START_SIDE:
+        raise BadStartBox(f"{text} is {inside_w:g}x{inside_h:g} px inside the {width}x{height} frame; a start box "
+                          f"needs more than {MIN_START_SIDE:g} px a side")
+
+
+def check_clip_start_box(clip, box: torch.Tensor | None = None) -> None:
+    """:func:`check_start_box` for a start box on ``clip``'s first frame.
+
+    Args:
+        clip: a :class:`~saltorch.data.base.Clip`.
+        box: ``(4,)`` in the clip's working pixels; None, or a box equal to its first ground-truth box, checks
+            that box as read from the file (original pixels, no float32 round trip), named by its file and line.
+            A clip without a first box (None) passes: nothing to check.
+
+    Raises:
+        BadStartBox: see :func:`check_start_box`.
+    """
+    truth = clip.groundtruth
+    from_file = truth is not None and len(truth) and not torch.isnan(truth[0]).any() and (
+        box is None or torch.equal(torch.as_tensor(box, dtype=truth.dtype).reshape(-1), truth[0]))
+    if from_file:
+        check_start_box(clip.native_groundtruth[0], clip.native_size, clip.groundtruth_line(0))
+    elif box is not None:
+        check_start_box(clip.to_native(torch.as_tensor(box).reshape(-1)), clip.native_size,
+                        f"the start box given for {clip.name}")
+
+
 @runtime_checkable
 class Tracker(Protocol):
     """What the evaluation, the sweeps and the experiments know of a tracker.
@@ -176,7 +258,12 @@ def track_clip(tracker, clip, init_box: torch.Tensor | None = None,
     >>> clip = SyntheticClip("moving_object", seed=0, frames=4)
     >>> track_clip(HoldFirstBox(), clip, clip.groundtruth[0]).boxes.shape
     torch.Size([4, 4])
+
+    Raises:
+        BadStartBox: ``init_box`` is one no tracker can start from (:func:`check_clip_start_box`).
     """
+    if init_box is not None:
+        check_clip_start_box(clip, init_box)
     return track_frames(tracker, clip.frames(), init_box, progress)
 
 

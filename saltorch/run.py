@@ -38,7 +38,7 @@ from saltorch.errors import SaltorchError
 from saltorch.experiment import add_arguments, command
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import FolderBusy, folder_lock, publish_folder
-from saltorch.protocol import TrackResult, result_of_steps
+from saltorch.protocol import TrackResult, check_clip_start_box, check_start_box, result_of_steps
 from saltorch.tracker import SalientTracker
 from saltorch.viz import plot_curves, plot_timeline, write_overlay_video
 
@@ -79,8 +79,9 @@ def run_name(config: Config, config_file: str | None, clip_name: str) -> str:
 
 
 def parse_box(text: str) -> list[float]:
-    """``--init-box``'s ``x,y,w,h``: four numbers, ``w`` and ``h`` positive (1-based pixels of the original
-    frames, as in a ground-truth file).
+    """``--init-box``'s ``x,y,w,h``: four finite numbers (1-based pixels of the original frames, as in a
+    ground-truth file). Whether they make a box to start from is :func:`~saltorch.protocol.check_start_box`'s
+    to say, once the frame is known.
 
     >>> parse_box("11, 21, 30, 40")
     [11.0, 21.0, 30.0, 40.0]
@@ -89,20 +90,19 @@ def parse_box(text: str) -> list[float]:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 4 or not all(math.isfinite(v) for v in values) or values[2] <= 0 or values[3] <= 0:
-        raise SaltorchError(
-            f"--init-box: got {text!r}, allowed: x,y,w,h (1-based pixels of the original frames, w and h > 0)"
-        )
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise SaltorchError(f"--init-box: got {text!r}, allowed: x,y,w,h (1-based pixels of the original frames)")
     return values
 
 
 def _start_box(box: list[float], native_size: tuple[int, int], scale: tuple[float, float]) -> torch.Tensor:
-    """``--init-box`` (1-based original pixels) as the tracker's ``(4,)`` box in 0-based working pixels."""
+    """``--init-box`` (1-based original pixels) as the tracker's ``(4,)`` box in 0-based working pixels.
+
+    Raises:
+        BadStartBox: a box no tracker can start from (:func:`~saltorch.protocol.check_start_box`).
+    """
     x, y, w, h = box
-    height, width = native_size
-    if x - 1 >= width or y - 1 >= height or x - 1 + w <= 0 or y - 1 + h <= 0:
-        text = ",".join(f"{v:g}" for v in box)
-        raise SaltorchError(f"--init-box: got {text}, which is outside the {width}x{height} frame")
+    check_start_box([x - 1, y - 1, w, h], native_size, "--init-box")
     sx, sy = scale
     return torch.tensor([(x - 1) * sx, (y - 1) * sy, w * sx, h * sy], dtype=torch.float32)
 
@@ -321,7 +321,12 @@ def track_clip(
     torch.manual_seed(config.seed)
     clip = load_clip(config.data, seed=config.seed)
     tracker = SalientTracker(config)
-    start = tracker.initial_box(clip) if init_box is None else _start_box(init_box, clip.native_size, clip.scale)
+    if init_box is None:
+        start = tracker.initial_box(clip)
+        if start is not None:  # frame 1's ground truth: refused naming its file and line
+            check_clip_start_box(clip)
+    else:
+        start = _start_box(init_box, clip.native_size, clip.scale)
     with _result_folder(config, run_name(config, config_file, clip.name), overwrite) as (staging, target):
         if save_maps:
             _MapWriter(tracker, staging / "maps", clip.native_size, clip)

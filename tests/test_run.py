@@ -294,8 +294,10 @@ def test_a_live_source_warns_of_the_ground_truth_it_ignores(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("box, message", [("1,2,3", r"--init-box: got '1,2,3', allowed: x,y,w,h"),
-                                          ("10,10,0,5", r"allowed: x,y,w,h .*w and h > 0"),
-                                          ("500,10,5,5", r"--init-box: got 500,10,5,5, which is outside the 128x96 frame")])
+                                          ("10,10,0,5", r"--init-box: the start box x,y,w,h = 10,10,0,5 .* has zero area"),
+                                          ("10,10,5,1", r"--init-box: .* is 5x1 px inside the 128x96 frame"),
+                                          ("500,10,5,5", r"--init-box: the start box x,y,w,h = 500,10,5,5 "
+                                                         r"\(1-based original pixels\) lies outside the 128x96 frame")])
 def test_a_bad_init_box_is_one_line_and_exit_2(tmp_path, capsys, box, message):
     import re
 

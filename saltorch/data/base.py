@@ -13,6 +13,7 @@ what :meth:`Clip.frames` yields or replaced by the last good frame; :attr:`Clip.
 from __future__ import annotations
 
 import abc
+import os
 from collections.abc import Iterator
 
 import cv2
@@ -56,6 +57,7 @@ class Clip(abc.ABC):
     name: str
     native_size: tuple[int, int]
     _native_groundtruth: np.ndarray | None = None
+    groundtruth_file: "os.PathLike | None" = None  # the file the ground truth was read from, for messages
     on_bad_frame: str = "stop"  # one of ON_BAD_FRAME
 
     def __init__(self, max_side: int | None = None) -> None:
@@ -149,6 +151,13 @@ class Clip(abc.ABC):
     @property
     def has_masks(self) -> bool:
         return False
+
+    def groundtruth_line(self, index: int) -> str:
+        """Where frame ``index``'s (0-based) ground-truth box comes from, for messages: ``<file> line <n>``, or
+        ``<clip name> ground truth, frame <n>`` when it was not read from a file (a synthetic clip)."""
+        if self.groundtruth_file is not None:
+            return f"{self.groundtruth_file} line {index + 1}"
+        return f"{self.name} ground truth, frame {index + 1}"
 
     def _to_tensor(self, frame: np.ndarray) -> torch.Tensor:
         height, width = self.frame_size
@@ -255,6 +264,9 @@ class ClipSlice(Clip):
     @property
     def has_masks(self) -> bool:
         return self.parent.has_masks
+
+    def groundtruth_line(self, index: int) -> str:
+        return self.parent.groundtruth_line(self.start + index)
 
     def _read_mask(self, index: int) -> np.ndarray | None:
         return self.parent._read_mask(self.start + index)

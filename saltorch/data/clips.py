@@ -93,6 +93,7 @@ class _ImageListClip(Clip):
         self._native_groundtruth = (
             None if groundtruth is None else _load_groundtruth(groundtruth, len(self), self.native_size)
         )
+        self.groundtruth_file = groundtruth
 
     def __len__(self) -> int:
         return len(self.files)
@@ -274,6 +275,7 @@ class VideoClip(Clip):
         self._native_groundtruth = (
             None if groundtruth is None else _load_groundtruth(Path(groundtruth), num_frames, self.native_size)
         )
+        self.groundtruth_file = None if groundtruth is None else Path(groundtruth)
 
     def __len__(self) -> int:
         return self._num_frames
