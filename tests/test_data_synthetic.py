@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+import zlib
 
 import cv2
 import numpy as np
@@ -12,8 +14,14 @@ import torch
 from saltorch.data.base import Clip
 from saltorch.data.synthetic import (
     ASPECT_RANGE,
+    CROSS_AT,
+    DEFAULT_FRAMES,
     GAP_FRAMES,
+    HIDE_AT,
     ILLUMINATION_LOW,
+    MIN_FRAMES,
+    OCCLUSION_FRAMES,
+    SCENARIO_FRAMES,
     SCENARIOS,
     SyntheticClip,
     illumination_ramp,
@@ -22,6 +30,9 @@ from saltorch.data.synthetic import (
     polygon_coverage,
 )
 from saltorch.errors import ClipError
+from saltorch.metrics import iou
+
+PAPER_SCENARIOS = SCENARIOS[:7]  # those the paper's figures show; issue 12's come after them
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -38,9 +49,21 @@ def clips() -> dict[str, SyntheticClip]:
     return {scenario: SyntheticClip(scenario, seed=0) for scenario in SCENARIOS}
 
 
+class _Batches(dict):
+    """Each scenario's whole clip as one batch, rendered the first time a test asks for it."""
+
+    def __init__(self, clips: dict[str, SyntheticClip]) -> None:
+        super().__init__()
+        self.clips = clips
+
+    def __missing__(self, scenario: str) -> torch.Tensor:
+        self[scenario] = self.clips[scenario].batch()
+        return self[scenario]
+
+
 @pytest.fixture(scope="module")
 def batches(clips: dict[str, SyntheticClip]) -> dict[str, torch.Tensor]:
-    return {scenario: clip.batch() for scenario, clip in clips.items()}
+    return _Batches(clips)
 
 
 def mask_box(mask: torch.Tensor) -> tuple[float, float, float, float] | None:
@@ -62,24 +85,29 @@ def test_is_a_clip_with_the_documented_shapes(clips: dict[str, SyntheticClip], b
     for scenario, clip in clips.items():
         assert isinstance(clip, Clip)
         assert clip.name == f"synthetic-{scenario}-s0"
-        assert len(clip) == 60
+        n = SCENARIO_FRAMES.get(scenario, DEFAULT_FRAMES)
+        assert len(clip) == n and n == (60 if scenario in PAPER_SCENARIOS else 120)
         assert clip.native_size == clip.frame_size == (240, 320)
         assert clip.has_masks
         frames = batches[scenario]
-        assert frames.shape == (60, 3, 240, 320) and frames.dtype == torch.float32
+        assert frames.shape == (n, 3, 240, 320) and frames.dtype == torch.float32
         assert 0.0 <= frames.min() and frames.max() <= 1.0
-        assert clip.groundtruth.shape == (60, 4) and clip.groundtruth.dtype == torch.float32
+        assert clip.groundtruth.shape == (n, 4) and clip.groundtruth.dtype == torch.float32
         k = clip.object_boxes.shape[1]
-        assert clip.object_boxes.shape == (60, k, 4) and clip.object_boxes.dtype == torch.float32
-        assert clip.targets.shape == (60,)
+        assert clip.object_boxes.shape == (n, k, 4) and clip.object_boxes.dtype == torch.float32
+        assert clip.targets.shape == (n,)
         assert clip.mask(0).shape == (1, 240, 320) and clip.mask(0).dtype == torch.bool
 
 
 def test_scenario_tuple_is_complete() -> None:
-    assert set(SCENARIOS) == {
+    # In this order: issue 12's scenarios are appended, so no earlier name moves.
+    assert SCENARIOS == (
         "moving_object", "camera_pan", "illumination_ramp", "partial_occlusion",
         "shape_scale_change", "attention_shift", "multi_object",
-    }
+        "full_occlusion", "leave_and_return", "distractor_crossing",
+    )
+    assert set(SCENARIO_FRAMES) | set(MIN_FRAMES) <= set(SCENARIOS)
+    assert all(SCENARIO_FRAMES.get(s, DEFAULT_FRAMES) >= MIN_FRAMES.get(s, (2, ""))[0] for s in SCENARIOS)
 
 
 # -- determinism and streaming ----------------------------------------------------------------------------------
@@ -337,6 +365,216 @@ def test_multi_object(clips) -> None:
     assert (centers[1:] - centers[:-1]).norm(dim=-1).mean(0).min() > 0.3  # all of them move
 
 
+# -- issue 12: out of sight for 30 frames, and a distractor of the target's colour ----------------------------
+
+
+def out_of_sight(frames: int = 120) -> range:
+    """The frames the target of full_occlusion / leave_and_return is meant to be out of sight."""
+    first = round(HIDE_AT * (frames - 1))
+    return range(first, first + OCCLUSION_FRAMES)
+
+
+def hsv(pixels: torch.Tensor) -> np.ndarray:
+    """``(3, ...)`` RGB in [0, 1] -> ``(N, 3)`` float HSV in [0, 1] (hue in turns)."""
+    rgb = pixels.reshape(3, -1).T.numpy().astype(np.float32)
+    out = cv2.cvtColor(rgb[None], cv2.COLOR_RGB2HSV)[0]
+    return out / np.array([360.0, 1.0, 1.0], np.float32)
+
+
+def hue_gap(a: float, b: float) -> float:
+    d = abs(a - b) % 1.0
+    return min(d, 1.0 - d)
+
+
+def mean_hue(hues: np.ndarray) -> float:
+    angles = 2 * math.pi * hues
+    return (math.atan2(np.sin(angles).mean(), np.cos(angles).mean()) / (2 * math.pi)) % 1.0
+
+
+def centers_of(boxes: torch.Tensor) -> torch.Tensor:
+    return boxes[..., :2] + boxes[..., 2:] / 2
+
+
+def test_full_occlusion_hides_the_whole_target_for_30_frames(clips, batches) -> None:
+    clip, frames = clips["full_occlusion"], batches["full_occlusion"]
+    hidden = out_of_sight()
+    first, last = hidden[0], hidden[-1]
+    assert (first, len(hidden)) == (48, 30)
+    gt = clip.groundtruth
+    absent = torch.isnan(gt).all(1)
+    assert torch.equal(torch.isnan(gt).any(1), absent)  # whole rows
+    assert torch.nonzero(absent).flatten().tolist() == list(hidden)
+    assert torch.equal(torch.isnan(clip.object_boxes[:, 0]).all(1), absent)
+    assert clip.targets[absent].eq(-1).all() and clip.targets[~absent].eq(0).all()
+    assert clip.events == [
+        {"frame": first, "event": "hidden", "object": 0},
+        {"frame": last + 1, "event": "visible", "object": 0},
+    ]
+    # Not one pixel of the target shows: with a still camera and nothing else moving, the hidden frames are all
+    # the same image, and the frames either side differ from it only inside the target's box.
+    for i in hidden:
+        assert torch.equal(frames[i], frames[first]), i
+        assert not clip.mask(i).any() and not clip.visible_mask(i).any()
+    for i in (first - 1, last + 1):
+        ys, xs = torch.nonzero((frames[i] != frames[first]).any(0), as_tuple=True)
+        assert xs.numel() > 0, i
+        x, y, w, h = gt[i].tolist()
+        assert math.floor(x) <= xs.min() and xs.max() < math.ceil(x + w), i
+        assert math.floor(y) <= ys.min() and ys.max() < math.ceil(y + h), i
+        assert clip.visible_mask(i).any() and clip.visible_mask(i).sum() < 0.2 * clip.mask(i).sum()
+    # Constant horizontal velocity: extrapolating the motion before the wall predicts where the target comes out,
+    # on the other side of where it went in.
+    cx = centers_of(gt)[:, 0].double()
+    step = float(cx[-1] - cx[0]) / (len(clip) - 1)
+    assert abs(step) > 1.0
+    shown = ~absent
+    assert torch.allclose(cx[shown], cx[0] + step * torch.nonzero(shown).flatten().double(), atol=1e-3)
+    assert (cx[last + 1] - cx[first - 1]) * step > gt[first - 1, 2]
+    # What covers it is the wall: every pixel of the columns the target spans while hidden is muted.
+    for i in (first, first + 15, last):
+        x = float(cx[0] + step * i - gt[0, 2] / 2)
+        columns = frames[i][:, :, math.floor(x): math.ceil(x + gt[0, 2].item())]
+        assert hsv(columns)[:, 1].max() < 0.35, i
+    # The target itself is saturated, whole in view at the start and the end, and in view for >= 30 frames after.
+    assert hsv(frames[0][:, clip.visible_mask(0)[0]])[:, 1].mean() > 0.6
+    for i in (0, len(clip) - 1):
+        assert torch.equal(clip.visible_mask(i), clip.mask(i)) and clip.mask(i).sum() > 300
+    after = [i for i in range(last + 1, len(clip)) if clip.visible_mask(i).any()]
+    assert after == list(range(last + 1, len(clip))) and len(after) >= 30
+
+
+def test_leave_and_return_is_out_of_the_frame_for_30_frames(clips, batches) -> None:
+    clip, frames = clips["leave_and_return"], batches["leave_and_return"]
+    out = out_of_sight()
+    first, last = out[0], out[-1]
+    gt = clip.groundtruth
+    absent = torch.isnan(gt).all(1)
+    assert torch.nonzero(absent).flatten().tolist() == list(out)
+    assert clip.events == [
+        {"frame": first, "event": "left", "object": 0},
+        {"frame": last + 1, "event": "entered", "object": 0},
+    ]
+    # The target is the only saturated thing in the clip: none of it while out, some of it either side.
+    saturated = torch.tensor([(hsv(frames[i])[:, 1] > 0.5).sum() for i in range(len(clip))])
+    assert saturated[absent].eq(0).all() and saturated[~absent].gt(0).all()
+    assert not any(clip.mask(i).any() for i in out)
+    # It leaves and comes back through the same border, near where it left.
+    def borders(box: torch.Tensor) -> set[str]:
+        x, y, w, h = box.tolist()
+        return {name for name, touching in
+                (("left", x < 0.01), ("top", y < 0.01), ("right", x + w > 319.99), ("bottom", y + h > 239.99))
+                if touching}
+    assert len(borders(gt[first - 1])) == 1 and borders(gt[first - 1]) == borders(gt[last + 1])
+    side = borders(gt[first - 1]).pop()
+    across = 0 if side in ("top", "bottom") else 1
+    length = 320 if across == 0 else 240
+    assert abs(centers_of(gt[last + 1])[across] - centers_of(gt[first - 1])[across]) < 0.15 * length
+    # Whole in view at the start and the end, in view from its return on (>= 30 frames).
+    assert not absent[last + 1:].any() and len(clip) - (last + 1) >= 30
+    for i in (0, len(clip) - 1):
+        x, y, w, h = gt[i].tolist()
+        assert x > 0 and y > 0 and x + w < 320 and y + h < 240
+
+
+def test_distractor_crossing(clips, batches) -> None:
+    clip, frames = clips["distractor_crossing"], batches["distractor_crossing"]
+    boxes = clip.object_boxes
+    n = len(clip)
+    assert boxes.shape == (n, 2, 4) and not torch.isnan(boxes).any()
+    assert torch.equal(clip.groundtruth, boxes[:, 0]) and clip.targets.eq(0).all()
+    # The boxes overlap for a few frames around the crossing, one stretch, and nowhere else.
+    overlapping = torch.nonzero(iou(boxes[:, 0], boxes[:, 1]) > 0).flatten().tolist()
+    assert 3 <= len(overlapping) <= 30
+    assert overlapping == list(range(overlapping[0], overlapping[-1] + 1))
+    assert overlapping[0] <= round(CROSS_AT * (n - 1)) <= overlapping[-1]
+    assert clip.events == [
+        {"frame": overlapping[0], "event": "overlap", "object": 1},
+        {"frame": overlapping[-1] + 1, "event": "apart", "object": 1},
+    ]
+    # Far apart at the start and at the end, having swapped sides: opposite, constant velocities.
+    centers = centers_of(boxes).double()  # (T, 2 objects, 2)
+    for i in (0, n - 1):
+        assert (centers[i, 0] - centers[i, 1]).norm() > 0.5 * 320, i
+    velocity = centers[1:] - centers[:-1]
+    assert torch.allclose(velocity, velocity[0].expand_as(velocity), atol=1e-3)
+    assert velocity[0, 0, 0] * velocity[0, 1, 0] < 0 and velocity[0, :, 0].abs().min() > 1.0
+    # Told apart by size: the target's box has well over the distractor's area in every frame.
+    area = boxes[..., 2] * boxes[..., 3]
+    assert (area[:, 0] > 1.8 * area[:, 1]).all()
+    # Of the same colour: the saturated pixels of each box have the same hue, saturation and brightness.
+    for i in (0, n - 1):
+        stats = []
+        for box in boxes[i]:
+            x, y, w, h = box.tolist()
+            pixels = hsv(frames[i][:, math.floor(y): math.ceil(y + h), math.floor(x): math.ceil(x + w)])
+            pixels = pixels[pixels[:, 1] > 0.5]
+            assert len(pixels) > 100
+            stats.append((mean_hue(pixels[:, 0]), pixels[:, 1].mean(), pixels[:, 2].mean()))
+        (hue_t, s_t, v_t), (hue_d, s_d, v_d) = stats
+        assert hue_gap(hue_t, hue_d) < 0.01 and abs(s_t - s_d) < 0.03 and abs(v_t - v_d) < 0.05, (i, stats)
+    # The distractor passes behind the target, a part of it showing: saturated pixels beyond the target's rim.
+    middle = round(CROSS_AT * (n - 1))
+    rim = torch.nn.functional.max_pool2d(clip.mask(middle).float()[None], 5, stride=1, padding=2)[0, 0] > 0
+    beyond = torch.from_numpy(hsv(frames[middle])[:, 1] > 0.5).reshape(240, 320) & ~rim
+    assert beyond.sum() > 20
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS[7:])
+def test_issue_12_scenarios_are_deterministic_and_streamed(scenario: str, clips, batches) -> None:
+    again = SyntheticClip(scenario, seed=0)
+    for i in (119, 0, 48, 77, 60):  # any order
+        assert torch.equal(again.frame(i), batches[scenario][i]), i
+    assert same_boxes(again.groundtruth, clips[scenario].groundtruth)
+    assert same_boxes(again.object_boxes, clips[scenario].object_boxes)
+    assert again.events == clips[scenario].events
+    other = SyntheticClip(scenario, seed=5)
+    assert torch.equal(other.frame(48), SyntheticClip(scenario, seed=5).frame(48))
+
+
+@pytest.mark.parametrize("scenario", ["full_occlusion", "leave_and_return"])
+@pytest.mark.parametrize("seed, frames, size", [(1, 100, (240, 320)), (2, 150, (240, 320)), (3, 120, (120, 160))])
+def test_out_of_sight_for_30_frames_on_other_seeds_and_sizes(scenario: str, seed: int, frames: int, size) -> None:
+    clip = SyntheticClip(scenario, seed=seed, frames=frames, size=size)
+    out = out_of_sight(frames)
+    names = ("hidden", "visible") if scenario == "full_occlusion" else ("left", "entered")
+    assert [(e["frame"], e["event"]) for e in clip.events] == [(out[0], names[0]), (out[-1] + 1, names[1])]
+    absent = torch.isnan(clip.groundtruth).all(1)
+    assert torch.nonzero(absent).flatten().tolist() == list(out)
+    assert frames - (out[-1] + 1) >= 30
+    if scenario == "full_occlusion":
+        inside = clip.frame(out[0])
+        assert torch.equal(clip.frame(out[-1]), inside)
+        assert not torch.equal(clip.frame(out[0] - 1), inside) and not torch.equal(clip.frame(out[-1] + 1), inside)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_distractor_crossing_on_other_seeds(seed: int) -> None:
+    clip = SyntheticClip("distractor_crossing", seed=seed, frames=80)
+    boxes = clip.object_boxes
+    assert [e["event"] for e in clip.events] == ["overlap", "apart"]
+    assert 3 <= clip.events[1]["frame"] - clip.events[0]["frame"] <= 30
+    for i in (0, 79):
+        assert (centers_of(boxes[i, 0]) - centers_of(boxes[i, 1])).norm() > 0.4 * 320
+
+
+def test_paper_scenarios_are_unchanged(batches, clips) -> None:
+    """Digests of the paper's scenarios (seed 0, 60 frames) as rendered before issue 12's were added: the new
+    scenarios draw nothing from the old ones' random streams and leave their frames, boxes and events as they
+    were (tests/test_pinned_tracks.py pins the tracks on some of them). Rendering is meant to change: update."""
+    expected = {
+        "moving_object": 0x9126347E, "camera_pan": 0x541A0F12, "illumination_ramp": 0x3E55F59A,
+        "partial_occlusion": 0x588ED823, "shape_scale_change": 0x94E0F2DA, "attention_shift": 0xC44F1A11,
+        "multi_object": 0xB04DF0CB,
+    }
+    for scenario in PAPER_SCENARIOS:
+        clip = clips[scenario]
+        crc = zlib.crc32(batches[scenario].numpy().data)  # a checksum, not a cryptographic hash: 10x faster
+        for tensor in (clip.groundtruth, clip.object_boxes, clip.targets):
+            crc = zlib.crc32(np.ascontiguousarray(tensor.numpy()).data, crc)
+        crc = zlib.crc32(json.dumps(clip.events).encode(), crc)
+        assert crc == expected[scenario], (scenario, hex(crc))
+
+
 # -- resizing and arguments -------------------------------------------------------------------------------------
 
 
@@ -370,11 +608,22 @@ def test_other_sizes() -> None:
         {"max_side": 8},
         {"noise": -1.0},
         {"scenario": "attention_shift", "frames": 10},
+        {"scenario": "full_occlusion", "frames": 99},
+        {"scenario": "leave_and_return", "frames": 60},
+        {"scenario": "distractor_crossing", "frames": 39},
+        {"scenario": "full_occlusion", "frames": None, "seed": -1},
     ],
 )
 def test_bad_arguments_raise_clip_error(kwargs: dict) -> None:
     with pytest.raises(ClipError):
         SyntheticClip(**kwargs)
+
+
+def test_too_short_a_clip_says_how_long_it_must_be() -> None:
+    with pytest.raises(ClipError, match=r"full_occlusion needs at least 100 frames .*got 60"):
+        SyntheticClip("full_occlusion", frames=60)
+    assert len(SyntheticClip("full_occlusion", frames=100)) == 100
+    assert len(SyntheticClip("moving_object")) == DEFAULT_FRAMES == 60
 
 
 def test_unknown_scenario_lists_the_allowed_names() -> None:

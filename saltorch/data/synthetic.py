@@ -1,8 +1,11 @@
 """Procedurally rendered, seeded clips with exact ground truth: the built-in default clip and the test data.
 
 A :class:`SyntheticClip` draws one or more compact, saturated objects over a cluttered but muted background,
-in one of the :data:`SCENARIOS` the paper's figures show (still camera, camera pan, an illumination ramp, a
-partial occlusion, a shape and scale change, an attention shift, several objects). Everything random is drawn
+in one of the :data:`SCENARIOS`: those the paper's figures show (still camera, camera pan, an illumination ramp,
+a partial occlusion, a shape and scale change, an attention shift, several objects), then three of issue 12's
+re-acquisition and distractor cases (a target hidden behind a wall for :data:`OCCLUSION_FRAMES` frames, one that
+leaves the frame for as long and comes back, and a distractor of the target's own colour crossing it), which need
+longer clips (:data:`SCENARIO_FRAMES`, :data:`MIN_FRAMES`). Everything random is drawn
 from ``numpy.random`` streams seeded by ``seed`` at construction: the per-frame parameters (object centres,
 semi-axes, angles, camera offsets, illumination gains, occluder position) are small ``(T,)`` arrays, and frame
 ``i`` is rendered from row ``i`` of them alone, so frames stream in any order and a long clip is never held.
@@ -19,6 +22,9 @@ Example:
     (torch.Size([60, 3, 240, 320]), torch.Size([60, 4]), torch.Size([60, 2, 4]))
     >>> [e["event"] for e in clip.events]
     ['left', 'entered']
+    >>> hidden = SyntheticClip("full_occlusion", seed=1)  # 120 frames: the scenario's default length
+    >>> [(e["frame"], e["event"]) for e in hidden.events]
+    [(48, 'hidden'), (78, 'visible')]
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from __future__ import annotations
 import colorsys
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -37,17 +43,24 @@ from saltorch.errors import ClipError
 
 __all__ = [
     "ASPECT_RANGE",
+    "CROSS_AT",
+    "CROSSING_OFFSET",
+    "DEFAULT_FRAMES",
     "EXIT_SPEED",
     "GAP_FRAMES",
+    "HIDE_AT",
     "ILLUMINATION_LOW",
     "LEAVE_AT",
     "MAX_SPEED",
+    "MIN_FRAMES",
     "OCCLUDER_WIDTH",
+    "OCCLUSION_FRAMES",
     "OUTLINE_POINTS",
     "PAN_SPEED",
     "REFERENCE_SIDE",
     "SCALE_RANGE",
     "SCENARIOS",
+    "SCENARIO_FRAMES",
     "SUPERSAMPLE",
     "Occluder",
     "Palette",
@@ -76,8 +89,26 @@ SCENARIOS: tuple[str, ...] = (
     "shape_scale_change",
     "attention_shift",
     "multi_object",
+    "full_occlusion",
+    "leave_and_return",
+    "distractor_crossing",
 )
-"""The scenario names :class:`SyntheticClip` accepts."""
+"""The scenario names :class:`SyntheticClip` accepts (new ones are appended: a name's index never changes)."""
+
+DEFAULT_FRAMES = 60
+"""Frames of a clip whose scenario is not in :data:`SCENARIO_FRAMES`."""
+
+SCENARIO_FRAMES: dict[str, int] = {"full_occlusion": 120, "leave_and_return": 120, "distractor_crossing": 120}
+"""Default clip length of issue 12's scenarios, longer than :data:`DEFAULT_FRAMES`: room for 48 frames in view,
+:data:`OCCLUSION_FRAMES` out of sight and 42 back in view (or for a slow crossing between two far-apart starts)."""
+
+MIN_FRAMES: dict[str, tuple[int, str]] = {
+    "attention_shift": (20, "A leaves, B enters"),
+    "full_occlusion": (100, "40 % of the clip, 30 frames hidden, 30 frames visible again"),
+    "leave_and_return": (100, "40 % of the clip, 30 frames outside, 30 frames back in view"),
+    "distractor_crossing": (40, "the two far apart, crossing, far apart again"),
+}
+"""Shortest clip, and why, of the scenarios that need more than 2 frames."""
 
 OUTLINE_POINTS = 128
 """Vertices of an object's outline polygon (a 50 px radius deviates from the true curve by < 0.02 px)."""
@@ -114,6 +145,20 @@ GAP_FRAMES = 3
 
 OCCLUDER_WIDTH = 0.42
 """Occluder bar width over the object's box width: a centred bar then hides about half of an ellipse."""
+
+OCCLUSION_FRAMES = 30
+"""Frames the target of ``full_occlusion`` is fully hidden, and that of ``leave_and_return`` fully outside the frame
+(issue 12: out of sight for 30 frames, then re-acquired)."""
+
+HIDE_AT = 0.4
+"""Fraction of the clip at which the target of ``full_occlusion`` / ``leave_and_return`` is first out of sight."""
+
+CROSS_AT = 0.5
+"""Fraction of the clip at which the target and the distractor of ``distractor_crossing`` are at the same x."""
+
+CROSSING_OFFSET = 0.4
+"""Vertical distance of the two centres of ``distractor_crossing`` as they pass, over the target's box height:
+the boxes then overlap (the distractor is 0.6 times the target's size) and the distractor shows above or below."""
 
 _NOISE_STREAM = 0x5A17
 """Tag of the per-frame sensor-noise random streams, so they never collide with the construction streams."""
@@ -488,7 +533,8 @@ def illumination_ramp(frames: int, low: float = ILLUMINATION_LOW) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Occluder:
-    """A vertical bar in front of everything: a pole in background colours.
+    """A vertical bar in front of everything: a pole (``partial_occlusion``) or a wall (``full_occlusion``) in
+    background colours.
 
     Attributes:
         left: ``(T,)`` x of its left edge in pixels.
@@ -505,6 +551,21 @@ class Occluder:
         columns = np.arange(frame_width, dtype=np.float64)
         left, right = self.left[index], self.left[index] + self.width
         return np.clip(np.minimum(columns + 1.0, right) - np.maximum(columns, left), 0.0, 1.0).astype(np.float32)
+
+    def hides(self, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+        """Whether the bar paints over every pixel a shape spanning ``[low, high]`` in x draws, frame by frame.
+
+        Exact for the rendering: such a shape draws only into columns ``floor(low) .. ceil(high) - 1`` (its
+        window), and a column inside ``[left, left + width]`` has coverage exactly 1, so it is painted over whole
+        and the shape changes no pixel of the frame. (The bar spans the frame's full height.)
+
+        Args:
+            low, high: ``(T,)`` the shape's smallest and largest x in each frame, pixels.
+
+        Returns:
+            ``(T,)`` bool.
+        """
+        return (self.left <= np.floor(low)) & (np.ceil(high) <= self.left + self.width)
 
     def paint(self, image: np.ndarray, index: int) -> None:
         """Composite the bar over ``image`` (``(H, W, 3)`` float32, in place), with a round shading across it."""
@@ -529,7 +590,10 @@ class SyntheticClip(Clip):
         scenario: one of :data:`SCENARIOS`.
         seed: non-negative integer; the same ``(scenario, seed, size, frames)`` gives bit-identical frames and
             boxes, a different seed a different background, colours and trajectories.
-        frames: number of frames ``T`` (at least 2; ``attention_shift`` needs at least 20).
+        frames: number of frames ``T``; ``None`` (the default) is the scenario's length in
+            :data:`SCENARIO_FRAMES`, else :data:`DEFAULT_FRAMES` (60). At least 2, and at least the scenario's
+            :data:`MIN_FRAMES` (``attention_shift`` 20, ``full_occlusion`` and ``leave_and_return`` 100,
+            ``distractor_crossing`` 40).
         size: native ``(H, W)``, each at least 32.
         max_side: cap on the long side of the yielded frames (see :class:`~saltorch.data.base.Clip`).
         noise: standard deviation of per-frame Gaussian sensor noise, in 0..255 units (0: none). Each frame's
@@ -537,11 +601,16 @@ class SyntheticClip(Clip):
 
     Attributes:
         scenario, seed: as given.
-        events: ``[{"frame": i, "event": "left" | "entered", "object": k}, ...]`` sorted by frame: ``left`` at
-            the first frame object ``k`` is fully outside, ``entered`` at the first frame it is partly inside.
+        events: ``[{"frame": i, "event": name, "object": k}, ...]`` sorted by frame: ``left`` at the first frame
+            object ``k`` is fully outside, ``entered`` at the first frame it is partly inside again; ``hidden`` at
+            the first frame the occluder covers every pixel of it, ``visible`` at the first frame a part of it
+            shows again; for ``distractor_crossing``, ``overlap`` at the first frame the distractor's box
+            (``k = 1``) overlaps the target's and ``apart`` at the first frame after that it no longer does.
 
     Frames are ``(3, H, W)`` float32 RGB in [0, 1] (see the base class); ``groundtruth`` is ``(T, 4)``, the box
-    of the object the tracker should attend (``targets``), NaN where none is in view.
+    of the object the tracker should attend (``targets``), NaN where none is in view: outside the frame, or
+    hidden whole behind the occluder (the OTB convention for an absent target: the scores skip such frames, see
+    :mod:`saltorch.metrics`). A partly occluded object keeps its full box.
 
     Raises:
         ClipError: an unknown scenario or an invalid argument.
@@ -551,7 +620,7 @@ class SyntheticClip(Clip):
         self,
         scenario: str = "moving_object",
         seed: int = 0,
-        frames: int = 60,
+        frames: int | None = None,
         size: tuple[int, int] = (240, 320),
         max_side: int | None = None,
         *,
@@ -562,10 +631,13 @@ class SyntheticClip(Clip):
             raise ClipError(f"unknown synthetic scenario {scenario!r}; allowed: {', '.join(SCENARIOS)}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ClipError(f"seed must be a non-negative integer, got {seed!r}")
+        if frames is None:
+            frames = SCENARIO_FRAMES.get(scenario, DEFAULT_FRAMES)
         if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 2:
             raise ClipError(f"frames must be an integer of at least 2, got {frames!r}")
-        if scenario == "attention_shift" and frames < 20:
-            raise ClipError(f"attention_shift needs at least 20 frames (A leaves, B enters), got {frames}")
+        least, why = MIN_FRAMES.get(scenario, (2, ""))
+        if frames < least:
+            raise ClipError(f"{scenario} needs at least {least} frames ({why}), got {frames}")
         if (
             not isinstance(size, Sequence)
             or len(size) != 2
@@ -809,12 +881,147 @@ class SyntheticClip(Clip):
             objects.append(self._make_object(rng, shape, hue, center_x, center_y))
         self._objects = objects
 
+    def _rigid_offsets(self, shape: dict) -> np.ndarray:
+        """``(P, 2)`` outline offsets from the centre of a rigid shape (the same in every frame)."""
+        return object_outline(shape["semi_a"][:1], shape["semi_b"][:1], shape["exponent"][:1], shape["angle"][:1],
+                              shape["wobble_amplitude"], shape["wobble_lobes"], shape["wobble_phase"])[0]
+
+    def _build_full_occlusion(self, rng: np.random.Generator) -> None:
+        """One object crossing the frame at a steady speed, hidden whole behind a still wall for 30 frames.
+
+        The object moves left to right or right to left at constant horizontal speed (and wanders slowly up and
+        down), so that its motion before the wall predicts where it comes out: re-acquisition is the test, not a
+        guess. The wall is a static, full-height bar in the background's muted colours (the partial occlusion's
+        pole, widened), its edges on whole pixels, and as wide as the object's box plus the 30 frames of travel:
+        the object is behind it in every pixel from frame ``round(HIDE_AT * (T - 1))`` for exactly
+        :data:`OCCLUSION_FRAMES` frames (its trailing edge half a step inside the wall in the first of them, its
+        leading edge half a step out of it in the first frame after), so those frames are identical images.
+        Around them the object slides in and out partly covered, keeping its full box.
+        """
+        height, width = self.native_size
+        frames = self._length
+        (hue,) = self._object_hues(rng, 1)
+        shape = self._random_shape(rng, rng.uniform(0.15, 0.18) * self._short_side, rigid=True)
+        offsets = self._rigid_offsets(shape)
+        low, high = float(offsets[:, 0].min()), float(offsets[:, 0].max())
+        box_width = high - low
+        room = circumradius(shape, frames) + 0.03 * self._short_side
+        hide = round(HIDE_AT * (frames - 1))
+
+        # Across the free width over the clip; the wall a whole number of pixels, the speed fitted to it so that
+        # the object travels the wall's width less its own in exactly OCCLUSION_FRAMES steps.
+        nominal = min(MAX_SPEED * self._unit / 2.0, (width - 2.0 * room) / (frames - 1))
+        wall = math.ceil(box_width + OCCLUSION_FRAMES * nominal)
+        speed = (wall - box_width) / OCCLUSION_FRAMES
+        direction = 1.0 if rng.random() < 0.5 else -1.0
+        center_x = width / 2.0 + direction * speed * (np.arange(frames, dtype=np.float64) - (frames - 1) / 2.0)
+        if direction > 0:  # the trailing (left) edge half a step inside the wall's left edge at `hide`
+            left = round(center_x[hide] + low - speed / 2.0)
+            center_x += left + speed / 2.0 - (center_x[hide] + low)
+        else:  # the trailing (right) edge half a step inside the wall's right edge
+            right = round(center_x[hide] + high + speed / 2.0)
+            center_x += right - speed / 2.0 - (center_x[hide] + high)
+            left = right - wall
+        center_y = sinusoid_path(rng, frames, height / 2.0, 0.6 * (height / 2.0 - room), MAX_SPEED * self._unit / 4.0)
+        self._objects = [self._make_object(rng, shape, hue, center_x, center_y)]
+
+        grain = smooth_noise(rng, height, 1, 0.05 * self._short_side)[:, 0]
+        base = 0.8 * (self._palette.first + self._palette.second) / 2.0
+        row_colors = np.clip(base[None, :] * (1.0 + 0.08 * grain[:, None]), 0.0, 1.0).astype(np.float32)
+        self._occluder = Occluder(left=np.full(frames, float(left)), width=float(wall), row_colors=row_colors)
+
+    def _build_leave_and_return(self, rng: np.random.Generator) -> None:
+        """One object that leaves through a side, stays out for 30 frames and comes back in through the same side.
+
+        Along the axis it leaves by, the depth of its near edge past the border is a Gaussian bump
+        ``e(t) = -rest + H exp(-(t - m)^2 / (2 s^2))``: at rest inside the frame, out and back in one smooth
+        excursion (like a ball thrown out that falls back). ``H`` and ``s`` are solved so that ``e >= 0`` (fully
+        outside) for exactly :data:`OCCLUSION_FRAMES` frames from ``round(HIDE_AT * (T - 1))`` and the edge
+        crosses the border at :data:`EXIT_SPEED`; across that axis it wanders slowly, so it re-enters near where
+        it left.
+        """
+        height, width = self.native_size
+        frames = self._length
+        (hue,) = self._object_hues(rng, 1)
+        shape = self._random_shape(rng, rng.uniform(0.16, 0.2) * self._short_side, rigid=True)
+        offsets = self._rigid_offsets(shape)
+        side = ("left", "right", "top", "bottom")[int(rng.integers(4))]
+        axis, length = (0, width) if side in ("left", "right") else (1, height)
+        gone = round(HIDE_AT * (frames - 1))
+        middle = gone + (OCCLUSION_FRAMES - 1) / 2.0
+        half = OCCLUSION_FRAMES / 2.0  # e(middle +- half) = 0: frames strictly within are outside
+        rest = rng.uniform(0.35, 0.45) * length
+        speed = EXIT_SPEED * self._unit
+        sigma2 = rest * half / speed  # |e'| at the border = rest * half / s^2
+        bump = rest * math.exp(half**2 / (2.0 * sigma2))
+        t = np.arange(frames, dtype=np.float64)
+        depth = -rest + bump * np.exp(-((t - middle) ** 2) / (2.0 * sigma2))
+        if side in ("right", "bottom"):  # the near edge is the smallest offset; outside when centre + it >= length
+            along = length - float(offsets[:, axis].min()) + depth
+        else:  # the near edge is the largest offset; outside when centre + it <= 0
+            along = -float(offsets[:, axis].max()) - depth
+        across_length = height if axis == 0 else width
+        room = float(np.abs(offsets[:, 1 - axis]).max()) + 0.03 * self._short_side
+        across = sinusoid_path(rng, frames, across_length / 2.0, across_length / 2.0 - room,
+                               MAX_SPEED * self._unit / 6.0)
+        center_x, center_y = (along, across) if axis == 0 else (across, along)
+        self._objects = [self._make_object(rng, shape, hue, center_x, center_y)]
+
+    def _build_distractor_crossing(self, rng: np.random.Generator) -> None:
+        """The target and a distractor of its exact colour and shading, on straight paths that cross mid-clip.
+
+        Object 0 (the target) is round and larger; object 1 (the distractor) is a rounded box about 0.6 times its
+        size, with the same RGB colour, shading and light direction, so nothing in the colour tells them apart.
+        They move at constant velocity in opposite horizontal directions from the two sides of the frame (so
+        they start and end far apart), on lines of different slopes that put both centres at the frame's middle
+        x at ``CROSS_AT * (T - 1)``, :data:`CROSSING_OFFSET` box heights apart vertically: their boxes overlap for
+        about 20 frames of a 120-frame clip (the two approach at about 4 px per frame). The distractor passes *behind* the target (object 0 is drawn last, as in every scenario, so
+        the target's box stays its visible extent), its top or bottom showing. What tells the target apart
+        after the crossing is its motion (direction and continuity) and its size and shape.
+        """
+        height, width = self.native_size
+        frames = self._length
+        (hue,) = self._object_hues(rng, 1)
+        target_shape = self._random_shape(rng, rng.uniform(0.19, 0.22) * self._short_side, rigid=True)
+        target_shape["exponent"][:] = rng.uniform(2.0, 2.5)  # round
+        distractor_shape = self._random_shape(rng, rng.uniform(0.11, 0.13) * self._short_side, rigid=True)
+        distractor_shape["exponent"][:] = rng.uniform(4.0, 5.0)  # boxy
+
+        crossing = CROSS_AT * (frames - 1)
+        reach = max(crossing, frames - 1 - crossing)  # frames from the crossing to the farther end of the clip
+        t = np.arange(frames, dtype=np.float64) - crossing
+        direction = 1.0 if rng.random() < 0.5 else -1.0
+        target_height = float(np.ptp(self._rigid_offsets(target_shape)[:, 1]))
+        offset = CROSSING_OFFSET * target_height * (1.0 if rng.random() < 0.5 else -1.0)
+        slope = rng.uniform(0.1, 0.3) * (1.0 if rng.random() < 0.5 else -1.0)
+        slopes = (slope, -slope * rng.uniform(0.5, 1.0))  # of opposite signs: the two lines cross
+
+        def path(shape: dict, sign: float, slope: float, shift: float, pace: float) -> tuple[np.ndarray, np.ndarray]:
+            room = circumradius(shape, frames) + 0.03 * self._short_side
+            speed = pace * min(0.6 * MAX_SPEED * self._unit, (width / 2.0 - room) / max(reach, 1.0))
+            center_x = width / 2.0 + sign * speed * t
+            return center_x, height / 2.0 + shift + slope * (center_x - width / 2.0)
+
+        target_x, target_y = path(target_shape, direction, slopes[0], offset / 2.0, 1.0)
+        target = self._make_object(rng, target_shape, hue, target_x, target_y)
+        pace = rng.uniform(0.85, 1.0)  # the distractor a little slower
+        distractor_x, distractor_y = path(distractor_shape, -direction, slopes[1], -offset / 2.0, pace)
+        distractor = replace(target, center_x=distractor_x, center_y=distractor_y, **distractor_shape)
+        self._objects = [target, distractor]
+
     def _finish_annotations(self) -> None:
         """Per-object boxes from the outlines, the target of each frame, its ground truth, and the events."""
         height, width = self.native_size
         frames = self._length
-        boxes = np.stack([outline_boxes(_outlines(o, slice(None)), height, width) for o in self._objects], 1)
-        visible = ~np.isnan(boxes[..., 0])  # (T, K)
+        outlines = [_outlines(o, slice(None)) for o in self._objects]
+        boxes = np.stack([outline_boxes(outline, height, width) for outline in outlines], 1)
+        in_view = ~np.isnan(boxes[..., 0])  # (T, K): some of the outline inside the frame
+        hidden = np.zeros_like(in_view)  # (T, K): inside the frame, but painted over whole by the occluder
+        if self._occluder is not None:
+            for k, outline in enumerate(outlines):
+                hidden[:, k] = in_view[:, k] & self._occluder.hides(outline[..., 0].min(1), outline[..., 0].max(1))
+        boxes[hidden] = np.nan  # out of sight: absent, like an object outside the frame
+        visible = in_view & ~hidden
 
         targets = np.zeros(frames, np.int64)
         if self.scenario == "attention_shift":
@@ -832,9 +1039,16 @@ class SyntheticClip(Clip):
         for k in range(len(self._objects)):
             for i in range(1, frames):
                 if visible[i - 1, k] and not visible[i, k]:
-                    events.append({"frame": i, "event": "left", "object": k})
+                    events.append({"frame": i, "event": "hidden" if hidden[i, k] else "left", "object": k})
                 elif visible[i, k] and not visible[i - 1, k]:
-                    events.append({"frame": i, "event": "entered", "object": k})
+                    events.append({"frame": i, "event": "visible" if hidden[i - 1, k] else "entered", "object": k})
+        if self.scenario == "distractor_crossing":
+            (x0, y0, w0, h0), (x1, y1, w1, h1) = boxes[:, 0].T, boxes[:, 1].T
+            overlap = (np.minimum(x0 + w0, x1 + w1) > np.maximum(x0, x1)) & (
+                np.minimum(y0 + h0, y1 + h1) > np.maximum(y0, y1))
+            for i in range(1, frames):
+                if overlap[i] != overlap[i - 1]:
+                    events.append({"frame": i, "event": "overlap" if overlap[i] else "apart", "object": 1})
         self.events: list[dict] = sorted(events, key=lambda e: (e["frame"], e["object"]))
         self._object_boxes = boxes
         self._targets = targets
