@@ -113,6 +113,7 @@ likelihood:                      # particle weights, eqs. 3 and 12-16 (a gain of
   displacement_scale: box        # box (the move in box sizes) | pixels
   reference: last                # eq. 14's colour reference: last (the paper) | first | running
   reference_rate: 0.05           # running: blended with each estimate's at this rate
+  template_gain: 0.0             # beyond the paper: + gain x the template's response at the particle (0: off)
 
 tracker:
   init: saliency                 # saliency (the CRF detection on frame 1) | groundtruth (its true box)
@@ -139,6 +140,20 @@ attention:                       # attention shifting (section 7): is the held o
   cut_ratio: 4.0                 # a scene cut (all objects re-detected): the frame difference over this x its
   cut_min: 0.1                   # recent median and over this (0: never)
   suppress_enlarge: 1.2          # several objects: the held boxes, grown by this, are zeroed in the others' maps
+  confidence: saliency           # beyond the paper: saliency (the checks above) | template (its PSR)
+  search_frames: 150             # template: a lost target is searched for as itself this long, then shifted
+
+template:                        # beyond the paper: the object's correlation filter (Staple's defaults), built
+  cell: 4                        # when likelihood.template_gain > 0, scales > 1 or attention.confidence: template
+  padding: 1.0                   # the window: the box grown by this x its mean side
+  area_side: 150                 # the window resampled to this side^2 px
+  sigma: 0.0625                  # the label's sigma over the target's side (1/16)
+  regularization: 0.001          # lambda
+  update: 0.01                   # learning rate from confident frames
+  scales: 1                      # sizes searched per frame (1: no scale step)
+  scale_step: 1.02               # DSST's
+  lost_psr: 7.0                  # MOSSE's: under it, no model learns, and the object is lost after patience frames
+  found_psr: 10.0                # a lost target is found again at this PSR
 
 output:
   dir: results

@@ -21,15 +21,16 @@ import math
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 
 from saltorch.config import Config
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.filter import clamp_boxes
 from saltorch.metrics import iou
 from saltorch.target import TargetColorModel
+from saltorch.template import CorrelationTemplate, TemplateResponse
 
 __all__ = [
     "ESTABLISHING",
@@ -46,12 +47,15 @@ __all__ = [
     "ShiftPolicy",
     "SpreadParticles",
     "attention_check",
+    "confidence_check",
     "fraction_inside",
     "pop_out",
+    "strongest_places",
     "suppress_boxes",
 ]
 
 LEFT_FRAME, SALIENCY_DROPPED, WEIGHTS_COLLAPSED = "left_frame", "saliency_dropped", "weights_collapsed"
+LOW_CONFIDENCE = "low_confidence"
 SCENE_CUT = "scene_cut"
 ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING = "establishing", "following", "shifting", "searching"
 PHASES = (ESTABLISHING, FOLLOWING, SHIFTING, SEARCHING)
@@ -131,27 +135,76 @@ def attention_check(
     return (WEIGHTS_COLLAPSED if best < floor else SALIENCY_DROPPED), 0
 
 
+def confidence_check(confident: bool, inside: float, low_frames: int, settings) -> tuple[str | None, int]:
+    """Is the held object still there, by its template's confidence (``attention.confidence: template``)?
+    Lost when its box leaves the frame (under ``min_inside`` inside) or after ``patience`` frames in a row
+    under ``template.lost_psr``: ``(reason or None, low_frames)`` as :func:`attention_check`."""
+    if inside < settings.min_inside:
+        return LEFT_FRAME, 0
+    low_frames = 0 if confident else low_frames + 1
+    if low_frames < settings.patience:
+        return None, low_frames
+    return LOW_CONFIDENCE, 0
+
+
+def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4) -> torch.Tensor:
+    """The centres ``(count', 2)`` (``(x, y)`` pixels, count' <= count) of the ``count`` windows of ``size``
+    ``(w, h)`` holding the most of ``saliency`` ``(1, 1, H, W)``, no two closer than a window: where a lost
+    object is looked for first.
+
+    Example:
+        >>> saliency = torch.zeros(1, 1, 40, 60); saliency[..., 5:15, 40:50] = 1.0; saliency[..., 25:35, 5:15] = 0.5
+        >>> strongest_places(saliency, torch.tensor([10.0, 10.0]), count=2).tolist()
+        [[45.0, 10.0], [10.0, 30.0]]
+    """
+    height, width = saliency.shape[-2:]
+    w = max(1, min(width, int(round(float(size[0])))))
+    h = max(1, min(height, int(round(float(size[1])))))
+    sums = F.avg_pool2d(saliency, (h, w), stride=1)  # (1, 1, H - h + 1, W - w + 1)
+    peaks = sums == F.max_pool2d(sums, (2 * (h // 2) + 1, 2 * (w // 2) + 1), stride=1, padding=(h // 2, w // 2))
+    values = torch.where(peaks, sums, torch.full_like(sums, -1.0)).flatten()
+    order = values.argsort(descending=True)[: 16 * count]  # a flat plateau is all peaks: look no further
+    columns = sums.shape[-1]
+    chosen: list[torch.Tensor] = []
+    for index in order.tolist():
+        if float(values[index]) <= 0 or len(chosen) == count:
+            break
+        center = torch.tensor([index % columns + w / 2, index // columns + h / 2], dtype=saliency.dtype,
+                              device=saliency.device)
+        if all(((center - other).abs() >= torch.tensor([w, h], device=center.device)).any() for other in chosen):
+            chosen.append(center)
+    if not chosen:
+        return saliency.new_zeros(0, 2)
+    return torch.stack(chosen)
+
+
 # -- one object's attention -----------------------------------------------------------------------------
 Step = tuple[torch.Tensor, float, str]  # an object's box (4,), its eq. 12 score and its phase on a frame
 
 
-@dataclass
 class FrameView:
     """What one frame offers an object's attention.
 
-    ``frame`` ``(1, 3, H, W)``; ``fused`` ``(1, 1, H, W)`` the frame's fused map; ``others`` ``(M, 4)`` the
-    boxes the other objects hold (``None``: none); ``index`` the 0-based frame number (for events);
-    ``detect(suppress) -> (4,)`` the detection on this frame with the boxes ``suppress`` zeroed (NaN where
-    nothing is salient); ``scorer(saliency, previous_box, previous_histogram)`` the particle score on this
-    frame (a :class:`~saltorch.likelihood.RegionScorer`).
+    ``frame`` ``(1, 3, H, W)``; ``fused`` ``(1, 1, H, W)`` the frame's fused map (given as the map, or as a
+    function computing it on first use: a tracker on the target map alone asks for it only to detect);
+    ``others`` ``(M, 4)`` the boxes the other objects hold (``None``: none); ``index`` the 0-based frame
+    number (for events); ``detect(suppress) -> (4,)`` the detection on this frame with the boxes ``suppress``
+    zeroed (NaN where nothing is salient); ``scorer(saliency, previous_box, previous_histogram,
+    template=None)`` the particle score on this frame (a :class:`~saltorch.likelihood.RegionScorer`;
+    ``template``: the object's correlation-filter response, beyond the paper).
     """
 
-    frame: torch.Tensor
-    fused: torch.Tensor
-    others: torch.Tensor | None
-    index: int
-    detect: Callable[[torch.Tensor | None], torch.Tensor]
-    scorer: Callable[..., object]
+    def __init__(self, frame: torch.Tensor, fused: torch.Tensor | Callable[[], torch.Tensor],
+                 others: torch.Tensor | None, index: int, detect: Callable[[torch.Tensor | None], torch.Tensor],
+                 scorer: Callable[..., object]) -> None:
+        self.frame, self._fused, self.others, self.index = frame, fused, others, index
+        self.detect, self.scorer = detect, scorer
+
+    @property
+    def fused(self) -> torch.Tensor:
+        if callable(self._fused):
+            self._fused = self._fused()
+        return self._fused
 
     @property
     def size(self) -> tuple[int, int]:
@@ -166,13 +219,20 @@ class ObjectAttention:
         new_filter: ``new_filter(box (4,), frame_size) -> ParticleFilter`` started on a box.
         config: the :class:`~saltorch.config.Config` (``None``: the defaults); it reads ``attention``,
             ``tracker.min_size``, and, beyond the paper, ``fusion.target`` (the target's colour map mixed into
-            its map), ``likelihood.reference`` (eq. 14's colour reference) and ``tracker.speed_noise_gain``
-            (the walk widened to the recent speed).
+            its map), ``likelihood.reference`` (eq. 14's colour reference), ``tracker.speed_noise_gain``
+            (the walk widened to the recent speed) and the ``template`` section (the object's correlation
+            filter: ``likelihood.template_gain`` puts its response into the particle score, ``template.scales``
+            searches the size, ``attention.confidence: template`` reads the object's confidence from its PSR).
 
     The other objects' boxes are zeroed in its map, grown by ``attention.suppress_enlarge``.
 
     :meth:`on_frame` is the whole per-frame policy: establish (no filter), or follow then check; a lost
-    object goes to its :class:`ShiftPolicy` (``attention.shift``, from :data:`SHIFT_POLICIES`).
+    object goes to its :class:`ShiftPolicy` (``attention.shift``, from :data:`SHIFT_POLICIES`). With
+    ``attention.confidence: template`` a frame whose PSR is under ``template.lost_psr`` changes no model (an
+    occlusion must not become the target), ``attention.patience`` such frames lose the object, and a lost
+    object is first searched for as itself (:meth:`search_known`: the ``template.found_psr`` test on the
+    strongest places of its map and where it was lost) for ``attention.search_frames`` frames before the
+    policy shifts attention to a new salient object.
     """
 
     def __init__(self, id: int, new_filter: Callable, config: Config | None = None) -> None:
@@ -184,6 +244,12 @@ class ObjectAttention:
         self.mix = config.fusion.target.mix
         self.reference, self.reference_rate = config.likelihood.reference, config.likelihood.reference_rate
         self.speed_gain, self.max_noise = config.tracker.speed_noise_gain, config.tracker.max_motion_noise
+        self.template_gain = config.likelihood.template_gain
+        self.by_template = self.settings.confidence == "template"
+        uses_template = self.template_gain > 0 or config.template.scales > 1 or self.by_template
+        self.template = CorrelationTemplate(config.template) if uses_template else None
+        self.confidence = math.nan  # the template's PSR on the last frame followed
+        self.missing: int | None = None  # frames the lost known target has been searched for (None: not lost)
         self.speed = 0.0  # running mean of the estimate's move, in box sizes per frame
         self.filter = None
         self.box: torch.Tensor | None = None  # (4,) the last estimate, on the device
@@ -205,6 +271,8 @@ class ObjectAttention:
         """This object on one frame: its box, score and phase; events are appended to ``events``.
         ``starting`` (the tracker's first frame): establish on ``start`` or on the detection."""
         if starting or not self.holds:
+            if not starting and self.missing is not None:
+                return self.search_known(view, events)
             return self.establish(view, start, events)
         return self.follow(view, events)
 
@@ -212,6 +280,7 @@ class ObjectAttention:
         """The held object is gone (e.g. a scene cut): drop the filter, keep reporting the last box."""
         events.append(self.event(view, "lost", reason=reason, box=self.box))
         self.lost_box, self.report, self.filter, self.box = self.box, self.box, None, None
+        self.missing = None
 
     # -- the phases ----------------------------------------------------------------------------------------
     def establish(self, view: FrameView, box: torch.Tensor | None, events: list[dict]) -> Step:
@@ -262,23 +331,41 @@ class ObjectAttention:
             if settled is not None:
                 return settled
         mine = self.own_map(view)
-        scorer = self.scorer(view, mine)
+        response = self.template.respond(view.frame, self.box) if self.template is not None else None
+        scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None)
         box = self.filter.step(scorer)[0]
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings
+        confident = True
+        if response is not None:
+            self.confidence = float(self.template.confidence(response)[0])
+            confident = not self.by_template or self.confidence >= self.template.config.lost_psr
+        if confident and self.template is not None and self.template.config.scales > 1:
+            box = self.rescale(view, box)
         reason = None
         if self.policy.lets_go:
             inside = fraction_inside(box, view.size).item()
-            reason, self.low_frames = attention_check(value, best, inside, self.level, self.low_frames, settings)
+            if self.by_template:
+                reason, self.low_frames = confidence_check(confident, inside, self.low_frames, settings)
+            else:
+                reason, self.low_frames = attention_check(value, best, inside, self.level, self.low_frames, settings)
         if reason is None:
             if not math.isfinite(self.level):
                 self.level = value
             elif value >= settings.drop_ratio * self.level:
                 self.level = settings.momentum * self.level + (1 - settings.momentum) * value
-            self.adapt(view, box)
-            self.remember(box, scorer)
+            if confident:
+                self.adapt(view, box)
+                self.remember(box, scorer)
+            else:  # occluded: follow, but learn nothing from what covers the object
+                self.box = box
             return box, value, SHIFTING if self.settling > 0 else FOLLOWING
+        if self.by_template and self.settings.search_frames > 0:
+            events.append(self.event(view, "lost", reason=reason, box=box))
+            self.lost_box, self.report, self.filter, self.missing = box, box, None, 0
+            self.box = None
+            return box, value, SEARCHING
         events.append(self.event(view, "lost", reason=reason, box=box))
         self.lost_box = box
         return self.policy.shift(self, view, mine, box, events)
@@ -300,14 +387,24 @@ class ObjectAttention:
         return box, score, SHIFTING
 
     # -- parts -----------------------------------------------------------------------------------------------
-    def restart(self, view: FrameView, box: torch.Tensor, mine: torch.Tensor) -> tuple[torch.Tensor, float]:
-        """A new filter on ``box`` (clamped to the frame and the minimum size): the box and its F."""
+    def restart(self, view: FrameView, box: torch.Tensor, mine: torch.Tensor,
+                known: bool = False) -> tuple[torch.Tensor, float]:
+        """A new filter on ``box`` (clamped to the frame and the minimum size): the box and its F. ``known``:
+        the lost object found again, whose models (colour, template, eq. 14's reference) are kept."""
         box = clamp_boxes(box, view.size, self.min_size)
         self.filter = self.new_filter(box, view.size)
-        self.speed, self.histogram = 0.0, None  # a new object: no reference, no speed yet
-        if self.target is not None:
-            self.target.fit(view.frame, box)
+        self.speed = 0.0
+        self.missing = None
+        if not known:  # a new object: no reference, no models yet
+            self.histogram = None
+            if self.target is not None:
+                self.target.fit(view.frame, box)
+            if self.template is not None:
+                self.template.fit(view.frame, box)
             mine = self.own_map(view)
+        if known:
+            self.box = box
+            return box, self.scorer(view, mine, coherent=False).object_scores(box.view(1, 1, 4)).item()
         scorer = self.scorer(view, mine, coherent=False)
         self.remember(box, scorer)
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
@@ -318,6 +415,8 @@ class ObjectAttention:
         default)."""
         if self.target is not None:
             self.target.update(view.frame, box)
+        if self.template is not None:
+            self.template.update(view.frame, box)
         if self.speed_gain > 0 and self.box is not None:
             size = self.box[2:].clamp(min=1.0)
             moved = float(((box[:2] - self.box[:2]) / size).norm())
@@ -326,11 +425,48 @@ class ObjectAttention:
             widened = torch.full_like(base, self.speed_gain * self.speed)
             self.filter.noise[:2] = torch.maximum(widened, base).clamp(max=self.max_noise)
 
-    def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True):
+    def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True,
+               template: TemplateResponse | None = None):
         """The particle score of this frame against the last estimate and its histogram (``coherent=False``:
-        no temporal coherence, for a new filter or particles spread over the frame)."""
+        no temporal coherence, for a new filter or particles spread over the frame), with the template's
+        ``template`` response as a term where given."""
         previous_box = self.box if coherent and self.box is not None else None
-        return view.scorer(mine, previous_box, self.histogram if coherent else None)
+        histogram = self.histogram if coherent else None
+        if template is None:  # a scorer written for the paper's terms alone takes three arguments
+            return view.scorer(mine, previous_box, histogram)
+        return view.scorer(mine, previous_box, histogram, template=template)
+
+    def rescale(self, view: FrameView, box: torch.Tensor) -> torch.Tensor:
+        """The template's scale step: ``box`` and every particle resized about their centres by the factor
+        whose window the filter answers most strongly."""
+        factor, _ = self.template.search_scale(view.frame, box)
+        if factor == 1.0:
+            return box
+        self.filter.particles = clamp_boxes(_resized(self.filter.particles, factor), view.size, self.min_size)
+        return clamp_boxes(_resized(box, factor), view.size, self.min_size)
+
+    def search_known(self, view: FrameView, events: list[dict]) -> Step:
+        """One frame of searching for the lost object as itself: its template tried on the strongest places of
+        its map and where it was lost; found (PSR at least ``template.found_psr``): the filter restarts there
+        with the models kept; not found for ``attention.search_frames`` frames: the shift policy."""
+        self.missing += 1
+        if self.missing > self.settings.search_frames:
+            self.missing = None
+            mine = self.own_map(view)
+            box = self.lost_box
+            return self.policy.shift(self, view, mine, box, events)
+        mine = self.own_map(view)
+        size = self.lost_box[2:]
+        candidates = strongest_places(mine, size, count=4)
+        centers = torch.cat([candidates, (self.lost_box[:2] + size / 2).view(1, 2).to(candidates)])
+        boxes = torch.cat([centers - size.to(centers) / 2, size.to(centers).expand(len(centers), 2)], dim=1)
+        found, confidence = self.template.locate(view.frame, boxes)
+        if confidence < self.template.config.found_psr:
+            return self.report, 0.0, SEARCHING
+        box, score = self.restart(view, found, mine, known=True)
+        self.level, self.low_frames, self.confidence = math.nan, 0, confidence
+        events.append(self.event(view, "reacquired", box=box))
+        return box, score, SHIFTING
 
     def remember(self, box: torch.Tensor, scorer) -> None:
         """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""
@@ -348,10 +484,13 @@ class ObjectAttention:
     def own_map(self, view: FrameView) -> torch.Tensor:
         """The fused map (with the target map mixed in, ``fusion.target.mix``) with the boxes the other objects
         hold zeroed."""
-        fused = view.fused
         target = None if self.target is None else self.target.map(view.frame)
-        if target is not None:
-            fused = (1 - self.mix) * fused + self.mix * target.to(fused)
+        if target is not None and self.mix >= 1:  # F is not in it (nor computed for it)
+            fused = target
+        elif target is not None:
+            fused = (1 - self.mix) * view.fused + self.mix * target.to(view.fused)
+        else:
+            fused = view.fused
         if view.others is None:
             return fused
         return suppress_boxes(fused, view.others, self.settings.suppress_enlarge)
@@ -363,6 +502,12 @@ class ObjectAttention:
         log.info("frame %d: object %d %s%s", view.index + 1, self.id, kind,
                  f" ({details['reason']})" if "reason" in details else "")
         return event
+
+
+def _resized(boxes: torch.Tensor, factor: float) -> torch.Tensor:
+    """``boxes`` ``(..., 4)`` scaled by ``factor`` about their centres."""
+    center, size = boxes[..., :2] + boxes[..., 2:] / 2, boxes[..., 2:] * factor
+    return torch.cat([center - size / 2, size], dim=-1)
 
 
 def _whole_frame(view: FrameView) -> torch.Tensor:

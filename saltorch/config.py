@@ -51,6 +51,7 @@ __all__ = [
     "SegmentationDistributionConfig",
     "SyntheticConfig",
     "TargetConfig",
+    "TemplateConfig",
     "TrackerConfig",
     "check_section",
     "config_to_dict",
@@ -333,6 +334,33 @@ class LikelihoodConfig:
     # reference), "first" (the first box's), "running" (blended with each estimate's at reference_rate)
     reference: Literal["last", "first", "running"] = "last"
     reference_rate: float = _bounded(0.05, 0.0, 1.0)
+    # beyond the paper: + template_gain R, the object's correlation-filter response at the particle's centre
+    # (saltorch.template, the `template` section); 0 leaves it out
+    template_gain: float = _bounded(0.0, 0.0, 10_000.0)
+
+
+@dataclass
+class TemplateConfig:
+    """An object's correlation filter, beyond the paper (saltorch.template): a multi-channel DCF on HOG-like
+    cells of the box's window, learnt on the first box and updated from confident estimates. It is built when
+    something uses it: its response as a particle-score term (``likelihood.template_gain``), its scale search
+    (``scales > 1``) or its peak-to-sidelobe ratio as the object's confidence (``attention.confidence:
+    template``). The defaults are published ones: Staple's (Bertinetto et al. 2016) window padding 1, area
+    150^2, 4-px cells, output sigma 1/16, lambda 1e-3, learning rate 0.01; DSST's scale step 1.02 (5 of its 33
+    scales, searched with the translation filter as SAMF does); MOSSE's PSR of 7 as the loss threshold."""
+
+    cell: int = _bounded(4, 1, 32)
+    padding: float = _bounded(1.0, 0.0, 10.0)  # the window: the box grown by padding x its mean side
+    area_side: int = _bounded(150, 16, 1024)  # the window resampled to this area (side^2 px)
+    sigma: float = _bounded(1 / 16, 1e-3, 1.0)  # the label's sigma over the target's side
+    regularization: float = _bounded(1e-3, 0.0, 1e6)
+    update: float = _bounded(0.01, 0.0, 1.0)
+    scales: int = _bounded(1, 1, 33)  # sizes searched per frame (1: no scale step)
+    scale_step: float = _bounded(1.02, 1.0, 2.0)
+    # attention.confidence: template: below lost_psr the models freeze (occlusion) and, for
+    # attention.patience frames, the object is lost; a candidate at or over found_psr re-acquires it
+    lost_psr: float = _bounded(7.0, 0.0, 1000.0)
+    found_psr: float = _bounded(10.0, 0.0, 1000.0)
 
 
 @dataclass
@@ -380,6 +408,11 @@ class AttentionConfig:
     cut_ratio: float = _bounded(4.0, 0.0, 1000.0)
     cut_min: float = _bounded(0.1, 0.0, 1.0)
     suppress_enlarge: float = _bounded(1.2, 1.0, 10.0)  # several objects: held boxes grown by this are zeroed
+    # beyond the paper: "saliency" (the checks above on F) or "template" (the correlation filter's PSR,
+    # template.lost_psr): a lost known target is then searched for from its models for search_frames frames
+    # before the shift policy moves attention to a new salient object
+    confidence: Literal["saliency", "template"] = "saliency"
+    search_frames: int = _bounded(150, 0, 100_000)
 
 
 @dataclass
@@ -406,6 +439,7 @@ class Config:
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     attention: AttentionConfig = field(default_factory=AttentionConfig)
+    template: TemplateConfig = field(default_factory=TemplateConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
 
     def __post_init__(self) -> None:
@@ -610,8 +644,52 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, value
 
 
+def _read_tree(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The key tree of a YAML config file, with its ``base:`` file's keys under its own (recursively)."""
+    source = str(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        what = f" (the base of {chain[-1]})" if chain else ""
+        raise ConfigError(f"{source}: config file does not exist{what}") from None
+    except OSError as error:
+        raise ConfigError(f"{source}: cannot read config file ({error.strerror})") from None
+    try:
+        loaded = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{source}:{where} not valid YAML ({getattr(error, 'problem', error)})") from None
+    if loaded is not None and not isinstance(loaded, dict):
+        raise ConfigError(f"{source}: expected a mapping of keys at the top level")
+    tree = loaded or {}
+    if "base" not in tree:
+        return tree
+    base = tree.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{source}: base: got {base!r}, allowed: the path of another config file (relative to this one)")
+    base_path = (path.parent / base).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise ConfigError(f"{source}: base: {base} leads back to itself")
+    merged = _read_tree(base_path, (*chain, path.resolve()))
+    _merge_into(merged, tree)
+    return merged
+
+
+def _merge_into(tree: dict[str, Any], keys: dict[str, Any]) -> None:
+    """Set ``keys`` over ``tree`` section by section (a key given replaces the base's; a section merges)."""
+    for key, value in keys.items():
+        if isinstance(value, dict) and isinstance(tree.get(key), dict):
+            _merge_into(tree[key], value)
+        else:
+            tree[key] = value
+
+
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
     """Read a YAML config (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides.
+
+    A file may start from another: ``base: other.yaml`` (relative to the file) reads that one first and sets
+    this file's keys over it, so an ablation states only what it changes.
 
     Raises:
         ConfigError: a missing or malformed file, an unknown key, a wrong type or an out-of-range value; the
@@ -621,21 +699,7 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
     source = "config"
     if path is not None:
         source = str(path)
-        try:
-            text = Path(path).read_text()
-        except FileNotFoundError:
-            raise ConfigError(f"{source}: config file does not exist") from None
-        except OSError as error:
-            raise ConfigError(f"{source}: cannot read config file ({error.strerror})") from None
-        try:
-            loaded = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            mark = getattr(error, "problem_mark", None)
-            where = f" line {mark.line + 1}" if mark is not None else ""
-            raise ConfigError(f"{source}:{where} not valid YAML ({getattr(error, 'problem', error)})") from None
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ConfigError(f"{source}: expected a mapping of keys at the top level")
-        tree = loaded or {}
+        tree = _read_tree(Path(path))
     for text in overrides:
         key, value = parse_override(text)
         _set_dotted(tree, key, value)

@@ -38,6 +38,7 @@ from saltorch.config import LikelihoodConfig, check_section
 from saltorch.features.histogram import chi_square_distance
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.features.utils import check_field, min_max_normalize
+from saltorch.template import TemplateResponse, sample_response
 
 __all__ = [
     "BAND_UNITS",
@@ -572,22 +573,26 @@ class ScoreTables(NamedTuple):
 
     ``object_integral``: the integral image of F^2 (eq. 12); ``edge_integral``: of the edge map (eq. 13),
     ``None`` leaves Sc out; ``histogram_integral``: the colour integral histogram of the frames (eq. 14,
-    :func:`color_integral_histogram`), ``None`` leaves the chi2 out.
+    :func:`color_integral_histogram`), ``None`` leaves the chi2 out; ``template``: the object's correlation-filter
+    response in the tables' pixels (:class:`~saltorch.template.TemplateResponse`, beyond the paper), ``None``
+    leaves its term out.
     """
 
     object_integral: torch.Tensor
     edge_integral: torch.Tensor | None = None
     histogram_integral: torch.Tensor | None = None
+    template: TemplateResponse | None = None
 
 
 def likelihood_gains(settings) -> dict[str, float]:
-    """``{"a", "b", "beta1", "beta2"}`` of a ``likelihood`` config section (its object, spatial,
-    displacement and histogram gains)."""
+    """``{"a", "b", "beta1", "beta2", "template"}`` of a ``likelihood`` config section (its object, spatial,
+    displacement, histogram and template gains)."""
     return {
         "a": settings.object_gain,
         "b": settings.spatial_gain,
         "beta1": settings.displacement_gain,
         "beta2": settings.histogram_gain,
+        "template": settings.template_gain,
     }
 
 
@@ -599,7 +604,8 @@ def particle_terms(
     previous_histogram: torch.Tensor | None = None,
     gains: dict | None = None,
 ) -> dict[str, torch.Tensor]:
-    """The terms of eqs. 12-14 for every particle: ``{"object": F, "spatial": Sc, "temporal": Tc}``.
+    """The terms of eqs. 12-14 for every particle: ``{"object": F, "spatial": Sc, "temporal": Tc}``, and beyond
+    the paper ``"template"``: R, the correlation-filter response at the particle's centre.
 
     Args:
         tables: the frames' :class:`ScoreTables`.
@@ -608,11 +614,12 @@ def particle_terms(
             eq. 13, the displacement's scale and the histogram stride.
         previous_box: ``(B, 4)`` float64 X_{t-1}; ``None`` leaves the displacement out.
         previous_histogram: ``(B, K)`` h(X_{t-1}); ``None`` leaves the chi2 out.
-        gains: ``beta1`` and ``beta2`` (numbers or 0-dim tensors); ``None``: the section's.
+        gains: ``beta1``, ``beta2`` and ``template`` (numbers or 0-dim tensors; a missing one is 0); ``None``:
+            the section's.
 
     Returns:
         each ``(B, N)`` in the object integral's dtype, 0 where left out: Sc without an edge table, Tc
-        without a previous box or histogram, or where its gain is the number 0.
+        without a previous box or histogram, R without a template response, or where its gain is the number 0.
     """
     gains = likelihood_gains(settings) if gains is None else gains
     beta1, beta2 = gains["beta1"], gains["beta2"]
@@ -640,7 +647,10 @@ def particle_terms(
     elif uses_histograms:  # colour term without a previous box
         chi2 = chi_square_distance(histograms, previous_histogram.unsqueeze(1).float())
         temporal = beta2 * chi2.to(object_score.dtype)
-    return {"object": object_score, "spatial": spatial, "temporal": temporal}
+    template = zeros
+    if tables.template is not None and _nonzero(gains.get("template", 0.0)):
+        template = sample_response(tables.template, particles).to(object_score.dtype)
+    return {"object": object_score, "spatial": spatial, "temporal": temporal, "template": template}
 
 
 def particle_log_likelihood(
@@ -666,7 +676,11 @@ def particle_log_likelihood(
     """
     gains = likelihood_gains(settings) if gains is None else gains
     terms = particle_terms(tables, particles, settings, previous_box, previous_histogram, gains)
-    return PARTICLE_WEIGHTS[settings.form](terms["object"], terms["spatial"], terms["temporal"], gains["a"], gains["b"])
+    log_weights = PARTICLE_WEIGHTS[settings.form](terms["object"], terms["spatial"], terms["temporal"], gains["a"], gains["b"])
+    if tables.template is not None and _nonzero(gains.get("template", 0.0)):
+        # a likelihood factor exp(gain R) in either form: the log-weights add
+        log_weights = log_weights + gains["template"] * terms["template"]
+    return log_weights
 
 
 # -- one frame's score function ----------------------------------------------------------------------------
@@ -688,6 +702,8 @@ class BoxScorer:
             edges, histogram bins and stride; ``None``: the config's defaults.
         edges: ``(B, 1, H, W)`` an edge map to use instead of ``edge_map(frames, config.edges)``.
         previous_box: ``(B, 4)`` X_{t-1}; previous_histogram: ``(B, K)`` h(X_{t-1}).
+        template: the object's correlation-filter response on these frames (beyond the paper; read where
+            ``template_gain != 0``).
 
     Example:
         >>> frames = torch.zeros(1, 3, 32, 32); frames[:, 0, 8:24, 8:24] = 1.0
@@ -705,9 +721,11 @@ class BoxScorer:
         edges: torch.Tensor | None = None,
         previous_box: torch.Tensor | None = None,
         previous_histogram: torch.Tensor | None = None,
+        template: TemplateResponse | None = None,
     ) -> None:
         self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
+        self.template = template
         check_field(saliency, "saliency")
         if saliency.shape[1] != 1:
             raise ValueError(f"saliency: expected (B, 1, H, W), got {tuple(saliency.shape)}")
@@ -765,7 +783,7 @@ class BoxScorer:
     def tables(self) -> ScoreTables:
         """This frame's :class:`ScoreTables` (the colour table only where the score uses it)."""
         return ScoreTables(self.object_integral, self.edge_integral,
-                           self.histogram_integral if self.uses_histograms else None)
+                           self.histogram_integral if self.uses_histograms else None, self.template)
 
     def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
         """Normalised colour histograms ``(B, N, K)`` of ``boxes`` ``(B, N, 4)`` on this frame."""
@@ -799,16 +817,18 @@ class RegionScorer:
         previous_box: ``(4,)`` or None; previous_histogram: ``(1, K)`` or None (:class:`BoxScorer`).
         edges: ``(1, 1, H, W)`` the frame's edge map (computed here when the score has a spatial term and
             none is given).
+        template: the object's correlation-filter response in frame pixels, or None.
     """
 
     def __init__(self, saliency: torch.Tensor, frames: torch.Tensor, config=None, previous_box: torch.Tensor | None = None,
-                 previous_histogram: torch.Tensor | None = None, edges: torch.Tensor | None = None) -> None:
+                 previous_histogram: torch.Tensor | None = None, edges: torch.Tensor | None = None,
+                 template: TemplateResponse | None = None) -> None:
         self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         if edges is None and settings.spatial_gain != 0:
             edges = edge_map(frames, settings.edges)
         self.saliency, self.frames, self.previous_box = saliency, frames, previous_box
-        self.previous_histogram, self.edges = previous_histogram, edges
+        self.previous_histogram, self.edges, self.template = previous_histogram, edges, template
         # the band reaches band px outside a box (a fraction of its side: at most half of it), the edge
         # filter (Sobel 3x3, Canny's 5x5 blur and 3x3 gradient) 3 px further
         band = settings.band if settings.band_unit == "pixels" else settings.band * 0.5 * max(saliency.shape[-2:])
@@ -844,7 +864,8 @@ class RegionScorer:
         edges = None if self.edges is None else self.edges[crop]
         self._scorer = BoxScorer(self.saliency[crop], self.frames[crop], self.config, edges=edges,
                                  previous_box=None if previous is None else previous.view(1, 4),
-                                 previous_histogram=self.previous_histogram)
+                                 previous_histogram=self.previous_histogram,
+                                 template=None if self.template is None else self.template.shifted(self._offset[:2]))
 
     def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
         return boxes - self._offset.to(boxes)

@@ -44,11 +44,14 @@ from saltorch.fusion import (
     select_features,
 )
 from saltorch.likelihood import RegionScorer, edge_map
-from saltorch.protocol import TrackResult, TrackStep, result_of_steps
+from saltorch.protocol import TrackResult, TrackStep, result_of_steps, track_clip
+from saltorch.template import TemplateResponse
 
 __all__ = ["FrameSaliency", "SalientTracker"]
 
 log = logging.getLogger(__name__)
+
+TARGET_ONLY = "target"  # a frame's feature set when it was tracked on the target map alone
 
 
 class FrameSaliency(NamedTuple):
@@ -178,11 +181,12 @@ class SalientTracker:
         return self.detector(static, frame, self.static.weights)[1][0]
 
     def _scorer(self, fused: torch.Tensor, frame: torch.Tensor, previous_box: torch.Tensor | None,
-                previous_histogram: torch.Tensor | None) -> RegionScorer:
-        """The particle score of one frame (eqs. 3, 12-16) on the region the particles cover."""
+                previous_histogram: torch.Tensor | None, template: TemplateResponse | None = None) -> RegionScorer:
+        """The particle score of one frame (eqs. 3, 12-16, and the template term beyond the paper) on the
+        region the particles cover."""
         likelihood = self.config.likelihood
         edges = self._frame_edges(frame) if likelihood.spatial_gain != 0 else None
-        return RegionScorer(fused, frame, likelihood, previous_box, previous_histogram, edges)
+        return RegionScorer(fused, frame, likelihood, previous_box, previous_histogram, edges, template)
 
     def _frame_edges(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's edge map (eq. 13), once per frame however many scorers (objects, restarts) use it."""
@@ -198,6 +202,22 @@ class SalientTracker:
         held = [o.box for o in self.objects if o is not target and o.holds and o.box is not None]
         return torch.stack(held) if held else None
 
+    @property
+    def maps_on_demand(self) -> bool:
+        """Whether the bottom-up maps are computed only on the frames that ask for them (a detection): when the
+        target map replaces F (``fusion.target.mix: 1``) no object's map needs them every frame. An observer
+        standing in for :meth:`fuse` (``run --save-maps``) keeps them on every frame."""
+        return self.config.fusion.target.mix >= 1 and "fuse" not in self.__dict__
+
+    def _change(self, frame: torch.Tensor, previous: torch.Tensor | None) -> float:
+        """The whole-frame mean difference from the previous frame (the scene-cut test's), NaN without one."""
+        if previous is None or self.config.attention.cut_ratio <= 0:
+            return math.nan
+        settings = self.config.fusion
+        with torch.no_grad():
+            whole = frame_difference_motion(previous[None], frame, settings.band, settings.smoothing)[1]
+        return float(whole[0])
+
     def _use_threads(self) -> None:
         """Track at ``config.threads`` torch threads (process-wide: torch has one intra-op pool): the boxes
         depend on the count, so the config owns it."""
@@ -209,27 +229,46 @@ class SalientTracker:
     ) -> TrackStep:
         """Every object on one frame; ``starts`` (on init) the given start box of each object or None."""
         primary = self.objects[0]
-        fused, feature_set, weights = self.fuse(analysis, primary.box if primary.holds else None)
+        previous_box, previous_frame = primary.box if primary.holds else None, self._previous_frame
+        made: dict[str, object] = {}  # this frame's analysis and fusion, once asked for
+
+        def frame_analysis() -> FrameSaliency:
+            if "analysis" not in made:
+                made["analysis"] = analysis if analysis is not None else self.analyze(frame, previous_frame)
+            return made["analysis"]
+
+        def fused_map() -> torch.Tensor:
+            if "fused" not in made:
+                made["fused"] = self.fuse(frame_analysis(), previous_box)
+            return made["fused"][0]
+
+        if analysis is not None:
+            fused_map()
         events: list[dict] = []
         results = []
-        change = math.nan if analysis.change is None else float(analysis.change[0])
+        if analysis is not None:
+            change = math.nan if analysis.change is None else float(analysis.change[0])
+        else:
+            change = self._change(frame, previous_frame)
         cut = starts is None and self.scene_cut(change)
 
         def detect(suppress: torch.Tensor | None) -> torch.Tensor:
-            return self.detect(frame, analysis, suppress)
+            return self.detect(frame, frame_analysis(), suppress)
 
-        def scorer(saliency, previous_box, previous_histogram) -> RegionScorer:
-            return self._scorer(saliency, frame, previous_box, previous_histogram)
+        def scorer(saliency, previous_box, previous_histogram, template=None) -> RegionScorer:
+            return self._scorer(saliency, frame, previous_box, previous_histogram, template)
 
         for index, target in enumerate(self.objects):
             # the others as they stand when this object's turn comes (earlier objects have moved)
-            view = FrameView(frame, fused, self._others(target), self._frame_index, detect, scorer)
+            view = FrameView(frame, fused_map, self._others(target), self._frame_index, detect, scorer)
             if cut and target.holds:  # the scene changed under every held object
                 target.lose(view, SCENE_CUT, events)
             start = starts[index] if starts is not None else None
             results.append(target.on_frame(view, events, start, starting=starts is not None))
         self._previous_frame = frame[0]
         boxes = torch.stack([r[0] for r in results]).cpu()
+        # frames whose maps nobody asked for were tracked on the target map alone
+        _, feature_set, weights = made.get("fused", (None, TARGET_ONLY, {}))
         step = TrackStep(
             boxes[0], results[0][1], results[0][2], feature_set, weights,
             boxes=boxes, scores=[r[1] for r in results], phases=[r[2] for r in results], events=events,
@@ -268,7 +307,7 @@ class SalientTracker:
                 raise ValueError(f"box: got {len(given)} start boxes for tracker.objects = {len(self.objects)}")
             for index, start in enumerate(given):
                 starts[index] = start
-        if analysis is None:
+        if analysis is None and not self.maps_on_demand:
             analysis = self.analyze(frame)
         return self._frame_step(frame, analysis, starts)
 
@@ -280,7 +319,7 @@ class SalientTracker:
         frame = _as_batch(frame).to(self.device)
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
-        if analysis is None:
+        if analysis is None and not self.maps_on_demand:
             analysis = self.analyze(frame, self._previous_frame)
         return self._frame_step(frame, analysis, None)
 
@@ -311,6 +350,8 @@ class SalientTracker:
         if init_box is None:
             init_box = self.initial_box(clip)
         self._use_threads()  # before the first batch's maps, computed in a second thread
+        if self.maps_on_demand:
+            return track_clip(self, clip, init_box, progress)
         steps, seconds = [], []
         batches = _batches(clip, self.config.tracker.batch_frames)
         frames = next(batches, None)

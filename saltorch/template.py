@@ -1,0 +1,318 @@
+"""Template term: a correlation filter learnt online on the target's window, beyond the paper.
+
+Bottom-up saliency and a colour model both say *what kind* of pixels the target has; neither says *where* its
+structure is. Every tracker at CSRT's level in the literature adds a target-specific template, most often a
+discriminative correlation filter (DCF: MOSSE, Bolme et al. 2010; the multi-channel form of DSST and Staple,
+Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, written with torch FFTs:
+
+* :func:`gradient_histogram_features`: HOG-like cell features (unsigned orientation histograms of the
+  gradient, ``orientations`` bins with linear interpolation, cell sums normalised by the energy of the 2x2
+  block around each cell and truncated at 0.2, as Dalal and Triggs; plus the cell's mean intensity);
+* :func:`crop_windows`: windows of a frame resampled to the template's size (bilinear, border replicated);
+* :func:`learn_filter` / :func:`filter_response`: the closed-form multi-channel DCF
+  ``conj(H_c) = Y conj(X_c) / (sum_c |X_c|^2 + lambda)`` and its response ``sum_c conj(H_c) Z_c``, kept as
+  numerator and denominator so that an update is a running mean of both (Staple's);
+* :func:`peak_to_sidelobe`: MOSSE's confidence, ``(peak - mean) / std`` of the response outside the peak;
+* :class:`TemplateResponse` + :func:`sample_response`: the response placed in frame pixels and read at each
+  particle's centre (the fourth term of the particle score, ``likelihood.template_gain``);
+* :class:`CorrelationTemplate`: one object's filter (the ``template`` config section): fit, respond,
+  search over scales (SAMF's search of the translation filter over a scale pool) and update.
+
+Shapes: frames ``(B, 3, H, W)`` RGB in [0, 1]; centres ``(B, 2)`` and window sizes ``(B, 2)`` in pixels
+``(x, y)``; features ``(B, C, h, w)`` on the template's cell grid; a filter is a pair of spectra
+``(B, C, h, w)`` complex and ``(B, 1, h, w)`` real. Everything is batched over frames (or over scales and
+candidates) and differentiable in the features.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from kornia.color import rgb_to_grayscale
+from kornia.filters import spatial_gradient
+
+from saltorch.config import TemplateConfig, check_section
+
+__all__ = [
+    "CorrelationTemplate",
+    "TemplateResponse",
+    "crop_windows",
+    "filter_response",
+    "gaussian_label",
+    "gradient_histogram_features",
+    "learn_filter",
+    "peak_to_sidelobe",
+    "sample_response",
+]
+
+HOG_TRUNCATION = 0.2  # Dalal and Triggs' clipping of the normalised histogram
+
+
+def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
+    """HOG-like features of ``patches`` ``(B, 3, h * cell, w * cell)`` RGB in [0, 1]: ``(B, orientations + 1,
+    h, w)``, the per-cell unsigned orientation histograms (block-normalised, truncated at 0.2) and the cell's
+    mean intensity minus 0.5.
+
+    Example:
+        >>> stripes = torch.zeros(1, 3, 16, 16); stripes[..., :, ::4] = 1.0  # vertical lines: horizontal gradient
+        >>> features = gradient_histogram_features(stripes, cell=4)
+        >>> features.shape, int(features[0, :9].sum(dim=(1, 2)).argmax())  # the 0-degree bin holds the energy
+        (torch.Size([1, 10, 4, 4]), 0)
+    """
+    if patches.dim() != 4 or patches.shape[1] != 3:
+        raise ValueError(f"patches: expected (B, 3, H, W), got {tuple(patches.shape)}")
+    if patches.shape[-1] % cell or patches.shape[-2] % cell:
+        raise ValueError(f"patches: H and W must be multiples of cell = {cell}, got {tuple(patches.shape[-2:])}")
+    gray = rgb_to_grayscale(patches)
+    gradient = spatial_gradient(gray, mode="diff", normalized=False)[:, 0]  # (B, 2, H, W): d/dx, d/dy
+    gx, gy = gradient[:, 0], gradient[:, 1]
+    magnitude = torch.sqrt(gx * gx + gy * gy + 1e-12)
+    # unsigned orientation in [0, pi), split between the two nearest bin centres
+    position = torch.remainder(torch.atan2(gy, gx), math.pi) / math.pi * orientations - 0.5
+    lower = torch.floor(position)
+    upper_share = position - lower
+    lower_bin = torch.remainder(lower, orientations).long()
+    upper_bin = torch.remainder(lower + 1, orientations).long()
+    histogram = magnitude.new_zeros(magnitude.shape[0], orientations, *magnitude.shape[1:])
+    histogram.scatter_add_(1, lower_bin.unsqueeze(1), (magnitude * (1 - upper_share)).unsqueeze(1))
+    histogram.scatter_add_(1, upper_bin.unsqueeze(1), (magnitude * upper_share).unsqueeze(1))
+    cells = F.avg_pool2d(histogram, cell) * (cell * cell)
+    energy = (cells * cells).sum(dim=1, keepdim=True)
+    block = F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 3, stride=1)  # the cells around each
+    normalized = (cells / torch.sqrt(block * 9 + 1e-6)).clamp(max=HOG_TRUNCATION)
+    return torch.cat([normalized, F.avg_pool2d(gray, cell) - 0.5], dim=1)
+
+
+def crop_windows(frames: torch.Tensor, centers: torch.Tensor, sizes: torch.Tensor, out_size: tuple[int, int]) -> torch.Tensor:
+    """Windows of ``frames`` ``(B, 3, H, W)`` centred at ``centers`` ``(B, 2)`` with ``sizes`` ``(B, 2)`` (``(x,
+    y)``, ``(w, h)`` pixels, a pixel ``(x, y)`` covering ``[x, x + 1)``) resampled bilinearly to ``out_size``
+    ``(h, w)``: ``(B, 3, h, w)``; outside the frame the border is replicated (as Staple pads its crops)."""
+    _, _, height, width = frames.shape
+    if centers.shape != (frames.shape[0], 2) or sizes.shape != (frames.shape[0], 2):
+        raise ValueError(f"centers, sizes: expected ({frames.shape[0]}, 2), got {tuple(centers.shape)}, {tuple(sizes.shape)}")
+    out_h, out_w = out_size
+    dtype, device = frames.dtype, frames.device
+    centers, sizes = centers.to(device, dtype), sizes.to(device, dtype)
+    steps_x = (torch.arange(out_w, device=device, dtype=dtype) + 0.5) / out_w - 0.5  # (w,) in window widths
+    steps_y = (torch.arange(out_h, device=device, dtype=dtype) + 0.5) / out_h - 0.5
+    xs = (centers[:, :1] + steps_x[None] * sizes[:, :1]) / width * 2 - 1  # (B, w), align_corners=False
+    ys = (centers[:, 1:] + steps_y[None] * sizes[:, 1:]) / height * 2 - 1
+    grid = torch.stack(torch.broadcast_tensors(xs[:, None, :], ys[:, :, None]), dim=-1)  # (B, h, w, 2)
+    return F.grid_sample(frames, grid, mode="bilinear", padding_mode="border", align_corners=False)
+
+
+def gaussian_label(size: tuple[int, int], sigma: float, device=None, dtype=torch.float32) -> torch.Tensor:
+    """The DCF's desired response ``(h, w)``: a Gaussian of ``sigma`` cells peaked at index ``(0, 0)`` and
+    wrapped around (zero displacement at the origin of the circular correlation)."""
+    height, width = size
+    dy = torch.arange(height, device=device, dtype=dtype) - height // 2
+    dx = torch.arange(width, device=device, dtype=dtype) - width // 2
+    label = torch.exp(-0.5 * (dy[:, None] ** 2 + dx[None, :] ** 2) / sigma ** 2)
+    return torch.fft.ifftshift(label)
+
+
+def learn_filter(features: torch.Tensor, label_spectrum: torch.Tensor, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The numerator ``Y conj(X_c)`` ``(B, C, h, w)`` and denominator ``sum_c |X_c|^2`` ``(B, 1, h, w)`` of the
+    multi-channel DCF learnt on ``features`` ``(B, C, h, w)`` (multiplied by the cosine ``window`` ``(h, w)``)
+    for the label's spectrum ``(h, w)``."""
+    spectrum = torch.fft.fft2(features * window)
+    numerator = label_spectrum * spectrum.conj()
+    denominator = (spectrum.real ** 2 + spectrum.imag ** 2).sum(dim=1, keepdim=True)
+    return numerator, denominator
+
+
+def filter_response(numerator: torch.Tensor, denominator: torch.Tensor, features: torch.Tensor,
+                    window: torch.Tensor, regularization: float) -> torch.Tensor:
+    """The filter's response on ``features`` ``(B, C, h, w)``: ``(B, 1, h, w)`` real, shifted so that zero
+    displacement is at index ``(h // 2, w // 2)`` (the numerator and denominator broadcast over B).
+
+    Example:
+        >>> x = torch.randn(1, 10, 16, 16); window = torch.ones(16, 16)
+        >>> label = torch.fft.fft2(gaussian_label((16, 16), 1.0))
+        >>> numerator, denominator = learn_filter(x, label, window)
+        >>> response = filter_response(numerator, denominator, x.roll((2, -3), dims=(2, 3)), window, 1e-3)
+        >>> divmod(int(response.flatten().argmax()), 16)  # the pattern moved down 2, left 3: peak at (8+2, 8-3)
+        (10, 5)
+    """
+    spectrum = torch.fft.fft2(features * window)
+    response = torch.fft.ifft2((numerator * spectrum).sum(dim=1, keepdim=True) / (denominator + regularization)).real
+    return torch.fft.fftshift(response, dim=(-2, -1))
+
+
+def peak_to_sidelobe(response: torch.Tensor, exclude: int | None = None) -> torch.Tensor:
+    """MOSSE's peak-to-sidelobe ratio of ``response`` ``(B, 1, h, w)``: ``(peak - mean) / std`` of the values
+    outside ``exclude`` cells around the peak (default: 8 % of the shorter side, MOSSE's 11 x 11 of 64): ``(B,)``.
+
+    Example:
+        >>> flat = torch.rand(1, 1, 32, 32, generator=torch.Generator().manual_seed(0)) * 0.1
+        >>> sharp = flat.clone(); sharp[0, 0, 16, 16] = 1.0
+        >>> bool(peak_to_sidelobe(sharp) > 10 > peak_to_sidelobe(flat))
+        True
+    """
+    batch, _, height, width = response.shape
+    exclude = max(1, round(0.08 * min(height, width))) if exclude is None else exclude
+    flat = response.reshape(batch, -1)
+    peak, index = flat.max(dim=1)
+    row, column = index // width, index % width
+    rows = torch.arange(height, device=response.device)[None, :, None]
+    columns = torch.arange(width, device=response.device)[None, None, :]
+    near = ((rows - row[:, None, None]).abs() <= exclude) & ((columns - column[:, None, None]).abs() <= exclude)
+    side = ~near.reshape(batch, -1)
+    count = side.sum(dim=1).clamp(min=2)
+    mean = (flat * side).sum(dim=1) / count
+    variance = (((flat - mean[:, None]) * side) ** 2).sum(dim=1) / (count - 1)
+    return (peak - mean) / torch.sqrt(variance + 1e-12)
+
+
+class TemplateResponse(NamedTuple):
+    """A filter response placed in frame pixels: ``map`` ``(B, 1, h, w)``, cell ``(i, j)`` centred at
+    ``origin + (j, i) * step`` (``origin``, ``step``: ``(B, 2)`` pixels, ``(x, y)``)."""
+
+    map: torch.Tensor
+    origin: torch.Tensor
+    step: torch.Tensor
+
+    def shifted(self, offset: torch.Tensor) -> TemplateResponse:
+        """The same response in a frame crop whose corner is ``offset`` ``(2,)`` pixels."""
+        return TemplateResponse(self.map, self.origin - offset.to(self.origin), self.step)
+
+
+def sample_response(response: TemplateResponse, boxes: torch.Tensor) -> torch.Tensor:
+    """The response at each box's centre, bilinear between cells and 0 outside the map: ``boxes`` ``(B, N, 4)``
+    ``(x, y, w, h)`` -> ``(B, N)`` in the map's dtype (differentiable in the boxes and the map)."""
+    values = response.map
+    height, width = values.shape[-2:]
+    centers = boxes[..., :2] + boxes[..., 2:] / 2
+    cells = (centers - response.origin[:, None].to(centers)) / response.step[:, None].to(centers)  # (B, N, 2)
+    size = torch.tensor([max(width - 1, 1), max(height - 1, 1)], dtype=cells.dtype, device=cells.device)
+    grid = (cells / size * 2 - 1).to(values.dtype).unsqueeze(1)  # (B, 1, N, 2), align_corners=True
+    return F.grid_sample(values, grid, mode="bilinear", padding_mode="zeros", align_corners=True)[:, 0, 0]
+
+
+class CorrelationTemplate:
+    """One object's correlation filter (the ``template`` section): learnt on its window, updated at ``update``
+    from confident estimates, answering where (the response, its PSR) and how large (a scale search).
+
+    The window is the box grown by ``padding`` times its mean side (Staple), resampled so that its area is
+    ``area_side ** 2`` pixels on ``cell``-pixel cells; it keeps the first box's aspect and follows its scale.
+
+    Example:
+        >>> frames = torch.rand(1, 3, 120, 160, generator=torch.Generator().manual_seed(1))
+        >>> template = CorrelationTemplate()
+        >>> template.fit(frames, torch.tensor([60.0, 40.0, 30.0, 30.0]))
+        >>> moved = frames.roll((4, 8), dims=(2, 3))  # the scene moved right 8, down 4
+        >>> response = template.respond(moved, torch.tensor([60.0, 40.0, 30.0, 30.0]))
+        >>> best = torch.tensor([[[x - 15.0, y - 15.0, 30.0, 30.0] for x in range(70, 90) for y in range(50, 60)]])
+        >>> best[0, sample_response(response, best).argmax(), :2].tolist()  # centre (83, 59): the box at (68, 44)
+        [68.0, 44.0]
+    """
+
+    def __init__(self, config=None) -> None:
+        self.config = check_section(TemplateConfig() if config is None else config, "template")
+        self.numerator: torch.Tensor | None = None
+        self.denominator: torch.Tensor | None = None
+        self.base_size: torch.Tensor | None = None  # (2,) the first box's (w, h)
+        self.base_window: torch.Tensor | None = None  # (2,) its window, pixels
+        self.cells: tuple[int, int] | None = None  # (h, w) of the cell grid
+        self.window: torch.Tensor | None = None  # (h, w) cosine window
+        self.label: torch.Tensor | None = None  # (h, w) label spectrum
+
+    @property
+    def ready(self) -> bool:
+        return self.numerator is not None
+
+    def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
+        """Learn the filter afresh on ``frame`` ``(1, 3, H, W)`` at ``box`` ``(4,)`` (a new object)."""
+        settings = self.config
+        box = box.detach().to(frame.device, frame.dtype).reshape(4)
+        size = box[2:].clamp(min=1.0)
+        window = size + settings.padding * size.mean()
+        normalize = settings.area_side / float(torch.sqrt(window[0] * window[1]))
+        columns = max(4, round(float(window[0]) * normalize / settings.cell))
+        rows = max(4, round(float(window[1]) * normalize / settings.cell))
+        self.base_size, self.base_window, self.cells = size, window, (rows, columns)
+        hann = torch.hann_window(rows + 2, periodic=False, device=frame.device, dtype=frame.dtype)[1:-1]
+        hann_x = torch.hann_window(columns + 2, periodic=False, device=frame.device, dtype=frame.dtype)[1:-1]
+        self.window = hann[:, None] * hann_x[None, :]
+        # Staple's sigma: output_sigma_factor times the target's side, on the cell grid
+        sigma = float(torch.sqrt(size[0] * size[1])) * normalize * settings.sigma / settings.cell
+        self.label = torch.fft.fft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
+        self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label, self.window)
+
+    def scale_of(self, box: torch.Tensor) -> torch.Tensor:
+        """``(...)`` each box's size relative to the first box (the geometric mean of the two sides' ratios)."""
+        ratio = box[..., 2:].to(self.base_size) / self.base_size
+        return torch.sqrt(ratio[..., 0] * ratio[..., 1])
+
+    def respond(self, frame: torch.Tensor, box: torch.Tensor) -> TemplateResponse:
+        """The response around ``box`` ``(4,)`` (the last estimate) on ``frame``, placed in frame pixels."""
+        box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
+        response = filter_response(self.numerator, self.denominator, self._features(frame, box, 1.0),
+                                   self.window, self.config.regularization)
+        return self._placed(response, box)
+
+    def search_scale(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[float, float]:
+        """SAMF's scale step: the filter's peak response at ``box``'s centre over ``scales`` sizes ``scale_step
+        ** k`` about it; ``(factor, peak)`` of the best (``(1.0, peak)`` with one scale)."""
+        settings = self.config
+        count = settings.scales
+        exponents = torch.arange(count, device=frame.device, dtype=frame.dtype) - (count - 1) / 2
+        factors = settings.scale_step ** exponents
+        box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
+        response = filter_response(self.numerator, self.denominator, self._features(frame, box, factors),
+                                   self.window, settings.regularization)
+        peaks = response.flatten(1).max(dim=1).values
+        best = int(peaks.argmax())
+        return float(factors[best]), float(peaks[best])
+
+    def locate(self, frame: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """Where the object is, searched in the windows of ``boxes`` ``(M, 4)`` at once: the box ``(4,)`` (the
+        size of the first of ``boxes``) at the strongest window's peak, and that window's PSR."""
+        boxes = boxes.detach().to(frame.device, frame.dtype).reshape(-1, 4)
+        response = filter_response(self.numerator, self.denominator, self._features(frame, boxes, 1.0),
+                                   self.window, self.config.regularization)
+        placed = self._placed(response, boxes)
+        confidence = peak_to_sidelobe(response)
+        best = int(confidence.argmax())
+        columns = response.shape[-1]
+        peak = int(response[best].flatten().argmax())
+        center = placed.origin[best] + torch.tensor([peak % columns, peak // columns], device=frame.device,
+                                                    dtype=frame.dtype) * placed.step[best]
+        size = boxes[best, 2:]
+        return torch.cat([center - size / 2, size]), float(confidence[best])
+
+    def update(self, frame: torch.Tensor, box: torch.Tensor) -> None:
+        """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
+        numerator and the denominator)."""
+        box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
+        numerator, denominator = learn_filter(self._features(frame, box, 1.0), self.label, self.window)
+        rate = self.config.update
+        self.numerator = (1 - rate) * self.numerator + rate * numerator
+        self.denominator = (1 - rate) * self.denominator + rate * denominator
+
+    def confidence(self, response: TemplateResponse) -> torch.Tensor:
+        """``(B,)`` the response's peak-to-sidelobe ratio."""
+        return peak_to_sidelobe(response.map)
+
+    # -- geometry ------------------------------------------------------------------------------------------
+    def _windows(self, boxes: torch.Tensor, factors) -> tuple[torch.Tensor, torch.Tensor]:
+        centers = boxes[:, :2] + boxes[:, 2:] / 2
+        scale = self.scale_of(boxes) * torch.as_tensor(factors, device=boxes.device, dtype=boxes.dtype)
+        return centers, self.base_window.to(boxes)[None] * scale.reshape(-1, 1)
+
+    def _features(self, frame: torch.Tensor, boxes: torch.Tensor, factors) -> torch.Tensor:
+        centers, sizes = self._windows(boxes, factors)
+        rows, columns = self.cells
+        cell = self.config.cell
+        patches = crop_windows(frame.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
+        return gradient_histogram_features(patches, cell)
+
+    def _placed(self, response: torch.Tensor, boxes: torch.Tensor) -> TemplateResponse:
+        centers, sizes = self._windows(boxes, 1.0)
+        rows, columns = self.cells
+        step = sizes / torch.tensor([columns, rows], device=sizes.device, dtype=sizes.dtype)
+        origin = centers - torch.tensor([columns // 2, rows // 2], device=sizes.device, dtype=sizes.dtype) * step
+        return TemplateResponse(response, origin, step)

@@ -1,0 +1,199 @@
+"""saltorch.template: the correlation filter's features, crops, learning, response, PSR and placement, each
+against a plain reference (a loop, OpenCV, a case worked by hand), and the filter's gradients in float64."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from saltorch.config import TemplateConfig
+from saltorch.template import (
+    CorrelationTemplate,
+    TemplateResponse,
+    crop_windows,
+    filter_response,
+    gaussian_label,
+    gradient_histogram_features,
+    learn_filter,
+    peak_to_sidelobe,
+    sample_response,
+)
+
+
+def _textured(height: int, width: int, seed: int = 0) -> torch.Tensor:
+    """A smooth random texture (a frame with structure at several scales), ``(1, 3, H, W)`` in [0, 1]."""
+    rng = np.random.default_rng(seed)
+    image = np.zeros((height, width, 3), np.float32)
+    for cell in (4, 9, 23):
+        coarse = rng.random((height // cell + 2, width // cell + 2, 3)).astype(np.float32)
+        image += cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    image = (image - image.min()) / (image.max() - image.min())
+    return torch.from_numpy(image).permute(2, 0, 1)[None].contiguous()
+
+
+def _reference_features(patch: np.ndarray, cell: int, orientations: int) -> np.ndarray:
+    """The HOG-like features by loops over pixels and cells (the definition, written plainly)."""
+    gray = 0.299 * patch[0] + 0.587 * patch[1] + 0.114 * patch[2]
+    height, width = gray.shape
+    padded = np.pad(gray, 1, mode="edge")
+    histogram = np.zeros((orientations, height, width))
+    for y in range(height):
+        for x in range(width):
+            gx = (padded[y + 1, x + 2] - padded[y + 1, x]) / 2
+            gy = (padded[y + 2, x + 1] - padded[y, x + 1]) / 2
+            magnitude = math.sqrt(gx * gx + gy * gy + 1e-12)
+            position = (math.atan2(gy, gx) % math.pi) / math.pi * orientations - 0.5
+            lower = math.floor(position)
+            share = position - lower
+            histogram[lower % orientations, y, x] += magnitude * (1 - share)
+            histogram[(lower + 1) % orientations, y, x] += magnitude * share
+    rows, columns = height // cell, width // cell
+    cells = histogram.reshape(orientations, rows, cell, columns, cell).sum(axis=(2, 4))
+    energy = (cells ** 2).sum(axis=0)
+    out = np.zeros((orientations + 1, rows, columns))
+    for i in range(rows):
+        for j in range(columns):
+            block = sum(energy[min(max(i + di, 0), rows - 1), min(max(j + dj, 0), columns - 1)]
+                        for di in (-1, 0, 1) for dj in (-1, 0, 1))
+            out[:orientations, i, j] = np.minimum(cells[:, i, j] / math.sqrt(block + 1e-6), 0.2)
+            out[orientations, i, j] = gray[i * cell:(i + 1) * cell, j * cell:(j + 1) * cell].mean() - 0.5
+    return out
+
+
+def test_gradient_histogram_features_match_the_definition_written_as_loops():
+    patch = _textured(16, 24, seed=3)
+    features = gradient_histogram_features(patch.double(), cell=4, orientations=9)
+    reference = _reference_features(patch[0].double().numpy(), 4, 9)
+    assert features.shape == (1, 10, 4, 6)
+    np.testing.assert_allclose(features[0].numpy(), reference, atol=1e-6)
+
+
+def test_gradient_histogram_features_put_an_edge_in_its_orientation_bin():
+    # a 45-degree ramp: the gradient points at 45 degrees, between bins 1 (30) and 2 (50), nearer bin 2
+    ys, xs = torch.meshgrid(torch.arange(32.0), torch.arange(32.0), indexing="ij")
+    ramp = ((xs + ys) / 64).expand(1, 3, 32, 32)
+    histogram = gradient_histogram_features(ramp, cell=4)[0, :9, 2:-2, 2:-2].mean(dim=(1, 2))
+    assert histogram.argmax() == 2 and histogram[1] > 0 and histogram[[0, 3, 4, 5, 6, 7, 8]].max() < 1e-6
+
+
+def test_crop_windows_match_opencv_get_rect_sub_pix_without_resizing():
+    frame = _textured(40, 50, seed=1)
+    image = frame[0].permute(1, 2, 0).numpy()
+    for cx, cy in [(20.3, 17.8), (4.0, 3.5), (47.2, 38.9)]:  # inside, and reaching over the border
+        crop = crop_windows(frame, torch.tensor([[cx, cy]]), torch.tensor([[12.0, 10.0]]), (10, 12))
+        # OpenCV's centre is in pixel-centre coordinates (pixel x at x), ours in area coordinates (x + 0.5)
+        expected = cv2.getRectSubPix(image, (12, 10), (cx - 0.5, cy - 0.5))
+        np.testing.assert_allclose(crop[0].permute(1, 2, 0).numpy(), expected, atol=2e-3)
+
+
+def test_filter_learnt_on_a_sample_answers_it_with_the_label_and_a_shift_with_the_shifted_peak():
+    features = torch.randn(1, 10, 20, 24, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    window = torch.ones(20, 24, dtype=torch.float64)
+    label = gaussian_label((20, 24), 1.5, dtype=torch.float64)
+    numerator, denominator = learn_filter(features, torch.fft.fft2(label), window)
+    response = filter_response(numerator, denominator, features, window, 1e-9)
+    np.testing.assert_allclose(response[0, 0].numpy(), torch.fft.fftshift(label).numpy(), atol=1e-6)
+    for dy, dx in [(3, -5), (-7, 2), (0, 0)]:
+        moved = filter_response(numerator, denominator, features.roll((dy, dx), dims=(2, 3)), window, 1e-3)
+        assert divmod(int(moved.flatten().argmax()), 24) == (10 + dy, 12 + dx)
+
+
+def test_peak_to_sidelobe_matches_a_plain_computation():
+    response = torch.rand(2, 1, 30, 40, generator=torch.Generator().manual_seed(2))
+    response[0, 0, 7, 31] = 3.0
+    psr = peak_to_sidelobe(response, exclude=3)
+    for b in range(2):
+        values = response[b, 0].numpy()
+        row, column = np.unravel_index(values.argmax(), values.shape)
+        mask = np.ones_like(values, dtype=bool)
+        mask[max(row - 3, 0):row + 4, max(column - 3, 0):column + 4] = False
+        side = values[mask]
+        assert psr[b].item() == pytest.approx((values.max() - side.mean()) / side.std(ddof=1), rel=1e-4)
+
+
+def test_sample_response_is_bilinear_between_cells_and_zero_outside():
+    values = torch.arange(12.0).view(1, 1, 3, 4)  # value = 4 i + j at cell (i, j)
+    placed = TemplateResponse(values, torch.tensor([[10.0, 20.0]]), torch.tensor([[2.0, 5.0]]))
+    # a box centred on cell (1, 2) (x = 10 + 2 * 2, y = 20 + 1 * 5), one between cells, one far outside
+    boxes = torch.tensor([[[12.0, 23.0, 4.0, 4.0], [11.0, 25.5, 4.0, 4.0], [100.0, 100.0, 4.0, 4.0]]])
+    sampled = sample_response(placed, boxes)[0]
+    assert sampled.tolist() == pytest.approx([6.0, 0.5 * (6 + 10) * 0.5 + 0.5 * (5 + 9) * 0.5, 0.0])
+    shifted = placed.shifted(torch.tensor([10.0, 20.0]))
+    assert sample_response(shifted, boxes - torch.tensor([10.0, 20.0, 0, 0]))[0].tolist() == pytest.approx(sampled.tolist())
+
+
+def test_filter_response_and_features_have_correct_gradients_in_float64():
+    generator = torch.Generator().manual_seed(4)
+    features = torch.randn(1, 3, 6, 8, dtype=torch.float64, generator=generator, requires_grad=True)
+    sample = torch.randn(1, 3, 6, 8, dtype=torch.float64, generator=generator)
+    window = torch.hann_window(8, dtype=torch.float64)[None] * torch.hann_window(6, dtype=torch.float64)[:, None] + 0.1
+    label = torch.fft.fft2(gaussian_label((6, 8), 1.0, dtype=torch.float64))
+
+    def respond(x):
+        numerator, denominator = learn_filter(x, label, window)
+        return filter_response(numerator, denominator, sample, window, 1e-2)
+
+    assert torch.autograd.gradcheck(respond, (features,))
+    patch = _textured(8, 8, seed=5).double().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda p: gradient_histogram_features(p, cell=4), (patch,), atol=1e-5)
+
+
+def _scene(shift: tuple[int, int] = (0, 0), zoom: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """A textured background with a textured square target at (80, 60) (its centre), moved and zoomed."""
+    frame = _textured(160, 200, seed=7) * 0.5
+    target = _textured(40, 40, seed=8)
+    side = round(40 * zoom)
+    target = torch.nn.functional.interpolate(target, size=(side, side), mode="bilinear", align_corners=False)
+    cx, cy = 80 + shift[0], 60 + shift[1]
+    frame[..., cy - side // 2:cy - side // 2 + side, cx - side // 2:cx - side // 2 + side] = target
+    return frame, torch.tensor([cx - side / 2, cy - side / 2, float(side), float(side)])
+
+
+def test_template_locates_the_moved_target_in_candidate_windows_with_a_high_psr():
+    frame, box = _scene()
+    template = CorrelationTemplate()
+    template.fit(frame, box)
+    moved, truth = _scene(shift=(70, 40))
+    candidates = torch.stack([box, truth + torch.tensor([6.0, -5.0, 0, 0])])  # one empty, one near the target
+    found, confidence = template.locate(moved, candidates)
+    assert (found - truth).abs().max() <= template.base_window[0] / template.cells[1] + 0.5  # within a cell
+    assert confidence > TemplateConfig().found_psr
+    _, empty_confidence = template.locate(moved, box[None])  # only the emptied place: no target there
+    assert empty_confidence < TemplateConfig().lost_psr
+
+
+def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> torch.Tensor:
+    """The whole frame magnified by ``zoom`` about ``center`` (a camera zoom: the target and its surround)."""
+    cx, cy = center
+    # OpenCV's coordinates put pixel x's centre at x, ours at x + 0.5: the fixed point is centre - 0.5 there
+    matrix = np.array([[zoom, 0, (1 - zoom) * (cx - 0.5)], [0, zoom, (1 - zoom) * (cy - 0.5)]])
+    image = frame[0].permute(1, 2, 0).numpy()
+    warped = cv2.warpAffine(image, matrix, (frame.shape[-1], frame.shape[-2]), flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+    return torch.from_numpy(warped).permute(2, 0, 1)[None].contiguous()
+
+
+def test_template_scale_search_picks_the_zoom_of_the_scene():
+    frame, box = _scene()
+    template = CorrelationTemplate(TemplateConfig(scales=5))
+    template.fit(frame, box)
+    for zoom in (1.02 ** 2, 1.02, 1.0, 1.02 ** -1, 1.02 ** -2):
+        factor, _ = template.search_scale(_zoomed(frame, (80.0, 60.0), zoom), box)
+        assert factor == pytest.approx(zoom, rel=1e-6)
+
+
+def test_template_update_is_a_running_mean_of_numerator_and_denominator():
+    frame, box = _scene()
+    template = CorrelationTemplate(TemplateConfig(update=0.25))
+    template.fit(frame, box)
+    numerator, denominator = template.numerator.clone(), template.denominator.clone()
+    other, other_box = _scene(shift=(10, 5))
+    template.update(other, other_box)
+    new_numerator, new_denominator = learn_filter(template._features(other, other_box[None], 1.0), template.label,
+                                                  template.window)
+    assert torch.allclose(template.numerator, 0.75 * numerator + 0.25 * new_numerator)
+    assert torch.allclose(template.denominator, 0.75 * denominator + 0.25 * new_denominator)
