@@ -4,8 +4,10 @@
 
 Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for the pieces, then the whole
 tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
-and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there). Run it on a quiet machine: torch's intra-op threads slow down badly when other
-processes share the cores.
+and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
+of whole runs of the tracker with configs/default.yaml and configs/target_aware.yaml and of OpenCV's CSRT on the
+same clips (fps = frames / wall seconds of ``run``, the median of a few runs). Run it on a quiet machine: torch's
+intra-op threads slow down badly when other processes share the cores.
 """
 
 from __future__ import annotations
@@ -13,18 +15,23 @@ from __future__ import annotations
 import platform
 import statistics
 import time
+from pathlib import Path
 
+import cv2
 import torch
 from torch.utils.benchmark import Timer
 
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip, open_clip
 from saltorch.tracker import SalientTracker
+from saltorch.trackers import build_tracker, run_tracker
 from saltorch.experiment import TRACKING_CLIPS
 from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
 
 
 DAVID = TRACKING_CLIPS / "David"
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+WHOLE_RUNS = 3  # runs of each tracker on each clip in the fps table; the median is printed
 
 
 def sequential_ms(tracker: SalientTracker, clip) -> float:
@@ -41,6 +48,30 @@ def sequential_ms(tracker: SalientTracker, clip) -> float:
             done += 1
         previous = frames[-1]
     return (time.perf_counter() - started) / done * 1000
+
+
+def run_seconds(name: str, config_path: Path | None, overrides: list[str], clip, threads: int) -> list[float]:
+    """Wall seconds of :data:`WHOLE_RUNS` whole runs (``run_tracker``: reading the frames and tracking them) of a
+    fresh tracker each, from the clip's true first box, after one warm-up run on 3 frames.
+
+    The saltorch tracker runs at its config's thread count (``threads``); OpenCV's (CSRT) is set to ``threads``
+    for these runs, then put back.
+    """
+    config = load_config(config_path, [*overrides, f"threads={threads}", "tracker.init=groundtruth"])
+    start = clip.groundtruth[0]
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(threads)
+    try:
+        run_tracker(build_tracker(name, config), clip.slice(0, 3), start)  # warm-up
+        seconds = []
+        for _ in range(WHOLE_RUNS):
+            tracker = build_tracker(name, config)
+            started = time.perf_counter()
+            run_tracker(tracker, clip, start)
+            seconds.append(time.perf_counter() - started)
+    finally:
+        cv2.setNumThreads(opencv_threads)
+    return seconds
 
 
 def median_ms(stmt: str, **globals_) -> float:
@@ -72,7 +103,9 @@ def main() -> None:
     print("| clip | particles | mean ms per frame | fps | mean / mean at 100 |\n|---|---|---|---|---|")
     clips = [("synthetic moving_object (still camera: motion set)", SyntheticClip("moving_object", seed=0, frames=120), [])]
     if DAVID.is_dir():
-        clips.append(("David, first 120 frames (hand-held camera: static set)", open_clip(str(DAVID)).slice(0, 120),
+        # David is 320x240: the tracker's working size (data.max_side 320), as for the synthetic clip
+        clips.append(("David, first 120 frames (hand-held camera: static set)",
+                      open_clip(str(DAVID), max_side=320).slice(0, 120),
                       ["tracker.init=groundtruth"]))
     for name, clip, overrides in clips:
         reference = None
@@ -86,6 +119,19 @@ def main() -> None:
             if particles == 100:
                 mean = sequential_ms(tracker, clip)
                 print(f"| {name}, sequential | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
+
+    print("\n## whole runs: the tracker's configs and OpenCV CSRT, frames per second, 320x240\n")
+    print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs; every")
+    print(f"tracker starts from the true first box; {threads} torch threads (the config's `threads`), CSRT with")
+    print(f"cv2.setNumThreads({threads}).\n")
+    print("| clip | tracker | frames | median wall s | fps |\n|---|---|---|---|---|")
+    trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml"),
+                ("saltorch, configs/target_aware.yaml", "saltorch", CONFIGS / "target_aware.yaml"),
+                ("OpenCV CSRT", "csrt", None)]  # CSRT reads no saltorch setting: only the clip's size matters
+    for name, clip, overrides in clips:
+        for label, tracker_name, config_path in trackers:
+            seconds = statistics.median(run_seconds(tracker_name, config_path, overrides, clip, threads))
+            print(f"| {name} | {label} | {len(clip)} | {seconds:.2f} | {len(clip) / seconds:.1f} |")
 
 
 if __name__ == "__main__":
