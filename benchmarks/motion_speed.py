@@ -116,7 +116,7 @@ def selection(args: argparse.Namespace) -> None:
     torch.set_num_threads(args.threads)
     defaults = (DEFAULT_BORDER_THRESHOLD, DEFAULT_WHOLE_THRESHOLD)
     thresholds = [defaults, (0.002, 0.0001), (0.005, 0.0001), (0.003, 0.0003)]
-    clips = [SyntheticClip(scenario, seed=seed, frames=60) for scenario in SCENARIOS for seed in (0, 1)]
+    clips = [SyntheticClip(scenario, seed=seed) for scenario in SCENARIOS for seed in (0, 1)]  # each its own length
     if TRACKING.is_dir():
         from saltorch.data.clips import FolderClip
 

@@ -14,8 +14,9 @@ data:
   on_bad_frame: stop             # a frame that does not decode mid-clip: stop | skip | hold (see README)
   synthetic:
     scenario: moving_object      # moving_object | camera_pan | illumination_ramp | partial_occlusion |
-                                 # shape_scale_change | attention_shift | multi_object
-    frames: 60
+                                 # shape_scale_change | attention_shift | multi_object | full_occlusion |
+                                 # leave_and_return | distractor_crossing
+    frames: null                 # null: the scenario's own length (120 for the last three, else 60)
     height: 240
     width: 320
 
@@ -141,7 +142,7 @@ attention:                       # attention shifting (section 7): is the held o
   cut_min: 0.1                   # recent median and over this (0: never)
   suppress_enlarge: 1.2          # several objects: the held boxes, grown by this, are zeroed in the others' maps
   confidence: saliency           # beyond the paper: saliency (the checks above) | template (its PSR)
-  search_frames: 150             # template: a lost target is searched for as itself this long, then shifted
+  search_frames: 150             # template: a target that left is searched for as itself this long, then shifted
 
 template:                        # beyond the paper: the object's correlation filter (Staple's defaults), built
   cell: 4                        # when likelihood.template_gain > 0, scales > 1 or attention.confidence: template
@@ -152,8 +153,8 @@ template:                        # beyond the paper: the object's correlation fi
   update: 0.01                   # learning rate from confident frames
   scales: 1                      # sizes searched per frame (1: no scale step)
   scale_step: 1.02               # DSST's
-  lost_psr: 7.0                  # MOSSE's: under it, no model learns, and the object is lost after patience frames
-  found_psr: 10.0                # a lost target is found again at this PSR
+  peak_ratio: 0.7                # LMCF's: a frame is confident when its response's peak and APCE are at least
+  apce_ratio: 0.45               # these fractions of their means over the confident frames (else no model learns)
 
 output:
   dir: results

@@ -138,7 +138,8 @@ def attention_check(
 def confidence_check(confident: bool, inside: float, low_frames: int, settings) -> tuple[str | None, int]:
     """Is the held object still there, by its template's confidence (``attention.confidence: template``)?
     Lost when its box leaves the frame (under ``min_inside`` inside) or after ``patience`` frames in a row
-    under ``template.lost_psr``: ``(reason or None, low_frames)`` as :func:`attention_check`."""
+    the template is not confident of (``template.peak_ratio``, ``apce_ratio``): ``(reason or None,
+    low_frames)`` as :func:`attention_check`."""
     if inside < settings.min_inside:
         return LEFT_FRAME, 0
     low_frames = 0 if confident else low_frames + 1
@@ -222,17 +223,19 @@ class ObjectAttention:
             its map), ``likelihood.reference`` (eq. 14's colour reference), ``tracker.speed_noise_gain``
             (the walk widened to the recent speed) and the ``template`` section (the object's correlation
             filter: ``likelihood.template_gain`` puts its response into the particle score, ``template.scales``
-            searches the size, ``attention.confidence: template`` reads the object's confidence from its PSR).
+            searches the size, ``attention.confidence: template`` reads the object's confidence from it).
 
     The other objects' boxes are zeroed in its map, grown by ``attention.suppress_enlarge``.
 
     :meth:`on_frame` is the whole per-frame policy: establish (no filter), or follow then check; a lost
     object goes to its :class:`ShiftPolicy` (``attention.shift``, from :data:`SHIFT_POLICIES`). With
-    ``attention.confidence: template`` a frame whose PSR is under ``template.lost_psr`` changes no model (an
-    occlusion must not become the target), ``attention.patience`` such frames lose the object, and a lost
-    object is first searched for as itself (:meth:`search_known`: the ``template.found_psr`` test on the
-    strongest places of its map and where it was lost) for ``attention.search_frames`` frames before the
-    policy shifts attention to a new salient object.
+    ``attention.confidence: template`` a frame the template is not confident of (LMCF's test,
+    :meth:`~saltorch.template.CorrelationTemplate.judge`) changes no model (an occlusion must not become the
+    target); after ``attention.patience`` such frames, or once its box left the frame, the object is lost and
+    searched for as itself (:meth:`search_known`) while its filter keeps following with the models frozen:
+    found again in place or at one of the strongest places of its map, it is re-acquired with its models; a
+    target that left the frame and is not back within ``attention.search_frames`` frames is gone for good, and
+    the policy shifts attention to a new salient object.
     """
 
     def __init__(self, id: int, new_filter: Callable, config: Config | None = None) -> None:
@@ -248,8 +251,8 @@ class ObjectAttention:
         self.by_template = self.settings.confidence == "template"
         uses_template = self.template_gain > 0 or config.template.scales > 1 or self.by_template
         self.template = CorrelationTemplate(config.template) if uses_template else None
-        self.confidence = math.nan  # the template's PSR on the last frame followed
         self.missing: int | None = None  # frames the lost known target has been searched for (None: not lost)
+        self.left = False  # the lost target left the frame (not only the template's confidence)
         self.speed = 0.0  # running mean of the estimate's move, in box sizes per frame
         self.filter = None
         self.box: torch.Tensor | None = None  # (4,) the last estimate, on the device
@@ -271,8 +274,6 @@ class ObjectAttention:
         """This object on one frame: its box, score and phase; events are appended to ``events``.
         ``starting`` (the tracker's first frame): establish on ``start`` or on the detection."""
         if starting or not self.holds:
-            if not starting and self.missing is not None:
-                return self.search_known(view, events)
             return self.establish(view, start, events)
         return self.follow(view, events)
 
@@ -337,12 +338,11 @@ class ObjectAttention:
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings
-        confident = True
-        if response is not None:
-            self.confidence = float(self.template.confidence(response)[0])
-            confident = not self.by_template or self.confidence >= self.template.config.lost_psr
+        confident = not self.by_template or self.template.judge(response)
         if confident and self.template is not None and self.template.config.scales > 1:
             box = self.rescale(view, box)
+        if self.missing is not None:
+            return self.search_known(view, events, box, value, confident, mine, scorer)
         reason = None
         if self.policy.lets_go:
             inside = fraction_inside(box, view.size).item()
@@ -361,12 +361,10 @@ class ObjectAttention:
             else:  # occluded: follow, but learn nothing from what covers the object
                 self.box = box
             return box, value, SHIFTING if self.settling > 0 else FOLLOWING
-        if self.by_template and self.settings.search_frames > 0:
-            events.append(self.event(view, "lost", reason=reason, box=box))
-            self.lost_box, self.report, self.filter, self.missing = box, box, None, 0
-            self.box = None
-            return box, value, SEARCHING
         events.append(self.event(view, "lost", reason=reason, box=box))
+        if self.by_template:
+            self.lost_box, self.box, self.missing, self.left = box, box, 0, reason == LEFT_FRAME
+            return box, value, SEARCHING
         self.lost_box = box
         return self.policy.shift(self, view, mine, box, events)
 
@@ -445,28 +443,34 @@ class ObjectAttention:
         self.filter.particles = clamp_boxes(_resized(self.filter.particles, factor), view.size, self.min_size)
         return clamp_boxes(_resized(box, factor), view.size, self.min_size)
 
-    def search_known(self, view: FrameView, events: list[dict]) -> Step:
-        """One frame of searching for the lost object as itself: its template tried on the strongest places of
-        its map and where it was lost; found (PSR at least ``template.found_psr``): the filter restarts there
-        with the models kept; not found for ``attention.search_frames`` frames: the shift policy."""
+    def search_known(self, view: FrameView, events: list[dict], box: torch.Tensor, value: float, confident: bool,
+                     mine: torch.Tensor, scorer) -> Step:
+        """One frame of the lost target searched for as itself, after its filter's step to ``box`` (F
+        ``value``; ``confident``: the template's test of that step). Held again in place (confident, inside the
+        frame), or found at the strongest places of its map or where it was lost (LMCF's test on the template's
+        best window there): re-acquired, its models kept. Gone from the frame for ``attention.search_frames``
+        frames: the shift policy. Otherwise the filter keeps following, learning nothing."""
         self.missing += 1
-        if self.missing > self.settings.search_frames:
-            self.missing = None
-            mine = self.own_map(view)
-            box = self.lost_box
-            return self.policy.shift(self, view, mine, box, events)
-        mine = self.own_map(view)
-        size = self.lost_box[2:]
+        if confident and fraction_inside(box, view.size).item() >= self.settings.min_inside:
+            self.missing, self.low_frames = None, 0
+            self.remember(box, scorer)
+            events.append(self.event(view, "reacquired", box=box))
+            return box, value, SHIFTING
+        size = box[2:]
         candidates = strongest_places(mine, size, count=4)
-        centers = torch.cat([candidates, (self.lost_box[:2] + size / 2).view(1, 2).to(candidates)])
-        boxes = torch.cat([centers - size.to(centers) / 2, size.to(centers).expand(len(centers), 2)], dim=1)
-        found, confidence = self.template.locate(view.frame, boxes)
-        if confidence < self.template.config.found_psr:
-            return self.report, 0.0, SEARCHING
-        box, score = self.restart(view, found, mine, known=True)
-        self.level, self.low_frames, self.confidence = math.nan, 0, confidence
-        events.append(self.event(view, "reacquired", box=box))
-        return box, score, SHIFTING
+        centers = torch.cat([candidates, (self.lost_box[:2] + self.lost_box[2:] / 2).view(1, 2).to(candidates)])
+        windows = torch.cat([centers - size.to(centers) / 2, size.to(centers).expand(len(centers), 2)], dim=1)
+        found, response = self.template.locate(view.frame, windows)
+        if self.template.judge(response, remember=False):
+            found, score = self.restart(view, found, mine, known=True)
+            self.level, self.low_frames = math.nan, 0
+            events.append(self.event(view, "reacquired", box=found))
+            return found, score, SHIFTING
+        if self.left and self.missing >= self.settings.search_frames:
+            self.missing = None  # gone for good: attention moves on
+            return self.policy.shift(self, view, mine, box, events)
+        self.box = box
+        return box, value, SEARCHING
 
     def remember(self, box: torch.Tensor, scorer) -> None:
         """Keep what the next frame's temporal coherence compares with: the box and its colour histogram."""

@@ -90,7 +90,7 @@ class SyntheticConfig:
     """The built-in procedurally rendered clip, used when ``data.path`` is empty."""
 
     scenario: Literal[SCENARIOS] = "moving_object"  # one of saltorch.data.synthetic.SCENARIOS
-    frames: int = _bounded(60, 2, 100_000)
+    frames: int | None = _bounded(None, 2, 100_000)  # None: the scenario's own length (SCENARIO_FRAMES, else 60)
     height: int = _bounded(240, 32, 4096)
     width: int = _bounded(320, 32, 4096)
 
@@ -347,7 +347,7 @@ class TemplateConfig:
     (``scales > 1``) or its peak-to-sidelobe ratio as the object's confidence (``attention.confidence:
     template``). The defaults are published ones: Staple's (Bertinetto et al. 2016) window padding 1, area
     150^2, 4-px cells, output sigma 1/16, lambda 1e-3, learning rate 0.01; DSST's scale step 1.02 (5 of its 33
-    scales, searched with the translation filter as SAMF does); MOSSE's PSR of 7 as the loss threshold."""
+    scales, searched with the translation filter as SAMF does); LMCF's (Wang et al. 2017) confidence ratios."""
 
     cell: int = _bounded(4, 1, 32)
     padding: float = _bounded(1.0, 0.0, 10.0)  # the window: the box grown by padding x its mean side
@@ -357,10 +357,10 @@ class TemplateConfig:
     update: float = _bounded(0.01, 0.0, 1.0)
     scales: int = _bounded(1, 1, 33)  # sizes searched per frame (1: no scale step)
     scale_step: float = _bounded(1.02, 1.0, 2.0)
-    # attention.confidence: template: below lost_psr the models freeze (occlusion) and, for
-    # attention.patience frames, the object is lost; a candidate at or over found_psr re-acquires it
-    lost_psr: float = _bounded(7.0, 0.0, 1000.0)
-    found_psr: float = _bounded(10.0, 0.0, 1000.0)
+    # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
+    # least these fractions of their means over the confident frames; others change no model (an occlusion)
+    peak_ratio: float = _bounded(0.7, 0.0, 10.0)
+    apce_ratio: float = _bounded(0.45, 0.0, 10.0)
 
 
 @dataclass
@@ -408,9 +408,10 @@ class AttentionConfig:
     cut_ratio: float = _bounded(4.0, 0.0, 1000.0)
     cut_min: float = _bounded(0.1, 0.0, 1.0)
     suppress_enlarge: float = _bounded(1.2, 1.0, 10.0)  # several objects: held boxes grown by this are zeroed
-    # beyond the paper: "saliency" (the checks above on F) or "template" (the correlation filter's PSR,
-    # template.lost_psr): a lost known target is then searched for from its models for search_frames frames
-    # before the shift policy moves attention to a new salient object
+    # beyond the paper: "saliency" (the checks above on F) or "template" (the correlation filter's confidence,
+    # template.peak_ratio / apce_ratio): no model learns on an unconfident frame, after patience of them the
+    # target is searched for as itself (the filter still following), and a target that left the frame is
+    # searched for search_frames frames before the shift policy moves attention to a new salient object
     confidence: Literal["saliency", "template"] = "saliency"
     search_frames: int = _bounded(150, 0, 100_000)
 

@@ -12,7 +12,9 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
 * :func:`learn_filter` / :func:`filter_response`: the closed-form multi-channel DCF
   ``conj(H_c) = Y conj(X_c) / (sum_c |X_c|^2 + lambda)`` and its response ``sum_c conj(H_c) Z_c``, kept as
   numerator and denominator so that an update is a running mean of both (Staple's);
-* :func:`peak_to_sidelobe`: MOSSE's confidence, ``(peak - mean) / std`` of the response outside the peak;
+* :func:`average_peak_correlation_energy` (LMCF's APCE) and :func:`peak_to_sidelobe` (MOSSE's PSR): how
+  much the response is one sharp peak; :class:`CorrelationTemplate` judges a frame confident by LMCF's rule
+  (peak and APCE at least ``peak_ratio`` and ``apce_ratio`` of their means over the confident frames);
 * :class:`TemplateResponse` + :func:`sample_response`: the response placed in frame pixels and read at each
   particle's centre (the fourth term of the particle score, ``likelihood.template_gain``);
 * :class:`CorrelationTemplate`: one object's filter (the ``template`` config section): fit, respond,
@@ -42,6 +44,7 @@ __all__ = [
     "crop_windows",
     "filter_response",
     "gaussian_label",
+    "average_peak_correlation_energy",
     "gradient_histogram_features",
     "learn_filter",
     "peak_to_sidelobe",
@@ -167,6 +170,23 @@ def peak_to_sidelobe(response: torch.Tensor, exclude: int | None = None) -> torc
     return (peak - mean) / torch.sqrt(variance + 1e-12)
 
 
+def average_peak_correlation_energy(response: torch.Tensor) -> torch.Tensor:
+    """LMCF's APCE (Wang et al., CVPR 2017) of ``response`` ``(B, 1, h, w)``: ``|F_max - F_min|^2 /
+    mean((F - F_min)^2)``, ``(B,)``: high for one sharp peak, low for a flat or many-peaked response (an
+    occluded or missing target).
+
+    Example:
+        >>> flat = torch.rand(1, 1, 32, 32, generator=torch.Generator().manual_seed(0))
+        >>> sharp = flat * 0.1; sharp[0, 0, 16, 16] = 1.0
+        >>> bool(average_peak_correlation_energy(sharp) > 20 * average_peak_correlation_energy(flat))
+        True
+    """
+    flat = response.flatten(1)
+    low = flat.min(dim=1).values
+    spread = (flat.max(dim=1).values - low) ** 2
+    return spread / ((flat - low[:, None]) ** 2).mean(dim=1).clamp(min=1e-12)
+
+
 class TemplateResponse(NamedTuple):
     """A filter response placed in frame pixels: ``map`` ``(B, 1, h, w)``, cell ``(i, j)`` centred at
     ``origin + (j, i) * step`` (``origin``, ``step``: ``(B, 2)`` pixels, ``(x, y)``)."""
@@ -194,7 +214,8 @@ def sample_response(response: TemplateResponse, boxes: torch.Tensor) -> torch.Te
 
 class CorrelationTemplate:
     """One object's correlation filter (the ``template`` section): learnt on its window, updated at ``update``
-    from confident estimates, answering where (the response, its PSR) and how large (a scale search).
+    from confident estimates, answering where (the response), how sure (LMCF's confidence: :meth:`judge`) and
+    how large (a scale search).
 
     The window is the box grown by ``padding`` times its mean side (Staple), resampled so that its area is
     ``area_side ** 2`` pixels on ``cell``-pixel cells; it keeps the first box's aspect and follows its scale.
@@ -219,6 +240,7 @@ class CorrelationTemplate:
         self.cells: tuple[int, int] | None = None  # (h, w) of the cell grid
         self.window: torch.Tensor | None = None  # (h, w) cosine window
         self.label: torch.Tensor | None = None  # (h, w) label spectrum
+        self.history = torch.zeros(3, dtype=torch.float64)  # confident frames: count, sum of peaks, of APCEs
 
     @property
     def ready(self) -> bool:
@@ -241,6 +263,7 @@ class CorrelationTemplate:
         sigma = float(torch.sqrt(size[0] * size[1])) * normalize * settings.sigma / settings.cell
         self.label = torch.fft.fft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
         self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label, self.window)
+        self.history.zero_()
 
     def scale_of(self, box: torch.Tensor) -> torch.Tensor:
         """``(...)`` each box's size relative to the first box (the geometric mean of the two sides' ratios)."""
@@ -268,21 +291,36 @@ class CorrelationTemplate:
         best = int(peaks.argmax())
         return float(factors[best]), float(peaks[best])
 
-    def locate(self, frame: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, float]:
+    def locate(self, frame: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, TemplateResponse]:
         """Where the object is, searched in the windows of ``boxes`` ``(M, 4)`` at once: the box ``(4,)`` (the
-        size of the first of ``boxes``) at the strongest window's peak, and that window's PSR."""
+        size of the first of ``boxes``) at the highest peak, and that window's response."""
         boxes = boxes.detach().to(frame.device, frame.dtype).reshape(-1, 4)
         response = filter_response(self.numerator, self.denominator, self._features(frame, boxes, 1.0),
                                    self.window, self.config.regularization)
         placed = self._placed(response, boxes)
-        confidence = peak_to_sidelobe(response)
-        best = int(confidence.argmax())
+        peaks, cells = response.flatten(1).max(dim=1)
+        best = int(peaks.argmax())
         columns = response.shape[-1]
-        peak = int(response[best].flatten().argmax())
+        peak = int(cells[best])
         center = placed.origin[best] + torch.tensor([peak % columns, peak // columns], device=frame.device,
                                                     dtype=frame.dtype) * placed.step[best]
         size = boxes[best, 2:]
-        return torch.cat([center - size / 2, size]), float(confidence[best])
+        chosen = TemplateResponse(response[best : best + 1], placed.origin[best : best + 1], placed.step[best : best + 1])
+        return torch.cat([center - size / 2, size]), chosen
+
+    def judge(self, response: TemplateResponse, remember: bool = True) -> bool:
+        """LMCF's test of a frame's response ``(1, 1, h, w)``: confident when its peak and its APCE are at
+        least ``peak_ratio`` and ``apce_ratio`` of their means over the confident frames so far (the first
+        frames, with no history, are); a confident frame joins the means when ``remember``."""
+        peak = float(response.map.flatten().max())
+        apce = float(average_peak_correlation_energy(response.map)[0])
+        count, peaks, apces = self.history.tolist()
+        settings = self.config
+        confident = count == 0 or (peak >= settings.peak_ratio * peaks / count
+                                   and apce >= settings.apce_ratio * apces / count)
+        if confident and remember:
+            self.history += torch.tensor([1.0, peak, apce], dtype=torch.float64)
+        return confident
 
     def update(self, frame: torch.Tensor, box: torch.Tensor) -> None:
         """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
@@ -292,10 +330,6 @@ class CorrelationTemplate:
         rate = self.config.update
         self.numerator = (1 - rate) * self.numerator + rate * numerator
         self.denominator = (1 - rate) * self.denominator + rate * denominator
-
-    def confidence(self, response: TemplateResponse) -> torch.Tensor:
-        """``(B,)`` the response's peak-to-sidelobe ratio."""
-        return peak_to_sidelobe(response.map)
 
     # -- geometry ------------------------------------------------------------------------------------------
     def _windows(self, boxes: torch.Tensor, factors) -> tuple[torch.Tensor, torch.Tensor]:

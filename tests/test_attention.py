@@ -8,6 +8,7 @@ import torch
 
 from saltorch.attention import (
     LEFT_FRAME,
+    LOW_CONFIDENCE,
     SALIENCY_DROPPED,
     SEARCHING,
     SHIFT_POLICIES,
@@ -15,8 +16,10 @@ from saltorch.attention import (
     WEIGHTS_COLLAPSED,
     ShiftPolicy,
     attention_check,
+    confidence_check,
     fraction_inside,
     pop_out,
+    strongest_places,
     suppress_boxes,
 )
 from saltorch.config import AttentionConfig, load_config
@@ -205,3 +208,48 @@ def test_never_shift_keeps_following_the_lost_box():
     box = target.box + 1.0
     held, score, phase = target.policy.shift(target, view, fused, box, [])
     assert phase == FOLLOWING and torch.equal(held, box) and target.box is box and score > 0
+
+
+def test_confidence_check_cases():
+    settings = AttentionConfig(patience=3, min_inside=0.5)
+    assert confidence_check(True, 0.4, 0, settings) == (LEFT_FRAME, 0)  # confident, but left the frame
+    assert confidence_check(True, 1.0, 2, settings) == (None, 0)  # a confident frame resets the count
+    assert confidence_check(False, 1.0, 1, settings) == (None, 2)
+    assert confidence_check(False, 1.0, 2, settings) == (LOW_CONFIDENCE, 0)  # the third unconfident frame
+
+
+def test_strongest_places_match_a_brute_force_window_search():
+    generator = torch.Generator().manual_seed(3)
+    saliency = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 44, 56, generator=generator), 5, 1, 2)
+    size = torch.tensor([9.0, 7.0])
+    places = strongest_places(saliency, size, count=3)
+    # the brute force: every window's mean, the best first, skipping windows within a window of a chosen one
+    means = {(x, y): saliency[0, 0, y:y + 7, x:x + 9].mean().item() for y in range(44 - 6) for x in range(56 - 8)}
+    # a chosen place is a local maximum over the windows within half a window
+    def local_max(x, y):
+        return all(means[(x, y)] >= means.get((x + dx, y + dy), -1) for dx in range(-4, 5) for dy in range(-3, 4))
+    chosen = []
+    for (x, y), _ in sorted(means.items(), key=lambda item: -item[1]):
+        if len(chosen) == 3:
+            break
+        if local_max(x, y) and all(abs(x - a) >= 9 or abs(y - b) >= 7 for a, b in chosen):
+            chosen.append((x, y))
+    assert places.tolist() == [[x + 4.5, y + 3.5] for x, y in chosen]
+
+
+def test_a_lost_target_is_searched_for_while_its_filter_follows_and_models_do_not_learn():
+    config = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth"])
+    clip = SyntheticClip("full_occlusion", seed=0)
+    tracker = SalientTracker(config)
+    searched, before = 0, None
+    for index, frame in enumerate(clip):
+        step = tracker.init(frame, clip.groundtruth[0]) if index == 0 else tracker.step(frame)
+        target = tracker.objects[0]
+        if step.phase == SEARCHING:
+            assert target.holds  # the filter keeps following
+            if before is not None:  # and neither the template nor the colour model learns
+                assert torch.equal(target.template.numerator, before[0]) and torch.equal(target.target.table, before[1])
+            before, searched = (target.template.numerator.clone(), target.target.table.clone()), searched + 1
+        else:
+            before = None
+    assert searched >= 20  # the 30 hidden frames, less the frames it takes to lose it

@@ -17,6 +17,7 @@ from saltorch.template import (
     crop_windows,
     filter_response,
     gaussian_label,
+    average_peak_correlation_energy,
     gradient_histogram_features,
     learn_filter,
     peak_to_sidelobe,
@@ -153,17 +154,38 @@ def _scene(shift: tuple[int, int] = (0, 0), zoom: float = 1.0) -> tuple[torch.Te
     return frame, torch.tensor([cx - side / 2, cy - side / 2, float(side), float(side)])
 
 
-def test_template_locates_the_moved_target_in_candidate_windows_with_a_high_psr():
+def test_template_locates_the_moved_target_in_candidate_windows_and_judges_an_empty_window_unconfident():
     frame, box = _scene()
     template = CorrelationTemplate()
     template.fit(frame, box)
+    near, _ = _scene(shift=(3, -2))  # the next frame, tracked from the first box: no history yet
+    assert template.judge(template.respond(near, box)) and template.history[0] == 1
     moved, truth = _scene(shift=(70, 40))
-    candidates = torch.stack([box, truth + torch.tensor([6.0, -5.0, 0, 0])])  # one empty, one near the target
-    found, confidence = template.locate(moved, candidates)
+    candidates = torch.stack([box, truth + torch.tensor([6.0, -5.0, 0, 0])])  # one emptied, one near the target
+    found, response = template.locate(moved, candidates)
     assert (found - truth).abs().max() <= template.base_window[0] / template.cells[1] + 0.5  # within a cell
-    assert confidence > TemplateConfig().found_psr
-    _, empty_confidence = template.locate(moved, box[None])  # only the emptied place: no target there
-    assert empty_confidence < TemplateConfig().lost_psr
+    assert template.judge(response, remember=False)
+    _, empty = template.locate(moved, box[None])  # only the emptied place: no target there
+    assert not template.judge(empty, remember=False)
+
+
+def test_judge_is_lmcf_rule_on_peak_and_apce_against_the_confident_frames_means():
+    template = CorrelationTemplate(TemplateConfig(peak_ratio=0.7, apce_ratio=0.45))
+    def single_peak(peak: float) -> TemplateResponse:  # one cell at `peak` over zeros: APCE = 100 cells
+        values = torch.zeros(1, 1, 10, 10)
+        values[0, 0, 5, 5] = peak
+        return TemplateResponse(values, torch.zeros(1, 2), torch.ones(1, 2))
+
+    one_peak = single_peak(1.0)
+    assert average_peak_correlation_energy(one_peak.map).item() == pytest.approx(100.0)  # 1 / (1 / 100)
+    assert template.judge(one_peak) and template.history.tolist() == [1.0, 1.0, 100.0]
+    assert template.judge(single_peak(0.71))  # 0.71 >= 0.7 x 1 and APCE 100 >= 0.45 x 100
+    assert not template.judge(single_peak(0.5))  # under 0.7 x the mean peak (0.855)
+    flat = TemplateResponse(torch.full((1, 1, 10, 10), 0.9) + torch.eye(10)[None, None] * 0.1, torch.zeros(1, 2),
+                            torch.ones(1, 2))
+    assert average_peak_correlation_energy(flat.map).item() == pytest.approx(10.0)  # 0.01 / (10 x 0.01 / 100)
+    assert not template.judge(flat)  # a high peak, but not one sharp peak: APCE 10 < 0.45 x 100
+    assert template.history.tolist()[0] == 2.0  # the unconfident frames did not join the means
 
 
 def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> torch.Tensor:
