@@ -49,13 +49,14 @@ def region_masks(size: tuple[int, int], boxes: torch.Tensor, surround: float) ->
 
 
 def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: int = 16,
-                               surround: float = 1.9) -> tuple[torch.Tensor, torch.Tensor]:
+                               surround: float = 1.9, index: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """DAT's object-vs-surround colour likelihood of each frame's box: ``P(object | colour)`` per joint bin.
 
     Args:
         frames: ``(B, 3, H, W)`` RGB in [0, 1]; boxes: ``(B, 4)``.
         bins: bins per RGB channel (joint: ``bins ** 3``; DAT: 16).
         surround: the surround is the box grown this many times (DAT: 1.9 on each side's length).
+        index: ``(B, H, W)`` the frames' joint bins when already quantised (:func:`quantize_field`).
 
     Returns:
         ``(table (B, bins ** 3), has_surround (B,) bool)``: ``H_O / (H_O + H_S)`` from raw pixel counts, 0.5
@@ -72,7 +73,7 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
     if frames.shape[1] != 3 or boxes.shape != (frames.shape[0], 4):
         raise ValueError(f"frames, boxes: expected (B, 3, H, W) and (B, 4), got {tuple(frames.shape)}, {tuple(boxes.shape)}")
     batch = frames.shape[0]
-    index = quantize_field(frames, bins).flatten(1)  # (B, H W)
+    index = (quantize_field(frames, bins) if index is None else index).flatten(1)  # (B, H W)
     box, ring = region_masks(tuple(frames.shape[-2:]), boxes, surround)
     num_bins = bins ** 3
     counts = frames.new_zeros(2, batch, num_bins, dtype=torch.float64)
@@ -83,11 +84,12 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
     return table.to(frames.dtype), ring.flatten(1).any(dim=1)
 
 
-def target_probability_map(frames: torch.Tensor, table: torch.Tensor, bins: int) -> torch.Tensor:
-    """Each pixel's ``P(object | colour)``: the table ``(B, bins ** 3)`` looked up at the frames' joint bins,
-    ``(B, 1, H, W)`` in [0, 1] (differentiable in the table)."""
+def target_probability_map(frames: torch.Tensor, table: torch.Tensor, bins: int,
+                           index: torch.Tensor | None = None) -> torch.Tensor:
+    """Each pixel's ``P(object | colour)``: the table ``(B, bins ** 3)`` looked up at the frames' joint bins
+    (``index`` ``(B, H, W)`` when already quantised), ``(B, 1, H, W)`` in [0, 1] (differentiable in the table)."""
     check_field(frames, "frames")
-    index = quantize_field(frames, bins).flatten(1)
+    index = (quantize_field(frames, bins) if index is None else index).flatten(1)
     return table.gather(1, index).view(frames.shape[0], 1, *frames.shape[-2:])
 
 
@@ -107,6 +109,7 @@ class TargetColorModel:
     def __init__(self, config=None) -> None:
         self.config = check_section(TargetConfig() if config is None else config, "fusion.target")
         self.table: torch.Tensor | None = None  # (1, bins ** 3)
+        self._quantized: tuple[torch.Tensor, torch.Tensor] | None = None  # (frame, its bins): map, then update
 
     def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
         """Learn the model on ``frame`` ``(1, 3, H, W)`` and ``box`` ``(4,)`` afresh (a new object)."""
@@ -130,8 +133,14 @@ class TargetColorModel:
         """The target map ``(1, 1, H, W)`` of ``frame``; None without a model (a box with no surround)."""
         if self.table is None:
             return None
-        return target_probability_map(frame, self.table.to(frame), self.config.bins)
+        return target_probability_map(frame, self.table.to(frame), self.config.bins, self._bins(frame))
+
+    def _bins(self, frame: torch.Tensor) -> torch.Tensor:
+        """The frame's joint bins, quantised once for the frame's map and its update."""
+        if self._quantized is None or self._quantized[0] is not frame:
+            self._quantized = (frame, quantize_field(frame, self.config.bins))
+        return self._quantized[1]
 
     def _table(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return object_surround_likelihood(frame, box.reshape(1, 4).to(frame.device), self.config.bins,
-                                          self.config.surround)
+                                          self.config.surround, self._bins(frame))

@@ -34,7 +34,6 @@ from typing import NamedTuple
 import torch
 import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
-from kornia.filters import spatial_gradient
 
 from saltorch.config import TemplateConfig, check_section
 
@@ -69,20 +68,27 @@ def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientatio
         raise ValueError(f"patches: expected (B, 3, H, W), got {tuple(patches.shape)}")
     if patches.shape[-1] % cell or patches.shape[-2] % cell:
         raise ValueError(f"patches: H and W must be multiples of cell = {cell}, got {tuple(patches.shape[-2:])}")
+    batch, _, height, width = patches.shape
+    rows, columns = height // cell, width // cell
     gray = rgb_to_grayscale(patches)
-    gradient = spatial_gradient(gray, mode="diff", normalized=False)[:, 0]  # (B, 2, H, W): d/dx, d/dy
-    gx, gy = gradient[:, 0], gradient[:, 1]
+    padded = F.pad(gray, (1, 1, 1, 1), mode="replicate")[:, 0]  # central differences, the border replicated
+    gx = (padded[:, 1:-1, 2:] - padded[:, 1:-1, :-2]) / 2
+    gy = (padded[:, 2:, 1:-1] - padded[:, :-2, 1:-1]) / 2
     magnitude = torch.sqrt(gx * gx + gy * gy + 1e-12)
     # unsigned orientation in [0, pi), split between the two nearest bin centres
     position = torch.remainder(torch.atan2(gy, gx), math.pi) / math.pi * orientations - 0.5
     lower = torch.floor(position)
     upper_share = position - lower
-    lower_bin = torch.remainder(lower, orientations).long()
-    upper_bin = torch.remainder(lower + 1, orientations).long()
-    histogram = magnitude.new_zeros(magnitude.shape[0], orientations, *magnitude.shape[1:])
-    histogram.scatter_add_(1, lower_bin.unsqueeze(1), (magnitude * (1 - upper_share)).unsqueeze(1))
-    histogram.scatter_add_(1, upper_bin.unsqueeze(1), (magnitude * upper_share).unsqueeze(1))
-    cells = F.avg_pool2d(histogram, cell) * (cell * cell)
+    # each pixel's two votes go straight into its cell's bins: (B, orientations, rows, columns) flattened
+    pixel_cell = ((torch.arange(height, device=patches.device) // cell)[:, None] * columns
+                  + (torch.arange(width, device=patches.device) // cell)[None, :])
+    base = (torch.arange(batch, device=patches.device) * orientations)[:, None, None]
+    lower_index = ((base + torch.remainder(lower, orientations).long()) * (rows * columns) + pixel_cell).flatten()
+    upper_index = ((base + torch.remainder(lower + 1, orientations).long()) * (rows * columns) + pixel_cell).flatten()
+    cells = magnitude.new_zeros(batch * orientations * rows * columns)
+    cells = cells.index_add(0, lower_index, (magnitude * (1 - upper_share)).flatten())
+    cells = cells.index_add(0, upper_index, (magnitude * upper_share).flatten())
+    cells = cells.view(batch, orientations, rows, columns)
     energy = (cells * cells).sum(dim=1, keepdim=True)
     block = F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 3, stride=1)  # the cells around each
     normalized = (cells / torch.sqrt(block * 9 + 1e-6)).clamp(max=HOG_TRUNCATION)
@@ -241,6 +247,7 @@ class CorrelationTemplate:
         self.window: torch.Tensor | None = None  # (h, w) cosine window
         self.label: torch.Tensor | None = None  # (h, w) label spectrum
         self.history = torch.zeros(3, dtype=torch.float64)  # confident frames: count, sum of peaks, of APCEs
+        self._searched: tuple | None = None  # the last scale search's frame, best window and its features
 
     @property
     def ready(self) -> bool:
@@ -285,10 +292,13 @@ class CorrelationTemplate:
         exponents = torch.arange(count, device=frame.device, dtype=frame.dtype) - (count - 1) / 2
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
-        response = filter_response(self.numerator, self.denominator, self._features(frame, box, factors),
-                                   self.window, settings.regularization)
+        features = self._features(frame, box, factors)
+        response = filter_response(self.numerator, self.denominator, features, self.window, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
         best = int(peaks.argmax())
+        # the best window is where a confident frame's update learns: kept so that it is not cropped twice
+        centers, sizes = self._windows(box[best : best + 1], factors[best])
+        self._searched = (frame, centers, sizes, features[best : best + 1])
         return float(factors[best]), float(peaks[best])
 
     def locate(self, frame: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, TemplateResponse]:
@@ -326,7 +336,16 @@ class CorrelationTemplate:
         """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
         numerator and the denominator)."""
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
-        numerator, denominator = learn_filter(self._features(frame, box, 1.0), self.label, self.window)
+        features = None
+        if self._searched is not None and self._searched[0] is frame:
+            _, centers, sizes, searched = self._searched
+            wanted_centers, wanted_sizes = self._windows(box, 1.0)
+            if torch.allclose(centers, wanted_centers, atol=1e-3) and torch.allclose(sizes, wanted_sizes, atol=1e-3):
+                features = searched
+        self._searched = None
+        if features is None:
+            features = self._features(frame, box, 1.0)
+        numerator, denominator = learn_filter(features, self.label, self.window)
         rate = self.config.update
         self.numerator = (1 - rate) * self.numerator + rate * numerator
         self.denominator = (1 - rate) * self.denominator + rate * denominator

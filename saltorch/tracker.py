@@ -25,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 
 from saltorch.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
 from saltorch.config import Config
@@ -210,12 +211,15 @@ class SalientTracker:
         return self.config.fusion.target.mix >= 1 and "fuse" not in self.__dict__
 
     def _change(self, frame: torch.Tensor, previous: torch.Tensor | None) -> float:
-        """The whole-frame mean difference from the previous frame (the scene-cut test's), NaN without one."""
+        """The whole-frame mean difference from the previous frame (the scene-cut test's), NaN without one. On
+        frames tracked without the maps it is taken at half resolution (the smoothing halved with it): a cut
+        changes the whole frame, and the full-size blur cost more than the rest of the scene-cut test."""
         if previous is None or self.config.attention.cut_ratio <= 0:
             return math.nan
         settings = self.config.fusion
         with torch.no_grad():
-            whole = frame_difference_motion(previous[None], frame, settings.band, settings.smoothing)[1]
+            pair = F.avg_pool2d(torch.cat([previous[None], frame]), 2)
+            whole = frame_difference_motion(pair[:1], pair[1:], settings.band, settings.smoothing / 2)[1]
         return float(whole[0])
 
     def _use_threads(self) -> None:
