@@ -16,7 +16,43 @@ def test_default_yaml_equals_dataclass_defaults():
 
 
 def test_every_config_under_configs_loads():
-    for path in sorted((REPO / "configs").glob("*.yaml")):
+    for path in sorted([*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "ablations").glob("*.yaml")]):
+        load_config(path)  # (configs/sweeps holds sweep files, not configs)
+
+
+def test_a_config_starts_from_its_base_and_sets_only_what_it_changes(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "base.yaml").write_text("tracker:\n  particles: 300\n  min_size: 6.0\nlikelihood: {object_gain: 7}\n")
+    (tmp_path / "sub" / "middle.yaml").write_text("base: ../base.yaml\ntracker: {particles: 50}\n")
+    (tmp_path / "sub" / "leaf.yaml").write_text("base: middle.yaml\nlikelihood: {spatial_gain: 3}\n")
+    config = load_config(tmp_path / "sub" / "leaf.yaml", ["tracker.min_size=5"])
+    assert config.tracker.particles == 50  # the middle file over the base
+    assert config.likelihood.object_gain == 7.0 and config.likelihood.spatial_gain == 3.0  # sections merge
+    assert config.tracker.min_size == 5.0  # overrides over every file
+    expected = Config()
+    expected.tracker.particles, expected.tracker.min_size = 50, 5.0
+    expected.likelihood.object_gain, expected.likelihood.spatial_gain = 7.0, 3.0
+    assert config == expected
+
+
+def test_every_target_aware_ablation_changes_one_component_of_target_aware():
+    target_aware = load_config(REPO / "configs" / "target_aware.yaml")
+    for path in sorted((REPO / "configs" / "ablations").glob("target_aware_*.yaml")):
+        ablation = load_config(path)
+        changed = {section for section in ("fusion", "likelihood", "tracker", "template", "attention")
+                   if getattr(ablation, section) != getattr(target_aware, section)}
+        assert len(changed) == 1, (path.name, changed)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("base: missing.yaml\n", "missing.yaml: config file does not exist (the base of"),
+    ("base: self.yaml\n", "base: self.yaml leads back to itself"),
+    ("base: [a]\n", "base: got ['a'], allowed: the path of another config file"),
+])
+def test_a_bad_base_is_one_message_naming_the_file(tmp_path, text, message):
+    path = tmp_path / "self.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message.replace("[", "\\[").replace("]", "\\]").replace("(", "\\(")):
         load_config(path)
 
 

@@ -46,3 +46,16 @@ def test_a_same_colour_distractor_crossing_the_target_does_not_take_the_track():
     with_target = _overlaps(boxes[apart:], target[apart:])
     with_distractor = _overlaps(boxes[apart:], distractor[apart:])
     assert (with_target > 0.5).all() and (with_distractor == 0).all()
+
+
+def test_a_start_box_filling_the_frame_degrades_to_the_paper_map_with_a_warning_and_no_nan(caplog):
+    clip = SyntheticClip("moving_object", seed=0, frames=8)
+    height, width = clip.frame(0).shape[-2:]
+    tracker = SalientTracker(load_config("configs/target_aware.yaml"))
+    with caplog.at_level("WARNING", logger="saltorch.target"):
+        result = tracker.run(clip, init_box=torch.tensor([0.0, 0.0, float(width), float(height)]))
+    assert "no surround to learn against" in caplog.text
+    assert torch.isfinite(result.boxes).all() and all(math.isfinite(s) for s in result.scores.tolist())
+    # with no colour model the object's map is the paper's F, computed on demand (until an estimate leaves a
+    # surround to learn against)
+    assert result.feature_sets[0] == "static" and result.feature_sets[1] in ("static", "motion", "both")
