@@ -161,8 +161,11 @@ def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4)
     height, width = saliency.shape[-2:]
     w = max(1, min(width, int(round(float(size[0])))))
     h = max(1, min(height, int(round(float(size[1])))))
-    sums = F.avg_pool2d(saliency, (h, w), stride=1)  # (1, 1, H - h + 1, W - w + 1)
-    peaks = sums == F.max_pool2d(sums, (2 * (h // 2) + 1, 2 * (w // 2) + 1), stride=1, padding=(h // 2, w // 2))
+    table = integral_image(saliency)  # window sums in O(H W), whatever the window's size
+    sums = (table[..., h:, w:] - table[..., :-h, w:] - table[..., h:, :-w] + table[..., :-h, :-w]) / (h * w)
+    # a window's neighbourhood maximum, separably (a rectangle's max is the max of its rows' maxima)
+    rows = F.max_pool2d(sums, (1, 2 * (w // 2) + 1), stride=1, padding=(0, w // 2))
+    peaks = sums == F.max_pool2d(rows, (2 * (h // 2) + 1, 1), stride=1, padding=(h // 2, 0))
     values = torch.where(peaks, sums, torch.full_like(sums, -1.0)).flatten()
     order = values.argsort(descending=True)[: 16 * count]  # a flat plateau is all peaks: look no further
     columns = sums.shape[-1]
