@@ -45,7 +45,7 @@ from saltorch.fusion import (
     select_features,
 )
 from saltorch.likelihood import RegionScorer, edge_map
-from saltorch.protocol import TrackResult, TrackStep, result_of_steps, track_clip
+from saltorch.protocol import TrackResult, TrackStep, check_start_box, result_of_steps, track_clip
 from saltorch.template import TemplateResponse
 
 __all__ = ["FrameSaliency", "SalientTracker"]
@@ -295,6 +295,10 @@ class SalientTracker:
         Resets the random generator to the config's seed and sets torch's threads to ``config.threads``
         (process-wide). When nothing is salient the objects search, and the
         detection is retried on every later frame (``step``).
+
+        Raises:
+            BadStartBox: a given box that is not finite, has no area, lies outside the frame or is at most
+                1 px a side inside it (:func:`~saltorch.protocol.check_start_box`).
         """
         self._use_threads()
         frame = _as_batch(frame).to(self.device)
@@ -310,6 +314,7 @@ class SalientTracker:
             if len(given) > len(self.objects):
                 raise ValueError(f"box: got {len(given)} start boxes for tracker.objects = {len(self.objects)}")
             for index, start in enumerate(given):
+                check_start_box(start, self._frame_size, f"box {index}" if len(given) > 1 else "box")
                 starts[index] = start
         if analysis is None and not self.maps_on_demand:
             analysis = self.analyze(frame)

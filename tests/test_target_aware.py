@@ -59,3 +59,18 @@ def test_a_start_box_filling_the_frame_degrades_to_the_paper_map_with_a_warning_
     # with no colour model the object's map is the paper's F, computed on demand (until an estimate leaves a
     # surround to learn against)
     assert result.feature_sets[0] == "static" and result.feature_sets[1] in ("static", "motion", "both")
+
+
+@pytest.mark.parametrize("box, words", [
+    ([10.0, 10.0, 0.0, 20.0], "zero area"),
+    ([400.0, 10.0, 20.0, 20.0], "outside"),
+    ([10.0, 10.0, 1.0, 20.0], "more than 1 px a side"),
+    ([math.nan, 10.0, 20.0, 20.0], "not finite"),
+])
+def test_a_start_box_no_tracker_can_start_from_is_refused_by_the_tracker_with_one_message(box, words):
+    from saltorch.protocol import BadStartBox
+
+    clip = SyntheticClip("moving_object", seed=0, frames=2)
+    tracker = SalientTracker(load_config("configs/target_aware.yaml"))
+    with pytest.raises(BadStartBox, match=words):
+        tracker.init(clip.frame(0), torch.tensor(box))

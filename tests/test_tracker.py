@@ -107,10 +107,15 @@ def test_one_frame_clip(moving_clip):
     assert torch.equal(result.boxes[0], moving_clip.groundtruth[0])
 
 
-def test_zero_size_start_box_is_clamped_to_the_minimum_size(moving_clip):
+def test_a_tiny_start_box_is_grown_to_the_minimum_size_and_a_zero_one_refused(moving_clip):
+    from saltorch.protocol import BadStartBox
+
     tracker = SalientTracker(config("tracker.min_size=6"))
     box = moving_clip.groundtruth[0].clone()
     box[2:] = 0.0
+    with pytest.raises(BadStartBox, match="zero area"):  # issue 12: nothing to start from
+        tracker.init(moving_clip.frame(0), box)
+    box[2:] = 2.0
     first = tracker.init(moving_clip.frame(0), box)
     assert first.phase == ESTABLISHING and first.box[2:].tolist() == [6.0, 6.0]
     steps = [tracker.step(frame) for frame in moving_clip.frames(1, 10)]
