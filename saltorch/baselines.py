@@ -29,9 +29,15 @@ __all__ = ["BASELINES", "HueMeanShift", "OpenCVTracker", "make_baseline"]
 
 
 def _bgr(frame: torch.Tensor) -> np.ndarray:
-    """``(3, H, W)`` float RGB in [0, 1] -> ``(H, W, 3)`` uint8 BGR, as OpenCV wants."""
-    rgb = (frame.detach().clamp(0, 1) * 255).round().byte().permute(1, 2, 0).cpu().numpy()
-    return np.ascontiguousarray(rgb[..., ::-1])
+    """``(3, H, W)`` float RGB in [0, 1] -> ``(H, W, 3)`` uint8 BGR, as OpenCV wants.
+
+    Converted in numpy, one thread: torch spread this small conversion over its intra-op threads, and at 2
+    threads on 2 busy cores it cost KCF more than half its frame rate (28 against 67 fps on David).
+    """
+    chw = frame.detach().cpu().numpy()
+    # the same float32 steps as torch's clamp, * 255 and round (half to even), so the same bytes
+    rgb = np.rint(np.clip(chw, 0, 1) * np.float32(255)).astype(np.uint8)
+    return np.ascontiguousarray(rgb.transpose(1, 2, 0)[..., ::-1])
 
 
 def _int_box(box: torch.Tensor, frame_size: tuple[int, int]) -> tuple[int, int, int, int]:

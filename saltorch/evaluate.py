@@ -2,7 +2,7 @@
 
     python -m saltorch.evaluate (--clips DIR[,DIR...] | --clip-list FILE) --trackers saltorch,camshift,kcf
                                 --out DIR [--config YAML] [--max-frames N] [--workers W] [--job-timeout SECONDS]
-                                [--backend local|ray] [--ray-address ADDR] [--results NAME=DIR ...]
+                                [--threads N] [--backend local|ray] [--ray-address ADDR] [--results NAME=DIR ...]
                                 [--overwrite] [key.sub=value ...]
 
 ``--clips`` takes a folder of clip folders or a clip folder, several comma-separated; ``--clip-list`` a text
@@ -29,6 +29,12 @@ cells empty where no score is possible), ``summary.md`` (means per tracker, the 
 recorded and the others go on; the run then exits 1 naming the failed jobs. ``--job-timeout`` stops a job
 that runs longer (each job then runs in a process of its own) and records it as failed; a comparison tracker
 whose start box is under its ``min_box_side`` (:mod:`saltorch.baselines`) is skipped, with a line saying so.
+
+Threads: a saltorch config's job runs at the config's ``threads`` (its boxes depend on the count: PyTorch's
+bilinear resizing rounds differently at each), whatever ``--workers``, with a warning when the workers' threads
+together exceed the cores; a comparison tracker's job at ``max(1, cores // workers)``, torch and OpenCV
+(their boxes do not depend on it). ``--threads N`` sets every job's count (for a saltorch config: the override
+``threads=N``, a config of its own). Each job's count is in its ``<clip>.json`` and in ``summary.md``.
 
 The means (``summary.md``, the plots) are over the clips every tracker scored, their count in every table and
 title; the clips left out are listed with the reason (a comparison tracker cannot start where saltorch starts
@@ -73,7 +79,17 @@ from saltorch.config import Config, dump_config, load_config
 from saltorch.data import Clip, open_clip, read_groundtruth, write_groundtruth
 from saltorch.data.clips import IMAGE_EXTENSIONS, natural_sort_key
 from saltorch.errors import SaltorchError
-from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command, report_failures
+from saltorch.experiment import (
+    REQUIRED,
+    RESUMES,
+    add_arguments,
+    at_least,
+    available_cores,
+    command,
+    report_failures,
+    set_threads,
+    threads_per_worker,
+)
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import FolderBusy, file_lock, write_text
 from saltorch.protocol import BadStartBox, StartBoxRequired, check_clip_start_box
@@ -106,6 +122,7 @@ __all__ = [
     "is_finished",
     "main",
     "open_job_clip",
+    "oversubscription",
     "plan_jobs",
     "report",
     "resolve_tracker",
@@ -121,9 +138,12 @@ __all__ = [
     "summary_markdown",
     "track",
     "tracker_means",
+    "with_threads",
 ]
 
 BACKENDS = ("local", "ray")
+THREADS = ("torch and OpenCV threads of every job; in a saltorch config the override threads=N (default: each "
+           "config's threads, and max(1, cores // workers) for the comparison trackers)")
 SUMMARY_COLUMNS = ("tracker", "clip", "auc", "precision_20", "center_error", "fps")
 
 # Row.status: scored; tracked but no ground truth to score against; not run (a comparison tracker without a
@@ -271,6 +291,10 @@ class Job:
     ``factory`` builds the tracker (see :func:`saltorch.trackers.build_tracker`) from ``config`` (``tracker.init``
     forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` counts. Results go
     to ``<result>.txt`` and ``<result>.json``.
+
+    ``threads`` is the torch and OpenCV thread count of a tracker built without the config (None: chosen by
+    :func:`run_jobs` from the cores and the workers); a tracker built with the config runs at ``config.threads``
+    (its boxes depend on the count, so it is part of the config): see :attr:`thread_count`.
     """
 
     tracker: str
@@ -280,6 +304,15 @@ class Job:
     config: Config
     factory: str = SALTORCH
     max_frames: int | None = None
+    threads: int | None = None
+
+    @property
+    def thread_count(self) -> int:
+        """The threads this job tracks at: ``config.threads`` for a tracker built with the config, else
+        ``threads`` (None: every core this process may use)."""
+        if takes_config(tracker_factory(self.factory)):
+            return self.config.threads
+        return self.threads if self.threads is not None else available_cores()
 
     @property
     def boxes_path(self) -> Path:
@@ -315,6 +348,7 @@ def plan_jobs(
     config: str | Path | None = None,
     overrides: Sequence[str] = (),
     max_frames: int | None = None,
+    threads: int | None = None,
 ) -> list[Job]:
     """Every (tracker, clip) job, tracker-major. Each saltorch config is loaded (and so checked) here.
 
@@ -325,13 +359,17 @@ def plan_jobs(
         config: the config YAML of every tracker without one of its own (and the working size); None: defaults.
         overrides: ``key.sub=value`` applied to every saltorch config.
         max_frames: track only the first frames of each clip.
+        threads: ``--threads``: every job's thread count; in a saltorch config it is the override ``threads=N``
+            (after ``overrides``: it wins), so it is part of the config and of the job's fingerprint. None: each
+            config's ``threads``, and :func:`run_jobs`'s choice for trackers built without the config.
 
     Raises:
         ConfigError: a config that does not load, naming the file and the key.
     """
     if max_frames is not None and max_frames < 1:
         raise SaltorchError(f"--max-frames: got {max_frames}, allowed: an integer >= 1")
-    forced = [*overrides, "tracker.init=groundtruth"]
+    at_least(threads, 1, "--threads")
+    forced = [*overrides, *([] if threads is None else [f"threads={threads}"]), "tracker.init=groundtruth"]
     base = load_config(config, forced)
     jobs = []
     for tracker in resolve_trackers(list(trackers)):
@@ -347,6 +385,7 @@ def plan_jobs(
                     config=tracker_config,
                     factory=tracker.factory,
                     max_frames=max_frames,
+                    threads=threads,
                 )
             )
     return jobs
@@ -360,7 +399,9 @@ class Row:
     """The scores of one job. ``auc``, ``precision_20``, ``center_error`` (px, original frames) and ``fps`` are
     None where no score is possible; ``status`` is ``scored``, ``unscored`` (no ground truth), ``skipped`` (not
     run) or ``failed``, explained by ``note``; ``success`` ``(21,)`` and ``precision`` ``(51,)`` are the clip's
-    curves; ``ran`` says whether this call tracked it (False: read back from a finished result)."""
+    curves; ``ran`` says whether this call tracked it (False: read back from a finished result); ``threads``
+    the torch and OpenCV threads it was tracked at (None: not tracked, or a result written before the count was
+    recorded)."""
 
     tracker: str
     clip: str
@@ -373,6 +414,7 @@ class Row:
     success: torch.Tensor | None = field(default=None, repr=False)
     precision: torch.Tensor | None = field(default=None, repr=False)
     ran: bool = False
+    threads: int | None = None
 
     @property
     def scored(self) -> bool:
@@ -459,8 +501,9 @@ def score_job(job: Job, clip: Clip | None = None, ran: bool = False) -> Row:
         )
     total = sum(seconds)
     fps = len(seconds) / total if total > 0 else None
+    threads = record.get("threads") if isinstance(record.get("threads"), int) else None
     if clip.groundtruth is None:
-        return Row(job.tracker, job.clip, fps=fps, status=UNSCORED, ran=ran,
+        return Row(job.tracker, job.clip, fps=fps, status=UNSCORED, ran=ran, threads=threads,
                    note=f"{job.clip} has no ground truth: tracked from saltorch's own detection, no score possible")
     # the file's float64 boxes, not the working-size float32 ones scaled back: a round trip can move an IoU
     # across a threshold
@@ -478,14 +521,16 @@ def score_job(job: Job, clip: Clip | None = None, ran: bool = False) -> Row:
         success=success_curve(boxes, truth),
         precision=precision_curve(boxes, truth),
         ran=ran,
+        threads=threads,
     )
 
 
-def run_job(job: Job, single_thread: bool = False) -> Row:
-    """Track, write and score one job; an exception becomes a ``failed`` row (the traceback goes to
-    ``<result>.error.txt``). KeyboardInterrupt is let through: the job leaves nothing that looks finished."""
-    if single_thread:  # worker processes share the machine: one thread each
-        torch.set_num_threads(1)
+def run_job(job: Job) -> Row:
+    """Track, write and score one job at its :attr:`Job.thread_count` (torch and OpenCV, process-wide); an
+    exception becomes a ``failed`` row (the traceback goes to ``<result>.error.txt``). KeyboardInterrupt is let
+    through: the job leaves nothing that looks finished."""
+    threads = job.thread_count
+    set_threads(threads)  # a saltorch tracker sets torch's count again from its config: the same number
     try:
         clip = open_job_clip(job)
         try:
@@ -499,7 +544,7 @@ def run_job(job: Job, single_thread: bool = False) -> Row:
         job.record_path.unlink(missing_ok=True)  # an old record must not vouch for the new boxes
         write_groundtruth(job.boxes_path, clip.to_native(boxes))
         record = {"tracker": job.tracker, "clip": job.clip, "frames": len(seconds), "start": start,
-                  "fingerprint": job.fingerprint, "seconds": [float(s) for s in seconds]}
+                  "fingerprint": job.fingerprint, "threads": threads, "seconds": [float(s) for s in seconds]}
         write_text(job.record_path, json.dumps(record) + "\n")
         job.error_path.unlink(missing_ok=True)
         return score_job(job, clip, ran=True)
@@ -524,18 +569,14 @@ def _finished_row(job: Job) -> Row | None:
 # -- running many -------------------------------------------------------------------------------------------
 
 
-def _worker_init() -> None:
-    torch.set_num_threads(1)
-
-
 def _run_local(pending, jobs, workers, record) -> None:
     if workers == 1:
         for index in pending:
             record(index, run_job(jobs[index]))
         return
-    executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
+    executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
     try:
-        futures = {executor.submit(run_job, jobs[index], True): index for index in pending}
+        futures = {executor.submit(run_job, jobs[index]): index for index in pending}
         for future in as_completed(futures):
             index = futures[future]
             try:
@@ -569,7 +610,6 @@ def _wait_for(processes, seconds: float = 10.0) -> None:
 
 def _isolated_job(job: Job, sender) -> None:
     """The body of a job's own process (``--job-timeout``): run it, send its row back."""
-    torch.set_num_threads(1)
     # plain pickle bytes: torch's reducers would pass the curves' storage through shared memory, gone with
     # this process when it ends
     sender.send_bytes(pickle.dumps(run_job(job)))
@@ -663,7 +703,7 @@ def _run_ray(pending, jobs, address, record) -> None:
     refs: dict = {}
     try:
         remote = ray.remote(num_cpus=1)(run_job)
-        refs = {remote.remote(jobs[index], True): index for index in pending}
+        refs = {remote.remote(jobs[index]): index for index in pending}
         waiting = list(refs)
         while waiting:
             ready, waiting = ray.wait(waiting, num_returns=1)
@@ -695,8 +735,12 @@ def run_jobs(
     """Run the jobs not finished yet and score every job; rows in the order of ``jobs``.
 
     Args:
-        workers: 1 runs the jobs in this process; more, in that many ``spawn`` worker processes, one torch
-            thread each (``backend="local"``).
+        workers: 1 runs the jobs in this process; more, in that many ``spawn`` worker processes
+            (``backend="local"``). A job of a tracker built without the config and without ``threads`` of its
+            own (no ``--threads``) gets :func:`~saltorch.experiment.threads_per_worker` (``max(1, cores //
+            workers)``; 1 on Ray, whose tasks take one CPU each); a saltorch config's job runs at its
+            ``threads`` whatever the workers, so that its boxes stay the same, with a warning on stderr when
+            the workers' threads together exceed the cores (:func:`oversubscription`).
         backend: ``local`` or ``ray`` (Ray tasks of one CPU each; ``ray_address`` None starts a local Ray, and
             Ray's cluster sets the parallelism, not ``workers``).
         progress: a tqdm bar over the jobs.
@@ -718,6 +762,7 @@ def run_jobs(
         raise SaltorchError(f"--workers: got {workers!r}, allowed: an integer >= 1")
     if backend == "ray":
         _import_ray()  # fail before anything runs
+    jobs = with_threads(jobs, workers, backend)
     rows: dict[int, Row] = {}
     pending = []
     for index, job in enumerate(jobs):
@@ -726,6 +771,9 @@ def run_jobs(
             pending.append(index)
         else:
             rows[index] = row
+    warning = None if backend == "ray" else oversubscription([jobs[index] for index in pending], workers)
+    if warning:
+        print(f"saltorch: warning: {warning}", file=sys.stderr)
     with tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc="jobs", unit="job", disable=not progress) as bar:
 
         def record(index: int, row: Row) -> None:
@@ -744,6 +792,34 @@ def run_jobs(
             _remove_partials([jobs[index] for index in pending])
             raise
     return [rows[index] for index in range(len(jobs))]
+
+
+def with_threads(jobs: Sequence[Job], workers: int, backend: str = "local") -> list[Job]:
+    """``jobs`` with the default thread count filled in where a job has none (no ``--threads``):
+    :func:`~saltorch.experiment.threads_per_worker` of ``workers`` on the local backend, 1 on Ray (a task takes
+    one CPU). It counts for the trackers built without the config only (:attr:`Job.thread_count`)."""
+    spare = 1 if backend == "ray" else threads_per_worker(workers)
+    return [job if job.threads is not None else dataclasses.replace(job, threads=spare) for job in jobs]
+
+
+def oversubscription(jobs: Sequence[Job], workers: int, cores: int | None = None) -> str | None:
+    """The warning when ``workers`` parallel jobs of these would run more threads than ``cores`` (default
+    :func:`~saltorch.experiment.available_cores`), naming who and what fits; None when they fit. Too many
+    threads only slow the jobs (each waits for the others' cores): no box changes."""
+    cores = available_cores() if cores is None else cores
+    parallel = min(workers, len(jobs))
+    if not jobs or parallel < 1:
+        return None
+    busiest = max(jobs, key=lambda job: job.thread_count)
+    threads = busiest.thread_count
+    if parallel * threads <= cores:
+        return None
+    whose = (f"{busiest.tracker}'s config says threads={threads}" if takes_config(tracker_factory(busiest.factory))
+             else f"{busiest.tracker} runs at --threads {threads}")
+    return (f"{parallel} workers x {threads} threads ({whose}) = {parallel * threads} threads on {cores} cores: the "
+            f"jobs will slow each other down (the boxes do not change); --workers {max(1, cores // threads)} fits "
+            f"the cores, or --threads {threads_per_worker(parallel, cores)} (for a saltorch config that is "
+            "the override threads=N, a config of its own whose boxes differ)")
 
 
 def run_job_groups(
@@ -872,6 +948,7 @@ def evaluate_trackers(
     overwrite: bool = False,
     job_timeout: float | None = None,
     results: Sequence[str] = (),
+    threads: int | None = None,
 ) -> list[Row]:
     """Every tracker on every clip of ``clips_dir`` or ``clip_list`` (see :func:`find_clips` and the module
     docstring), then :func:`summarise`.
@@ -880,6 +957,8 @@ def evaluate_trackers(
         overwrite: replace results of another config of a tracker in its folder (else the run stops).
         job_timeout: seconds a job may run (see :func:`run_jobs`).
         results: ``NAME=DIR`` saved result folders of other trackers, scored beside (see :func:`load_results`).
+        threads: ``--threads``, every job's torch and OpenCV threads (see :func:`plan_jobs` and :func:`run_jobs`
+            for the default).
 
     Returns:
         One :class:`Row` per tracker and clip, tracker-major, clips in the given order; then the rows of
@@ -893,7 +972,7 @@ def evaluate_trackers(
     folders = find_clips(clips_dir, clip_list)
     specs = resolve_trackers(trackers)
     saved = parse_results(results, [spec.name for spec in specs])
-    jobs = plan_jobs(folders, specs, out, config, overrides, max_frames)
+    jobs = plan_jobs(folders, specs, out, config, overrides, max_frames, threads)
     if job_timeout is not None:
         run_jobs([], job_timeout=job_timeout, backend=backend)  # check the value before anything is written
     with output_lock(out) as out:
@@ -1021,7 +1100,8 @@ def common_clips(rows: Sequence[Row]) -> list[str]:
 def tracker_means(rows: Sequence[Row], clips: Sequence[str] | None = None) -> dict[str, dict]:
     """Per tracker (in first-seen order): ``clips`` (its rows), ``scored`` (the clips it scored), ``common``
     (the clips the means are over: ``clips``, default :func:`common_clips`) and the mean of each score over
-    those, with the mean success and precision curves (``None`` when there are none)."""
+    those, with the mean success and precision curves (``None`` when there are none), and ``threads``, the
+    thread counts those rows were tracked at (sorted; a resumed run may hold several)."""
     common = set(common_clips(rows) if clips is None else clips)
     means = {}
     for name in dict.fromkeys(row.tracker for row in rows):
@@ -1036,6 +1116,7 @@ def tracker_means(rows: Sequence[Row], clips: Sequence[str] | None = None) -> di
             "precision_20": _mean(r.precision_20 for r in over),
             "center_error": _mean(r.center_error for r in over),
             "fps": _mean(r.fps for r in over),
+            "threads": sorted({r.threads for r in over if r.threads is not None}),
             "success": torch.stack([r.success for r in over]).mean(0) if over else None,
             "precision": torch.stack([r.precision for r in over]).mean(0) if over else None,
         }
@@ -1068,12 +1149,12 @@ def summary_markdown(rows: Sequence[Row]) -> str:
            if left_out else "") + ":",
         "",
         f"| tracker | clips scored | mean AUC ({_clips(len(common))}) | mean precision@20 | mean centre error (px) "
-        "| mean fps |",
-        "|---|---|---|---|---|---|",
+        "| mean fps | threads |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, m in means.items():
         lines.append(f"| {name} | {m['scored']} of {m['clips']} | {_cell(m['auc'], 3)} | {_cell(m['precision_20'], 3)} "
-                     f"| {_cell(m['center_error'], 1)} | {_cell(m['fps'], 1)} |")
+                     f"| {_cell(m['center_error'], 1)} | {_cell(m['fps'], 1)} | {', '.join(map(str, m['threads']))} |")
     lines += ["", "Per clip, success AUC (precision at 20 px):", "",
               "| clip | " + " | ".join(means) + " |", "|---|" + "---|" * len(means)]
     by_key = {(row.tracker, row.clip): row for row in rows}
@@ -1204,7 +1285,7 @@ def build_parser(prog: str = "python -m saltorch.evaluate", clips: Path | None =
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     add_arguments(parser, clips=clips, trackers=REQUIRED if trackers is None else trackers,
                   out=True, config="config YAML of the tracker 'saltorch' (default: defaults)", max_frames=None,
-                  workers=1)
+                  workers=1, threads=THREADS)
     parser.add_argument("--clip-list", type=Path, default=None,
                         help="text file of clip folders, one a line (relative to the file, or absolute); "
                              "instead of --clips")
@@ -1230,7 +1311,7 @@ def evaluate_from_args(args: argparse.Namespace) -> list[Row]:
         clips, args.trackers, args.out, config=args.config, overrides=args.overrides,
         max_frames=args.max_frames, workers=args.workers, backend=args.backend,
         ray_address=args.ray_address, progress=not args.quiet, clip_list=args.clip_list,
-        overwrite=args.overwrite, job_timeout=args.job_timeout, results=args.results,
+        overwrite=args.overwrite, job_timeout=args.job_timeout, results=args.results, threads=args.threads,
     )
 
 

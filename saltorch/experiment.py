@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
+import cv2
 import torch
 
 from saltorch.errors import SaltorchError
@@ -31,6 +33,7 @@ __all__ = [
     "ECSSD", "OMIT", "REQUIRED", "RESUMES", "RESUMES_CLIPS", "SHARED_DATA", "TRACKING_CLIPS", "add_arguments",
     "Terminated", "at_least", "command", "experiment_parser", "failure_message", "left_out_notes", "publish_experiment",
     "markdown_table", "report_failures", "run_command", "write_figure", "scored_note", "set_threads",
+    "available_cores", "threads_per_worker", "THREADS_HELP",
 ]
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -39,6 +42,8 @@ TRACKING_CLIPS = SHARED_DATA / "tracking"
 """The annotated OTB clip folders: every tracking script's default ``--clips``."""
 ECSSD = SHARED_DATA / "saliency" / "ECSSD"
 """The salient-object images (``images/``) and masks (``masks/``)."""
+
+THREADS_HELP = "torch and OpenCV threads (default: torch's)"
 
 RESUMES = "finished jobs are kept, the same command resumes"
 RESUMES_CLIPS = "finished clips and jobs are kept, the same command resumes"
@@ -57,7 +62,7 @@ def add_arguments(
     max_frames=OMIT,
     frames_help: str = "track only the first N frames of each clip",
     workers=OMIT,
-    threads: bool = False,
+    threads: bool | str = False,
     trackers=OMIT,
     config: str | None = None,
     quiet: str | None = None,
@@ -71,7 +76,8 @@ def add_arguments(
         out: ``--out`` (required).
         max_frames: ``--max-frames``: its default (None: the whole clip), helped by ``frames_help``.
         workers: ``--workers``: its default (1: in this process).
-        threads: ``--threads``, torch's intra-op threads (default: torch's; see :func:`set_threads`).
+        threads: ``--threads N`` (an integer >= 1: torch's intra-op and OpenCV's threads, see :func:`set_threads`):
+            True, or its help text, saying what the command does without it (default :data:`THREADS_HELP`).
         trackers: ``--trackers``: its default, or :data:`REQUIRED`; the help lists :data:`~saltorch.trackers.TRACKERS`.
         config: ``--config`` with this help; None leaves it out.
         quiet: ``--quiet`` with this help; None leaves it out.
@@ -93,7 +99,8 @@ def add_arguments(
     if workers is not OMIT:
         parser.add_argument("--workers", type=int, default=workers, help="worker processes (1: in this process)")
     if threads:
-        parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+        parser.add_argument("--threads", type=int, default=None, metavar="N",
+                            help=threads if isinstance(threads, str) else THREADS_HELP)
     if trackers is not OMIT:
         from saltorch.trackers import TRACKERS  # the registry imports every tracker: only when asked
 
@@ -133,10 +140,35 @@ def at_least(value: int | None, minimum: int, option: str) -> None:
 
 
 def set_threads(threads: int | None) -> None:
-    """Apply ``--threads`` (None: leave torch's count)."""
+    """Apply ``--threads`` to torch's intra-op pool and to OpenCV's (None: leave both as they are).
+
+    OpenCV gets the count too: its own pool defaults to every core, and beside torch's it oversubscribes them
+    (the comparison trackers, the OpenCV flow back end, video decoding run in it).
+    """
     at_least(threads, 1, "--threads")
     if threads is not None:
         torch.set_num_threads(threads)
+        cv2.setNumThreads(threads)
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on: its affinity mask (what a container or ``taskset`` allows),
+    else the machine's count; at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity on this platform
+        return max(1, os.cpu_count() or 1)
+
+
+def threads_per_worker(workers: int, cores: int | None = None) -> int:
+    """The threads each of ``workers`` parallel jobs gets by default so that together they fill ``cores``
+    (default :func:`available_cores`) without oversubscribing them: ``max(1, cores // workers)``.
+
+    >>> threads_per_worker(1, 16), threads_per_worker(3, 16), threads_per_worker(4, 2)
+    (16, 5, 1)
+    """
+    cores = available_cores() if cores is None else cores
+    return max(1, cores // max(1, workers))
 
 
 class Terminated(KeyboardInterrupt):

@@ -25,9 +25,11 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
+import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -35,10 +37,10 @@ from saltorch.config import Config, dump_config, load_config
 from saltorch.data import Clip, load_clip, open_clip, write_groundtruth
 from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
-from saltorch.experiment import add_arguments, command
+from saltorch.experiment import add_arguments, at_least, command, set_threads
 from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import FolderBusy, folder_lock, publish_folder
-from saltorch.protocol import TrackResult, check_clip_start_box, check_start_box, result_of_steps
+from saltorch.protocol import TrackResult, TrackStep, check_clip_start_box, check_start_box, result_of_steps
 from saltorch.tracker import SalientTracker
 from saltorch.viz import plot_curves, plot_timeline, write_overlay_video
 
@@ -319,6 +321,7 @@ def track_clip(
         save_maps: also write each frame's fused map as ``maps/<frame>.png``.
     """
     torch.manual_seed(config.seed)
+    set_threads(config.threads)  # OpenCV's pool too (the tracker sets torch's again: the same count)
     clip = load_clip(config.data, seed=config.seed)
     tracker = SalientTracker(config)
     if init_box is None:
@@ -357,6 +360,7 @@ def track_stream(
     replayed as a clip and its boxes are in the original pixels. The other arguments are
     :func:`track_clip`'s; a live source has no ground truth, so it starts from ``init_box`` or the detection."""
     torch.manual_seed(config.seed)
+    set_threads(config.threads)  # OpenCV's pool too: the source's decoding and the tracker's OpenCV calls
     stream = CameraStream(source, max_side=config.data.max_side, max_frames=config.data.max_frames)
     try:
         tracker = SalientTracker(config)
@@ -371,12 +375,11 @@ def track_stream(
             try:
                 with tqdm(desc=stream.name, unit="frame", disable=not show_progress, leave=False) as bar:
                     try:
-                        for frame in stream:
-                            started = time.perf_counter()
-                            steps.append(tracker.init(frame, start) if not steps else tracker.step(frame))
-                            seconds.append(time.perf_counter() - started)
-                            writer.write(stream.native_frame)
-                            for event in steps[-1].events:
+                        for step, elapsed, native in _stream_steps(tracker, stream, start):
+                            steps.append(step)
+                            seconds.append(elapsed)
+                            writer.write(native)
+                            for event in step.events:
                                 bar.write(_describe_event(event))
                             bar.update(1)
                     except KeyboardInterrupt:
@@ -395,6 +398,43 @@ def track_stream(
     finally:
         stream.close()
     return target, metrics
+
+
+def _stream_steps(tracker: SalientTracker, stream: CameraStream,
+                  start: torch.Tensor | None) -> Iterator[tuple[TrackStep, float, np.ndarray]]:
+    """Track ``stream`` with the streaming API: yield ``(step, seconds, native frame)`` per frame, in order.
+
+    Each frame's maps are computed in a second thread while the frame before it is filtered, as
+    :meth:`SalientTracker.run` does for batches (the same maps, the same boxes): the filter's many small ops
+    leave a core idle, and alone the streaming loop ran at a fifth of the batch run's fps on 2 busy cores.
+    So a frame is read one frame ahead of its box (one frame of latency). ``seconds`` is the time from asking
+    for a frame's maps to its box (reading the source is not counted); the native frame is ``(H, W, 3)`` uint8
+    BGR as read.
+    """
+    frames = iter(stream)
+    frame = next(frames, None)
+    if frame is None:
+        return
+    native = stream.native_frame
+    # a tracker that computes its maps itself (on demand) gets no maps from here
+    ahead = not getattr(tracker, "maps_on_demand", False)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="saliency") as pool:
+        pending = None
+        index = 0
+        while frame is not None:
+            upcoming = next(frames, None)
+            upcoming_native = stream.native_frame
+            started = time.perf_counter()
+            following = None
+            if ahead and upcoming is not None:
+                following = pool.submit(tracker.analyze, upcoming[None], frame)
+            if index == 0:
+                step = tracker.init(frame, start)
+            else:
+                step = tracker.step(frame, None if pending is None else pending.result().frame(0))
+            elapsed = time.perf_counter() - started
+            yield step, elapsed, native
+            frame, native, pending, index = upcoming, upcoming_native, following, index + 1
 
 
 def _describe_event(event: dict) -> str:
@@ -422,7 +462,9 @@ def main(argv: list[str] | None = None) -> int:
         description="Track the salient object of a clip (Zhang et al., ACCV 2009) and write its results.",
     )
     parser.add_argument("config", help="YAML config, e.g. configs/default.yaml")
-    add_arguments(parser, overrides="config overrides", quiet="no progress bar")
+    add_arguments(parser, overrides="config overrides", quiet="no progress bar",
+                  threads="torch and OpenCV threads: the override threads=N, recorded in config.yaml (default: the "
+                          "config's threads, 2 in default.yaml)")
     parser.add_argument(
         "--source",
         help="track a live source instead of data.path: a webcam index (0 = the first camera) or a stream "
@@ -440,7 +482,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_intermixed_args(argv)
     started = time.perf_counter()
     init_box = None if args.init_box is None else parse_box(args.init_box)
-    config = load_config(args.config, args.overrides)
+    at_least(args.threads, 1, "--threads")
+    # the normal override, last so that it wins: the count is part of the config (the boxes depend on it)
+    threads = [] if args.threads is None else [f"threads={args.threads}"]
+    config = load_config(args.config, [*args.overrides, *threads])
     options = dict(show_progress=not args.quiet, config_file=args.config, overwrite=args.overwrite,
                    init_box=init_box, save_maps=args.save_maps)
     # SIGTERM reaches here as experiment.Terminated, a KeyboardInterrupt: the staging folder and the lock go as

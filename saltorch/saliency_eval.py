@@ -1,7 +1,8 @@
 """Score the static saliency maps and the detection on images with ground-truth masks.
 
     python -m saltorch.saliency_eval --images DIR --masks DIR --out DIR [--config YAML] [--save-maps]
-                                     [--max-side 320] [--limit N] [--resume] [--skip-bad] [key=value ...]
+                                     [--max-side 320] [--limit N] [--resume] [--skip-bad] [--threads N]
+                                     [key=value ...]
 
 For every image (and the mask with the same stem) it computes, at ``--max-side``, the maps ``contrast``,
 ``center_surround``, ``distribution_segmentation``, ``distribution_gmm``, ``fused`` (the config's fusion),
@@ -12,6 +13,10 @@ the detected box against the mask's box (precision, recall, F of box pixels, [Li
 Out: ``per_image.csv`` (a row per image and map, appended as each image finishes, so an interrupted run
 keeps what it did and ``--resume`` goes on from there), ``table.csv`` and ``table.md`` (means over images),
 ``figure.png`` (image / maps / mask rows) and, with ``--save-maps``, ``maps/<map>/<stem>.png``.
+
+The maps are computed at the config's ``threads`` (torch and OpenCV; PyTorch's resizing rounds differently at
+each count, so the count is part of the config, as for tracking), named in ``table.md``'s title; ``--threads
+N`` is the override ``threads=N``.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from tqdm import tqdm
 from saltorch.config import Config, load_config
 from saltorch.detection import SalientObjectDetector, salient_box
 from saltorch.errors import SaltorchError
+from saltorch.experiment import set_threads
 from saltorch.fusion import STATIC_FEATURES, StaticSaliency, fuse_maps
 from saltorch.metrics import box_pixel_scores, max_f_measure, mean_absolute_error, roc_auc
 from saltorch.outputs import write_text
@@ -304,6 +310,7 @@ def evaluate_folder(
         The summary table (a dict per map) and the median milliseconds per image of each map.
     """
     pairs = find_pairs(images, masks)[:limit]
+    set_threads(config.threads)
     out.mkdir(parents=True, exist_ok=True)
     evaluator = SaliencyEvaluator(config, max_side, maps)
     per_image_path = out / "per_image.csv"
@@ -351,7 +358,7 @@ def evaluate_folder(
     table = summarise(done, evaluator.maps)
     millis = {name: float(np.median(values)) for name, values in timings.items()}
     write_text(out / "table.csv", table_csv(table))
-    title = f"{images} ({len({r['image'] for r in done})} images, long side {max_side})"
+    title = f"{images} ({len({r['image'] for r in done})} images, long side {max_side}, {config.threads} threads)"
     write_text(out / "table.md", table_markdown(table, title, millis))
     if examples:
         save_figure(out / "figure.png", examples)
@@ -365,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m saltorch.saliency_eval", description=__doc__.splitlines()[0])
     parser.add_argument("--images", required=True, type=Path)
     parser.add_argument("--masks", required=True, type=Path)
-    add_arguments(parser, out=True, config="YAML config (default: the built-in defaults)")
+    add_arguments(parser, out=True, config="YAML config (default: the built-in defaults)",
+                  threads="torch and OpenCV threads: the override threads=N (default: the config's)")
     parser.add_argument("--max-side", type=int, default=320, help="long side the maps are computed at")
     parser.add_argument("--limit", type=int, default=None, help="score only the first N images")
     parser.add_argument("--save-maps", action="store_true", help="write every map as an 8-bit PNG")
@@ -376,7 +384,10 @@ def main(argv: list[str] | None = None) -> int:
     def score() -> int:
         if args.max_side is not None and args.max_side < 16:
             raise EvalError(f"--max-side: got {args.max_side}, allowed: an integer >= 16")
-        config = load_config(args.config, args.overrides)
+        if args.threads is not None and args.threads < 1:
+            raise EvalError(f"--threads: got {args.threads}, allowed: an integer >= 1")
+        threads = [] if args.threads is None else [f"threads={args.threads}"]
+        config = load_config(args.config, [*args.overrides, *threads])
         table, _ = evaluate_folder(
             args.images, args.masks, args.out, config, max_side=args.max_side, limit=args.limit,
             save_maps=args.save_maps, resume=args.resume, skip_bad=args.skip_bad, show_progress=not args.quiet,

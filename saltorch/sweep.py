@@ -1,6 +1,6 @@
 """Config sweeps: saltorch over a grid or a random sample of config values, scored on a set of clips.
 
-    python -m saltorch.sweep SPEC.yaml --clips DIR --out DIR [--workers W] [--backend local|ray]
+    python -m saltorch.sweep SPEC.yaml --clips DIR --out DIR [--workers W] [--threads N] [--backend local|ray]
                              [--ray-address ADDR] [--max-frames N]
 
 The spec (YAML)::
@@ -26,6 +26,9 @@ column per component for vectors, auc, precision_20; best first), ``sweep.md``, 
 against each swept key) and ``best.yaml`` (the best point's full config as it was scored: ``tracker.init:
 groundtruth``, and ``data.max_frames`` when ``--max-frames`` was given, so ``python -m saltorch.run best.yaml
 data.path=CLIP`` reproduces the point's score on each clip).
+
+Every point runs at its config's ``threads`` (the boxes depend on the count), whatever ``--workers``;
+``--threads N`` is the fixed override ``threads=N`` of every point (so ``best.yaml`` holds it too).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +51,7 @@ import yaml
 from saltorch.config import dump_config, load_config
 from saltorch.errors import ConfigError, SaltorchError
 from saltorch.evaluate import BACKENDS, find_clips, output_lock, plan_jobs, run_job_groups
-from saltorch.experiment import REQUIRED, RESUMES, add_arguments, command
+from saltorch.experiment import REQUIRED, RESUMES, add_arguments, at_least, command
 from saltorch.trackers import SALTORCH
 from saltorch.outputs import write_text
 from saltorch.viz import plot_sweep
@@ -381,9 +384,11 @@ def run_sweep(
     max_frames: int | None = None,
     ray_address: str | None = None,
     progress: bool = True,
+    threads: int | None = None,
 ) -> list[SweepRow]:
     """Evaluate every point of ``spec`` on the clips under ``clips_dir``, all points' jobs in one pool, and
-    write the sweep's outputs (see the module docstring).
+    write the sweep's outputs (see the module docstring); ``threads`` (``--threads``) is the fixed override
+    ``threads=N`` of every point, after the spec's own.
 
     Returns:
         The rows, best first (points without a score last, in id order).
@@ -391,6 +396,9 @@ def run_sweep(
     Raises:
         SaltorchError: a bad spec, key, value or folder, before anything runs.
     """
+    at_least(threads, 1, "--threads")
+    if threads is not None:
+        spec = replace(spec, overrides=(*spec.overrides, f"threads={threads}"))
     points = expand_points(spec)
     check_points(spec, points)
     folders = find_clips(clips_dir)
@@ -533,13 +541,15 @@ def main(argv: list[str] | None = None) -> int:
     """Exit 0, 1 when a job failed, 2 for bad input (one line), 130 interrupted."""
     parser = argparse.ArgumentParser(prog="python -m saltorch.sweep", description=__doc__.splitlines()[0])
     parser.add_argument("spec", type=Path, help="sweep spec YAML, e.g. configs/sweeps/fusion_weights.yaml")
-    add_arguments(parser, clips=REQUIRED, out=True, max_frames=None, workers=1)
+    add_arguments(parser, clips=REQUIRED, out=True, max_frames=None, workers=1,
+                  threads="torch and OpenCV threads: the override threads=N of every point (default: the config's)")
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
     args = add_arguments(parser, quiet="no progress bar").parse_args(argv)
     spec = load_sweep_spec(args.spec)
     rows = run_sweep(spec, args.clips, args.out, workers=args.workers, backend=args.backend,
-                     max_frames=args.max_frames, ray_address=args.ray_address, progress=not args.quiet)
+                     max_frames=args.max_frames, ray_address=args.ray_address, progress=not args.quiet,
+                     threads=args.threads)
     print("\n".join(sweep_markdown(spec, rows).splitlines()[:8]))
     print(f"-> {args.out}" + (" (best: best.yaml)" if rows and rows[0].auc is not None else ""))
     failed = [name for row in rows for name in row.failed]
