@@ -1,0 +1,63 @@
+"""Two-fold cross-validated choice among tracker variants, from an evaluation's per-clip scores.
+
+    python experiments/select_by_halves.py RESULTS/summary.csv --variants target_aware,target_aware_no_scale,...
+
+The clips (sorted by name) are split into two halves, alternately. For each half, the variant with the best
+mean success AUC on the *other* half is chosen and scored on this half; the reported figure is the mean over
+all clips of what the chosen variants scored on the half they were not chosen on. It is the honest figure for
+"pick the best variant on these clips": a variant's score on the clips it was picked on is not reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+from collections import defaultdict
+
+
+def read_scores(path: str) -> dict[str, dict[str, float]]:
+    """``{tracker: {clip: auc}}`` of an evaluation's ``summary.csv`` (rows without a score left out)."""
+    scores: dict[str, dict[str, float]] = defaultdict(dict)
+    with open(path, newline="") as handle:
+        for row in csv.DictReader(handle):
+            if row["auc"]:
+                scores[row["tracker"]][row["clip"]] = float(row["auc"])
+    return scores
+
+
+def select_by_halves(scores: dict[str, dict[str, float]], variants: list[str]) -> tuple[float, list[tuple[str, str]]]:
+    """The cross-validated mean AUC and, per half, ``(chosen variant, the half's clips joined)``."""
+    clips = sorted(set.intersection(*(set(scores[v]) for v in variants)))
+    halves = [clips[0::2], clips[1::2]]
+    reported: list[float] = []
+    chosen = []
+    for held_out, train in ((halves[0], halves[1]), (halves[1], halves[0])):
+        best = max(variants, key=lambda v: statistics.mean(scores[v][c] for c in train))
+        reported += [scores[best][c] for c in held_out]
+        chosen.append((best, ",".join(held_out)))
+    return statistics.mean(reported), chosen
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("summary")
+    parser.add_argument("--variants", required=True, help="comma-separated tracker names of summary.csv")
+    args = parser.parse_args(argv)
+    scores = read_scores(args.summary)
+    variants = args.variants.split(",")
+    missing = [v for v in variants if v not in scores]
+    if missing:
+        print(f"--variants: {', '.join(missing)} not in {args.summary} (it has {', '.join(sorted(scores))})",
+              file=sys.stderr)
+        return 2
+    mean, chosen = select_by_halves(scores, variants)
+    for index, (variant, clips) in enumerate(chosen):
+        print(f"half {index + 1} ({clips}): chosen on the other half: {variant}")
+    print(f"cross-validated mean AUC: {mean:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
