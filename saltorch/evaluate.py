@@ -77,7 +77,7 @@ from tqdm import tqdm
 
 from saltorch.config import Config, dump_config, load_config
 from saltorch.data import Clip, open_clip, read_groundtruth, write_groundtruth
-from saltorch.data.clips import IMAGE_EXTENSIONS, natural_sort_key
+from saltorch.data.datasets import LAYOUT_SUMMARY, detect_layout, find_sequences
 from saltorch.errors import SaltorchError
 from saltorch.experiment import (
     REQUIRED,
@@ -206,18 +206,15 @@ def resolve_trackers(specs: str | Sequence[str | TrackerSpec]) -> list[TrackerSp
     return trackers
 
 
-def _has_images(folder: Path) -> bool:
-    images = folder / "img" if (folder / "img").is_dir() else folder
-    return any(p.suffix.lower() in IMAGE_EXTENSIONS and not p.name.startswith(".") for p in images.iterdir())
-
-
 def find_clips(clips_dir: str | Path | Sequence[str | Path] | None = None,
                clip_list: str | Path | None = None) -> list[Path]:
-    """The OTB-style clip folders (images directly or in ``img/``) to evaluate.
+    """The clip folders to evaluate: sequences of any layout :mod:`saltorch.data.datasets` detects (OTB, GOT-10k,
+    LaSOT, VOT, TrackingNet).
 
     Args:
-        clips_dir: a folder of clip folders (those under it, in natural name order; hidden ones left out) or a
-            clip folder itself; several as a list or a comma-separated string (``--clips A,B``), in that order.
+        clips_dir: a dataset root (its sequences, :func:`~saltorch.data.datasets.find_sequences`: in natural name
+            order, hidden folders left out) or a clip folder itself; several as a list or a comma-separated string
+            (``--clips A,B``), in that order.
         clip_list: a text file of clip folders, one a line (relative to the file's folder, or absolute; blank
             lines and lines starting with ``#`` are left out), in that order (``--clip-list FILE``).
 
@@ -259,9 +256,9 @@ def _read_clip_list(path: Path) -> list[Path]:
             continue
         folder = Path(line).expanduser()
         folder = folder if folder.is_absolute() else path.parent / folder
-        if not folder.is_dir() or not _has_images(folder):
-            raise SaltorchError(f"--clip-list {path}: line {number}: {line} is not a clip folder (images directly "
-                                "or in img/)")
+        if detect_layout(folder) is None:
+            raise SaltorchError(f"--clip-list {path}: line {number}: {line} is not a clip folder (it matches no "
+                                f"layout: {LAYOUT_SUMMARY})")
         folders.append(folder)
     if not folders:
         raise SaltorchError(f"--clip-list {path}: lists no clip folder")
@@ -273,14 +270,10 @@ def _find_clips_in(root: Path) -> list[Path]:
         raise SaltorchError(f"--clips {root}: does not exist")
     if not root.is_dir():
         raise SaltorchError(f"--clips {root}: not a folder")
-    if _has_images(root):
-        return [root]
-    folders = sorted(
-        (p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".") and _has_images(p)),
-        key=natural_sort_key,
-    )
+    folders = find_sequences(root)
     if not folders:
-        raise SaltorchError(f"--clips {root}: no clip folders (sub-folders with images, OTB layout)")
+        raise SaltorchError(f"--clips {root}: no clip folders in it (a sequence or a dataset root of one of the "
+                            f"layouts: {LAYOUT_SUMMARY})")
     return folders
 
 

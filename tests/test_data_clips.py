@@ -310,7 +310,10 @@ def test_glob_clip_line_count_must_match(tmp_path):
     make_folder(tmp_path / "seq", num_frames=2)
     truth = tmp_path / "gt.txt"
     truth.write_text("1,1,2,2\n")
-    with pytest.raises(ClipError, match=r"gt\.txt: 1 boxes for 2 frames"):
+    with pytest.raises(ClipError, match=r"gt\.txt: 1 box for 2 frames \(only the first frame's, as in a test split"):
+        GlobClip(str(tmp_path / "seq" / "img" / "*.png"), groundtruth=truth)
+    truth.write_text("1,1,2,2\n" * 3)
+    with pytest.raises(ClipError, match=r"gt\.txt: 3 boxes for 2 frames"):
         GlobClip(str(tmp_path / "seq" / "img" / "*.png"), groundtruth=truth)
 
 

@@ -1,17 +1,22 @@
-"""Clips: OTB-style folders, video files, image globs and the built-in synthetic scenarios."""
+"""Clips: sequence folders of the common tracking datasets (OTB, GOT-10k, LaSOT, VOT, TrackingNet, detected),
+video files, image globs and the built-in synthetic scenarios."""
 
 from saltorch.data.base import Clip
 from saltorch.data.clips import FolderClip, GlobClip, VideoClip, open_clip
+from saltorch.data.datasets import LAYOUTS, detect_layout, find_sequences
 from saltorch.data.groundtruth import read_groundtruth, write_groundtruth
 from saltorch.data.synthetic import SCENARIOS, SyntheticClip
 
 __all__ = [
+    "LAYOUTS",
     "SCENARIOS",
     "Clip",
     "FolderClip",
     "GlobClip",
     "SyntheticClip",
     "VideoClip",
+    "detect_layout",
+    "find_sequences",
     "load_clip",
     "open_clip",
     "read_groundtruth",

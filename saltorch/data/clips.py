@@ -1,4 +1,5 @@
-"""Clips read from disk: an image folder (OTB / DAVIS layout), a video file, or an image glob.
+"""Clips read from disk: an image folder (a sequence of OTB, GOT-10k, LaSOT, VOT or TrackingNet, detected by
+:mod:`saltorch.data.datasets`; DAVIS-style masks), a video file, or an image glob.
 
 Every clip decodes lazily: construction reads only the first frame (for the size) and the ground truth,
 and :meth:`~saltorch.data.base.Clip.frames` decodes one frame at a time. Use :func:`open_clip` to pick the
@@ -9,14 +10,22 @@ from __future__ import annotations
 
 import glob
 import os
-import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from saltorch.data.base import Clip
+from saltorch.data.datasets import (
+    IMAGE_EXTENSIONS,
+    LAYOUT_SUMMARY,
+    detect_layout,
+    find_sequences,
+    image_files,
+    is_image,
+    natural_sort_key,
+)
 from saltorch.data.groundtruth import check_boxes_in_frame, read_groundtruth
 from saltorch.errors import ClipError
 
@@ -30,25 +39,8 @@ __all__ = [
     "open_clip",
 ]
 
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".wmv")
 _GLOB_CHARACTERS = frozenset("*?[")
-
-
-def natural_sort_key(path: str | os.PathLike) -> tuple:
-    """Sort key that orders numbers inside file names by value, so ``2.jpg`` comes before ``10.jpg``.
-
-    Splitting on digit runs alternates text and number parts, so two keys always compare text with text
-    and number with number. The full name breaks ties (``01.jpg`` vs ``1.jpg``).
-    """
-    name = Path(path).name
-    parts = tuple(int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name))
-    return parts, name
-
-
-def _is_image(path: Path) -> bool:
-    # Hidden files are skipped: macOS "._0001.jpg" resource forks carry an image extension but no image.
-    return path.suffix.lower() in IMAGE_EXTENSIONS and not path.name.startswith(".") and path.is_file()
 
 
 def _decode_image(path: Path, flags: int) -> np.ndarray:
@@ -65,9 +57,14 @@ def _decode_image(path: Path, flags: int) -> np.ndarray:
     return image
 
 
-def _load_groundtruth(path: Path, num_frames: int, frame_size: tuple[int, int]) -> np.ndarray:
-    """Read a ground-truth file and check it against the clip: one box per frame, each touching the frame."""
-    boxes = read_groundtruth(path)
+def _load_groundtruth(path: Path, num_frames: int, frame_size: tuple[int, int],
+                      read: Callable[[Path], np.ndarray] = read_groundtruth) -> np.ndarray:
+    """Read a ground-truth file with ``read`` and check it against the clip: one box per frame, each touching
+    the frame."""
+    boxes = read(path)
+    if len(boxes) == 1 and num_frames > 1:
+        raise ClipError(f"{path}: 1 box for {num_frames} frames (only the first frame's, as in a test split: saltorch "
+                        "needs a box per frame)")
     if len(boxes) != num_frames:
         raise ClipError(f"{path}: {len(boxes)} boxes for {num_frames} frames")
     check_boxes_in_frame(boxes, frame_size, str(path))
@@ -82,16 +79,18 @@ class _ImageListClip(Clip):
         files: the frame files, in frame order (non-empty).
         max_side: cap on the long side of the yielded frames.
         groundtruth: ground-truth file, or ``None`` for a clip without boxes.
+        read: reads ``groundtruth`` into ``(T, 4)`` 0-based boxes, NaN rows absent (default: the OTB format).
     """
 
-    def __init__(self, name: str, files: Sequence[Path], max_side: int | None, groundtruth: Path | None) -> None:
+    def __init__(self, name: str, files: Sequence[Path], max_side: int | None, groundtruth: Path | None,
+                 read: Callable[[Path], np.ndarray] = read_groundtruth) -> None:
         super().__init__(max_side)
         self.name = name
         self.files = list(files)
         # The first frame fixes the size every other frame must have.
         self.native_size = _decode_image(self.files[0], cv2.IMREAD_COLOR).shape[:2]
         self._native_groundtruth = (
-            None if groundtruth is None else _load_groundtruth(groundtruth, len(self), self.native_size)
+            None if groundtruth is None else _load_groundtruth(groundtruth, len(self), self.native_size, read)
         )
         self.groundtruth_file = groundtruth
 
@@ -125,9 +124,10 @@ class _ImageListClip(Clip):
 
 
 class FolderClip(_ImageListClip):
-    """A folder of frames in the OTB layout, optionally with DAVIS-style masks.
+    """A sequence folder of a tracking dataset, its layout detected (:func:`saltorch.data.datasets.detect_layout`:
+    OTB, GOT-10k, LaSOT, VOT, TrackingNet), optionally with DAVIS-style masks.
 
-    Layout (``img/`` may be left out: the images can sit in the folder itself)::
+    The OTB layout (``img/`` may be left out: the images can sit in the folder itself)::
 
         Couple/
             img/0001.jpg ...           frames (.jpg .jpeg .png .bmp), natural name order
@@ -137,13 +137,17 @@ class FolderClip(_ImageListClip):
     Args:
         path: the folder; its name is the clip's name.
         max_side: cap on the long side of the yielded frames; boxes and masks follow.
-        groundtruth: ground-truth file to use instead of the one in the folder. Without it the folder's
-            ``groundtruth_rect.txt`` is used, else its first ``groundtruth*.txt`` (OTB ships
+        groundtruth: ground-truth file (OTB format) to use instead of the layout's own. Without it the layout's
+            file is read its way (OTB: ``groundtruth_rect.txt``, else the first ``groundtruth*.txt``, as OTB ships
             ``groundtruth_rect.1.txt`` etc. for two-target sequences), else the clip has no ground truth.
 
+    Attributes:
+        layout: the layout's name, a key of :data:`saltorch.data.datasets.LAYOUTS`.
+
     Raises:
-        ClipError: the folder does not exist or has no images, the first frame does not decode, or the
-            ground truth is malformed, has a line count other than the frame count, or a box off the frame.
+        ClipError: the folder does not exist or matches no layout (no frames where any keeps them), the first
+            frame does not decode, or the ground truth is malformed, has a line count other than the frame
+            count, or a box off the frame.
     """
 
     def __init__(
@@ -154,25 +158,20 @@ class FolderClip(_ImageListClip):
             raise ClipError(f"{self.path} does not exist")
         if not self.path.is_dir():
             raise ClipError(f"{self.path} is not a folder")
-        image_folder = self.path / "img" if (self.path / "img").is_dir() else self.path
-        files = sorted((file for file in image_folder.iterdir() if _is_image(file)), key=natural_sort_key)
-        if not files:
-            raise ClipError(f"no images in {image_folder} (looked for {', '.join(IMAGE_EXTENSIONS)})")
-        groundtruth_path = Path(groundtruth) if groundtruth is not None else self._find_groundtruth()
+        sequence = detect_layout(self.path)
+        if sequence is None:
+            raise ClipError(_no_layout(self.path))
+        self.layout = sequence.layout
+        files = image_files(sequence.frames)
+        groundtruth_path = Path(groundtruth) if groundtruth is not None else sequence.groundtruth
         # Masks are matched to frames by file stem (masks/0007.png belongs to img/0007.jpg).
         mask_folder = self.path / "masks"
         self._mask_files = (
-            {file.stem: file for file in mask_folder.iterdir() if _is_image(file)} if mask_folder.is_dir() else {}
+            {file.stem: file for file in mask_folder.iterdir() if is_image(file)} if mask_folder.is_dir() else {}
         )
         # resolve(): the name of "." or "seq/" is the folder's own name.
-        super().__init__(self.path.resolve().name, files, max_side, groundtruth_path)
-
-    def _find_groundtruth(self) -> Path | None:
-        preferred = self.path / "groundtruth_rect.txt"
-        if preferred.is_file():
-            return preferred
-        candidates = sorted(self.path.glob("groundtruth*.txt"), key=natural_sort_key)
-        return candidates[0] if candidates else None
+        super().__init__(self.path.resolve().name, files, max_side, groundtruth_path,
+                         lambda path: sequence.read_groundtruth(path if groundtruth is not None else None))
 
     @property
     def has_masks(self) -> bool:
@@ -216,7 +215,7 @@ class GlobClip(_ImageListClip):
     ) -> None:
         self.pattern = str(pattern)
         matches = (Path(match) for match in glob.glob(self.pattern, recursive=True))
-        files = sorted((file for file in matches if _is_image(file)), key=natural_sort_key)
+        files = sorted((file for file in matches if is_image(file)), key=natural_sort_key)
         if not files:
             raise ClipError(f"the pattern {self.pattern!r} matches no images ({', '.join(IMAGE_EXTENSIONS)})")
         # The clip is named after the folder holding the frames; for an OTB "seq/img/*.jpg" that is "seq".
@@ -359,13 +358,24 @@ class VideoClip(Clip):
         return state
 
 
+def _no_layout(folder: Path) -> str:
+    """One line for a folder that is no sequence: what it holds instead (a dataset root), or what was looked for."""
+    sequences = find_sequences(folder)
+    if sequences:
+        return (f"{folder} is a dataset root of {len(sequences)} sequences, not a clip: give one of them "
+                f"(e.g. {sequences[0]}), or give the root to saltorch.evaluate --clips")
+    return (f"no images in {folder} (nor in its img/ or color/; {', '.join(IMAGE_EXTENSIONS)}): it matches no clip "
+            f"layout ({LAYOUT_SUMMARY})")
+
+
 def open_clip(
     path: str | os.PathLike, max_side: int | None = None, groundtruth: str | os.PathLike | None = None
 ) -> Clip:
     """Open a clip, choosing the class from what ``path`` is.
 
     Args:
-        path: a folder of images (:class:`FolderClip`), a video file (:class:`VideoClip`, by extension:
+        path: a sequence folder of a tracking dataset (:class:`FolderClip`, its layout detected: OTB, GOT-10k,
+            LaSOT, VOT, TrackingNet), a video file (:class:`VideoClip`, by extension:
             .mp4 .avi .mov .mkv .m4v .mpg .mpeg .wmv) or a glob pattern with ``*``, ``?`` or ``[``
             (:class:`GlobClip`). An existing file or folder wins over reading its name as a pattern.
         max_side: cap on the long side of the yielded frames; boxes and masks follow.
