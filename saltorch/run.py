@@ -34,7 +34,8 @@ import torch
 from tqdm import tqdm
 
 from saltorch.config import Config, dump_config, load_config
-from saltorch.data import Clip, load_clip, open_clip, write_groundtruth
+from saltorch.data import Clip, load_clip, open_clip, read_groundtruth, write_groundtruth
+from saltorch.data.groundtruth import one_based_box
 from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
 from saltorch.experiment import add_arguments, at_least, command, set_threads
@@ -240,15 +241,18 @@ def write_results(folder: Path, clip: Clip, config: Config, result: TrackResult)
     status = _frame_status(clip, len(result.boxes))
     seen = result  # what the tracker saw, drawn on the frames it saw
     result = _with_skipped(result, status)
-    boxes = clip.to_native(result.boxes)
     groundtruth = clip.native_groundtruth
-    write_groundtruth(folder / "boxes.txt", boxes)
+    write_groundtruth(folder / "boxes.txt", clip.to_native(result.boxes))
+    # the scores are of the boxes as written (6 significant digits), read back: rescoring boxes.txt (or
+    # track.csv, written alike) gives metrics.json's numbers exactly, as saltorch.evaluate's do; scored unrounded,
+    # a small box's IoU could sit on the other side of a threshold than its written one (track.csv, then at 2
+    # decimals, rescored uavdt_S1001's 7x6 px track 0.0001 AUC off)
+    boxes = torch.from_numpy(read_groundtruth(folder / "boxes.txt"))
     with open(folder / "track.csv", "w") as out:
         out.write("frame,x_1based,y_1based,w,h,score,phase,frame_status\n")
         rows = zip(boxes.tolist(), result.scores.tolist(), result.phases, status)
         for index, (box, score, phase, state) in enumerate(rows):
-            out.write(f"{index + 1},{box[0] + 1:.2f},{box[1] + 1:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},"
-                      f"{phase},{state}\n")
+            out.write(f"{index + 1},{','.join(one_based_box(box))},{score:.5f},{phase},{state}\n")
     if result.num_objects > 1:
         write_object_tracks(folder, clip.to_native(result.object_boxes), result)
     events = [_native_event(clip, event) for event in result.events]
@@ -297,8 +301,7 @@ def write_object_tracks(folder: Path, boxes: torch.Tensor, result: TrackResult) 
         out.write("frame,object,x_1based,y_1based,w,h,score,phase\n")
         for index, (row, scores, phases) in enumerate(zip(boxes.tolist(), result.object_scores.tolist(), result.object_phases)):
             for k, (box, score, phase) in enumerate(zip(row, scores, phases)):
-                out.write(f"{index + 1},{k},{box[0] + 1:.2f},{box[1] + 1:.2f},{box[2]:.2f},{box[3]:.2f},{score:.5f},"
-                          f"{phase}\n")
+                out.write(f"{index + 1},{k},{','.join(one_based_box(box))},{score:.5f},{phase}\n")
     for k in range(boxes.shape[1]):
         write_groundtruth(folder / f"object_{k}.txt", boxes[:, k])
 

@@ -28,7 +28,8 @@ import torch
 
 from saltorch.errors import ClipError
 
-__all__ = ["check_boxes_in_frame", "read_flags", "read_groundtruth", "read_vot_groundtruth", "write_groundtruth"]
+__all__ = ["check_boxes_in_frame", "format_coordinate", "one_based_box", "read_flags", "read_groundtruth",
+           "read_vot_groundtruth", "write_groundtruth"]
 
 # One separator is a comma with optional blanks around it, or a run of blanks (tabs, spaces). A comma is
 # never merged with a following comma, so ``1,,2,3`` shows up as an empty (missing) number, not as three.
@@ -200,9 +201,19 @@ def read_flags(path: str | os.PathLike, what: str = "flag file") -> np.ndarray:
     return np.array(flags, dtype=bool)
 
 
-def _format_number(value: float) -> str:
-    # 6 significant digits: integers print as integers, sub-pixel precision of 0.001 below 1000 px.
+def format_coordinate(value: float) -> str:
+    """A box coordinate as every result file writes it: 6 significant digits (integers print as integers,
+    0.001 px below 1000 px). One formatting for every file, so that each rescores to the same numbers.
+
+    >>> format_coordinate(205.0), format_coordinate(204.80212), format_coordinate(4.123456)
+    ('205', '204.802', '4.12346')
+    """
     return f"{value:.6g}"
+
+
+def one_based_box(box) -> list[str]:
+    """A 0-based ``(x, y, w, h)`` box as written, 1-based: four :func:`format_coordinate` strings."""
+    return [format_coordinate(value) for value in np.asarray(box, dtype=np.float64) + _ONE_BASED_OFFSET]
 
 
 def write_groundtruth(path: str | os.PathLike, boxes: torch.Tensor | np.ndarray) -> None:
@@ -236,7 +247,7 @@ def write_groundtruth(path: str | os.PathLike, boxes: torch.Tensor | np.ndarray)
             raise ClipError(
                 f"{path}: box {index} (line {index + 1}) = {box.tolist()} cannot be written as ground truth"
             )
-        lines.append(",".join(_format_number(value) for value in box + _ONE_BASED_OFFSET))
+        lines.append(",".join(one_based_box(box)))
     text = "".join(line + "\n" for line in lines)
 
     # A unique name in the target folder: os.replace is only atomic within one file system.
