@@ -20,6 +20,7 @@ import contextlib
 import errno
 import json
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -43,7 +44,7 @@ from saltorch.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import FolderBusy, folder_lock, publish_folder
 from saltorch.protocol import TrackResult, TrackStep, check_clip_start_box, check_start_box, result_of_steps
 from saltorch.tracker import SalientTracker
-from saltorch.viz import plot_curves, plot_timeline, write_overlay_video
+from saltorch.viz import draw_objects, plot_curves, plot_timeline, write_overlay_video
 
 __all__ = [
     "MIN_FREE_BYTES",
@@ -51,6 +52,7 @@ __all__ = [
     "parse_box",
     "run_name",
     "track_clip",
+    "display_problem",
     "track_stream",
     "write_object_tracks",
     "write_results",
@@ -356,12 +358,15 @@ def track_stream(
     overwrite: bool = False,
     init_box: list[float] | None = None,
     save_maps: bool = False,
+    show: bool = False,
 ) -> tuple[Path, dict]:
     """Track a live source (a webcam index or a stream address) frame by frame with the streaming API until
     it ends, ``data.max_frames`` is reached or the user stops it (Ctrl-C, or SIGTERM): what was tracked is
     kept. The frames are saved as read (original size) as ``input.mp4`` beside the results, so the run can be
     replayed as a clip and its boxes are in the original pixels. The other arguments are
-    :func:`track_clip`'s; a live source has no ground truth, so it starts from ``init_box`` or the detection."""
+    :func:`track_clip`'s; a live source has no ground truth, so it starts from ``init_box`` or the detection.
+    ``show`` shows each frame with every object's box in a window (check :func:`display_problem` first); q or
+    Esc in it ends the run as Ctrl-C does."""
     torch.manual_seed(config.seed)
     set_threads(config.threads)  # OpenCV's pool too: the source's decoding and the tracker's OpenCV calls
     stream = CameraStream(source, max_side=config.data.max_side, max_frames=config.data.max_frames)
@@ -375,6 +380,7 @@ def track_stream(
             height, width = stream.native_size
             fps = stream.fps or 25.0
             writer = cv2.VideoWriter(str(staging / "input.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+            window = _Window(stream.scale) if show else None
             try:
                 with tqdm(desc=stream.name, unit="frame", disable=not show_progress, leave=False) as bar:
                     try:
@@ -385,10 +391,14 @@ def track_stream(
                             for event in step.events:
                                 bar.write(_describe_event(event))
                             bar.update(1)
+                            if window is not None and not window.show(native, step):
+                                break  # closed with q or Esc: the end of the run, as Ctrl-C
                     except KeyboardInterrupt:
                         pass  # stopping a live source is how it ends: keep what was tracked
             finally:
                 writer.release()
+                if window is not None:
+                    window.close()
             if not steps:
                 raise SaltorchError(f"{stream.name}: no frame was tracked")
             clip = open_clip(str(staging / "input.mp4"), max_side=config.data.max_side)
@@ -440,6 +450,41 @@ def _stream_steps(tracker: SalientTracker, stream: CameraStream,
             frame, native, pending, index = upcoming, upcoming_native, following, index + 1
 
 
+def display_problem() -> str | None:
+    """Why ``--show`` cannot open a window here, in one line; None when it can: OpenCV built with a GUI back end
+    (the headless build saltorch installs has none) and, on Linux, a display to open it on."""
+    gui = next((line.split(":", 1)[1].strip() for line in cv2.getBuildInformation().splitlines()
+                if line.strip().startswith("GUI:")), "")
+    if gui.upper() in ("", "NONE"):
+        return ("--show: this OpenCV has no window support (GUI: NONE, the headless build); install "
+                "opencv-contrib-python in place of opencv-contrib-python-headless to show the track, or leave "
+                "--show out (the result keeps input.mp4 and overlay.mp4)")
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return "--show: no display to open a window on (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+    return None
+
+
+class _Window:
+    """``--show``: each frame as read (original size) with every object's box, in one OpenCV window."""
+
+    NAME = "saltorch (q or Esc ends the run)"
+
+    def __init__(self, scale: tuple[float, float]) -> None:
+        sx, sy = scale
+        self._to_native = torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
+
+    def show(self, native: np.ndarray, step: TrackStep) -> bool:
+        """Show ``native`` ``(H, W, 3)`` BGR with ``step``'s boxes; False once the user pressed q or Esc."""
+        boxes = (step.box.reshape(1, 4) if step.boxes is None else step.boxes).double() / self._to_native
+        rgb = np.ascontiguousarray(native[..., ::-1])  # draw_objects draws in RGB
+        draw_objects(rgb, boxes)
+        cv2.imshow(self.NAME, np.ascontiguousarray(rgb[..., ::-1]))
+        return cv2.waitKey(1) & 0xFF not in (ord("q"), 27)
+
+    def close(self) -> None:
+        cv2.destroyWindow(self.NAME)
+
+
 def _describe_event(event: dict) -> str:
     reason = f" ({event['reason']})" if "reason" in event else ""
     return f"saltorch: frame {event['frame'] + 1}: object {event['object']} {event['event']}{reason}"
@@ -482,6 +527,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="replace a finished result folder of the same name (refused otherwise)")
     parser.add_argument("--save-maps", action="store_true",
                         help="also write each frame's fused saliency map as maps/NNNN.png (original size)")
+    parser.add_argument("--show", action="store_true",
+                        help="with --source: show each frame and its boxes in a window (q or Esc ends the run); "
+                             "needs an OpenCV with window support and a display")
     args = parser.parse_intermixed_args(argv)
     started = time.perf_counter()
     init_box = None if args.init_box is None else parse_box(args.init_box)
@@ -493,10 +541,14 @@ def main(argv: list[str] | None = None) -> int:
                    init_box=init_box, save_maps=args.save_maps)
     # SIGTERM reaches here as experiment.Terminated, a KeyboardInterrupt: the staging folder and the lock go as
     # on Ctrl-C, and run_command ends with exit 143
+    if args.show and args.source is None:
+        raise SaltorchError("--show: shows a live run (--source); a clip's track is in its overlay.mp4")
+    if args.show and display_problem():
+        raise SaltorchError(display_problem())
     if args.source is not None:
         for warning in _source_warnings(config, init_box):
             print(f"saltorch: warning: {warning}", file=sys.stderr)
-        folder, metrics = track_stream(config, parse_source(args.source), **options)
+        folder, metrics = track_stream(config, parse_source(args.source), show=args.show, **options)
     else:
         folder, metrics = track_clip(config, **options)
     print(_summary(folder, metrics) + f" ({time.perf_counter() - started:.1f} s)")
