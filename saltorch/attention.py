@@ -403,11 +403,11 @@ class ObjectAttention:
             if self.template is not None:
                 self.template.fit(view.frame, box)
             mine = self.own_map(view)
-        if known:
-            self.box = box
-            return box, self.scorer(view, mine, coherent=False).object_scores(box.view(1, 1, 4)).item()
         scorer = self.scorer(view, mine, coherent=False)
-        self.remember(box, scorer)
+        if known:  # eq. 14's reference is the target's own: only the box moves
+            self.box = box
+        else:
+            self.remember(box, scorer)
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
 
     def adapt(self, view: FrameView, box: torch.Tensor) -> None:

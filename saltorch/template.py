@@ -12,8 +12,9 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
 * :func:`learn_filter` / :func:`filter_response`: the closed-form multi-channel DCF
   ``conj(H_c) = Y conj(X_c) / (sum_c |X_c|^2 + lambda)`` and its response ``sum_c conj(H_c) Z_c``, kept as
   numerator and denominator so that an update is a running mean of both (Staple's);
-* :func:`average_peak_correlation_energy` (LMCF's APCE) and :func:`peak_to_sidelobe` (MOSSE's PSR): how
-  much the response is one sharp peak; :class:`CorrelationTemplate` judges a frame confident by LMCF's rule
+* :func:`average_peak_correlation_energy` (LMCF's APCE): how much the response is one sharp peak (MOSSE's
+  absolute PSR threshold was tried first: on HOG cells of real targets the PSR sits near it);
+  :class:`CorrelationTemplate` judges a frame confident by LMCF's rule
   (peak and APCE at least ``peak_ratio`` and ``apce_ratio`` of their means over the confident frames);
 * :class:`TemplateResponse` + :func:`sample_response`: the response placed in frame pixels and read at each
   particle's centre (the fourth term of the particle score, ``likelihood.template_gain``);
@@ -46,7 +47,6 @@ __all__ = [
     "average_peak_correlation_energy",
     "gradient_histogram_features",
     "learn_filter",
-    "peak_to_sidelobe",
     "sample_response",
 ]
 
@@ -149,31 +149,6 @@ def filter_response(numerator: torch.Tensor, denominator: torch.Tensor, features
     spectrum = torch.fft.fft2(features * window)
     response = torch.fft.ifft2((numerator * spectrum).sum(dim=1, keepdim=True) / (denominator + regularization)).real
     return torch.fft.fftshift(response, dim=(-2, -1))
-
-
-def peak_to_sidelobe(response: torch.Tensor, exclude: int | None = None) -> torch.Tensor:
-    """MOSSE's peak-to-sidelobe ratio of ``response`` ``(B, 1, h, w)``: ``(peak - mean) / std`` of the values
-    outside ``exclude`` cells around the peak (default: 8 % of the shorter side, MOSSE's 11 x 11 of 64): ``(B,)``.
-
-    Example:
-        >>> flat = torch.rand(1, 1, 32, 32, generator=torch.Generator().manual_seed(0)) * 0.1
-        >>> sharp = flat.clone(); sharp[0, 0, 16, 16] = 1.0
-        >>> bool(peak_to_sidelobe(sharp) > 10 > peak_to_sidelobe(flat))
-        True
-    """
-    batch, _, height, width = response.shape
-    exclude = max(1, round(0.08 * min(height, width))) if exclude is None else exclude
-    flat = response.reshape(batch, -1)
-    peak, index = flat.max(dim=1)
-    row, column = index // width, index % width
-    rows = torch.arange(height, device=response.device)[None, :, None]
-    columns = torch.arange(width, device=response.device)[None, None, :]
-    near = ((rows - row[:, None, None]).abs() <= exclude) & ((columns - column[:, None, None]).abs() <= exclude)
-    side = ~near.reshape(batch, -1)
-    count = side.sum(dim=1).clamp(min=2)
-    mean = (flat * side).sum(dim=1) / count
-    variance = (((flat - mean[:, None]) * side) ** 2).sum(dim=1) / (count - 1)
-    return (peak - mean) / torch.sqrt(variance + 1e-12)
 
 
 def average_peak_correlation_energy(response: torch.Tensor) -> torch.Tensor:

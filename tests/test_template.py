@@ -1,4 +1,4 @@
-"""saltorch.template: the correlation filter's features, crops, learning, response, PSR and placement, each
+"""saltorch.template: the correlation filter's features, crops, learning, response, APCE and placement, each
 against a plain reference (a loop, OpenCV, a case worked by hand), and the filter's gradients in float64."""
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from saltorch.template import (
     average_peak_correlation_energy,
     gradient_histogram_features,
     learn_filter,
-    peak_to_sidelobe,
     sample_response,
 )
 
@@ -101,19 +100,6 @@ def test_filter_learnt_on_a_sample_answers_it_with_the_label_and_a_shift_with_th
     for dy, dx in [(3, -5), (-7, 2), (0, 0)]:
         moved = filter_response(numerator, denominator, features.roll((dy, dx), dims=(2, 3)), window, 1e-3)
         assert divmod(int(moved.flatten().argmax()), 24) == (10 + dy, 12 + dx)
-
-
-def test_peak_to_sidelobe_matches_a_plain_computation():
-    response = torch.rand(2, 1, 30, 40, generator=torch.Generator().manual_seed(2))
-    response[0, 0, 7, 31] = 3.0
-    psr = peak_to_sidelobe(response, exclude=3)
-    for b in range(2):
-        values = response[b, 0].numpy()
-        row, column = np.unravel_index(values.argmax(), values.shape)
-        mask = np.ones_like(values, dtype=bool)
-        mask[max(row - 3, 0):row + 4, max(column - 3, 0):column + 4] = False
-        side = values[mask]
-        assert psr[b].item() == pytest.approx((values.max() - side.mean()) / side.std(ddof=1), rel=1e-4)
 
 
 def test_sample_response_is_bilinear_between_cells_and_zero_outside():
