@@ -155,6 +155,8 @@ template:                        # beyond the paper: the object's correlation fi
   scale_step: 1.02               # DSST's
   peak_ratio: 0.7                # LMCF's: a frame is confident when its response's peak and APCE are at least
   apce_ratio: 0.45               # these fractions of their means over the confident frames (else no model learns)
+  history: confident             # the frames those means are over: confident | every (every tracked frame, so a
+                                 # drifting target whose frozen models answer ever less is trusted again)
 
 output:
   dir: results

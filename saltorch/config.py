@@ -358,9 +358,13 @@ class TemplateConfig:
     scales: int = _bounded(1, 1, 33)  # sizes searched per frame (1: no scale step)
     scale_step: float = _bounded(1.02, 1.0, 2.0)
     # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
-    # least these fractions of their means over the confident frames; others change no model (an occlusion)
+    # least these fractions of their historical means; others change no model (an occlusion)
     peak_ratio: float = _bounded(0.7, 0.0, 10.0)
     apce_ratio: float = _bounded(0.45, 0.0, 10.0)
+    # which frames the means are over (LMCF says "historical average" only): the confident ones, or every
+    # tracked frame, so that a target whose appearance drifts past the frozen models' reach lowers the bar
+    # and is judged confident (and learnt from) again, rather than never
+    history: Literal["confident", "every"] = "confident"
 
 
 @dataclass

@@ -221,7 +221,7 @@ class CorrelationTemplate:
         self.cells: tuple[int, int] | None = None  # (h, w) of the cell grid
         self.window: torch.Tensor | None = None  # (h, w) cosine window
         self.label: torch.Tensor | None = None  # (h, w) label spectrum
-        self.history = torch.zeros(3, dtype=torch.float64)  # confident frames: count, sum of peaks, of APCEs
+        self.history = torch.zeros(3, dtype=torch.float64)  # the judged frames: count, sum of peaks, of APCEs
         self._searched: tuple | None = None  # the last scale search's frame, best window and its features
 
     @property
@@ -295,15 +295,16 @@ class CorrelationTemplate:
 
     def judge(self, response: TemplateResponse, remember: bool = True) -> bool:
         """LMCF's test of a frame's response ``(1, 1, h, w)``: confident when its peak and its APCE are at
-        least ``peak_ratio`` and ``apce_ratio`` of their means over the confident frames so far (the first
-        frames, with no history, are); a confident frame joins the means when ``remember``."""
+        least ``peak_ratio`` and ``apce_ratio`` of their means over the frames so far (the first frame, with no
+        history, is). With ``remember`` the frame joins the means: a confident one always, any with
+        ``history: every``; a candidate window tested while searching passes ``remember=False``."""
         peak = float(response.map.flatten().max())
         apce = float(average_peak_correlation_energy(response.map)[0])
         count, peaks, apces = self.history.tolist()
         settings = self.config
         confident = count == 0 or (peak >= settings.peak_ratio * peaks / count
                                    and apce >= settings.apce_ratio * apces / count)
-        if confident and remember:
+        if remember and (confident or settings.history == "every"):
             self.history += torch.tensor([1.0, peak, apce], dtype=torch.float64)
         return confident
 

@@ -174,6 +174,26 @@ def test_judge_is_lmcf_rule_on_peak_and_apce_against_the_confident_frames_means(
     assert template.history.tolist()[0] == 2.0  # the unconfident frames did not join the means
 
 
+def test_judge_with_every_frame_in_the_history_trusts_a_steadily_weaker_response_again():
+    def single_peak(peak: float) -> TemplateResponse:  # APCE 100 whatever the peak: only the peak decides
+        values = torch.zeros(1, 1, 10, 10)
+        values[0, 0, 5, 5] = peak
+        return TemplateResponse(values, torch.zeros(1, 2), torch.ones(1, 2))
+
+    confident_only = CorrelationTemplate(TemplateConfig(peak_ratio=0.7, history="confident"))
+    every = CorrelationTemplate(TemplateConfig(peak_ratio=0.7, history="every"))
+    for template in (confident_only, every):
+        assert template.judge(single_peak(1.0))
+    # a response at half the first one's peak; with every frame in the means, the k-th such frame is judged
+    # against (1 + 0.5 (k - 1)) / k: k = 1: 0.7 x 1 > 0.5; k = 2: 0.7 x 0.75 = 0.525 > 0.5; k = 3: 0.7 x 2/3 < 0.5
+    judged_every = [every.judge(single_peak(0.5)) for _ in range(6)]
+    judged_confident = [confident_only.judge(single_peak(0.5)) for _ in range(6)]
+    assert judged_every == [False, False, True, True, True, True]
+    assert judged_confident == [False] * 6  # the means stay the first frame's: never trusted again
+    assert every.history.tolist()[0] == 7.0 and confident_only.history.tolist()[0] == 1.0
+    assert every.judge(single_peak(0.5), remember=False) and every.history.tolist()[0] == 7.0  # not joined
+
+
 def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> torch.Tensor:
     """The whole frame magnified by ``zoom`` about ``center`` (a camera zoom: the target and its surround)."""
     cx, cy = center
