@@ -126,7 +126,7 @@ tracker:
   resample: systematic           # systematic | multinomial | stratified | residual
   ess_fraction: 1.0              # resample when ESS < fraction * N (1.0: every frame)
   estimate: mean                 # mean | best
-  batch_frames: 16
+  batch_frames: 16               # frames mapped at once (a live source's box comes up to two batches late)
   objects: 1                     # K objects at once, one filter each (the others' boxes suppressed in its map)
 
 attention:                       # attention shifting (section 7): is the held object still there, and what then

@@ -382,7 +382,7 @@ class TrackerConfig:
     resample: str = _choice("systematic", "saltorch.filter:RESAMPLERS")
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)
     estimate: str = _choice("mean", "saltorch.filter:ESTIMATORS")
-    batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch
+    batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch (live too)
 
 
 @dataclass

@@ -17,16 +17,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import collections
 import errno
 import json
 import math
 import os
+import queue
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -415,39 +417,83 @@ def track_stream(
 
 def _stream_steps(tracker: SalientTracker, stream: CameraStream,
                   start: torch.Tensor | None) -> Iterator[tuple[TrackStep, float, np.ndarray]]:
-    """Track ``stream`` with the streaming API: yield ``(step, seconds, native frame)`` per frame, in order.
+    """Track ``stream`` as the batch run tracks a clip: yield ``(step, seconds, native frame)`` per frame, in
+    order.
 
-    Each frame's maps are computed in a second thread while the frame before it is filtered, as
-    :meth:`SalientTracker.run` does for batches (the same maps, the same boxes): the filter's many small ops
-    leave a core idle, and alone the streaming loop ran at a fifth of the batch run's fps on 2 busy cores.
-    So a frame is read one frame ahead of its box (one frame of latency). ``seconds`` is the time from asking
-    for a frame's maps to its box (reading the source is not counted); the native frame is ``(H, W, 3)`` uint8
-    BGR as read.
+    The source is read in a thread of its own (OpenCV decodes without the GIL) into batches of
+    ``tracker.batch_frames`` frames, which :meth:`SalientTracker.track_batches` maps in a second thread while
+    it filters the batch before: the same batches as the clip's, so a video given as ``--source`` gets the
+    boxes and the fps of its batch run. A frame's box comes once the next batch is read (a latency of up to
+    two batches; ``tracker.batch_frames=1``: one frame). While the tracker is behind, at most two batches wait;
+    a camera then drops frames as it does for a slow reader. ``seconds`` are the tracker's (reading the source
+    is not counted); the native frame is ``(H, W, 3)`` uint8 BGR as read.
     """
-    frames = iter(stream)
-    frame = next(frames, None)
-    if frame is None:
-        return
-    native = stream.native_frame
-    # a tracker that computes its maps itself (on demand) gets no maps from here
-    ahead = not getattr(tracker, "maps_on_demand", False)
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="saliency") as pool:
-        pending = None
-        index = 0
-        while frame is not None:
-            upcoming = next(frames, None)
-            upcoming_native = stream.native_frame
-            started = time.perf_counter()
-            following = None
-            if ahead and upcoming is not None:
-                following = pool.submit(tracker.analyze, upcoming[None], frame)
-            if index == 0:
-                step = tracker.init(frame, start)
-            else:
-                step = tracker.step(frame, None if pending is None else pending.result().frame(0))
-            elapsed = time.perf_counter() - started
-            yield step, elapsed, native
-            frame, native, pending, index = upcoming, upcoming_native, following, index + 1
+    reader = _SourceReader(stream, tracker.config.tracker.batch_frames)
+    try:
+        for step, elapsed in tracker.track_batches(reader.batches(), start):
+            yield step, elapsed, reader.natives.popleft()
+    finally:
+        reader.stop()
+
+
+class _SourceReader:
+    """A thread reading ``stream`` ahead into a bounded queue: ``batches()`` stacks its frames ``batch`` at a
+    time (the last batch may be shorter) and keeps each frame's native image in ``natives``, in order."""
+
+    _END = object()
+
+    def __init__(self, stream: CameraStream, batch: int) -> None:
+        self.stream, self.batch = stream, batch
+        self.natives: collections.deque[np.ndarray] = collections.deque()
+        self._queue: queue.Queue = queue.Queue(maxsize=2 * batch)
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._read, name="source", daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        try:
+            for frame in self.stream:
+                if not self._put((frame, self.stream.native_frame)):
+                    return
+        except BaseException as error:  # noqa: BLE001 - raised again in the tracking thread, where it is handled
+            self._put(error)
+            return
+        self._put(self._END)
+
+    def _put(self, item) -> bool:
+        while not self._stopping.is_set():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _get(self):
+        item = self._queue.get()
+        if isinstance(item, BaseException):
+            raise item
+        return item
+
+    def batches(self) -> Iterator[torch.Tensor]:
+        ended = False
+        while not ended:
+            frames = []
+            while len(frames) < self.batch:
+                item = self._get()
+                if item is self._END:
+                    ended = True
+                    break
+                frame, native = item
+                frames.append(frame)
+                self.natives.append(native)
+            if frames:
+                yield torch.stack(frames)
+
+    def stop(self) -> None:
+        """End the reading (the source is then closed by the reader as its iteration ends)."""
+        self._stopping.set()
+        self._thread.join(timeout=5.0)  # a camera's read returns within its own timeout
 
 
 def display_problem() -> str | None:

@@ -4,7 +4,8 @@ Two ways to drive it, giving the same track for the same seed:
 
 * streaming, for live video: ``tracker.init(frame, box=None)`` then ``tracker.step(frame)`` per frame;
 * batched, for a whole clip: ``tracker.run(clip)``, which computes the saliency maps ``batch_frames``
-  frames at a time (the feature operators are batched over frames) and filters frame by frame.
+  frames at a time (the feature operators are batched over frames) and filters frame by frame;
+  ``tracker.track_batches(batches)`` does the same for batches as they come (a live source's).
 
 Per object, attention (establishing, following, shifting, searching, and the events of each) is a
 :class:`~saltorch.attention.ObjectAttention`; the tracker schedules the frames' analysis, fuses the maps and
@@ -20,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
@@ -358,18 +359,45 @@ class SalientTracker:
         """
         if init_box is None:
             init_box = self.initial_box(clip)
-        self._use_threads()  # before the first batch's maps, computed in a second thread
         if self.maps_on_demand:
+            self._use_threads()
             return track_clip(self, clip, init_box, progress)
         steps, seconds = [], []
-        batches = _batches(clip, self.config.tracker.batch_frames)
+        for step, elapsed in self.track_batches(_batches(clip, self.config.tracker.batch_frames), init_box):
+            steps.append(step)
+            seconds.append(elapsed)
+            if progress is not None:
+                progress(len(steps))
+        return result_of_steps(steps, seconds)
+
+    def track_batches(self, batches: Iterable[torch.Tensor],
+                      init_box: torch.Tensor | None = None) -> Iterator[tuple[TrackStep, float]]:
+        """Track frames that come in batches ``(B, 3, H, W)``, a clip's or a live source's as they are read:
+        yield each frame's step and its wall seconds, in order (the first frame starts the track, from
+        ``init_box`` where given, as :meth:`init` does).
+
+        The maps of the next batch are computed in a second thread while this batch is filtered: the filter's
+        many small ops leave a core idle that the maps' big ones can use (same results: nothing is shared but
+        the stateless feature operators). So a frame's box comes once the batch after it is read. A frame's
+        seconds run from the previous frame's box to its own (the first frame of a batch waits for its maps).
+        With ``maps_on_demand`` the frames are stepped one by one, each computing what it asks for.
+        """
+        self._use_threads()  # before the first batch's maps, computed in a second thread
+        batches = iter(batches)
         frames = next(batches, None)
-        # the maps of the next batch are computed in a second thread while this batch is filtered: the filter's
-        # many small ops leave a core idle that the maps' big ones can use (same results: nothing is shared
-        # but the stateless feature operators)
+        first = True
+        last = time.perf_counter()
+        if self.maps_on_demand:
+            while frames is not None:
+                for frame in frames:
+                    step = self.init(frame, init_box) if first else self.step(frame)
+                    first, now = False, time.perf_counter()
+                    yield step, now - last
+                    last = time.perf_counter()  # what the caller does with a step is not the tracker's time
+                frames = next(batches, None)
+            return
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="saliency") as pool:
             pending = None if frames is None else pool.submit(self.analyze, frames, None)
-            last = time.perf_counter()
             while frames is not None:
                 batch = pending.result()
                 upcoming = next(batches, None)
@@ -377,18 +405,14 @@ class SalientTracker:
                     pending = pool.submit(self.analyze, upcoming, frames[-1])
                 for index, frame in enumerate(frames):
                     analysis = batch.frame(index)
-                    if not steps:
-                        result = self.init(frame, init_box, analysis=analysis)
+                    if first:
+                        step = self.init(frame, init_box, analysis=analysis)
                     else:
-                        result = self.step(frame, analysis=analysis)
-                    steps.append(result)
-                    now = time.perf_counter()  # wall time per frame: the first frame of a batch waits for its maps
-                    seconds.append(now - last)
-                    last = now
-                    if progress is not None:
-                        progress(len(steps))
+                        step = self.step(frame, analysis=analysis)
+                    first, now = False, time.perf_counter()
+                    yield step, now - last
+                    last = time.perf_counter()
                 frames = upcoming
-        return result_of_steps(steps, seconds)
 
 
 def _resolve_device(name: str) -> torch.device:

@@ -93,21 +93,45 @@ def test_a_bad_threads_is_one_line_and_exit_2(tmp_path, capsys, clips, main):
     assert err == "saltorch: error: --threads: got 0, allowed: an integer >= 1\n"
 
 
-def test_the_live_source_maps_a_frame_ahead_and_tracks_as_the_plain_stream(tmp_path):
+@pytest.mark.parametrize("overrides", [["tracker.batch_frames=4"], ["tracker.batch_frames=1"],
+                                       ["tracker.batch_frames=4", "fusion.target.mix=1", "template.scales=3"]])
+def test_the_live_source_tracks_as_the_batch_run_of_its_video(tmp_path, overrides):
+    """A video given as a live source is read ahead in batches of tracker.batch_frames and mapped as the batch
+    run maps the same video (10 frames: batches of 4, 4 and 2; of 1; and the on-demand maps of a target-aware
+    tracker): the same boxes, bit for bit. The plain stream (maps one frame at a time) rounds differently."""
+    from saltorch.data import open_clip
     from saltorch.data.stream import CameraStream
     from saltorch.run import _start_box, _stream_steps
     from saltorch.tracker import SalientTracker
 
-    video = write_video(tmp_path / "live.avi", moving_frames(6))
-    config = load_config(DEFAULT, ["data.max_side=64"])
+    video = write_video(tmp_path / "live.avi", moving_frames(10))
+    config = load_config(DEFAULT, ["data.max_side=64", *overrides])
     stream = CameraStream(str(video), max_side=64)
     start = _start_box([float(v) for v in TRUTH[0].split(",")], stream.native_size, stream.scale)
-    ahead = [step.box for step, _, _ in _stream_steps(SalientTracker(config), stream, start)]
+    live = [step.box for step, _, _ in _stream_steps(SalientTracker(config), stream, start)]
+    batched = SalientTracker(config).run(open_clip(str(video), max_side=64), start).boxes
     plain, tracker = [], SalientTracker(config)
     for index, frame in enumerate(CameraStream(str(video), max_side=64)):
         plain.append((tracker.init(frame, start) if index == 0 else tracker.step(frame)).box)
-    assert len(ahead) == len(plain) == 6
-    assert torch.equal(torch.stack(ahead), torch.stack(plain))
+    assert len(live) == len(batched) == len(plain) == 10
+    assert torch.equal(torch.stack(live), batched)
+    assert torch.allclose(torch.stack(live), torch.stack(plain), atol=1e-3)
+
+
+def test_a_live_run_stopped_early_stops_reading_its_source(tmp_path):
+    import threading
+
+    from saltorch.data.stream import CameraStream
+    from saltorch.run import _stream_steps
+    from saltorch.tracker import SalientTracker
+
+    video = write_video(tmp_path / "live.avi", moving_frames(40))
+    config = load_config(DEFAULT, ["data.max_side=64", "tracker.batch_frames=4"])
+    steps = _stream_steps(SalientTracker(config), CameraStream(str(video), max_side=64), None)
+    natives = [next(steps)[2] for _ in range(3)]  # a consumer that stops (Ctrl-C, the window closed)
+    assert [native.shape for native in natives] == [(96, 128, 3)] * 3
+    steps.close()
+    assert not any(thread.name == "source" for thread in threading.enumerate())
 
 
 # -- saltorch.evaluate -------------------------------------------------------------------------------------------
