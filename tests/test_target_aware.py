@@ -24,9 +24,14 @@ def _overlaps(boxes: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
     return torch.stack([iou(b, t) if torch.isfinite(t).all() else torch.tensor(math.nan) for b, t in zip(boxes, truth)])
 
 
+# the target-aware config and its variant with every frame in the confidence's means (both may be chosen)
+CONFIDENT_CONFIGS = ["configs/target_aware.yaml", "configs/ablations/target_aware_every_frame_history.yaml"]
+
+
+@pytest.mark.parametrize("config_path", CONFIDENT_CONFIGS)
 @pytest.mark.parametrize("scenario", ["full_occlusion", "leave_and_return"])
-def test_a_target_gone_for_30_frames_is_reacquired(scenario):
-    clip, boxes, events = _track("configs/target_aware.yaml", scenario)
+def test_a_target_gone_for_30_frames_is_reacquired(scenario, config_path):
+    clip, boxes, events = _track(config_path, scenario)
     back = [e["frame"] for e in clip.events if e["event"] in ("visible", "entered", "returned")]
     assert back, clip.events
     returned = back[-1]
@@ -39,8 +44,9 @@ def test_a_target_gone_for_30_frames_is_reacquired(scenario):
     assert torch.nanmean(after) > 0.6 and (after[torch.isfinite(after)] > 0.3).all()
 
 
-def test_a_same_colour_distractor_crossing_the_target_does_not_take_the_track():
-    clip, boxes, _ = _track("configs/target_aware.yaml", "distractor_crossing")
+@pytest.mark.parametrize("config_path", CONFIDENT_CONFIGS)
+def test_a_same_colour_distractor_crossing_the_target_does_not_take_the_track(config_path):
+    clip, boxes, _ = _track(config_path, "distractor_crossing")
     target, distractor = clip.object_boxes[:, 0], clip.object_boxes[:, 1]
     apart = [e["frame"] for e in clip.events if e["event"] == "apart"][-1]
     with_target = _overlaps(boxes[apart:], target[apart:])
