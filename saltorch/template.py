@@ -76,15 +76,23 @@ def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientatio
     gy = (padded[:, 2:, 1:-1] - padded[:, :-2, 1:-1]) / 2
     magnitude = torch.sqrt(gx * gx + gy * gy + 1e-12)
     # unsigned orientation in [0, pi), split between the two nearest bin centres
-    position = torch.remainder(torch.atan2(gy, gx), math.pi) / math.pi * orientations - 0.5
+    # (atan2 is in (-pi, pi]: a `where` folds it as a float remainder would, at a fraction of the cost)
+    angle = torch.atan2(gy, gx)
+    position = torch.where(angle < 0, angle + math.pi, angle) / math.pi * orientations - 0.5
     lower = torch.floor(position)
     upper_share = position - lower
-    # each pixel's two votes go straight into its cell's bins: (B, orientations, rows, columns) flattened
+    # each pixel's two votes go straight into its cell's bins: (B, orientations, rows, columns) flattened;
+    # lower is in [-1, orientations - 1], so its bin and the next wrap with one `where` each
+    lower_bin = lower.long()
+    upper_bin = lower_bin + 1
+    lower_bin = torch.where(lower_bin < 0, lower_bin + orientations, lower_bin)
+    upper_bin = torch.where(upper_bin >= orientations, upper_bin - orientations, upper_bin)
+    area = rows * columns
     pixel_cell = ((torch.arange(height, device=patches.device) // cell)[:, None] * columns
                   + (torch.arange(width, device=patches.device) // cell)[None, :])
-    base = (torch.arange(batch, device=patches.device) * orientations)[:, None, None]
-    lower_index = ((base + torch.remainder(lower, orientations).long()) * (rows * columns) + pixel_cell).flatten()
-    upper_index = ((base + torch.remainder(lower + 1, orientations).long()) * (rows * columns) + pixel_cell).flatten()
+    base = (torch.arange(batch, device=patches.device) * (orientations * area))[:, None, None] + pixel_cell
+    lower_index = (lower_bin * area + base).flatten()
+    upper_index = (upper_bin * area + base).flatten()
     cells = magnitude.new_zeros(batch * orientations * rows * columns)
     cells = cells.index_add(0, lower_index, (magnitude * (1 - upper_share)).flatten())
     cells = cells.index_add(0, upper_index, (magnitude * upper_share).flatten())
