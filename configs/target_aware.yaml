@@ -4,7 +4,8 @@
 # - its colour against its surround (saltorch.target, DAT's P(object | colour)) replaces F;
 # - a correlation filter on HOG-like cells of its window (saltorch.template): its response at each particle's
 #   centre is a fourth term of the particle score, it searches the box's size, and its confidence (LMCF's
-#   peak and APCE test) freezes the models on occluded frames, loses the target, and finds it again;
+#   peak and APCE test, against their means over every tracked frame) freezes the models on occluded frames,
+#   loses the target, and finds it again;
 # - eq. 14's colour reference is a running model instead of the last estimate (so drift does not become the
 #   reference), and the walk is wide enough for fast targets.
 # Every value is a published default or the issue's prototype's, none tuned on the dev clips: DAT (Possegger
@@ -24,5 +25,6 @@ tracker:
   motion_noise: [0.25, 0.25, 0.005, 0.005]
 template:
   scales: 5
+  history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
 attention:
   confidence: template
