@@ -87,6 +87,9 @@ fusion:                          # F = sum_k w_k f_k (eq. 10)
     bins: 16                     # per RGB channel (DAT)
     surround: 1.9                # the surround is the box grown this many times (DAT)
     update: 0.05                 # model update rate from confident estimates (DAT)
+    distractors: false           # DAT's distractor-aware part: a second model, the object against look-alikes,
+    distractor_ratio: 0.5        # windows of the box's size holding this fraction of the box's mean P, found
+    search_padding: 2.0          # in the box grown by this many times its longer side; the map: both models' mean
 
 detection:                       # attention establishing (tracker.init: saliency), section 6
   method: crf                    # crf | threshold (the fused map, Otsu or detection.threshold)

@@ -49,6 +49,7 @@ __all__ = [
     "attention_check",
     "confidence_check",
     "fraction_inside",
+    "look_alikes",
     "pop_out",
     "strongest_places",
     "suppress_boxes",
@@ -180,6 +181,56 @@ def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4)
     if not chosen:
         return saliency.new_zeros(0, 2)
     return torch.stack(chosen)
+
+
+def look_alikes(probability: torch.Tensor, box: torch.Tensor, ratio: float = 0.5, padding: float = 2.0,
+                count: int = 4) -> torch.Tensor:
+    """DAT's distractors: up to ``count`` windows of ``box``'s size ``(M, 4)`` in its search region (the box
+    grown by ``padding`` times its longer side, clipped to the frame) whose mean of ``probability`` ``(1, 1, H,
+    W)`` is at least ``ratio`` of the box's own, none within a window of the box or of each other.
+
+    Example:
+        >>> probability = torch.zeros(1, 1, 40, 80)
+        >>> probability[..., 10:20, 30:40] = 1.0  # the target
+        >>> probability[..., 10:20, 50:60] = 0.8  # a look-alike beside it
+        >>> probability[..., 25:35, 10:20] = 0.3  # too weak
+        >>> look_alikes(probability, torch.tensor([30.0, 10, 10, 10]), padding=4.0).tolist()  # 20 px around
+        [[50.0, 10.0, 10.0, 10.0]]
+        >>> look_alikes(probability, torch.tensor([30.0, 10, 10, 10])).tolist()  # DAT's 10 px: out of reach
+        []
+    """
+    height, width = probability.shape[-2:]
+    x, y, w, h = (float(v) for v in box)
+    grow = padding * max(w, h) / 2
+    x0, y0 = max(0, int(x - grow)), max(0, int(y - grow))
+    x1, y1 = min(width, int(math.ceil(x + w + grow))), min(height, int(math.ceil(y + h + grow)))
+    region = probability[..., y0:y1, x0:x1]
+    size = torch.tensor([w, h])
+    own = _window_mean(probability, box)
+    found = []
+    if own > 0 and region.numel():
+        offset = torch.tensor([x0, y0], dtype=probability.dtype)
+        centers = strongest_places(region, size, count=count + 1).cpu() + offset
+        target_center = torch.tensor([x + w / 2, y + h / 2], dtype=probability.dtype)
+        for center in centers:
+            if bool(((center - target_center).abs() < size.to(center)).all()):
+                continue  # the target itself
+            window = torch.cat([center - size.to(center) / 2, size.to(center)])
+            if _window_mean(probability, window) >= ratio * own:
+                found.append(window)
+    if not found:
+        return probability.new_zeros(0, 4)
+    return torch.stack(found[:count]).to(probability)
+
+
+def _window_mean(saliency: torch.Tensor, box: torch.Tensor) -> float:
+    """The mean of ``saliency`` ``(1, 1, H, W)`` over the pixels whose centre is in ``box`` (0 where none is)."""
+    height, width = saliency.shape[-2:]
+    x, y, w, h = (float(v) for v in box)
+    columns = slice(max(0, math.ceil(x - 0.5)), min(width, math.ceil(x + w - 0.5)))
+    rows = slice(max(0, math.ceil(y - 0.5)), min(height, math.ceil(y + h - 0.5)))
+    window = saliency[0, 0, rows, columns]
+    return float(window.mean()) if window.numel() else 0.0
 
 
 # -- one object's attention -----------------------------------------------------------------------------
@@ -411,11 +462,17 @@ class ObjectAttention:
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
 
     def adapt(self, view: FrameView, box: torch.Tensor) -> None:
-        """After a confident estimate (the object is still there): blend the target model with its box, and
-        widen the walk to the recent speed (``tracker.speed_noise_gain``; both beyond the paper, off by
-        default)."""
+        """After a confident estimate (the object is still there): blend the target model with its box (and,
+        with ``fusion.target.distractors``, with the look-alikes its map shows near it), and widen the walk to
+        the recent speed (``tracker.speed_noise_gain``; all beyond the paper, off by default)."""
         if self.target is not None:
-            self.target.update(view.frame, box)
+            settings = self.target.config
+            found = None
+            if settings.distractors:
+                probability = self.target.map(view.frame)
+                if probability is not None:
+                    found = look_alikes(probability, box, settings.distractor_ratio, settings.search_padding)
+            self.target.update(view.frame, box, found)
         if self.template is not None:
             self.template.update(view.frame, box)
         if self.speed_gain > 0 and self.box is not None:

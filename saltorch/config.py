@@ -257,12 +257,19 @@ class TargetConfig:
     ``P(object | colour)`` from the object's box against its surround (DAT, Possegger et al. 2015), learnt on
     the first box and blended with each confident estimate's. ``mix: 0`` is the paper's F (the map is not
     built); 1 replaces F by the target map; in between, ``(1 - mix) F + mix P``. The defaults are DAT's
-    published ones (16 bins per channel, the surround 1.9 times the box, model update 0.05)."""
+    published ones (16 bins per channel, the surround 1.9 times the box, model update 0.05), but for its
+    distractor-aware part, off by default."""
 
     mix: float = _bounded(0.0, 0.0, 1.0)
     bins: int = _bounded(16, 2, 32)
     surround: float = _bounded(1.9, 1.05, 10.0)
     update: float = _bounded(0.05, 0.0, 1.0)
+    # DAT's distractor-aware part: look-alikes (windows of the box's size in the search region, box plus
+    # search_padding x its longer side, holding at least distractor_ratio of the box's mean P) teach a second
+    # model, object against them, and the map is the mean of the two (DAT: on, 0.5, 2)
+    distractors: bool = False
+    distractor_ratio: float = _bounded(0.5, 0.0, 1.0)
+    search_padding: float = _bounded(2.0, 0.0, 10.0)
 
 
 @dataclass

@@ -9,6 +9,12 @@ of its surround (the box enlarged by ``surround``, the box itself left out),
 model is learnt on the first box and blended with each confident estimate's at ``update``
 (``P_t = (1 - update) P_{t-1} + update P``).
 
+DAT's distractor-aware part (``distractors: true``): a second table, the object against the look-alikes the
+tracker found near it (regions ``D``, :func:`saltorch.attention.look_alikes`),
+``P(object | colour) = H_O / (H_O + H_D)`` (DAT's eq. 5), blended in the same way (with the surround's table on
+frames without look-alikes, as DAT does); the map is the mean of the two tables' (DAT's 0.5 / 0.5), so a
+colour the object shares with a nearby look-alike counts for less.
+
 Shapes: frames ``(B, 3, H, W)`` RGB in [0, 1]; boxes ``(B, 4)`` ``(x, y, w, h)`` pixels; a model is a table
 ``(B, bins ** 3)`` of probabilities; maps ``(B, 1, H, W)`` in [0, 1]. The counts and the look-up are batched
 over frames; the quantisation is not differentiable (the map is, in the table).
@@ -24,7 +30,8 @@ from saltorch.config import TargetConfig, check_section
 from saltorch.features.histogram import quantize_field
 from saltorch.features.utils import check_field
 
-__all__ = ["TargetColorModel", "object_surround_likelihood", "region_masks", "target_probability_map"]
+__all__ = ["TargetColorModel", "object_distractor_likelihood", "object_surround_likelihood", "region_masks",
+           "target_probability_map"]
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +91,40 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
     return table.to(frames.dtype), ring.flatten(1).any(dim=1)
 
 
+def object_distractor_likelihood(frame: torch.Tensor, box: torch.Tensor, distractors: torch.Tensor, bins: int = 16,
+                                 index: torch.Tensor | None = None) -> torch.Tensor:
+    """DAT's object-vs-distractor colour likelihood (its eq. 5): ``H_O / (H_O + H_D)`` per joint bin, with
+    ``H_D`` the colours of the pixels in any of the ``distractors`` boxes ``(M, 4)`` (the object's box left
+    out), 0.5 for a colour in neither.
+
+    Args:
+        frame: ``(1, 3, H, W)`` RGB in [0, 1]; box: ``(4,)``; index: ``(1, H, W)`` its joint bins when
+            already quantised.
+
+    Returns:
+        ``(1, bins ** 3)``.
+
+    Example:
+        >>> frame = torch.zeros(1, 3, 20, 40); frame[:, 0, 5:15, 5:15] = 1.0  # a red target ...
+        >>> frame[:, 2, 5:15, 10:15] = 1.0  # ... whose right half is magenta
+        >>> frame[:, 0, 5:15, 25:35] = 1.0  # and a red look-alike
+        >>> table = object_distractor_likelihood(frame, torch.tensor([5.0, 5, 10, 10]), torch.tensor([[25.0, 5, 10, 10]]), bins=2)
+        >>> table[0, [4, 5, 0]].tolist()  # red: 50 of its 150 pixels on the object; magenta: only there; black: neither
+        [0.3333333432674408, 1.0, 0.5]
+    """
+    check_field(frame, "frame")
+    index = (quantize_field(frame, bins) if index is None else index).flatten(1)
+    size = tuple(frame.shape[-2:])
+    on_object = region_masks(size, box.reshape(1, 4), 1.0)[0]  # (the surround of factor 1 is empty)
+    on_distractors = region_masks(size, distractors.reshape(-1, 4), 1.0)[0]
+    on_distractors = on_distractors.any(dim=0, keepdim=True) & ~on_object
+    counts = frame.new_zeros(2, 1, bins ** 3, dtype=torch.float64)
+    counts[0].scatter_add_(1, index, on_object.flatten(1).to(torch.float64))
+    counts[1].scatter_add_(1, index, on_distractors.flatten(1).to(torch.float64))
+    total = counts[0] + counts[1]
+    return torch.where(total > 0, counts[0] / total.clamp(min=1.0), torch.full_like(total, 0.5)).to(frame.dtype)
+
+
 def target_probability_map(frames: torch.Tensor, table: torch.Tensor, bins: int,
                            index: torch.Tensor | None = None) -> torch.Tensor:
     """Each pixel's ``P(object | colour)``: the table ``(B, bins ** 3)`` looked up at the frames' joint bins
@@ -109,31 +150,45 @@ class TargetColorModel:
     def __init__(self, config=None) -> None:
         self.config = check_section(TargetConfig() if config is None else config, "fusion.target")
         self.table: torch.Tensor | None = None  # (1, bins ** 3)
+        self.distractor_table: torch.Tensor | None = None  # (1, bins ** 3), with distractors: true
         self._quantized: tuple[torch.Tensor, torch.Tensor] | None = None  # (frame, its bins): map, then update
 
     def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
         """Learn the model on ``frame`` ``(1, 3, H, W)`` and ``box`` ``(4,)`` afresh (a new object)."""
         table, has_surround = self._table(frame, box)
         self.table = table if bool(has_surround.all()) else None
+        self.distractor_table = self.table  # DAT starts both from the surround's
         if self.table is None:
             log.warning("fusion.target: the box %s fills the frame (no surround to learn against): this object "
                         "keeps the paper's F until a confident estimate has a surround", box.tolist())
 
-    def update(self, frame: torch.Tensor, box: torch.Tensor) -> None:
-        """Blend in the model of a confident estimate ``box`` on ``frame`` at ``update``."""
+    def update(self, frame: torch.Tensor, box: torch.Tensor, look_alikes: torch.Tensor | None = None) -> None:
+        """Blend in the model of a confident estimate ``box`` on ``frame`` at ``update``; with ``distractors``,
+        the object-vs-distractor table learns from ``look_alikes`` ``(M, 4)`` where there are any (else from
+        the surround's, as DAT's does)."""
         if self.table is None:
             self.fit(frame, box)
             return
         table, has_surround = self._table(frame, box)
-        if bool(has_surround.all()):
-            rate = self.config.update
-            self.table = (1 - rate) * self.table + rate * table
+        if not bool(has_surround.all()):
+            return
+        rate = self.config.update
+        self.table = (1 - rate) * self.table + rate * table
+        if self.config.distractors:
+            if look_alikes is not None and len(look_alikes):
+                table = object_distractor_likelihood(frame, box.reshape(4).to(frame.device),
+                                                     look_alikes.to(frame.device), self.config.bins,
+                                                     self._bins(frame))
+            self.distractor_table = (1 - rate) * self.distractor_table + rate * table
 
     def map(self, frame: torch.Tensor) -> torch.Tensor | None:
         """The target map ``(1, 1, H, W)`` of ``frame``; None without a model (a box with no surround)."""
         if self.table is None:
             return None
-        return target_probability_map(frame, self.table.to(frame), self.config.bins, self._bins(frame))
+        table = self.table
+        if self.config.distractors:
+            table = 0.5 * (table + self.distractor_table)
+        return target_probability_map(frame, table.to(frame), self.config.bins, self._bins(frame))
 
     def _bins(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's joint bins, quantised once for the frame's map and its update."""

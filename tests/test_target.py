@@ -6,7 +6,9 @@ import torch
 from saltorch.config import TargetConfig, load_config
 from saltorch.data import SyntheticClip
 from saltorch.metrics import success_auc
-from saltorch.target import TargetColorModel, object_surround_likelihood, region_masks, target_probability_map
+from saltorch.attention import look_alikes
+from saltorch.target import (TargetColorModel, object_distractor_likelihood, object_surround_likelihood, region_masks,
+                             target_probability_map)
 from saltorch.tracker import SalientTracker
 
 
@@ -61,6 +63,95 @@ def test_update_blends_at_the_rate():
     after_black = 0.75 * before[0, 0] + 0.25 * object_surround_likelihood(
         frames, torch.tensor([[0.0, 0.0, 6.0, 6.0]]), 2)[0][0, 0]
     assert model.table[0, 0] == pytest.approx(float(after_black))
+
+
+def brute_force_distractor_likelihood(frame, box, distractors, bins):
+    """Pixel by pixel: each colour bin inside the box, and inside any distractor box but not the object's."""
+    def inside(b, px, py):
+        x, y, w, h = b.tolist()
+        return abs(px - (x + w / 2)) < w / 2 and abs(py - (y + h / 2)) < h / 2
+
+    obj, dis = torch.zeros(bins ** 3), torch.zeros(bins ** 3)
+    _, height, width = frame.shape
+    for row in range(height):
+        for col in range(width):
+            px, py = col + 0.5, row + 0.5
+            q = (frame[:, row, col] * bins).floor().clamp(0, bins - 1).long()
+            index = int((q[0] * bins + q[1]) * bins + q[2])
+            if inside(box, px, py):
+                obj[index] += 1
+            elif any(inside(d, px, py) for d in distractors):
+                dis[index] += 1
+    total = obj + dis
+    return torch.where(total > 0, obj / total.clamp(min=1), torch.full_like(total, 0.5))
+
+
+def test_distractor_likelihood_matches_a_pixel_by_pixel_count():
+    frame = torch.rand(1, 3, 18, 26, generator=torch.Generator().manual_seed(1))
+    box = torch.tensor([4.0, 3.0, 7.0, 6.5])
+    distractors = torch.tensor([[9.5, 2.0, 7.0, 6.5], [15.2, 9.4, 7.0, 6.5], [14.0, 8.0, 5.0, 5.0]])  # overlapping
+    table = object_distractor_likelihood(frame, box, distractors, bins=3)
+    assert torch.allclose(table[0], brute_force_distractor_likelihood(frame[0], box, distractors, 3), atol=1e-6)
+
+
+def brute_force_look_alikes(probability, box, ratio, padding):
+    """Every window of the box's size in the search region, by its mean; kept greedily from the strongest, no two
+    (nor one and the box) within a window; those holding ratio of the box's mean."""
+    _, _, height, width = probability.shape
+    x, y, w, h = (int(v) for v in box.tolist())
+    grow = int(padding * max(w, h) / 2)
+    windows = []
+    for top in range(max(0, y - grow), min(height, y + h + grow) - h + 1):
+        for left in range(max(0, x - grow), min(width, x + w + grow) - w + 1):
+            windows.append((float(probability[0, 0, top:top + h, left:left + w].mean()), left, top))
+    own = float(probability[0, 0, y:y + h, x:x + w].mean())
+    chosen = [(x, y)]
+    found = []
+    for mean, left, top in sorted(windows, reverse=True):
+        if mean < ratio * own:
+            break
+        if all(abs(left - cx) >= w or abs(top - cy) >= h for cx, cy in chosen):
+            chosen.append((left, top))
+            found.append([float(left), float(top), float(w), float(h)])
+    return found
+
+
+def test_look_alikes_are_the_strong_windows_near_the_target_as_a_brute_force_search_finds():
+    probability = torch.zeros(1, 1, 60, 90)
+    probability[..., 20:30, 40:50] = 1.0  # the target
+    probability[..., 22:32, 57:67] = 0.9  # a look-alike in reach
+    probability[..., 5:15, 28:38] = 0.6  # a second one, weaker
+    probability[..., 40:50, 40:50] = 0.3  # in reach, too weak (under half the target's)
+    probability[..., 20:30, 78:88] = 1.0  # as strong, out of reach (the region: 20 px around the box)
+    box = torch.tensor([40.0, 20.0, 10.0, 10.0])
+    found = look_alikes(probability, box, ratio=0.5, padding=4.0)
+    assert found.tolist() == brute_force_look_alikes(probability, box, 0.5, 4.0)
+    assert found.tolist() == [[57.0, 22.0, 10.0, 10.0], [28.0, 5.0, 10.0, 10.0]]
+    assert look_alikes(torch.zeros(1, 1, 60, 90), box).shape == (0, 4)  # a box its map says nothing of
+
+
+def test_distractor_aware_model_lowers_the_colour_the_target_shares_with_a_look_alike():
+    frame = torch.zeros(1, 3, 30, 60)
+    frame[:, 0, 10:20, 10:20] = 1.0  # a red target ...
+    frame[:, 2, 10:20, 15:20] = 1.0  # ... with a magenta half
+    frame[:, 0, 10:20, 32:42] = 1.0  # a red look-alike beside it
+    box, alike = torch.tensor([10.0, 10.0, 10.0, 10.0]), torch.tensor([[32.0, 10.0, 10.0, 10.0]])
+    plain = TargetColorModel(TargetConfig(bins=2, update=0.5))
+    aware = TargetColorModel(TargetConfig(bins=2, update=0.5, distractors=True))
+    for model in (plain, aware):
+        model.fit(frame, box)
+        model.update(frame, box, alike)
+    red, magenta = (0, 0, 15, 12), (0, 0, 15, 17)
+    # the object-vs-distractor table: red 50 / 150, magenta 1; blended at 0.5 into the surround's start
+    surround = object_surround_likelihood(frame, box.view(1, 4), bins=2, surround=1.9)[0]
+    expected = 0.5 * (surround + 0.5 * surround + 0.5 * object_distractor_likelihood(frame, box, alike, bins=2))
+    assert torch.allclose(aware.map(frame), target_probability_map(frame, expected, 2))
+    assert aware.map(frame)[red] < plain.map(frame)[red]
+    assert aware.map(frame)[magenta] == pytest.approx(float(plain.map(frame)[magenta]))  # only the object's
+    plain_only = TargetColorModel(TargetConfig(bins=2, update=0.5))  # off: the look-alikes are not used
+    plain_only.fit(frame, box)
+    plain_only.update(frame, box, None)
+    assert torch.equal(plain_only.map(frame), plain.map(frame))
 
 
 def test_the_target_map_follows_a_target_that_is_not_the_most_salient_thing():

@@ -24,9 +24,10 @@ def _overlaps(boxes: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
     return torch.stack([iou(b, t) if torch.isfinite(t).all() else torch.tensor(math.nan) for b, t in zip(boxes, truth)])
 
 
-# the target-aware config (every tracked frame in the confidence's means) and its ablation with the confident
-# frames alone: both handle an occlusion and a crossing
-CONFIDENT_CONFIGS = ["configs/target_aware.yaml", "configs/ablations/target_aware_confident_history.yaml"]
+# the target-aware config (every tracked frame in the confidence's means), its ablation with the confident
+# frames alone and its variant with DAT's distractor-aware model: each handles an occlusion and a crossing
+CONFIDENT_CONFIGS = ["configs/target_aware.yaml", "configs/ablations/target_aware_confident_history.yaml",
+                     "configs/ablations/target_aware_distractors.yaml"]
 
 
 @pytest.mark.parametrize("config_path", CONFIDENT_CONFIGS)
