@@ -12,23 +12,32 @@ from saltorch.target import (TargetColorModel, object_distractor_likelihood, obj
 from saltorch.tracker import SalientTracker
 
 
-def brute_force_likelihood(frame, box, bins, surround):
-    """Pixel by pixel: count each colour bin inside the box and in the grown box outside it."""
-    x, y, w, h = box.tolist()
-    cx, cy = x + w / 2, y + h / 2
-    obj, sur = torch.zeros(bins ** 3), torch.zeros(bins ** 3)
+def brute_force_two_regions(frame, bins, in_object, in_other):
+    """Pixel by pixel: count each colour bin where ``in_object(x, y)`` holds at the pixel's centre, and where
+    ``in_other`` does instead; ``H_O / (H_O + H_other)``, 0.5 for a colour in neither."""
+    obj, other = torch.zeros(bins ** 3), torch.zeros(bins ** 3)
     _, height, width = frame.shape
     for row in range(height):
         for col in range(width):
             px, py = col + 0.5, row + 0.5
             q = (frame[:, row, col] * bins).floor().clamp(0, bins - 1).long()
             index = int((q[0] * bins + q[1]) * bins + q[2])
-            if abs(px - cx) < w / 2 and abs(py - cy) < h / 2:
+            if in_object(px, py):
                 obj[index] += 1
-            elif abs(px - cx) < w * surround / 2 and abs(py - cy) < h * surround / 2:
-                sur[index] += 1
-    total = obj + sur
+            elif in_other(px, py):
+                other[index] += 1
+    total = obj + other
     return torch.where(total > 0, obj / total.clamp(min=1), torch.full_like(total, 0.5))
+
+
+def in_box(box, grow=1.0):
+    x, y, w, h = box.tolist()
+    return lambda px, py: abs(px - (x + w / 2)) < w * grow / 2 and abs(py - (y + h / 2)) < h * grow / 2
+
+
+def brute_force_likelihood(frame, box, bins, surround):
+    """Inside the box against the grown box outside it."""
+    return brute_force_two_regions(frame, bins, in_box(box), in_box(box, surround))
 
 
 def test_likelihood_matches_a_pixel_by_pixel_count():
@@ -66,24 +75,9 @@ def test_update_blends_at_the_rate():
 
 
 def brute_force_distractor_likelihood(frame, box, distractors, bins):
-    """Pixel by pixel: each colour bin inside the box, and inside any distractor box but not the object's."""
-    def inside(b, px, py):
-        x, y, w, h = b.tolist()
-        return abs(px - (x + w / 2)) < w / 2 and abs(py - (y + h / 2)) < h / 2
-
-    obj, dis = torch.zeros(bins ** 3), torch.zeros(bins ** 3)
-    _, height, width = frame.shape
-    for row in range(height):
-        for col in range(width):
-            px, py = col + 0.5, row + 0.5
-            q = (frame[:, row, col] * bins).floor().clamp(0, bins - 1).long()
-            index = int((q[0] * bins + q[1]) * bins + q[2])
-            if inside(box, px, py):
-                obj[index] += 1
-            elif any(inside(d, px, py) for d in distractors):
-                dis[index] += 1
-    total = obj + dis
-    return torch.where(total > 0, obj / total.clamp(min=1), torch.full_like(total, 0.5))
+    """Inside the box against inside any distractor box (the object's left out)."""
+    in_distractor = [in_box(d) for d in distractors]
+    return brute_force_two_regions(frame, bins, in_box(box), lambda px, py: any(f(px, py) for f in in_distractor))
 
 
 def test_distractor_likelihood_matches_a_pixel_by_pixel_count():
