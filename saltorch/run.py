@@ -16,8 +16,8 @@ temporary folder that is renamed into place at the end, so a failed, interrupted
 from __future__ import annotations
 
 import argparse
-import contextlib
 import collections
+import contextlib
 import errno
 import json
 import math
@@ -491,7 +491,7 @@ class _SourceReader:
                 yield torch.stack(frames)
 
     def stop(self) -> None:
-        """End the reading (the source is then closed by the reader as its iteration ends)."""
+        """End the reading (the caller closes the source: :func:`track_stream` does)."""
         self._stopping.set()
         self._thread.join(timeout=5.0)  # a camera's read returns within its own timeout
 
