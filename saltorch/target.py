@@ -79,16 +79,20 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
     check_field(frames, "frames")
     if frames.shape[1] != 3 or boxes.shape != (frames.shape[0], 4):
         raise ValueError(f"frames, boxes: expected (B, 3, H, W) and (B, 4), got {tuple(frames.shape)}, {tuple(boxes.shape)}")
-    batch = frames.shape[0]
     index = (quantize_field(frames, bins) if index is None else index).flatten(1)  # (B, H W)
     box, ring = region_masks(tuple(frames.shape[-2:]), boxes, surround)
-    num_bins = bins ** 3
-    counts = frames.new_zeros(2, batch, num_bins, dtype=torch.float64)
-    counts[0].scatter_add_(1, index, box.flatten(1).to(torch.float64))
-    counts[1].scatter_add_(1, index, ring.flatten(1).to(torch.float64))
+    return _object_likelihood(index, box, ring, bins ** 3).to(frames.dtype), ring.flatten(1).any(dim=1)
+
+
+def _object_likelihood(index: torch.Tensor, on_object: torch.Tensor, on_other: torch.Tensor,
+                       num_bins: int) -> torch.Tensor:
+    """``H_O / (H_O + H_other)`` per joint bin ``(B, num_bins)`` float64 from the pixels' bins ``(B, H W)`` and
+    the two regions' masks ``(B, H, W)``, counted exactly; 0.5 for a colour in neither."""
+    counts = torch.zeros(2, index.shape[0], num_bins, dtype=torch.float64, device=index.device)
+    counts[0].scatter_add_(1, index, on_object.flatten(1).to(torch.float64))
+    counts[1].scatter_add_(1, index, on_other.flatten(1).to(torch.float64))
     total = counts[0] + counts[1]
-    table = torch.where(total > 0, counts[0] / total.clamp(min=1.0), torch.full_like(total, 0.5))
-    return table.to(frames.dtype), ring.flatten(1).any(dim=1)
+    return torch.where(total > 0, counts[0] / total.clamp(min=1.0), torch.full_like(total, 0.5))
 
 
 def object_distractor_likelihood(frame: torch.Tensor, box: torch.Tensor, distractors: torch.Tensor, bins: int = 16,
@@ -118,11 +122,7 @@ def object_distractor_likelihood(frame: torch.Tensor, box: torch.Tensor, distrac
     on_object = region_masks(size, box.reshape(1, 4), 1.0)[0]  # (the surround of factor 1 is empty)
     on_distractors = region_masks(size, distractors.reshape(-1, 4), 1.0)[0]
     on_distractors = on_distractors.any(dim=0, keepdim=True) & ~on_object
-    counts = frame.new_zeros(2, 1, bins ** 3, dtype=torch.float64)
-    counts[0].scatter_add_(1, index, on_object.flatten(1).to(torch.float64))
-    counts[1].scatter_add_(1, index, on_distractors.flatten(1).to(torch.float64))
-    total = counts[0] + counts[1]
-    return torch.where(total > 0, counts[0] / total.clamp(min=1.0), torch.full_like(total, 0.5)).to(frame.dtype)
+    return _object_likelihood(index, on_object, on_distractors, bins ** 3).to(frame.dtype)
 
 
 def target_probability_map(frames: torch.Tensor, table: torch.Tensor, bins: int,
@@ -152,6 +152,7 @@ class TargetColorModel:
         self.table: torch.Tensor | None = None  # (1, bins ** 3)
         self.distractor_table: torch.Tensor | None = None  # (1, bins ** 3), with distractors: true
         self._quantized: tuple[torch.Tensor, torch.Tensor] | None = None  # (frame, its bins): map, then update
+        self._mapped: tuple | None = None  # (frame, table, distractor table, map): the frame's map, asked twice
 
     def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
         """Learn the model on ``frame`` ``(1, 3, H, W)`` and ``box`` ``(4,)`` afresh (a new object)."""
@@ -185,10 +186,13 @@ class TargetColorModel:
         """The target map ``(1, 1, H, W)`` of ``frame``; None without a model (a box with no surround)."""
         if self.table is None:
             return None
-        table = self.table
-        if self.config.distractors:
-            table = 0.5 * (table + self.distractor_table)
-        return target_probability_map(frame, table.to(frame), self.config.bins, self._bins(frame))
+        key = (frame, self.table, self.distractor_table)
+        if self._mapped is None or any(a is not b for a, b in zip(self._mapped[:3], key)):
+            table = self.table
+            if self.config.distractors:
+                table = 0.5 * (table + self.distractor_table)
+            self._mapped = (*key, target_probability_map(frame, table.to(frame), self.config.bins, self._bins(frame)))
+        return self._mapped[3]
 
     def _bins(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's joint bins, quantised once for the frame's map and its update."""

@@ -380,38 +380,30 @@ class SalientTracker:
         many small ops leave a core idle that the maps' big ones can use (same results: nothing is shared but
         the stateless feature operators). So a frame's box comes once the batch after it is read. A frame's
         seconds run from the previous frame's box to its own (the first frame of a batch waits for its maps).
-        With ``maps_on_demand`` the frames are stepped one by one, each computing what it asks for.
+        With ``maps_on_demand`` no maps are computed ahead: each frame computes what it asks for.
         """
         self._use_threads()  # before the first batch's maps, computed in a second thread
         batches = iter(batches)
         frames = next(batches, None)
         first = True
-        last = time.perf_counter()
-        if self.maps_on_demand:
-            while frames is not None:
-                for frame in frames:
-                    step = self.init(frame, init_box) if first else self.step(frame)
-                    first, now = False, time.perf_counter()
-                    yield step, now - last
-                    last = time.perf_counter()  # what the caller does with a step is not the tracker's time
-                frames = next(batches, None)
-            return
+        ahead = not self.maps_on_demand
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="saliency") as pool:
-            pending = None if frames is None else pool.submit(self.analyze, frames, None)
+            pending = pool.submit(self.analyze, frames, None) if ahead and frames is not None else None
+            last = time.perf_counter()
             while frames is not None:
-                batch = pending.result()
+                batch = None if pending is None else pending.result()
                 upcoming = next(batches, None)
-                if upcoming is not None:
+                if ahead and upcoming is not None:
                     pending = pool.submit(self.analyze, upcoming, frames[-1])
                 for index, frame in enumerate(frames):
-                    analysis = batch.frame(index)
+                    analysis = None if batch is None else batch.frame(index)
                     if first:
                         step = self.init(frame, init_box, analysis=analysis)
                     else:
                         step = self.step(frame, analysis=analysis)
                     first, now = False, time.perf_counter()
                     yield step, now - last
-                    last = time.perf_counter()
+                    last = time.perf_counter()  # what the caller does with a step is not the tracker's time
                 frames = upcoming
 
 
