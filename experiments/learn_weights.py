@@ -1,305 +1,413 @@
-"""Fit the fusion weights, particle-weight gains and motion noise by gradient descent, and score them.
+"""Fitted tracker parameters against the paper's, a grid's and a random search's, k-fold over clips.
 
-    python experiments/learn_weights.py --clips DIR --out DIR [--holdout-fraction F] [--max-frames N]
-                                        [--max-side S] [--steps K] [--lr LR] [--alpha A] [--loss iou|center]
-                                        [--grid-step G] [--seed SEED] [--threads N] [--config YAML]
-                                        [key.sub=value ...]
+    python experiments/learn_weights.py --clips DIR --out DIR [--folds K] [--folds-file FILE] [--seeds S]
+                                        [--max-frames N] [--train-frames N] [--steps K] [--patience P]
+                                        [--batch-clips B] [--lr LR] [--alpha A] [--loss iou|center]
+                                        [--grid-step G] [--random R] [--seed SEED] [--workers W] [--threads N]
+                                        [--config YAML] [key.sub=value ...]
 
-The clip folders under ``--clips`` (default ../shared/data/tracking) are split by ``--seed``: a
-``--holdout-fraction`` of them is kept aside for scoring, the rest train. Each clip is read at long side
-``--max-side``, its first ``--max-frames`` frames, and its static feature maps are computed once.
+The clips under ``--clips`` (default ../shared/data/tracking) are dealt into ``--folds`` folds by ``--seed``
+(or read from ``--folds-file``, or from ``OUT/folds.json`` when a run is resumed), written to ``folds.json``.
+Every clip is held out once; for its fold, four parameter sets are chosen on the other folds' clips only:
 
-1. Training: :class:`saltorch.learning.LearnableTracker` (the plain tracker's differentiable twin: soft
-   resampling, reparameterised noise) starts from the config's values and takes ``--steps`` Adam steps on
-   the mean :func:`~saltorch.learning.tracking_loss` over the training clips, fresh noise each step.
-2. Grid: the fusion weights on a simplex grid (``--grid-step``), each scored on the training clips with the
-   plain tracker (mean success AUC); the best point is ``grid_best``.
-3. Scoring, on the held-out clips with the plain tracker (:class:`saltorch.tracker.SalientTracker`): the
-   paper's weights 0.3 / 0.45 / 0.25, the grid's best and the learned values (fusion weights, gains and
-   motion noise as config overrides).
+* ``paper``: the config's values (the paper's 0.3 / 0.45 / 0.25 and gains with the defaults);
+* ``grid_best``: the fusion weights of a simplex grid (``--grid-step``) with the best mean success AUC on the
+  training clips;
+* ``random``: the best of ``--random`` random settings of everything the twin fits (fusion weights, the four
+  gains, the motion noise: :func:`saltorch.crossval.random_points`), chosen the same way;
+* ``learned``: :class:`saltorch.learning.LearnableTracker` (the plain tracker's differentiable twin) fitted by
+  Adam on the first ``--train-frames`` frames of the training clips, ``--batch-clips`` of them a step, with a
+  fifth of the training clips kept aside for validation: the parameters of the lowest validation loss are kept,
+  and training stops after ``--patience`` steps without a better one (or ``--steps``).
+
+Each row is then scored on the held-out clips with the plain tracker (:class:`saltorch.tracker.SalientTracker`),
+whole clips (``--max-frames`` caps them), ``--seeds`` particle-filter seeds each (a clip's score: the mean over
+seeds). The grid and the random search are scored with seed 0 on every clip once; a fold's choice reads only
+its training clips' scores.
 
 Every plain-tracker run uses the config with ``tracker.init=groundtruth``, ``fusion.weighting=fixed`` and
-``fusion.selection=static`` (what the twin models: with the saliency-ratio weights of eq. 11 the fusion
-weights only act on the first frame), then the ``key.sub=value`` overrides given here.
+``fusion.selection=static`` (what the twin models), then the ``key.sub=value`` overrides given here.
 
-Out (``--out``), each file written atomically: ``weights.json`` (the learned values, as config keys, and the
-run's settings), ``table.csv`` (rows ``paper``, ``grid_best``, ``learned``; columns ``auc``,
-``precision_20``: means over the held-out clips), ``table.md``, ``per_clip.csv``, ``grid.csv`` (each grid
-point's mean AUC and precision on the training clips), ``training.csv`` (loss per step on the training clips
-and, with fixed noise, on the held-out ones) and ``training_curve.png``. Finished work survives an
-interruption: the training state is saved after every step (``training.pt``) and resumed, and every plain
-track's scores are kept in ``scores.json`` under a key of its settings, so a rerun redoes only what is missing
-or changed.
+Out (``--out``), each file written atomically:
 
-torch's intra-op threads slow down many times over when other processes share the cores: on a shared machine
-use ``--threads 1`` (its cost is in the README, "Differentiable tracking and learning").
+* ``folds.json``; ``table.csv`` (rows ``paper``, ``grid_best``, ``random``, ``learned``; columns ``auc_mean``,
+  ``auc_low``, ``auc_high`` (a 95 % percentile bootstrap over clips), ``precision_mean``, ``folds``, ``seeds``);
+  ``table.md`` (the table, the paired differences between rows with their intervals, and what each fold chose);
+  ``per_clip.csv``;
+* ``learned.yaml``: a config overlay of the twin fitted on every clip (the same validation and stopping), which
+  ``python -m saltorch.run learned.yaml`` and ``saltorch.evaluate`` take as it is; ``folds/<k>/learned.yaml``:
+  each fold's;
+* ``training.csv`` and ``training_curves.png``: training and validation loss per step, per fold;
+* ``grid.csv``, ``random.csv``: each setting's mean AUC over all clips (for reading, not for choosing).
+
+Finished work survives an interruption: the per-clip maps and frame tables are cached under ``OUT/cache``
+(several GB on whole clips; delete it when done), each training state is saved after every step, and every
+plain track's scores are kept in ``scores.json`` under a key of its settings, so a rerun redoes only what is
+missing or changed.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
+import csv
+import io
 import json
-import math
-import os
+import multiprocessing
+import statistics
 import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import torch
+import yaml
 from tqdm import tqdm
 
-from saltorch.config import load_config
+from saltorch.config import load_config, parse_override
+from saltorch.crossval import (
+    bootstrap_interval,
+    cache_paths,
+    make_folds,
+    prepare_clip,
+    random_points,
+    read_folds,
+    run_job,
+    settings_key,
+    write_folds,
+)
 from saltorch.data import open_clip
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips
-from saltorch.experiment import TRACKING_CLIPS, add_arguments, command, set_threads
-from saltorch.learning import LOSSES, LearnableTracker, draw_noise, tracking_loss
-from saltorch.metrics import precision_at, success_auc
+from saltorch.experiment import TRACKING_CLIPS, add_arguments, at_least, command, set_threads, threads_per_worker
+from saltorch.learning import LOSSES, LearnableTracker
 from saltorch.outputs import write_text
 from saltorch.sweep import simplex_grid
-from saltorch.tracker import SalientTracker
 from saltorch.viz import plt
 
-PAPER_WEIGHTS = [0.3, 0.45, 0.25]
-ROWS = ("paper", "grid_best", "learned")
+ROWS = ("paper", "grid_best", "random", "learned")
 # what the differentiable twin models, forced on every plain-tracker run before the user's overrides
-TWIN_OVERRIDES = ["fusion.weighting=fixed", "fusion.selection=static", "output.video=false", "output.plots=false"]
+TWIN_OVERRIDES = ["fusion.weighting=fixed", "fusion.selection=static"]
+RUN_ONLY = ["output.video=false", "output.plots=false", "tracker.init=groundtruth"]
+ALL = "all"  # the name of the fit on every clip (learned.yaml)
 
 
-class ClipData:
-    """One clip, read once: frames ``(T, 3, H, W)``, ground truth ``(T, 4)`` (working pixels), the plain
-    tracker's analysis (the static maps), the twin's frame tables and the scale back to original pixels."""
-
-    def __init__(self, folder: Path, config, max_frames: int, analyzer: SalientTracker, twin: LearnableTracker):
-        clip = open_clip(str(folder), max_side=config.data.max_side)
-        if max_frames < len(clip):
-            clip = clip.slice(0, max_frames)
-        if clip.groundtruth is None or torch.isnan(clip.groundtruth[0]).any():
-            raise SaltorchError(f"--clips: {folder.name} has no ground-truth box on frame 1 to start from")
-        self.name, self.frames = folder.name, clip.batch()
-        self.truth = clip.groundtruth.double()
-        sx, sy = clip.scale
-        self.scale = torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
-        with torch.no_grad():
-            self.analysis = analyzer.analyze(self.frames)
-            self.tables = twin.frame_tables(self.frames)
-
-    @property
-    def maps(self) -> torch.Tensor:
-        return self.analysis.static
+def _init_worker(threads: int) -> None:
+    set_threads(threads)
 
 
-def plain_track(config, data: ClipData) -> torch.Tensor:
-    """The plain tracker's boxes ``(T, 4)`` on a clip, reusing its precomputed analysis (the maps do not
-    depend on the weights or gains a run changes)."""
-    tracker = SalientTracker(config)
-    steps = [tracker.init(data.frames[0], data.truth[0], analysis=data.analysis.frame(0))]
-    for index in range(1, len(data.frames)):
-        steps.append(tracker.step(data.frames[index], analysis=data.analysis.frame(index)))
-    return torch.stack([step.box for step in steps]).double()
+def run_jobs(function, jobs: list[dict], workers: int, threads: int, desc: str, done) -> None:
+    """Run ``function`` on every job, ``workers`` processes (1: here), calling ``done(job, result)`` in this
+    process as each ends (so finished work is saved at once)."""
+    if not jobs:
+        return
+    bar = tqdm(total=len(jobs), desc=desc, unit="job")
+    if workers == 1:
+        for job in jobs:
+            done(job, function(job))
+            bar.update()
+        bar.close()
+        return
+    executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(threads,))
+    try:
+        futures = {executor.submit(function, job): job for job in jobs}
+        for future in as_completed(futures):
+            done(futures[future], future.result())
+            bar.update()
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+        bar.close()
 
 
-def _key(*parts) -> str:
-    return hashlib.sha1(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
-
-
-class ScoreCache:
-    """Scores of plain tracks by a key of everything that made them, saved after each one (``scores.json``)."""
+class Scores:
+    """Plain tracks' scores by a key of everything that made them, saved after each one (``scores.json``)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self.scores = json.loads(path.read_text()) if path.exists() else {}
 
-    def get(self, base_overrides: list[str], overrides: list[str], data: ClipData, config_source) -> dict:
-        key = _key(config_source, base_overrides, overrides, data.name, len(data.frames))
-        if key not in self.scores:
-            config = load_config(config_source, [*base_overrides, *overrides])
-            boxes = plain_track(config, data) / data.scale
-            truth = data.truth / data.scale
-            self.scores[key] = {"auc": success_auc(boxes, truth), "precision_20": precision_at(boxes, truth, 20.0)}
-            write_text(self.path, json.dumps(self.scores, indent=1) + "\n")
-        return self.scores[key]
+    def save(self) -> None:
+        write_text(self.path, json.dumps(self.scores, indent=1) + "\n")
 
 
-def _mean(rows: list[dict], name: str) -> float:
-    return sum(r[name] for r in rows) / len(rows)
+def check_clips(folders: list[Path]) -> None:
+    """Every clip has a ground-truth file with a box on frame 1 (the tracks start there, and are scored)."""
+    for folder in folders:
+        truth = open_clip(str(folder)).groundtruth
+        if truth is None:
+            raise SaltorchError(f"--clips: {folder} has no ground truth (groundtruth_rect.txt): it cannot be scored")
+        if not torch.isfinite(truth[0]).all():
+            raise SaltorchError(f"--clips: {folder}: no ground-truth box on frame 1 to start from")
 
 
-def split_clips(folders: list[Path], fraction: float, seed: int) -> tuple[list[Path], list[Path]]:
-    """``(training, held_out)``: ``round(fraction * n)`` clips (at least 1, leaving at least 1) drawn by
-    ``seed`` are held out; both lists keep the folders' order."""
-    if len(folders) < 2:
-        raise SaltorchError(f"--clips: found {len(folders)} clip, need at least 2 (to train and to hold out)")
-    order = torch.randperm(len(folders), generator=torch.Generator().manual_seed(seed)).tolist()
-    count = min(max(1, round(fraction * len(folders))), len(folders) - 1)
-    held = set(order[:count])
-    return [f for i, f in enumerate(folders) if i not in held], [f for i, f in enumerate(folders) if i in held]
+def choose_folds(args, names: list[str]) -> list[list[str]]:
+    saved = args.out / "folds.json"
+    if args.folds_file is not None:
+        folds = read_folds(args.folds_file, names)
+    elif saved.exists():
+        folds = read_folds(saved, names)
+        if len(folds) != args.folds:
+            raise SaltorchError(f"{saved}: holds {len(folds)} folds, --folds is {args.folds} (another --out, or "
+                                f"--folds-file {saved})")
+    else:
+        if len(names) < args.folds:
+            raise SaltorchError(f"--clips: found {len(names)} clips in {args.clips}, fewer than --folds {args.folds}")
+        folds = make_folds(names, args.folds, args.seed)
+    write_folds(saved, folds, args.seed)
+    return folds
 
 
-def train(twin: LearnableTracker, training: list[ClipData], held_out: list[ClipData], args, out: Path) -> list[dict]:
-    """Adam on the mean clip loss, resumable from ``training.pt``; returns the log (one dict per step)."""
-    optimizer = torch.optim.Adam(twin.parameters(), lr=args.lr)
-    state_path = out / "training.pt"
-    fingerprint = _key(args.fingerprint, [d.name for d in training])
-    log: list[dict] = []
-    if state_path.exists():
-        saved = torch.load(state_path, weights_only=True)
-        if saved["fingerprint"] == fingerprint:
-            twin.load_state_dict(saved["model"])
-            optimizer.load_state_dict(saved["optimiser"])
-            log = saved["log"]
-    generator = torch.Generator().manual_seed(args.seed)
-    held_draws = {d.name: draw_noise(len(d.frames), twin.num_particles, torch.Generator().manual_seed(args.seed + 1))
-                  for d in held_out}
-    for _ in range(len(log)):  # the noise of the steps already taken: resume on the same stream
-        for data in training:
-            draw_noise(len(data.frames), twin.num_particles, generator)
-    bar = tqdm(total=args.steps, initial=min(len(log), args.steps), desc="training", unit="step")
-    while len(log) < args.steps:
-        optimizer.zero_grad()
-        losses = []
-        for data in training:
-            draws = draw_noise(len(data.frames), twin.num_particles, generator)
-            boxes = twin(data.maps, data.frames, data.truth[0], draws=draws, tables=data.tables)
-            loss = tracking_loss(boxes, data.truth, args.loss) / len(training)
-            loss.backward()  # clip by clip: one clip's graph in memory at a time
-            losses.append(loss.item() * len(training))
-        with torch.no_grad():
-            held = [
-                tracking_loss(twin(d.maps, d.frames, d.truth[0], draws=held_draws[d.name], tables=d.tables),
-                              d.truth, args.loss).item()
-                for d in held_out
-            ]
-        entry = {"step": len(log), "train_loss": sum(losses) / len(losses), "holdout_loss": sum(held) / len(held)}
-        optimizer.step()
-        log.append(entry)
-        temporary = state_path.with_name(f".{state_path.name}.partial")
-        torch.save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
-                    "log": log}, temporary)
-        os.replace(temporary, state_path)
-        bar.update()
-        bar.set_postfix(train=f"{entry['train_loss']:.3f}", held_out=f"{entry['holdout_loss']:.3f}")
-    bar.close()
-    return log[: args.steps]
+def overlay_yaml(config_source, overrides: list[str], comment: str) -> str:
+    """A config overlay of ``overrides`` (over ``config_source`` when given, as ``base:``)."""
+    tree: dict = {}
+    if config_source is not None:
+        tree["base"] = str(Path(config_source).resolve())
+    for text in overrides:
+        key, value = parse_override(text)
+        node = tree
+        *path, last = key.split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return "".join(f"# {line}\n" for line in comment.splitlines()) + yaml.safe_dump(tree, sort_keys=False)
 
 
-def plot_training(path: Path, log: list[dict], loss: str) -> None:
-    figure, axis = plt.subplots(figsize=(6, 4))
-    steps = [entry["step"] for entry in log]
-    axis.plot(steps, [entry["train_loss"] for entry in log], label="training clips (fresh noise each step)")
-    axis.plot(steps, [entry["holdout_loss"] for entry in log], label="held-out clips (fixed noise)")
-    axis.set_xlabel("Adam step")
-    axis.set_ylabel("1 - IoU" if loss == "iou" else "centre error (px)")
-    axis.set_title("LearnableTracker: clip loss during training")
-    axis.grid(alpha=0.3)
-    axis.legend()
-    figure.tight_layout()
-    temporary = path.with_name(f".{path.stem}.partial.png")
-    figure.savefig(temporary, dpi=100)
-    plt.close(figure)
-    os.replace(temporary, path)
+def _mean(values) -> float:
+    return statistics.fmean(values)
 
 
 @command("finished work is kept in the --out folder, the same command goes on")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_arguments(parser, clips=TRACKING_CLIPS, out=True, max_frames=60, threads=True,
+    add_arguments(parser, clips=TRACKING_CLIPS, out=True, max_frames=None, workers=2, threads=True,
                   config="config YAML (default: defaults)", overrides="config overrides")
-    parser.add_argument("--holdout-fraction", type=float, default=0.3)
-    parser.add_argument("--max-side", type=int, default=160)
-    parser.add_argument("--steps", type=int, default=25)
+    parser.add_argument("--folds", type=int, default=3)
+    parser.add_argument("--folds-file", type=Path, default=None)
+    parser.add_argument("--seeds", type=int, default=3, help="particle-filter seeds per held-out track")
+    parser.add_argument("--train-frames", type=int, default=100)
+    parser.add_argument("--max-side", type=int, default=None, help="long side of the frames (default: the config's)")
+    parser.add_argument("--steps", type=int, default=30)
+    parser.add_argument("--patience", type=int, default=8)
+    parser.add_argument("--batch-clips", type=int, default=4)
     parser.add_argument("--lr", type=float, default=0.05)
     parser.add_argument("--alpha", type=float, default=0.5)
     parser.add_argument("--loss", choices=LOSSES, default="iou")
     parser.add_argument("--grid-step", type=float, default=0.25)
+    parser.add_argument("--random", type=int, default=16, help="random-search settings")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_intermixed_args(argv)
-    if not 0.0 < args.holdout_fraction < 1.0:
-        raise SaltorchError(f"--holdout-fraction: got {args.holdout_fraction}, allowed: a number in (0, 1)")
-    set_threads(args.threads)
-    if args.max_frames < 2 or args.steps < 0 or args.lr <= 0 or args.max_side < 16:
-        raise SaltorchError("--max-frames >= 2, --steps >= 0, --lr > 0 and --max-side >= 16 expected")
+    at_least(args.folds, 2, "--folds")
+    at_least(args.seeds, 1, "--seeds")
+    at_least(args.train_frames, 2, "--train-frames")
+    at_least(args.max_frames, 2, "--max-frames")
+    at_least(args.steps, 0, "--steps")
+    at_least(args.patience, 1, "--patience")
+    at_least(args.batch_clips, 1, "--batch-clips")
+    at_least(args.random, 0, "--random")
+    at_least(args.workers, 1, "--workers")
+    at_least(args.max_side, 16, "--max-side")
+    if args.lr <= 0:
+        raise SaltorchError(f"--lr: got {args.lr}, allowed: a number > 0")
     if not 0.0 < args.grid_step <= 1.0 or abs(1 / args.grid_step - round(1 / args.grid_step)) > 1e-9:
         raise SaltorchError(f"--grid-step: got {args.grid_step}, allowed: 1 / n for an integer n >= 1")
-    base = [*TWIN_OVERRIDES, f"data.max_side={args.max_side}", *args.overrides, "tracker.init=groundtruth"]
-    if args.threads is not None:  # the plain tracker's analysis and scoring runs at its config's count
-        base.append(f"threads={args.threads}")
-    config = load_config(args.config, base)
-    if config.fusion.selection != "static":
-        raise SaltorchError(f"fusion.selection: got {config.fusion.selection!r}, allowed here: 'static' (the "
-                            "twin fits the static fusion; motion frames would give it no static maps)")
+    threads = args.threads if args.threads is not None else threads_per_worker(args.workers)
+    set_threads(threads)
+    base = [*TWIN_OVERRIDES, *([f"data.max_side={args.max_side}"] if args.max_side else []), *args.overrides]
+    run_base = [*base, *RUN_ONLY]
+    config = load_config(args.config, run_base)
+    if config.fusion.selection != "static" or config.fusion.weighting != "fixed":
+        raise SaltorchError("fusion.selection / fusion.weighting: allowed here: 'static' / 'fixed' (what the twin "
+                            "fits; motion frames would give it no static maps)")
     if config.fusion.learned.module is not None:
-        raise SaltorchError("fusion.learned: a learned map is not fitted here (the plain tracker's analysis "
-                            "holds the hand-made maps only); leave fusion.learned.module null")
-    count = len(config.fusion.features)
+        raise SaltorchError("fusion.learned: a learned map is not fitted here; leave fusion.learned.module null")
     try:
-        twin = LearnableTracker.from_config(config, alpha=args.alpha)
+        LearnableTracker.from_config(config, alpha=args.alpha)
     except ValueError as error:  # the twin learns in log space: a gain or noise of 0 cannot be fitted
         raise SaltorchError(f"--alpha or the config: {error}") from None
+
     folders = find_clips(args.clips)
-    training_folders, held_folders = split_clips(folders, args.holdout_fraction, args.seed)
+    check_clips(folders)
+    by_name = {folder.name: folder for folder in folders}
     args.out.mkdir(parents=True, exist_ok=True)
-    analyzer = SalientTracker(config)
-    datasets = {}
-    for folder in tqdm(folders, desc="maps", unit="clip"):
-        datasets[folder.name] = ClipData(folder, config, args.max_frames, analyzer, twin)
-    training = [datasets[f.name] for f in training_folders]
-    held_out = [datasets[f.name] for f in held_folders]
-    args.fingerprint = [str(args.config), base, args.alpha, args.loss, args.lr, args.seed, args.max_frames]
-    log = train(twin, training, held_out, args, args.out)
-    learned = twin.config_overrides(config)
-    values = twin.learned_values()
-    settings = {k: getattr(args, k) for k in ("steps", "lr", "alpha", "loss", "seed", "max_frames", "max_side",
-                                              "holdout_fraction", "grid_step")}
-    write_text(args.out / "weights.json", json.dumps(
-        {**values, "overrides": learned, "settings": {**settings, "config": args.config, "overrides": base},
-         "training_clips": [d.name for d in training], "held_out_clips": [d.name for d in held_out],
-         "final_train_loss": log[-1]["train_loss"] if log else None}, indent=2) + "\n")
-    training_lines = ["step,train_loss,holdout_loss"] + [
-        f"{e['step']},{e['train_loss']:.5f},{e['holdout_loss']:.5f}" for e in log
-    ]
-    write_text(args.out / "training.csv", "\n".join(training_lines) + "\n")
-    if log:
-        plot_training(args.out / "training_curve.png", log, args.loss)
+    folds = choose_folds(args, sorted(by_name))
+    used = sorted(name for fold in folds for name in fold)
+    cache = args.out / "cache"
+    cache.mkdir(exist_ok=True)
+    cache_key = settings_key(str(args.config), base, args.max_frames, args.train_frames)
 
-    cache = ScoreCache(args.out / "scores.json")
-    points = simplex_grid(count, args.grid_step)
-    grid = []
-    for point in tqdm(points, desc="grid", unit="point"):
-        scores = [cache.get(base, [f"fusion.weights={point}"], d, args.config) for d in training]
-        grid.append((point, _mean(scores, "auc"), _mean(scores, "precision_20")))
-    best = max(grid, key=lambda row: row[1])[0]
-    grid_lines = [",".join([f"w{k}" for k in range(count)] + ["auc", "precision_20"])] + [
-        ",".join([f"{w:g}" for w in point] + [f"{auc:.4f}", f"{precision:.4f}"]) for point, auc, precision in grid
-    ]
-    write_text(args.out / "grid.csv", "\n".join(grid_lines) + "\n")
+    # 1. maps and frame tables, once per clip
+    def prepared(job, result):
+        lengths[result["clip"]] = result["frames"]
 
-    paper = PAPER_WEIGHTS if count == 3 else [1.0 / count] * count
-    row_overrides = {"paper": [f"fusion.weights={paper}"], "grid_best": [f"fusion.weights={best}"],
-                     "learned": learned}
-    per_clip, table = ["row,clip,auc,precision_20"], {}
-    for row in tqdm(ROWS, desc="held-out", unit="row"):
-        scores = [cache.get(base, row_overrides[row], d, args.config) for d in held_out]
-        per_clip += [f"{row},{d.name},{s['auc']:.4f},{s['precision_20']:.4f}" for d, s in zip(held_out, scores)]
-        table[row] = (_mean(scores, "auc"), _mean(scores, "precision_20"))
-    write_text(args.out / "per_clip.csv", "\n".join(per_clip) + "\n")
-    write_text(args.out / "table.csv", "row,auc,precision_20\n" + "".join(
-        f"{row},{auc:.4f},{precision:.4f}\n" for row, (auc, precision) in table.items()))
-    described = {"paper": f"paper {paper}", "grid_best": f"grid best {best}",
-                 "learned": "learned " + ", ".join(f"{k.split('.')[-1]}={_short(v)}" for k, v in values.items())}
-    markdown = [f"Held-out clips: {', '.join(d.name for d in held_out)} (first {args.max_frames} frames, long side "
-                f"{args.max_side}); trained on {len(training)} clips, {len(log)} steps.", "",
-                "| row | values | mean AUC | mean precision@20 |", "|---|---|---|---|"]
-    markdown += [f"| {row} | {described[row]} | {auc:.3f} | {precision:.3f} |" for row, (auc, precision) in table.items()]
-    write_text(args.out / "table.md", "\n".join(markdown) + "\n")
-    print("\n".join(markdown))
+    lengths: dict[str, int] = {}
+    run_jobs(prepare_clip, [{"folder": str(by_name[n]), "cache": str(cache), "key": cache_key, "config": args.config,
+                             "overrides": run_base, "max_frames": args.max_frames,
+                             "train_frames": args.train_frames} for n in used],
+             args.workers, threads, "maps", prepared)
+
+    # 2. the twin on each fold (and on every clip), the grid and the random search on every clip
+    count = len(config.fusion.weights)
+    grid = [[f"fusion.weights={point}"] for point in simplex_grid(count, args.grid_step)]
+    randoms = random_points(config, args.random, args.seed)
+    scores = Scores(args.out / "scores.json")
+
+    def score_job(clip: str, overrides: list[str], seed: int) -> dict:
+        every = [*run_base, *overrides, f"seed={seed}"]
+        return {"kind": "score", "folder": str(by_name[clip]), "cache": str(cache), "key": cache_key,
+                "config": args.config, "overrides": every, "max_frames": args.max_frames,
+                "score_key": settings_key(str(args.config), every, clip, args.max_frames)}
+
+    def window(clip: str) -> str:
+        return str(cache_paths(cache, clip, cache_key)[1])
+
+    def training_job(name: str, clips: list[str]) -> dict:
+        order = torch.randperm(len(clips), generator=torch.Generator().manual_seed(args.seed)).tolist()
+        held = max(1, round(len(clips) / 5))
+        validation = sorted(clips[i] for i in order[:held])
+        fit = sorted(clips[i] for i in order[held:])
+        if not fit:
+            raise SaltorchError(f"--folds: fold {name} leaves {len(clips)} training clip, need at least 2 "
+                                "(to fit and to validate)")
+        folder = args.out / "folds" / name
+        folder.mkdir(parents=True, exist_ok=True)
+        return {"kind": "train", "name": name, "fit": [window(c) for c in fit],
+                "validation": [window(c) for c in validation], "fit_clips": fit, "validation_clips": validation,
+                "config": args.config, "overrides": run_base, "alpha": args.alpha, "lr": args.lr,
+                "steps": args.steps, "patience": args.patience, "batch_clips": args.batch_clips,
+                "loss": args.loss, "seed": args.seed, "state": str(folder / "training.pt")}
+
+    names = [str(k + 1) for k in range(len(folds))]
+    training_clips = {name: sorted(set(used) - set(fold)) for name, fold in zip(names, folds)}
+    training_clips[ALL] = used
+    trained: dict[str, dict] = {}
+    jobs = [training_job(name, clips) for name, clips in training_clips.items()]
+    searched = [*grid, *randoms]
+    jobs += [j for point in searched for j in (score_job(c, point, 0) for c in used)
+             if j["score_key"] not in scores.scores]
+
+    def finished(job, result):
+        if job["kind"] == "train":
+            trained[job["name"]] = {**result, "fit_clips": job["fit_clips"],
+                                    "validation_clips": job["validation_clips"]}
+        else:
+            scores.scores[job["score_key"]] = result
+            scores.save()
+
+    run_jobs(run_job, jobs, args.workers, threads, "training and search", finished)
+
+    def score(clip: str, overrides: list[str], seed: int = 0) -> dict:
+        return scores.scores[score_job(clip, overrides, seed)["score_key"]]
+
+    def best_on(points: list[list[str]], clips: list[str]) -> int:
+        means = [_mean(score(c, p)["auc"] for c in clips) for p in points]
+        return max(range(len(points)), key=lambda i: means[i])
+
+    # 3. each fold's rows on its held-out clips, every seed
+    chosen: dict[str, dict[str, list[str]]] = {}
+    for name, fold in zip(names, folds):
+        train = training_clips[name]
+        chosen[name] = {"paper": [], "grid_best": grid[best_on(grid, train)],
+                        "random": randoms[best_on(randoms, train)] if randoms else [],
+                        "learned": trained[name]["overrides"]}
+    jobs = [score_job(clip, chosen[name][row], seed) for name, fold in zip(names, folds) for row in ROWS
+            for clip in fold for seed in range(args.seeds)]
+    jobs = [j for j in dict((j["score_key"], j) for j in jobs).values() if j["score_key"] not in scores.scores]
+    run_jobs(run_job, jobs, args.workers, threads, "held-out", finished)
+
+    write_outputs(args, folds, names, chosen, trained, score, grid, randoms, used, base)
     return 0
 
 
-def _short(value) -> str:
-    if isinstance(value, list):
-        return "[" + ", ".join(f"{v:.3g}" for v in value) + "]"
-    return f"{value:.3g}" if math.isfinite(value) else str(value)
+def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, used, base) -> None:
+    out = args.out
+    per_clip = {row: {} for row in ROWS}
+    lines = ["row,fold,clip,auc,precision_20," + ",".join(f"auc_seed{s}" for s in range(args.seeds))]
+    for name, fold in zip(names, folds):
+        for row in ROWS:
+            for clip in fold:
+                runs = [score(clip, chosen[name][row], seed) for seed in range(args.seeds)]
+                auc, precision = _mean(r["auc"] for r in runs), _mean(r["precision_20"] for r in runs)
+                per_clip[row][clip] = (auc, precision)
+                lines.append(f"{row},{name},{clip},{auc:.4f},{precision:.4f}," +
+                             ",".join(f"{r['auc']:.4f}" for r in runs))
+    write_text(out / "per_clip.csv", "\n".join(lines) + "\n")
+    clips = sorted(per_clip["paper"])
+    table = {}
+    for row in ROWS:
+        aucs = [per_clip[row][c][0] for c in clips]
+        low, high = bootstrap_interval(aucs, seed=args.seed)
+        table[row] = (_mean(aucs), low, high, _mean(per_clip[row][c][1] for c in clips))
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(["row", "auc_mean", "auc_low", "auc_high", "precision_mean", "folds", "seeds"])
+    for row, (mean, low, high, precision) in table.items():
+        writer.writerow([row, f"{mean:.4f}", f"{low:.4f}", f"{high:.4f}", f"{precision:.4f}", len(folds), args.seeds])
+    write_text(out / "table.csv", text.getvalue())
+
+    comment = (f"saltorch.learning.LearnableTracker fitted on {len(used)} clips' first {args.train_frames} frames "
+               f"(experiments/learn_weights.py, seed {args.seed}); the fusion weights act on every frame "
+               "(fusion.weighting: fixed), as they were fitted")
+    final = trained[ALL]
+    write_text(out / "learned.yaml", overlay_yaml(args.config, [*base, *final["overrides"]], comment))
+    training = ["fold,step,train_loss,validation_loss"]
+    for name in [*names, ALL]:
+        result = trained[name]
+        write_text(out / "folds" / name / "learned.yaml",
+                   overlay_yaml(args.config, [*base, *result["overrides"]], f"fitted on fold {name}'s training clips"))
+        for e in result["log"]:
+            train_loss = "" if e["train_loss"] is None else f"{e['train_loss']:.5f}"
+            training.append(f"{name},{e['step']},{train_loss},{e['validation_loss']:.5f}")
+    write_text(out / "training.csv", "\n".join(training) + "\n")
+    plot_curves(out / "training_curves.png", trained, [*names, ALL], args.loss)
+    for file, points in (("grid.csv", grid), ("random.csv", randoms)):
+        rows = ["overrides,auc_all_clips"] + [
+            '"' + " ".join(p) + '",' + f"{_mean(score(c, p)['auc'] for c in used):.4f}" for p in points]
+        write_text(out / file, "\n".join(rows) + "\n")
+
+    markdown = [f"{len(clips)} clips in {len(folds)} folds (folds.json), each held out once; whole clips"
+                + (f" (first {args.max_frames} frames)" if args.max_frames else "")
+                + f", {args.seeds} seeds each; interval: 95 % bootstrap over clips.", "",
+                "| row | mean AUC | 95 % interval | mean precision@20 |", "|---|---|---|---|"]
+    markdown += [f"| {row} | {m:.3f} | {lo:.3f} - {hi:.3f} | {p:.3f} |" for row, (m, lo, hi, p) in table.items()]
+    markdown += ["", "Paired differences in mean AUC (per clip, the same clips), 95 % bootstrap interval:", "",
+                 "| comparison | mean difference | 95 % interval | the interval says |", "|---|---|---|---|"]
+    for first, second in (("learned", "paper"), ("learned", "grid_best"), ("learned", "random"),
+                          ("grid_best", "paper"), ("random", "paper")):
+        differences = [per_clip[first][c][0] - per_clip[second][c][0] for c in clips]
+        low, high = bootstrap_interval(differences, seed=args.seed)
+        verdict = (f"{first} ahead" if low > 0 else f"{second} ahead" if high < 0 else "no difference shown")
+        markdown.append(f"| {first} - {second} | {_mean(differences):+.3f} | {low:+.3f} - {high:+.3f} | {verdict} |")
+    markdown += ["", "What each fold chose (on its training clips):", ""]
+    for name, fold in zip(names, folds):
+        result = trained[name]
+        markdown.append(f"- fold {name} (held out: {', '.join(fold)}): grid {' '.join(chosen[name]['grid_best'])}; "
+                        f"random {' '.join(chosen[name]['random'])}; learned (best step {result['best_step']} of "
+                        f"{len(result['log']) - 1}, validation loss {result['best_loss']:.3f}) "
+                        f"{' '.join(result['overrides'])}")
+    write_text(out / "table.md", "\n".join(markdown) + "\n")
+    print("\n".join(markdown))
+
+
+def plot_curves(path: Path, trained: dict, names: list[str], loss: str) -> None:
+    figure, axis = plt.subplots(figsize=(7, 4))
+    for index, name in enumerate(names):
+        log = trained[name]["log"]
+        colour = f"C{index}"
+        steps = [e["step"] for e in log if e["train_loss"] is not None]
+        axis.plot(steps, [e["train_loss"] for e in log if e["train_loss"] is not None], color=colour, alpha=0.4,
+                  label=f"fold {name}: training batch")
+        axis.plot([e["step"] for e in log], [e["validation_loss"] for e in log], color=colour,
+                  label=f"fold {name}: validation")
+        axis.axvline(trained[name]["best_step"], color=colour, linestyle=":", linewidth=1)
+    axis.set_xlabel("Adam step")
+    axis.set_ylabel("1 - IoU" if loss == "iou" else "centre error (px)")
+    axis.set_title("LearnableTracker: clip loss per fold (dotted: the step kept)")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=7, ncol=2)
+    figure.tight_layout()
+    temporary = path.with_name(f".{path.stem}.partial.png")
+    figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+    temporary.replace(path)
 
 
 if __name__ == "__main__":

@@ -55,7 +55,9 @@ __all__ = [
     "FilterState",
     "LearnableTracker",
     "NoiseDraws",
+    "clip_to_bounds",
     "draw_noise",
+    "field_bounds",
     "tracking_loss",
 ]
 
@@ -249,11 +251,11 @@ class LearnableTracker(StepLoop, nn.Module):
             values["fusion.weights"], values["fusion.learned.weight"] = weights[:names], weights[names]
         lines = []
         for key, value in values.items():
-            low, high = _bounds(config, key)
+            low, high = field_bounds(config, key)
             if isinstance(value, list):
-                text = "[" + ", ".join(repr(_clip(v, low, high)) for v in value) + "]"
+                text = "[" + ", ".join(repr(clip_to_bounds(v, low, high)) for v in value) + "]"
             else:
-                text = repr(_clip(value, low, high))
+                text = repr(clip_to_bounds(value, low, high))
             lines.append(f"{key}={text}")
         return lines
 
@@ -453,11 +455,12 @@ class LearnableTracker(StepLoop, nn.Module):
         return TrackStep(box.reshape(4).float().cpu(), score, phase)
 
 
-def _clip(value: float, low: float | None, high: float | None) -> float:
+def clip_to_bounds(value: float, low: float | None, high: float | None) -> float:
+    """``value`` clipped into ``[low, high]`` (a None bound: no limit on that side)."""
     return min(max(value, low if low is not None else value), high if high is not None else value)
 
 
-def _bounds(config, key: str) -> tuple[float | None, float | None]:
+def field_bounds(config, key: str) -> tuple[float | None, float | None]:
     """The ``min`` / ``max`` metadata of a dotted config field (None, None where it has none)."""
     node, *path, last = key.split(".")
     section = getattr(config, node)

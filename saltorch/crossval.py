@@ -1,0 +1,340 @@
+"""Cross-validation over clips for fitted tracker parameters: folds, intervals, and the jobs of a k-fold run.
+
+What a fitted parameter set is worth is its score on clips it never saw. This module holds the pieces
+``experiments/learn_weights.py`` puts together, so that another search or learner can reuse them:
+
+* folds over clip names (:func:`make_folds`), read back from a ``folds.json`` with every name checked
+  (:func:`read_folds`);
+* :func:`bootstrap_interval`: a percentile bootstrap over clips (the unit that varies most; frames of one
+  clip are not independent), also for paired differences between two rows;
+* :func:`random_points`: random search over what :class:`~saltorch.learning.LearnableTracker` fits (fusion
+  weights on the simplex, gains and motion noise log-uniform around the config's), as config overrides;
+* the per-clip caches and the jobs a process pool runs: :func:`prepare_clip` (the plain tracker's static
+  maps of the whole clip, and the twin's frame tables of its first frames, on disk), :func:`score_track` (one
+  plain track from the cached maps, scored) and :func:`train_fold` (the twin fitted on a fold's clips with
+  early stopping on its validation clips, resumable).
+
+Caches are ``torch.save`` files written atomically under a cache folder, named by the clip and a key of
+everything that made them, so a changed setting never reads a stale file.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from saltorch.config import load_config
+from saltorch.errors import SaltorchError
+from saltorch.learning import LearnableTracker, clip_to_bounds, draw_noise, field_bounds, tracking_loss
+from saltorch.metrics import precision_at, success_auc
+
+__all__ = [
+    "bootstrap_interval",
+    "make_folds",
+    "prepare_clip",
+    "random_points",
+    "read_folds",
+    "run_job",
+    "score_track",
+    "settings_key",
+    "train_fold",
+    "write_folds",
+]
+
+# frames per analysis call: bounds the feature operators' intermediate memory at 320 x 240
+_ANALYSIS_CHUNK = 32
+
+
+def settings_key(*parts) -> str:
+    """A short stable key of JSON-serialisable ``parts`` (cache file names, score look-ups)."""
+    return hashlib.sha1(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+# -- folds ---------------------------------------------------------------------------------------------------
+def make_folds(names: Sequence[str], count: int, seed: int = 0) -> list[list[str]]:
+    """``count`` folds of the clip ``names``: shuffled by ``seed``, dealt in turn (sizes differ by at most
+    one), each sorted.
+
+    >>> make_folds(["a", "b", "c", "d", "e"], 2, seed=0)
+    [['a', 'b', 'd'], ['c', 'e']]
+    """
+    names = list(names)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 2:
+        raise ValueError(f"count: expected an integer >= 2, got {count!r}")
+    if len(names) < count:
+        raise ValueError(f"names: {len(names)} clips cannot fill {count} folds")
+    if len(set(names)) != len(names):
+        raise ValueError("names: a clip is named twice")
+    order = np.random.default_rng(seed).permutation(len(names))
+    return [sorted(names[i] for i in order[k::count]) for k in range(count)]
+
+
+def write_folds(path: str | os.PathLike, folds: Sequence[Sequence[str]], seed: int | None = None) -> None:
+    """Write ``folds`` as ``{"folds": [[names], ...], "seed": seed}`` to ``path`` (atomically)."""
+    from saltorch.outputs import write_text
+
+    write_text(path, json.dumps({"folds": [list(f) for f in folds], "seed": seed}, indent=1) + "\n")
+
+
+def read_folds(path: str | os.PathLike, names: Sequence[str]) -> list[list[str]]:
+    """The folds of a ``folds.json`` (:func:`write_folds`), each name checked against the clips ``names``.
+
+    Raises:
+        SaltorchError: naming ``path``: unreadable or not JSON, not ``{"folds": [[...], ...]}`` with at least
+            two non-empty folds, a clip in two folds, or a name that is not one of ``names``.
+    """
+    path = Path(path)
+    try:
+        tree = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise SaltorchError(f"{path}: cannot read the folds ({error})") from None
+    folds = tree.get("folds") if isinstance(tree, dict) else None
+    if (not isinstance(folds, list) or len(folds) < 2
+            or not all(isinstance(f, list) and f and all(isinstance(n, str) for n in f) for f in folds)):
+        raise SaltorchError(f"{path}: expected {{\"folds\": [[clip names], ...]}} with at least 2 non-empty folds")
+    known, seen = set(names), set()
+    for index, fold in enumerate(folds):
+        for name in fold:
+            if name not in known:
+                raise SaltorchError(f"{path}: fold {index + 1} names {name!r}, which is not a clip under --clips")
+            if name in seen:
+                raise SaltorchError(f"{path}: {name!r} is in two folds")
+            seen.add(name)
+    return [list(fold) for fold in folds]
+
+
+# -- intervals -----------------------------------------------------------------------------------------------
+def bootstrap_interval(values: Sequence[float], level: float = 0.95, samples: int = 10000,
+                       seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values`` (one per clip): resample the clips with
+    replacement ``samples`` times, take the ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles of the
+    resampled means. For a paired comparison pass the per-clip differences of two rows.
+
+    >>> bootstrap_interval([0.5, 0.5, 0.5])
+    (0.5, 0.5)
+    """
+    data = np.asarray(values, dtype=np.float64)
+    if data.ndim != 1 or len(data) == 0 or not np.isfinite(data).all():
+        raise ValueError(f"values: expected a non-empty list of finite numbers, got {list(values)}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level: expected a number in (0, 1), got {level}")
+    draws = np.random.default_rng(seed).integers(0, len(data), size=(samples, len(data)))
+    means = data[draws].mean(axis=1)
+    low, high = np.quantile(means, [(1.0 - level) / 2.0, (1.0 + level) / 2.0])
+    return float(low), float(high)
+
+
+# -- random search -------------------------------------------------------------------------------------------
+def random_points(config, count: int, seed: int = 0, gain_factor: float = 4.0,
+                  noise_factor: float = 3.0) -> list[list[str]]:
+    """``count`` random settings of what :class:`~saltorch.learning.LearnableTracker` fits, as override lists:
+    fusion weights uniform on the simplex (a flat Dirichlet), each particle-weight gain log-uniform within
+    ``gain_factor`` of ``config``'s and each motion-noise component log-uniform within ``noise_factor`` of it.
+    Values are clipped into the config's bounds, so every list loads."""
+    rng = np.random.default_rng(seed)
+    likelihood = config.likelihood
+    gains = {"object_gain": likelihood.object_gain, "spatial_gain": likelihood.spatial_gain,
+             "displacement_gain": likelihood.displacement_gain, "histogram_gain": likelihood.histogram_gain}
+    points = []
+    for _ in range(count):
+        weights = rng.dirichlet(np.ones(len(config.fusion.weights)))
+        lines = ["fusion.weights=[" + ", ".join(f"{w:.4f}" for w in weights) + "]"]
+        for name, value in gains.items():
+            drawn = value * math.exp(rng.uniform(-1.0, 1.0) * math.log(gain_factor))
+            lines.append(f"likelihood.{name}={clip_to_bounds(drawn, *field_bounds(config, f'likelihood.{name}')):.5g}")
+        low, high = field_bounds(config, "tracker.motion_noise")
+        noise = [clip_to_bounds(v * math.exp(rng.uniform(-1.0, 1.0) * math.log(noise_factor)), low, high)
+                 for v in config.tracker.motion_noise]
+        lines.append("tracker.motion_noise=[" + ", ".join(f"{v:.5g}" for v in noise) + "]")
+        points.append(lines)
+    return points
+
+
+# -- caches --------------------------------------------------------------------------------------------------
+def _save(value, path: Path) -> None:
+    temporary = path.with_name(f".{path.name}.partial")
+    torch.save(value, temporary)
+    os.replace(temporary, path)
+
+
+def cache_paths(cache: Path, clip: str, key: str) -> tuple[Path, Path]:
+    """``(maps file, window file)`` of one clip under the cache folder."""
+    return cache / f"{clip}.{key}.maps.pt", cache / f"{clip}.{key}.window.pt"
+
+
+def prepare_clip(job: dict) -> dict:
+    """Build one clip's caches (a pool job): the plain tracker's static maps of the clip's first
+    ``max_frames`` frames (all: None) and, for the twin, the maps and frame tables of its first
+    ``train_frames``. ``job``: ``folder``, ``cache``, ``key``, ``config`` (source), ``overrides``,
+    ``max_frames``, ``train_frames``. Returns ``{"clip", "frames"}``; a clip already cached is not redone."""
+    from saltorch.data import open_clip
+    from saltorch.tracker import SalientTracker
+
+    folder, cache = Path(job["folder"]), Path(job["cache"])
+    maps_path, window_path = cache_paths(cache, folder.name, job["key"])
+    if maps_path.exists() and window_path.exists():
+        return {"clip": folder.name, "frames": torch.load(maps_path, weights_only=True)["truth"].shape[0]}
+    config = load_config(job["config"], job["overrides"])
+    clip = open_clip(str(folder), max_side=config.data.max_side)
+    if job["max_frames"] is not None and job["max_frames"] < len(clip):
+        clip = clip.slice(0, job["max_frames"])
+    frames = clip.batch()
+    analyzer = SalientTracker(config)
+    parts = []
+    with torch.no_grad():
+        for start in range(0, len(frames), _ANALYSIS_CHUNK):
+            previous = frames[start - 1] if start else None
+            parts.append(analyzer.analyze(frames[start:start + _ANALYSIS_CHUNK], previous))
+    static = torch.cat([part.static for part in parts])
+    sx, sy = clip.scale
+    truth = clip.groundtruth.double()
+    # the motion maps are not kept: with fusion.selection=static they are zeros on every frame
+    _save({"static": static, "selection": torch.cat([part.selection for part in parts]),
+           "change": torch.cat([part.change for part in parts]), "truth": truth, "scale": [sx, sy, sx, sy]},
+          maps_path)
+    window = min(job["train_frames"], len(frames))
+    twin = LearnableTracker(config)
+    edges, histograms = twin.frame_tables(frames[:window])
+    _save({"maps": static[:window].clone(), "frames_shape": list(frames[:window].shape), "truth": truth[:window],
+           "edges": edges, "histograms": histograms}, window_path)
+    return {"clip": folder.name, "frames": len(frames)}
+
+
+_LOADED: dict = {}  # a worker's last clip: jobs come sorted by clip, so one clip's maps serve its run of jobs
+
+
+def _load_clip(folder: Path, maps_path: Path, max_side, max_frames):
+    from saltorch.data import open_clip
+
+    if _LOADED.get("path") != maps_path:
+        _LOADED.clear()
+        saved = torch.load(maps_path, weights_only=True)
+        clip = open_clip(str(folder), max_side=max_side)
+        if max_frames is not None and max_frames < len(clip):
+            clip = clip.slice(0, max_frames)
+        _LOADED.update(path=maps_path, frames=clip.batch(), **saved)
+    return _LOADED
+
+
+def score_track(job: dict) -> dict:
+    """One plain-tracker track on a cached clip, scored (a pool job): ``job`` has ``folder``, ``cache``,
+    ``key`` (of the cache), ``config`` (source) and ``overrides`` (the base and the row's, ``seed=`` among
+    them), ``max_frames``. Returns ``{"auc", "precision_20"}`` in the clip's original pixels."""
+    from saltorch.tracker import FrameSaliency, SalientTracker
+
+    folder = Path(job["folder"])
+    config = load_config(job["config"], job["overrides"])
+    maps_path, _ = cache_paths(Path(job["cache"]), folder.name, job["key"])
+    data = _load_clip(folder, maps_path, config.data.max_side, job["max_frames"])
+    frames, static, truth = data["frames"], data["static"], data["truth"]
+    tracker = SalientTracker(config)
+    motion = torch.zeros(1, len(tracker.motion.names), *static.shape[-2:])
+    selection, change = data["selection"], data["change"]
+
+    def analysis(index: int) -> FrameSaliency:
+        return FrameSaliency(static[index:index + 1], motion, selection[index:index + 1], change[index:index + 1])
+
+    boxes = [tracker.init(frames[0], truth[0], analysis=analysis(0)).box]
+    for index in range(1, len(frames)):
+        boxes.append(tracker.step(frames[index], analysis=analysis(index)).box)
+    scale = torch.tensor(data["scale"], dtype=torch.float64)
+    boxes, truth = torch.stack(boxes).double() / scale, truth / scale
+    return {"auc": success_auc(boxes, truth), "precision_20": precision_at(boxes, truth, 20.0)}
+
+
+# -- training ------------------------------------------------------------------------------------------------
+class _Window:
+    """One clip's training window from the cache: maps, frame tables, ground truth."""
+
+    def __init__(self, path: Path) -> None:
+        saved = torch.load(path, weights_only=True)
+        self.maps, self.truth = saved["maps"], saved["truth"]
+        self.frames = torch.zeros(()).expand(*saved["frames_shape"])  # its shape only: the tables are given
+        self.tables = (saved["edges"], saved["histograms"])
+
+    def loss(self, twin: LearnableTracker, draws, kind: str) -> torch.Tensor:
+        boxes = twin(self.maps, self.frames, self.truth[0], draws=draws, tables=self.tables)
+        return tracking_loss(boxes, self.truth, kind)
+
+
+def _draws(window: _Window, twin: LearnableTracker, seed: int):
+    return draw_noise(len(window.truth), twin.num_particles, torch.Generator().manual_seed(seed))
+
+
+def train_fold(job: dict) -> dict:
+    """Fit :class:`~saltorch.learning.LearnableTracker` on a fold's clips (a pool job), resumably.
+
+    Each Adam step takes the mean loss of ``batch_clips`` windows drawn from the ``fit`` clips (fresh noise);
+    before each step, and after the last, the loss on the ``validation`` clips (fixed noise) is measured, and
+    the parameters of the lowest validation loss are kept. Training stops after ``steps`` steps or when
+    ``patience`` steps pass without a better validation loss. The state is saved after every step to
+    ``state`` (resumed when its fingerprint matches).
+
+    ``job``: ``fit``, ``validation`` (lists of window files), ``config``, ``overrides``, ``alpha``, ``lr``,
+    ``steps``, ``patience``, ``batch_clips``, ``loss``, ``seed``, ``state``, ``threads``.
+    Returns ``{"log": [...], "best_step", "best_loss", "values", "overrides"}``.
+    """
+    config = load_config(job["config"], job["overrides"])
+    twin = LearnableTracker.from_config(config, alpha=job["alpha"])
+    optimizer = torch.optim.Adam(twin.parameters(), lr=job["lr"])
+    fit = [_Window(Path(p)) for p in job["fit"]]
+    validation = [_Window(Path(p)) for p in job["validation"]]
+    fixed = [_draws(w, twin, job["seed"] + 7919 + k) for k, w in enumerate(validation)]
+    state_path = Path(job["state"])
+    fingerprint = settings_key(job["config"], job["overrides"], job["fit"], job["validation"], job["alpha"],
+                               job["lr"], job["batch_clips"], job["loss"], job["seed"])
+    log: list[dict] = []
+    best = {"step": 0, "loss": math.inf, "model": copy.deepcopy(twin.state_dict())}
+    if state_path.exists():
+        saved = torch.load(state_path, weights_only=True)
+        if saved["fingerprint"] == fingerprint:
+            twin.load_state_dict(saved["model"])
+            optimizer.load_state_dict(saved["optimiser"])
+            log, best = saved["log"], saved["best"]
+    def finished(step: int) -> bool:
+        return step >= job["steps"] or step - best["step"] >= job["patience"]
+
+    while True:
+        if log and log[-1]["train_loss"] is None:  # an earlier run stopped here: done, unless asked for more
+            if finished(log[-1]["step"]):
+                break
+            log.pop()
+        step = len(log)
+        with torch.no_grad():
+            held = sum(w.loss(twin, d, job["loss"]).item() for w, d in zip(validation, fixed)) / len(validation)
+        if held < best["loss"]:
+            best = {"step": step, "loss": held, "model": copy.deepcopy(twin.state_dict())}
+        if finished(step):
+            log.append({"step": step, "train_loss": None, "validation_loss": held})
+            break
+        generator = torch.Generator().manual_seed(job["seed"] * 100003 + step)
+        chosen = torch.randperm(len(fit), generator=generator)[: job["batch_clips"]].tolist()
+        optimizer.zero_grad()
+        losses = []
+        for index in chosen:
+            draws = draw_noise(len(fit[index].truth), twin.num_particles, generator)
+            loss = fit[index].loss(twin, draws, job["loss"]) / len(chosen)
+            loss.backward()  # one window's graph in memory at a time
+            losses.append(loss.item() * len(chosen))
+        optimizer.step()
+        log.append({"step": step, "train_loss": sum(losses) / len(losses), "validation_loss": held})
+        _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
+               "log": log, "best": best}, state_path)
+    _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
+           "log": log, "best": best}, state_path)
+    twin.load_state_dict(best["model"])
+    return {"log": log, "best_step": best["step"], "best_loss": best["loss"], "values": twin.learned_values(),
+            "overrides": twin.config_overrides(config)}
+
+
+def run_job(job: dict) -> dict:
+    """A pool's one entry point: :func:`train_fold` for ``job["kind"] == "train"``, else :func:`score_track`."""
+    return train_fold(job) if job["kind"] == "train" else score_track(job)
