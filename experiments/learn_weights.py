@@ -113,9 +113,15 @@ def run_jobs(function, jobs: list[dict], workers: int, threads: int, desc: str, 
         for future in as_completed(futures):
             done(futures[future], future.result())
             bar.update()
+    except BaseException:
+        # an interrupted run must not wait minutes for a fit in flight: its saved steps are kept anyway
+        for process in list(getattr(executor, "_processes", {}).values()):
+            process.terminate()
+        executor.shutdown(wait=False, cancel_futures=True)
+        raise
     finally:
-        executor.shutdown(wait=True, cancel_futures=True)
         bar.close()
+    executor.shutdown()
 
 
 class Scores:

@@ -255,7 +255,8 @@ class _Window:
     """One clip's training window from the cache: maps, frame tables, ground truth."""
 
     def __init__(self, path: Path) -> None:
-        saved = torch.load(path, weights_only=True)
+        # memory-mapped: a fold's windows are many GB at 320 x 240, and the particles' look-ups read few pages
+        saved = torch.load(path, weights_only=True, mmap=True)
         self.maps, self.truth = saved["maps"], saved["truth"]
         self.frames = torch.zeros(()).expand(*saved["frames_shape"])  # its shape only: the tables are given
         self.tables = (saved["edges"], saved["histograms"])
@@ -314,6 +315,8 @@ def train_fold(job: dict) -> dict:
             best = {"step": step, "loss": held, "model": copy.deepcopy(twin.state_dict())}
         if finished(step):
             log.append({"step": step, "train_loss": None, "validation_loss": held})
+            _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
+                   "log": log, "best": best}, state_path)
             break
         generator = torch.Generator().manual_seed(job["seed"] * 100003 + step)
         chosen = torch.randperm(len(fit), generator=generator)[: job["batch_clips"]].tolist()
@@ -328,8 +331,6 @@ def train_fold(job: dict) -> dict:
         log.append({"step": step, "train_loss": sum(losses) / len(losses), "validation_loss": held})
         _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
                "log": log, "best": best}, state_path)
-    _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
-           "log": log, "best": best}, state_path)
     twin.load_state_dict(best["model"])
     return {"log": log, "best_step": best["step"], "best_loss": best["loss"], "values": twin.learned_values(),
             "overrides": twin.config_overrides(config)}

@@ -10,6 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
+from saltorch.config import load_config
+
 from saltorch.data import SyntheticClip, write_groundtruth
 
 from helpers import load_script
@@ -28,49 +30,71 @@ def synthetic_folders(root: Path, count: int = 3, frames: int = 6) -> Path:
     return root
 
 
-ARGS = ["--holdout-fraction", "0.34", "--max-frames", "6", "--max-side", "64", "--grid-step", "0.5",
-        "tracker.particles=16"]
+ARGS = ["--max-side", "64", "--grid-step", "0.5", "--random", "2", "--seeds", "2", "--folds", "3",
+        "--train-frames", "5", "--batch-clips", "2", "--workers", "1", "tracker.particles=16"]
 
 
 @pytest.mark.slow
 def test_learn_weights_writes_its_outputs_and_resumes(tmp_path, capsys):
-    clips = synthetic_folders(tmp_path / "clips")
+    clips = synthetic_folders(tmp_path / "clips", count=6)
     out = tmp_path / "out"
     script = load_script("learn_weights")
     assert script.main(["--clips", str(clips), "--out", str(out), "--steps", "2", *ARGS]) == 0
     names = {p.name for p in out.iterdir()}
-    assert {"weights.json", "table.csv", "table.md", "per_clip.csv", "grid.csv", "training.csv",
-            "training_curve.png", "scores.json", "training.pt"} <= names
+    assert {"folds.json", "table.csv", "table.md", "per_clip.csv", "learned.yaml", "training.csv",
+            "training_curves.png", "grid.csv", "random.csv", "scores.json", "folds", "cache"} <= names
+    folds = json.loads((out / "folds.json").read_text())["folds"]
+    assert sorted(n for f in folds for n in f) == [f"synthetic{k}" for k in range(6)] and len(folds) == 3
     with open(out / "table.csv") as handle:
         table = list(csv.DictReader(handle))
-    assert [row["row"] for row in table] == ["paper", "grid_best", "learned"]
-    assert all(0.0 <= float(row["auc"]) <= 1.0 and 0.0 <= float(row["precision_20"]) <= 1.0 for row in table)
-    weights = json.loads((out / "weights.json").read_text())
-    assert len(weights["fusion.weights"]) == 3 and sum(weights["fusion.weights"]) == pytest.approx(1.0)
-    assert weights["fusion.weights"] != [0.3, 0.45, 0.25]  # two Adam steps moved them
-    assert len(weights["held_out_clips"]) == 1 and len(weights["training_clips"]) == 2
-    assert all(key in weights for key in ("likelihood.object_gain", "likelihood.histogram_gain", "tracker.motion_noise"))
-    assert len((out / "grid.csv").read_text().splitlines()) == 1 + 6  # step 0.5 on 3 weights: 6 points
-    assert len((out / "training.csv").read_text().splitlines()) == 1 + 2
-    assert "| learned |" in capsys.readouterr().out
-    # a rerun redoes nothing finished: the training state and the plain tracks' scores are kept
-    stamps = {name: (out / name).stat().st_mtime_ns for name in ("training.pt", "scores.json")}
+    assert [row["row"] for row in table] == ["paper", "grid_best", "random", "learned"]
+    assert list(table[0]) == ["row", "auc_mean", "auc_low", "auc_high", "precision_mean", "folds", "seeds"]
+    for row in table:
+        assert 0.0 <= float(row["auc_low"]) <= float(row["auc_mean"]) <= float(row["auc_high"]) <= 1.0
+        assert (row["folds"], row["seeds"]) == ("3", "2")
+    # the table's means are the per-clip scores', each clip held out once, each score the mean of its seeds
+    with open(out / "per_clip.csv") as handle:
+        per_clip = list(csv.DictReader(handle))
+    paper = [r for r in per_clip if r["row"] == "paper"]
+    assert sorted(r["clip"] for r in paper) == [f"synthetic{k}" for k in range(6)]
+    for r in paper:
+        assert float(r["auc"]) == pytest.approx((float(r["auc_seed0"]) + float(r["auc_seed1"])) / 2, abs=1e-4)
+        assert r["clip"] in folds[int(r["fold"]) - 1]
+    assert float(table[0]["auc_mean"]) == pytest.approx(sum(float(r["auc"]) for r in paper) / 6, abs=1e-3)
+    # learned.yaml is an overlay the plain tracker loads as it is, with the fitted values
+    learned = load_config(out / "learned.yaml")
+    assert learned.fusion.weighting == "fixed" and learned.fusion.selection == "static"
+    assert learned.data.max_side == 64 and learned.tracker.particles == 16
+    assert sum(learned.fusion.weights) == pytest.approx(1.0) and learned.fusion.weights != [0.3, 0.45, 0.25]
+    assert {p.name for p in (out / "folds").iterdir()} == {"1", "2", "3", "all"}
+    lines = (out / "training.csv").read_text().splitlines()
+    assert lines[0] == "fold,step,train_loss,validation_loss" and len(lines) == 1 + 4 * 3  # steps 0, 1, 2 per fit
+    assert "| learned - paper |" in capsys.readouterr().out
+    # a rerun redoes nothing finished: the training states and the plain tracks' scores are kept
+    stamps = {p: p.stat().st_mtime_ns for p in [out / "scores.json", *(out / "folds").glob("*/training.pt")]}
     assert script.main(["--clips", str(clips), "--out", str(out), "--steps", "2", *ARGS]) == 0
-    assert {name: (out / name).stat().st_mtime_ns for name in stamps} == stamps
-    assert json.loads((out / "weights.json").read_text())["fusion.weights"] == weights["fusion.weights"]
-    # more steps continue from the saved state
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert load_config(out / "learned.yaml").fusion.weights == learned.fusion.weights
+    # more steps continue from the saved states
     assert script.main(["--clips", str(clips), "--out", str(out), "--steps", "3", *ARGS]) == 0
-    assert len((out / "training.csv").read_text().splitlines()) == 1 + 3
+    assert len((out / "training.csv").read_text().splitlines()) == 1 + 4 * 4
 
 
 def test_learn_weights_bad_input_is_one_line(tmp_path, capsys):
     script = load_script("learn_weights")
-    clips = synthetic_folders(tmp_path / "clips", count=1, frames=3)
-    assert script.main(["--clips", str(clips), "--out", str(tmp_path / "o"), "--holdout-fraction", "1.5"]) == 2
-    assert script.main(["--clips", str(clips), "--out", str(tmp_path / "o"), "--max-side", "64"]) == 2
-    assert script.main(["--clips", str(clips), "--out", str(tmp_path / "o"), "fusion.selection=auto"]) == 2
-    assert script.main(["--clips", str(clips), "--out", str(tmp_path / "o"), "likelihood.spatial_gain=0"]) == 2
+    clips = synthetic_folders(tmp_path / "clips", count=2, frames=3)
+    out = str(tmp_path / "o")
+    assert script.main(["--clips", str(clips), "--out", out, "--max-side", "64"]) == 2  # 2 clips, 3 folds
+    assert script.main(["--clips", str(clips), "--out", out, "fusion.selection=auto"]) == 2
+    assert script.main(["--clips", str(clips), "--out", out, "likelihood.spatial_gain=0"]) == 2
+    folds = tmp_path / "folds.json"
+    folds.write_text(json.dumps({"folds": [["synthetic0"], ["synthetic7"]]}))
+    assert script.main(["--clips", str(clips), "--out", out, "--folds-file", str(folds)]) == 2
+    (clips / "synthetic1" / "groundtruth_rect.txt").unlink()
+    assert script.main(["--clips", str(clips), "--out", out, "--folds", "2"]) == 2
     lines = capsys.readouterr().err.splitlines()
-    assert len(lines) == 4 and all(line.startswith("saltorch: error: ") for line in lines)
-    assert "--holdout-fraction" in lines[0] and "need at least 2" in lines[1] and "fusion.selection" in lines[2]
-    assert "spatial_gain: expected positive" in lines[3]
+    assert len(lines) == 5 and all(line.startswith("saltorch: error: ") for line in lines)
+    assert "found 2 clips" in lines[0] and "fewer than --folds 3" in lines[0]
+    assert "fusion.selection" in lines[1] and "spatial_gain: expected positive" in lines[2]
+    assert "fold 2 names 'synthetic7', which is not a clip" in lines[3] and str(folds) in lines[3]
+    assert "synthetic1 has no ground truth" in lines[4]
