@@ -287,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     trained: dict[str, dict] = {}
     jobs = [training_job(name, clips) for name, clips in training_clips.items()]
     searched = [*grid, *randoms]
-    jobs += [j for point in searched for j in (score_job(c, point, 0) for c in used)
+    # by clip: a worker keeps its last clip's frames and maps, so a run of one clip's jobs reads them once
+    jobs += [j for c in used for j in (score_job(c, point, 0) for point in searched)
              if j["score_key"] not in scores.scores]
 
     def finished(job, result):
@@ -314,8 +315,8 @@ def main(argv: list[str] | None = None) -> int:
         chosen[name] = {"paper": [], "grid_best": grid[best_on(grid, train)],
                         "random": randoms[best_on(randoms, train)] if randoms else [],
                         "learned": trained[name]["overrides"]}
-    jobs = [score_job(clip, chosen[name][row], seed) for name, fold in zip(names, folds) for row in ROWS
-            for clip in fold for seed in range(args.seeds)]
+    jobs = [score_job(clip, chosen[name][row], seed) for name, fold in zip(names, folds) for clip in fold
+            for row in ROWS for seed in range(args.seeds)]
     jobs = [j for j in dict((j["score_key"], j) for j in jobs).values() if j["score_key"] not in scores.scores]
     run_jobs(run_job, jobs, args.workers, threads, "held-out", finished)
 
