@@ -218,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     threads = args.threads if args.threads is not None else threads_per_worker(args.workers)
     set_threads(threads)
     base = [*TWIN_OVERRIDES, *([f"data.max_side={args.max_side}"] if args.max_side else []), *args.overrides]
-    run_base = [*base, *RUN_ONLY]
+    # the plain tracker's boxes depend on its thread count (config.threads), so its runs name it
+    run_base = [*base, *RUN_ONLY, f"threads={threads}"]
     config = load_config(args.config, run_base)
     if config.fusion.selection != "static" or config.fusion.weighting != "fixed":
         raise SaltorchError("fusion.selection / fusion.weighting: allowed here: 'static' / 'fixed' (what the twin "
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     used = sorted(name for fold in folds for name in fold)
     cache = args.out / "cache"
     cache.mkdir(exist_ok=True)
-    cache_key = settings_key(str(args.config), base, args.max_frames, args.train_frames)
+    cache_key = settings_key(str(args.config), run_base, args.max_frames, args.train_frames)
 
     # 1. maps and frame tables, once per clip
     def prepared(job, result):
@@ -277,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         folder.mkdir(parents=True, exist_ok=True)
         return {"kind": "train", "name": name, "fit": [window(c) for c in fit],
                 "validation": [window(c) for c in validation], "fit_clips": fit, "validation_clips": validation,
-                "config": args.config, "overrides": run_base, "alpha": args.alpha, "lr": args.lr,
+                "config": args.config, "overrides": [*base, *RUN_ONLY], "alpha": args.alpha, "lr": args.lr,
                 "steps": args.steps, "patience": args.patience, "batch_clips": args.batch_clips,
                 "loss": args.loss, "seed": args.seed, "state": str(folder / "training.pt")}
 

@@ -188,6 +188,7 @@ def prepare_clip(job: dict) -> dict:
         clip = clip.slice(0, job["max_frames"])
     frames = clip.batch()
     analyzer = SalientTracker(config)
+    torch.set_num_threads(config.threads)  # the maps, like the boxes, are the tracker's at its thread count
     parts = []
     with torch.no_grad():
         for start in range(0, len(frames), _ANALYSIS_CHUNK):
@@ -280,7 +281,7 @@ def train_fold(job: dict) -> dict:
     ``state`` (resumed when its fingerprint matches).
 
     ``job``: ``fit``, ``validation`` (lists of window files), ``config``, ``overrides``, ``alpha``, ``lr``,
-    ``steps``, ``patience``, ``batch_clips``, ``loss``, ``seed``, ``state``, ``threads``.
+    ``steps``, ``patience``, ``batch_clips``, ``loss``, ``seed``, ``state``.
     Returns ``{"log": [...], "best_step", "best_loss", "values", "overrides"}``.
     """
     config = load_config(job["config"], job["overrides"])
