@@ -242,14 +242,10 @@ def main(argv: list[str] | None = None) -> int:
     cache_key = settings_key(str(args.config), run_base, args.max_frames, args.train_frames)
 
     # 1. maps and frame tables, once per clip
-    def prepared(job, result):
-        lengths[result["clip"]] = result["frames"]
-
-    lengths: dict[str, int] = {}
     run_jobs(prepare_clip, [{"folder": str(by_name[n]), "cache": str(cache), "key": cache_key, "config": args.config,
                              "overrides": run_base, "max_frames": args.max_frames,
                              "train_frames": args.train_frames} for n in used],
-             args.workers, threads, "maps", prepared)
+             args.workers, threads, "maps", lambda job, result: None)
 
     # 2. the twin on each fold (and on every clip), the grid and the random search on every clip
     count = len(config.fusion.weights)
@@ -390,9 +386,17 @@ def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, use
         markdown.append(f"- fold {name} (held out: {', '.join(fold)}): grid {' '.join(chosen[name]['grid_best'])}; "
                         f"random {' '.join(chosen[name]['random'])}; learned (best step {result['best_step']} of "
                         f"{len(result['log']) - 1}, validation loss {result['best_loss']:.3f}) "
-                        f"{' '.join(result['overrides'])}")
+                        f"{describe(result['values'])}")
     write_text(out / "table.md", "\n".join(markdown) + "\n")
     print("\n".join(markdown))
+
+
+def describe(values: dict) -> str:
+    """The twin's values, short: ``weights [0.33, 0.42, 0.25], object_gain 44, ...``."""
+    def short(value) -> str:
+        return "[" + ", ".join(f"{v:.3g}" for v in value) + "]" if isinstance(value, list) else f"{value:.3g}"
+
+    return ", ".join(f"{key.split('.')[-1]} {short(value)}" for key, value in values.items())
 
 
 def plot_curves(path: Path, trained: dict, names: list[str], loss: str) -> None:

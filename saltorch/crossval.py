@@ -137,23 +137,27 @@ def random_points(config, count: int, seed: int = 0, gain_factor: float = 4.0,
                   noise_factor: float = 3.0) -> list[list[str]]:
     """``count`` random settings of what :class:`~saltorch.learning.LearnableTracker` fits, as override lists:
     fusion weights uniform on the simplex (a flat Dirichlet), each particle-weight gain log-uniform within
-    ``gain_factor`` of ``config``'s and each motion-noise component log-uniform within ``noise_factor`` of it.
-    Values are clipped into the config's bounds, so every list loads."""
+    ``gain_factor`` of ``config``'s and each motion-noise component log-uniform within ``noise_factor`` of it
+    (drawn by :func:`saltorch.sweep.sample_value`, as a random sweep draws). Values are clipped into the
+    config's bounds, so every list loads."""
+    from saltorch.sweep import Parameter, override_text, sample_value
+
+    def around(key: str, value: float, factor: float) -> Parameter:
+        return Parameter(key, "range", low=value / factor, high=value * factor, log=True)
+
+    weights = Parameter("fusion.weights", "simplex", parts=len(config.fusion.weights))
+    gains = [around(f"likelihood.{name}", getattr(config.likelihood, name), gain_factor)
+             for name in ("object_gain", "spatial_gain", "displacement_gain", "histogram_gain")]
+    noise = [around("tracker.motion_noise", value, noise_factor) for value in config.tracker.motion_noise]
+    noise_bounds = field_bounds(config, "tracker.motion_noise")
     rng = np.random.default_rng(seed)
-    likelihood = config.likelihood
-    gains = {"object_gain": likelihood.object_gain, "spatial_gain": likelihood.spatial_gain,
-             "displacement_gain": likelihood.displacement_gain, "histogram_gain": likelihood.histogram_gain}
     points = []
     for _ in range(count):
-        weights = rng.dirichlet(np.ones(len(config.fusion.weights)))
-        lines = ["fusion.weights=[" + ", ".join(f"{w:.4f}" for w in weights) + "]"]
-        for name, value in gains.items():
-            drawn = value * math.exp(rng.uniform(-1.0, 1.0) * math.log(gain_factor))
-            lines.append(f"likelihood.{name}={clip_to_bounds(drawn, *field_bounds(config, f'likelihood.{name}')):.5g}")
-        low, high = field_bounds(config, "tracker.motion_noise")
-        noise = [clip_to_bounds(v * math.exp(rng.uniform(-1.0, 1.0) * math.log(noise_factor)), low, high)
-                 for v in config.tracker.motion_noise]
-        lines.append("tracker.motion_noise=[" + ", ".join(f"{v:.5g}" for v in noise) + "]")
+        lines = [override_text(weights.key, sample_value(weights, rng))]
+        lines += [override_text(p.key, clip_to_bounds(sample_value(p, rng), *field_bounds(config, p.key)))
+                  for p in gains]
+        lines.append(override_text("tracker.motion_noise",
+                                   [clip_to_bounds(sample_value(p, rng), *noise_bounds) for p in noise]))
         points.append(lines)
     return points
 
