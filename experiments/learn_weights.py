@@ -77,7 +77,7 @@ from saltorch.crossval import (
 from saltorch.data import open_clip
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import find_clips
-from saltorch.experiment import TRACKING_CLIPS, add_arguments, at_least, command, set_threads, threads_per_worker
+from saltorch.experiment import ECSSD, TRACKING_CLIPS, add_arguments, at_least, command, set_threads, threads_per_worker
 from saltorch.learning import LOSSES, LearnableTracker
 from saltorch.outputs import write_text
 from saltorch.sweep import simplex_grid
@@ -200,6 +200,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grid-step", type=float, default=0.25)
     parser.add_argument("--random", type=int, default=16, help="random-search settings")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--learn-map", action="store_true",
+                        help="train the config's learned saliency map (fusion.learned) through the tracker too")
+    parser.add_argument("--map-lr", type=float, default=1e-3, help="the learned map's Adam learning rate")
+    parser.add_argument("--saliency-images", type=Path, default=ECSSD,
+                        help="with --learn-map: salient-object images (images/, masks/) to score each fold's map on")
     args = parser.parse_intermixed_args(argv)
     at_least(args.folds, 2, "--folds")
     at_least(args.seeds, 1, "--seeds")
@@ -211,8 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     at_least(args.random, 0, "--random")
     at_least(args.workers, 1, "--workers")
     at_least(args.max_side, 16, "--max-side")
-    if args.lr <= 0:
-        raise SaltorchError(f"--lr: got {args.lr}, allowed: a number > 0")
+    if args.lr <= 0 or args.map_lr <= 0:
+        raise SaltorchError(f"--lr, --map-lr: got {args.lr}, {args.map_lr}, allowed: numbers > 0")
     if not 0.0 < args.grid_step <= 1.0 or abs(1 / args.grid_step - round(1 / args.grid_step)) > 1e-9:
         raise SaltorchError(f"--grid-step: got {args.grid_step}, allowed: 1 / n for an integer n >= 1")
     threads = args.threads if args.threads is not None else threads_per_worker(args.workers)
@@ -224,8 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     if config.fusion.selection != "static" or config.fusion.weighting != "fixed":
         raise SaltorchError("fusion.selection / fusion.weighting: allowed here: 'static' / 'fixed' (what the twin "
                             "fits; motion frames would give it no static maps)")
-    if config.fusion.learned.module is not None:
-        raise SaltorchError("fusion.learned: a learned map is not fitted here; leave fusion.learned.module null")
+    if args.learn_map and config.fusion.learned.module is None:
+        raise SaltorchError("--learn-map: the config names no learned map (fusion.learned.module); try --config "
+                            "configs/learned_map.yaml")
     try:
         LearnableTracker.from_config(config, alpha=args.alpha)
     except ValueError as error:  # the twin learns in log space: a gain or noise of 0 cannot be fitted
@@ -276,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
                 "validation": [window(c) for c in validation], "fit_clips": fit, "validation_clips": validation,
                 "config": args.config, "overrides": [*base, *RUN_ONLY], "alpha": args.alpha, "lr": args.lr,
                 "steps": args.steps, "patience": args.patience, "batch_clips": args.batch_clips,
-                "loss": args.loss, "seed": args.seed, "state": str(folder / "training.pt")}
+                "loss": args.loss, "seed": args.seed, "state": str(folder / "training.pt"),
+                "map_checkpoint": str((folder / "learned_map.pt").resolve()) if args.learn_map else None,
+                "map_lr": args.map_lr}
 
     names = [str(k + 1) for k in range(len(folds))]
     training_clips = {name: sorted(set(used) - set(fold)) for name, fold in zip(names, folds)}
@@ -318,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     run_jobs(run_job, jobs, args.workers, threads, "held-out", finished)
 
     write_outputs(args, folds, names, chosen, trained, score, grid, randoms, used, base)
+    if args.learn_map:
+        write_saliency_scores(args, base, trained, [*names, ALL])
     return 0
 
 
@@ -389,6 +399,48 @@ def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, use
                         f"{describe(result['values'])}")
     write_text(out / "table.md", "\n".join(markdown) + "\n")
     print("\n".join(markdown))
+
+
+def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]) -> None:
+    """Mean max F (beta^2 = 0.3) on salient-object images of the hand-made fused map, the learned map the
+    folds started from and each fold's learned map, as :class:`saltorch.saliency_eval.SaliencyEvaluator`
+    scores them (at the config's frame size): ``saliency.csv`` and a table in ``table.md``. The images are
+    those the starting map did not train on where its checkpoint has a record beside it
+    (``<checkpoint>.json`` with ``heldout``), else every image under ``--saliency-images``."""
+    from saltorch.fusion import checkpoint_path
+    from saltorch.metrics import max_f_measure
+    from saltorch.saliency_eval import SaliencyEvaluator, find_pairs, read_pair
+
+    folder = args.saliency_images
+    if not (folder / "images").is_dir():
+        print(f"saltorch: no salient-object images under {folder}; the learned maps are not scored on them")
+        return
+    config = load_config(args.config, base)
+    start = config.fusion.learned.checkpoint
+    pairs = find_pairs(folder / "images", folder / "masks")
+    record = Path(str(checkpoint_path(start))).with_suffix(".json") if start is not None else None
+    if record is not None and record.exists():
+        held = set(json.loads(record.read_text())["heldout"])
+        pairs = [pair for pair in pairs if pair[0].name in held]
+    learned = config.fusion.learned.name
+    rows = {"hand-made fused": ("fused", ["fusion.learned.module=null"]),
+            "start (the config's checkpoint)": (learned, [])}
+    rows.update({f"fold {name}": (learned, [trained[name]["overrides"][-1]]) for name in names})
+    results = {}
+    for label, (map_name, overrides) in rows.items():
+        evaluator = SaliencyEvaluator(load_config(args.config, [*base, *overrides]), config.data.max_side, ["fused"])
+        scores = []
+        for image_path, mask_path in pairs:
+            image, mask = read_pair(image_path, mask_path)
+            maps, _, _ = evaluator(image)
+            scores.append(max_f_measure(maps[map_name], torch.from_numpy(mask)))
+        results[label] = _mean(scores)
+    write_text(args.out / "saliency.csv", "map,images,max_f\n" + "".join(
+        f'"{label}",{len(pairs)},{value:.4f}\n' for label, value in results.items()))
+    lines = ["", f"Max F on {len(pairs)} salient-object images ({folder.name}) the starting map did not train on:",
+             "", "| map | mean max F |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in results.items()]
+    write_text(args.out / "table.md", (args.out / "table.md").read_text() + "\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def describe(values: dict) -> str:

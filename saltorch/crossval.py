@@ -203,12 +203,12 @@ def prepare_clip(job: dict) -> dict:
     truth = clip.groundtruth.double()
     # the motion maps are not kept: with fusion.selection=static they are zeros on every frame
     _save({"static": static, "selection": torch.cat([part.selection for part in parts]),
-           "change": torch.cat([part.change for part in parts]), "truth": truth, "scale": [sx, sy, sx, sy]},
-          maps_path)
+           "change": torch.cat([part.change for part in parts]), "truth": truth, "scale": [sx, sy, sx, sy],
+           "learned_checkpoint": config.fusion.learned.checkpoint}, maps_path)
     window = min(job["train_frames"], len(frames))
     twin = LearnableTracker(config)
     edges, histograms = twin.frame_tables(frames[:window])
-    _save({"maps": static[:window].clone(), "frames_shape": list(frames[:window].shape), "truth": truth[:window],
+    _save({"maps": static[:window].clone(), "frames": frames[:window].clone(), "truth": truth[:window],
            "edges": edges, "histograms": histograms}, window_path)
     return {"clip": folder.name, "frames": len(frames)}
 
@@ -229,6 +229,18 @@ def _load_clip(folder: Path, maps_path: Path, max_side, max_frames):
     return _LOADED
 
 
+def _with_learned_map(data: dict, tracker, checkpoint) -> torch.Tensor:
+    """The cached static maps with their last (learned) channel made again by ``tracker``'s learned map (a
+    network fitted since the cache was built), kept for the worker's next job of this clip and checkpoint."""
+    key = ("learned", checkpoint)
+    if key not in data:
+        torch.set_num_threads(tracker.config.threads)
+        with torch.no_grad():
+            learned = torch.cat([tracker.static.learned_feature(chunk) for chunk in data["frames"].split(_ANALYSIS_CHUNK)])
+        data[key] = torch.cat([data["static"][:, :-1], learned], dim=1)
+    return data[key]
+
+
 def score_track(job: dict) -> dict:
     """One plain-tracker track on a cached clip, scored (a pool job): ``job`` has ``folder``, ``cache``,
     ``key`` (of the cache), ``config`` (source) and ``overrides`` (the base and the row's, ``seed=`` among
@@ -241,6 +253,9 @@ def score_track(job: dict) -> dict:
     data = _load_clip(folder, maps_path, config.data.max_side, job["max_frames"])
     frames, static, truth = data["frames"], data["static"], data["truth"]
     tracker = SalientTracker(config)
+    learned = config.fusion.learned
+    if learned.module is not None and learned.checkpoint != data["learned_checkpoint"]:
+        static = _with_learned_map(data, tracker, learned.checkpoint)
     motion = torch.zeros(1, len(tracker.motion.names), *static.shape[-2:])
     selection, change = data["selection"], data["change"]
 
@@ -262,12 +277,16 @@ class _Window:
     def __init__(self, path: Path) -> None:
         # memory-mapped: a fold's windows are many GB at 320 x 240, and the particles' look-ups read few pages
         saved = torch.load(path, weights_only=True, mmap=True)
-        self.maps, self.truth = saved["maps"], saved["truth"]
-        self.frames = torch.zeros(()).expand(*saved["frames_shape"])  # its shape only: the tables are given
+        self.maps, self.truth, self.frames = saved["maps"], saved["truth"], saved["frames"]
         self.tables = (saved["edges"], saved["histograms"])
 
-    def loss(self, twin: LearnableTracker, draws, kind: str) -> torch.Tensor:
-        boxes = twin(self.maps, self.frames, self.truth[0], draws=draws, tables=self.tables)
+    def loss(self, twin: LearnableTracker, draws, kind: str, learned_map: torch.nn.Module | None = None) -> torch.Tensor:
+        """The clip loss of ``twin``'s track; with ``learned_map`` its map of the frames (in the graph) replaces
+        the cached last channel, so the loss reaches the network."""
+        maps = self.maps
+        if learned_map is not None:
+            maps = torch.cat([maps[:, :-1], learned_map(self.frames).to(maps.dtype)], dim=1)
+        boxes = twin(maps, self.frames, self.truth[0], draws=draws, tables=self.tables)
         return tracking_loss(boxes, self.truth, kind)
 
 
@@ -284,27 +303,52 @@ def train_fold(job: dict) -> dict:
     ``patience`` steps pass without a better validation loss. The state is saved after every step to
     ``state`` (resumed when its fingerprint matches).
 
+    With ``map_checkpoint`` (a path) the config's learned saliency map (``fusion.learned``, its checkpoint the
+    start) is trained too, through the tracker, at learning rate ``map_lr``: its map of each window's frames
+    replaces the cached one in the loss. Its best weights are saved to ``map_checkpoint``, which the returned
+    overrides name.
+
     ``job``: ``fit``, ``validation`` (lists of window files), ``config``, ``overrides``, ``alpha``, ``lr``,
-    ``steps``, ``patience``, ``batch_clips``, ``loss``, ``seed``, ``state``.
-    Returns ``{"log": [...], "best_step", "best_loss", "values", "overrides"}``.
+    ``steps``, ``patience``, ``batch_clips``, ``loss``, ``seed``, ``state``; optional ``map_checkpoint``,
+    ``map_lr``. Returns ``{"log": [...], "best_step", "best_loss", "values", "overrides"}``.
     """
+    from saltorch.fusion import load_learned_map
+
     config = load_config(job["config"], job["overrides"])
     twin = LearnableTracker.from_config(config, alpha=job["alpha"])
-    optimizer = torch.optim.Adam(twin.parameters(), lr=job["lr"])
+    groups = [{"params": twin.parameters(), "lr": job["lr"]}]
+    net = None
+    if job.get("map_checkpoint"):
+        net = load_learned_map(config.fusion.learned).train()
+        groups.append({"params": net.parameters(), "lr": job["map_lr"]})
+    optimizer = torch.optim.Adam(groups)
     fit = [_Window(Path(p)) for p in job["fit"]]
     validation = [_Window(Path(p)) for p in job["validation"]]
     fixed = [_draws(w, twin, job["seed"] + 7919 + k) for k, w in enumerate(validation)]
     state_path = Path(job["state"])
     fingerprint = settings_key(job["config"], job["overrides"], job["fit"], job["validation"], job["alpha"],
-                               job["lr"], job["batch_clips"], job["loss"], job["seed"])
+                               job["lr"], job["batch_clips"], job["loss"], job["seed"],
+                               *([job["map_lr"]] if net is not None else []))
+
+    def snapshot() -> dict:
+        return {"model": copy.deepcopy(twin.state_dict()),
+                **({"map": copy.deepcopy(net.state_dict())} if net is not None else {})}
+
+    def save() -> None:
+        _save({"fingerprint": fingerprint, **snapshot(), "optimiser": optimizer.state_dict(), "log": log,
+               "best": best}, state_path)
+
     log: list[dict] = []
-    best = {"step": 0, "loss": math.inf, "model": copy.deepcopy(twin.state_dict())}
+    best = {"step": 0, "loss": math.inf, **snapshot()}
     if state_path.exists():
         saved = torch.load(state_path, weights_only=True)
         if saved["fingerprint"] == fingerprint:
             twin.load_state_dict(saved["model"])
+            if net is not None:
+                net.load_state_dict(saved["map"])
             optimizer.load_state_dict(saved["optimiser"])
             log, best = saved["log"], saved["best"]
+
     def finished(step: int) -> bool:
         return step >= job["steps"] or step - best["step"] >= job["patience"]
 
@@ -315,13 +359,12 @@ def train_fold(job: dict) -> dict:
             log.pop()
         step = len(log)
         with torch.no_grad():
-            held = sum(w.loss(twin, d, job["loss"]).item() for w, d in zip(validation, fixed)) / len(validation)
+            held = sum(w.loss(twin, d, job["loss"], net).item() for w, d in zip(validation, fixed)) / len(validation)
         if held < best["loss"]:
-            best = {"step": step, "loss": held, "model": copy.deepcopy(twin.state_dict())}
+            best = {"step": step, "loss": held, **snapshot()}
         if finished(step):
             log.append({"step": step, "train_loss": None, "validation_loss": held})
-            _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
-                   "log": log, "best": best}, state_path)
+            save()
             break
         generator = torch.Generator().manual_seed(job["seed"] * 100003 + step)
         chosen = torch.randperm(len(fit), generator=generator)[: job["batch_clips"]].tolist()
@@ -329,16 +372,20 @@ def train_fold(job: dict) -> dict:
         losses = []
         for index in chosen:
             draws = draw_noise(len(fit[index].truth), twin.num_particles, generator)
-            loss = fit[index].loss(twin, draws, job["loss"]) / len(chosen)
+            loss = fit[index].loss(twin, draws, job["loss"], net) / len(chosen)
             loss.backward()  # one window's graph in memory at a time
             losses.append(loss.item() * len(chosen))
         optimizer.step()
         log.append({"step": step, "train_loss": sum(losses) / len(losses), "validation_loss": held})
-        _save({"fingerprint": fingerprint, "model": twin.state_dict(), "optimiser": optimizer.state_dict(),
-               "log": log, "best": best}, state_path)
+        save()
     twin.load_state_dict(best["model"])
+    overrides = twin.config_overrides(config)
+    if net is not None:
+        net.load_state_dict(best["map"])
+        _save(net.state_dict(), Path(job["map_checkpoint"]))
+        overrides.append(f"fusion.learned.checkpoint={job['map_checkpoint']}")
     return {"log": log, "best_step": best["step"], "best_loss": best["loss"], "values": twin.learned_values(),
-            "overrides": twin.config_overrides(config)}
+            "overrides": overrides}
 
 
 def run_job(job: dict) -> dict:

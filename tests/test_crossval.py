@@ -149,3 +149,31 @@ def test_fold_fit_stops_after_its_patience(cached, tmp_path):
     result = train_fold(_fold_job(cached, tmp_path, steps=12, patience=1, lr=3.0))
     steps = [e["step"] for e in result["log"]]
     assert steps[-1] - result["best_step"] == 1 and steps[-1] < 12
+
+
+def test_a_cached_clip_tracked_with_another_learned_map_is_the_plain_run_with_that_map(tmp_path):
+    from saltorch.models import TinySaliencyNet
+
+    clips = synthetic_folders(tmp_path / "clips", count=1, frames=6)
+    folder = clips / "synthetic0"
+    checkpoints = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        checkpoints.append(tmp_path / f"net{seed}.pt")
+        torch.save(TinySaliencyNet().state_dict(), checkpoints[-1])
+    learned = [*BASE, "fusion.learned.module=saltorch.models:TinySaliencyNet", "fusion.learned.weight=2.0"]
+    prepare_clip({"folder": str(folder), "cache": str(tmp_path), "key": "k", "config": None,
+                  "overrides": [*learned, f"fusion.learned.checkpoint={checkpoints[0]}"], "max_frames": None,
+                  "train_frames": 4})
+    clip = open_clip(str(folder), max_side=64)
+    scale = torch.tensor([*clip.scale, *clip.scale], dtype=torch.float64)
+    truth = clip.groundtruth.double() / scale
+    results = []
+    for checkpoint in checkpoints:
+        overrides = [*learned, f"fusion.learned.checkpoint={checkpoint}"]
+        scores = score_track({"folder": str(folder), "cache": str(tmp_path), "key": "k", "config": None,
+                              "overrides": overrides, "max_frames": None})
+        boxes = SalientTracker(load_config(None, overrides)).run(clip).boxes.double() / scale
+        assert scores == {"auc": success_auc(boxes, truth), "precision_20": precision_at(boxes, truth, 20.0)}
+        results.append(boxes)
+    assert not torch.equal(results[0], results[1])  # the second map was computed, not read from the cache

@@ -66,6 +66,10 @@ def test_learn_weights_writes_its_outputs_and_resumes(tmp_path, capsys):
     assert learned.fusion.weighting == "fixed" and learned.fusion.selection == "static"
     assert learned.data.max_side == 64 and learned.tracker.particles == 16
     assert sum(learned.fusion.weights) == pytest.approx(1.0) and learned.fusion.weights != [0.3, 0.45, 0.25]
+    from saltorch.run import main as run_main
+
+    assert run_main([str(out / "learned.yaml"), f"data.path={clips / 'synthetic0'}", f"output.dir={tmp_path / 'run'}",
+                     "output.video=false", "output.plots=false"]) == 0
     assert {p.name for p in (out / "folds").iterdir()} == {"1", "2", "3", "all"}
     lines = (out / "training.csv").read_text().splitlines()
     assert lines[0] == "fold,step,train_loss,validation_loss" and len(lines) == 1 + 4 * 3  # steps 0, 1, 2 per fit
@@ -98,3 +102,37 @@ def test_learn_weights_bad_input_is_one_line(tmp_path, capsys):
     assert "fusion.selection" in lines[1] and "spatial_gain: expected positive" in lines[2]
     assert "fold 2 names 'synthetic7', which is not a clip" in lines[3] and str(folds) in lines[3]
     assert "synthetic1 has no ground truth" in lines[4]
+
+
+@pytest.mark.slow
+def test_learn_map_trains_the_saliency_network_through_the_tracker(tmp_path, blob_images):
+    import torch
+
+    from saltorch.models import TinySaliencyNet
+
+    clips = synthetic_folders(tmp_path / "clips", count=6)
+    images, _ = blob_images(tmp_path / "salient")
+    torch.manual_seed(0)
+    start = tmp_path / "start.pt"
+    torch.save(TinySaliencyNet().state_dict(), start)
+    out = tmp_path / "out"
+    config = Path(__file__).resolve().parents[1] / "configs" / "learned_map.yaml"
+    args = ["--clips", str(clips), "--out", str(out), "--steps", "2", "--patience", "5", "--config", str(config),
+            "--learn-map", "--map-lr", "0.01", "--saliency-images", str(images.parent), *ARGS,
+            f"fusion.learned.checkpoint={start}"]
+    assert load_script("learn_weights").main(args) == 0
+    first = torch.load(start, weights_only=True)
+    for fold in ("1", "2", "3", "all"):
+        fitted = torch.load(out / "folds" / fold / "learned_map.pt", weights_only=True)
+        assert fitted.keys() == first.keys()
+    state = torch.load(out / "folds" / "all" / "training.pt", weights_only=True)
+    moved = any(not torch.equal(state["map"][k], first[k]) for k in first)
+    assert moved  # the tracker's loss reached the network: Adam moved its weights
+    learned = load_config(out / "learned.yaml")
+    assert learned.fusion.learned.checkpoint == str((out / "folds" / "all" / "learned_map.pt").resolve())
+    assert len(learned.fusion.weights) == 3 and learned.fusion.learned.weight > 0
+    with open(out / "saliency.csv") as handle:
+        rows = {row["map"]: float(row["max_f"]) for row in csv.DictReader(handle)}
+    assert set(rows) == {"hand-made fused", "start (the config's checkpoint)", "fold 1", "fold 2", "fold 3", "fold all"}
+    assert all(0.0 <= value <= 1.0 for value in rows.values())
+    assert "Max F on 3 salient-object images" in (out / "table.md").read_text()

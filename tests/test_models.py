@@ -11,6 +11,8 @@ from saltorch.config import load_config
 from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.models import TinySaliencyNet, saliency_loss
 
+from saltorch.experiment import ECSSD
+
 from helpers import REPO, load_script
 
 
@@ -92,3 +94,44 @@ def test_tiny_net_on_cuda_matches_cpu():
     frames = torch.rand(2, 3, 40, 56)
     with torch.no_grad():
         assert torch.allclose(net.cuda()(frames.cuda()).cpu(), net.cpu()(frames), atol=1e-4)
+
+
+SHIPPED = REPO / "saltorch" / "checkpoints" / "tiny_saliency_ecssd.pt"
+
+
+def test_configs_learned_map_runs_out_of_the_box_with_the_shipped_checkpoint():
+    config = load_config(REPO / "configs" / "learned_map.yaml")
+    assert config.fusion.learned.checkpoint == "saltorch:checkpoints/tiny_saliency_ecssd.pt"
+    saliency = StaticSaliency.from_config(config)
+    net = TinySaliencyNet()
+    net.load_state_dict(torch.load(SHIPPED, weights_only=True))
+    frames = torch.rand(1, 3, 36, 48, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        assert torch.equal(saliency.learned_map(frames), net(frames))
+
+
+@pytest.mark.skipif(not ECSSD.is_dir(), reason="needs ../shared/data/saliency/ECSSD (the shipped net's held-out images)")
+def test_shipped_net_scores_its_held_out_images_as_recorded_and_beats_an_untrained_one():
+    import cv2
+
+    from saltorch.metrics import max_f_measure
+    from saltorch.saliency_eval import read_pair
+
+    record = json.loads(SHIPPED.with_suffix(".json").read_text())
+    trained = TinySaliencyNet()
+    trained.load_state_dict(torch.load(SHIPPED, weights_only=True))
+    torch.manual_seed(record["seed"])
+    untrained = TinySaliencyNet()  # the same start, before training
+    scores = {"trained": [], "untrained": []}
+    for name in record["heldout"]:
+        image, mask = read_pair(ECSSD / "images" / name, ECSSD / "masks" / (name.rsplit(".", 1)[0] + ".png"))
+        small = torch.from_numpy(cv2.resize(image, (record["side"],) * 2, interpolation=cv2.INTER_AREA))
+        frames = small.permute(2, 0, 1).float().div(255)[None]
+        for key, net in (("trained", trained), ("untrained", untrained)):
+            with torch.no_grad():
+                full = torch.nn.functional.interpolate(net(frames), size=mask.shape, mode="bilinear",
+                                                       align_corners=False)[0, 0].clamp(0, 1)
+            scores[key].append(max_f_measure(full, torch.from_numpy(mask)))
+    trained_f, untrained_f = (sum(v) / len(v) for v in (scores["trained"], scores["untrained"]))
+    assert trained_f == pytest.approx(record["max_f_learned"], abs=1e-3)
+    assert trained_f > untrained_f + 0.1, (trained_f, untrained_f)
