@@ -238,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     metrics = score(net, originals, args.side, checkpoint, args.learned_weight)
     metrics.update(
         steps=done,
+        seed=args.seed,
         train_seconds=round(seconds, 1),
         images_train=len(training) - validation_count,
         images_validation=validation_count,

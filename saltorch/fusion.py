@@ -18,6 +18,7 @@ static and the motion set, and their fusion (section 3, eqs. 10 and 11).
 from __future__ import annotations
 
 import importlib
+import importlib.resources
 import math
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -60,6 +61,7 @@ __all__ = [
     "MotionSaliency",
     "StaticSaliency",
     "adaptive_fuse",
+    "checkpoint_path",
     "enlarge_boxes",
     "frame_difference_motion",
     "fuse_maps",
@@ -161,14 +163,31 @@ STATIC_FEATURES: dict[str, Callable[..., FeatureOperator]] = {
 }
 
 
+def checkpoint_path(text: str):
+    """Where a ``fusion.learned.checkpoint`` lies: ``"package:relative/path"`` (a file shipped inside an
+    importable package, e.g. ``"saltorch:checkpoints/tiny_saliency_ecssd.pt"``), else a file path as given.
+
+    Raises:
+        ConfigError: naming ``fusion.learned.checkpoint``: a package that cannot be imported.
+    """
+    package, separator, inside = text.partition(":")
+    # one letter before the colon is a drive (C:\...), not a package
+    if not separator or len(package) < 2 or not all(part.isidentifier() for part in package.split(".")):
+        return text
+    try:
+        return importlib.resources.files(package).joinpath(inside)
+    except ModuleNotFoundError:
+        raise ConfigError(f"fusion.learned.checkpoint: {text}: no package {package!r} to find {inside!r} in") from None
+
+
 def load_learned_map(settings) -> torch.nn.Module:
     """The learned saliency map a ``fusion.learned`` config entry names, its checkpoint loaded, in eval mode.
 
     Args:
         settings: a :class:`~saltorch.config.LearnedMapConfig` (or anything with ``module`` and
             ``checkpoint``): ``module`` ``"package.module:Class"``, an ``nn.Module`` subclass built with no
-            arguments; ``checkpoint`` a ``state_dict`` file (``torch.save(net.state_dict(), path)``) or None
-            (the module's own initial weights).
+            arguments; ``checkpoint`` a ``state_dict`` file (``torch.save(net.state_dict(), path)``), a path
+            or a file shipped in a package (:func:`checkpoint_path`), or None (the module's own initial weights).
 
     Raises:
         ConfigError: naming ``fusion.learned.module`` or ``fusion.learned.checkpoint``: a malformed path, a
@@ -194,7 +213,7 @@ def load_learned_map(settings) -> torch.nn.Module:
         raise ConfigError(f"fusion.learned.module: cannot build {path}() with no arguments ({error})") from None
     if settings.checkpoint is not None:
         try:
-            state = torch.load(settings.checkpoint, map_location="cpu", weights_only=True)
+            state = torch.load(checkpoint_path(settings.checkpoint), map_location="cpu", weights_only=True)
         except FileNotFoundError:
             raise ConfigError(f"fusion.learned.checkpoint: {settings.checkpoint}: file does not exist") from None
         except Exception as error:

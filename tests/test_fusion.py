@@ -388,3 +388,14 @@ def test_learned_map_off_by_default():
     module = StaticSaliency.from_config(config)
     assert module.learned_map is None and module.names == ["contrast", "center_surround", "distribution"]
     assert module.weights.tolist() == pytest.approx([0.3, 0.45, 0.25])
+
+
+def test_checkpoint_paths_in_a_package_or_on_disk(tmp_path):
+    from saltorch.fusion import checkpoint_path
+
+    shipped = checkpoint_path("saltorch:checkpoints/tiny_saliency_ecssd.pt")
+    assert shipped.is_file() and shipped.name == "tiny_saliency_ecssd.pt"
+    for plain in ("results/saliency_cnn/checkpoint.pt", str(tmp_path / "net.pt"), "C:\\nets\\net.pt"):
+        assert checkpoint_path(plain) == plain  # a path (a drive letter is not a package)
+    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: nopackage:net.pt: no package 'nopackage'"):
+        checkpoint_path("nopackage:net.pt")
