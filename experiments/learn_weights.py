@@ -4,6 +4,7 @@
                                         [--max-frames N] [--train-frames N] [--steps K] [--patience P]
                                         [--batch-clips B] [--lr LR] [--alpha A] [--loss iou|center]
                                         [--grid-step G] [--random R] [--seed SEED] [--workers W] [--threads N]
+                                        [--learn-map [--map-lr LR] [--saliency-images DIR]]
                                         [--config YAML] [key.sub=value ...]
 
 The clips under ``--clips`` (default ../shared/data/tracking) are dealt into ``--folds`` folds by ``--seed``
@@ -19,6 +20,12 @@ Every clip is held out once; for its fold, four parameter sets are chosen on the
   Adam on the first ``--train-frames`` frames of the training clips, ``--batch-clips`` of them a step, with a
   fifth of the training clips kept aside for validation: the parameters of the lowest validation loss are kept,
   and training stops after ``--patience`` steps without a better one (or ``--steps``).
+
+With ``--learn-map`` (and a config with a learned map, ``configs/learned_map.yaml``: ``fusion.learned``) the
+twin trains the map's network too, through the tracker: the network's map of each window's frames enters the
+loss in place of the cached one. Each fold's network is saved (``folds/<k>/learned_map.pt``), its held-out
+tracks use it, and every fold's map is scored for max F on salient-object images it never saw
+(``--saliency-images``, default ../shared/data/saliency/ECSSD; ``saliency.csv``) beside the hand-made fusion.
 
 Each row is then scored on the held-out clips with the plain tracker (:class:`saltorch.tracker.SalientTracker`),
 whole clips (``--max-frames`` caps them), ``--seeds`` particle-filter seeds each (a clip's score: the mean over
@@ -213,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     at_least(args.steps, 0, "--steps")
     at_least(args.patience, 1, "--patience")
     at_least(args.batch_clips, 1, "--batch-clips")
-    at_least(args.random, 0, "--random")
+    at_least(args.random, 1, "--random")
     at_least(args.workers, 1, "--workers")
     at_least(args.max_side, 16, "--max-side")
     if args.lr <= 0 or args.map_lr <= 0:
@@ -318,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, fold in zip(names, folds):
         train = training_clips[name]
         chosen[name] = {"paper": [], "grid_best": grid[best_on(grid, train)],
-                        "random": randoms[best_on(randoms, train)] if randoms else [],
+                        "random": randoms[best_on(randoms, train)],
                         "learned": trained[name]["overrides"]}
     jobs = [score_job(clip, chosen[name][row], seed) for name, fold in zip(names, folds) for clip in fold
             for row in ROWS for seed in range(args.seeds)]
