@@ -326,7 +326,9 @@ def train_fold(job: dict) -> dict:
     validation = [_Window(Path(p)) for p in job["validation"]]
     fixed = [_draws(w, twin, job["seed"] + 7919 + k) for k, w in enumerate(validation)]
     state_path = Path(job["state"])
-    fingerprint = settings_key(job["config"], job["overrides"], job["fit"], job["validation"], job["alpha"],
+    # the windows by file name (clip and cache key), so a moved or copied --out folder resumes
+    fingerprint = settings_key(job["config"], job["overrides"], [Path(p).name for p in job["fit"]],
+                               [Path(p).name for p in job["validation"]], job["alpha"],
                                job["lr"], job["batch_clips"], job["loss"], job["seed"],
                                *([job["map_lr"]] if net is not None else []))
 
