@@ -38,6 +38,7 @@ from saltorch.metrics import precision_at, success_auc
 
 __all__ = [
     "bootstrap_interval",
+    "cache_paths",
     "make_folds",
     "prepare_clip",
     "random_points",
