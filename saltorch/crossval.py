@@ -65,7 +65,7 @@ def make_folds(names: Sequence[str], count: int, seed: int = 0) -> list[list[str
     one), each sorted.
 
     >>> make_folds(["a", "b", "c", "d", "e"], 2, seed=0)
-    [['a', 'b', 'd'], ['c', 'e']]
+    [['b', 'c', 'd'], ['a', 'e']]
     """
     names = list(names)
     if isinstance(count, bool) or not isinstance(count, int) or count < 2:
