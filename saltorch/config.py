@@ -240,7 +240,8 @@ class LearnedMapConfig:
     ``module`` is an import path ``"package.module:Class"`` of an ``nn.Module`` built with no arguments whose
     ``forward`` maps frames ``(B, 3, H, W)`` RGB in [0, 1] to ``(B, 1, H, W)`` in [0, 1]; ``checkpoint`` a
     ``state_dict`` saved with ``torch.save``: a file path, or ``"package:path"`` for one shipped in a package
-    (``"saltorch:checkpoints/tiny_saliency_ecssd.pt"``, the ECSSD-trained :class:`~saltorch.models.TinySaliencyNet`). The map comes after ``fusion.features`` and its ``weight`` after
+    (``"saltorch:checkpoints/tiny_saliency_ecssd.pt"``, the ECSSD-trained
+    :class:`~saltorch.models.TinySaliencyNet`). The map comes after ``fusion.features`` and its ``weight`` after
     ``fusion.weights``; the whole list is renormalised to sum 1 when fused. ``module: null``: no learned map.
     It joins the static set only: a frame that selects the motion set (``fusion.selection``) is fused without
     it, and the tracker says so in its log when ``fusion.selection`` is not ``static``.
