@@ -69,7 +69,7 @@ import torch
 import yaml
 from tqdm import tqdm
 
-from saltorch.config import load_config, parse_override
+from saltorch.config import load_config, overrides_tree
 from saltorch.crossval import (
     bootstrap_interval,
     cache_paths,
@@ -171,16 +171,8 @@ def choose_folds(args, names: list[str]) -> list[list[str]]:
 
 def overlay_yaml(config_source, overrides: list[str], comment: str) -> str:
     """A config overlay of ``overrides`` (over ``config_source`` when given, as ``base:``)."""
-    tree: dict = {}
-    if config_source is not None:
-        tree["base"] = str(Path(config_source).resolve())
-    for text in overrides:
-        key, value = parse_override(text)
-        node = tree
-        *path, last = key.split(".")
-        for part in path:
-            node = node.setdefault(part, {})
-        node[last] = value
+    tree = {"base": str(Path(config_source).resolve())} if config_source is not None else {}
+    overrides_tree(overrides, tree)
     return "".join(f"# {line}\n" for line in comment.splitlines()) + yaml.safe_dump(tree, sort_keys=False)
 
 
@@ -432,7 +424,8 @@ def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]
     learned = config.fusion.learned.name
     rows = {"hand-made fused": ("fused", ["fusion.learned.module=null"]),
             "start (the config's checkpoint)": (learned, [])}
-    rows.update({f"fold {name}": (learned, [trained[name]["overrides"][-1]]) for name in names})
+    rows.update({f"fold {name}": (learned, [o for o in trained[name]["overrides"]
+                                            if o.startswith("fusion.learned.checkpoint=")]) for name in names})
     results = {}
     for label, (map_name, overrides) in rows.items():
         evaluator = SaliencyEvaluator(load_config(args.config, [*base, *overrides]), config.data.max_side, ["fused"])

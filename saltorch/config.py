@@ -57,6 +57,7 @@ __all__ = [
     "config_to_dict",
     "dump_config",
     "load_config",
+    "overrides_tree",
     "parse_override",
     "registry_names",
     "section_arguments",
@@ -699,6 +700,20 @@ def _merge_into(tree: dict[str, Any], keys: dict[str, Any]) -> None:
             tree[key] = value
 
 
+def overrides_tree(overrides: typing.Sequence[str], tree: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``key.sub=value`` overrides set into ``tree`` (a new one when None) as nested sections; returns it (what a
+    config YAML of just those keys holds).
+
+    >>> overrides_tree(["fusion.weights=[0.5, 0.5]", "seed=3"])
+    {'fusion': {'weights': [0.5, 0.5]}, 'seed': 3}
+    """
+    tree = {} if tree is None else tree
+    for text in overrides:
+        key, value = parse_override(text)
+        _set_dotted(tree, key, value)
+    return tree
+
+
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
     """Read a YAML config (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides.
 
@@ -714,9 +729,7 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
     if path is not None:
         source = str(path)
         tree = _read_tree(Path(path))
-    for text in overrides:
-        key, value = parse_override(text)
-        _set_dotted(tree, key, value)
+    overrides_tree(overrides, tree)
     try:
         return _build(Config, tree, "")
     except ConfigError as error:
