@@ -51,6 +51,7 @@ __all__ = [
     "fraction_inside",
     "look_alikes",
     "pop_out",
+    "running_maximum",
     "strongest_places",
     "suppress_boxes",
 ]
@@ -165,8 +166,7 @@ def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4)
     table = integral_image(saliency)  # window sums in O(H W), whatever the window's size
     sums = (table[..., h:, w:] - table[..., :-h, w:] - table[..., h:, :-w] + table[..., :-h, :-w]) / (h * w)
     # a window's neighbourhood maximum, separably (a rectangle's max is the max of its rows' maxima)
-    rows = F.max_pool2d(sums, (1, 2 * (w // 2) + 1), stride=1, padding=(0, w // 2))
-    peaks = sums == F.max_pool2d(rows, (2 * (h // 2) + 1, 1), stride=1, padding=(h // 2, 0))
+    peaks = sums == running_maximum(running_maximum(sums, w // 2, dim=-1), h // 2, dim=-2)
     values = torch.where(peaks, sums, torch.full_like(sums, -1.0)).flatten()
     order = values.argsort(descending=True)[: 16 * count]  # a flat plateau is all peaks: look no further
     columns = sums.shape[-1]
@@ -181,6 +181,30 @@ def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4)
     if not chosen:
         return saliency.new_zeros(0, 2)
     return torch.stack(chosen)
+
+
+def running_maximum(values: torch.Tensor, radius: int, dim: int = -1) -> torch.Tensor:
+    """The maximum of ``values`` over the ``2 radius + 1`` entries centred on each along ``dim`` (outside the
+    tensor counts as -inf), the same shape: ``max_pool`` with stride 1, in ``O(log radius)`` tensor maxima
+    instead of ``O(radius)`` comparisons per entry (a window's maximum is that of two overlapping spans of a
+    power of two, each built by doubling the last).
+
+    Example:
+        >>> running_maximum(torch.tensor([3.0, 1.0, 0.0, 0.0, 5.0, 0.0, 2.0]), 1).tolist()
+        [3.0, 3.0, 1.0, 5.0, 5.0, 5.0, 2.0]
+    """
+    if radius < 0:
+        raise ValueError(f"radius: expected >= 0, got {radius}")
+    if radius == 0:
+        return values
+    values = values.movedim(dim, -1)
+    length, width = values.shape[-1], 2 * radius + 1
+    span, covered = F.pad(values, (radius, radius), value=-math.inf), 1
+    while 2 * covered <= width:  # span[i] = max(padded[i : i + covered])
+        span = torch.maximum(span[..., :-covered], span[..., covered:])
+        covered *= 2
+    start = width - covered
+    return torch.maximum(span[..., :length], span[..., start : start + length]).movedim(-1, dim)
 
 
 def look_alikes(probability: torch.Tensor, box: torch.Tensor, ratio: float = 0.5, padding: float = 2.0,

@@ -17,6 +17,7 @@ static and the motion set, and their fusion (section 3, eqs. 10 and 11).
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.resources
 import math
@@ -27,7 +28,7 @@ from typing import Literal
 import torch
 import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
-from kornia.filters import gaussian_blur2d
+from kornia.filters import filter2d_separable, get_gaussian_kernel1d
 
 from saltorch.config import (
     FeaturesConfig,
@@ -576,7 +577,8 @@ def frame_difference_motion(
         side = 2 * math.ceil(3.0 * sigma) + 1
         # a kernel wider than the frame cannot reflect: replicate instead
         border_type = "reflect" if side <= min(height, width) else "replicate"
-        difference = gaussian_blur2d(difference, (side, side), (float(sigma), float(sigma)), border_type=border_type)
+        kernel = _gaussian_kernel(side, float(sigma), difference.device, difference.dtype)
+        difference = filter2d_separable(difference, kernel, kernel, border_type=border_type)
     difference = difference.abs()[:, 0]
     reach = max(1, round(band * min(height, width)))
     rows = torch.arange(height, device=difference.device).view(-1, 1)
@@ -585,6 +587,13 @@ def frame_difference_motion(
     in_band = in_band.to(difference.dtype)
     border = (difference * in_band).sum(dim=(-2, -1)) / in_band.sum()
     return border, difference.mean(dim=(-2, -1))
+
+
+@functools.lru_cache(maxsize=16)
+def _gaussian_kernel(side: int, sigma: float, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """kornia's ``(1, side)`` Gaussian kernel, as ``gaussian_blur2d`` builds it, made once: the frame-difference
+    test runs on every frame, and building the kernel took longer than blurring a half-size frame with it."""
+    return get_gaussian_kernel1d(side, torch.tensor([[sigma]], device=device, dtype=dtype))
 
 
 def select_features(

@@ -29,6 +29,7 @@ candidates) and differentiable in the features.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -54,9 +55,9 @@ HOG_TRUNCATION = 0.2  # Dalal and Triggs' clipping of the normalised histogram
 
 
 def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
-    """HOG-like features of ``patches`` ``(B, 3, h * cell, w * cell)`` RGB in [0, 1]: ``(B, orientations + 1,
-    h, w)``, the per-cell unsigned orientation histograms (block-normalised, truncated at 0.2) and the cell's
-    mean intensity minus 0.5.
+    """HOG-like features of ``patches`` ``(B, 3, h * cell, w * cell)`` RGB (or ``(B, 1, ...)`` grey) in [0, 1]:
+    ``(B, orientations + 1, h, w)``, the per-cell unsigned orientation histograms (block-normalised, truncated at
+    0.2) and the cell's mean intensity minus 0.5.
 
     Example:
         >>> stripes = torch.zeros(1, 3, 16, 16); stripes[..., :, ::4] = 1.0  # vertical lines: horizontal gradient
@@ -64,49 +65,58 @@ def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientatio
         >>> features.shape, int(features[0, :9].sum(dim=(1, 2)).argmax())  # the 0-degree bin holds the energy
         (torch.Size([1, 10, 4, 4]), 0)
     """
-    if patches.dim() != 4 or patches.shape[1] != 3:
-        raise ValueError(f"patches: expected (B, 3, H, W), got {tuple(patches.shape)}")
+    if patches.dim() != 4 or patches.shape[1] not in (1, 3):
+        raise ValueError(f"patches: expected (B, 3, H, W) or (B, 1, H, W), got {tuple(patches.shape)}")
     if patches.shape[-1] % cell or patches.shape[-2] % cell:
         raise ValueError(f"patches: H and W must be multiples of cell = {cell}, got {tuple(patches.shape[-2:])}")
     batch, _, height, width = patches.shape
     rows, columns = height // cell, width // cell
-    gray = rgb_to_grayscale(patches)
+    gray = rgb_to_grayscale(patches) if patches.shape[1] == 3 else patches
     padded = F.pad(gray, (1, 1, 1, 1), mode="replicate")[:, 0]  # central differences, the border replicated
     gx = (padded[:, 1:-1, 2:] - padded[:, 1:-1, :-2]) / 2
     gy = (padded[:, 2:, 1:-1] - padded[:, :-2, 1:-1]) / 2
     magnitude = torch.sqrt(gx * gx + gy * gy + 1e-12)
-    # unsigned orientation in [0, pi), split between the two nearest bin centres
-    # (atan2 is in (-pi, pi]: a `where` folds it as a float remainder would, at a fraction of the cost)
-    angle = torch.atan2(gy, gx)
-    position = torch.where(angle < 0, angle + math.pi, angle) / math.pi * orientations - 0.5
+    # each pixel votes for the two bin centres nearest its orientation, linearly. atan2 is in (-pi, pi], so
+    # the position in bins is in (-orientations - 0.5, orientations - 0.5]: instead of folding it into [0, pi)
+    # pixel by pixel, the votes go to 2 * orientations + 2 slots (bin k at slot k + orientations + 1, its
+    # opposite direction at slot k + 1), folded onto the bins once per cell
+    position = torch.atan2(gy, gx) * (orientations / math.pi) - 0.5
     lower = torch.floor(position)
-    upper_share = position - lower
-    # each pixel's two votes go straight into its cell's bins: (B, orientations, rows, columns) flattened;
-    # lower is in [-1, orientations - 1], so its bin and the next wrap with one `where` each
-    lower_bin = lower.long()
-    upper_bin = lower_bin + 1
-    lower_bin = torch.where(lower_bin < 0, lower_bin + orientations, lower_bin)
-    upper_bin = torch.where(upper_bin >= orientations, upper_bin - orientations, upper_bin)
+    upper_vote = magnitude * (position - lower)
+    slots = 2 * orientations + 2
     area = rows * columns
-    pixel_cell = ((torch.arange(height, device=patches.device) // cell)[:, None] * columns
-                  + (torch.arange(width, device=patches.device) // cell)[None, :])
-    base = (torch.arange(batch, device=patches.device) * (orientations * area))[:, None, None] + pixel_cell
-    lower_index = (lower_bin * area + base).flatten()
-    upper_index = (upper_bin * area + base).flatten()
-    cells = magnitude.new_zeros(batch * orientations * rows * columns)
-    cells = cells.index_add(0, lower_index, (magnitude * (1 - upper_share)).flatten())
-    cells = cells.index_add(0, upper_index, (magnitude * upper_share).flatten())
-    cells = cells.view(batch, orientations, rows, columns)
+    first_slot = (lower.to(torch.int32) + (orientations + 1)) * area + _cell_index(batch, height, width, cell, slots,
+                                                                                  patches.device)
+    votes = magnitude.new_zeros(batch * slots * area)
+    votes = votes.index_add(0, first_slot.flatten(), (magnitude - upper_vote).flatten())
+    votes = votes.index_add(0, (first_slot + area).flatten(), upper_vote.flatten())
+    votes = votes.view(batch, slots, rows, columns)
+    cells = votes[:, 1 : orientations + 1] + votes[:, orientations + 1 : slots - 1]
+    wrapped = torch.zeros_like(cells)  # slot 0 is bin -1 (the last bin), the last slot bin 0 again
+    wrapped[:, -1] = votes[:, 0]
+    wrapped[:, 0] = votes[:, -1]
+    cells = cells + wrapped
     energy = (cells * cells).sum(dim=1, keepdim=True)
     block = F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 3, stride=1)  # the cells around each
     normalized = (cells / torch.sqrt(block * 9 + 1e-6)).clamp(max=HOG_TRUNCATION)
     return torch.cat([normalized, F.avg_pool2d(gray, cell) - 0.5], dim=1)
 
 
+@functools.lru_cache(maxsize=32)
+def _cell_index(batch: int, height: int, width: int, cell: int, slots: int, device: torch.device) -> torch.Tensor:
+    """``(B, H, W)`` int32: each pixel's cell in the flattened ``(B, slots, rows, columns)`` vote array, at slot
+    0 (the same for every patch of a shape: the template's windows keep theirs, so it is built once)."""
+    rows, columns = height // cell, width // cell
+    pixel_cell = ((torch.arange(height, device=device) // cell)[:, None] * columns
+                  + (torch.arange(width, device=device) // cell)[None, :])
+    offsets = torch.arange(batch, device=device)[:, None, None] * (slots * rows * columns)
+    return (offsets + pixel_cell).to(torch.int32)
+
+
 def crop_windows(frames: torch.Tensor, centers: torch.Tensor, sizes: torch.Tensor, out_size: tuple[int, int]) -> torch.Tensor:
-    """Windows of ``frames`` ``(B, 3, H, W)`` centred at ``centers`` ``(B, 2)`` with ``sizes`` ``(B, 2)`` (``(x,
+    """Windows of ``frames`` ``(B, C, H, W)`` centred at ``centers`` ``(B, 2)`` with ``sizes`` ``(B, 2)`` (``(x,
     y)``, ``(w, h)`` pixels, a pixel ``(x, y)`` covering ``[x, x + 1)``) resampled bilinearly to ``out_size``
-    ``(h, w)``: ``(B, 3, h, w)``; outside the frame the border is replicated (as Staple pads its crops)."""
+    ``(h, w)``: ``(B, C, h, w)``; outside the frame the border is replicated (as Staple pads its crops)."""
     _, _, height, width = frames.shape
     if centers.shape != (frames.shape[0], 2) or sizes.shape != (frames.shape[0], 2):
         raise ValueError(f"centers, sizes: expected ({frames.shape[0]}, 2), got {tuple(centers.shape)}, {tuple(sizes.shape)}")
@@ -231,6 +241,7 @@ class CorrelationTemplate:
         self.label: torch.Tensor | None = None  # (h, w) label spectrum
         self.history = torch.zeros(3, dtype=torch.float64)  # the judged frames: count, sum of peaks, of APCEs
         self._searched: tuple | None = None  # the last scale search's frame, best window and its features
+        self._gray: tuple | None = None  # the last frame seen and its grey levels
 
     @property
     def ready(self) -> bool:
@@ -344,7 +355,11 @@ class CorrelationTemplate:
         centers, sizes = self._windows(boxes, factors)
         rows, columns = self.cells
         cell = self.config.cell
-        patches = crop_windows(frame.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
+        # the features see only grey levels: the frame is made grey once, and its windows are cropped from that
+        if self._gray is None or self._gray[0] is not frame:
+            self._gray = (frame, rgb_to_grayscale(frame))
+        gray = self._gray[1]
+        patches = crop_windows(gray.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
         return gradient_histogram_features(patches, cell)
 
     def _placed(self, response: torch.Tensor, boxes: torch.Tensor) -> TemplateResponse:

@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
+from kornia.color import rgb_to_grayscale
 
 from saltorch.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
 from saltorch.config import Config
@@ -219,7 +220,7 @@ class SalientTracker:
             return math.nan
         settings = self.config.fusion
         with torch.no_grad():
-            pair = F.avg_pool2d(torch.cat([previous[None], frame]), 2)
+            pair = F.avg_pool2d(rgb_to_grayscale(torch.cat([previous[None], frame])), 2)  # grey first: 3x less to pool
             whole = frame_difference_motion(pair[:1], pair[1:], settings.band, settings.smoothing / 2)[1]
         return float(whole[0])
 

@@ -19,6 +19,7 @@ from saltorch.attention import (
     confidence_check,
     fraction_inside,
     pop_out,
+    running_maximum,
     strongest_places,
     suppress_boxes,
 )
@@ -216,6 +217,18 @@ def test_confidence_check_cases():
     assert confidence_check(True, 1.0, 2, settings) == (None, 0)  # a confident frame resets the count
     assert confidence_check(False, 1.0, 1, settings) == (None, 2)
     assert confidence_check(False, 1.0, 2, settings) == (LOW_CONFIDENCE, 0)  # the third unconfident frame
+
+
+@pytest.mark.parametrize("radius", [0, 1, 2, 3, 7, 12, 40])
+def test_running_maximum_matches_a_loop_over_each_window(radius):
+    generator = torch.Generator().manual_seed(radius)
+    values = torch.randn(2, 3, 17, 29, generator=generator)
+    for dim in (-1, -2):
+        moved = values.movedim(dim, -1)
+        length = moved.shape[-1]
+        expected = torch.stack([moved[..., max(0, i - radius): i + radius + 1].amax(dim=-1) for i in range(length)],
+                               dim=-1).movedim(-1, dim)
+        assert torch.equal(running_maximum(values, radius, dim=dim), expected)
 
 
 def test_strongest_places_match_a_brute_force_window_search():
