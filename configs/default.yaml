@@ -146,6 +146,8 @@ attention:                       # attention shifting (section 7): is the held o
   suppress_enlarge: 1.2          # several objects: the held boxes, grown by this, are zeroed in the others' maps
   confidence: saliency           # beyond the paper: saliency (the checks above) | template (its PSR)
   search_frames: 150             # template: a target that left is searched for as itself this long, then shifted
+  redetect: places               # template: the lost target looked for at its map's strongest places | crf (also
+                                 # at the box of the CRF with its target map as the unary)
 
 template:                        # beyond the paper: the object's correlation filter (Staple's defaults), built
   cell: 4                        # when likelihood.template_gain > 0, scales > 1 or attention.confidence: template

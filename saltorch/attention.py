@@ -21,11 +21,13 @@ import math
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 
 import torch
 import torch.nn.functional as F
 
 from saltorch.config import Config
+from saltorch.detection import SalientObjectDetector
 from saltorch.features.integral import box_sum, integral_image
 from saltorch.filter import clamp_boxes
 from saltorch.metrics import iou
@@ -329,6 +331,9 @@ class ObjectAttention:
         self.by_template = self.settings.confidence == "template"
         uses_template = self.template_gain > 0 or config.template.scales > 1 or self.by_template
         self.template = CorrelationTemplate(config.template) if uses_template else None
+        self.segmenter = None  # the CRF on the target map, for the search of a lost known target
+        if self.by_template and self.settings.redetect == "crf":
+            self.segmenter = SalientObjectDetector(replace(config.detection, method="crf"), single_component=True)
         self.missing: int | None = None  # frames the lost known target has been searched for (None: not lost)
         self.left = False  # the lost target left the frame (not only the template's confidence)
         self.speed = 0.0  # running mean of the estimate's move, in box sizes per frame
@@ -541,8 +546,13 @@ class ObjectAttention:
             events.append(self.event(view, "reacquired", box=box))
             return box, value, SHIFTING
         size = box[2:]
-        candidates = strongest_places(mine, size, count=4)
-        centers = torch.cat([candidates, (self.lost_box[:2] + self.lost_box[2:] / 2).view(1, 2).to(candidates)])
+        candidates = [strongest_places(mine, size, count=4),
+                      (self.lost_box[:2] + self.lost_box[2:] / 2).view(1, 2).to(mine)]
+        if self.segmenter is not None:
+            segmented = self.segmenter(mine, view.frame, [1.0])[1][0].to(mine)
+            if torch.isfinite(segmented).all():
+                candidates.append((segmented[:2] + segmented[2:] / 2).view(1, 2))
+        centers = torch.cat(candidates)
         windows = torch.cat([centers - size.to(centers) / 2, size.to(centers).expand(len(centers), 2)], dim=1)
         found, response = self.template.locate(view.frame, windows)
         if self.template.judge(response, remember=False):

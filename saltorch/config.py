@@ -428,6 +428,10 @@ class AttentionConfig:
     # searched for search_frames frames before the shift policy moves attention to a new salient object
     confidence: Literal["saliency", "template"] = "saliency"
     search_frames: int = _bounded(150, 0, 100_000)
+    # where that search looks for the known target with its template: "places", the strongest windows of its
+    # target map (and where it was lost); "crf", there and at the box of the detection section's CRF with the
+    # target map as its one unary (the target's colour segmented by the min-cut, its most salient component)
+    redetect: Literal["places", "crf"] = "places"
 
 
 @dataclass

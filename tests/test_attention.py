@@ -14,6 +14,7 @@ from saltorch.attention import (
     SHIFT_POLICIES,
     SHIFTING,
     WEIGHTS_COLLAPSED,
+    ObjectAttention,
     ShiftPolicy,
     attention_check,
     confidence_check,
@@ -25,6 +26,7 @@ from saltorch.attention import (
 )
 from saltorch.config import AttentionConfig, load_config
 from saltorch.data import SyntheticClip
+from saltorch.detection import detect_salient_object
 from saltorch.metrics import iou
 from saltorch.tracker import SalientTracker
 
@@ -248,6 +250,44 @@ def test_strongest_places_match_a_brute_force_window_search():
         if local_max(x, y) and all(abs(x - a) >= 9 or abs(y - b) >= 7 for a, b in chosen):
             chosen.append((x, y))
     assert places.tolist() == [[x + 4.5, y + 3.5] for x, y in chosen]
+
+
+@pytest.mark.parametrize("redetect", ["places", "crf"])
+def test_a_lost_target_is_looked_for_at_its_maps_strongest_places_and_with_crf_at_the_crfs_box(redetect, monkeypatch):
+    config = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", f"attention.redetect={redetect}"])
+    clip = SyntheticClip("full_occlusion", seed=0)
+    tracker = SalientTracker(config)
+    searches = []
+    search_known = ObjectAttention.search_known
+
+    def recording(self, view, events, box, value, confident, mine, scorer):
+        locate = self.template.locate
+        def recorded(frame, windows):
+            searches.append((view.frame, box.clone(), mine.clone(), windows.clone()))
+            return locate(frame, windows)
+        monkeypatch.setattr(self.template, "locate", recorded)
+        try:
+            return search_known(self, view, events, box, value, confident, mine, scorer)
+        finally:
+            monkeypatch.delattr(self.template, "locate")
+
+    monkeypatch.setattr(ObjectAttention, "search_known", recording)
+    tracker.run(clip)
+    assert len(searches) >= 10
+    segmented_boxes = 0
+    for frame, box, mine, windows in searches:
+        centers = windows[:, :2] + windows[:, 2:] / 2
+        places = strongest_places(mine, box[2:], count=4)
+        assert torch.allclose(centers[: len(places)], places)  # then where it was lost
+        _, segmented = detect_salient_object(mine, frame, [1.0], single_component=True)
+        if redetect == "places" or not torch.isfinite(segmented).all():
+            assert len(centers) == len(places) + 1
+        else:  # the CRF's box of the target map, computed here on its own
+            assert len(centers) == len(places) + 2
+            assert torch.allclose(centers[-1], segmented[0, :2] + segmented[0, 2:] / 2)
+            segmented_boxes += 1
+        assert torch.allclose(windows[:, 2:], box[2:].expand(len(windows), 2))  # each of the box's size
+    assert redetect == "places" or segmented_boxes >= 10
 
 
 def test_a_lost_target_is_searched_for_while_its_filter_follows_and_models_do_not_learn():

@@ -25,9 +25,11 @@ def _overlaps(boxes: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
 
 
 # the target-aware config (every tracked frame in the confidence's means), its ablation with the confident
-# frames alone and its variant with DAT's distractor-aware model: each handles an occlusion and a crossing
+# frames alone, its variant with DAT's distractor-aware model and the one re-detecting by the CRF on the
+# target map: each handles an occlusion and a crossing
 CONFIDENT_CONFIGS = ["configs/target_aware.yaml", "configs/ablations/target_aware_confident_history.yaml",
-                     "configs/ablations/target_aware_distractors.yaml"]
+                     "configs/ablations/target_aware_distractors.yaml",
+                     "configs/ablations/target_aware_crf_redetect.yaml"]
 
 
 @pytest.mark.parametrize("config_path", CONFIDENT_CONFIGS)
