@@ -7,7 +7,9 @@ On a synthetic 320x240 clip (``moving_object``; its static feature maps computed
 
 * training step: :class:`saltorch.learning.LearnableTracker` forward over the clip plus the backward of
   :func:`~saltorch.learning.tracking_loss`, with the frame tables (edges, colour integral histograms) built
-  inside the step and, as ``experiments/learn_weights.py`` does, built once beforehand;
+  inside the step; built once beforehand; and, as ``experiments/learn_weights.py`` does, built once with the
+  map tables too (:meth:`~saltorch.learning.LearnableTracker.map_tables`: eq. 12 with no integral image in
+  the step);
 * the per-frame filter step (:meth:`LearnableTracker.filter_step`, no grad) eager and through ``torch.compile``
   (median of torch.utils.benchmark's blocked_autorange), with the compile time and the largest box difference
   between the two tracks;
@@ -34,10 +36,10 @@ from saltorch.fusion import StaticSaliency
 from saltorch.learning import LearnableTracker, draw_noise, tracking_loss
 
 
-def training_step(tracker, maps, frames, truth, draws, tables=None) -> float:
+def training_step(tracker, maps, frames, truth, draws, tables=None, map_tables=None) -> float:
     started = time.perf_counter()
     tracker.zero_grad()
-    boxes = tracker(maps, frames, truth[0], draws=draws, tables=tables)
+    boxes = tracker(maps, frames, truth[0], draws=draws, tables=tables, map_tables=map_tables)
     tracking_loss(boxes, truth).backward()
     return time.perf_counter() - started
 
@@ -70,10 +72,14 @@ def main() -> None:
     full = median_seconds(args.repeats, tracker, maps, frames, truth, draws)
     tables = tracker.frame_tables(frames)
     cached = median_seconds(args.repeats, tracker, maps, frames, truth, draws, tables)
+    map_tables = tracker.map_tables(maps)
+    tabled = median_seconds(args.repeats, tracker, maps, frames, truth, draws, tables, map_tables)
     print("\n| what | median |\n|---|---|")
     print(f"| training step, {args.frames} frames (forward + backward, frame tables built in it) | {full:.2f} s |")
     print(f"| training step, {args.frames} frames (frame tables built once) | {cached:.2f} s "
           f"({cached / (args.frames - 1) * 1000:.1f} ms per frame) |")
+    print(f"| training step, {args.frames} frames (frame tables and map tables built once, as learn_weights "
+          f"caches them) | {tabled:.2f} s ({tabled / (args.frames - 1) * 1000:.1f} ms per frame) |")
 
     with torch.no_grad():
         inputs = tracker.prepare(maps, frames, tables)

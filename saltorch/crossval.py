@@ -209,8 +209,10 @@ def prepare_clip(job: dict) -> dict:
     window = min(job["train_frames"], len(frames))
     twin = LearnableTracker(config)
     edges, histograms = twin.frame_tables(frames[:window])
+    # the fused map's square for any weights, so a step needs no integral image (the net's map, when it trains,
+    # is made in the step and takes the plain path)
     _save({"maps": static[:window].clone(), "frames": frames[:window].clone(), "truth": truth[:window],
-           "edges": edges, "histograms": histograms}, window_path)
+           "edges": edges, "histograms": histograms, "map_tables": twin.map_tables(static[:window])}, window_path)
     return {"clip": folder.name, "frames": len(frames)}
 
 
@@ -280,14 +282,15 @@ class _Window:
         saved = torch.load(path, weights_only=True, mmap=True)
         self.maps, self.truth, self.frames = saved["maps"], saved["truth"], saved["frames"]
         self.tables = (saved["edges"], saved["histograms"])
+        self.map_tables = saved.get("map_tables")  # None in a cache written before they were kept
 
     def loss(self, twin: LearnableTracker, draws, kind: str, learned_map: torch.nn.Module | None = None) -> torch.Tensor:
         """The clip loss of ``twin``'s track; with ``learned_map`` its map of the frames (in the graph) replaces
         the cached last channel, so the loss reaches the network."""
-        maps = self.maps
+        maps, map_tables = self.maps, self.map_tables
         if learned_map is not None:
-            maps = torch.cat([maps[:, :-1], learned_map(self.frames).to(maps.dtype)], dim=1)
-        boxes = twin(maps, self.frames, self.truth[0], draws=draws, tables=self.tables)
+            maps, map_tables = torch.cat([maps[:, :-1], learned_map(self.frames).to(maps.dtype)], dim=1), None
+        boxes = twin(maps, self.frames, self.truth[0], draws=draws, tables=self.tables, map_tables=map_tables)
         return tracking_loss(boxes, self.truth, kind)
 
 

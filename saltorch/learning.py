@@ -42,6 +42,8 @@ from saltorch.likelihood import (
     box_histograms,
     color_integral_histogram,
     edge_map,
+    fused_square_coefficients,
+    fused_square_integrals,
     integral_image,
     object_description,
     particle_log_likelihood,
@@ -107,11 +109,15 @@ class ClipInputs(NamedTuple):
     ``object_integral`` ``(T, 1, H + 1, W + 1)`` float64: the integral image of the squared fused map (it
     carries the gradient of the fusion weights and of any learned map); ``edge_integral`` the same shape,
     of the edge map; ``histogram_integral`` ``(T, K, H' + 1, W' + 1)`` the colour integral histograms.
+    With ``object_weights`` ``(T, P)`` (the map tables of :meth:`LearnableTracker.map_tables`),
+    ``object_integral`` is ``(T, P, H + 1, W + 1)``, what F^2's integral is made of, and the gradient of the
+    fusion weights goes through the coefficients alone.
     """
 
     object_integral: torch.Tensor
     edge_integral: torch.Tensor
     histogram_integral: torch.Tensor
+    object_weights: torch.Tensor | None = None
 
 
 class FilterState(NamedTuple):
@@ -275,12 +281,29 @@ class LearnableTracker(StepLoop, nn.Module):
         ]
         return edge_integral, torch.cat(chunks).contiguous(memory_format=torch.channels_last)
 
+    def map_tables(self, maps: torch.Tensor) -> torch.Tensor:
+        """What the integral image of the squared fused map of ``maps`` ``(T, K, H, W)`` is made of, ``(T, P,
+        H + 1, W + 1)`` float64 with ``P = K (K + 1) / 2 + K + 1``
+        (:func:`~saltorch.likelihood.fused_square_integrals`): with them (``map_tables=`` of :meth:`forward`)
+        eq. 12 reads F^2's integral as their sum with coefficients of the fusion weights, so a training step
+        builds no integral image of its own and its backward reaches the weights through ``P`` coefficients a
+        frame instead of a whole image. No parameter enters them (maps without grad: a learned map being
+        trained needs the plain path), so a training loop builds them once per clip."""
+        if maps.dim() != 4 or maps.shape[1] != self.fusion_logits.numel():
+            raise ValueError(
+                f"maps: expected (T, K={self.fusion_logits.numel()}, H, W), one map per fusion weight, "
+                f"got {tuple(maps.shape)}"
+            )
+        with torch.no_grad():
+            return fused_square_integrals(maps)
+
     def prepare(
-        self, maps: torch.Tensor, frames: torch.Tensor, tables: tuple[torch.Tensor, torch.Tensor] | None = None
+        self, maps: torch.Tensor, frames: torch.Tensor, tables: tuple[torch.Tensor, torch.Tensor] | None = None,
+        map_tables: torch.Tensor | None = None,
     ) -> ClipInputs:
         """The per-frame look-up tables of a clip: maps ``(T, K, H, W)`` fused with :attr:`fusion_weights`
         (in the graph), edges and colour histograms of frames ``(T, 3, H, W)`` (``tables``: those of
-        :meth:`frame_tables`, already built)."""
+        :meth:`frame_tables`, already built; ``map_tables``: :meth:`map_tables` of ``maps``, already built)."""
         if maps.dim() != 4 or maps.shape[1] != self.fusion_logits.numel():
             raise ValueError(
                 f"maps: expected (T, K={self.fusion_logits.numel()}, H, W), one map per fusion weight, "
@@ -289,15 +312,28 @@ class LearnableTracker(StepLoop, nn.Module):
         if frames.dim() != 4 or frames.shape[1] != 3 or frames.shape[0] != maps.shape[0] or frames.shape[-2:] != maps.shape[-2:]:
             want = (maps.shape[0], 3, *maps.shape[-2:])
             raise ValueError(f"frames: expected {want} like the maps, got {tuple(frames.shape)}")
-        fused = fuse_maps(maps, self.fusion_weights.to(maps.dtype))
-        object_integral = integral_image(fused * fused)
+        object_weights = None
+        if map_tables is None:
+            fused = fuse_maps(maps, self.fusion_weights.to(maps.dtype))
+            object_integral = integral_image(fused * fused)
+        else:
+            count = maps.shape[1]
+            want = (maps.shape[0], count * (count + 1) // 2 + count + 1, maps.shape[-2] + 1, maps.shape[-1] + 1)
+            if tuple(map_tables.shape) != want:
+                raise ValueError(f"map_tables: expected the map_tables of these maps, {want}, got "
+                                 f"{tuple(map_tables.shape)}")
+            if maps.requires_grad:
+                raise ValueError("map_tables: the maps need a gradient (a learned map in training), which the "
+                                 "tables built without one cannot pass on: leave map_tables out")
+            object_integral = map_tables
+            object_weights = fused_square_coefficients(maps, self.fusion_weights).to(map_tables.dtype)
         edge_integral, histogram_integral = self.frame_tables(frames) if tables is None else tables
-        if edge_integral.shape != object_integral.shape or histogram_integral.shape[0] != maps.shape[0]:
+        if edge_integral.shape[-2:] != object_integral.shape[-2:] or histogram_integral.shape[0] != maps.shape[0]:
             raise ValueError(
                 f"tables: expected the frame_tables of these frames, got edges {tuple(edge_integral.shape)} for "
                 f"maps {tuple(maps.shape)}"
             )
-        return ClipInputs(object_integral, edge_integral, histogram_integral)
+        return ClipInputs(object_integral, edge_integral, histogram_integral, object_weights)
 
     def initial_state(self, inputs: ClipInputs, start_box: torch.Tensor, walk: torch.Tensor) -> FilterState:
         """The filter on frame 0: every particle at ``start_box`` ``(4,)`` spread by one walk ``(1, N, 4)``
@@ -321,16 +357,18 @@ class LearnableTracker(StepLoop, nn.Module):
         walk: torch.Tensor,
         offset: torch.Tensor,
         generator: torch.Generator | None = None,
+        object_weights: torch.Tensor | None = None,
     ) -> tuple[FilterState, torch.Tensor]:
         """One frame: the integral images of frame t (``(1, C, H + 1, W + 1)`` each), its walk draws
-        ``(1, N, 4)`` and resampling offset ``(1, 1)`` -> the new state and the estimate ``(1, 4)``.
+        ``(1, N, 4)`` and resampling offset ``(1, 1)`` -> the new state and the estimate ``(1, 4)``
+        (``object_weights``: those of :class:`ClipInputs`, with the map tables as the object integral).
 
         The particles are scored by :func:`~saltorch.likelihood.particle_log_likelihood`, the plain
         tracker's score, with the learned gains. With systematic resampling (``tracker.resample``) a pure
         tensor function (no host synchronisation, no random state): what ``torch.compile`` captures; another
         resampler draws from ``generator``.
         """
-        tables = ScoreTables(object_integral, edge_integral, histogram_integral)
+        tables = ScoreTables(object_integral, edge_integral, histogram_integral, object_weights=object_weights)
         frame_size = (object_integral.shape[-2] - 1, object_integral.shape[-1] - 1)
         gains = self.gains
 
@@ -365,6 +403,7 @@ class LearnableTracker(StepLoop, nn.Module):
         generator: torch.Generator | None = None,
         draws: NoiseDraws | None = None,
         tables: tuple[torch.Tensor, torch.Tensor] | None = None,
+        map_tables: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Track a clip from ``start_box``: boxes ``(T, 4)`` float64, row 0 the start box.
 
@@ -376,11 +415,12 @@ class LearnableTracker(StepLoop, nn.Module):
             generator: the source of :func:`draw_noise` when ``draws`` is None.
             draws: pre-drawn noise (:func:`draw_noise`), for a deterministic track.
             tables: :meth:`frame_tables` of ``frames``, when already built.
+            map_tables: :meth:`map_tables` of ``maps``, when already built (maps without grad).
         """
         start_box = torch.as_tensor(start_box, dtype=torch.float64)
         if start_box.shape != (4,) or not torch.isfinite(start_box).all() or (start_box[2:] <= 0).any():
             raise ValueError(f"start_box: expected (4,) finite x, y, w, h with positive size, got {start_box.tolist()}")
-        inputs = self.prepare(maps, frames, tables)
+        inputs = self.prepare(maps, frames, tables, map_tables)
         frames_count = maps.shape[0]
         if draws is None:
             draws = draw_noise(frames_count, self.num_particles, generator, maps.device)
@@ -395,11 +435,11 @@ class LearnableTracker(StepLoop, nn.Module):
         # one split, not T slices: a slice's backward writes a zero tensor of the whole clip's integral
         object_integrals = inputs.object_integral.split(1)
         edge_integrals, histogram_integrals = inputs.edge_integral.split(1), inputs.histogram_integral.split(1)
+        object_weights = [None] * frames_count if inputs.object_weights is None else inputs.object_weights.split(1)
         boxes = [state.previous_box]
         for t in range(1, frames_count):
-            state, box = step(
-                state, object_integrals[t], edge_integrals[t], histogram_integrals[t], walk[t], offsets[t], generator
-            )
+            state, box = step(state, object_integrals[t], edge_integrals[t], histogram_integrals[t], walk[t],
+                              offsets[t], generator, object_weights[t])
             boxes.append(box)
         return torch.cat(boxes)
 
@@ -451,7 +491,7 @@ class LearnableTracker(StepLoop, nn.Module):
 
     @staticmethod
     def _track_step(box: torch.Tensor, inputs: ClipInputs, phase: str) -> TrackStep:
-        score = object_description(inputs.object_integral, box.view(1, 1, 4))[0, 0].item()
+        score = object_description(inputs.object_integral, box.view(1, 1, 4), weights=inputs.object_weights)[0, 0].item()
         return TrackStep(box.reshape(4).float().cpu(), score, phase)
 
 

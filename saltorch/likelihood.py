@@ -54,6 +54,8 @@ __all__ = [
     "color_integral_histogram",
     "displacement",
     "edge_map",
+    "fused_square_coefficients",
+    "fused_square_integrals",
     "integral_image",
     "likelihood_gains",
     "log_weights_exponential",
@@ -110,14 +112,18 @@ def _check_choice(value: str, name: str, allowed: tuple[str, ...]) -> None:
 
 
 # -- eq. 12 ------------------------------------------------------------------------------------------------
-def object_description(squared_integral: torch.Tensor, boxes: torch.Tensor, min_area: float = 1.0) -> torch.Tensor:
+def object_description(squared_integral: torch.Tensor, boxes: torch.Tensor, min_area: float = 1.0,
+                       weights: torch.Tensor | None = None) -> torch.Tensor:
     """Eq. 12: ``F(X) = 1 / (w h) * sum_{p in X} F(p)^2`` for every box.
 
     Args:
         squared_integral: ``(B, 1, H + 1, W + 1)``, the integral image of the squared fused map,
-            ``integral_image(saliency ** 2)``: computed once per frame, shared by all particles.
+            ``integral_image(saliency ** 2)``: computed once per frame, shared by all particles. With
+            ``weights``: ``(B, P, H + 1, W + 1)``, what F^2's is made of (:func:`fused_square_integrals`).
         boxes: ``(B, N, 4)`` particles.
         min_area: floor on ``w h`` so a degenerate box cannot divide by zero.
+        weights: ``(B, P)`` (:func:`fused_square_coefficients`): F^2's integral is then their sum with these
+            coefficients, and a gradient to the fusion weights needs no integral image of its own.
 
     Returns:
         ``(B, N)`` scores in [0, 1] for a map in [0, 1] (the part of a box outside the frame counts as not
@@ -129,12 +135,64 @@ def object_description(squared_integral: torch.Tensor, boxes: torch.Tensor, min_
         >>> object_description(integral_image(saliency ** 2), boxes)
         tensor([[1.0000, 0.2500]], dtype=torch.float64)
     """
-    if squared_integral.dim() != 4 or squared_integral.shape[1] != 1:
+    channels = 1 if weights is None else weights.shape[-1]
+    if squared_integral.dim() != 4 or squared_integral.shape[1] != channels:
         raise ValueError(
-            f"squared_integral: expected (B, 1, H + 1, W + 1), got {tuple(squared_integral.shape)}"
+            f"squared_integral: expected (B, {channels}, H + 1, W + 1), got {tuple(squared_integral.shape)}"
         )
     area = (boxes[..., 2] * boxes[..., 3]).to(squared_integral.dtype).clamp(min=min_area)
-    return box_sum(squared_integral, boxes)[..., 0] / area
+    sums = box_sum(squared_integral, boxes)
+    if weights is None:
+        return sums[..., 0] / area
+    return torch.einsum("bnc,bc->bn", sums, weights.to(sums.dtype).expand(len(sums), -1)) / area
+
+
+def fused_square_integrals(maps: torch.Tensor) -> torch.Tensor:
+    """What the integral image of the squared fused map is made of, for any fusion weights: ``(B, K (K + 1) / 2
+    + K + 1, H + 1, W + 1)`` float64, the integral images of every product ``M_i M_j`` (``i <= j``, in row
+    order) of ``maps`` ``(B, K, H, W)``, of every map, and of ones. No weight enters them, so a fit of the
+    fusion weights builds them once per clip; :func:`fused_square_coefficients` combines them.
+
+    Example:
+        >>> from saltorch.fusion import fuse_maps
+        >>> maps = torch.rand(2, 3, 6, 7, dtype=torch.float64); weights = torch.tensor([0.2, 0.5, 0.3])
+        >>> combined = torch.einsum("bchw,bc->bhw", fused_square_integrals(maps),
+        ...                         fused_square_coefficients(maps, weights))
+        >>> torch.allclose(combined, integral_image(fuse_maps(maps, weights) ** 2)[:, 0])
+        True
+    """
+    check_field(maps, "maps")
+    count = maps.shape[1]
+    maps = maps.to(torch.float64)
+    products = [maps[:, i] * maps[:, j] for i in range(count) for j in range(i, count)]
+    return integral_image(torch.cat([torch.stack(products, dim=1), maps, torch.ones_like(maps[:, :1])], dim=1))
+
+
+def fused_square_coefficients(maps: torch.Tensor, weights: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
+    """``(B, K (K + 1) / 2 + K + 1)``: the coefficients of :func:`fused_square_integrals` in the integral image
+    of ``F^2``, ``F`` the fused map of :func:`~saltorch.fusion.fuse_maps` (``S = sum_k w_k M_k`` with the
+    weights normalised, scaled to [0, 1] per frame by its minimum ``m`` and range ``r``):
+    ``F^2 = (sum_(i<=j) c_ij M_i M_j - 2 m S + m^2) / r^2``, ``c_ii = w_i^2``, ``c_ij = 2 w_i w_j``. A frame
+    whose S is flat (``r <= eps``) has ``F = 0``, as there. Differentiable in ``weights`` ``(K,)`` (``m`` and
+    ``r`` through the pixels that are S's minimum and maximum); ``maps`` ``(B, K, H, W)`` are read, not
+    differentiated."""
+    count = maps.shape[1]
+    weights = weights.to(torch.float64)
+    weights = weights / weights.sum()
+    maps = maps.detach().to(torch.float64)
+    flat = maps.flatten(2)  # (B, K, H W)
+    with torch.no_grad():
+        fused = torch.einsum("bkp,k->bp", flat, weights)
+        lowest, highest = fused.argmin(dim=1), fused.argmax(dim=1)
+    at_lowest = flat.gather(2, lowest.view(-1, 1, 1).expand(-1, count, 1))[..., 0]  # (B, K)
+    at_highest = flat.gather(2, highest.view(-1, 1, 1).expand(-1, count, 1))[..., 0]
+    low = at_lowest @ weights
+    span = at_highest @ weights - low
+    rows, columns = torch.triu_indices(count, count, device=weights.device)
+    pairs = weights[rows] * weights[columns] * torch.where(rows == columns, 1.0, 2.0).to(weights)
+    scale = torch.where(span > eps, 1 / span.clamp(min=eps) ** 2, torch.zeros_like(span))[:, None]
+    coefficients = torch.cat([pairs.expand(len(low), -1), -2 * low[:, None] * weights, (low ** 2)[:, None]], dim=1)
+    return coefficients * scale
 
 
 # -- eq. 13 ------------------------------------------------------------------------------------------------
@@ -575,13 +633,15 @@ class ScoreTables(NamedTuple):
     ``None`` leaves Sc out; ``histogram_integral``: the colour integral histogram of the frames (eq. 14,
     :func:`color_integral_histogram`), ``None`` leaves the chi2 out; ``template``: the object's correlation-filter
     response in the tables' pixels (:class:`~saltorch.template.TemplateResponse`, beyond the paper), ``None``
-    leaves its term out.
+    leaves its term out; ``object_weights`` ``(B, P)``: ``object_integral`` holds the ``P`` integral images of
+    :func:`fused_square_integrals` and F^2's is theirs with these coefficients (:func:`object_description`).
     """
 
     object_integral: torch.Tensor
     edge_integral: torch.Tensor | None = None
     histogram_integral: torch.Tensor | None = None
     template: TemplateResponse | None = None
+    object_weights: torch.Tensor | None = None
 
 
 def likelihood_gains(settings) -> dict[str, float]:
@@ -623,7 +683,7 @@ def particle_terms(
     """
     gains = likelihood_gains(settings) if gains is None else gains
     beta1, beta2 = gains["beta1"], gains["beta2"]
-    object_score = object_description(tables.object_integral, particles)
+    object_score = object_description(tables.object_integral, particles, weights=tables.object_weights)
     zeros = torch.zeros_like(object_score)
     spatial = zeros
     if tables.edge_integral is not None:

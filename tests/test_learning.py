@@ -137,6 +137,49 @@ def test_frame_tables_built_once_give_the_same_track():
         tracker(maps[:3], frames[:3], truth[0], draws=draw_noise(3, 16), tables=tables)
 
 
+def test_map_tables_give_the_same_track_and_gradients_as_the_fused_maps_integral():
+    # eq. 12 read from the maps' product integrals with coefficients of the weights, against the integral image
+    # of the fused map itself: the same boxes and gradients, up to the plain path's fusion of the float32 maps
+    # in float32 (the tables are float64)
+    maps, frames, truth = synthetic_clip(10)
+    tracker = twin("tracker.particles=24", alpha=0.5)
+    draws = draw_noise(10, 24, torch.Generator().manual_seed(9))
+    tables = tracker.frame_tables(frames)
+    results = []
+    for map_tables in (None, tracker.map_tables(maps)):
+        tracker.zero_grad()
+        boxes = tracker(maps, frames, truth[0], draws=draws, tables=tables, map_tables=map_tables)
+        tracking_loss(boxes, truth).backward()
+        results.append((boxes.detach(), [p.grad.clone() for p in tracker.parameters()]))
+    (plain, plain_grads), (tabled, tabled_grads) = results
+    assert (plain[1:] != plain[0]).any()
+    assert torch.allclose(tabled, plain, atol=1e-4, rtol=0)
+    for a, b in zip(plain_grads, tabled_grads):
+        assert (a != 0).any() and torch.allclose(a, b, rtol=1e-3, atol=1e-6)
+    with pytest.raises(ValueError, match="map_tables: expected"):
+        tracker(maps, frames, truth[0], draws=draws, map_tables=tracker.map_tables(maps)[:, :4])
+    with pytest.raises(ValueError, match="map_tables: the maps need a gradient"):
+        tracker(maps.clone().requires_grad_(True), frames, truth[0], draws=draws, map_tables=tracker.map_tables(maps))
+
+
+def test_gradcheck_of_a_track_from_map_tables():
+    generator = torch.Generator().manual_seed(2)
+    frames = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
+    maps = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
+    tracker = twin("tracker.particles=8", "likelihood.soft_histograms=true")
+    draws = draw_noise(3, 8, torch.Generator().manual_seed(1))
+    tables, map_tables = tracker.frame_tables(frames), tracker.map_tables(maps)
+    names = [name for name, _ in tracker.named_parameters()]
+    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
+
+    def track(*values):
+        arguments = (maps, frames, torch.tensor([6.0, 5.0, 9.0, 7.0]))
+        keywords = {"draws": draws, "tables": tables, "map_tables": map_tables}
+        return functional_call(tracker, dict(zip(names, values)), arguments, keywords)[1:]
+
+    assert torch.autograd.gradcheck(track, values)
+
+
 def test_tracking_loss_by_hand():
     truth = torch.tensor([[0.0, 0.0, 2.0, 2.0], [0.0, 0.0, 4.0, 4.0], [math.nan] * 4], dtype=torch.float64)
     boxes = torch.tensor([[1.0, 0.0, 2.0, 2.0], [0.0, 0.0, 4.0, 4.0], [9.0, 9.0, 1.0, 1.0]], dtype=torch.float64)

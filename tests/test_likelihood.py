@@ -7,6 +7,7 @@ from saltorch.config import LikelihoodConfig
 from saltorch.errors import ConfigError
 from saltorch.features.histogram import chi_square_distance, integral_histogram, quantize_field
 from saltorch.features.integral import integral_image
+from saltorch.fusion import fuse_maps
 from saltorch.likelihood import (
     PARTICLE_WEIGHTS,
     BoxScorer,
@@ -19,6 +20,8 @@ from saltorch.likelihood import (
     edge_map,
     log_weights_exponential,
     log_weights_product,
+    fused_square_coefficients,
+    fused_square_integrals,
     object_description,
     particle_log_likelihood,
     spatial_coherence,
@@ -38,6 +41,26 @@ def test_object_description_eq12():
     boxes = torch.tensor([[[5.0, 5.0, 5.0, 5.0], [5.0, 5.0, 10.0, 10.0], [15.0, 15.0, 5.0, 5.0]]])
     scores = object_description(integral_image(saliency**2), boxes)
     assert torch.allclose(scores, torch.tensor([[0.25, 0.0625, 0.0]], dtype=torch.float64))
+
+
+def test_fused_square_tables_give_eq12_of_the_fused_map_for_any_weights():
+    # against the fused map built and squared pixel by pixel (fuse_maps: normalised to [0, 1] per frame),
+    # a flat frame (F = 0) included, boxes partly outside the frame included
+    generator = torch.Generator().manual_seed(5)
+    maps = torch.rand(3, 3, 12, 15, generator=generator, dtype=torch.float64)
+    maps[2] = 0.4  # flat: fuse_maps gives zeros
+    boxes = torch.rand(3, 20, 4, generator=generator, dtype=torch.float64) * torch.tensor([16.0, 13.0, 9.0, 8.0])
+    tables = fused_square_integrals(maps)
+    for weights in ([0.3, 0.45, 0.25], [1.0, 0.0, 0.0], [2.0, 1.0, 1.0]):
+        weights = torch.tensor(weights, dtype=torch.float64)
+        fused = fuse_maps(maps, weights)
+        expected = object_description(integral_image(fused ** 2), boxes)
+        got = object_description(tables, boxes, weights=fused_square_coefficients(maps, weights))
+        assert torch.allclose(got, expected, atol=1e-10), (got - expected).abs().max()
+        assert torch.equal(got[2], torch.zeros_like(got[2]))
+    weights = torch.tensor([0.3, 0.45, 0.25], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda w: object_description(tables[:2], boxes[:2], weights=fused_square_coefficients(maps[:2], w)), (weights,))
 
 
 def test_object_description_gradcheck():
