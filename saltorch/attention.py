@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from saltorch.config import Config
 from saltorch.detection import SalientObjectDetector
 from saltorch.features.integral import box_sum, integral_image
-from saltorch.filter import clamp_boxes
+from saltorch.filter import clamp_boxes, resize_boxes
 from saltorch.metrics import iou
 from saltorch.target import TargetColorModel
 from saltorch.template import CorrelationTemplate, TemplateResponse
@@ -529,8 +529,8 @@ class ObjectAttention:
         factor, _ = self.template.search_scale(view.frame, box)
         if factor == 1.0:
             return box
-        self.filter.particles = clamp_boxes(_resized(self.filter.particles, factor), view.size, self.min_size)
-        return clamp_boxes(_resized(box, factor), view.size, self.min_size)
+        self.filter.particles = clamp_boxes(resize_boxes(self.filter.particles, factor), view.size, self.min_size)
+        return clamp_boxes(resize_boxes(box, factor), view.size, self.min_size)
 
     def search_known(self, view: FrameView, events: list[dict], box: torch.Tensor, value: float, confident: bool,
                      mine: torch.Tensor, scorer) -> Step:
@@ -600,12 +600,6 @@ class ObjectAttention:
         log.info("frame %d: object %d %s%s", view.index + 1, self.id, kind,
                  f" ({details['reason']})" if "reason" in details else "")
         return event
-
-
-def _resized(boxes: torch.Tensor, factor: float) -> torch.Tensor:
-    """``boxes`` ``(..., 4)`` scaled by ``factor`` about their centres."""
-    center, size = boxes[..., :2] + boxes[..., 2:] / 2, boxes[..., 2:] * factor
-    return torch.cat([center - size / 2, size], dim=-1)
 
 
 def _whole_frame(view: FrameView) -> torch.Tensor:

@@ -31,6 +31,7 @@ __all__ = [
     "multinomial_resample",
     "random_walk",
     "residual_resample",
+    "resize_boxes",
     "soft_resample",
     "start_particles",
     "stratified_resample",
@@ -182,6 +183,12 @@ def best_particle(particles: torch.Tensor, weights: torch.Tensor) -> torch.Tenso
 
 
 ESTIMATORS: dict[str, Estimator] = {"mean": weighted_mean, "best": best_particle}
+
+
+def resize_boxes(boxes: torch.Tensor, factor: float) -> torch.Tensor:
+    """``boxes`` ``(..., 4)`` scaled by ``factor`` about their centres (a scale step)."""
+    center, size = boxes[..., :2] + boxes[..., 2:] / 2, boxes[..., 2:] * factor
+    return torch.cat([center - size / 2, size], dim=-1)
 
 
 def clamp_boxes(boxes: torch.Tensor, frame_size: tuple[int, int], min_size: float) -> torch.Tensor:

@@ -28,11 +28,14 @@ import torch
 import torch.nn as nn
 
 from saltorch.config import Config
+from saltorch.features.histogram import quantize_field
 from saltorch.filter import (
     ESTIMATORS,
     RESAMPLERS,
     check_alpha,
+    clamp_boxes,
     differentiable_step,
+    resize_boxes,
     start_particles,
     systematic_resample,
 )
@@ -50,6 +53,8 @@ from saltorch.likelihood import (
 )
 from saltorch.metrics import center_error, iou
 from saltorch.protocol import StartBoxRequired, StepLoop, TrackResult, TrackStep
+from saltorch.target import object_surround_likelihood, target_probability_map
+from saltorch.template import CorrelationTemplate, TemplateResponse
 
 __all__ = [
     "LOSSES",
@@ -137,6 +142,13 @@ def _positive_log(values: Sequence[float] | float, name: str) -> torch.Tensor:
     return tensor.log()
 
 
+def _unit_logit(value: float, name: str) -> torch.Tensor:
+    value = float(value)
+    if not 0.0 < value < 1.0:
+        raise ValueError(f"{name}: expected a value strictly between 0 and 1 (it is learned as a logit), got {value}")
+    return torch.logit(torch.tensor(value, dtype=torch.float64))
+
+
 class LearnableTracker(StepLoop, nn.Module):
     """The differentiable twin of :class:`saltorch.tracker.SalientTracker`: same maps, scores and filter,
     with learnable parameters, soft resampling and reparameterised noise (see the module docstring).
@@ -154,6 +166,26 @@ class LearnableTracker(StepLoop, nn.Module):
       ``b``, ``beta1``, ``beta2`` of eqs. 14, 16 (``exp``: positive, and a step changes them by a ratio,
       which suits gains of 5 to 60), from the ``likelihood`` section;
     * ``log_motion_noise`` ``(4,)``: the random-walk scale of x, y, w, h (``tracker.motion_noise``).
+
+    Beyond the paper, the target-aware terms (``configs/target_aware.yaml``), each a parameter where its config
+    turns it on:
+
+    * ``mix_logit`` (``sigmoid``): ``fusion.target.mix``, where it is strictly between 0 and 1 (at 1 the plain
+      tracker computes no bottom-up map, so a mix of 1 is kept as it is);
+    * ``target_update_logit``: ``fusion.target.update``, the rate the colour model (``P(object | colour)``,
+      learnt on the first box) blends in each estimate's;
+    * ``log_template_gain``: ``likelihood.template_gain``, the correlation filter's response at each particle's
+      centre in the score; ``template_update_logit``: ``template.update``, the filter's model rate;
+    * ``reference_rate_logit``: ``likelihood.reference_rate`` with ``likelihood.reference: running``.
+
+    The loss reaches the rates through the models' running means, the gains and the mix through the scores,
+    and the estimates through the template's crops (its response is read in the window of the last estimate,
+    and it learns in the window of each; the colour model's pixel counts pass no gradient). With
+    ``template.scales > 1`` the
+    estimate and the particles are resized by the template's best scale (a choice, without gradient), and
+    with ``attention.confidence: template`` a frame the template is not confident of teaches no model, as in
+    the plain tracker. Its searching and re-acquiring a lost target, DAT's distractor-aware model and the
+    speed-adapted walk are not modelled (the last two are refused).
 
     The rest of the score (form, band, edges, histogram bins and stride) is the ``likelihood`` section's, the
     filter's N, ``min_size``, estimator and resampler the ``tracker`` section's.
@@ -191,12 +223,37 @@ class LearnableTracker(StepLoop, nn.Module):
         )
         self.log_histogram_gain = nn.Parameter(_positive_log(likelihood.histogram_gain, "likelihood.histogram_gain")[0])
         self.log_motion_noise = nn.Parameter(_positive_log(tracker.motion_noise, "tracker.motion_noise"))
+        self._target_aware_parameters(config)
         check_alpha(alpha)
         self.likelihood = likelihood
         self.num_particles, self.alpha, self.min_size = tracker.particles, float(alpha), float(tracker.min_size)
         self.estimator, self.resampler = ESTIMATORS[tracker.estimate], RESAMPLERS[tracker.resample]
         self._compiled_step = None
         self._stream: dict | None = None  # the protocol's state (init / step)
+
+    def _target_aware_parameters(self, config: Config) -> None:
+        """The parameters of the target-aware terms the config turns on (the class docstring)."""
+        target, template, likelihood = config.fusion.target, config.template, config.likelihood
+        if target.mix > 0 and target.distractors:
+            raise ValueError("fusion.target.distractors: DAT's distractor-aware model is not in the twin; turn it "
+                             "off to fit the others")
+        if config.tracker.speed_noise_gain > 0:
+            raise ValueError("tracker.speed_noise_gain: the speed-adapted walk is not in the twin; set it to 0 to fit")
+        self.mix = float(target.mix)
+        if 0 < self.mix < 1:
+            self.mix_logit = nn.Parameter(_unit_logit(self.mix, "fusion.target.mix"))
+        if self.mix > 0:
+            self.target_update_logit = nn.Parameter(_unit_logit(target.update, "fusion.target.update"))
+        self.by_template = config.attention.confidence == "template"
+        self.uses_template = likelihood.template_gain > 0 or template.scales > 1 or self.by_template
+        if likelihood.template_gain > 0:
+            self.log_template_gain = nn.Parameter(_positive_log(likelihood.template_gain, "likelihood.template_gain")[0])
+        if self.uses_template:
+            self.template_update_logit = nn.Parameter(_unit_logit(template.update, "template.update"))
+        self.reference = likelihood.reference
+        if self.reference == "running":
+            self.reference_rate_logit = nn.Parameter(_unit_logit(likelihood.reference_rate, "likelihood.reference_rate"))
+        self.target_aware = self.mix > 0 or self.uses_template or self.reference != "last"
 
     def compile_step(self, **options):
         """Run :meth:`filter_step` through ``torch.compile(filter_step, **options)`` from now on (``forward`` uses it, with
@@ -212,13 +269,30 @@ class LearnableTracker(StepLoop, nn.Module):
 
     @property
     def gains(self) -> dict[str, torch.Tensor]:
-        """``{"a", "b", "beta1", "beta2"}`` as 0-dim tensors (differentiable)."""
-        return {
+        """``{"a", "b", "beta1", "beta2"}`` as 0-dim tensors (differentiable), and ``"template"`` where the
+        template's response is a term."""
+        gains = {
             "a": self.log_object_gain.exp(),
             "b": self.log_spatial_gain.exp(),
             "beta1": self.log_displacement_gain.exp(),
             "beta2": self.log_histogram_gain.exp(),
         }
+        if hasattr(self, "log_template_gain"):
+            gains["template"] = self.log_template_gain.exp()
+        return gains
+
+    @property
+    def target_mix(self) -> torch.Tensor | float:
+        """``fusion.target.mix``: the learned one (0-dim tensor), or the config's where it is not learned."""
+        return torch.sigmoid(self.mix_logit) if hasattr(self, "mix_logit") else self.mix
+
+    @property
+    def rates(self) -> dict[str, torch.Tensor]:
+        """The learned model rates, 0-dim tensors keyed like the config (``fusion.target.update``,
+        ``template.update``, ``likelihood.reference_rate``, those the config turns on)."""
+        names = {"target_update_logit": "fusion.target.update", "template_update_logit": "template.update",
+                 "reference_rate_logit": "likelihood.reference_rate"}
+        return {key: torch.sigmoid(getattr(self, name)) for name, key in names.items() if hasattr(self, name)}
 
     @property
     def motion_noise(self) -> torch.Tensor:
@@ -232,7 +306,7 @@ class LearnableTracker(StepLoop, nn.Module):
 
     def learned_values(self) -> dict[str, list[float] | float]:
         """The current values as plain numbers, keyed like the config: ``fusion.weights``,
-        ``likelihood.object_gain``, ..., ``tracker.motion_noise``."""
+        ``likelihood.object_gain``, ..., ``tracker.motion_noise``, and the target-aware terms' that are learned."""
         with torch.no_grad():
             gains = {k: float(v) for k, v in self.gains.items()}
             return {
@@ -242,6 +316,9 @@ class LearnableTracker(StepLoop, nn.Module):
                 "likelihood.displacement_gain": gains["beta1"],
                 "likelihood.histogram_gain": gains["beta2"],
                 "tracker.motion_noise": [float(v) for v in self.motion_noise],
+                **({"likelihood.template_gain": gains["template"]} if "template" in gains else {}),
+                **({"fusion.target.mix": float(self.target_mix)} if hasattr(self, "mix_logit") else {}),
+                **{key: float(rate) for key, rate in self.rates.items()},
             }
 
     def config_overrides(self, config=None) -> list[str]:
@@ -358,17 +435,19 @@ class LearnableTracker(StepLoop, nn.Module):
         offset: torch.Tensor,
         generator: torch.Generator | None = None,
         object_weights: torch.Tensor | None = None,
+        template: TemplateResponse | None = None,
     ) -> tuple[FilterState, torch.Tensor]:
         """One frame: the integral images of frame t (``(1, C, H + 1, W + 1)`` each), its walk draws
         ``(1, N, 4)`` and resampling offset ``(1, 1)`` -> the new state and the estimate ``(1, 4)``
-        (``object_weights``: those of :class:`ClipInputs`, with the map tables as the object integral).
+        (``object_weights``: those of :class:`ClipInputs`, with the map tables as the object integral;
+        ``template``: the object's correlation-filter response on the frame, a term with the template gain).
 
         The particles are scored by :func:`~saltorch.likelihood.particle_log_likelihood`, the plain
         tracker's score, with the learned gains. With systematic resampling (``tracker.resample``) a pure
         tensor function (no host synchronisation, no random state): what ``torch.compile`` captures; another
         resampler draws from ``generator``.
         """
-        tables = ScoreTables(object_integral, edge_integral, histogram_integral, object_weights=object_weights)
+        tables = ScoreTables(object_integral, edge_integral, histogram_integral, template, object_weights)
         frame_size = (object_integral.shape[-2] - 1, object_integral.shape[-1] - 1)
         gains = self.gains
 
@@ -431,6 +510,8 @@ class LearnableTracker(StepLoop, nn.Module):
             )
         walk, offsets = draws.walk.to(maps.device), draws.offsets.to(maps.device)
         state = self.initial_state(inputs, start_box, walk[0])
+        if self.target_aware:
+            return self._track_with_models(inputs, maps, frames, state, walk, offsets, generator)
         step = self.filter_step if self._compiled_step is None else self._compiled_step
         # one split, not T slices: a slice's backward writes a zero tensor of the whole clip's integral
         object_integrals = inputs.object_integral.split(1)
@@ -443,6 +524,89 @@ class LearnableTracker(StepLoop, nn.Module):
             boxes.append(box)
         return torch.cat(boxes)
 
+
+    def _track_with_models(self, inputs: ClipInputs, maps: torch.Tensor, frames: torch.Tensor, state: FilterState,
+                           walk: torch.Tensor, offsets: torch.Tensor, generator) -> torch.Tensor:
+        """:meth:`forward` with the target-aware terms, in the order of the plain tracker's
+        :meth:`~saltorch.attention.ObjectAttention.follow`: the template's response at the last estimate, the
+        filter step scored on the mixed map with it, the confidence, the scale step, then the models' updates
+        and eq. 14's reference (eager only)."""
+        config = self.config
+        target = config.fusion.target
+        frame_size = tuple(frames.shape[-2:])
+        start = clamp_boxes(state.previous_box, frame_size, self.min_size)[0]
+        quantized = quantize_field(frames, target.bins) if self.mix > 0 else None
+        fused = None
+        if 0 < self.mix < 1:
+            fused = fuse_maps(maps, self.fusion_weights.to(maps.dtype))
+        table = None
+        if self.mix > 0:
+            table = self._colour_table(frames[:1], start, quantized[:1])
+        template, model = None, None
+        if self.uses_template:
+            template = CorrelationTemplate(config.template)
+            template.fit(frames[:1], start.to(frames.dtype))
+            model = (template.numerator, template.denominator)
+        rates, gains = self.rates, self.gains
+        stride = self.likelihood.histogram_stride
+        object_integrals = inputs.object_integral.split(1)
+        edge_integrals, histogram_integrals = inputs.edge_integral.split(1), inputs.histogram_integral.split(1)
+        object_weights = [None] * len(frames) if inputs.object_weights is None else inputs.object_weights.split(1)
+        boxes = [state.previous_box]
+        for t in range(1, len(frames)):
+            frame = frames[t : t + 1]
+            object_integral, weights = object_integrals[t], object_weights[t]
+            if table is not None:  # the target map: alone (mix 1) or mixed into F
+                probability = target_probability_map(frame, table, target.bins, quantized[t : t + 1]).to(torch.float64)
+                mixed = probability if fused is None else (1 - self.target_mix) * fused[t : t + 1] + self.target_mix * probability
+                object_integral, weights = integral_image(mixed * mixed), None
+            elif fused is not None:  # no colour model yet (a box with no surround): the paper's F
+                object_integral, weights = integral_image(fused[t : t + 1] ** 2), None
+            reference, response = state.previous_histogram, None
+            if template is not None:
+                response = template.respond(frame, state.previous_box[0], model)
+                response = TemplateResponse(response.map.to(torch.float64), response.origin, response.step)
+            state, box = self.filter_step(state, object_integral, edge_integrals[t], histogram_integrals[t], walk[t],
+                                          offsets[t], generator, weights, response if "template" in gains else None)
+            confident = True
+            if self.by_template:
+                confident = template.judge(TemplateResponse(response.map.detach(), response.origin, response.step))
+            particles = state.particles
+            if confident and template is not None and template.config.scales > 1:
+                factor, _ = template.search_scale(frame, box[0].detach().to(frame.dtype),
+                                                  (model[0].detach(), model[1].detach()))
+                if factor != 1.0:
+                    particles = clamp_boxes(resize_boxes(particles, factor), frame_size, self.min_size)
+                    box = clamp_boxes(resize_boxes(box, factor), frame_size, self.min_size)
+            histogram = reference  # kept where this frame teaches nothing
+            if confident:
+                if self.mix > 0:
+                    learnt = self._colour_table(frame, box[0], quantized[t : t + 1])
+                    if table is None:
+                        table = learnt
+                    elif learnt is not None:
+                        rate = rates["fusion.target.update"]
+                        table = (1 - rate) * table + rate * learnt
+                if template is not None:
+                    numerator, denominator = template.learnt(frame, box[0])
+                    rate = rates["template.update"].to(numerator.real.dtype)
+                    model = ((1 - rate) * model[0] + rate * numerator, (1 - rate) * model[1] + rate * denominator)
+                if self.reference != "first":
+                    histogram = box_histograms(histogram_integrals[t], box.unsqueeze(1), stride)[:, 0]
+                    if self.reference == "running":
+                        rate = rates["likelihood.reference_rate"]
+                        histogram = (1 - rate) * reference + rate * histogram
+            state = FilterState(particles, state.weights, box, histogram)
+            boxes.append(box)
+        return torch.cat(boxes)
+
+    def _colour_table(self, frame: torch.Tensor, box: torch.Tensor, quantized: torch.Tensor) -> torch.Tensor | None:
+        """DAT's ``P(object | colour)`` table ``(1, bins ** 3)`` float64 of ``box`` on ``frame`` (None: the box
+        has no surround, so it says nothing)."""
+        target = self.config.fusion.target
+        table, has_surround = object_surround_likelihood(frame, box.detach().reshape(1, 4).to(frame), target.bins,
+                                                         target.surround, quantized)
+        return table.to(torch.float64) if bool(has_surround.all()) else None
 
     # -- the tracker protocol ------------------------------------------------------------------------------
     def _frame_inputs(self, frame: torch.Tensor) -> ClipInputs:
@@ -459,6 +623,9 @@ class LearnableTracker(StepLoop, nn.Module):
         required); the random draws restart from the config's seed, in the plain filter's order."""
         if box is None:
             raise StartBoxRequired("LearnableTracker: init needs a start box (it tracks from a given box)")
+        if self.target_aware:
+            raise ValueError("LearnableTracker: frame by frame (init / step) the twin has the paper's terms only; "
+                             "a config with target-aware terms is tracked by forward over the whole clip")
         device = self.fusion_logits.device
         saliency = StaticSaliency.from_config(self.config).to(device)
         generator = torch.Generator(device=device).manual_seed(self.config.seed)

@@ -271,25 +271,40 @@ class CorrelationTemplate:
         ratio = box[..., 2:].to(self.base_size) / self.base_size
         return torch.sqrt(ratio[..., 0] * ratio[..., 1])
 
-    def respond(self, frame: torch.Tensor, box: torch.Tensor) -> TemplateResponse:
-        """The response around ``box`` ``(4,)`` (the last estimate) on ``frame``, placed in frame pixels."""
-        box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
-        response = filter_response(self.numerator, self.denominator, self._features(frame, box, 1.0),
+    def respond(self, frame: torch.Tensor, box: torch.Tensor,
+                model: tuple[torch.Tensor, torch.Tensor] | None = None) -> TemplateResponse:
+        """The response around ``box`` ``(4,)`` (the last estimate) on ``frame``, placed in frame pixels;
+        ``model``: a ``(numerator, denominator)`` to answer with instead of the filter's own (the
+        differentiable twin's, carried in its graph)."""
+        numerator, denominator = (self.numerator, self.denominator) if model is None else model
+        box = box.to(frame.device, frame.dtype).reshape(1, 4)  # a box with grad (the twin's) keeps it
+        response = filter_response(numerator, denominator, self._features(frame, box, 1.0),
                                    self.window, self.config.regularization)
         return self._placed(response, box)
 
-    def search_scale(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[float, float]:
+    def learnt(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(numerator, denominator)`` of the filter learnt on ``frame`` at ``box`` ``(4,)`` alone (what
+        :meth:`update` blends in; differentiable in the box and the frame)."""
+        box = box.to(frame.device, frame.dtype).reshape(1, 4)
+        return learn_filter(self._features(frame, box, 1.0), self.label, self.window)
+
+    def search_scale(self, frame: torch.Tensor, box: torch.Tensor,
+                     model: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[float, float]:
         """SAMF's scale step: the filter's peak response at ``box``'s centre over ``scales`` sizes ``scale_step
-        ** k`` about it; ``(factor, peak)`` of the best (``(1.0, peak)`` with one scale)."""
+        ** k`` about it; ``(factor, peak)`` of the best (``(1.0, peak)`` with one scale). ``model``: as in
+        :meth:`respond` (then the best window is not kept for :meth:`update`)."""
         settings = self.config
+        numerator, denominator = (self.numerator, self.denominator) if model is None else model
         count = settings.scales
         exponents = torch.arange(count, device=frame.device, dtype=frame.dtype) - (count - 1) / 2
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
         features = self._features(frame, box, factors)
-        response = filter_response(self.numerator, self.denominator, features, self.window, settings.regularization)
+        response = filter_response(numerator, denominator, features, self.window, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
         best = int(peaks.argmax())
+        if model is not None:
+            return float(factors[best]), float(peaks[best])
         # the best window is where a confident frame's update learns: kept so that it is not cropped twice
         centers, sizes = self._windows(box[best : best + 1], factors[best])
         self._searched = (frame, centers, sizes, features[best : best + 1])
@@ -339,8 +354,9 @@ class CorrelationTemplate:
                 features = searched
         self._searched = None
         if features is None:
-            features = self._features(frame, box, 1.0)
-        numerator, denominator = learn_filter(features, self.label, self.window)
+            numerator, denominator = self.learnt(frame, box.detach())
+        else:
+            numerator, denominator = learn_filter(features, self.label, self.window)
         rate = self.config.update
         self.numerator = (1 - rate) * self.numerator + rate * numerator
         self.denominator = (1 - rate) * self.denominator + rate * denominator

@@ -15,6 +15,7 @@ from saltorch.fusion import StaticSaliency, fuse_maps
 from saltorch.learning import LearnableTracker, draw_noise, tracking_loss
 from saltorch.likelihood import BoxScorer
 from saltorch.protocol import StartBoxRequired
+from saltorch.tracker import SalientTracker
 
 PARAMETERS = {
     "fusion_logits",
@@ -178,6 +179,83 @@ def test_gradcheck_of_a_track_from_map_tables():
         return functional_call(tracker, dict(zip(names, values)), arguments, keywords)[1:]
 
     assert torch.autograd.gradcheck(track, values)
+
+
+TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.selection=static",
+                "tracker.particles=60"]
+
+
+@pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"]])
+def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(overrides):
+    # configs/target_aware.yaml (colour map, template term, its scale step and confidence, running reference)
+    # against SalientTracker itself, whose ObjectAttention runs the same models frame by frame
+    config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, *overrides])
+    clip = SyntheticClip("moving_object", seed=0, frames=30)
+    plain = SalientTracker(config).run(clip)
+    assert set(plain.phases[1:]) == {"following"}
+    with torch.no_grad():
+        maps = StaticSaliency.from_config(config).feature_maps(clip.batch()).double()
+        tracker = LearnableTracker(config, alpha=1.0)
+        boxes = tracker(maps, clip.batch(), clip.groundtruth[0], torch.Generator().manual_seed(config.seed))
+    assert (plain.boxes[1:, 2:] != plain.boxes[0, 2:]).any()  # the scale step resized the box
+    assert torch.allclose(boxes.float(), plain.boxes, atol=2e-3), (boxes.float() - plain.boxes).abs().max()
+
+
+def test_the_target_aware_terms_are_parameters_the_clip_loss_reaches():
+    config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, "fusion.target.mix=0.5",
+                                                       "tracker.particles=24"])
+    clip = SyntheticClip("moving_object", seed=1, frames=10)
+    frames, truth = clip.batch(), clip.groundtruth.double()
+    maps = StaticSaliency.from_config(config).feature_maps(frames).double()
+    tracker = LearnableTracker(config, alpha=0.5)
+    new = {"mix_logit", "target_update_logit", "log_template_gain", "template_update_logit", "reference_rate_logit"}
+    assert {name for name, _ in tracker.named_parameters()} == PARAMETERS | new
+    for kind in ("iou", "center"):
+        tracker.zero_grad()
+        tracking_loss(tracker(maps, frames, truth[0], torch.Generator().manual_seed(2)), truth, kind).backward()
+        for name, parameter in tracker.named_parameters():
+            assert parameter.grad is not None and torch.isfinite(parameter.grad).all(), (kind, name)
+            assert (parameter.grad != 0).all(), (kind, name, parameter.grad)
+    values = tracker.learned_values()
+    assert values["fusion.target.mix"] == pytest.approx(0.5) and values["template.update"] == pytest.approx(0.01)
+    assert values["likelihood.template_gain"] == pytest.approx(93.33)
+    assert values["fusion.target.update"] == pytest.approx(0.05) == values["likelihood.reference_rate"]
+    overlay = load_config("configs/target_aware.yaml", tracker.config_overrides())
+    assert overlay.fusion.target.mix == pytest.approx(0.5) and overlay.template.update == pytest.approx(0.01)
+    with pytest.raises(ValueError, match="forward over the whole clip"):
+        tracker.init(clip.frame(0), clip.groundtruth[0])
+
+
+def test_gradcheck_of_a_target_aware_track_in_every_parameter():
+    generator = torch.Generator().manual_seed(3)
+    frames = torch.rand(4, 3, 24, 32, generator=generator, dtype=torch.float64)
+    # a textured object for the colour model and the filter: a flat area has gradients of exactly 0, whose
+    # orientation (atan2 of a perturbation) jumps between HOG bins, votes of 1e-6 (the magnitude's floor) that
+    # a finite difference sees and no derivative can
+    frames[:, :, 8:16, 10:20] = 0.6 + 0.3 * torch.rand(4, 3, 8, 10, generator=generator, dtype=torch.float64)
+    maps = torch.rand(4, 3, 24, 32, generator=generator, dtype=torch.float64)
+    config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, "tracker.particles=8", "fusion.target.mix=0.5",
+                                                       "likelihood.soft_histograms=true", "template.area_side=32"])
+    tracker = LearnableTracker(config)
+    draws = draw_noise(4, 8, torch.Generator().manual_seed(1))
+    tables = tracker.frame_tables(frames)
+    names = [name for name, _ in tracker.named_parameters()]
+    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
+
+    def track(*values):
+        arguments = (maps, frames, torch.tensor([10.0, 8.0, 10.0, 8.0]))
+        return functional_call(tracker, dict(zip(names, values)), arguments, {"draws": draws, "tables": tables})[1:]
+
+    assert torch.autograd.gradcheck(track, values)
+
+
+def test_target_aware_parts_the_twin_does_not_model_are_refused():
+    with pytest.raises(ValueError, match="fusion.target.distractors"):
+        LearnableTracker(load_config("configs/ablations/target_aware_distractors.yaml"))
+    with pytest.raises(ValueError, match="tracker.speed_noise_gain"):
+        LearnableTracker(load_config("configs/target_aware.yaml", ["tracker.speed_noise_gain=1.0"]))
+    with pytest.raises(ValueError, match="template.update"):
+        LearnableTracker(load_config("configs/target_aware.yaml", ["template.update=0"]))
 
 
 def test_tracking_loss_by_hand():
