@@ -139,8 +139,10 @@ def random_points(config, count: int, seed: int = 0, gain_factor: float = 4.0,
     """``count`` random settings of what :class:`~saltorch.learning.LearnableTracker` fits, as override lists:
     fusion weights uniform on the simplex (a flat Dirichlet), each particle-weight gain log-uniform within
     ``gain_factor`` of ``config``'s and each motion-noise component log-uniform within ``noise_factor`` of it
-    (drawn by :func:`saltorch.sweep.sample_value`, as a random sweep draws). Values are clipped into the
-    config's bounds, so every list loads."""
+    (drawn by :func:`saltorch.sweep.sample_value`, as a random sweep draws); and the target-aware terms the
+    twin fits for this config: the template gain and the model rates log-uniform within ``gain_factor``, the
+    target-map mix uniform in (0, 1). Values are clipped into the config's bounds, so every list loads."""
+    from saltorch.learning import LearnableTracker
     from saltorch.sweep import Parameter, override_text, sample_value
 
     def around(key: str, value: float, factor: float) -> Parameter:
@@ -151,6 +153,10 @@ def random_points(config, count: int, seed: int = 0, gain_factor: float = 4.0,
              for name in ("object_gain", "spatial_gain", "displacement_gain", "histogram_gain")]
     noise = [around("tracker.motion_noise", value, noise_factor) for value in config.tracker.motion_noise]
     noise_bounds = field_bounds(config, "tracker.motion_noise")
+    paper = {"fusion.weights", "tracker.motion_noise", *(p.key for p in gains)}
+    # drawn after the paper's terms, so a config without target-aware terms draws what it always drew
+    beyond = [Parameter(key, "range", low=0.0, high=1.0) if key == "fusion.target.mix" else around(key, value, gain_factor)
+              for key, value in LearnableTracker(config).learned_values().items() if key not in paper]
     rng = np.random.default_rng(seed)
     points = []
     for _ in range(count):
@@ -159,6 +165,8 @@ def random_points(config, count: int, seed: int = 0, gain_factor: float = 4.0,
                   for p in gains]
         lines.append(override_text("tracker.motion_noise",
                                    [clip_to_bounds(sample_value(p, rng), *noise_bounds) for p in noise]))
+        lines += [override_text(p.key, clip_to_bounds(sample_value(p, rng), *field_bounds(config, p.key)))
+                  for p in beyond]
         points.append(lines)
     return points
 

@@ -78,6 +78,22 @@ def test_bootstrap_interval_matches_the_normal_theory_of_a_mean():
         bootstrap_interval([0.1, float("nan")])
 
 
+def test_random_points_draw_the_target_aware_terms_the_twin_fits():
+    config = load_config("configs/target_aware.yaml", ["fusion.target.mix=0.5"])
+    points = random_points(config, 12, seed=3)
+    for point in points:
+        drawn = load_config("configs/target_aware.yaml", point)
+        assert 0.0 <= drawn.fusion.target.mix <= 1.0
+        for value, default in [(drawn.likelihood.template_gain, config.likelihood.template_gain),
+                               (drawn.template.update, config.template.update),
+                               (drawn.fusion.target.update, config.fusion.target.update),
+                               (drawn.likelihood.reference_rate, config.likelihood.reference_rate)]:
+            assert 1 / 4 - 1e-3 <= value / default <= 4 + 1e-3
+    assert len({load_config("configs/target_aware.yaml", p).template.update for p in points}) == len(points)
+    # the paper's config draws only the paper's terms, the same draws as before the target-aware ones
+    assert all(len(point) == 6 for point in random_points(load_config(None), 3, seed=3))
+
+
 def test_random_points_load_and_stay_within_their_factors():
     config = load_config(None)
     points = random_points(config, 20, seed=1)
