@@ -84,6 +84,23 @@ def test_learn_weights_writes_its_outputs_and_resumes(tmp_path, capsys):
     assert len((out / "training.csv").read_text().splitlines()) == 1 + 4 * 4
 
 
+@pytest.mark.slow
+def test_learn_weights_fits_the_target_aware_terms(tmp_path):
+    # configs/target_aware.yaml with a mix to learn: every term the twin fits is in learned.yaml, which loads
+    clips = synthetic_folders(tmp_path / "clips", count=6)
+    out = tmp_path / "out"
+    script = load_script("learn_weights")
+    arguments = ["--clips", str(clips), "--out", str(out), "--steps", "2", "--config", "configs/target_aware.yaml",
+                 *ARGS, "fusion.target.mix=0.5"]
+    assert script.main(arguments) == 0
+    learned = load_config(out / "learned.yaml")
+    fitted = {learned.fusion.target.mix, learned.fusion.target.update, learned.template.update,
+              learned.likelihood.template_gain, learned.likelihood.reference_rate}
+    assert learned.fusion.target.mix != 0.5 and learned.template.update != 0.01 and len(fitted) == 5
+    assert learned.likelihood.template_gain != 93.33 and learned.template.scales == 5  # the rest is the config's
+    assert "template.update=" in (out / "random.csv").read_text().splitlines()[1]  # the search draws them too
+
+
 def test_learn_weights_bad_input_is_one_line(tmp_path, capsys):
     script = load_script("learn_weights")
     clips = synthetic_folders(tmp_path / "clips", count=2, frames=3)
