@@ -1,7 +1,7 @@
 """Cost of fitting the tracker by gradient: one training step over a clip, and the per-frame step eager vs compiled.
 
     python benchmarks/training_step.py [--frames 100] [--particles 100] [--repeats 3] [--threads N]
-                                       [--no-compile-training]
+                                       [--no-compile-training] [--config configs/target_aware.yaml]
 
 On a synthetic 320x240 clip (``moving_object``; its static feature maps computed once, not timed):
 
@@ -15,6 +15,9 @@ On a synthetic 320x240 clip (``moving_object``; its static feature maps computed
   between the two tracks;
 * the training step with the compiled per-frame step (forward and backward compiled), unless
   ``--no-compile-training`` (its compile takes minutes on two cores).
+
+With ``--config`` the twin is that config's (with ``fusion.weighting: fixed``, ``fusion.selection: static``);
+one with target-aware terms is timed for its training steps only (its per-frame loop is eager).
 
 Prints medians in seconds / milliseconds, the machine and the settings. Run it on a quiet machine.
 """
@@ -55,15 +58,17 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
     parser.add_argument("--no-compile-training", action="store_true")
+    parser.add_argument("--config", default=None, help="a config YAML (default: the paper's)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, {args.threads} torch threads, "
           f"torch {torch.__version__}, CPU")
     print(f"# clip: synthetic moving_object, {args.frames} frames 320x240, {args.particles} particles, alpha 0.5, "
-          "default gains; median of", args.repeats)
+          f"config {args.config or 'the paper (defaults)'}; median of", args.repeats)
     clip = SyntheticClip("moving_object", seed=0, frames=args.frames)
     frames, truth = clip.batch(), clip.groundtruth.double()
-    config = load_config(None, [f"tracker.particles={args.particles}"])
+    config = load_config(args.config, [f"tracker.particles={args.particles}", "fusion.weighting=fixed",
+                                       "fusion.selection=static"])
     with torch.no_grad():
         maps = torch.cat([StaticSaliency.from_config(config).feature_maps(chunk) for chunk in frames.split(16)])
     tracker = LearnableTracker.from_config(config, alpha=0.5)
@@ -80,6 +85,8 @@ def main() -> None:
           f"({cached / (args.frames - 1) * 1000:.1f} ms per frame) |")
     print(f"| training step, {args.frames} frames (frame tables and map tables built once, as learn_weights "
           f"caches them) | {tabled:.2f} s ({tabled / (args.frames - 1) * 1000:.1f} ms per frame) |")
+    if tracker.target_aware:
+        return
 
     with torch.no_grad():
         inputs = tracker.prepare(maps, frames, tables)

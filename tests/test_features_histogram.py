@@ -317,3 +317,17 @@ def test_half_precision_field_keeps_its_dtype():
     image = torch.rand(1, 3, 30, 40).to(torch.bfloat16)
     saliency = center_surround_histogram(image)
     assert saliency.dtype == torch.bfloat16 and torch.isfinite(saliency.float()).all()
+
+
+@pytest.mark.parametrize("bins", [2, 4, 16])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_quantize_field_on_the_unit_range_matches_the_formula_in_float64_at_the_bin_edges(bins, dtype):
+    # the unit range with a power of two of bins is scaled in the field's own dtype: the bins must be those of
+    # floor(v * bins) in float64, on every bin edge and just below it
+    edges = torch.arange(bins + 1, dtype=torch.float64) / bins
+    values = torch.cat([edges, (edges - 1e-7).clamp(0, 1), torch.rand(200, dtype=torch.float64)]).to(dtype)
+    field = values[torch.randperm(len(values))[: 3 * 60]].view(1, 3, 6, 10)
+    expected = (field.double() * bins).floor().long().clamp(0, bins - 1)
+    assert torch.equal(quantize_field(field, bins, mode="per_channel"), expected)
+    joint = expected[:, 0] * bins * bins + expected[:, 1] * bins + expected[:, 2]
+    assert torch.equal(quantize_field(field, bins), joint)

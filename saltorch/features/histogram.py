@@ -146,6 +146,16 @@ def quantize_field(
 
 def _quantize(field: torch.Tensor, bins: int, table: torch.Tensor, mode: str) -> torch.Tensor:
     """:func:`quantize_field` on checked arguments, ``table`` the ``(C, 2)`` value ranges."""
+    unit_range = bool((table[:, 0] == 0).all() and (table[:, 1] == 1).all())
+    if unit_range and bins & (bins - 1) == 0 and field.dtype in (torch.float32, torch.float64):
+        # over (0, 1) with a power of two of bins the scaling is exact in the field's own dtype, and so are the
+        # joint indices as floats (under 2 ** 24): the same bins as below, for a fraction of the work (the
+        # target map quantises every frame)
+        indices = (field.detach().clamp(0, 1) * bins).floor_().clamp_(max=bins - 1)
+        if mode == "per_channel":
+            return indices.long()
+        place_values = bins ** torch.arange(field.shape[1] - 1, -1, -1, device=field.device, dtype=field.dtype)
+        return (indices * place_values.view(1, -1, 1, 1)).sum(dim=1).long()
     table = table.to(field.device)
     low, high = table[:, 0].view(1, -1, 1, 1), table[:, 1].view(1, -1, 1, 1)
     # float64 so a value on a bin edge (e.g. 0.5 of (0, 1) with 2 bins) lands where the formula says
