@@ -179,13 +179,14 @@ def fused_square_coefficients(maps: torch.Tensor, weights: torch.Tensor, eps: fl
     count = maps.shape[1]
     weights = weights.to(torch.float64)
     weights = weights / weights.sum()
-    maps = maps.detach().to(torch.float64)
-    flat = maps.flatten(2)  # (B, K, H W)
-    with torch.no_grad():
-        fused = torch.einsum("bkp,k->bp", flat, weights)
+    flat = maps.detach().flatten(2)  # (B, K, H W)
+    with torch.no_grad():  # where S is lowest and highest, found in the maps' dtype, as fuse_maps finds them
+        fused = flat[:, 0] * weights[0].to(flat.dtype)
+        for k in range(1, count):
+            fused.add_(flat[:, k], alpha=float(weights[k]))
         lowest, highest = fused.argmin(dim=1), fused.argmax(dim=1)
-    at_lowest = flat.gather(2, lowest.view(-1, 1, 1).expand(-1, count, 1))[..., 0]  # (B, K)
-    at_highest = flat.gather(2, highest.view(-1, 1, 1).expand(-1, count, 1))[..., 0]
+    at_lowest = flat.gather(2, lowest.view(-1, 1, 1).expand(-1, count, 1))[..., 0].to(torch.float64)  # (B, K)
+    at_highest = flat.gather(2, highest.view(-1, 1, 1).expand(-1, count, 1))[..., 0].to(torch.float64)
     low = at_lowest @ weights
     span = at_highest @ weights - low
     rows, columns = torch.triu_indices(count, count, device=weights.device)
