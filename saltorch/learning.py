@@ -524,7 +524,6 @@ class LearnableTracker(StepLoop, nn.Module):
             boxes.append(box)
         return torch.cat(boxes)
 
-
     def _track_with_models(self, inputs: ClipInputs, maps: torch.Tensor, frames: torch.Tensor, state: FilterState,
                            walk: torch.Tensor, offsets: torch.Tensor, generator) -> torch.Tensor:
         """:meth:`forward` with the target-aware terms, in the order of the plain tracker's
