@@ -43,6 +43,18 @@ def synthetic_clip(frames: int = 12, seed: int = 0):
     return maps, clip.batch(), clip.groundtruth.double()
 
 
+def gradcheck_track(tracker, maps, frames, start_box, **keywords) -> bool:
+    """gradcheck of a whole track (the boxes after the first) in every parameter of ``tracker``, ``keywords``
+    to its forward (fixed draws, tables)."""
+    names = [name for name, _ in tracker.named_parameters()]
+    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
+
+    def track(*values):
+        return functional_call(tracker, dict(zip(names, values)), (maps, frames, start_box), keywords)[1:]
+
+    return torch.autograd.gradcheck(track, values)
+
+
 def test_alpha_one_tracks_like_the_plain_filter_and_scorer():
     # with hard resampling the twin is the plain pieces: ParticleFilter + BoxScorer with fixed fusion weights,
     # the same generator, the estimate's histogram carried to the next frame
@@ -77,10 +89,12 @@ def test_clip_loss_gradient_reaches_every_parameter():
             assert (parameter.grad != 0).all(), (kind, name, parameter.grad)
 
 
-def test_gradcheck_of_a_whole_track_in_every_parameter():
+@pytest.mark.parametrize("with_map_tables", [False, True])
+def test_gradcheck_of_a_whole_track_in_every_parameter(with_map_tables):
     # float64 all through (soft colour bins on float64 frames give a float64 histogram integral); the noise is
     # fixed, so the track is a deterministic function of the parameters, smooth away from the resampling
-    # thresholds, which a perturbation of 1e-6 does not cross here
+    # thresholds, which a perturbation of 1e-6 does not cross here; eq. 12 from the fused map's integral image,
+    # or from the map tables
     generator = torch.Generator().manual_seed(0)
     frames = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
     maps = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
@@ -88,14 +102,9 @@ def test_gradcheck_of_a_whole_track_in_every_parameter():
     draws = draw_noise(3, 8, torch.Generator().manual_seed(1))
     tables = tracker.frame_tables(frames)
     assert tables[1].dtype == torch.float64
-    names = [name for name, _ in tracker.named_parameters()]
-    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
-
-    def track(*values):
-        arguments = (maps, frames, torch.tensor([6.0, 5.0, 9.0, 7.0]))
-        return functional_call(tracker, dict(zip(names, values)), arguments, {"draws": draws, "tables": tables})[1:]
-
-    assert torch.autograd.gradcheck(track, values)
+    map_tables = tracker.map_tables(maps) if with_map_tables else None
+    assert gradcheck_track(tracker, maps, frames, torch.tensor([6.0, 5.0, 9.0, 7.0]), draws=draws, tables=tables,
+                           map_tables=map_tables)
 
 
 def test_adam_steps_lower_the_loss_and_move_weight_to_the_informative_map():
@@ -163,24 +172,6 @@ def test_map_tables_give_the_same_track_and_gradients_as_the_fused_maps_integral
         tracker(maps.clone().requires_grad_(True), frames, truth[0], draws=draws, map_tables=tracker.map_tables(maps))
 
 
-def test_gradcheck_of_a_track_from_map_tables():
-    generator = torch.Generator().manual_seed(2)
-    frames = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
-    maps = torch.rand(3, 3, 16, 20, generator=generator, dtype=torch.float64)
-    tracker = twin("tracker.particles=8", "likelihood.soft_histograms=true")
-    draws = draw_noise(3, 8, torch.Generator().manual_seed(1))
-    tables, map_tables = tracker.frame_tables(frames), tracker.map_tables(maps)
-    names = [name for name, _ in tracker.named_parameters()]
-    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
-
-    def track(*values):
-        arguments = (maps, frames, torch.tensor([6.0, 5.0, 9.0, 7.0]))
-        keywords = {"draws": draws, "tables": tables, "map_tables": map_tables}
-        return functional_call(tracker, dict(zip(names, values)), arguments, keywords)[1:]
-
-    assert torch.autograd.gradcheck(track, values)
-
-
 TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.selection=static",
                 "tracker.particles=60"]
 
@@ -238,15 +229,8 @@ def test_gradcheck_of_a_target_aware_track_in_every_parameter():
                                                        "likelihood.soft_histograms=true", "template.area_side=32"])
     tracker = LearnableTracker(config)
     draws = draw_noise(4, 8, torch.Generator().manual_seed(1))
-    tables = tracker.frame_tables(frames)
-    names = [name for name, _ in tracker.named_parameters()]
-    values = tuple(p.detach().clone().requires_grad_(True) for p in tracker.parameters())
-
-    def track(*values):
-        arguments = (maps, frames, torch.tensor([10.0, 8.0, 10.0, 8.0]))
-        return functional_call(tracker, dict(zip(names, values)), arguments, {"draws": draws, "tables": tables})[1:]
-
-    assert torch.autograd.gradcheck(track, values)
+    assert gradcheck_track(tracker, maps, frames, torch.tensor([10.0, 8.0, 10.0, 8.0]), draws=draws,
+                           tables=tracker.frame_tables(frames))
 
 
 def test_target_aware_parts_the_twin_does_not_model_are_refused():
