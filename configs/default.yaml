@@ -104,6 +104,7 @@ detection:                       # attention establishing (tracker.init: salienc
 likelihood:                      # particle weights, eqs. 3 and 12-16 (a gain of 0 leaves its term out)
   form: exponential              # exponential: exp(a F + b Sc - Tc) | product: F^a Sc^b exp(-Tc)
   object_gain: 40.0              # a: saliency inside the box (eq. 12)
+  object_score: mean             # mean (eq. 12) | contrast (beyond the paper: minus the same over the equal-area ring)
   spatial_gain: 10.0             # b: edges along the border (eq. 13)
   band: 2.0                      # half-width of the border band
   band_unit: pixels              # pixels | fraction (of min(w, h))

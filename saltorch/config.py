@@ -327,6 +327,9 @@ class LikelihoodConfig:
 
     form: str = _choice("exponential", "saltorch.likelihood:PARTICLE_WEIGHTS")
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a: eq. 12, the saliency inside the box
+    # beyond the paper: "contrast", eq. 12's mean inside minus the same over the ring of equal area around the
+    # box (a score that does not reward shrinking onto a salient core); "mean" is eq. 12
+    object_score: str = _choice("mean", "saltorch.likelihood:OBJECT_SCORES")
     # the coherence gains were picked on the first 150 frames of the real clips from the true first box
     # (docs/settings.md)
     spatial_gain: float = _bounded(10.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border

@@ -44,6 +44,7 @@ __all__ = [
     "BAND_UNITS",
     "DISPLACEMENT_SCALES",
     "EDGE_METHODS",
+    "OBJECT_SCORES",
     "PARTICLE_WEIGHTS",
     "BoxScorer",
     "RegionScorer",
@@ -60,6 +61,7 @@ __all__ = [
     "likelihood_gains",
     "log_weights_exponential",
     "log_weights_product",
+    "object_contrast",
     "object_description",
     "particle_log_likelihood",
     "particle_terms",
@@ -145,6 +147,39 @@ def object_description(squared_integral: torch.Tensor, boxes: torch.Tensor, min_
     if weights is None:
         return sums[..., 0] / area
     return torch.einsum("bnc,bc->bn", sums, weights.to(sums.dtype).expand(len(sums), -1)) / area
+
+
+def object_contrast(squared_integral: torch.Tensor, boxes: torch.Tensor, min_area: float = 1.0,
+                    weights: torch.Tensor | None = None) -> torch.Tensor:
+    """Beyond the paper, a box score that does not reward shrinking: eq. 12's mean of F^2 in the box minus its
+    mean over the ring of equal area around it (the box grown ``sqrt(2)`` times about its centre), ``(B, N)``.
+    Eq. 12 gives a box inside a uniformly salient object as much as the box that fits it, and more once the map
+    fades towards the object's border; here a box that shrinks onto the core finds the object's own pixels in
+    its ring and loses, and a box larger than the object pays for the background it holds. The part of the ring
+    outside the frame counts as not salient. Arguments as :func:`object_description`.
+
+    Example:
+        >>> saliency = torch.zeros(1, 1, 40, 40); saliency[..., 10:30, 10:30] = 1.0
+        >>> boxes = torch.tensor([[[10.0, 10.0, 20.0, 20.0], [15.0, 15.0, 10.0, 10.0]]])  # the object, its core
+        >>> object_description(integral_image(saliency ** 2), boxes).tolist()  # eq. 12: a tie
+        [[1.0, 1.0]]
+        >>> [round(v, 6) for v in object_contrast(integral_image(saliency ** 2), boxes)[0].tolist()]
+        [1.0, 0.0]
+    """
+    inside = object_description(squared_integral, boxes, min_area, weights)
+    both = object_description(squared_integral, _ring_outside(boxes), min_area, weights) * 2  # twice the area
+    return 2 * inside - both
+
+
+def _ring_outside(boxes: torch.Tensor) -> torch.Tensor:
+    """``boxes`` ``(..., 4)`` grown ``sqrt(2)`` times about their centres: twice their area."""
+    grown = boxes[..., 2:] * (math.sqrt(2.0) - 1) / 2
+    return torch.cat([boxes[..., :2] - grown, boxes[..., 2:] + 2 * grown], dim=-1)
+
+
+OBJECT_SCORES: dict[str, Callable[..., torch.Tensor]] = {"mean": object_description, "contrast": object_contrast}
+"""The box's saliency term of the particle score (``likelihood.object_score``): eq. 12, or its contrast with
+the ring around the box."""
 
 
 def fused_square_integrals(maps: torch.Tensor) -> torch.Tensor:
@@ -684,7 +719,8 @@ def particle_terms(
     """
     gains = likelihood_gains(settings) if gains is None else gains
     beta1, beta2 = gains["beta1"], gains["beta2"]
-    object_score = object_description(tables.object_integral, particles, weights=tables.object_weights)
+    object_score = OBJECT_SCORES[settings.object_score](tables.object_integral, particles,
+                                                        weights=tables.object_weights)
     zeros = torch.zeros_like(object_score)
     spatial = zeros
     if tables.edge_integral is not None:
@@ -901,6 +937,8 @@ class RegionScorer:
     def _covering(self, boxes: torch.Tensor) -> tuple[int, int, int, int]:
         height, width = self.saliency.shape[-2:]
         flat = boxes.detach().reshape(-1, 4)
+        if self.config.object_score == "contrast":  # the ring around each box is read too
+            flat = _ring_outside(flat)
         x0 = float((flat[:, 0]).min()) - self.margin
         y0 = float((flat[:, 1]).min()) - self.margin
         x1 = float((flat[:, 0] + flat[:, 2]).max()) + self.margin

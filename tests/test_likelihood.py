@@ -22,6 +22,7 @@ from saltorch.likelihood import (
     log_weights_product,
     fused_square_coefficients,
     fused_square_integrals,
+    object_contrast,
     object_description,
     particle_log_likelihood,
     spatial_coherence,
@@ -548,3 +549,43 @@ def test_region_scorer_equals_the_whole_frame_scorer():
     assert torch.allclose(region(far), whole(far), atol=1e-6)
     assert torch.allclose(region.histograms(near), whole.histograms(near), atol=1e-6)
     assert torch.allclose(region.object_scores(far), object_description(whole.object_integral, far), atol=1e-9)
+
+
+def test_object_contrast_is_the_box_mean_minus_its_ring_mean_by_brute_force():
+    # integer boxes whose ring (the box grown sqrt 2 times) is summed pixel by pixel with its partial pixels
+    generator = torch.Generator().manual_seed(7)
+    saliency = torch.rand(1, 1, 30, 40, generator=generator, dtype=torch.float64)
+    boxes = torch.tensor([[[8.0, 6.0, 12.0, 10.0], [20.0, 10.0, 6.0, 8.0], [0.0, 0.0, 10.0, 10.0]]], dtype=torch.float64)
+    squared = saliency[0, 0] ** 2
+    fine = squared.repeat_interleave(8, 0).repeat_interleave(8, 1)  # 1/8-pixel grid: the ring's edges fall near it
+
+    def mean(x, y, w, h):  # over the box's part inside the frame, by area on the fine grid, per box area
+        x0, y0 = max(0, round(x * 8)), max(0, round(y * 8))
+        x1, y1 = min(320, round((x + w) * 8)), min(240, round((y + h) * 8))
+        return float(fine[y0:y1, x0:x1].sum()) / 64 / (w * h)
+
+    got = object_contrast(integral_image(saliency ** 2), boxes)[0]
+    for score, (x, y, w, h) in zip(got.tolist(), boxes[0].tolist()):
+        gw, gh = w * (2 ** 0.5 - 1) / 2, h * (2 ** 0.5 - 1) / 2
+        outer = mean(x - gw, y - gh, w + 2 * gw, h + 2 * gh) * 2  # per the box's area: over twice it
+        assert score == pytest.approx(2 * mean(x, y, w, h) - outer, abs=0.02)
+    # what it is for: a box shrunk onto an object's core no longer ties with the box that fits it
+    blob = torch.zeros(1, 1, 40, 40, dtype=torch.float64); blob[..., 10:30, 10:30] = 1.0
+    fits, core, large = object_contrast(integral_image(blob), torch.tensor([[[10.0, 10, 20, 20], [15, 15, 10, 10],
+                                                                           [5, 5, 30, 30]]], dtype=torch.float64))[0]
+    assert fits > core and fits > large
+
+
+def test_the_contrast_object_score_is_the_particle_scores_object_term():
+    saliency = torch.rand(1, 1, 80, 120, generator=torch.Generator().manual_seed(2)) * 0.3
+    saliency[..., 20:60, 30:90] = 1.0
+    frames = saliency.expand(1, 3, 80, 120).contiguous()
+    # rings 12 px wider than the boxes each side: past the region's margin for eq. 13's band
+    particles = torch.tensor([[[30.0, 20.0, 60.0, 40.0], [45.0, 30.0, 30.0, 20.0]]])
+    config = LikelihoodConfig(object_score="contrast", spatial_gain=0.0)
+    terms = BoxScorer(saliency, frames, config).terms(particles)
+    expected = object_contrast(integral_image(saliency ** 2), particles)
+    assert terms["object"][0].tolist() == pytest.approx(expected[0].tolist(), abs=1e-5)
+    assert expected[0, 0] > expected[0, 1] + 0.5  # the box that fits, not its core
+    region = RegionScorer(saliency, frames, config)  # its region must hold the rings too
+    assert torch.allclose(region(particles), BoxScorer(saliency, frames, config)(particles), atol=1e-4)
