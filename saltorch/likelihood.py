@@ -177,9 +177,14 @@ def _ring_outside(boxes: torch.Tensor) -> torch.Tensor:
     return torch.cat([boxes[..., :2] - grown, boxes[..., 2:] + 2 * grown], dim=-1)
 
 
+# what a score reads beyond its boxes: a region scorer crops the frame to hold it
+object_contrast.reach = _ring_outside
+
+
 OBJECT_SCORES: dict[str, Callable[..., torch.Tensor]] = {"mean": object_description, "contrast": object_contrast}
 """The box's saliency term of the particle score (``likelihood.object_score``): eq. 12, or its contrast with
-the ring around the box."""
+the ring around the box. A score that reads outside its boxes says where as its ``reach`` attribute (boxes ->
+the boxes it reads), so that :class:`RegionScorer` crops a region that holds them."""
 
 
 def fused_square_integrals(maps: torch.Tensor) -> torch.Tensor:
@@ -937,8 +942,9 @@ class RegionScorer:
     def _covering(self, boxes: torch.Tensor) -> tuple[int, int, int, int]:
         height, width = self.saliency.shape[-2:]
         flat = boxes.detach().reshape(-1, 4)
-        if self.config.object_score == "contrast":  # the ring around each box is read too
-            flat = _ring_outside(flat)
+        reach = getattr(OBJECT_SCORES[self.config.object_score], "reach", None)
+        if reach is not None:  # the score reads around each box too (the contrast's ring)
+            flat = reach(flat)
         x0 = float((flat[:, 0]).min()) - self.margin
         y0 = float((flat[:, 1]).min()) - self.margin
         x1 = float((flat[:, 0] + flat[:, 2]).max()) + self.margin
