@@ -362,6 +362,8 @@ class TemplateConfig:
     150^2, 4-px cells, output sigma 1/16, lambda 1e-3, learning rate 0.01; DSST's scale step 1.02 (5 of its 33
     scales, searched with the translation filter as SAMF does); LMCF's (Wang et al. 2017) confidence ratios."""
 
+    # the cells' features: HOG-like unsigned histograms, or Staple's fHOG (signed and unsigned, 28 channels)
+    features: str = _choice("hog", "saltorch.template:CELL_FEATURES")
     cell: int = _bounded(4, 1, 32)
     padding: float = _bounded(1.0, 0.0, 10.0)  # the window: the box grown by padding x its mean side
     area_side: int = _bounded(150, 16, 1024)  # the window resampled to this area (side^2 px)

@@ -8,6 +8,9 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
 * :func:`gradient_histogram_features`: HOG-like cell features (unsigned orientation histograms of the
   gradient, ``orientations`` bins with linear interpolation, cell sums normalised by the energy of the 2x2
   block around each cell and truncated at 0.2, as Dalal and Triggs; plus the cell's mean intensity);
+* :func:`felzenszwalb_features`: Felzenszwalb's HOG (fHOG) as Staple uses it, contrast-sensitive and
+  -insensitive histograms normalised by the four blocks around each cell, plus the grey level
+  (``template.features``, :data:`CELL_FEATURES`);
 * :func:`crop_windows`: windows of a frame resampled to the template's size (bilinear, border replicated);
 * :func:`learn_filter` / :func:`filter_response`: the closed-form multi-channel DCF
   ``conj(H_c) = Y conj(X_c) / (sum_c |X_c|^2 + lambda)`` and its response ``sum_c conj(H_c) Z_c``, kept as
@@ -40,18 +43,21 @@ from kornia.color import rgb_to_grayscale
 from saltorch.config import TemplateConfig, check_section
 
 __all__ = [
+    "CELL_FEATURES",
     "CorrelationTemplate",
     "TemplateResponse",
     "crop_windows",
     "filter_response",
     "gaussian_label",
     "average_peak_correlation_energy",
+    "felzenszwalb_features",
     "gradient_histogram_features",
     "learn_filter",
     "sample_response",
 ]
 
 HOG_TRUNCATION = 0.2  # Dalal and Triggs' clipping of the normalised histogram
+FHOG_EPSILON = 1e-6  # keeps a flat block's normalisation finite
 
 
 def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
@@ -65,6 +71,70 @@ def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientatio
         >>> features.shape, int(features[0, :9].sum(dim=(1, 2)).argmax())  # the 0-degree bin holds the energy
         (torch.Size([1, 10, 4, 4]), 0)
     """
+    gray, votes = _orientation_votes(patches, cell, orientations, math.pi)
+    slots = votes.shape[1]
+    cells = votes[:, 1 : orientations + 1] + votes[:, orientations + 1 : slots - 1]
+    wrapped = torch.zeros_like(cells)  # slot 0 is bin -1 (the last bin), the last slot bin 0 again
+    wrapped[:, -1] = votes[:, 0]
+    wrapped[:, 0] = votes[:, -1]
+    cells = cells + wrapped
+    energy = (cells * cells).sum(dim=1, keepdim=True)
+    block = F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 3, stride=1)  # the cells around each
+    normalized = (cells / torch.sqrt(block * 9 + 1e-6)).clamp(max=HOG_TRUNCATION)
+    return torch.cat([normalized, F.avg_pool2d(gray, cell) - 0.5], dim=1)
+
+
+def felzenszwalb_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
+    """Felzenszwalb's HOG (fHOG, Felzenszwalb et al. 2010) as Staple and DSST use it, of ``patches`` ``(B, 3,
+    h * cell, w * cell)`` RGB (or ``(B, 1, ...)`` grey) in [0, 1]: ``(B, 3 * orientations + 1, h, w)``.
+
+    Each cell has a contrast-sensitive histogram over ``2 * orientations`` directions of the full circle and
+    its contrast-insensitive fold (opposite directions summed). Both are normalised by each of the four 2x2
+    blocks of cells the cell is in (the blocks' energy of the insensitive histograms), truncated at 0.2 and
+    summed over the four with weight 0.5. Channels: the ``2 * orientations`` sensitive, the ``orientations``
+    insensitive, then the cell's mean intensity minus 0.5 (Staple's 28 channels: fHOG's 27 without its four
+    texture channels, and the grey level). The signed directions tell a dark-on-light edge from a light-on-dark
+    one, which the unsigned histogram of :func:`gradient_histogram_features` cannot.
+
+    Example:
+        >>> rising = torch.zeros(1, 1, 16, 16); rising[..., 8:] = 1.0  # dark to light, left to right
+        >>> falling = rising.flip(-1)  # light to dark
+        >>> a, b = felzenszwalb_features(rising), felzenszwalb_features(falling)
+        >>> a.shape, torch.equal(a[:, :18], b[:, :18]), torch.equal(a[:, 18:27], b[:, 18:27])
+        (torch.Size([1, 28, 4, 4]), False, True)
+    """
+    gray, votes = _orientation_votes(patches, cell, 2 * orientations, 2 * math.pi)
+    directions = 2 * orientations
+    offset = _first_bin_slot(directions, 2 * math.pi)
+    slot_bins = (torch.arange(votes.shape[1], device=votes.device) - offset).remainder(directions)
+    signed = votes.new_zeros(votes.shape[0], directions, *votes.shape[2:]).index_add(1, slot_bins, votes)
+    unsigned = signed[:, :orientations] + signed[:, orientations:]
+    rows, columns = signed.shape[-2:]
+    energy = (unsigned * unsigned).sum(dim=1, keepdim=True)
+    # the energy of each 2x2 block of cells, the grid's border replicated: block (a, b) holds cells a-1..a, b-1..b
+    blocks = 4 * F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 2, stride=1)
+    histograms = torch.cat([signed, unsigned], dim=1)
+    features = 0
+    for dy in (0, 1):
+        for dx in (0, 1):
+            norm = torch.sqrt(blocks[..., dy : dy + rows, dx : dx + columns] + FHOG_EPSILON)
+            features = features + 0.5 * (histograms / norm).clamp(max=HOG_TRUNCATION)
+    return torch.cat([features, F.avg_pool2d(gray, cell) - 0.5], dim=1)
+
+
+def _first_bin_slot(bins: int, period: float) -> int:
+    """The slot of bin 0 in :func:`_orientation_votes`' array: the lowest bin a pixel can vote for is -that."""
+    return math.ceil(math.pi * bins / period + 0.5)
+
+
+def _orientation_votes(patches: torch.Tensor, cell: int, bins: int, period: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The grey levels ``(B, 1, H, W)`` of ``patches`` and each cell's orientation votes ``(B, slots, h, w)``:
+    ``bins`` bins over ``period`` (pi: unsigned, 2 pi: signed), bin k centred at ``(k + 0.5) * period / bins``,
+    each pixel voting its gradient magnitude for the two bin centres nearest its orientation, linearly.
+
+    atan2 is in (-pi, pi]: instead of folding the orientation into one period pixel by pixel, bin ``b`` (any
+    integer, possibly negative or past the last) is voted at slot ``b + _first_bin_slot(bins, period)``, folded
+    onto the bins once per cell by the caller."""
     if patches.dim() != 4 or patches.shape[1] not in (1, 3):
         raise ValueError(f"patches: expected (B, 3, H, W) or (B, 1, H, W), got {tuple(patches.shape)}")
     if patches.shape[-1] % cell or patches.shape[-2] % cell:
@@ -76,30 +146,26 @@ def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientatio
     gx = (padded[:, 1:-1, 2:] - padded[:, 1:-1, :-2]) / 2
     gy = (padded[:, 2:, 1:-1] - padded[:, :-2, 1:-1]) / 2
     magnitude = torch.sqrt(gx * gx + gy * gy + 1e-12)
-    # each pixel votes for the two bin centres nearest its orientation, linearly. atan2 is in (-pi, pi], so
-    # the position in bins is in (-orientations - 0.5, orientations - 0.5]: instead of folding it into [0, pi)
-    # pixel by pixel, the votes go to 2 * orientations + 2 slots (bin k at slot k + orientations + 1, its
-    # opposite direction at slot k + 1), folded onto the bins once per cell
-    position = torch.atan2(gy, gx) * (orientations / math.pi) - 0.5
+    position = torch.atan2(gy, gx) * (bins / period) - 0.5
     lower = torch.floor(position)
     upper_vote = magnitude * (position - lower)
-    slots = 2 * orientations + 2
+    offset = _first_bin_slot(bins, period)
+    slots = offset + math.floor(math.pi * bins / period - 0.5) + 2
     area = rows * columns
-    first_slot = (lower.to(torch.int32) + (orientations + 1)) * area + _cell_index(batch, height, width, cell, slots,
-                                                                                  patches.device)
+    first_slot = (lower.to(torch.int32) + offset) * area + _cell_index(batch, height, width, cell, slots,
+                                                                     patches.device)
     votes = magnitude.new_zeros(batch * slots * area)
     votes = votes.index_add(0, first_slot.flatten(), (magnitude - upper_vote).flatten())
     votes = votes.index_add(0, (first_slot + area).flatten(), upper_vote.flatten())
-    votes = votes.view(batch, slots, rows, columns)
-    cells = votes[:, 1 : orientations + 1] + votes[:, orientations + 1 : slots - 1]
-    wrapped = torch.zeros_like(cells)  # slot 0 is bin -1 (the last bin), the last slot bin 0 again
-    wrapped[:, -1] = votes[:, 0]
-    wrapped[:, 0] = votes[:, -1]
-    cells = cells + wrapped
-    energy = (cells * cells).sum(dim=1, keepdim=True)
-    block = F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 3, stride=1)  # the cells around each
-    normalized = (cells / torch.sqrt(block * 9 + 1e-6)).clamp(max=HOG_TRUNCATION)
-    return torch.cat([normalized, F.avg_pool2d(gray, cell) - 0.5], dim=1)
+    return gray, votes.view(batch, slots, rows, columns)
+
+
+CELL_FEATURES = {
+    "hog": gradient_histogram_features,
+    "fhog": felzenszwalb_features,
+}
+"""The template's cell features (``template.features``): ``patches (B, C, H, W), cell -> (B, channels, h,
+w)``."""
 
 
 @functools.lru_cache(maxsize=32)
@@ -376,7 +442,7 @@ class CorrelationTemplate:
             self._gray = (frame, rgb_to_grayscale(frame))
         gray = self._gray[1]
         patches = crop_windows(gray.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
-        return gradient_histogram_features(patches, cell)
+        return CELL_FEATURES[self.config.features](patches, cell)
 
     def _placed(self, response: torch.Tensor, boxes: torch.Tensor) -> TemplateResponse:
         centers, sizes = self._windows(boxes, 1.0)

@@ -18,6 +18,7 @@ from saltorch.template import (
     filter_response,
     gaussian_label,
     average_peak_correlation_energy,
+    felzenszwalb_features,
     gradient_histogram_features,
     learn_filter,
     sample_response,
@@ -70,6 +71,65 @@ def test_gradient_histogram_features_match_the_definition_written_as_loops():
     reference = _reference_features(patch[0].double().numpy(), 4, 9)
     assert features.shape == (1, 10, 4, 6)
     np.testing.assert_allclose(features[0].numpy(), reference, atol=1e-6)
+
+
+def _reference_felzenszwalb(patch: np.ndarray, cell: int, orientations: int) -> np.ndarray:
+    """fHOG by loops over pixels and cells, as Felzenszwalb et al. define it: signed histograms over the circle,
+    their unsigned fold, each normalised by the four 2x2 blocks around the cell, truncated, summed x 0.5."""
+    gray = 0.299 * patch[0] + 0.587 * patch[1] + 0.114 * patch[2]
+    height, width = gray.shape
+    padded = np.pad(gray, 1, mode="edge")
+    directions = 2 * orientations
+    histogram = np.zeros((directions, height, width))
+    for y in range(height):
+        for x in range(width):
+            gx = (padded[y + 1, x + 2] - padded[y + 1, x]) / 2
+            gy = (padded[y + 2, x + 1] - padded[y, x + 1]) / 2
+            magnitude = math.sqrt(gx * gx + gy * gy + 1e-12)
+            position = (math.atan2(gy, gx) % (2 * math.pi)) / (2 * math.pi) * directions - 0.5
+            lower = math.floor(position)
+            share = position - lower
+            histogram[lower % directions, y, x] += magnitude * (1 - share)
+            histogram[(lower + 1) % directions, y, x] += magnitude * share
+    rows, columns = height // cell, width // cell
+    signed = histogram.reshape(directions, rows, cell, columns, cell).sum(axis=(2, 4))
+    unsigned = signed[:orientations] + signed[orientations:]
+    energy = (unsigned ** 2).sum(axis=0)
+
+    def at(i, j):  # the grid's border replicated
+        return energy[min(max(i, 0), rows - 1), min(max(j, 0), columns - 1)]
+
+    out = np.zeros((3 * orientations + 1, rows, columns))
+    for i in range(rows):
+        for j in range(columns):
+            for di in (-1, 0):
+                for dj in (-1, 0):
+                    norm = math.sqrt(sum(at(i + di + a, j + dj + b) for a in (0, 1) for b in (0, 1)) + 1e-6)
+                    out[:directions, i, j] += 0.5 * np.minimum(signed[:, i, j] / norm, 0.2)
+                    out[directions:3 * orientations, i, j] += 0.5 * np.minimum(unsigned[:, i, j] / norm, 0.2)
+            out[-1, i, j] = gray[i * cell:(i + 1) * cell, j * cell:(j + 1) * cell].mean() - 0.5
+    return out
+
+
+def test_felzenszwalb_features_match_the_definition_written_as_loops():
+    patch = _textured(20, 24, seed=4)
+    features = felzenszwalb_features(patch.double(), cell=4, orientations=9)
+    reference = _reference_felzenszwalb(patch[0].double().numpy(), 4, 9)
+    assert features.shape == (1, 28, 5, 6)
+    np.testing.assert_allclose(features[0].numpy(), reference, atol=1e-6)
+
+
+def test_felzenszwalb_features_tell_an_edge_from_its_reverse_where_unsigned_hog_cannot():
+    # a 45-degree ramp, rising and falling: the same unsigned histograms, opposite signed bins (45 and 225 degrees
+    # lie between sensitive bins 1 and 2, and 10 and 11)
+    ys, xs = torch.meshgrid(torch.arange(32.0), torch.arange(32.0), indexing="ij")
+    rising = ((xs + ys) / 64).expand(1, 3, 32, 32)
+    falling = 1 - rising
+    up, down = (felzenszwalb_features(p, cell=4)[0, :, 2:-2, 2:-2].mean(dim=(1, 2)) for p in (rising, falling))
+    assert up[:18].argmax() == 2 and down[:18].argmax() == 11
+    assert up[[0, 3, 4, 5, 6, 7, 8, 9, 10, 11]].max() < 1e-6
+    torch.testing.assert_close(up[18:27], down[18:27])
+    torch.testing.assert_close(gradient_histogram_features(rising)[0, :9], gradient_histogram_features(falling)[0, :9])
 
 
 def test_gradient_histogram_features_put_an_edge_in_its_orientation_bin():
@@ -127,6 +187,7 @@ def test_filter_response_and_features_have_correct_gradients_in_float64():
     assert torch.autograd.gradcheck(respond, (features,))
     patch = _textured(8, 8, seed=5).double().requires_grad_(True)
     assert torch.autograd.gradcheck(lambda p: gradient_histogram_features(p, cell=4), (patch,), atol=1e-5)
+    assert torch.autograd.gradcheck(lambda p: felzenszwalb_features(p, cell=4), (patch,), atol=1e-5)
 
 
 def _scene(shift: tuple[int, int] = (0, 0), zoom: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
@@ -140,9 +201,10 @@ def _scene(shift: tuple[int, int] = (0, 0), zoom: float = 1.0) -> tuple[torch.Te
     return frame, torch.tensor([cx - side / 2, cy - side / 2, float(side), float(side)])
 
 
-def test_template_locates_the_moved_target_in_candidate_windows_and_judges_an_empty_window_unconfident():
+@pytest.mark.parametrize("features", ["hog", "fhog"])
+def test_template_locates_the_moved_target_in_candidate_windows_and_judges_an_empty_window_unconfident(features):
     frame, box = _scene()
-    template = CorrelationTemplate()
+    template = CorrelationTemplate(TemplateConfig(features=features))
     template.fit(frame, box)
     near, _ = _scene(shift=(3, -2))  # the next frame, tracked from the first box: no history yet
     assert template.judge(template.respond(near, box)) and template.history[0] == 1
@@ -205,13 +267,18 @@ def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> to
     return torch.from_numpy(warped).permute(2, 0, 1)[None].contiguous()
 
 
-def test_template_scale_search_picks_the_zoom_of_the_scene():
+@pytest.mark.parametrize("features", ["hog", "fhog"])
+def test_template_scale_search_picks_the_zoom_of_the_scene(features):
     frame, box = _scene()
-    template = CorrelationTemplate(TemplateConfig(scales=5))
+    template = CorrelationTemplate(TemplateConfig(scales=5, features=features))
     template.fit(frame, box)
-    for zoom in (1.02 ** 2, 1.02, 1.0, 1.02 ** -1, 1.02 ** -2):
-        factor, _ = template.search_scale(_zoomed(frame, (80.0, 60.0), zoom), box)
-        assert factor == pytest.approx(zoom, rel=1e-6)
+    zooms = (1.02 ** 2, 1.02, 1.0, 1.02 ** -1, 1.02 ** -2)
+    factors = [template.search_scale(_zoomed(frame, (80.0, 60.0), zoom), box)[0] for zoom in zooms]
+    if features == "hog":
+        assert factors == pytest.approx(zooms, rel=1e-6)
+    else:  # fHOG's four normalisations smooth its cells: the zoom is found within a step, in order
+        assert all(abs(math.log(f / z)) <= math.log(1.02) + 1e-6 for f, z in zip(factors, zooms))
+        assert factors == sorted(factors, reverse=True) and factors[0] > 1 > factors[-1]
 
 
 def test_template_update_is_a_running_mean_of_numerator_and_denominator():
