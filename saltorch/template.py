@@ -25,9 +25,9 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
   search over scales (SAMF's search of the translation filter over a scale pool) and update.
 
 Shapes: frames ``(B, 3, H, W)`` RGB in [0, 1]; centres ``(B, 2)`` and window sizes ``(B, 2)`` in pixels
-``(x, y)``; features ``(B, C, h, w)`` on the template's cell grid; a filter is a pair of spectra
-``(B, C, h, w)`` complex and ``(B, 1, h, w)`` real. Everything is batched over frames (or over scales and
-candidates) and differentiable in the features.
+``(x, y)``; features ``(B, C, h, w)`` on the template's cell grid; a filter is a pair of half spectra
+(``rfft2``: the features are real) ``(B, C, h, w // 2 + 1)`` complex and ``(B, 1, h, w // 2 + 1)`` real.
+Everything is batched over frames (or over scales and candidates) and differentiable in the features.
 """
 
 from __future__ import annotations
@@ -208,10 +208,11 @@ def gaussian_label(size: tuple[int, int], sigma: float, device=None, dtype=torch
 
 
 def learn_filter(features: torch.Tensor, label_spectrum: torch.Tensor, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The numerator ``Y conj(X_c)`` ``(B, C, h, w)`` and denominator ``sum_c |X_c|^2`` ``(B, 1, h, w)`` of the
-    multi-channel DCF learnt on ``features`` ``(B, C, h, w)`` (multiplied by the cosine ``window`` ``(h, w)``)
-    for the label's spectrum ``(h, w)``."""
-    spectrum = torch.fft.fft2(features * window)
+    """The numerator ``Y conj(X_c)`` ``(B, C, h, w // 2 + 1)`` and denominator ``sum_c |X_c|^2`` ``(B, 1, h, w // 2
+    + 1)`` of the multi-channel DCF learnt on ``features`` ``(B, C, h, w)`` (multiplied by the cosine ``window``
+    ``(h, w)``) for the label's spectrum ``(h, w // 2 + 1)``. The spectra are half spectra (``rfft2``): the
+    features are real, so the other half is their conjugate, and the FFTs cost half."""
+    spectrum = torch.fft.rfft2(features * window)
     numerator = label_spectrum * spectrum.conj()
     denominator = (spectrum.real ** 2 + spectrum.imag ** 2).sum(dim=1, keepdim=True)
     return numerator, denominator
@@ -224,14 +225,15 @@ def filter_response(numerator: torch.Tensor, denominator: torch.Tensor, features
 
     Example:
         >>> x = torch.randn(1, 10, 16, 16); window = torch.ones(16, 16)
-        >>> label = torch.fft.fft2(gaussian_label((16, 16), 1.0))
+        >>> label = torch.fft.rfft2(gaussian_label((16, 16), 1.0))
         >>> numerator, denominator = learn_filter(x, label, window)
         >>> response = filter_response(numerator, denominator, x.roll((2, -3), dims=(2, 3)), window, 1e-3)
         >>> divmod(int(response.flatten().argmax()), 16)  # the pattern moved down 2, left 3: peak at (8+2, 8-3)
         (10, 5)
     """
-    spectrum = torch.fft.fft2(features * window)
-    response = torch.fft.ifft2((numerator * spectrum).sum(dim=1, keepdim=True) / (denominator + regularization)).real
+    spectrum = torch.fft.rfft2(features * window)
+    response = torch.fft.irfft2((numerator * spectrum).sum(dim=1, keepdim=True) / (denominator + regularization),
+                                s=features.shape[-2:])
     return torch.fft.fftshift(response, dim=(-2, -1))
 
 
@@ -328,7 +330,7 @@ class CorrelationTemplate:
         self.window = hann[:, None] * hann_x[None, :]
         # Staple's sigma: output_sigma_factor times the target's side, on the cell grid
         sigma = float(torch.sqrt(size[0] * size[1])) * normalize * settings.sigma / settings.cell
-        self.label = torch.fft.fft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
+        self.label = torch.fft.rfft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
         self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label, self.window)
         self.history.zero_()
 

@@ -154,7 +154,7 @@ def test_filter_learnt_on_a_sample_answers_it_with_the_label_and_a_shift_with_th
     features = torch.randn(1, 10, 20, 24, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
     window = torch.ones(20, 24, dtype=torch.float64)
     label = gaussian_label((20, 24), 1.5, dtype=torch.float64)
-    numerator, denominator = learn_filter(features, torch.fft.fft2(label), window)
+    numerator, denominator = learn_filter(features, torch.fft.rfft2(label), window)
     response = filter_response(numerator, denominator, features, window, 1e-9)
     np.testing.assert_allclose(response[0, 0].numpy(), torch.fft.fftshift(label).numpy(), atol=1e-6)
     for dy, dx in [(3, -5), (-7, 2), (0, 0)]:
@@ -178,7 +178,7 @@ def test_filter_response_and_features_have_correct_gradients_in_float64():
     features = torch.randn(1, 3, 6, 8, dtype=torch.float64, generator=generator, requires_grad=True)
     sample = torch.randn(1, 3, 6, 8, dtype=torch.float64, generator=generator)
     window = torch.hann_window(8, dtype=torch.float64)[None] * torch.hann_window(6, dtype=torch.float64)[:, None] + 0.1
-    label = torch.fft.fft2(gaussian_label((6, 8), 1.0, dtype=torch.float64))
+    label = torch.fft.rfft2(gaussian_label((6, 8), 1.0, dtype=torch.float64))
 
     def respond(x):
         numerator, denominator = learn_filter(x, label, window)
