@@ -151,7 +151,10 @@ attention:                       # attention shifting (section 7): is the held o
                                  # at the box of the CRF with its target map as the unary)
 
 template:                        # beyond the paper: the object's correlation filter (Staple's defaults), built
-  cell: 4                        # when likelihood.template_gain > 0, scales > 1 or attention.confidence: template
+  features: hog                  # when likelihood.template_gain > 0, scales > 1 or attention.confidence: template;
+                                 # the cells' features: hog (9 unsigned orientations and the grey level) | fhog
+                                 # (Staple's: Felzenszwalb's HOG, signed and unsigned, and the grey level)
+  cell: 4
   padding: 1.0                   # the window: the box grown by this x its mean side
   area_side: 150                 # the window resampled to this side^2 px
   sigma: 0.0625                  # the label's sigma over the target's side (1/16)
