@@ -12,8 +12,8 @@
 # Every value is a published default or the issue's prototype's, none tuned on the dev clips: DAT (Possegger
 # et al. 2015) 16^3 bins, surround 1.9, update 0.05; Staple's (Bertinetto et al. 2016) model rate 0.05 for the
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
-# (template : colour = 0.7 : 0.3 of the object gain 40, so template_gain = 40 x 0.7 / 0.3); DSST's scale step 1.02 over 5 scales; LMCF's
-# (Wang et al. 2017) confidence ratios; a walk of 0.25 box sizes and 300 particles.
+# (template : colour = 0.7 : 0.3 of the object gain 40, so template_gain = 40 x 0.7 / 0.3); DSST's scale step
+# 1.02 over 5 scales; LMCF's (Wang et al. 2017) confidence ratios; a walk of 0.25 box sizes and 300 particles.
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
 fusion:
   target: {mix: 1.0, bins: 16, surround: 1.9, update: 0.05}
