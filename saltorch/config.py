@@ -358,9 +358,10 @@ class TemplateConfig:
     the box's window (HOG-like, or Staple's fHOG: ``features``), learnt on the first box and updated from
     confident estimates. It is built when something uses it: its response as a particle-score term
     (``likelihood.template_gain``), its scale search (``scales > 1``) or its confidence (LMCF's peak and APCE
-    test: ``attention.confidence: template``). The defaults are published ones: Staple's (Bertinetto et al. 2016) window padding 1, area
-    150^2, 4-px cells, output sigma 1/16, lambda 1e-3, learning rate 0.01; DSST's scale step 1.02 (5 of its 33
-    scales, searched with the translation filter as SAMF does); LMCF's (Wang et al. 2017) confidence ratios."""
+    test: ``attention.confidence: template``). The defaults are published ones: Staple's (Bertinetto et al.
+    2016) window padding 1, area 150^2, 4-px cells, output sigma 1/16, lambda 1e-3, learning rate 0.01; DSST's
+    scale step 1.02 (5 of its 33 scales, searched with the translation filter as SAMF does); LMCF's (Wang et
+    al. 2017) confidence ratios."""
 
     # the cells' features: HOG-like unsigned histograms, or Staple's fHOG (signed and unsigned, 28 channels)
     features: str = _choice("hog", "saltorch.template:CELL_FEATURES")
