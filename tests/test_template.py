@@ -36,24 +36,30 @@ def _textured(height: int, width: int, seed: int = 0) -> torch.Tensor:
     return torch.from_numpy(image).permute(2, 0, 1)[None].contiguous()
 
 
-def _reference_features(patch: np.ndarray, cell: int, orientations: int) -> np.ndarray:
-    """The HOG-like features by loops over pixels and cells (the definition, written plainly)."""
+def _reference_histograms(patch: np.ndarray, cell: int, bins: int, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """The grey levels and each cell's orientation histogram, ``bins`` over ``period``, by loops over pixels."""
     gray = 0.299 * patch[0] + 0.587 * patch[1] + 0.114 * patch[2]
     height, width = gray.shape
     padded = np.pad(gray, 1, mode="edge")
-    histogram = np.zeros((orientations, height, width))
+    histogram = np.zeros((bins, height, width))
     for y in range(height):
         for x in range(width):
             gx = (padded[y + 1, x + 2] - padded[y + 1, x]) / 2
             gy = (padded[y + 2, x + 1] - padded[y, x + 1]) / 2
             magnitude = math.sqrt(gx * gx + gy * gy + 1e-12)
-            position = (math.atan2(gy, gx) % math.pi) / math.pi * orientations - 0.5
+            position = (math.atan2(gy, gx) % period) / period * bins - 0.5
             lower = math.floor(position)
             share = position - lower
-            histogram[lower % orientations, y, x] += magnitude * (1 - share)
-            histogram[(lower + 1) % orientations, y, x] += magnitude * share
+            histogram[lower % bins, y, x] += magnitude * (1 - share)
+            histogram[(lower + 1) % bins, y, x] += magnitude * share
     rows, columns = height // cell, width // cell
-    cells = histogram.reshape(orientations, rows, cell, columns, cell).sum(axis=(2, 4))
+    return gray, histogram.reshape(bins, rows, cell, columns, cell).sum(axis=(2, 4))
+
+
+def _reference_features(patch: np.ndarray, cell: int, orientations: int) -> np.ndarray:
+    """The HOG-like features by loops over pixels and cells (the definition, written plainly)."""
+    gray, cells = _reference_histograms(patch, cell, orientations, math.pi)
+    rows, columns = cells.shape[1:]
     energy = (cells ** 2).sum(axis=0)
     out = np.zeros((orientations + 1, rows, columns))
     for i in range(rows):
@@ -65,34 +71,12 @@ def _reference_features(patch: np.ndarray, cell: int, orientations: int) -> np.n
     return out
 
 
-def test_gradient_histogram_features_match_the_definition_written_as_loops():
-    patch = _textured(16, 24, seed=3)
-    features = gradient_histogram_features(patch.double(), cell=4, orientations=9)
-    reference = _reference_features(patch[0].double().numpy(), 4, 9)
-    assert features.shape == (1, 10, 4, 6)
-    np.testing.assert_allclose(features[0].numpy(), reference, atol=1e-6)
-
-
 def _reference_felzenszwalb(patch: np.ndarray, cell: int, orientations: int) -> np.ndarray:
     """fHOG by loops over pixels and cells, as Felzenszwalb et al. define it: signed histograms over the circle,
     their unsigned fold, each normalised by the four 2x2 blocks around the cell, truncated, summed x 0.5."""
-    gray = 0.299 * patch[0] + 0.587 * patch[1] + 0.114 * patch[2]
-    height, width = gray.shape
-    padded = np.pad(gray, 1, mode="edge")
     directions = 2 * orientations
-    histogram = np.zeros((directions, height, width))
-    for y in range(height):
-        for x in range(width):
-            gx = (padded[y + 1, x + 2] - padded[y + 1, x]) / 2
-            gy = (padded[y + 2, x + 1] - padded[y, x + 1]) / 2
-            magnitude = math.sqrt(gx * gx + gy * gy + 1e-12)
-            position = (math.atan2(gy, gx) % (2 * math.pi)) / (2 * math.pi) * directions - 0.5
-            lower = math.floor(position)
-            share = position - lower
-            histogram[lower % directions, y, x] += magnitude * (1 - share)
-            histogram[(lower + 1) % directions, y, x] += magnitude * share
-    rows, columns = height // cell, width // cell
-    signed = histogram.reshape(directions, rows, cell, columns, cell).sum(axis=(2, 4))
+    gray, signed = _reference_histograms(patch, cell, directions, 2 * math.pi)
+    rows, columns = signed.shape[1:]
     unsigned = signed[:orientations] + signed[orientations:]
     energy = (unsigned ** 2).sum(axis=0)
 
@@ -111,12 +95,15 @@ def _reference_felzenszwalb(patch: np.ndarray, cell: int, orientations: int) -> 
     return out
 
 
-def test_felzenszwalb_features_match_the_definition_written_as_loops():
+@pytest.mark.parametrize("features, reference, channels", [
+    (gradient_histogram_features, _reference_features, 10),
+    (felzenszwalb_features, _reference_felzenszwalb, 28),
+])
+def test_cell_features_match_their_definition_written_as_loops(features, reference, channels):
     patch = _textured(20, 24, seed=4)
-    features = felzenszwalb_features(patch.double(), cell=4, orientations=9)
-    reference = _reference_felzenszwalb(patch[0].double().numpy(), 4, 9)
-    assert features.shape == (1, 28, 5, 6)
-    np.testing.assert_allclose(features[0].numpy(), reference, atol=1e-6)
+    computed = features(patch.double(), cell=4, orientations=9)
+    assert computed.shape == (1, channels, 5, 6)
+    np.testing.assert_allclose(computed[0].numpy(), reference(patch[0].double().numpy(), 4, 9), atol=1e-6)
 
 
 def test_felzenszwalb_features_tell_an_edge_from_its_reverse_where_unsigned_hog_cannot():
