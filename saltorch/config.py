@@ -368,6 +368,10 @@ class TemplateConfig:
     cell: int = _bounded(4, 1, 32)
     padding: float = _bounded(1.0, 0.0, 10.0)  # the window: the box grown by padding x its mean side
     area_side: int = _bounded(150, 16, 1024)  # the window resampled to this area (side^2 px)
+    # the cell grid's sides rounded to the nearest 2^a 3^b 5^c instead of the nearest integer (Staple): such
+    # sides FFT fast (a prime side such as 37 costs 3-6x what 36 does), as OpenCV's trackers use its
+    # getOptimalDFTSize; the window changes by a few percent at most
+    smooth_grid: bool = False
     sigma: float = _bounded(1 / 16, 1e-3, 1.0)  # the label's sigma over the target's side
     regularization: float = _bounded(1e-3, 0.0, 1e6)
     update: float = _bounded(0.01, 0.0, 1.0)

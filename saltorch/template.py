@@ -33,6 +33,7 @@ Everything is batched over frames (or over scales and candidates) and differenti
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from typing import NamedTuple
 
@@ -54,6 +55,7 @@ __all__ = [
     "gradient_histogram_features",
     "learn_filter",
     "sample_response",
+    "smooth_size",
 ]
 
 HOG_TRUNCATION = 0.2  # Dalal and Triggs' clipping of the normalised histogram
@@ -158,6 +160,28 @@ def _orientation_votes(patches: torch.Tensor, cell: int, bins: int, period: floa
     votes = votes.index_add(0, first_slot.flatten(), (magnitude - upper_vote).flatten())
     votes = votes.index_add(0, (first_slot + area).flatten(), upper_vote.flatten())
     return gray, votes.view(batch, slots, rows, columns)
+
+
+def smooth_size(length: float) -> int:
+    """The integer ``2^a 3^b 5^c`` nearest ``length`` (> 0; the larger of two as near): a side FFTs are fast
+    on (``template.smooth_grid``).
+
+    Example:
+        >>> [smooth_size(x) for x in (37.0, 37.5, 41.2, 7.0, 0.2)]  # 7: 6 and 8 as near
+        [36, 36, 40, 8, 1]
+    """
+    if not length > 0:
+        raise ValueError(f"length: expected > 0, got {length}")
+    above = next(n for n in itertools.count(max(1, math.ceil(length))) if _is_smooth(n))
+    below = next((n for n in range(math.floor(length), 0, -1) if _is_smooth(n)), None)
+    return above if below is None or above - length <= length - below else below
+
+
+def _is_smooth(number: int) -> bool:
+    for prime in (2, 3, 5):
+        while number % prime == 0:
+            number //= prime
+    return number == 1
 
 
 CELL_FEATURES = {
@@ -322,8 +346,9 @@ class CorrelationTemplate:
         size = box[2:].clamp(min=1.0)
         window = size + settings.padding * size.mean()
         normalize = settings.area_side / float(torch.sqrt(window[0] * window[1]))
-        columns = max(4, round(float(window[0]) * normalize / settings.cell))
-        rows = max(4, round(float(window[1]) * normalize / settings.cell))
+        side = smooth_size if settings.smooth_grid else round
+        columns = max(4, side(float(window[0]) * normalize / settings.cell))
+        rows = max(4, side(float(window[1]) * normalize / settings.cell))
         self.base_size, self.base_window, self.cells = size, window, (rows, columns)
         hann = torch.hann_window(rows + 2, periodic=False, device=frame.device, dtype=frame.dtype)[1:-1]
         hann_x = torch.hann_window(columns + 2, periodic=False, device=frame.device, dtype=frame.dtype)[1:-1]

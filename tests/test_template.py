@@ -22,6 +22,7 @@ from saltorch.template import (
     gradient_histogram_features,
     learn_filter,
     sample_response,
+    smooth_size,
 )
 
 
@@ -279,3 +280,32 @@ def test_template_update_is_a_running_mean_of_numerator_and_denominator():
                                                   template.window)
     assert torch.allclose(template.numerator, 0.75 * numerator + 0.25 * new_numerator)
     assert torch.allclose(template.denominator, 0.75 * denominator + 0.25 * new_denominator)
+
+
+def test_smooth_size_is_the_nearest_five_smooth_integer():
+    def smooth(n):
+        for prime in (2, 3, 5):
+            while n % prime == 0:
+                n //= prime
+        return n == 1
+
+    smooth_numbers = [n for n in range(1, 400) if smooth(n)]
+    for length in [0.3, 1.0, 6.5, 7.0, 36.9, 37.0, 37.5, 41.2, 43.0, 47.0, 97.0, 299.6]:
+        # brute force: the nearest, the larger of two as near
+        expected = min(smooth_numbers, key=lambda n: (abs(n - length), -n))
+        assert smooth_size(length) == expected, length
+    with pytest.raises(ValueError, match="length"):
+        smooth_size(0.0)
+
+
+def test_smooth_grid_gives_fast_fft_sides_and_still_locates_the_target():
+    frame, box = _scene()  # a 40 px square: an 80 px window on a grid of 150 / 4 = 37.5 cells a side
+    moved, truth = _scene(shift=(5, -3))
+    cells = {}
+    for smooth_grid in (False, True):
+        template = CorrelationTemplate(TemplateConfig(features="fhog", smooth_grid=smooth_grid))
+        template.fit(frame, box)
+        cells[smooth_grid] = template.cells
+        found, _ = template.locate(moved, box[None])
+        assert (found - truth).abs().max() <= template.base_window[0] / template.cells[1] + 0.5  # within a cell
+    assert cells == {False: (38, 38), True: (36, 36)}  # round(37.5) = 38 = 2 x 19; 36 = 2^2 3^2
