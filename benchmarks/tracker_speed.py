@@ -6,8 +6,9 @@ Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for th
 tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
 and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
 of whole runs of the tracker with configs/default.yaml and configs/target_aware.yaml and of OpenCV's CSRT on the
-same clips (fps = frames / wall seconds of ``run``, the median of a few runs). Run it on a quiet machine: torch's
-intra-op threads slow down badly when other processes share the cores.
+same clips (fps = frames / wall seconds of ``run``, the median of runs interleaved round by round, and each
+tracker's fps over CSRT's in the same round). Run it on a quiet machine: torch's intra-op threads slow down
+badly when other processes share the cores.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from interleaved import parse_threads  # benchmarks/interleaved.py, beside this 
 
 DAVID = TRACKING_CLIPS / "David"
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-WHOLE_RUNS = 3  # runs of each tracker on each clip in the fps table; the median is printed
+WHOLE_RUNS = 5  # runs of each tracker on each clip in the fps table; the median is printed
 
 
 def sequential_ms(tracker: SalientTracker, clip) -> float:
@@ -50,25 +51,31 @@ def sequential_ms(tracker: SalientTracker, clip) -> float:
     return (time.perf_counter() - started) / done * 1000
 
 
-def run_seconds(name: str, config_path: Path | None, overrides: list[str], clip, threads: int) -> list[float]:
-    """Wall seconds of :data:`WHOLE_RUNS` whole runs (``run_tracker``: reading the frames and tracking them) of a
-    fresh tracker each, from the clip's true first box, after one warm-up run on 3 frames.
+def whole_run_seconds(trackers: list[tuple[str, str, Path | None]], overrides: list[str], clip,
+                      threads: int) -> dict[str, list[float]]:
+    """Wall seconds of :data:`WHOLE_RUNS` whole runs (``run_tracker``: reading the frames and tracking them) of
+    a fresh tracker each, ``trackers`` ``(label, name, config path)``, from the clip's true first box, after
+    one warm-up run each on 3 frames. The runs go round by round (each tracker once a round), so that a
+    change in the machine's load hits every tracker alike.
 
-    The saltorch tracker runs at its config's thread count (``threads``); OpenCV's (CSRT) is set to ``threads``
-    for these runs, then put back.
+    The saltorch trackers run at their config's thread count (``threads``); OpenCV's (CSRT) is set to
+    ``threads`` for these runs, then put back.
     """
-    config = load_config(config_path, [*overrides, f"threads={threads}", "tracker.init=groundtruth"])
+    configs = {label: load_config(path, [*overrides, f"threads={threads}", "tracker.init=groundtruth"])
+               for label, _, path in trackers}
     start = clip.groundtruth[0]
     opencv_threads = cv2.getNumThreads()
     cv2.setNumThreads(threads)
     try:
-        run_tracker(build_tracker(name, config), clip.slice(0, 3), start)  # warm-up
-        seconds = []
+        for label, name, _ in trackers:
+            run_tracker(build_tracker(name, configs[label]), clip.slice(0, 3), start)  # warm-up
+        seconds: dict[str, list[float]] = {label: [] for label, _, _ in trackers}
         for _ in range(WHOLE_RUNS):
-            tracker = build_tracker(name, config)
-            started = time.perf_counter()
-            run_tracker(tracker, clip, start)
-            seconds.append(time.perf_counter() - started)
+            for label, name, _ in trackers:
+                tracker = build_tracker(name, configs[label])
+                started = time.perf_counter()
+                run_tracker(tracker, clip, start)
+                seconds[label].append(time.perf_counter() - started)
     finally:
         cv2.setNumThreads(opencv_threads)
     return seconds
@@ -121,18 +128,21 @@ def main() -> None:
                 print(f"| {name}, sequential | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
 
     print("\n## whole runs: the tracker's configs and OpenCV CSRT, frames per second, 320x240\n")
-    print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs; every")
-    print(f"tracker starts from the true first box; {threads} torch threads (the config's `threads`), CSRT with")
-    print(f"cv2.setNumThreads({threads}).\n")
-    print("| clip | tracker | frames | median wall s | fps |\n|---|---|---|---|---|")
+    print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs, the")
+    print("trackers' runs interleaved round by round; / CSRT: the median over the rounds of the run's fps over")
+    print(f"CSRT's in the same round. Every tracker starts from the true first box; {threads} torch threads (the")
+    print(f"config's `threads`), CSRT with cv2.setNumThreads({threads}).\n")
+    print("| clip | tracker | frames | median wall s | fps | / CSRT |\n|---|---|---|---|---|---|")
     trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml"),
                 ("saltorch, configs/target_aware.yaml", "saltorch", CONFIGS / "target_aware.yaml"),
                 ("OpenCV CSRT", "csrt", None)]  # CSRT reads no saltorch setting: only the clip's size matters
     for name, clip, overrides in clips:
-        for label, tracker_name, config_path in trackers:
-            seconds = statistics.median(run_seconds(tracker_name, config_path, overrides, clip, threads))
-            print(f"| {name} | {label} | {len(clip)} | {seconds:.2f} | {len(clip) / seconds:.1f} |")
-
+        seconds = whole_run_seconds(trackers, overrides, clip, threads)
+        csrt = seconds["OpenCV CSRT"]
+        for label, _, _ in trackers:
+            ratio = statistics.median(c / s for s, c in zip(seconds[label], csrt))
+            median = statistics.median(seconds[label])
+            print(f"| {name} | {label} | {len(clip)} | {median:.2f} | {len(clip) / median:.1f} | {ratio:.2f} |")
 
 if __name__ == "__main__":
     main()

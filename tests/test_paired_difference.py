@@ -24,7 +24,8 @@ def test_runs_are_averaged_per_clip_and_compared_on_the_shared_clips(tmp_path, c
     assert main([first, second, "--tracker", "t", "--against", "csrt"]) == 0
     out = capsys.readouterr().out
     assert "mean AUC 0.600 over 3 clips" in out and "mean AUC 0.700 over 2 clips" in out
-    assert "over the 2 clips both scored: 0.600 - 0.500 = +0.100 (95 % bootstrap +0.000 to +0.200); ahead on 1 of 2" in out
+    assert ("over the 2 clips both scored: 0.600 - 0.500 = +0.100 (95 % bootstrap +0.000 to +0.200); "
+            "ahead on 1 of 2") in out
 
 
 def test_an_unknown_tracker_or_file_is_one_message(tmp_path, capsys):
