@@ -26,7 +26,6 @@ tracker:
   motion_noise: [0.25, 0.25, 0.005, 0.005]
 template:
   features: fhog
-  smooth_grid: true   # cell grids of sides 2^a 3^b 5^c, which FFT fast (speed; the window moves a few %)
   scales: 5
   history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
 attention:
