@@ -144,5 +144,6 @@ def main() -> None:
             median = statistics.median(seconds[label])
             print(f"| {name} | {label} | {len(clip)} | {median:.2f} | {len(clip) / median:.1f} | {ratio:.2f} |")
 
+
 if __name__ == "__main__":
     main()

@@ -370,7 +370,7 @@ class TemplateConfig:
     area_side: int = _bounded(150, 16, 1024)  # the window resampled to this area (side^2 px)
     # the cell grid's sides rounded to the nearest 2^a 3^b 5^c instead of the nearest integer (Staple): such
     # sides FFT fast (a prime side such as 37 costs 3-6x what 36 does), as OpenCV's trackers use its
-    # getOptimalDFTSize; the window changes by a few percent at most
+    # getOptimalDFTSize; a side of 30 to 50 cells (the usual) moves by 6 % at most
     smooth_grid: bool = False
     sigma: float = _bounded(1 / 16, 1e-3, 1.0)  # the label's sigma over the target's side
     regularization: float = _bounded(1e-3, 0.0, 1e6)

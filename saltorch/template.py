@@ -11,6 +11,7 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
 * :func:`felzenszwalb_features`: Felzenszwalb's HOG (fHOG) as Staple uses it, contrast-sensitive and
   -insensitive histograms normalised by the four blocks around each cell, plus the grey level
   (``template.features``, :data:`CELL_FEATURES`);
+* :func:`smooth_size`: the FFT-fast cell-grid side (``template.smooth_grid``);
 * :func:`crop_windows`: windows of a frame resampled to the template's size (bilinear, border replicated);
 * :func:`learn_filter` / :func:`filter_response`: the closed-form multi-channel DCF
   ``conj(H_c) = Y conj(X_c) / (sum_c |X_c|^2 + lambda)`` and its response ``sum_c conj(H_c) Z_c``, kept as
