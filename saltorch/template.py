@@ -237,10 +237,7 @@ def learn_filter(features: torch.Tensor, label_spectrum: torch.Tensor, window: t
     + 1)`` of the multi-channel DCF learnt on ``features`` ``(B, C, h, w)`` (multiplied by the cosine ``window``
     ``(h, w)``) for the label's spectrum ``(h, w // 2 + 1)``. The spectra are half spectra (``rfft2``): the
     features are real, so the other half is their conjugate, and the FFTs cost half."""
-    spectrum = torch.fft.rfft2(features * window)
-    numerator = label_spectrum * spectrum.conj()
-    denominator = (spectrum.real ** 2 + spectrum.imag ** 2).sum(dim=1, keepdim=True)
-    return numerator, denominator
+    return _filter_of_spectrum(_windowed_spectrum(features, window), label_spectrum)
 
 
 def filter_response(numerator: torch.Tensor, denominator: torch.Tensor, features: torch.Tensor,
@@ -256,9 +253,24 @@ def filter_response(numerator: torch.Tensor, denominator: torch.Tensor, features
         >>> divmod(int(response.flatten().argmax()), 16)  # the pattern moved down 2, left 3: peak at (8+2, 8-3)
         (10, 5)
     """
-    spectrum = torch.fft.rfft2(features * window)
+    return _response_of_spectrum(numerator, denominator, _windowed_spectrum(features, window), features.shape[-2:],
+                                 regularization)
+
+
+def _windowed_spectrum(features: torch.Tensor, window: torch.Tensor) -> torch.Tensor:
+    return torch.fft.rfft2(features * window)
+
+
+def _filter_of_spectrum(spectrum: torch.Tensor, label_spectrum: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    numerator = label_spectrum * spectrum.conj()
+    denominator = (spectrum.real ** 2 + spectrum.imag ** 2).sum(dim=1, keepdim=True)
+    return numerator, denominator
+
+
+def _response_of_spectrum(numerator: torch.Tensor, denominator: torch.Tensor, spectrum: torch.Tensor,
+                          size: tuple[int, int], regularization: float) -> torch.Tensor:
     response = torch.fft.irfft2((numerator * spectrum).sum(dim=1, keepdim=True) / (denominator + regularization),
-                                s=features.shape[-2:])
+                                s=size)
     return torch.fft.fftshift(response, dim=(-2, -1))
 
 
@@ -333,7 +345,7 @@ class CorrelationTemplate:
         self.window: torch.Tensor | None = None  # (h, w) cosine window
         self.label: torch.Tensor | None = None  # (h, w) label spectrum
         self.history = torch.zeros(3, dtype=torch.float64)  # the judged frames: count, sum of peaks, of APCEs
-        self._searched: tuple | None = None  # the last scale search's frame, best window and its features
+        self._searched: tuple | None = None  # the last scale search's frame, best window and its spectrum
         self._gray: tuple | None = None  # the last frame seen and its grey levels
 
     @property
@@ -394,14 +406,16 @@ class CorrelationTemplate:
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
         features = self._features(frame, box, factors)
-        response = filter_response(numerator, denominator, features, self.window, settings.regularization)
+        spectrum = _windowed_spectrum(features, self.window)
+        response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
         best = int(peaks.argmax())
         if model is not None:
             return float(factors[best]), float(peaks[best])
-        # the best window is where a confident frame's update learns: kept so that it is not cropped twice
+        # the best window is where a confident frame's update learns: its spectrum is kept so that the window
+        # is not cropped, described and transformed twice
         centers, sizes = self._windows(box[best : best + 1], factors[best])
-        self._searched = (frame, centers, sizes, features[best : best + 1])
+        self._searched = (frame, centers, sizes, spectrum[best : best + 1])
         return float(factors[best]), float(peaks[best])
 
     def locate(self, frame: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, TemplateResponse]:
@@ -440,17 +454,17 @@ class CorrelationTemplate:
         """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
         numerator and the denominator)."""
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
-        features = None
+        spectrum = None
         if self._searched is not None and self._searched[0] is frame:
             _, centers, sizes, searched = self._searched
             wanted_centers, wanted_sizes = self._windows(box, 1.0)
             if torch.allclose(centers, wanted_centers, atol=1e-3) and torch.allclose(sizes, wanted_sizes, atol=1e-3):
-                features = searched
+                spectrum = searched
         self._searched = None
-        if features is None:
+        if spectrum is None:
             numerator, denominator = self.learnt(frame, box.detach())
         else:
-            numerator, denominator = learn_filter(features, self.label, self.window)
+            numerator, denominator = _filter_of_spectrum(spectrum, self.label)
         rate = self.config.update
         self.numerator = (1 - rate) * self.numerator + rate * numerator
         self.denominator = (1 - rate) * self.denominator + rate * denominator
