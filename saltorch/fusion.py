@@ -580,13 +580,21 @@ def frame_difference_motion(
         kernel = _gaussian_kernel(side, float(sigma), difference.device, difference.dtype)
         difference = filter2d_separable(difference, kernel, kernel, border_type=border_type)
     difference = difference.abs()[:, 0]
-    reach = max(1, round(band * min(height, width)))
-    rows = torch.arange(height, device=difference.device).view(-1, 1)
-    cols = torch.arange(width, device=difference.device).view(1, -1)
-    in_band = (rows < reach) | (rows >= height - reach) | (cols < reach) | (cols >= width - reach)
-    in_band = in_band.to(difference.dtype)
-    border = (difference * in_band).sum(dim=(-2, -1)) / in_band.sum()
+    in_band, count = _border_band(height, width, max(1, round(band * min(height, width))), difference.device,
+                                  difference.dtype)
+    border = (difference * in_band).sum(dim=(-2, -1)) / count
     return border, difference.mean(dim=(-2, -1))
+
+
+@functools.lru_cache(maxsize=16)
+def _border_band(height: int, width: int, reach: int, device: torch.device,
+                 dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``(H, W)`` 0 / 1 mask of the pixels less than ``reach`` from an edge, and its pixel count (a 0-dim
+    tensor), made once per frame size: the scene-cut test asks for it on every frame."""
+    rows = torch.arange(height, device=device).view(-1, 1)
+    cols = torch.arange(width, device=device).view(1, -1)
+    in_band = ((rows < reach) | (rows >= height - reach) | (cols < reach) | (cols >= width - reach)).to(dtype)
+    return in_band, in_band.sum()
 
 
 @functools.lru_cache(maxsize=16)

@@ -107,6 +107,9 @@ class SalientTracker:
         self._previous_frame: torch.Tensor | None = None
         self._frame_index = 0
         self._edges: tuple[int, torch.Tensor] | None = None  # (frame index, its edge map)
+        # (frame index, its grey levels (1, 1, H, W), and at half size): the scene-cut test and the edge map
+        # share the one, the next frame's test reuses the other
+        self._gray: tuple[int, torch.Tensor, torch.Tensor] | None = None
 
     @property
     def filter(self) -> ParticleFilter | None:
@@ -194,8 +197,17 @@ class SalientTracker:
     def _frame_edges(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's edge map (eq. 13), once per frame however many scorers (objects, restarts) use it."""
         if self._edges is None or self._edges[0] != self._frame_index:
-            self._edges = (self._frame_index, edge_map(frame, self.config.likelihood.edges))
+            self._edges = (self._frame_index, edge_map(self._frame_gray(frame)[0], self.config.likelihood.edges))
         return self._edges[1]
+
+    def _frame_gray(self, frame: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The grey levels ``(1, 1, H, W)`` of this frame ``(1, 3, H, W)``, and at half size (2x2 means), once
+        per frame."""
+        if self._gray is None or self._gray[0] != self._frame_index:
+            with torch.no_grad():
+                gray = rgb_to_grayscale(frame)
+                self._gray = (self._frame_index, gray, F.avg_pool2d(gray, 2))
+        return self._gray[1:]
 
     def _new_filter(self, box: torch.Tensor, frame_size: tuple[int, int]) -> ParticleFilter:
         return ParticleFilter.from_config(self.config, box.view(1, 4), frame_size, self._generator)
@@ -215,13 +227,19 @@ class SalientTracker:
     def _change(self, frame: torch.Tensor, previous: torch.Tensor | None) -> float:
         """The whole-frame mean difference from the previous frame (the scene-cut test's), NaN without one. On
         frames tracked without the maps it is taken at half resolution (the smoothing halved with it): a cut
-        changes the whole frame, and the full-size blur cost more than the rest of the scene-cut test."""
+        changes the whole frame, and the full-size blur cost more than the rest of the scene-cut test. The
+        previous frame's half-size grey is the one kept from its own test."""
         if previous is None or self.config.attention.cut_ratio <= 0:
             return math.nan
         settings = self.config.fusion
+        kept = self._gray
+        if kept is not None and kept[0] == self._frame_index - 1:
+            before = kept[2]
+        else:
+            with torch.no_grad():
+                before = F.avg_pool2d(rgb_to_grayscale(previous[None]), 2)  # grey first: 3x less to pool
         with torch.no_grad():
-            pair = F.avg_pool2d(rgb_to_grayscale(torch.cat([previous[None], frame])), 2)  # grey first: 3x less to pool
-            whole = frame_difference_motion(pair[:1], pair[1:], settings.band, settings.smoothing / 2)[1]
+            whole = frame_difference_motion(before, self._frame_gray(frame)[1], settings.band, settings.smoothing / 2)[1]
         return float(whole[0])
 
     def _use_threads(self) -> None:
@@ -307,7 +325,7 @@ class SalientTracker:
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
-        self._edges = None
+        self._edges = self._gray = None
         self.scene_cut.reset()
         self.objects = [ObjectAttention(k, self._new_filter, self.config) for k in range(self.config.tracker.objects)]
         starts: list[torch.Tensor | None] = [None] * len(self.objects)

@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 
@@ -68,6 +70,28 @@ def test_same_seed_same_track_other_seed_other_track(moving_clip):
 def test_every_resampler_tracks(moving_clip, resample):
     result = SalientTracker(config(f"tracker.resample={resample}", "tracker.estimate=best", STATIC)).run(moving_clip)
     assert success_auc(result.boxes, moving_clip.groundtruth) > 0.5
+
+
+def test_the_scene_cut_difference_on_demand_is_the_half_size_frame_difference(moving_clip):
+    # without the maps (fusion.target.mix 1) each frame's difference is taken at half size, the previous
+    # frame's half-size grey kept from its own step: it must equal the difference of the pair made afresh
+    import torch.nn.functional as F
+    from kornia.color import rgb_to_grayscale
+    from saltorch.fusion import frame_difference_motion
+
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth"])
+    tracker = SalientTracker(settings)
+    assert tracker.maps_on_demand
+    seen = []
+    original = tracker._change
+    tracker._change = lambda frame, previous: seen.append((frame, previous, original(frame, previous))) or seen[-1][2]
+    tracker.run(moving_clip.slice(0, 6))
+    assert seen[0][1] is None and math.isnan(seen[0][2])  # the first frame has none before it
+    assert len(seen) == 6
+    for frame, previous, value in seen[1:]:
+        pair = F.avg_pool2d(rgb_to_grayscale(torch.cat([previous[None], frame])), 2)
+        expected = frame_difference_motion(pair[:1], pair[1:], settings.fusion.band, settings.fusion.smoothing / 2)[1]
+        assert value == float(expected[0]) and value > 0
 
 
 def test_init_from_saliency_finds_the_object(moving_clip):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -21,9 +22,10 @@ def check_field(field: torch.Tensor, name: str = "field") -> None:
         raise ValueError(f"{name}: expected shape (B, C, H, W), got {tuple(field.shape)}")
     if not field.is_floating_point():
         raise ValueError(f"{name}: expected a floating dtype, got {field.dtype}")
-    # a sum is NaN or inf when any value is (faster than isfinite().all(), which allocates a mask);
-    # only a sum overflowing float32 on huge finite values would be a false alarm
-    if field.numel() and not torch.isfinite(field.sum()):
+    # a sum is NaN or inf when any value is (faster than isfinite().all(), which allocates a mask; read as a
+    # Python number, one op a call: the tracker checks a dozen fields a frame); only a sum overflowing float32
+    # on huge finite values would be a false alarm
+    if field.numel() and not math.isfinite(field.sum()):
         raise ValueError(f"{name}: contains NaN or inf")
 
 
