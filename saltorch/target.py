@@ -23,6 +23,7 @@ over frames; the quantisation is not differentiable (the map is, in the table).
 from __future__ import annotations
 
 import logging
+import math
 
 import torch
 
@@ -36,15 +37,17 @@ __all__ = ["TargetColorModel", "object_distractor_likelihood", "object_surround_
 log = logging.getLogger(__name__)
 
 
-def region_masks(size: tuple[int, int], boxes: torch.Tensor, surround: float) -> tuple[torch.Tensor, torch.Tensor]:
+def region_masks(size: tuple[int, int], boxes: torch.Tensor, surround: float,
+                 origin: tuple[int, int] = (0, 0)) -> tuple[torch.Tensor, torch.Tensor]:
     """The pixels whose centre lies in each box, and in its surround (the box grown ``surround`` times about its
-    centre, clipped to the frame, the box left out): two ``(B, H, W)`` bool masks."""
+    centre, clipped to the frame, the box left out): two ``(B, H, W)`` bool masks of the ``size`` ``(H, W)``
+    pixels from ``origin`` ``(x, y)`` (a part of the frame: the frame from ``(0, 0)``)."""
     height, width = size
     boxes = boxes.to(torch.float64)
     x0, y0, w, h = boxes.unbind(-1)
     cx, cy = x0 + w / 2, y0 + h / 2
-    xs = torch.arange(width, dtype=torch.float64, device=boxes.device) + 0.5
-    ys = torch.arange(height, dtype=torch.float64, device=boxes.device) + 0.5
+    xs = torch.arange(width, dtype=torch.float64, device=boxes.device) + (origin[0] + 0.5)
+    ys = torch.arange(height, dtype=torch.float64, device=boxes.device) + (origin[1] + 0.5)
 
     def inside(half_w: torch.Tensor, half_h: torch.Tensor) -> torch.Tensor:
         in_x = (xs[None] - cx[:, None]).abs() < half_w[:, None]
@@ -79,9 +82,30 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
     check_field(frames, "frames")
     if frames.shape[1] != 3 or boxes.shape != (frames.shape[0], 4):
         raise ValueError(f"frames, boxes: expected (B, 3, H, W) and (B, 4), got {tuple(frames.shape)}, {tuple(boxes.shape)}")
-    index = (quantize_field(frames, bins) if index is None else index).flatten(1)  # (B, H W)
-    box, ring = region_masks(tuple(frames.shape[-2:]), boxes, surround)
+    index = quantize_field(frames, bins) if index is None else index  # (B, H, W)
+    # only the pixels in a surround count: the masks are made on the part of the frame the surrounds cover (a
+    # twentieth of it for a DAT-sized box), the counts being the same whole numbers
+    left, top, right, bottom = _covering_pixels(boxes, max(surround, 1.0), tuple(frames.shape[-2:]))
+    box, ring = region_masks((bottom - top, right - left), boxes, surround, (left, top))
+    index = index[:, top:bottom, left:right].flatten(1)
     return _object_likelihood(index, box, ring, bins ** 3).to(frames.dtype), ring.flatten(1).any(dim=1)
+
+
+def _covering_pixels(boxes: torch.Tensor, grow: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """``(left, top, right, bottom)`` (right, bottom past the end) of the frame's pixels that hold every pixel
+    whose centre is inside one of ``boxes`` ``(B, 4)`` grown ``grow`` times about its centre (with a pixel to
+    spare); the whole frame when a box is not finite."""
+    height, width = size
+    boxes = boxes.detach().to(torch.float64)
+    centers, halves = boxes[:, :2] + boxes[:, 2:] / 2, boxes[:, 2:] * grow / 2
+    low, high = (centers - halves).amin(dim=0).tolist(), (centers + halves).amax(dim=0).tolist()
+    if not all(math.isfinite(v) for v in (*low, *high)):
+        return 0, 0, width, height
+    left = min(width, max(0, math.floor(low[0] - 0.5)))
+    top = min(height, max(0, math.floor(low[1] - 0.5)))
+    right = max(left, min(width, math.ceil(high[0] + 0.5)))
+    bottom = max(top, min(height, math.ceil(high[1] + 0.5)))
+    return left, top, right, bottom
 
 
 def _object_likelihood(index: torch.Tensor, on_object: torch.Tensor, on_other: torch.Tensor,

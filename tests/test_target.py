@@ -51,6 +51,22 @@ def test_likelihood_matches_a_pixel_by_pixel_count():
     assert probability.shape == (2, 1, 18, 22) and 0 <= probability.min() and probability.max() <= 1
 
 
+@pytest.mark.parametrize("boxes", [
+    [[-3.0, -2.5, 8.0, 7.0], [15.5, 12.0, 9.0, 9.0]],  # surrounds cut by the frame's corners
+    [[30.0, 4.0, 5.0, 5.0], [2.0, -20.0, 4.0, 4.0]],  # boxes outside the frame: nothing to count
+    [[0.0, 0.0, 22.0, 18.0], [5.0, 5.0, 0.0, 0.0]],  # the whole frame; an empty box
+])
+def test_likelihood_near_and_outside_the_frame_matches_a_pixel_by_pixel_count(boxes):
+    frames = torch.rand(2, 3, 18, 22, generator=torch.Generator().manual_seed(2))
+    boxes = torch.tensor(boxes)
+    table, has_surround = object_surround_likelihood(frames, boxes, bins=3, surround=1.9)
+    for b in range(2):
+        assert torch.allclose(table[b], brute_force_likelihood(frames[b], boxes[b], 3, 1.9), atol=1e-6)
+        ring = brute_force_two_regions(frames[b], 1, lambda px, py: False, lambda px, py: in_box(boxes[b], 1.9)(px, py)
+                                       and not in_box(boxes[b])(px, py))
+        assert bool(has_surround[b]) == (float(ring[0]) == 0.0)  # 0 when any surround pixel was counted
+
+
 def test_box_filling_the_frame_has_no_surround_and_no_model(caplog):
     frames = torch.rand(1, 3, 10, 10)
     box, ring = region_masks((10, 10), torch.tensor([[0.0, 0.0, 10.0, 10.0]]), 1.9)
