@@ -130,9 +130,9 @@ def main() -> None:
     print("\n## whole runs: the tracker's configs and OpenCV CSRT, frames per second, 320x240\n")
     print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs, the")
     print("trackers' runs interleaved round by round; / CSRT: the median over the rounds of the run's fps over")
-    print(f"CSRT's in the same round. Every tracker starts from the true first box; {threads} torch threads (the")
-    print(f"config's `threads`), CSRT with cv2.setNumThreads({threads}).\n")
-    print("| clip | tracker | frames | median wall s | fps | / CSRT |\n|---|---|---|---|---|---|")
+    print("CSRT's in the same round, and the lowest and highest round's. Every tracker starts from the true first")
+    print(f"box; {threads} torch threads (the config's `threads`), CSRT with cv2.setNumThreads({threads}).\n")
+    print("| clip | tracker | frames | median wall s | fps | / CSRT | rounds' / CSRT |\n|---|---|---|---|---|---|---|")
     trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml"),
                 ("saltorch, configs/target_aware.yaml", "saltorch", CONFIGS / "target_aware.yaml"),
                 ("OpenCV CSRT", "csrt", None)]  # CSRT reads no saltorch setting: only the clip's size matters
@@ -140,9 +140,10 @@ def main() -> None:
         seconds = whole_run_seconds(trackers, overrides, clip, threads)
         csrt = seconds["OpenCV CSRT"]
         for label, _, _ in trackers:
-            ratio = statistics.median(c / s for s, c in zip(seconds[label], csrt))
+            ratios = [c / s for s, c in zip(seconds[label], csrt)]
             median = statistics.median(seconds[label])
-            print(f"| {name} | {label} | {len(clip)} | {median:.2f} | {len(clip) / median:.1f} | {ratio:.2f} |")
+            print(f"| {name} | {label} | {len(clip)} | {median:.2f} | {len(clip) / median:.1f} | "
+                  f"{statistics.median(ratios):.2f} | {min(ratios):.2f}-{max(ratios):.2f} |")
 
 
 if __name__ == "__main__":
