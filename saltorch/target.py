@@ -83,8 +83,8 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
     if frames.shape[1] != 3 or boxes.shape != (frames.shape[0], 4):
         raise ValueError(f"frames, boxes: expected (B, 3, H, W) and (B, 4), got {tuple(frames.shape)}, {tuple(boxes.shape)}")
     index = quantize_field(frames, bins) if index is None else index  # (B, H, W)
-    # only the pixels in a surround count: the masks are made on the part of the frame the surrounds cover (a
-    # twentieth of it for a DAT-sized box), the counts being the same whole numbers
+    # only the pixels in a surround count: the masks are made on the part of the frame the surrounds cover
+    # (3 % of it for a box a tenth of the frame's height), the counts being the same whole numbers
     left, top, right, bottom = _covering_pixels(boxes, max(surround, 1.0), tuple(frames.shape[-2:]))
     box, ring = region_masks((bottom - top, right - left), boxes, surround, (left, top))
     index = index[:, top:bottom, left:right].flatten(1)

@@ -2,11 +2,14 @@ import math
 
 import pytest
 import torch
+import torch.nn.functional as F
+from kornia.color import rgb_to_grayscale
 
 from saltorch.config import dump_config, load_config
 from saltorch.data import SyntheticClip, load_clip, open_clip
 from saltorch.errors import ConfigError
 from saltorch.filter import RESAMPLERS
+from saltorch.fusion import frame_difference_motion
 from saltorch.metrics import iou, success_auc
 from saltorch.attention import ESTABLISHING, FOLLOWING, SEARCHING
 from saltorch.tracker import SalientTracker
@@ -75,16 +78,17 @@ def test_every_resampler_tracks(moving_clip, resample):
 def test_the_scene_cut_difference_on_demand_is_the_half_size_frame_difference(moving_clip):
     # without the maps (fusion.target.mix 1) each frame's difference is taken at half size, the previous
     # frame's half-size grey kept from its own step: it must equal the difference of the pair made afresh
-    import torch.nn.functional as F
-    from kornia.color import rgb_to_grayscale
-    from saltorch.fusion import frame_difference_motion
-
     settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth"])
     tracker = SalientTracker(settings)
     assert tracker.maps_on_demand
     seen = []
-    original = tracker._change
-    tracker._change = lambda frame, previous: seen.append((frame, previous, original(frame, previous))) or seen[-1][2]
+    change = tracker._change
+
+    def recorded_change(frame, previous):
+        seen.append((frame, previous, change(frame, previous)))
+        return seen[-1][2]
+
+    tracker._change = recorded_change
     tracker.run(moving_clip.slice(0, 6))
     assert seen[0][1] is None and math.isnan(seen[0][2])  # the first frame has none before it
     assert len(seen) == 6
