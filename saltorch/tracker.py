@@ -204,9 +204,7 @@ class SalientTracker:
         """The grey levels ``(1, 1, H, W)`` of this frame ``(1, 3, H, W)``, and at half size (2x2 means), once
         per frame."""
         if self._gray is None or self._gray[0] != self._frame_index:
-            with torch.no_grad():
-                gray = rgb_to_grayscale(frame)
-                self._gray = (self._frame_index, gray, F.avg_pool2d(gray, 2))
+            self._gray = (self._frame_index, *_gray_levels(frame))
         return self._gray[1:]
 
     def _new_filter(self, box: torch.Tensor, frame_size: tuple[int, int]) -> ParticleFilter:
@@ -228,16 +226,12 @@ class SalientTracker:
         """The whole-frame mean difference from the previous frame (the scene-cut test's), NaN without one. On
         frames tracked without the maps it is taken at half resolution (the smoothing halved with it): a cut
         changes the whole frame, and the full-size blur cost more than the rest of the scene-cut test. The
-        previous frame's half-size grey is the one kept from its own test."""
+        previous frame's half-size grey is the one kept from its own step where it made one."""
         if previous is None or self.config.attention.cut_ratio <= 0:
             return math.nan
         settings = self.config.fusion
         kept = self._gray
-        if kept is not None and kept[0] == self._frame_index - 1:
-            before = kept[2]
-        else:
-            with torch.no_grad():
-                before = F.avg_pool2d(rgb_to_grayscale(previous[None]), 2)  # grey first: 3x less to pool
+        before = kept[2] if kept is not None and kept[0] == self._frame_index - 1 else _gray_levels(previous[None])[1]
         with torch.no_grad():
             whole = frame_difference_motion(before, self._frame_gray(frame)[1], settings.band, settings.smoothing / 2)[1]
         return float(whole[0])
@@ -434,6 +428,14 @@ def _resolve_device(name: str) -> torch.device:
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"device: got {name!r}, but CUDA is not available here; allowed: 'cpu'")
     return device
+
+
+def _gray_levels(frame: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The grey levels ``(1, 1, H, W)`` of ``frame`` ``(1, 3, H, W)`` and their 2x2 means (grey first: 3x less
+    to pool)."""
+    with torch.no_grad():
+        gray = rgb_to_grayscale(frame)
+        return gray, F.avg_pool2d(gray, 2)
 
 
 def _as_batch(frame: torch.Tensor) -> torch.Tensor:

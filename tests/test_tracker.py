@@ -75,10 +75,11 @@ def test_every_resampler_tracks(moving_clip, resample):
     assert success_auc(result.boxes, moving_clip.groundtruth) > 0.5
 
 
-def test_the_scene_cut_difference_on_demand_is_the_half_size_frame_difference(moving_clip):
+@pytest.mark.parametrize("overrides", [[], ["likelihood.spatial_gain=0"]])  # the first frame's grey made or not
+def test_the_scene_cut_difference_on_demand_is_the_half_size_frame_difference(moving_clip, overrides):
     # without the maps (fusion.target.mix 1) each frame's difference is taken at half size, the previous
     # frame's half-size grey kept from its own step: it must equal the difference of the pair made afresh
-    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth"])
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", *overrides])
     tracker = SalientTracker(settings)
     assert tracker.maps_on_demand
     seen = []
