@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import torch
 
-from saltorch.experiment import ECSSD
+from saltorch.evaluation.experiment import ECSSD
 
 
 def load_ecssd(count: int, long_side: int = 320) -> list[tuple[torch.Tensor, np.ndarray]]:

@@ -7,7 +7,7 @@ One 320x240 frame (David frame 2 with its frame-1 box as the previous box, or a 
 on what it holds). Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds:
 
 * per frame, once: the integral images (F^2; Sobel or Canny edges; the colour integral histogram for several
-  bins and strides) and what the default :class:`~saltorch.likelihood.BoxScorer` builds in all;
+  bins and strides) and what the default :class:`~saltorch.tracking.likelihood.BoxScorer` builds in all;
 * per frame, per particle count: each term alone, the whole score (``scorer(particles)``), and one filter
   step around it (resample, predict, score, update, estimate), then the step plus the per-frame build, with
   its ratio to the 100-particle figure (the team target: 10,000 particles under 3x what 100 cost, for the
@@ -25,8 +25,8 @@ import torch
 from torch.utils.benchmark import Timer
 
 from saltorch.config import TrackerConfig
-from saltorch.filter import ParticleFilter
-from saltorch.likelihood import (
+from saltorch.tracking.filter import ParticleFilter
+from saltorch.tracking.likelihood import (
     BoxScorer,
     box_histograms,
     color_integral_histogram,
@@ -36,7 +36,7 @@ from saltorch.likelihood import (
     spatial_coherence,
     temporal_coherence,
 )
-from saltorch.experiment import TRACKING_CLIPS
+from saltorch.evaluation.experiment import TRACKING_CLIPS
 
 DATA = TRACKING_CLIPS / "David"
 

@@ -27,7 +27,7 @@ import cv2
 
 from saltorch.config import load_config
 from saltorch.data import read_groundtruth
-from saltorch.experiment import TRACKING_CLIPS
+from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.run import track_clip, track_stream
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,9 +4,9 @@
     OMP_NUM_THREADS=1 python benchmarks/motion_speed.py --selection [--frames 200]
 
 Speed (default): 320x240 frames (David, or a synthetic clip when ../shared/data is absent), 500 Shi-Tomasi
-points per frame, batch 1 and batch 8: the dense motion field (:func:`saltorch.features.flow.motion_field`:
+points per frame, batch 1 and batch 8: the dense motion field (:func:`saltorch.saliency.features.flow.motion_field`:
 points, Lucas-Kanade with the torch or the OpenCV backend, splat) per frame pair; each motion feature map of
-:data:`saltorch.fusion.MOTION_FEATURES` and all of them together (:meth:`MotionSaliency.feature_maps`) on those
+:data:`saltorch.saliency.fusion.MOTION_FEATURES` and all of them together (:meth:`MotionSaliency.feature_maps`) on those
 fields, with the default config's ``flow`` and ``features.motion`` sections; the selection statistics and the saliency-ratio weights.
 The cases run interleaved, round after round, so that a change in machine load hits all of them alike; each
 figure is the median over rounds in ms per frame (pair), the minimum beside it. The load average is printed
@@ -14,8 +14,8 @@ before and after. The team target: all motion maps together under 25 ms per 320x
 
 Selection (``--selection``): for synthetic clips of every scenario (seeds 0 and 1) and the real clips of
 ../shared/data/tracking (long side 320), the quantiles (5, 25, 50, 75, 95 %) of the border and whole-image
-frame differences of :func:`saltorch.fusion.frame_difference_motion`, and the share of frames for which
-:func:`saltorch.fusion.select_features` chooses the motion set, at the default thresholds and at a few others.
+frame differences of :func:`saltorch.saliency.fusion.frame_difference_motion`, and the share of frames for which
+:func:`saltorch.saliency.fusion.select_features` chooses the motion set, at the default thresholds and at a few others.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from saltorch.data.synthetic import SCENARIOS, SyntheticClip
-from saltorch.features.flow import motion_field
-from saltorch.fusion import (
+from saltorch.saliency.features.flow import motion_field
+from saltorch.saliency.fusion import (
     DEFAULT_BORDER_THRESHOLD,
     DEFAULT_WHOLE_THRESHOLD,
     MOTION,
@@ -40,7 +40,7 @@ from saltorch.fusion import (
     saliency_ratio_weights,
     select_features,
 )
-from saltorch.experiment import TRACKING_CLIPS
+from saltorch.evaluation.experiment import TRACKING_CLIPS
 from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
 TRACKING = TRACKING_CLIPS

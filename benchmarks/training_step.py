@@ -5,10 +5,10 @@
 
 On a synthetic 320x240 clip (``moving_object``; its static feature maps computed once, not timed):
 
-* training step: :class:`saltorch.learning.LearnableTracker` forward over the clip plus the backward of
-  :func:`~saltorch.learning.tracking_loss`, with the frame tables (edges, colour integral histograms) built
+* training step: :class:`saltorch.tracking.learning.LearnableTracker` forward over the clip plus the backward of
+  :func:`~saltorch.tracking.learning.tracking_loss`, with the frame tables (edges, colour integral histograms) built
   inside the step; built once beforehand; and, as ``experiments/learn_weights.py`` does, built once with the
-  map tables too (:meth:`~saltorch.learning.LearnableTracker.map_tables`: eq. 12 with no integral image in
+  map tables too (:meth:`~saltorch.tracking.learning.LearnableTracker.map_tables`: eq. 12 with no integral image in
   the step);
 * the per-frame filter step (:meth:`LearnableTracker.filter_step`, no grad) eager and through ``torch.compile``
   (median of torch.utils.benchmark's blocked_autorange), with the compile time and the largest box difference
@@ -35,8 +35,8 @@ from torch.utils.benchmark import Timer
 
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip
-from saltorch.fusion import StaticSaliency
-from saltorch.learning import LearnableTracker, draw_noise, tracking_loss
+from saltorch.saliency.fusion import StaticSaliency
+from saltorch.tracking.learning import LearnableTracker, draw_noise, tracking_loss
 
 
 def training_step(tracker, maps, frames, truth, draws, tables=None, map_tables=None) -> float:

@@ -26,9 +26,18 @@ import sys
 from pathlib import Path
 
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import TrackerSpec, evaluate_trackers, tracker_means
-from saltorch.experiment import command, experiment_parser, markdown_table, publish_experiment, scored_note, write_figure
-from saltorch.viz import plt
+from saltorch.evaluation.jobs import TrackerSpec
+from saltorch.evaluation.results import tracker_means
+from saltorch.evaluation.runner import evaluate_trackers
+from saltorch.evaluation.experiment import (
+    command,
+    experiment_parser,
+    markdown_table,
+    publish_experiment,
+    scored_note,
+    write_figure,
+)
+from saltorch.evaluation.viz import plt
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"

@@ -41,10 +41,19 @@ from tqdm import tqdm
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth
 from saltorch.data.transforms import splice_clips, write_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise
-from saltorch.experiment import RESUMES_CLIPS, at_least, command, experiment_parser, publish_experiment, write_figure
-from saltorch.metrics import iou
-from saltorch.viz import plt
+from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
+from saltorch.evaluation.results import summarise
+from saltorch.evaluation.runner import run_jobs
+from saltorch.evaluation.experiment import (
+    RESUMES_CLIPS,
+    at_least,
+    command,
+    experiment_parser,
+    publish_experiment,
+    write_figure,
+)
+from saltorch.boxes import iou
+from saltorch.evaluation.viz import plt
 
 TRACKERS = "saltorch,csrt"
 HOLD_FRAMES = 3

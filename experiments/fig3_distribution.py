@@ -17,9 +17,9 @@ import sys
 from pathlib import Path
 
 from saltorch.config import load_config
-from saltorch.experiment import ECSSD, add_arguments, command
-from saltorch.saliency_eval import evaluate_folder
-from saltorch.viz import plt
+from saltorch.evaluation.experiment import ECSSD, add_arguments, command
+from saltorch.evaluation.saliency import evaluate_folder
+from saltorch.evaluation.viz import plt
 
 MAPS = ("distribution_segmentation", "distribution_gmm")
 

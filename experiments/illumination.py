@@ -29,9 +29,18 @@ from tqdm import tqdm
 from saltorch.data import open_clip
 from saltorch.data.transforms import illumination_ramp_clip, write_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_jobs, summarise
-from saltorch.experiment import RESUMES_CLIPS, at_least, command, experiment_parser, publish_experiment, write_figure
-from saltorch.viz import plt
+from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
+from saltorch.evaluation.results import summarise
+from saltorch.evaluation.runner import run_jobs
+from saltorch.evaluation.experiment import (
+    RESUMES_CLIPS,
+    at_least,
+    command,
+    experiment_parser,
+    publish_experiment,
+    write_figure,
+)
+from saltorch.evaluation.viz import plt
 
 TRACKERS = "saltorch,meanshift,kcf"
 GAINS = "1,0.6,0.35,0.2"

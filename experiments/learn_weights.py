@@ -15,8 +15,8 @@ Every clip is held out once; for its fold, four parameter sets are chosen on the
 * ``grid_best``: the fusion weights of a simplex grid (``--grid-step``) with the best mean success AUC on the
   training clips;
 * ``random``: the best of ``--random`` random settings of everything the twin fits (fusion weights, the four
-  gains, the motion noise: :func:`saltorch.crossval.random_points`), chosen the same way;
-* ``learned``: :class:`saltorch.learning.LearnableTracker` (the plain tracker's differentiable twin) fitted by
+  gains, the motion noise: :func:`saltorch.evaluation.crossval.random_points`), chosen the same way;
+* ``learned``: :class:`saltorch.tracking.learning.LearnableTracker` (the plain tracker's differentiable twin) fitted by
   Adam on the first ``--train-frames`` frames of the training clips, ``--batch-clips`` of them a step, with a
   fifth of the training clips kept aside for validation: the parameters of the lowest validation loss are kept,
   and training stops after ``--patience`` steps without a better one (or ``--steps``).
@@ -27,7 +27,7 @@ loss in place of the cached one. Each fold's network is saved (``folds/<k>/learn
 tracks use it, and every fold's map is scored for max F on salient-object images it never saw
 (``--saliency-images``, default ../shared/data/saliency/ECSSD; ``saliency.csv``) beside the hand-made fusion.
 
-Each row is then scored on the held-out clips with the plain tracker (:class:`saltorch.tracker.SalientTracker`),
+Each row is then scored on the held-out clips with the plain tracker (:class:`saltorch.tracking.tracker.SalientTracker`),
 whole clips (``--max-frames`` caps them), ``--seeds`` particle-filter seeds each (a clip's score: the mean over
 seeds). The grid and the random search are scored with seed 0 on every clip once; a fold's choice reads only
 its training clips' scores.
@@ -70,7 +70,7 @@ import yaml
 from tqdm import tqdm
 
 from saltorch.config import load_config, overrides_tree
-from saltorch.crossval import (
+from saltorch.evaluation.crossval import (
     bootstrap_interval,
     cache_paths,
     make_folds,
@@ -83,12 +83,20 @@ from saltorch.crossval import (
 )
 from saltorch.data import open_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import find_clips
-from saltorch.experiment import ECSSD, TRACKING_CLIPS, add_arguments, at_least, command, set_threads, threads_per_worker
-from saltorch.learning import LOSSES, LearnableTracker
+from saltorch.evaluation.jobs import find_clips
+from saltorch.evaluation.experiment import (
+    ECSSD,
+    TRACKING_CLIPS,
+    add_arguments,
+    at_least,
+    command,
+    set_threads,
+    threads_per_worker,
+)
+from saltorch.tracking.learning import LOSSES, LearnableTracker
 from saltorch.outputs import write_text
-from saltorch.sweep import simplex_grid
-from saltorch.viz import plt
+from saltorch.evaluation.sweep import simplex_grid
+from saltorch.evaluation.viz import plt
 
 ROWS = ("paper", "grid_best", "random", "learned")
 # what the differentiable twin models, forced on every plain-tracker run before the user's overrides
@@ -356,7 +364,7 @@ def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, use
         writer.writerow([row, f"{mean:.4f}", f"{low:.4f}", f"{high:.4f}", f"{precision:.4f}", len(folds), args.seeds])
     write_text(out / "table.csv", text.getvalue())
 
-    comment = (f"saltorch.learning.LearnableTracker fitted on {len(used)} clips' first {args.train_frames} frames "
+    comment = (f"saltorch.tracking.learning.LearnableTracker fitted on {len(used)} clips' first {args.train_frames} frames "
                f"(experiments/learn_weights.py, seed {args.seed}); the fusion weights act on every frame "
                "(fusion.weighting: fixed), as they were fitted")
     final = trained[ALL]
@@ -402,13 +410,13 @@ def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, use
 
 def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]) -> None:
     """Mean max F (beta^2 = 0.3) on salient-object images of the hand-made fused map, the learned map the
-    folds started from and each fold's learned map, as :class:`saltorch.saliency_eval.SaliencyEvaluator`
+    folds started from and each fold's learned map, as :class:`saltorch.evaluation.saliency.SaliencyEvaluator`
     scores them (at the config's frame size): ``saliency.csv`` and a table in ``table.md``. The images are
     those the starting map did not train on where its checkpoint has a record beside it
     (``<checkpoint>.json`` with ``heldout``), else every image under ``--saliency-images``."""
-    from saltorch.fusion import checkpoint_path
-    from saltorch.metrics import max_f_measure
-    from saltorch.saliency_eval import SaliencyEvaluator, find_pairs, read_pair
+    from saltorch.saliency.fusion import checkpoint_path
+    from saltorch.evaluation.metrics import max_f_measure
+    from saltorch.evaluation.saliency import SaliencyEvaluator, find_pairs, read_pair
 
     folder = args.saliency_images
     if not (folder / "images").is_dir():

@@ -6,7 +6,7 @@
 Several ``summary.csv`` may hold the same tracker (runs with other seeds of the particle filter): a tracker's
 score on a clip is then its mean over the runs that scored it there, and its mean over clips is printed for
 each run. The comparison is over the clips both trackers scored: the mean of the per-clip differences, its
-95 % percentile bootstrap interval over clips (:func:`saltorch.crossval.bootstrap_interval`; the clips, not
+95 % percentile bootstrap interval over clips (:func:`saltorch.evaluation.crossval.bootstrap_interval`; the clips, not
 the frames, are the unit that varies) and on how many clips the tracker is ahead.
 """
 
@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from select_by_halves import read_scores  # noqa: E402
 
-from saltorch.crossval import bootstrap_interval  # noqa: E402
+from saltorch.evaluation.crossval import bootstrap_interval  # noqa: E402
 
 
 def mean_over_runs(runs: list[dict[str, dict[str, float]]], tracker: str) -> dict[str, float]:

@@ -25,10 +25,18 @@ import sys
 from pathlib import Path
 
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import find_clips, plan_jobs, run_job_groups
-from saltorch.experiment import command, experiment_parser, markdown_table, publish_experiment, scored_note, write_figure
-from saltorch.trackers import SALTORCH
-from saltorch.viz import plt
+from saltorch.evaluation.jobs import find_clips, plan_jobs
+from saltorch.evaluation.runner import run_job_groups
+from saltorch.evaluation.experiment import (
+    command,
+    experiment_parser,
+    markdown_table,
+    publish_experiment,
+    scored_note,
+    write_figure,
+)
+from saltorch.tracking.registry import SALTORCH
+from saltorch.evaluation.viz import plt
 
 PARTICLES = "10,30,100,300,1000,3000,10000"
 

@@ -34,8 +34,9 @@ from tqdm import tqdm
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth
 from saltorch.data.transforms import write_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import find_clips, plan_jobs, resolve_trackers, run_job_groups
-from saltorch.experiment import (
+from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
+from saltorch.evaluation.runner import run_job_groups
+from saltorch.evaluation.experiment import (
     RESUMES_CLIPS,
     at_least,
     command,
@@ -44,8 +45,8 @@ from saltorch.experiment import (
     scored_note,
     write_figure,
 )
-from saltorch.metrics import iou
-from saltorch.viz import plt
+from saltorch.boxes import iou
+from saltorch.evaluation.viz import plt
 
 TRACKERS = "saltorch,meanshift,camshift,kcf"
 AREA_EDGES = (0.5, 0.8, 1.25, 2.0)

@@ -1,4 +1,4 @@
-"""Train saltorch.models.TinySaliencyNet on salient-object masks, for the fusion's learned map (fusion.learned).
+"""Train saltorch.saliency.models.TinySaliencyNet on salient-object masks, for the fusion's learned map (fusion.learned).
 
     python experiments/train_saliency_cnn.py --out DIR [--images DIR --masks DIR] [--minutes 3] [--steps N]
                                              [--side 128] [--batch-size 8] [--lr 0.003] [--holdout-fraction 0.2]
@@ -7,7 +7,7 @@
 The image / mask pairs (default ../shared/data/saliency/ECSSD) are split by ``--seed``: ``--holdout-fraction``
 of them are kept aside for scoring, and a tenth of the rest for validation. The network trains on the others,
 squashed to ``--side`` x ``--side`` (random crops, flips, contrast and brightness jitter), with
-:func:`saltorch.models.saliency_loss`, for ``--steps`` steps or ``--minutes``, whichever ends first (Ctrl-C
+:func:`saltorch.saliency.models.saliency_loss`, for ``--steps`` steps or ``--minutes``, whichever ends first (Ctrl-C
 ends it early and keeps what was learned). Written to ``--out``, each file atomically:
 
 * ``checkpoint.pt``: the ``state_dict`` of the best validation max F, checked every 100 steps (saved when it
@@ -36,13 +36,13 @@ from tqdm import tqdm
 
 from saltorch.config import load_config
 from saltorch.errors import SaltorchError
-from saltorch.experiment import ECSSD, add_arguments, command
-from saltorch.fusion import StaticSaliency, fuse_maps
-from saltorch.metrics import max_f_measure
-from saltorch.models import TinySaliencyNet, saliency_loss
-from saltorch.saliency_eval import find_pairs, read_pair
+from saltorch.evaluation.experiment import ECSSD, add_arguments, command
+from saltorch.saliency.fusion import StaticSaliency, fuse_maps
+from saltorch.evaluation.metrics import max_f_measure
+from saltorch.saliency.models import TinySaliencyNet, saliency_loss
+from saltorch.evaluation.saliency import find_pairs, read_pair
 
-MODULE = "saltorch.models:TinySaliencyNet"
+MODULE = "saltorch.saliency.models:TinySaliencyNet"
 
 
 def write_text(path: Path, text: str) -> None:

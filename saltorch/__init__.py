@@ -13,28 +13,30 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "saltorch.config": ("Config", "load_config"),
     "saltorch.data": ("SyntheticClip", "load_clip", "open_clip"),
-    "saltorch.filter": ("ParticleFilter",),
-    "saltorch.fusion": ("MotionSaliency", "StaticSaliency"),
-    "saltorch.learning": ("LearnableTracker",),
-    "saltorch.likelihood": ("BoxScorer",),
-    "saltorch.metrics": ("center_error", "iou", "precision_at", "precision_curve", "success_auc", "success_curve"),
-    "saltorch.protocol": ("TrackResult", "TrackStep"),
-    "saltorch.tracker": ("SalientTracker",),
+    "saltorch.saliency.fusion": ("MotionSaliency", "StaticSaliency"),
+    "saltorch.tracking.likelihood": ("BoxScorer",),
+    "saltorch.tracking.filter": ("ParticleFilter",),
+    "saltorch.tracking.tracker": ("SalientTracker",),
+    "saltorch.tracking.learning": ("LearnableTracker",),
+    "saltorch.tracking.protocol": ("TrackResult", "TrackStep"),
+    "saltorch.boxes": ("center_error", "iou"),
+    "saltorch.evaluation.metrics": ("precision_at", "precision_curve", "success_auc", "success_curve"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = ["__version__", *sorted(_MODULE_OF)]
 
 if TYPE_CHECKING:
+    from saltorch.boxes import center_error, iou
     from saltorch.config import Config, load_config
     from saltorch.data import SyntheticClip, load_clip, open_clip
-    from saltorch.filter import ParticleFilter
-    from saltorch.fusion import MotionSaliency, StaticSaliency
-    from saltorch.learning import LearnableTracker
-    from saltorch.likelihood import BoxScorer
-    from saltorch.metrics import center_error, iou, precision_at, precision_curve, success_auc, success_curve
-    from saltorch.protocol import TrackResult, TrackStep
-    from saltorch.tracker import SalientTracker
+    from saltorch.evaluation.metrics import precision_at, precision_curve, success_auc, success_curve
+    from saltorch.saliency.fusion import MotionSaliency, StaticSaliency
+    from saltorch.tracking.filter import ParticleFilter
+    from saltorch.tracking.learning import LearnableTracker
+    from saltorch.tracking.likelihood import BoxScorer
+    from saltorch.tracking.protocol import TrackResult, TrackStep
+    from saltorch.tracking.tracker import SalientTracker
 
 
 def __getattr__(name: str):

@@ -8,6 +8,11 @@ names, read when a config is loaded, so this module imports no stage). Loading c
 dataclasses and stops at the first problem with a :class:`~saltorch.errors.ConfigError` such as::
 
     configs/default.yaml: tracker.particles: got -3, allowed: an integer >= 1
+
+The configs that ship with saltorch are package data (``saltorch/configs/``), so a name works from any
+directory and any install: ``load_config("target_aware")``, ``python -m saltorch.run target_aware``. The names
+(:func:`named_configs`) are the files' paths below that folder without ``.yaml``, e.g. ``default``,
+``target_aware``, ``ablations/target_aware_hog``; a path to a YAML file works as well.
 """
 
 from __future__ import annotations
@@ -54,9 +59,12 @@ __all__ = [
     "TemplateConfig",
     "TrackerConfig",
     "check_section",
+    "CONFIGS",
+    "config_path",
     "config_to_dict",
     "dump_config",
     "load_config",
+    "named_configs",
     "overrides_tree",
     "parse_override",
     "registry_names",
@@ -81,7 +89,7 @@ def _choice(default: Any, registry: str) -> Any:
 @functools.cache
 def registry_names(registry: str) -> tuple[str, ...]:
     """The names of a registry ``"module:NAME"`` (a dict or tuple of names), e.g.
-    ``registry_names("saltorch.filter:RESAMPLERS")``."""
+    ``registry_names("saltorch.tracking.filter:RESAMPLERS")``."""
     module, name = registry.split(":")
     return tuple(getattr(importlib.import_module(module), name))
 
@@ -236,13 +244,13 @@ class FlowConfig:
 
 @dataclass
 class LearnedMapConfig:
-    """A learned saliency map that joins the static fusion as one more feature (saltorch.fusion.load_learned_map).
+    """A learned saliency map that joins the static fusion as one more feature (saltorch.saliency.fusion.load_learned_map).
 
     ``module`` is an import path ``"package.module:Class"`` of an ``nn.Module`` built with no arguments whose
     ``forward`` maps frames ``(B, 3, H, W)`` RGB in [0, 1] to ``(B, 1, H, W)`` in [0, 1]; ``checkpoint`` a
     ``state_dict`` saved with ``torch.save``: a file path, or ``"package:path"`` for one shipped in a package
     (``"saltorch:checkpoints/tiny_saliency_ecssd.pt"``, the ECSSD-trained
-    :class:`~saltorch.models.TinySaliencyNet`). The map comes after ``fusion.features`` and its ``weight`` after
+    :class:`~saltorch.saliency.models.TinySaliencyNet`). The map comes after ``fusion.features`` and its ``weight`` after
     ``fusion.weights``; the whole list is renormalised to sum 1 when fused. ``module: null``: no learned map.
     It joins the static set only: a frame that selects the motion set (``fusion.selection``) is fused without
     it, and the tracker says so in its log when ``fusion.selection`` is not ``static``.
@@ -256,7 +264,7 @@ class LearnedMapConfig:
 
 @dataclass
 class TargetConfig:
-    """A target-specific (top-down) saliency map mixed into F, beyond the paper (saltorch.target): each pixel's
+    """A target-specific (top-down) saliency map mixed into F, beyond the paper (saltorch.tracking.target): each pixel's
     ``P(object | colour)`` from the object's box against its surround (DAT, Possegger et al. 2015), learnt on
     the first box and blended with each confident estimate's. ``mix: 0`` is the paper's F (the map is not
     built); 1 replaces F by the target map; in between, ``(1 - mix) F + mix P``. The defaults are DAT's
@@ -286,10 +294,10 @@ class FusionConfig:
     (``band``, a fraction of the short side) and over the whole image, Gaussian-smoothed by ``smoothing`` px.
     """
 
-    features: list[str] = _choice(["contrast", "center_surround", "distribution"], "saltorch.fusion:STATIC_FEATURES")
+    features: list[str] = _choice(["contrast", "center_surround", "distribution"], "saltorch.saliency.fusion:STATIC_FEATURES")
     weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
     motion_features: list[str] = _choice(
-        ["motion_contrast", "motion_center_surround", "motion_distribution"], "saltorch.fusion:MOTION_FEATURES"
+        ["motion_contrast", "motion_center_surround", "motion_distribution"], "saltorch.saliency.fusion:MOTION_FEATURES"
     )
     motion_weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
     weighting: Literal["saliency_ratio", "fixed"] = "saliency_ratio"
@@ -310,7 +318,7 @@ class DetectionConfig:
     ``method: threshold`` thresholds the fused map instead (a baseline)."""
 
     method: Literal["crf", "threshold"] = "crf"
-    solver: str = _choice("min_cut", "saltorch.detection:SOLVERS")  # exact min-cut, or the differentiable mean field
+    solver: str = _choice("min_cut", "saltorch.saliency.detection:SOLVERS")  # exact min-cut, or the differentiable mean field
     pairwise_weight: float = _bounded(1.0, 0.0, 1e6)  # scale of the contrast-sensitive smoothness term
     unit_peak: bool = True  # scale the maps so the weighted sum peaks at 1 (detection.scale_to_unit_peak)
     iterations: int = _bounded(10, 0, 1000)  # mean-field iterations
@@ -325,36 +333,36 @@ class LikelihoodConfig:
     ``F^a Sc^b exp(-Tc)`` (the paper's printed product with a = b = 1). ``Tc = beta1 ||X_t - X_{t-1}|| / size +
     beta2 chi2(h(X_t), h(X_{t-1}))``. A gain of 0 leaves its term out (and its integral image unbuilt)."""
 
-    form: str = _choice("exponential", "saltorch.likelihood:PARTICLE_WEIGHTS")
+    form: str = _choice("exponential", "saltorch.tracking.likelihood:PARTICLE_WEIGHTS")
     object_gain: float = _bounded(40.0, 0.0, 10_000.0)  # a: eq. 12, the saliency inside the box
     # beyond the paper: "contrast", eq. 12's mean inside minus the same over the ring of equal area around the
     # box (a score that does not reward shrinking onto a salient core); "mean" is eq. 12
-    object_score: str = _choice("mean", "saltorch.likelihood:OBJECT_SCORES")
+    object_score: str = _choice("mean", "saltorch.tracking.likelihood:OBJECT_SCORES")
     # the coherence gains were picked on the first 150 frames of the real clips from the true first box
     # (docs/settings.md)
     spatial_gain: float = _bounded(10.0, 0.0, 10_000.0)  # b: eq. 13, the edges along the box border
     band: float = _bounded(2.0, 0.0, 1000.0)  # half-width of the border band (pixels, or a fraction of min(w, h))
-    band_unit: str = _choice("pixels", "saltorch.likelihood:BAND_UNITS")
-    edges: str = _choice("sobel", "saltorch.likelihood:EDGE_METHODS")
+    band_unit: str = _choice("pixels", "saltorch.tracking.likelihood:BAND_UNITS")
+    edges: str = _choice("sobel", "saltorch.tracking.likelihood:EDGE_METHODS")
     displacement_gain: float = _bounded(5.0, 0.0, 10_000.0)  # beta1: eq. 14, the box's move relative to its size
     histogram_gain: float = _bounded(60.0, 0.0, 10_000.0)  # beta2: eq. 14, chi2 of the colour histograms
     histogram_bins: int = _bounded(4, 2, 16)  # per RGB channel, joint
     histogram_stride: int = _bounded(2, 1, 16)  # block side of the colour integral histogram, pixels
     soft_histograms: bool = False  # linear colour binning: the chi2 differentiable in the colours too
     inside_only: bool = False  # eq. 13's band only inside the box
-    displacement_scale: str = _choice("box", "saltorch.likelihood:DISPLACEMENT_SCALES")  # eq. 14's move relative to the box size, or pixels
+    displacement_scale: str = _choice("box", "saltorch.tracking.likelihood:DISPLACEMENT_SCALES")  # eq. 14's move relative to the box size, or pixels
     # eq. 14's colour reference: "last" (the paper: the last estimate's histogram, so drift becomes the
     # reference), "first" (the first box's), "running" (blended with each estimate's at reference_rate)
     reference: Literal["last", "first", "running"] = "last"
     reference_rate: float = _bounded(0.05, 0.0, 1.0)
     # beyond the paper: + template_gain R, the object's correlation-filter response at the particle's centre
-    # (saltorch.template, the `template` section); 0 leaves it out
+    # (saltorch.tracking.template, the `template` section); 0 leaves it out
     template_gain: float = _bounded(0.0, 0.0, 10_000.0)
 
 
 @dataclass
 class TemplateConfig:
-    """An object's correlation filter, beyond the paper (saltorch.template): a multi-channel DCF on the cells of
+    """An object's correlation filter, beyond the paper (saltorch.tracking.template): a multi-channel DCF on the cells of
     the box's window (HOG-like, or Staple's fHOG: ``features``), learnt on the first box and updated from
     confident estimates. It is built when something uses it: its response as a particle-score term
     (``likelihood.template_gain``), its scale search (``scales > 1``) or its confidence (LMCF's peak and APCE
@@ -364,7 +372,7 @@ class TemplateConfig:
     al. 2017) confidence ratios."""
 
     # the cells' features: HOG-like unsigned histograms, or Staple's fHOG (signed and unsigned, 28 channels)
-    features: str = _choice("hog", "saltorch.template:CELL_FEATURES")
+    features: str = _choice("hog", "saltorch.tracking.template:CELL_FEATURES")
     cell: int = _bounded(4, 1, 32)
     padding: float = _bounded(1.0, 0.0, 10.0)  # the window: the box grown by padding x its mean side
     area_side: int = _bounded(150, 16, 1024)  # the window resampled to this area (side^2 px)
@@ -399,9 +407,9 @@ class TrackerConfig:
     speed_noise_gain: float = _bounded(0.0, 0.0, 100.0)
     max_motion_noise: float = _bounded(0.3, 0.0, 1.0)
     min_size: float = _bounded(4.0, 1.0, 4096.0)  # smallest box side, pixels
-    resample: str = _choice("systematic", "saltorch.filter:RESAMPLERS")
+    resample: str = _choice("systematic", "saltorch.tracking.filter:RESAMPLERS")
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)
-    estimate: str = _choice("mean", "saltorch.filter:ESTIMATORS")
+    estimate: str = _choice("mean", "saltorch.tracking.filter:ESTIMATORS")
     batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch (live too)
 
 
@@ -418,7 +426,7 @@ class AttentionConfig:
     filter to the new most salient object; ``none`` never declares a loss.
     """
 
-    shift: str = _choice("redetect", "saltorch.attention:SHIFT_POLICIES")
+    shift: str = _choice("redetect", "saltorch.tracking.attention:SHIFT_POLICIES")
     drop_ratio: float = _bounded(0.35, 0.0, 1.0)
     patience: int = _bounded(5, 1, 1000)
     momentum: float = _bounded(0.9, 0.0, 1.0)
@@ -728,8 +736,46 @@ def overrides_tree(overrides: typing.Sequence[str], tree: dict[str, Any] | None 
     return tree
 
 
+CONFIGS = Path(__file__).resolve().parent / "configs"
+"""The folder of the configs that ship with saltorch (package data); its ``sweeps/`` holds sweep specs."""
+
+
+def named_configs() -> dict[str, Path]:
+    """The configs that ship with saltorch: name -> file, the name being the file's path below :data:`CONFIGS`
+    without ``.yaml`` (sweep specs, ``sweeps/``, are not configs).
+
+    >>> names = named_configs()
+    >>> "default" in names, "target_aware" in names, "ablations/target_aware_hog" in names
+    (True, True, True)
+    """
+    files = sorted(CONFIGS.rglob("*.yaml"), key=lambda p: (len(p.relative_to(CONFIGS).parts), p.as_posix()))
+    return {p.relative_to(CONFIGS).with_suffix("").as_posix(): p for p in files
+            if p.relative_to(CONFIGS).parts[0] != "sweeps"}
+
+
+def config_path(config: str | Path) -> Path:
+    """The file a config argument means: a path to an existing file as given, else a name of
+    :func:`named_configs` (``target_aware``).
+
+    Raises:
+        ConfigError: a path (it ends in ``.yaml`` or ``.yml``) that is not a file, or a name that is not a named
+            config; one line, with the known names.
+    """
+    path = Path(config).expanduser()
+    if path.is_file():
+        return path
+    if path.suffix.lower() in (".yaml", ".yml"):
+        raise ConfigError(f"{config}: config file does not exist")
+    named = named_configs()
+    if str(config) in named:
+        return named[str(config)]
+    raise ConfigError(f"{config}: neither a config file nor a named config; known names: {', '.join(named)}")
+
+
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
-    """Read a YAML config (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides.
+    """Read a YAML config (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides;
+    ``path`` may be the name of a config that ships with saltorch (:func:`named_configs`, e.g.
+    ``"target_aware"``).
 
     A file may start from another: ``base: other.yaml`` (relative to the file) reads that one first and sets
     this file's keys over it, so an ablation states only what it changes.
@@ -742,7 +788,7 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
     source = "config"
     if path is not None:
         source = str(path)
-        tree = _read_tree(Path(path))
+        tree = _read_tree(config_path(path))
     overrides_tree(overrides, tree)
     try:
         return _build(Config, tree, "")

@@ -41,12 +41,12 @@ from saltorch.data import Clip, load_clip, open_clip, read_groundtruth, write_gr
 from saltorch.data.groundtruth import one_based_box
 from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
-from saltorch.experiment import add_arguments, at_least, command, set_threads
-from saltorch.metrics import evaluate, precision_curve, success_curve
+from saltorch.evaluation.experiment import add_arguments, at_least, command, set_threads
+from saltorch.evaluation.metrics import evaluate, precision_curve, success_curve
 from saltorch.outputs import FolderBusy, folder_lock, publish_folder
-from saltorch.protocol import TrackResult, TrackStep, check_clip_start_box, check_start_box, result_of_steps
-from saltorch.tracker import SalientTracker
-from saltorch.viz import draw_objects, plot_curves, plot_timeline, write_overlay_video
+from saltorch.tracking.protocol import TrackResult, TrackStep, check_clip_start_box, check_start_box, result_of_steps
+from saltorch.tracking.tracker import SalientTracker
+from saltorch.evaluation.viz import draw_objects, plot_curves, plot_timeline, write_overlay_video
 
 __all__ = [
     "MIN_FREE_BYTES",
@@ -87,7 +87,7 @@ def run_name(config: Config, config_file: str | None, clip_name: str) -> str:
 
 def parse_box(text: str) -> list[float]:
     """``--init-box``'s ``x,y,w,h``: four finite numbers (1-based pixels of the original frames, as in a
-    ground-truth file). Whether they make a box to start from is :func:`~saltorch.protocol.check_start_box`'s
+    ground-truth file). Whether they make a box to start from is :func:`~saltorch.tracking.protocol.check_start_box`'s
     to say, once the frame is known.
 
     >>> parse_box("11, 21, 30, 40")
@@ -106,7 +106,7 @@ def _start_box(box: list[float], native_size: tuple[int, int], scale: tuple[floa
     """``--init-box`` (1-based original pixels) as the tracker's ``(4,)`` box in 0-based working pixels.
 
     Raises:
-        BadStartBox: a box no tracker can start from (:func:`~saltorch.protocol.check_start_box`).
+        BadStartBox: a box no tracker can start from (:func:`~saltorch.tracking.protocol.check_start_box`).
     """
     x, y, w, h = box
     check_start_box([x - 1, y - 1, w, h], native_size, "--init-box")
@@ -555,7 +555,8 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m saltorch.run",
         description="Track the salient object of a clip (Zhang et al., ACCV 2009) and write its results.",
     )
-    parser.add_argument("config", help="YAML config, e.g. configs/default.yaml")
+    parser.add_argument("config", help="a named config (default, target_aware, ...: saltorch.config.named_configs) "
+                                       "or a YAML file, e.g. configs/default.yaml")
     add_arguments(parser, overrides="config overrides", quiet="no progress bar",
                   threads="torch and OpenCV threads: the override threads=N, recorded in config.yaml (default: the "
                           "config's threads, 2 in default.yaml)")

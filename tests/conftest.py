@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from saltorch.experiment import SHARED_DATA
+from saltorch.evaluation.experiment import SHARED_DATA
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,7 @@
 """Helpers shared by the tests: loading an experiment script, tiny OTB clip folders, and two user trackers.
 
 The trackers are what a researcher would write outside saltorch: plain classes that follow
-:class:`saltorch.protocol.Tracker`, named on the command line as ``helpers:HoldFirstBox`` (this folder is on
+:class:`saltorch.tracking.protocol.Tracker`, named on the command line as ``helpers:HoldFirstBox`` (this folder is on
 the test session's ``sys.path``).
 """
 
@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import torch
 
-from saltorch.protocol import StartBoxRequired, TrackStep
+from saltorch.tracking.protocol import StartBoxRequired, TrackStep
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -6,7 +6,7 @@ import math
 import pytest
 import torch
 
-from saltorch.attention import (
+from saltorch.tracking.attention import (
     LEFT_FRAME,
     LOW_CONFIDENCE,
     SALIENCY_DROPPED,
@@ -26,9 +26,9 @@ from saltorch.attention import (
 )
 from saltorch.config import AttentionConfig, load_config
 from saltorch.data import SyntheticClip
-from saltorch.detection import detect_salient_object
-from saltorch.metrics import iou
-from saltorch.tracker import SalientTracker
+from saltorch.saliency.detection import detect_salient_object
+from saltorch.boxes import iou
+from saltorch.tracking.tracker import SalientTracker
 
 
 def test_fraction_inside_by_hand():
@@ -172,7 +172,7 @@ def test_streaming_equals_batched_with_two_objects():
 def test_default_tracker_follows_through_the_hard_scenarios(scenario, least_auc, least_precision):
     # measured on seed 0: illumination AUC 0.81, occlusion 0.68 (P@20 0.77), shape change 0.44 (P@20 0.73:
     # the box follows the object, but its size changes slower than the object's)
-    from saltorch.metrics import precision_at, success_auc
+    from saltorch.evaluation.metrics import precision_at, success_auc
 
     clip = SyntheticClip(scenario, seed=0, frames=60)
     result = SalientTracker(default("tracker.init=groundtruth")).run(clip)
@@ -198,7 +198,7 @@ def test_a_scene_cut_loses_every_object_and_re_detects(shared_data):
 
 
 def test_never_shift_keeps_following_the_lost_box():
-    from saltorch.attention import FOLLOWING, FrameView
+    from saltorch.tracking.attention import FOLLOWING, FrameView
 
     clip = SyntheticClip("moving_object", seed=0, frames=2)
     tracker = SalientTracker(load_config(None, ["tracker.init=groundtruth", "attention.shift=none"]))

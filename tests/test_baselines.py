@@ -1,11 +1,12 @@
 import pytest
 import torch
 
-from saltorch.baselines import BASELINES, _int_box, make_baseline
+from saltorch.tracking.baselines import BASELINES, _int_box, make_baseline
 from saltorch.data import SyntheticClip
 from saltorch.errors import ConfigError
-from saltorch.metrics import iou, success_auc
-from saltorch.protocol import StartBoxRequired, Tracker, TrackResult, TrackStep, track_clip
+from saltorch.boxes import iou
+from saltorch.evaluation.metrics import success_auc
+from saltorch.tracking.protocol import StartBoxRequired, Tracker, TrackResult, TrackStep, track_clip
 
 
 @pytest.fixture(scope="module")

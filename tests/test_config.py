@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from saltorch.config import Config, dump_config, load_config, parse_override
+from saltorch.config import CONFIGS, Config, config_path, dump_config, load_config, named_configs, parse_override
 from saltorch.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -18,6 +18,32 @@ def test_default_yaml_equals_dataclass_defaults():
 def test_every_config_under_configs_loads():
     for path in sorted([*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "ablations").glob("*.yaml")]):
         load_config(path)  # (configs/sweeps holds sweep files, not configs)
+
+
+def test_every_shipped_config_has_a_name_and_loads_by_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # names work from any directory
+    files = {p.resolve() for p in [*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "ablations").glob("*.yaml")]}
+    named = named_configs()
+    assert {p.resolve() for p in named.values()} == files
+    assert named["target_aware"] == CONFIGS / "target_aware.yaml" and "ablations/target_aware_hog" in named
+    assert not any(name.startswith("sweeps/") for name in named)
+    for name, path in named.items():
+        assert load_config(name) == load_config(path), name
+    assert load_config("target_aware", ["seed=4"]).seed == 4
+
+
+def test_a_path_wins_over_a_name_and_an_unknown_name_lists_the_known(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "default").write_text("seed: 9\n")  # a file of that name, given as a path
+    assert load_config("default").seed == 9
+    assert config_path("target_aware") == CONFIGS / "target_aware.yaml"
+    with pytest.raises(ConfigError) as error:
+        load_config("target_awar")
+    message = str(error.value)
+    assert message.startswith("target_awar: neither a config file nor a named config; known names: default, ")
+    assert "target_aware" in message and "\n" not in message
+    with pytest.raises(ConfigError, match=r"^elsewhere/target_aware\.yaml: config file does not exist"):
+        load_config("elsewhere/target_aware.yaml")  # a path is a path: no fallback to the name
 
 
 def test_a_config_starts_from_its_base_and_sets_only_what_it_changes(tmp_path):

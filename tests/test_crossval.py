@@ -1,4 +1,4 @@
-"""saltorch.crossval: folds, bootstrap intervals, random search points, the cached plain track and the fold fit."""
+"""saltorch.evaluation.crossval: folds, bootstrap intervals, random search points, the cached plain track and the fold fit."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from saltorch.config import load_config
-from saltorch.crossval import (
+from saltorch.evaluation.crossval import (
     bootstrap_interval,
     cache_paths,
     make_folds,
@@ -23,8 +23,8 @@ from saltorch.crossval import (
 )
 from saltorch.data import open_clip
 from saltorch.errors import SaltorchError
-from saltorch.metrics import precision_at, success_auc
-from saltorch.tracker import SalientTracker
+from saltorch.evaluation.metrics import precision_at, success_auc
+from saltorch.tracking.tracker import SalientTracker
 
 from test_experiments_learn import synthetic_folders
 
@@ -168,7 +168,7 @@ def test_fold_fit_stops_after_its_patience(cached, tmp_path):
 
 
 def test_a_cached_clip_tracked_with_another_learned_map_is_the_plain_run_with_that_map(tmp_path):
-    from saltorch.models import TinySaliencyNet
+    from saltorch.saliency.models import TinySaliencyNet
 
     clips = synthetic_folders(tmp_path / "clips", count=1, frames=6)
     folder = clips / "synthetic0"
@@ -177,7 +177,7 @@ def test_a_cached_clip_tracked_with_another_learned_map_is_the_plain_run_with_th
         torch.manual_seed(seed)
         checkpoints.append(tmp_path / f"net{seed}.pt")
         torch.save(TinySaliencyNet().state_dict(), checkpoints[-1])
-    learned = [*BASE, "fusion.learned.module=saltorch.models:TinySaliencyNet", "fusion.learned.weight=2.0"]
+    learned = [*BASE, "fusion.learned.module=saltorch.saliency.models:TinySaliencyNet", "fusion.learned.weight=2.0"]
     prepare_clip({"folder": str(folder), "cache": str(tmp_path), "key": "k", "config": None,
                   "overrides": [*learned, f"fusion.learned.checkpoint={checkpoints[0]}"], "max_frames": None,
                   "train_frames": 4})

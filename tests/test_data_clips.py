@@ -14,7 +14,7 @@ import torch
 from saltorch.data.clips import FolderClip, GlobClip, VideoClip, natural_sort_key, open_clip
 from saltorch.data.groundtruth import read_groundtruth
 from saltorch.errors import ClipError
-from saltorch.experiment import SHARED_DATA
+from saltorch.evaluation.experiment import SHARED_DATA
 
 
 

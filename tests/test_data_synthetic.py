@@ -30,7 +30,7 @@ from saltorch.data.synthetic import (
     polygon_coverage,
 )
 from saltorch.errors import ClipError
-from saltorch.metrics import iou
+from saltorch.boxes import iou
 
 PAPER_SCENARIOS = SCENARIOS[:7]  # those the paper's figures show; issue 12's come after them
 

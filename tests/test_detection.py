@@ -3,7 +3,7 @@ import itertools
 import pytest
 import torch
 
-from saltorch.detection import detect_salient_box, otsu_threshold, salient_box
+from saltorch.saliency.detection import detect_salient_box, otsu_threshold, salient_box
 
 
 def brute_force_smallest_box(mask: torch.Tensor, fraction: float) -> float:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from saltorch.detection import (
+from saltorch.saliency.detection import (
     contrast_weights,
     crf_energy,
     crf_mean_field,
@@ -243,7 +243,7 @@ def test_bad_input():
 
 
 def test_scale_to_unit_peak_by_hand():
-    from saltorch.detection import scale_to_unit_peak
+    from saltorch.saliency.detection import scale_to_unit_peak
 
     maps = torch.zeros(1, 2, 2, 2)
     maps[0, 0, 0, 0], maps[0, 1, 0, 0] = 0.2, 0.3  # weighted sum 0.5 * 0.2 + 0.5 * 0.3 = 0.25 at the peak
@@ -255,7 +255,7 @@ def test_scale_to_unit_peak_by_hand():
 
 
 def test_unit_peak_grows_a_faint_blob_into_the_mask():
-    from saltorch.detection import detect_salient_object
+    from saltorch.saliency.detection import detect_salient_object
 
     maps = torch.zeros(1, 3, 30, 30)
     maps[:, :, 10:20, 10:20] = 0.4  # weighted sum 0.4 < 1/2: the raw CRF sees nothing salient

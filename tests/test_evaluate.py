@@ -11,23 +11,17 @@ import numpy as np
 import pytest
 import torch
 
-import saltorch.evaluate as evaluation
+import saltorch.evaluation.jobs as jobs
+import saltorch.evaluation.results as results
+from saltorch.config import named_configs
 from saltorch.data import SyntheticClip, read_groundtruth, write_groundtruth
 from saltorch.errors import SaltorchError
-from saltorch.evaluate import (
-    FAILED,
-    SCORED,
-    SKIPPED,
-    UNSCORED,
-    Row,
-    evaluate_trackers,
-    main,
-    plan_jobs,
-    resolve_tracker,
-    summarise,
-)
-from saltorch.metrics import evaluate
-from saltorch.trackers import TRACKERS
+from saltorch.evaluate import main
+from saltorch.evaluation.jobs import FAILED, SCORED, SKIPPED, UNSCORED, Row, plan_jobs, resolve_tracker
+from saltorch.evaluation.results import summarise
+from saltorch.evaluation.runner import evaluate_trackers
+from saltorch.evaluation.metrics import evaluate
+from saltorch.tracking.registry import TRACKERS
 
 FAST = ["tracker.particles=30", "flow.backend=opencv"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -104,7 +98,7 @@ def test_end_to_end_scores_match_metrics_on_the_written_boxes(clips, tmp_path):
 
 def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, reference, tmp_path, monkeypatch):
     out = tmp_path / "out"
-    real_track = evaluation.track
+    real_track = jobs.track
     calls = []
 
     def interrupted(job, clip):
@@ -113,7 +107,7 @@ def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, referen
             raise KeyboardInterrupt  # Ctrl-C in the middle of the second job
         return real_track(job, clip)
 
-    monkeypatch.setattr(evaluation, "track", interrupted)
+    monkeypatch.setattr(jobs, "track", interrupted)
     with pytest.raises(KeyboardInterrupt):
         evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
     assert (out / "saltorch" / "clip0.json").is_file() and not (out / "saltorch" / "clip1.json").exists()
@@ -127,7 +121,7 @@ def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, referen
         return real_track(job, clip)
 
     calls.clear()
-    monkeypatch.setattr(evaluation, "track", counted)
+    monkeypatch.setattr(jobs, "track", counted)
     rows = evaluate_trackers(clips, "saltorch,kcf", out, overrides=FAST, progress=False)
     assert calls == [("saltorch", "clip1"), ("kcf", "clip0"), ("kcf", "clip1")]
     assert [r.ran for r in rows] == [False, True, True, True]
@@ -150,14 +144,14 @@ def test_resume_after_an_interruption_reruns_only_unfinished_jobs(clips, referen
 
 
 def test_a_crashing_job_is_recorded_and_the_others_finish(clips, tmp_path, monkeypatch, capsys):
-    real_track = evaluation.track
+    real_track = jobs.track
 
     def crash_on_clip1(job, clip):
         if job.tracker == "saltorch" and job.clip == "clip1":
             raise RuntimeError("boom")
         return real_track(job, clip)
 
-    monkeypatch.setattr(evaluation, "track", crash_on_clip1)
+    monkeypatch.setattr(jobs, "track", crash_on_clip1)
     out = tmp_path / "out"
     code = main(["--clips", str(clips), "--trackers", "saltorch,kcf", "--out", str(out), "--quiet", *FAST])
     assert code == 1
@@ -170,7 +164,7 @@ def test_a_crashing_job_is_recorded_and_the_others_finish(clips, tmp_path, monke
     assert {(r[0], r[1]) for r in table(out)[1:] if r[2]} == {("saltorch", "clip0"), ("kcf", "clip0"), ("kcf", "clip1")}
     assert "| saltorch | 1 of 2 |" in (out / "summary.md").read_text()
 
-    monkeypatch.setattr(evaluation, "track", real_track)  # the rerun retries the failed job, and clears its error
+    monkeypatch.setattr(jobs, "track", real_track)  # the rerun retries the failed job, and clears its error
     assert main(["--clips", str(clips), "--trackers", "saltorch,kcf", "--out", str(out), "--quiet", *FAST]) == 0
     assert not (out / "saltorch" / "clip1.error.txt").exists()
     assert (out / "errors.csv").read_text() == "tracker,clip,error\n"
@@ -248,8 +242,8 @@ def test_ray_missing_is_one_clear_error(clips, tmp_path, monkeypatch, capsys):
     "args, message",
     [
         (["--trackers", "saltorch,nope"],
-         f"--trackers: unknown tracker 'nope', allowed: {', '.join(TRACKERS)}, a class as pkg.module:Class or "
-         "the path of a saltorch config YAML"),
+         f"--trackers: unknown tracker 'nope', allowed: {', '.join(TRACKERS)}, a class as pkg.module:Class, "
+         "the path of a saltorch config YAML or a named config (default, "),
         (["--trackers", "missing.yaml"], "--trackers: missing.yaml: config file does not exist"),
         (["--trackers", "kcf,kcf"], "--trackers: two trackers are named 'kcf'"),
         (["--trackers", "saltorch", "tracker.partcles=3"], "tracker.partcles: unknown key"),
@@ -283,7 +277,9 @@ def test_cli_error_has_no_traceback(clips, tmp_path):
     assert completed.returncode == 2 and "Traceback" not in completed.stderr
     assert completed.stderr.strip().splitlines() == [
         f"saltorch: error: --trackers: unknown tracker 'nope', allowed: {', '.join(TRACKERS)}, "
-        "a class as pkg.module:Class or the path of a saltorch config YAML"
+        "a class as pkg.module:Class, the path of a saltorch config YAML or a named config (default, "
+        "fixed_weights, gmm_distribution, learned_map, motion_only, no_spatial_coherence, no_temporal_coherence, "
+        "static_only, target_aware, ablations/...)"
     ]
 
 
@@ -293,6 +289,8 @@ def test_a_config_yaml_is_a_tracker_named_by_its_stem(clips, tmp_path):
     spec = resolve_tracker(str(config))
     assert spec.name == "few_particles" and spec.config_path == str(config) and spec.factory == "saltorch"
     assert resolve_tracker("mil").factory == "mil" and resolve_tracker("saltorch").config_path is None
+    named = resolve_tracker("ablations/target_aware_hog")  # a named config: its file, named by its stem
+    assert named.name == "target_aware_hog" and named.config_path == str(named_configs()["ablations/target_aware_hog"])
     jobs = plan_jobs([clips / "clip0"], ["saltorch", str(config), "kcf"], tmp_path / "out", overrides=["seed=3"])
     assert [j.tracker for j in jobs] == ["saltorch", "few_particles", "kcf"]
     assert [j.config.tracker.particles for j in jobs] == [100, 20, 100]
@@ -329,7 +327,7 @@ def test_summarise_by_hand(tmp_path):
     assert "- b / c0: ValueError: bad" in markdown
     assert (tmp_path / "errors.csv").read_text().splitlines() == ["tracker,clip,error", "b,c0,ValueError: bad"]
     assert_png(tmp_path / "success.png")
-    means = evaluation.tracker_means(rows)
+    means = results.tracker_means(rows)
     assert torch.allclose(means["a"]["success"], success * 0.6) and means["b"]["success"] is None
 
 
@@ -359,7 +357,7 @@ def test_a_user_tracker_runs_from_the_command_line(clips, tmp_path, capsys):
 def test_a_user_tracker_gets_the_resolved_config_and_reruns_when_it_changes(clips, tmp_path):
     from helpers import ConstantVelocity, HoldFirstBox
 
-    from saltorch.trackers import build_tracker
+    from saltorch.tracking.registry import build_tracker
 
     jobs = plan_jobs([clips / "clip0"], ["helpers:ConstantVelocity", "helpers:HoldFirstBox"], tmp_path,
                      overrides=["seed=7"])
@@ -384,7 +382,7 @@ def test_a_user_tracker_without_a_start_box_is_not_run(tmp_path):
     ("os:path", "--trackers: os:path: is a module, not a tracker class"),
     ("helpers:Missing", "--trackers: helpers:Missing: helpers has no attribute Missing"),
     ("helpers:NoStep", "--trackers: helpers:NoStep: has no step method (a tracker has init(frame, box=None) and "
-                       "step(frame), see saltorch.protocol.Tracker)"),
+                       "step(frame), see saltorch.tracking.protocol.Tracker)"),
     (":Class", "--trackers: ':Class': a user's tracker is named pkg.module:Class"),
 ])
 def test_a_bad_user_tracker_is_one_line_and_exit_2(clips, tmp_path, capsys, name, message):

@@ -16,9 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import saltorch.evaluate as evaluation
+import saltorch.evaluation.jobs as jobs
+import saltorch.evaluation.results as results
+import saltorch.evaluation.runner as runner
+from saltorch.errors import SaltorchError
 from saltorch.data import read_groundtruth, write_groundtruth
-from saltorch.evaluate import FAILED, SCORED, SKIPPED, evaluate_trackers, main, output_lock
+from saltorch.evaluate import main
+from saltorch.evaluation.jobs import FAILED, SCORED, SKIPPED
+from saltorch.evaluation.runner import evaluate_trackers, output_lock
 from test_evaluate import FAST, write_clip
 
 TESTS = Path(__file__).resolve().parent
@@ -50,7 +55,7 @@ def test_a_second_live_run_on_the_same_out_stops(clips, tmp_path, capsys):
         assert not list(out.rglob("*.txt"))
     # once it is done, the folder is free again and no lock file is left behind
     assert main(["--clips", str(clips), "--trackers", "kcf", "--out", str(out), "--quiet"]) == 0
-    assert not (out / evaluation.LOCK_NAME).exists()
+    assert not (out / runner.LOCK_NAME).exists()
 
 
 def test_another_config_under_the_same_name_is_refused_not_mixed(clips, tmp_path, capsys):
@@ -72,7 +77,7 @@ def test_another_config_under_the_same_name_is_refused_not_mixed(clips, tmp_path
     assert read_groundtruth(out / "more_particles" / "clip0.txt").shape == (6, 4)
     assert main([*args, "tracker.particles=31", "--overwrite"]) == 0  # asked to: replaced
     record = json.loads((out / "saltorch" / "clip0.json").read_text())
-    assert record["fingerprint"] == evaluation.plan_jobs([clips / "clip0"], ["saltorch"], out,
+    assert record["fingerprint"] == jobs.plan_jobs([clips / "clip0"], ["saltorch"], out,
                                                           overrides=[*FAST, "tracker.particles=31"])[0].fingerprint
 
 
@@ -90,7 +95,7 @@ def test_a_summary_path_that_cannot_be_written_stops_before_the_first_job(clips,
     out = tmp_path / "out"
     (out / "summary.csv").mkdir(parents=True)  # fails for root too: a folder is where the summary file goes
     calls = []
-    monkeypatch.setattr(evaluation, "track", lambda job, clip: calls.append(job) or 1 / 0)
+    monkeypatch.setattr(jobs, "track", lambda job, clip: calls.append(job) or 1 / 0)
     assert main(["--clips", str(clips), "--trackers", "kcf", "--out", str(out), "--quiet"]) == 2
     assert "summary.csv is there and is not a file" in one_error_line(capsys)
     assert calls == []
@@ -101,7 +106,7 @@ def test_a_tracker_folder_that_is_a_file_stops_before_the_first_job(clips, tmp_p
     out.mkdir()
     (out / "kcf").write_text("not a folder\n")
     calls = []
-    monkeypatch.setattr(evaluation, "track", lambda job, clip: calls.append(job) or 1 / 0)
+    monkeypatch.setattr(jobs, "track", lambda job, clip: calls.append(job) or 1 / 0)
     assert main(["--clips", str(clips), "--trackers", "camshift,kcf", "--out", str(out), "--quiet"]) == 2
     assert f"--out {out}: cannot write into {out / 'kcf'}" in one_error_line(capsys)
     assert calls == [] and not (out / "camshift").exists() or not list((out / "camshift").iterdir())
@@ -115,7 +120,7 @@ def test_a_full_disk_stops_before_the_first_job(clips, tmp_path, capsys, monkeyp
     out = tmp_path / "out"
     assert main(["--clips", str(clips), "--trackers", "kcf", "--out", str(out), "--quiet"]) == 2
     assert f"--out {out}: cannot write there (No space left on device)" in one_error_line(capsys)
-    assert not list(out.rglob("*.txt")) and not (out / evaluation.LOCK_NAME).exists()
+    assert not list(out.rglob("*.txt")) and not (out / runner.LOCK_NAME).exists()
 
 
 # -- 8: SIGTERM on --workers 2 ---------------------------------------------------------------------------------
@@ -175,7 +180,7 @@ def test_sigterm_ends_every_worker_keeps_finished_jobs_and_no_partial(tmp_path):
     snapshot = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
     time.sleep(1.5)  # nothing goes on writing
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == snapshot
-    assert not list(out.rglob("*.partial*")) and not (out / evaluation.LOCK_NAME).exists()
+    assert not list(out.rglob("*.partial*")) and not (out / runner.LOCK_NAME).exists()
     # and the same command resumes: only the others run
     rows = evaluate_trackers(root, "helpers:SlowHold", out, progress=False)
     assert sum(not r.ran for r in rows) == len(finished) and all(r.status == SCORED for r in rows)
@@ -230,8 +235,8 @@ def test_clips_takes_several_folders_and_clip_folders(clips, tmp_path):
     rows = evaluate_trackers(f"{clips / 'clip1'},{other}", "kcf", tmp_path / "out", progress=False)
     assert [r.clip for r in rows] == ["clip1", "clip2"]
     write_clip(tmp_path / "elsewhere" / "clip1", seed=9, frames=3)
-    with pytest.raises(evaluation.SaltorchError, match="two clips are named 'clip1'"):
-        evaluation.find_clips(f"{clips},{tmp_path / 'elsewhere' / 'clip1'}")
+    with pytest.raises(SaltorchError, match="two clips are named 'clip1'"):
+        jobs.find_clips(f"{clips},{tmp_path / 'elsewhere' / 'clip1'}")
 
 
 def test_clip_list_file(clips, tmp_path, capsys):
@@ -267,7 +272,7 @@ def test_means_are_over_the_clips_every_tracker_scored(tmp_path):
     rows = evaluate_trackers(root, "saltorch,kcf", out, overrides=FAST, progress=False)
     by = {(r.tracker, r.clip): r for r in rows}
     assert by["saltorch", "b"].status == SCORED and by["kcf", "b"].status == SKIPPED
-    means = evaluation.tracker_means(rows)
+    means = results.tracker_means(rows)
     assert means["saltorch"]["auc"] == pytest.approx(by["saltorch", "a"].auc)  # b is not in saltorch's mean
     assert means["saltorch"]["common"] == means["kcf"]["common"] == 1
     markdown = (out / "summary.md").read_text()
@@ -280,14 +285,14 @@ def test_plot_titles_give_the_clip_count(tmp_path, monkeypatch):
     import torch
 
     titles = []
-    monkeypatch.setattr(evaluation, "plot_success_comparison", lambda path, curves, title: titles.append(title))
-    monkeypatch.setattr(evaluation, "plot_precision_comparison", lambda path, curves, title: titles.append(title))
+    monkeypatch.setattr(results, "plot_success_comparison", lambda path, curves, title: titles.append(title))
+    monkeypatch.setattr(results, "plot_precision_comparison", lambda path, curves, title: titles.append(title))
     success, precision = torch.ones(21, dtype=torch.float64), torch.ones(51, dtype=torch.float64)
-    rows = [evaluation.Row("a", c, auc=1.0, precision_20=1.0, success=success, precision=precision)
-            for c in ("c0", "c1", "c2")] + [evaluation.Row("b", "c0", auc=1.0, precision_20=1.0, success=success,
+    rows = [jobs.Row("a", c, auc=1.0, precision_20=1.0, success=success, precision=precision)
+            for c in ("c0", "c1", "c2")] + [jobs.Row("b", "c0", auc=1.0, precision_20=1.0, success=success,
                                                             precision=precision),
-                                            evaluation.Row("b", "c1", status=FAILED, note="x")]
-    evaluation.summarise(rows, tmp_path)
+                                            jobs.Row("b", "c1", status=FAILED, note="x")]
+    results.summarise(rows, tmp_path)
     assert titles == ["Success plots of OPE (1 clip)", "Precision plots of OPE (1 clip)"]
 
 
@@ -308,7 +313,7 @@ def test_attributes_from_meta_json_and_saved_results(clips, tmp_path, capsys):
                  "--quiet"]) == 0
     import torch
 
-    from saltorch.metrics import evaluate
+    from saltorch.evaluation.metrics import evaluate
 
     def perfect(name):  # the scores of boxes equal to the truth (success at threshold 1 is 0, so AUC < 1)
         truth = torch.from_numpy(read_groundtruth(root / name / "groundtruth_rect.txt"))
@@ -337,9 +342,9 @@ def test_attributes_from_meta_json_and_saved_results(clips, tmp_path, capsys):
 
 
 def test_the_shared_clips_carry_otb_attributes():
-    from saltorch.experiment import TRACKING_CLIPS
+    from saltorch.evaluation.experiment import TRACKING_CLIPS
 
     if not TRACKING_CLIPS.is_dir():
         pytest.skip("no shared data")
-    attributes = evaluation.clip_attributes(evaluation.find_clips(TRACKING_CLIPS))
+    attributes = runner.clip_attributes(jobs.find_clips(TRACKING_CLIPS))
     assert attributes["Car4"] == ["IV", "SV"]

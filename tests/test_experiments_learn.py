@@ -125,7 +125,7 @@ def test_learn_weights_bad_input_is_one_line(tmp_path, capsys):
 def test_learn_map_trains_the_saliency_network_through_the_tracker(tmp_path, blob_images):
     import torch
 
-    from saltorch.models import TinySaliencyNet
+    from saltorch.saliency.models import TinySaliencyNet
 
     clips = synthetic_folders(tmp_path / "clips", count=6)
     images, _ = blob_images(tmp_path / "salient")

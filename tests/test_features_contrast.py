@@ -3,7 +3,7 @@ import torch
 import torch.nn.functional as F
 from kornia.geometry.transform import build_pyramid
 
-from saltorch.features.contrast import MultiScaleContrast, multi_scale_contrast, neighborhood_contrast
+from saltorch.saliency.features.contrast import MultiScaleContrast, multi_scale_contrast, neighborhood_contrast
 
 
 def brute_force_neighborhood(field: torch.Tensor, window: int) -> torch.Tensor:
@@ -98,7 +98,7 @@ def test_module_and_errors():
 
 
 def test_gaussian_pyramid_is_kornias():
-    from saltorch.features.contrast import gaussian_pyramid
+    from saltorch.saliency.features.contrast import gaussian_pyramid
 
     field = torch.rand(2, 3, 37, 50, dtype=torch.float64)
     for ours, theirs in zip(gaussian_pyramid(field, 4), build_pyramid(field, 4), strict=True):

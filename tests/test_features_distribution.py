@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from saltorch.features.distribution import (
+from saltorch.saliency.features.distribution import (
     ColorSpatialDistribution,
     GmmSpatialDistribution,
     color_spatial_distribution,

@@ -12,8 +12,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from saltorch.experiment import TRACKING_CLIPS
-from saltorch.features.flow import (
+from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.saliency.features.flow import (
     LucasKanade,
     MotionField,
     SplatFlow,
@@ -315,7 +315,7 @@ def test_motion_field_of_a_translation():
 
 
 def test_max_filter_matches_max_pool_on_cpu_and_the_separable_path():
-    from saltorch.features.flow import _max_filter
+    from saltorch.saliency.features.flow import _max_filter
 
     images = torch.rand(3, 17, 23)
     images[0, 4, 5] = 5.0  # a lone peak spreads to its whole neighbourhood, clipped at the border

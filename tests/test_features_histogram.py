@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from saltorch.features.histogram import (
+from saltorch.saliency.features.histogram import (
     CenterSurroundHistogram,
     center_surround_histogram,
     center_grid,
@@ -13,7 +13,7 @@ from saltorch.features.histogram import (
     quantize_field,
     rectangle_shapes,
 )
-from saltorch.features.integral import box_sum
+from saltorch.saliency.features.integral import box_sum
 
 # ------------------------------------------------------------------------------------------------------------
 # brute-force reference: loops over centres and rectangles, histograms by direct counting

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from saltorch.features.integral import box_sum, integral_image
+from saltorch.saliency.features.integral import box_sum, integral_image
 
 
 def test_integral_image_by_hand():

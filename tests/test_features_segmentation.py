@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from saltorch.features.segmentation import (
+from saltorch.saliency.features.segmentation import (
     GraphSegmentation,
     graph_segmentation,
     merge_label_maps,

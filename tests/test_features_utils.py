@@ -5,7 +5,7 @@ import inspect
 import pytest
 import torch
 
-from saltorch.features import (
+from saltorch.saliency.features import (
     CenterSurroundHistogram,
     ColorSpatialDistribution,
     GmmSpatialDistribution,
@@ -15,9 +15,9 @@ from saltorch.features import (
     gmm_spatial_distribution,
     multi_scale_contrast,
 )
-from saltorch.features.flow import LucasKanade, MotionField, SplatFlow, motion_field, splat_flow, track_points
-from saltorch.features.segmentation import GraphSegmentation, graph_segmentation
-from saltorch.features.utils import FeatureModule
+from saltorch.saliency.features.flow import LucasKanade, MotionField, SplatFlow, motion_field, splat_flow, track_points
+from saltorch.saliency.features.segmentation import GraphSegmentation, graph_segmentation
+from saltorch.saliency.features.utils import FeatureModule
 
 MODULE_FORMS = [
     (MultiScaleContrast, multi_scale_contrast),

@@ -5,7 +5,7 @@ import torch
 
 from saltorch.config import TrackerConfig
 from saltorch.errors import ConfigError
-from saltorch.filter import (
+from saltorch.tracking.filter import (
     ESTIMATORS,
     RESAMPLERS,
     ParticleFilter,

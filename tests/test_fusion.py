@@ -1,4 +1,4 @@
-"""saltorch.fusion: fixed-weight fusion, static saliency, motion features, selection, saliency-ratio weights."""
+"""saltorch.saliency.fusion: fixed-weight fusion, static saliency, motion features, selection, saliency-ratio weights."""
 
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ from saltorch.config import (
 )
 from saltorch.errors import ConfigError
 from saltorch.data.synthetic import SyntheticClip
-from saltorch.features.color import to_color_space
-from saltorch.features.contrast import multi_scale_contrast
-from saltorch.features.utils import min_max_normalize
-from saltorch.fusion import (
+from saltorch.saliency.features.color import to_color_space
+from saltorch.saliency.features.contrast import multi_scale_contrast
+from saltorch.saliency.features.utils import min_max_normalize
+from saltorch.saliency.fusion import (
     BOTH,
     FEATURE_SETS,
     MOTION,
@@ -345,10 +345,10 @@ def test_learned_map_joins_the_fusion_with_its_weight(tmp_path):
 @pytest.mark.parametrize(
     "path, message",
     [
-        ("saltorch.models.TinySaliencyNet", "allowed: an import path 'package.module:Class'"),
+        ("saltorch.saliency.models.TinySaliencyNet", "allowed: an import path 'package.module:Class'"),
         ("saltorch.nonexistent:Net", "cannot import 'saltorch.nonexistent'"),
-        ("saltorch.models:Missing", "'saltorch.models' has no 'Missing'"),
-        ("saltorch.fusion:fuse_maps", "is not a torch.nn.Module class"),
+        ("saltorch.saliency.models:Missing", "'saltorch.saliency.models' has no 'Missing'"),
+        ("saltorch.saliency.fusion:fuse_maps", "is not a torch.nn.Module class"),
         ("torch.nn:Conv2d", r"cannot build torch.nn:Conv2d\(\) with no arguments"),
     ],
 )
@@ -364,15 +364,15 @@ def test_learned_map_bad_checkpoints_and_outputs(tmp_path):
 
     with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*missing.pt: file does not exist"):
         StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
-                       learned=_learned("saltorch.models:TinySaliencyNet", str(tmp_path / "missing.pt")))
+                       learned=_learned("saltorch.saliency.models:TinySaliencyNet", str(tmp_path / "missing.pt")))
     torch.save({"scale": torch.tensor(1.0)}, tmp_path / "other.pt")
-    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*other.pt does not fit saltorch.models:Tiny"):
+    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*other.pt does not fit saltorch.saliency.models:Tiny"):
         StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
-                       learned=_learned("saltorch.models:TinySaliencyNet", str(tmp_path / "other.pt")))
+                       learned=_learned("saltorch.saliency.models:TinySaliencyNet", str(tmp_path / "other.pt")))
     (tmp_path / "junk.pt").write_text("not a checkpoint")
     with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*junk.pt: cannot read"):
         StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
-                       learned=_learned("saltorch.models:TinySaliencyNet", str(tmp_path / "junk.pt")))
+                       learned=_learned("saltorch.saliency.models:TinySaliencyNet", str(tmp_path / "junk.pt")))
     with pytest.raises(ConfigError, match="fusion.learned.name"):
         StaticSaliency(FeaturesConfig(), ["contrast"], [1.0], learned=_learned("torch.nn:Identity", name="contrast"))
     identity = StaticSaliency(FeaturesConfig(), ["contrast"], [1.0], learned=_learned("torch.nn:Identity"))
@@ -391,7 +391,7 @@ def test_learned_map_off_by_default():
 
 
 def test_checkpoint_paths_in_a_package_or_on_disk(tmp_path):
-    from saltorch.fusion import checkpoint_path
+    from saltorch.saliency.fusion import checkpoint_path
 
     shipped = checkpoint_path("saltorch:checkpoints/tiny_saliency_ecssd.pt")
     assert shipped.is_file() and shipped.name == "tiny_saliency_ecssd.pt"

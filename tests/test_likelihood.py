@@ -5,10 +5,10 @@ import torch
 
 from saltorch.config import LikelihoodConfig
 from saltorch.errors import ConfigError
-from saltorch.features.histogram import chi_square_distance, integral_histogram, quantize_field
-from saltorch.features.integral import integral_image
-from saltorch.fusion import fuse_maps
-from saltorch.likelihood import (
+from saltorch.saliency.features.histogram import chi_square_distance, integral_histogram, quantize_field
+from saltorch.saliency.features.integral import integral_image
+from saltorch.saliency.fusion import fuse_maps
+from saltorch.tracking.likelihood import (
     PARTICLE_WEIGHTS,
     BoxScorer,
     RegionScorer,
@@ -201,7 +201,7 @@ def test_box_histograms_match_direct_counting(stride):
         for i, box in enumerate(boxes if b == 0 else boxes[::-1]):
             expected = _count_reference(indices[b], box, 27)
             assert torch.allclose(histograms[b, i], expected, atol=1e-6), (b, box)
-    # the channel-first integral histogram of saltorch.features.histogram gives the same
+    # the channel-first integral histogram of saltorch.saliency.features.histogram gives the same
     both = torch.tensor([boxes, boxes[::-1]], dtype=torch.float32)
     same = box_histograms(integral_histogram(indices, 27), both)
     assert torch.allclose(same, box_histograms(color_integral_histogram(frames, 3, 1), both))

@@ -3,7 +3,8 @@ import math
 import pytest
 import torch
 
-from saltorch.metrics import center_error, evaluate, iou, precision_at, precision_curve, success_auc, success_curve
+from saltorch.boxes import center_error, iou
+from saltorch.evaluation.metrics import evaluate, precision_at, precision_curve, success_auc, success_curve
 
 NAN = float("nan")
 
@@ -86,7 +87,7 @@ def test_shape_errors():
 
 # -- saliency map scores -----------------------------------------------------------------------------------
 
-from saltorch.metrics import (  # noqa: E402
+from saltorch.evaluation.metrics import (  # noqa: E402
     box_pixel_scores,
     f_measure,
     max_f_measure,

@@ -1,4 +1,4 @@
-"""saltorch.models: the learned saliency map, its training script and its round trip through the config."""
+"""saltorch.saliency.models: the learned saliency map, its training script and its round trip through the config."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from saltorch.config import load_config
-from saltorch.fusion import StaticSaliency, fuse_maps
-from saltorch.models import TinySaliencyNet, saliency_loss
+from saltorch.saliency.fusion import StaticSaliency, fuse_maps
+from saltorch.saliency.models import TinySaliencyNet, saliency_loss
 
-from saltorch.experiment import ECSSD
+from saltorch.evaluation.experiment import ECSSD
 
 from helpers import REPO, load_script
 
@@ -114,8 +114,8 @@ def test_configs_learned_map_runs_out_of_the_box_with_the_shipped_checkpoint():
 def test_shipped_net_scores_its_held_out_images_as_recorded_and_beats_an_untrained_one():
     import cv2
 
-    from saltorch.metrics import max_f_measure
-    from saltorch.saliency_eval import read_pair
+    from saltorch.evaluation.metrics import max_f_measure
+    from saltorch.evaluation.saliency import read_pair
 
     record = json.loads(SHIPPED.with_suffix(".json").read_text())
     trained = TinySaliencyNet()

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import torch
 
-import saltorch.evaluate as evaluation
+import saltorch.evaluation.jobs as jobs
 from saltorch.config import config_to_dict, load_config
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth
-from saltorch.evaluate import evaluate_trackers
-from saltorch.metrics import success_auc
+from saltorch.evaluation.runner import evaluate_trackers
+from saltorch.evaluation.metrics import success_auc
 
 from helpers import load_script, write_square_clips
 
@@ -114,14 +114,14 @@ def illumination_raising_on(clip_name: str, error: BaseException, clips: Path, o
     raise ``error`` on the job of ``clip_name``."""
     args = ["--clips", str(clips), "--out", str(out), "--workers", "1", "--quiet", "--trackers", "meanshift",
             "--gains", "0.5", "--gammas", "1"]
-    real_track = evaluation.track
+    real_track = jobs.track
 
     def raising(job, clip):
         if job.clip == clip_name:
             raise error
         return real_track(job, clip)
 
-    monkeypatch.setattr(evaluation, "track", raising)
+    monkeypatch.setattr(jobs, "track", raising)
     return load_script("illumination"), args
 
 

@@ -1,4 +1,4 @@
-"""saltorch.protocol's loop, saltorch.trackers' registry and saltorch.experiment's shared command-line pieces."""
+"""saltorch.tracking.protocol's loop, saltorch.tracking.registry' registry and saltorch.evaluation.experiment's shared command-line pieces."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ import torch
 
 from helpers import ConstantVelocity, HoldFirstBox
 
-from saltorch.baselines import BASELINES
+from saltorch.tracking.baselines import BASELINES
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip
 from saltorch.errors import SaltorchError
-from saltorch.experiment import (
+from saltorch.evaluation.experiment import (
     REQUIRED,
     TRACKING_CLIPS,
     add_arguments,
@@ -23,9 +23,16 @@ from saltorch.experiment import (
     left_out_notes,
     markdown_table,
 )
-from saltorch.protocol import Tracker, TrackStep, result_of_steps, track_clip, track_frames
-from saltorch.tracker import SalientTracker
-from saltorch.trackers import TRACKERS, build_tracker, load_user_tracker, run_tracker, takes_config, tracker_factory
+from saltorch.tracking.protocol import Tracker, TrackStep, result_of_steps, track_clip, track_frames
+from saltorch.tracking.tracker import SalientTracker
+from saltorch.tracking.registry import (
+    TRACKERS,
+    build_tracker,
+    load_user_tracker,
+    run_tracker,
+    takes_config,
+    tracker_factory,
+)
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +82,8 @@ def test_every_registered_tracker_follows_the_protocol():
 def test_the_twin_runs_in_the_evaluation(tmp_path):
     from test_evaluate import write_clip
 
-    from saltorch.evaluate import SCORED, evaluate_trackers
+    from saltorch.evaluation.jobs import SCORED
+    from saltorch.evaluation.runner import evaluate_trackers
 
     write_clip(tmp_path / "clips" / "clip0", frames=6)
     (row,) = evaluate_trackers(tmp_path / "clips", "learnable", tmp_path / "out", overrides=["tracker.particles=20"],
@@ -123,7 +131,7 @@ def test_unknown_name_lists_the_registry():
     assert tracker_factory("helpers:HoldFirstBox") is HoldFirstBox
 
 
-# -- saltorch.experiment ------------------------------------------------------------------------------------------
+# -- saltorch.evaluation.experiment ------------------------------------------------------------------------------------------
 
 
 def test_add_arguments_adds_only_what_is_asked():
@@ -158,7 +166,7 @@ def test_command_turns_errors_and_interrupts_into_exit_codes(capsys):
 
 
 def test_failure_lines_and_tables():
-    from saltorch.evaluate import FAILED, SCORED, SKIPPED, Row
+    from saltorch.evaluation.jobs import FAILED, SCORED, SKIPPED, Row
 
     rows = [Row("a", "c0", status=SCORED), Row("a", "c1", status=FAILED, note="ValueError: x"),
             Row("b", "c0", status=SKIPPED, note="no box")]

@@ -16,25 +16,25 @@ MODULES = sorted(
 
 # what a researcher reaches from ``import saltorch``, with the module that owns each name
 ENTRY_POINTS = {
-    "SalientTracker": "saltorch.tracker",
+    "SalientTracker": "saltorch.tracking.tracker",
     "load_config": "saltorch.config",
     "Config": "saltorch.config",
     "load_clip": "saltorch.data",
     "open_clip": "saltorch.data.clips",
     "SyntheticClip": "saltorch.data.synthetic",
-    "StaticSaliency": "saltorch.fusion",
-    "MotionSaliency": "saltorch.fusion",
-    "BoxScorer": "saltorch.likelihood",
-    "ParticleFilter": "saltorch.filter",
-    "LearnableTracker": "saltorch.learning",
-    "iou": "saltorch.metrics",
-    "center_error": "saltorch.metrics",
-    "success_curve": "saltorch.metrics",
-    "success_auc": "saltorch.metrics",
-    "precision_curve": "saltorch.metrics",
-    "precision_at": "saltorch.metrics",
-    "TrackStep": "saltorch.protocol",
-    "TrackResult": "saltorch.protocol",
+    "StaticSaliency": "saltorch.saliency.fusion",
+    "MotionSaliency": "saltorch.saliency.fusion",
+    "BoxScorer": "saltorch.tracking.likelihood",
+    "ParticleFilter": "saltorch.tracking.filter",
+    "LearnableTracker": "saltorch.tracking.learning",
+    "iou": "saltorch.boxes",
+    "center_error": "saltorch.boxes",
+    "success_curve": "saltorch.evaluation.metrics",
+    "success_auc": "saltorch.evaluation.metrics",
+    "precision_curve": "saltorch.evaluation.metrics",
+    "precision_at": "saltorch.evaluation.metrics",
+    "TrackStep": "saltorch.tracking.protocol",
+    "TrackResult": "saltorch.tracking.protocol",
 }
 
 
@@ -73,7 +73,7 @@ def test_import_saltorch_is_light():
 
 
 def test_modules_are_found():
-    assert {"saltorch.tracker", "saltorch.features.flow", "saltorch.data.clips", "saltorch.metrics"} <= set(MODULES)
+    assert {"saltorch.tracking.tracker", "saltorch.saliency.features.flow", "saltorch.data.clips", "saltorch.evaluation.metrics"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("module_name", MODULES)

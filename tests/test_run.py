@@ -101,6 +101,8 @@ def bad_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     (tmp / "broken.mp4").write_text("not a video")
     return {
         "missing config": ([str(tmp / "nope.yaml")], r"nope\.yaml: config file does not exist"),
+        "unknown config name": (["target_awar"], r"target_awar: neither a config file nor a named config; known names: "
+                                                 r"default, .*target_aware"),
         "bad key": ([DEFAULT, "tracker.partcles=3"], r"tracker\.partcles: unknown key"),
         "bad value": ([DEFAULT, "tracker.particles=0"], r"tracker\.particles: got 0, allowed: an integer in"),
         "missing clip": ([DEFAULT, f"data.path={tmp / 'nowhere'}"], r"nowhere.* does not exist"),
@@ -117,7 +119,7 @@ def bad_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     }
 
 
-@pytest.mark.parametrize("case", ["missing config", "bad key", "bad value", "missing clip", "empty folder",
+@pytest.mark.parametrize("case", ["missing config", "unknown config name", "bad key", "bad value", "missing clip", "empty folder",
                                   "bad video", "line count", "malformed line", "box outside",
                                   "no ground truth for init"])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case):

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from saltorch.saliency_eval import ALL_MAPS, main
+from saltorch.evaluation.saliency import ALL_MAPS
+from saltorch.saliency_eval import main
 
 ROWS = ["contrast", "center_surround", "distribution_segmentation", "distribution_gmm", "fused", "crf",
         "opencv_spectral_residual"]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import saltorch.run as run
-from saltorch.viz import PREDICTION_COLOR
+from saltorch.evaluation.viz import PREDICTION_COLOR
 from test_run import DEFAULT, TRUTH, moving_frames, write_video
 
 

@@ -10,15 +10,15 @@ from pathlib import Path
 import pytest
 import torch
 
-from saltorch.attention import ObjectAttention, Redetect
+from saltorch.tracking.attention import ObjectAttention, Redetect
 from saltorch.config import Config, load_config, registry_names
 from saltorch.data import SyntheticClip
-from saltorch.detection import SalientObjectDetector
+from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.errors import ConfigError
-from saltorch.filter import ParticleFilter
-from saltorch.fusion import MotionSaliency, StaticSaliency
-from saltorch.learning import LearnableTracker
-from saltorch.likelihood import BoxScorer, RegionScorer
+from saltorch.tracking.filter import ParticleFilter
+from saltorch.saliency.fusion import MotionSaliency, StaticSaliency
+from saltorch.tracking.learning import LearnableTracker
+from saltorch.tracking.likelihood import BoxScorer, RegionScorer
 
 DEFAULT_YAML = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 

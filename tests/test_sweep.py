@@ -10,19 +10,19 @@ import cv2
 import numpy as np
 import pytest
 
-import saltorch.evaluate as evaluation
+import saltorch.evaluation.jobs as jobs
 from saltorch.config import load_config, parse_override
 from saltorch.errors import ConfigError
-from saltorch.sweep import (
+from saltorch.evaluation.sweep import (
     expand_points,
     load_sweep_spec,
-    main,
     override_text,
     parse_spec,
     run_sweep,
     simplex_grid,
     simplex_neighborhood,
 )
+from saltorch.sweep import main
 from test_evaluate import FAST, write_clip
 
 REPO = Path(__file__).resolve().parents[1]
@@ -170,7 +170,7 @@ def test_tiny_sweep_end_to_end(tmp_path, monkeypatch):
     assert "**" in (out / "sweep.md").read_text()
 
     calls = []  # resumable: a rerun finds every job finished
-    monkeypatch.setattr(evaluation, "track", lambda *args: calls.append(args) or pytest.fail("rerun a finished job"))
+    monkeypatch.setattr(jobs, "track", lambda *args: calls.append(args) or pytest.fail("rerun a finished job"))
     before = (out / "sweep.csv").read_text()
     run_sweep(load_sweep_spec(spec_path), clips, out, progress=False)
     assert calls == [] and (out / "sweep.csv").read_text() == before
@@ -179,7 +179,7 @@ def test_tiny_sweep_end_to_end(tmp_path, monkeypatch):
 def test_best_yaml_reproduces_its_score_when_run(tmp_path):
     """``python -m saltorch.run best.yaml data.path=CLIP`` on each clip gives the score the sweep gave it."""
     from saltorch.run import track_clip
-    from saltorch.sweep import run_sweep
+    from saltorch.evaluation.sweep import run_sweep
 
     clips = tmp_path / "clips"
     write_clip(clips / "clip0", "moving_object", seed=0, frames=12)
@@ -191,7 +191,7 @@ def test_best_yaml_reproduces_its_score_when_run(tmp_path):
     import torch
 
     from saltorch.data import read_groundtruth
-    from saltorch.metrics import evaluate
+    from saltorch.evaluation.metrics import evaluate
 
     aucs = []
     for clip in ("clip0", "clip1"):

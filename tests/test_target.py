@@ -1,15 +1,20 @@
-"""saltorch.target: the object-vs-surround colour likelihood (DAT) and the target-aware options of the tracker."""
+"""saltorch.tracking.target: the object-vs-surround colour likelihood (DAT) and the target-aware options of the tracker."""
 
 import pytest
 import torch
 
 from saltorch.config import TargetConfig, load_config
 from saltorch.data import SyntheticClip
-from saltorch.metrics import success_auc
-from saltorch.attention import look_alikes
-from saltorch.target import (TargetColorModel, object_distractor_likelihood, object_surround_likelihood, region_masks,
-                             target_probability_map)
-from saltorch.tracker import SalientTracker
+from saltorch.evaluation.metrics import success_auc
+from saltorch.tracking.attention import look_alikes
+from saltorch.tracking.target import (
+    TargetColorModel,
+    object_distractor_likelihood,
+    object_surround_likelihood,
+    region_masks,
+    target_probability_map,
+)
+from saltorch.tracking.tracker import SalientTracker
 
 
 def brute_force_two_regions(frame, bins, in_object, in_other):
@@ -72,7 +77,7 @@ def test_box_filling_the_frame_has_no_surround_and_no_model(caplog):
     box, ring = region_masks((10, 10), torch.tensor([[0.0, 0.0, 10.0, 10.0]]), 1.9)
     assert box.all() and not ring.any()
     model = TargetColorModel()
-    with caplog.at_level("WARNING", logger="saltorch.target"):
+    with caplog.at_level("WARNING", logger="saltorch.tracking.target"):
         model.fit(frames, torch.tensor([0.0, 0.0, 10.0, 10.0]))
     assert model.map(frames) is None  # the tracker then keeps the paper's F for this object
     assert "no surround" in caplog.text

@@ -9,8 +9,8 @@ import torch
 
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip
-from saltorch.metrics import iou
-from saltorch.tracker import SalientTracker
+from saltorch.boxes import iou
+from saltorch.tracking.tracker import SalientTracker
 
 
 def _track(config_path: str, scenario: str) -> tuple[SyntheticClip, torch.Tensor, list[dict]]:
@@ -64,7 +64,7 @@ def test_a_start_box_filling_the_frame_degrades_to_the_paper_map_with_a_warning_
     clip = SyntheticClip("moving_object", seed=0, frames=8)
     height, width = clip.frame(0).shape[-2:]
     tracker = SalientTracker(load_config("configs/target_aware.yaml"))
-    with caplog.at_level("WARNING", logger="saltorch.target"):
+    with caplog.at_level("WARNING", logger="saltorch.tracking.target"):
         result = tracker.run(clip, init_box=torch.tensor([0.0, 0.0, float(width), float(height)]))
     assert "no surround to learn against" in caplog.text
     assert torch.isfinite(result.boxes).all() and all(math.isfinite(s) for s in result.scores.tolist())
@@ -80,7 +80,7 @@ def test_a_start_box_filling_the_frame_degrades_to_the_paper_map_with_a_warning_
     ([math.nan, 10.0, 20.0, 20.0], "not finite"),
 ])
 def test_a_start_box_no_tracker_can_start_from_is_refused_by_the_tracker_with_one_message(box, words):
-    from saltorch.protocol import BadStartBox
+    from saltorch.tracking.protocol import BadStartBox
 
     clip = SyntheticClip("moving_object", seed=0, frames=2)
     tracker = SalientTracker(load_config("configs/target_aware.yaml"))

@@ -1,4 +1,4 @@
-"""saltorch.template: the correlation filter's features, crops, learning, response, APCE and placement, each
+"""saltorch.tracking.template: the correlation filter's features, crops, learning, response, APCE and placement, each
 against a plain reference (a loop, OpenCV, a case worked by hand), and the filter's gradients in float64."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from saltorch.config import TemplateConfig
-from saltorch.template import (
+from saltorch.tracking.template import (
     CorrelationTemplate,
     TemplateResponse,
     crop_windows,

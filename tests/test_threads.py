@@ -10,12 +10,13 @@ import cv2
 import pytest
 import torch
 
-import saltorch.experiment as experiment
+import saltorch.evaluation.experiment as experiment
 from saltorch.config import load_config
-from saltorch.evaluate import SCORED, evaluate_trackers, oversubscription, plan_jobs, with_threads
+from saltorch.evaluation.jobs import SCORED, plan_jobs
+from saltorch.evaluation.runner import evaluate_trackers, oversubscription, with_threads
 from saltorch.evaluate import main as evaluate_main
-from saltorch.experiment import threads_per_worker
-from saltorch.protocol import TrackStep
+from saltorch.evaluation.experiment import threads_per_worker
+from saltorch.tracking.protocol import TrackStep
 from saltorch.run import main as run_main
 from test_evaluate import FAST, write_clip
 from test_run import DEFAULT, TRUTH, moving_frames, write_video
@@ -102,7 +103,7 @@ def test_the_live_source_tracks_as_the_batch_run_of_its_video(tmp_path, override
     from saltorch.data import open_clip
     from saltorch.data.stream import CameraStream
     from saltorch.run import _start_box, _stream_steps
-    from saltorch.tracker import SalientTracker
+    from saltorch.tracking.tracker import SalientTracker
 
     video = write_video(tmp_path / "live.avi", moving_frames(10))
     config = load_config(DEFAULT, ["data.max_side=64", *overrides])
@@ -123,7 +124,7 @@ def test_a_live_run_stopped_early_stops_reading_its_source(tmp_path):
 
     from saltorch.data.stream import CameraStream
     from saltorch.run import _stream_steps
-    from saltorch.tracker import SalientTracker
+    from saltorch.tracking.tracker import SalientTracker
 
     video = write_video(tmp_path / "live.avi", moving_frames(40))
     config = load_config(DEFAULT, ["data.max_side=64", "tracker.batch_frames=4"])

@@ -8,11 +8,12 @@ from kornia.color import rgb_to_grayscale
 from saltorch.config import dump_config, load_config
 from saltorch.data import SyntheticClip, load_clip, open_clip
 from saltorch.errors import ConfigError
-from saltorch.filter import RESAMPLERS
-from saltorch.fusion import frame_difference_motion
-from saltorch.metrics import iou, success_auc
-from saltorch.attention import ESTABLISHING, FOLLOWING, SEARCHING
-from saltorch.tracker import SalientTracker
+from saltorch.tracking.filter import RESAMPLERS
+from saltorch.saliency.fusion import frame_difference_motion
+from saltorch.boxes import iou
+from saltorch.evaluation.metrics import success_auc
+from saltorch.tracking.attention import ESTABLISHING, FOLLOWING, SEARCHING
+from saltorch.tracking.tracker import SalientTracker
 
 
 def config(*overrides: str):
@@ -137,7 +138,7 @@ def test_one_frame_clip(moving_clip):
 
 
 def test_a_tiny_start_box_is_grown_to_the_minimum_size_and_a_zero_one_refused(moving_clip):
-    from saltorch.protocol import BadStartBox
+    from saltorch.tracking.protocol import BadStartBox
 
     tracker = SalientTracker(config("tracker.min_size=6"))
     box = moving_clip.groundtruth[0].clone()
@@ -186,12 +187,12 @@ def test_real_clip_reaches_its_measured_auc(shared_data):
 
 
 def test_a_learned_map_joins_the_tracker_fusion(tmp_path, moving_clip):
-    from saltorch.models import TinySaliencyNet
+    from saltorch.saliency.models import TinySaliencyNet
 
     torch.manual_seed(0)
     checkpoint = tmp_path / "net.pt"
     torch.save(TinySaliencyNet().state_dict(), checkpoint)
-    tracker = SalientTracker(config(STATIC, "fusion.learned.module=saltorch.models:TinySaliencyNet",
+    tracker = SalientTracker(config(STATIC, "fusion.learned.module=saltorch.saliency.models:TinySaliencyNet",
                                     f"fusion.learned.checkpoint={checkpoint}", "fusion.learned.weight=0.5"))
     assert tracker.static.names[-1] == "learned"
     result = tracker.run(moving_clip.slice(0, 4))
@@ -222,7 +223,7 @@ def test_the_config_owns_the_thread_count(shared_data):
 
 def test_a_learned_map_with_the_motion_set_is_said_in_the_log(caplog):
     learned = ["fusion.learned.module=torch.nn:Identity"]
-    with caplog.at_level("WARNING", logger="saltorch.tracker"):
+    with caplog.at_level("WARNING", logger="saltorch.tracking.tracker"):
         SalientTracker(config(*learned, STATIC))
         assert not caplog.records  # the static set only: the learned map is in every frame's fusion
         SalientTracker(config(*learned))

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import torch
 
-from saltorch.viz import OBJECT_COLORS, PREDICTION_COLOR, draw_objects, write_overlay_video
+from saltorch.evaluation.viz import OBJECT_COLORS, PREDICTION_COLOR, draw_objects, write_overlay_video
 
 
 def edge_color(image: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:

@@ -13,8 +13,8 @@ import torch
 from saltorch.config import load_config
 from saltorch.data import open_clip, read_groundtruth
 from saltorch.data.groundtruth import format_coordinate, one_based_box
-from saltorch.metrics import evaluate
-from saltorch.protocol import TrackResult
+from saltorch.evaluation.metrics import evaluate
+from saltorch.tracking.protocol import TrackResult
 from saltorch.run import main, write_results
 from test_run import DEFAULT
 

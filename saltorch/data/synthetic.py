@@ -610,7 +610,7 @@ class SyntheticClip(Clip):
     Frames are ``(3, H, W)`` float32 RGB in [0, 1] (see the base class); ``groundtruth`` is ``(T, 4)``, the box
     of the object the tracker should attend (``targets``), NaN where none is in view: outside the frame, or
     hidden whole behind the occluder (the OTB convention for an absent target: the scores skip such frames, see
-    :mod:`saltorch.metrics`). A partly occluded object keeps its full box.
+    :mod:`saltorch.evaluation.metrics`). A partly occluded object keeps its full box.
 
     Raises:
         ClipError: an unknown scenario or an invalid argument.
