@@ -64,6 +64,22 @@ def test_streaming_equals_batched_run(moving_clip):
     assert torch.allclose(torch.stack(streamed), batched.boxes, atol=1e-3)
 
 
+@pytest.mark.parametrize("name", ["default", "target_aware"])
+def test_a_tracker_started_again_forgets_its_last_track(moving_clip, name):
+    """A toolkit keeps one tracker for every sequence: init on a clip of another size after a track must give
+    the track a new tracker gives (the last frame of the earlier clip is not the new one's previous frame)."""
+    other = SyntheticClip("moving_object", seed=4, frames=6, size=(90, 150))
+    fresh, reused = (SalientTracker(load_config(name, ["tracker.init=groundtruth"])) for _ in range(2))
+    for frame_index, frame in enumerate(moving_clip.frames(0, 5)):
+        reused.init(frame, moving_clip.groundtruth[0]) if frame_index == 0 else reused.step(frame)
+
+    def track(tracker):
+        boxes = [tracker.init(other.frame(0), other.groundtruth[0]).box]
+        return torch.stack(boxes + [tracker.step(frame).box for frame in other.frames(1)])
+
+    assert torch.equal(track(reused), track(fresh))
+
+
 def test_same_seed_same_track_other_seed_other_track(moving_clip):
     first = SalientTracker(config("seed=5")).run(moving_clip).boxes
     assert torch.equal(first, SalientTracker(config("seed=5")).run(moving_clip).boxes)

@@ -319,7 +319,8 @@ class SalientTracker:
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
-        self._edges = self._gray = None
+        # a new track: nothing of an earlier one (its last frame, its grey) reaches this one's first maps
+        self._previous_frame = self._edges = self._gray = None
         self.scene_cut.reset()
         self.objects = [ObjectAttention(k, self._new_filter, self.config) for k in range(self.config.tracker.objects)]
         starts: list[torch.Tensor | None] = [None] * len(self.objects)
