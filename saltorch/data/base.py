@@ -26,7 +26,10 @@ __all__ = [
     "ON_BAD_FRAME",
     "Clip",
     "ClipSlice",
+    "frame_tensor",
     "resized_size",
+    "to_native_pixels",
+    "to_working_pixels",
 ]
 
 ON_BAD_FRAME = ("stop", "skip", "hold")  # what a frame that does not decode does (data.on_bad_frame)
@@ -41,6 +44,35 @@ def resized_size(height: int, width: int, max_side: int | None) -> tuple[int, in
         return height, width
     scale = max_side / max(height, width)
     return max(1, round(height * scale)), max(1, round(width * scale))
+
+
+def frame_tensor(frame: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
+    """A decoded frame ``(H0, W0, 3)`` uint8 RGB as the trackers take it: ``(3, H, W)`` float32 in [0, 1] at
+    ``size`` ``(H, W)`` (OpenCV's area resampling when the size differs). Every clip's frames, and those a
+    toolkit hands over (:mod:`saltorch.integrations.got10k`), come through here, so they are equal to the bit.
+    """
+    height, width = size
+    if frame.shape[:2] != (height, width):
+        frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
+    # converted in numpy: torch would spread this small copy over its threads for no gain
+    chw = np.ascontiguousarray(frame.transpose(2, 0, 1), dtype=np.float32)
+    chw /= np.float32(255.0)
+    return torch.from_numpy(chw)
+
+
+def to_working_pixels(boxes: np.ndarray, scale: tuple[float, float]) -> torch.Tensor:
+    """Boxes ``(..., 4)`` in original pixels (float64) -> float32 boxes in the resized frames' pixels, scaled by
+    ``scale`` ``(sx, sy)`` in float64 and rounded once (the start box of every path is made alike)."""
+    sx, sy = scale
+    factors = np.array([sx, sy, sx, sy], dtype=np.float64)
+    return torch.from_numpy((np.asarray(boxes, dtype=np.float64) * factors).astype(np.float32))
+
+
+def to_native_pixels(boxes: torch.Tensor, scale: tuple[float, float]) -> torch.Tensor:
+    """Boxes ``(..., 4)`` in the resized frames' pixels -> float64 boxes in original pixels (the one conversion
+    back, for every result written)."""
+    sx, sy = scale
+    return boxes.double() / torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
 
 
 class Clip(abc.ABC):
@@ -124,9 +156,7 @@ class Clip(abc.ABC):
         """``(T, 4)`` float32 boxes ``(x, y, w, h)``, 0-based pixels of the yielded frames; NaN rows absent."""
         if self._native_groundtruth is None:
             return None
-        sx, sy = self.scale
-        factors = np.array([sx, sy, sx, sy], dtype=np.float64)
-        return torch.from_numpy((self._native_groundtruth * factors).astype(np.float32))
+        return to_working_pixels(self._native_groundtruth, self.scale)
 
     def to_native(self, boxes: torch.Tensor) -> torch.Tensor:
         """Boxes ``(..., 4)`` in this clip's yielded pixels -> float64 boxes in its original frames' pixels (the
@@ -137,8 +167,7 @@ class Clip(abc.ABC):
         >>> clip.scale, clip.to_native(torch.tensor([10.0, 10.0, 20.0, 5.0])).tolist()
         ((0.5, 0.5), [20.0, 20.0, 40.0, 10.0])
         """
-        sx, sy = self.scale
-        return boxes.double() / torch.tensor([sx, sy, sx, sy], dtype=torch.float64)
+        return to_native_pixels(boxes, self.scale)
 
     @property
     def native_groundtruth(self) -> torch.Tensor | None:
@@ -160,13 +189,7 @@ class Clip(abc.ABC):
         return f"{self.name} ground truth, frame {index + 1}"
 
     def _to_tensor(self, frame: np.ndarray) -> torch.Tensor:
-        height, width = self.frame_size
-        if frame.shape[:2] != (height, width):
-            frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
-        # converted in numpy: torch would spread this small copy over its threads for no gain
-        chw = np.ascontiguousarray(frame.transpose(2, 0, 1), dtype=np.float32)
-        chw /= np.float32(255.0)
-        return torch.from_numpy(chw)
+        return frame_tensor(frame, self.frame_size)
 
     def _check_range(self, start: int, stop: int | None) -> tuple[int, int]:
         n = len(self)
