@@ -22,13 +22,13 @@ import torch
 import torch.nn.functional as F
 from torch.utils.benchmark import Timer
 
+from saltorch.evaluation.metrics import max_f_measure as saliency_max_f
 from saltorch.saliency.features.histogram import (
     DEFAULT_BINS,
     DEFAULT_STRIDE,
     DEFAULT_WORKING_SIDE,
     center_surround_histogram,
 )
-from saltorch.evaluation.metrics import max_f_measure as saliency_max_f
 from ecssd import ECSSD, load_ecssd  # benchmarks/ecssd.py, beside this script
 
 # (working_side, stride, bins per channel; joint histograms): cheapest first
@@ -38,7 +38,8 @@ LAB_RANGE = ((0.0, 100.0), (-100.0, 100.0), (-100.0, 100.0))
 
 
 def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:
-    """Largest F-measure (beta^2 = 0.3) over the 256 thresholds of the 8-bit map: saltorch.evaluation.metrics' scorer."""
+    """Largest F-measure (beta^2 = 0.3) over the 256 thresholds of the 8-bit map:
+    saltorch.evaluation.metrics' scorer."""
     return saliency_max_f(torch.from_numpy(np.clip(saliency, 0.0, 1.0)), torch.from_numpy(mask))
 
 

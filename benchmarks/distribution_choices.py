@@ -18,15 +18,16 @@ import numpy as np
 import torch
 from kornia.color import rgb_to_lab
 
-from saltorch.saliency.features.distribution import color_spatial_distribution, gmm_spatial_distribution
 from saltorch.evaluation.metrics import max_f_measure as saliency_max_f
+from saltorch.saliency.features.distribution import color_spatial_distribution, gmm_spatial_distribution
 from ecssd import load_ecssd  # benchmarks/ecssd.py, beside this script
 
 LONG_SIDE = 320
 
 
 def max_f_measure(saliency: np.ndarray, mask: np.ndarray) -> float:
-    """Largest F-measure (beta^2 = 0.3) over the 256 thresholds of the 8-bit map: saltorch.evaluation.metrics' scorer."""
+    """Largest F-measure (beta^2 = 0.3) over the 256 thresholds of the 8-bit map:
+    saltorch.evaluation.metrics' scorer."""
     return saliency_max_f(torch.from_numpy(np.clip(saliency, 0.0, 1.0)), torch.from_numpy(mask))
 
 

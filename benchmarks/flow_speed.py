@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 import torch
 
-from saltorch.saliency.features.flow import shi_tomasi_points, splat_flow, track_points
 from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.saliency.features.flow import shi_tomasi_points, splat_flow, track_points
 from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
 DATA = TRACKING_CLIPS / "David" / "img"

@@ -25,6 +25,7 @@ import torch
 from torch.utils.benchmark import Timer
 
 from saltorch.config import TrackerConfig
+from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import (
     BoxScorer,
@@ -36,7 +37,6 @@ from saltorch.tracking.likelihood import (
     spatial_coherence,
     temporal_coherence,
 )
-from saltorch.evaluation.experiment import TRACKING_CLIPS
 
 DATA = TRACKING_CLIPS / "David"
 

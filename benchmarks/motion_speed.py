@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from saltorch.data.synthetic import SCENARIOS, SyntheticClip
+from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.saliency.features.flow import motion_field
 from saltorch.saliency.fusion import (
     DEFAULT_BORDER_THRESHOLD,
@@ -40,7 +41,6 @@ from saltorch.saliency.fusion import (
     saliency_ratio_weights,
     select_features,
 )
-from saltorch.evaluation.experiment import TRACKING_CLIPS
 from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
 
 TRACKING = TRACKING_CLIPS

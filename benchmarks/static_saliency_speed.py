@@ -18,9 +18,9 @@ from torch.utils.benchmark import Timer
 
 from saltorch.config import Config
 from saltorch.data import SyntheticClip
+from saltorch.evaluation.experiment import ECSSD
 from saltorch.saliency.detection import detect_salient_object
 from saltorch.saliency.fusion import StaticSaliency, fuse_maps
-from saltorch.evaluation.experiment import ECSSD
 from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
 
 SHARED = ECSSD / "images"

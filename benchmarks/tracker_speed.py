@@ -24,9 +24,9 @@ from torch.utils.benchmark import Timer
 
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip, open_clip
-from saltorch.tracking.tracker import SalientTracker
-from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.tracking.registry import build_tracker, run_tracker
+from saltorch.tracking.tracker import SalientTracker
 from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
 
 

@@ -26,9 +26,6 @@ import sys
 from pathlib import Path
 
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.jobs import TrackerSpec
-from saltorch.evaluation.results import tracker_means
-from saltorch.evaluation.runner import evaluate_trackers
 from saltorch.evaluation.experiment import (
     command,
     experiment_parser,
@@ -37,6 +34,9 @@ from saltorch.evaluation.experiment import (
     scored_note,
     write_figure,
 )
+from saltorch.evaluation.jobs import TrackerSpec
+from saltorch.evaluation.results import tracker_means
+from saltorch.evaluation.runner import evaluate_trackers
 from saltorch.evaluation.viz import plt
 
 REPO = Path(__file__).resolve().parents[1]

@@ -38,12 +38,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from saltorch.boxes import iou
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth
 from saltorch.data.transforms import splice_clips, write_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
-from saltorch.evaluation.results import summarise
-from saltorch.evaluation.runner import run_jobs
 from saltorch.evaluation.experiment import (
     RESUMES_CLIPS,
     at_least,
@@ -52,7 +50,9 @@ from saltorch.evaluation.experiment import (
     publish_experiment,
     write_figure,
 )
-from saltorch.boxes import iou
+from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
+from saltorch.evaluation.results import summarise
+from saltorch.evaluation.runner import run_jobs
 from saltorch.evaluation.viz import plt
 
 TRACKERS = "saltorch,csrt"

@@ -14,8 +14,8 @@ from __future__ import annotations
 import sys
 
 from saltorch.evaluate import build_parser, evaluate_from_args, report
-from saltorch.evaluation.results import tracker_means
 from saltorch.evaluation.experiment import RESUMES, TRACKING_CLIPS, command
+from saltorch.evaluation.results import tracker_means
 from saltorch.outputs import write_text
 
 TRACKERS = "saltorch,csrt,kcf,meanshift,camshift"

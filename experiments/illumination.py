@@ -29,9 +29,6 @@ from tqdm import tqdm
 from saltorch.data import open_clip
 from saltorch.data.transforms import illumination_ramp_clip, write_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
-from saltorch.evaluation.results import summarise
-from saltorch.evaluation.runner import run_jobs
 from saltorch.evaluation.experiment import (
     RESUMES_CLIPS,
     at_least,
@@ -40,6 +37,9 @@ from saltorch.evaluation.experiment import (
     publish_experiment,
     write_figure,
 )
+from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
+from saltorch.evaluation.results import summarise
+from saltorch.evaluation.runner import run_jobs
 from saltorch.evaluation.viz import plt
 
 TRACKERS = "saltorch,meanshift,kcf"

@@ -27,10 +27,10 @@ loss in place of the cached one. Each fold's network is saved (``folds/<k>/learn
 tracks use it, and every fold's map is scored for max F on salient-object images it never saw
 (``--saliency-images``, default ../shared/data/saliency/ECSSD; ``saliency.csv``) beside the hand-made fusion.
 
-Each row is then scored on the held-out clips with the plain tracker (:class:`saltorch.tracking.tracker.SalientTracker`),
-whole clips (``--max-frames`` caps them), ``--seeds`` particle-filter seeds each (a clip's score: the mean over
-seeds). The grid and the random search are scored with seed 0 on every clip once; a fold's choice reads only
-its training clips' scores.
+Each row is then scored on the held-out clips with the plain tracker
+(:class:`saltorch.tracking.tracker.SalientTracker`), whole clips (``--max-frames`` caps them), ``--seeds``
+particle-filter seeds each (a clip's score: the mean over seeds). The grid and the random search are scored with seed 0
+on every clip once; a fold's choice reads only its training clips' scores.
 
 Every plain-tracker run uses the config with ``tracker.init=groundtruth``, ``fusion.weighting=fixed`` and
 ``fusion.selection=static`` (what the twin models), then the ``key.sub=value`` overrides given here.
@@ -70,6 +70,8 @@ import yaml
 from tqdm import tqdm
 
 from saltorch.config import load_config, overrides_tree
+from saltorch.data import open_clip
+from saltorch.errors import SaltorchError
 from saltorch.evaluation.crossval import (
     bootstrap_interval,
     cache_paths,
@@ -81,9 +83,6 @@ from saltorch.evaluation.crossval import (
     settings_key,
     write_folds,
 )
-from saltorch.data import open_clip
-from saltorch.errors import SaltorchError
-from saltorch.evaluation.jobs import find_clips
 from saltorch.evaluation.experiment import (
     ECSSD,
     TRACKING_CLIPS,
@@ -93,10 +92,11 @@ from saltorch.evaluation.experiment import (
     set_threads,
     threads_per_worker,
 )
-from saltorch.tracking.learning import LOSSES, LearnableTracker
-from saltorch.outputs import write_text
+from saltorch.evaluation.jobs import find_clips
 from saltorch.evaluation.sweep import simplex_grid
 from saltorch.evaluation.viz import plt
+from saltorch.outputs import write_text
+from saltorch.tracking.learning import LOSSES, LearnableTracker
 
 ROWS = ("paper", "grid_best", "random", "learned")
 # what the differentiable twin models, forced on every plain-tracker run before the user's overrides
@@ -364,7 +364,8 @@ def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, use
         writer.writerow([row, f"{mean:.4f}", f"{low:.4f}", f"{high:.4f}", f"{precision:.4f}", len(folds), args.seeds])
     write_text(out / "table.csv", text.getvalue())
 
-    comment = (f"saltorch.tracking.learning.LearnableTracker fitted on {len(used)} clips' first {args.train_frames} frames "
+    comment = (f"saltorch.tracking.learning.LearnableTracker fitted on {len(used)} clips' "
+               f"first {args.train_frames} frames "
                f"(experiments/learn_weights.py, seed {args.seed}); the fusion weights act on every frame "
                "(fusion.weighting: fixed), as they were fitted")
     final = trained[ALL]

@@ -25,8 +25,6 @@ import sys
 from pathlib import Path
 
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.jobs import find_clips, plan_jobs
-from saltorch.evaluation.runner import run_job_groups
 from saltorch.evaluation.experiment import (
     command,
     experiment_parser,
@@ -35,8 +33,10 @@ from saltorch.evaluation.experiment import (
     scored_note,
     write_figure,
 )
-from saltorch.tracking.registry import SALTORCH
+from saltorch.evaluation.jobs import find_clips, plan_jobs
+from saltorch.evaluation.runner import run_job_groups
 from saltorch.evaluation.viz import plt
+from saltorch.tracking.registry import SALTORCH
 
 PARTICLES = "10,30,100,300,1000,3000,10000"
 

@@ -31,11 +31,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from saltorch.boxes import iou
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth
 from saltorch.data.transforms import write_clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
-from saltorch.evaluation.runner import run_job_groups
 from saltorch.evaluation.experiment import (
     RESUMES_CLIPS,
     at_least,
@@ -45,7 +44,8 @@ from saltorch.evaluation.experiment import (
     scored_note,
     write_figure,
 )
-from saltorch.boxes import iou
+from saltorch.evaluation.jobs import find_clips, plan_jobs, resolve_trackers
+from saltorch.evaluation.runner import run_job_groups
 from saltorch.evaluation.viz import plt
 
 TRACKERS = "saltorch,meanshift,camshift,kcf"

@@ -1,4 +1,5 @@
-"""Train saltorch.saliency.models.TinySaliencyNet on salient-object masks, for the fusion's learned map (fusion.learned).
+"""Train saltorch.saliency.models.TinySaliencyNet on salient-object masks,
+for the fusion's learned map (fusion.learned).
 
     python experiments/train_saliency_cnn.py --out DIR [--images DIR --masks DIR] [--minutes 3] [--steps N]
                                              [--side 128] [--batch-size 8] [--lr 0.003] [--holdout-fraction 0.2]
@@ -37,10 +38,10 @@ from tqdm import tqdm
 from saltorch.config import load_config
 from saltorch.errors import SaltorchError
 from saltorch.evaluation.experiment import ECSSD, add_arguments, command
-from saltorch.saliency.fusion import StaticSaliency, fuse_maps
 from saltorch.evaluation.metrics import max_f_measure
-from saltorch.saliency.models import TinySaliencyNet, saliency_loss
 from saltorch.evaluation.saliency import find_pairs, read_pair
+from saltorch.saliency.fusion import StaticSaliency, fuse_maps
+from saltorch.saliency.models import TinySaliencyNet, saliency_loss
 
 MODULE = "saltorch.saliency.models:TinySaliencyNet"
 
@@ -196,7 +197,7 @@ def score(net: TinySaliencyNet, originals, side: int, checkpoint: Path, learned_
 
 @command("the checkpoint saved last is kept in --out")
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--images", type=Path, default=ECSSD / "images")
     parser.add_argument("--masks", type=Path, default=ECSSD / "masks")
     add_arguments(parser, out=True)

@@ -244,14 +244,15 @@ class FlowConfig:
 
 @dataclass
 class LearnedMapConfig:
-    """A learned saliency map that joins the static fusion as one more feature (saltorch.saliency.fusion.load_learned_map).
+    """A learned saliency map that joins the static fusion as one more feature
+    (saltorch.saliency.fusion.load_learned_map).
 
     ``module`` is an import path ``"package.module:Class"`` of an ``nn.Module`` built with no arguments whose
     ``forward`` maps frames ``(B, 3, H, W)`` RGB in [0, 1] to ``(B, 1, H, W)`` in [0, 1]; ``checkpoint`` a
     ``state_dict`` saved with ``torch.save``: a file path, or ``"package:path"`` for one shipped in a package
     (``"saltorch:checkpoints/tiny_saliency_ecssd.pt"``, the ECSSD-trained
-    :class:`~saltorch.saliency.models.TinySaliencyNet`). The map comes after ``fusion.features`` and its ``weight`` after
-    ``fusion.weights``; the whole list is renormalised to sum 1 when fused. ``module: null``: no learned map.
+    :class:`~saltorch.saliency.models.TinySaliencyNet`). The map comes after ``fusion.features`` and its ``weight``
+    after ``fusion.weights``; the whole list is renormalised to sum 1 when fused. ``module: null``: no learned map.
     It joins the static set only: a frame that selects the motion set (``fusion.selection``) is fused without
     it, and the tracker says so in its log when ``fusion.selection`` is not ``static``.
     """
@@ -294,7 +295,9 @@ class FusionConfig:
     (``band``, a fraction of the short side) and over the whole image, Gaussian-smoothed by ``smoothing`` px.
     """
 
-    features: list[str] = _choice(["contrast", "center_surround", "distribution"], "saltorch.saliency.fusion:STATIC_FEATURES")
+    features: list[str] = _choice(
+        ["contrast", "center_surround", "distribution"], "saltorch.saliency.fusion:STATIC_FEATURES"
+    )
     weights: list[float] = _bounded([0.3, 0.45, 0.25], 0.0, 1e6)
     motion_features: list[str] = _choice(
         ["motion_contrast", "motion_center_surround", "motion_distribution"], "saltorch.saliency.fusion:MOTION_FEATURES"
@@ -318,7 +321,8 @@ class DetectionConfig:
     ``method: threshold`` thresholds the fused map instead (a baseline)."""
 
     method: Literal["crf", "threshold"] = "crf"
-    solver: str = _choice("min_cut", "saltorch.saliency.detection:SOLVERS")  # exact min-cut, or the differentiable mean field
+    # exact min-cut, or the differentiable mean field
+    solver: str = _choice("min_cut", "saltorch.saliency.detection:SOLVERS")
     pairwise_weight: float = _bounded(1.0, 0.0, 1e6)  # scale of the contrast-sensitive smoothness term
     unit_peak: bool = True  # scale the maps so the weighted sum peaks at 1 (detection.scale_to_unit_peak)
     iterations: int = _bounded(10, 0, 1000)  # mean-field iterations
@@ -350,7 +354,8 @@ class LikelihoodConfig:
     histogram_stride: int = _bounded(2, 1, 16)  # block side of the colour integral histogram, pixels
     soft_histograms: bool = False  # linear colour binning: the chi2 differentiable in the colours too
     inside_only: bool = False  # eq. 13's band only inside the box
-    displacement_scale: str = _choice("box", "saltorch.tracking.likelihood:DISPLACEMENT_SCALES")  # eq. 14's move relative to the box size, or pixels
+    # eq. 14's move relative to the box size, or pixels
+    displacement_scale: str = _choice("box", "saltorch.tracking.likelihood:DISPLACEMENT_SCALES")
     # eq. 14's colour reference: "last" (the paper: the last estimate's histogram, so drift becomes the
     # reference), "first" (the first box's), "running" (blended with each estimate's at reference_rate)
     reference: Literal["last", "first", "running"] = "last"
@@ -362,8 +367,8 @@ class LikelihoodConfig:
 
 @dataclass
 class TemplateConfig:
-    """An object's correlation filter, beyond the paper (saltorch.tracking.template): a multi-channel DCF on the cells of
-    the box's window (HOG-like, or Staple's fHOG: ``features``), learnt on the first box and updated from
+    """An object's correlation filter, beyond the paper (saltorch.tracking.template): a multi-channel DCF on the cells
+    of the box's window (HOG-like, or Staple's fHOG: ``features``), learnt on the first box and updated from
     confident estimates. It is built when something uses it: its response as a particle-score term
     (``likelihood.template_gain``), its scale search (``scales > 1``) or its confidence (LMCF's peak and APCE
     test: ``attention.confidence: template``). The defaults are published ones: Staple's (Bertinetto et al.

@@ -43,10 +43,10 @@ from saltorch.data.stream import CameraStream, parse_source
 from saltorch.errors import SaltorchError
 from saltorch.evaluation.experiment import add_arguments, at_least, command, set_threads
 from saltorch.evaluation.metrics import evaluate, precision_curve, success_curve
+from saltorch.evaluation.viz import draw_objects, plot_curves, plot_timeline, write_overlay_video
 from saltorch.outputs import FolderBusy, folder_lock, publish_folder
 from saltorch.tracking.protocol import TrackResult, TrackStep, check_clip_start_box, check_start_box, result_of_steps
 from saltorch.tracking.tracker import SalientTracker
-from saltorch.evaluation.viz import draw_objects, plot_curves, plot_timeline, write_overlay_video
 
 __all__ = [
     "MIN_FREE_BYTES",

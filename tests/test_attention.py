@@ -6,6 +6,10 @@ import math
 import pytest
 import torch
 
+from saltorch.boxes import iou
+from saltorch.config import AttentionConfig, load_config
+from saltorch.data import SyntheticClip
+from saltorch.saliency.detection import detect_salient_object
 from saltorch.tracking.attention import (
     LEFT_FRAME,
     LOW_CONFIDENCE,
@@ -24,10 +28,6 @@ from saltorch.tracking.attention import (
     strongest_places,
     suppress_boxes,
 )
-from saltorch.config import AttentionConfig, load_config
-from saltorch.data import SyntheticClip
-from saltorch.saliency.detection import detect_salient_object
-from saltorch.boxes import iou
 from saltorch.tracking.tracker import SalientTracker
 
 

@@ -1,11 +1,11 @@
 import pytest
 import torch
 
-from saltorch.tracking.baselines import BASELINES, _int_box, make_baseline
+from saltorch.boxes import iou
 from saltorch.data import SyntheticClip
 from saltorch.errors import ConfigError
-from saltorch.boxes import iou
 from saltorch.evaluation.metrics import success_auc
+from saltorch.tracking.baselines import BASELINES, _int_box, make_baseline
 from saltorch.tracking.protocol import StartBoxRequired, Tracker, TrackResult, TrackStep, track_clip
 
 

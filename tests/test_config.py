@@ -22,7 +22,8 @@ def test_every_config_under_configs_loads():
 
 def test_every_shipped_config_has_a_name_and_loads_by_it(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # names work from any directory
-    files = {p.resolve() for p in [*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "ablations").glob("*.yaml")]}
+    files = {p.resolve() for p in [*(REPO / "configs").glob("*.yaml"),
+                                   *(REPO / "configs" / "ablations").glob("*.yaml")]}
     named = named_configs()
     assert {p.resolve() for p in named.values()} == files
     assert named["target_aware"] == CONFIGS / "target_aware.yaml" and "ablations/target_aware_hog" in named

@@ -1,4 +1,5 @@
-"""saltorch.evaluation.crossval: folds, bootstrap intervals, random search points, the cached plain track and the fold fit."""
+"""saltorch.evaluation.crossval: folds, bootstrap intervals, random search points,
+the cached plain track and the fold fit."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import pytest
 import torch
 
 from saltorch.config import load_config
+from saltorch.data import open_clip
+from saltorch.errors import SaltorchError
 from saltorch.evaluation.crossval import (
     bootstrap_interval,
     cache_paths,
@@ -21,8 +24,6 @@ from saltorch.evaluation.crossval import (
     train_fold,
     write_folds,
 )
-from saltorch.data import open_clip
-from saltorch.errors import SaltorchError
 from saltorch.evaluation.metrics import precision_at, success_auc
 from saltorch.tracking.tracker import SalientTracker
 

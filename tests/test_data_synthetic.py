@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from saltorch.boxes import iou
 from saltorch.data.base import Clip
 from saltorch.data.synthetic import (
     ASPECT_RANGE,
@@ -30,7 +31,6 @@ from saltorch.data.synthetic import (
     polygon_coverage,
 )
 from saltorch.errors import ClipError
-from saltorch.boxes import iou
 
 PAPER_SCENARIOS = SCENARIOS[:7]  # those the paper's figures show; issue 12's come after them
 

@@ -15,10 +15,10 @@ import torch
 from saltorch.data import FolderClip, detect_layout, find_sequences, open_clip
 from saltorch.data.datasets import LAYOUTS
 from saltorch.errors import ClipError
-from saltorch.evaluation.jobs import SCORED, find_clips
-from saltorch.evaluation.runner import evaluate_trackers
 from saltorch.evaluate import main as evaluate_main
+from saltorch.evaluation.jobs import SCORED, find_clips
 from saltorch.evaluation.metrics import evaluate
+from saltorch.evaluation.runner import evaluate_trackers
 from saltorch.run import main as run_main
 
 REPO = Path(__file__).resolve().parents[1]

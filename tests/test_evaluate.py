@@ -18,9 +18,9 @@ from saltorch.data import SyntheticClip, read_groundtruth, write_groundtruth
 from saltorch.errors import SaltorchError
 from saltorch.evaluate import main
 from saltorch.evaluation.jobs import FAILED, SCORED, SKIPPED, UNSCORED, Row, plan_jobs, resolve_tracker
+from saltorch.evaluation.metrics import evaluate
 from saltorch.evaluation.results import summarise
 from saltorch.evaluation.runner import evaluate_trackers
-from saltorch.evaluation.metrics import evaluate
 from saltorch.tracking.registry import TRACKERS
 
 FAST = ["tracker.particles=30", "flow.backend=opencv"]

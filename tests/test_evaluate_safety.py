@@ -19,8 +19,8 @@ import pytest
 import saltorch.evaluation.jobs as jobs
 import saltorch.evaluation.results as results
 import saltorch.evaluation.runner as runner
-from saltorch.errors import SaltorchError
 from saltorch.data import read_groundtruth, write_groundtruth
+from saltorch.errors import SaltorchError
 from saltorch.evaluate import main
 from saltorch.evaluation.jobs import FAILED, SCORED, SKIPPED
 from saltorch.evaluation.runner import evaluate_trackers, output_lock

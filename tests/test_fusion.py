@@ -1,4 +1,5 @@
-"""saltorch.saliency.fusion: fixed-weight fusion, static saliency, motion features, selection, saliency-ratio weights."""
+"""saltorch.saliency.fusion: fixed-weight fusion, static saliency, motion features, selection,
+saliency-ratio weights."""
 
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ from saltorch.config import (
     MotionFeaturesConfig,
     MotionHistogramConfig,
 )
-from saltorch.errors import ConfigError
 from saltorch.data.synthetic import SyntheticClip
+from saltorch.errors import ConfigError
 from saltorch.saliency.features.color import to_color_space
 from saltorch.saliency.features.contrast import multi_scale_contrast
 from saltorch.saliency.features.utils import min_max_normalize
@@ -366,7 +367,8 @@ def test_learned_map_bad_checkpoints_and_outputs(tmp_path):
         StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
                        learned=_learned("saltorch.saliency.models:TinySaliencyNet", str(tmp_path / "missing.pt")))
     torch.save({"scale": torch.tensor(1.0)}, tmp_path / "other.pt")
-    with pytest.raises(ConfigError, match="fusion.learned.checkpoint: .*other.pt does not fit saltorch.saliency.models:Tiny"):
+    with pytest.raises(ConfigError,
+                       match="fusion.learned.checkpoint: .*other.pt does not fit saltorch.saliency.models:Tiny"):
         StaticSaliency(FeaturesConfig(), ["contrast"], [1.0],
                        learned=_learned("saltorch.saliency.models:TinySaliencyNet", str(tmp_path / "other.pt")))
     (tmp_path / "junk.pt").write_text("not a checkpoint")

@@ -10,8 +10,8 @@ from torch.func import functional_call
 
 from saltorch.config import Config, load_config
 from saltorch.data.synthetic import SyntheticClip
-from saltorch.tracking.filter import RESAMPLERS, ParticleFilter
 from saltorch.saliency.fusion import StaticSaliency, fuse_maps
+from saltorch.tracking.filter import RESAMPLERS, ParticleFilter
 from saltorch.tracking.learning import LearnableTracker, draw_noise, tracking_loss
 from saltorch.tracking.likelihood import BoxScorer
 from saltorch.tracking.protocol import StartBoxRequired
@@ -278,7 +278,8 @@ def test_config_round_trip_and_clipping():
     assert loaded.likelihood.spatial_gain == pytest.approx(config.likelihood.spatial_gain)
     assert loaded.tracker.motion_noise == pytest.approx([0.05, 0.06, 0.01, 1.0])
     # a configured learned map: its weight is the last, and goes back to fusion.learned.weight
-    with_map = load_config(None, ["fusion.learned.module=saltorch.saliency.models:TinySaliencyNet", "fusion.learned.weight=0.5"])
+    with_map = load_config(None, ["fusion.learned.module=saltorch.saliency.models:TinySaliencyNet",
+                                  "fusion.learned.weight=0.5"])
     learned = LearnableTracker.from_config(with_map)
     assert learned.fusion_weights.numel() == 4 and learned.fusion_weights[3].item() == pytest.approx(0.5 / 1.5)
     overrides = dict(line.split("=", 1) for line in learned.config_overrides(with_map))

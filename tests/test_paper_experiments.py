@@ -17,8 +17,8 @@ import torch
 import saltorch.evaluation.jobs as jobs
 from saltorch.config import config_to_dict, load_config
 from saltorch.data import SyntheticClip, open_clip, read_groundtruth
-from saltorch.evaluation.runner import evaluate_trackers
 from saltorch.evaluation.metrics import success_auc
+from saltorch.evaluation.runner import evaluate_trackers
 
 from helpers import load_script, write_square_clips
 

@@ -28,9 +28,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.config import load_config
 from saltorch.data import load_clip
+from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.tracking.tracker import SalientTracker
 
 PINS = Path(__file__).resolve().parent / "data" / "pinned_tracks.json"

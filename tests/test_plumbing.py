@@ -1,4 +1,5 @@
-"""saltorch.tracking.protocol's loop, saltorch.tracking.registry' registry and saltorch.evaluation.experiment's shared command-line pieces."""
+"""saltorch.tracking.protocol's loop, saltorch.tracking.registry's registry and
+saltorch.evaluation.experiment's shared command-line pieces."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ import torch
 
 from helpers import ConstantVelocity, HoldFirstBox
 
-from saltorch.tracking.baselines import BASELINES
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip
 from saltorch.errors import SaltorchError
@@ -23,8 +23,8 @@ from saltorch.evaluation.experiment import (
     left_out_notes,
     markdown_table,
 )
+from saltorch.tracking.baselines import BASELINES
 from saltorch.tracking.protocol import Tracker, TrackStep, result_of_steps, track_clip, track_frames
-from saltorch.tracking.tracker import SalientTracker
 from saltorch.tracking.registry import (
     TRACKERS,
     build_tracker,
@@ -33,6 +33,7 @@ from saltorch.tracking.registry import (
     takes_config,
     tracker_factory,
 )
+from saltorch.tracking.tracker import SalientTracker
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +132,7 @@ def test_unknown_name_lists_the_registry():
     assert tracker_factory("helpers:HoldFirstBox") is HoldFirstBox
 
 
-# -- saltorch.evaluation.experiment ------------------------------------------------------------------------------------------
+# -- saltorch.evaluation.experiment -----------------------------------------------------------------------------------
 
 
 def test_add_arguments_adds_only_what_is_asked():

@@ -73,7 +73,8 @@ def test_import_saltorch_is_light():
 
 
 def test_modules_are_found():
-    assert {"saltorch.tracking.tracker", "saltorch.saliency.features.flow", "saltorch.data.clips", "saltorch.evaluation.metrics"} <= set(MODULES)
+    assert {"saltorch.tracking.tracker", "saltorch.saliency.features.flow", "saltorch.data.clips",
+            "saltorch.evaluation.metrics"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("module_name", MODULES)

@@ -119,8 +119,8 @@ def bad_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     }
 
 
-@pytest.mark.parametrize("case", ["missing config", "unknown config name", "bad key", "bad value", "missing clip", "empty folder",
-                                  "bad video", "line count", "malformed line", "box outside",
+@pytest.mark.parametrize("case", ["missing config", "unknown config name", "bad key", "bad value", "missing clip",
+                                  "empty folder", "bad video", "line count", "malformed line", "box outside",
                                   "no ground truth for init"])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case):
     out = tmp_path / "results"

@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from saltorch.tracking.attention import ObjectAttention, Redetect
 from saltorch.config import Config, load_config, registry_names
 from saltorch.data import SyntheticClip
-from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.errors import ConfigError
-from saltorch.tracking.filter import ParticleFilter
+from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.fusion import MotionSaliency, StaticSaliency
+from saltorch.tracking.attention import ObjectAttention, Redetect
+from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.learning import LearnableTracker
 from saltorch.tracking.likelihood import BoxScorer, RegionScorer
 

@@ -14,11 +14,11 @@ import pytest
 import torch
 
 from saltorch.data import open_clip
+from saltorch.evaluate import main as evaluate_main
 from saltorch.evaluation.jobs import FAILED, SCORED, SKIPPED
 from saltorch.evaluation.runner import evaluate_trackers
-from saltorch.evaluate import main as evaluate_main
-from saltorch.tracking.protocol import BadStartBox, check_clip_start_box, check_start_box, track_clip
 from saltorch.run import main as run_main
+from saltorch.tracking.protocol import BadStartBox, check_clip_start_box, check_start_box, track_clip
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = str(REPO / "configs" / "default.yaml")

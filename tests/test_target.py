@@ -1,4 +1,5 @@
-"""saltorch.tracking.target: the object-vs-surround colour likelihood (DAT) and the target-aware options of the tracker."""
+"""saltorch.tracking.target: the object-vs-surround colour likelihood (DAT) and
+the target-aware options of the tracker."""
 
 import pytest
 import torch

@@ -7,9 +7,9 @@ import math
 import pytest
 import torch
 
+from saltorch.boxes import iou
 from saltorch.config import load_config
 from saltorch.data import SyntheticClip
-from saltorch.boxes import iou
 from saltorch.tracking.tracker import SalientTracker
 
 

@@ -12,12 +12,12 @@ import torch
 
 import saltorch.evaluation.experiment as experiment
 from saltorch.config import load_config
-from saltorch.evaluation.jobs import SCORED, plan_jobs
-from saltorch.evaluation.runner import evaluate_trackers, oversubscription, with_threads
 from saltorch.evaluate import main as evaluate_main
 from saltorch.evaluation.experiment import threads_per_worker
-from saltorch.tracking.protocol import TrackStep
+from saltorch.evaluation.jobs import SCORED, plan_jobs
+from saltorch.evaluation.runner import evaluate_trackers, oversubscription, with_threads
 from saltorch.run import main as run_main
+from saltorch.tracking.protocol import TrackStep
 from test_evaluate import FAST, write_clip
 from test_run import DEFAULT, TRUTH, moving_frames, write_video
 

@@ -5,14 +5,14 @@ import torch
 import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
 
+from saltorch.boxes import iou
 from saltorch.config import dump_config, load_config
 from saltorch.data import SyntheticClip, load_clip, open_clip
 from saltorch.errors import ConfigError
-from saltorch.tracking.filter import RESAMPLERS
-from saltorch.saliency.fusion import frame_difference_motion
-from saltorch.boxes import iou
 from saltorch.evaluation.metrics import success_auc
+from saltorch.saliency.fusion import frame_difference_motion
 from saltorch.tracking.attention import ESTABLISHING, FOLLOWING, SEARCHING
+from saltorch.tracking.filter import RESAMPLERS
 from saltorch.tracking.tracker import SalientTracker
 
 

@@ -14,8 +14,8 @@ from saltorch.config import load_config
 from saltorch.data import open_clip, read_groundtruth
 from saltorch.data.groundtruth import format_coordinate, one_based_box
 from saltorch.evaluation.metrics import evaluate
-from saltorch.tracking.protocol import TrackResult
 from saltorch.run import main, write_results
+from saltorch.tracking.protocol import TrackResult
 from test_run import DEFAULT
 
 

@@ -15,8 +15,9 @@ truth, and which folders under a dataset root are sequences.
 
 Every file may separate its numbers by commas, tabs or spaces. The layouts are tried in that order
 (:data:`LAYOUTS`); the first that fits the folder reads it. An absent frame is a NaN row of ground truth, which
-:mod:`saltorch.evaluation.metrics` leaves out of every score (the OTB toolkits' rule). A dataset root is a folder of sequences (OTB, GOT-10k, VOT), of class folders of sequences (LaSOT), or of
-TrackingNet splits (``TRAIN_0/frames/...``; a split folder itself too): :func:`find_sequences`.
+:mod:`saltorch.evaluation.metrics` leaves out of every score (the OTB toolkits' rule). A dataset root is a folder of
+sequences (OTB, GOT-10k, VOT), of class folders of sequences (LaSOT), or of TrackingNet splits (``TRAIN_0/frames/...``;
+a split folder itself too): :func:`find_sequences`.
 """
 
 from __future__ import annotations

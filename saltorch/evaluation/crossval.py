@@ -33,8 +33,8 @@ import torch
 
 from saltorch.config import load_config
 from saltorch.errors import SaltorchError
-from saltorch.tracking.learning import LearnableTracker, clip_to_bounds, draw_noise, field_bounds, tracking_loss
 from saltorch.evaluation.metrics import precision_at, success_auc
+from saltorch.tracking.learning import LearnableTracker, clip_to_bounds, draw_noise, field_bounds, tracking_loss
 
 __all__ = [
     "bootstrap_interval",

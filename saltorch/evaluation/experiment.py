@@ -26,8 +26,8 @@ import cv2
 import torch
 
 from saltorch.errors import SaltorchError
-from saltorch.outputs import write_text
 from saltorch.evaluation.viz import save_figure
+from saltorch.outputs import write_text
 
 __all__ = [
     "ECSSD", "OMIT", "REQUIRED", "RESUMES", "RESUMES_CLIPS", "SHARED_DATA", "TRACKING_CLIPS", "add_arguments",
@@ -78,7 +78,8 @@ def add_arguments(
         workers: ``--workers``: its default (1: in this process).
         threads: ``--threads N`` (an integer >= 1: torch's intra-op and OpenCV's threads, see :func:`set_threads`):
             True, or its help text, saying what the command does without it (default :data:`THREADS_HELP`).
-        trackers: ``--trackers``: its default, or :data:`REQUIRED`; the help lists :data:`~saltorch.tracking.registry.TRACKERS`.
+        trackers: ``--trackers``: its default, or :data:`REQUIRED`; the help lists
+            :data:`~saltorch.tracking.registry.TRACKERS`.
         config: ``--config`` with this help; None leaves it out.
         quiet: ``--quiet`` with this help; None leaves it out.
         overrides: the positional ``key.sub=value`` config overrides, with this help; None leaves them out.

@@ -105,7 +105,8 @@ def resolve_tracker(spec: str | TrackerSpec) -> TrackerSpec:
     named = named_configs()
     if text in named:
         return TrackerSpec(named[text].stem, config_path=str(named[text]))
-    shown = [name for name in named if "/" not in name] + sorted({f"{name.split('/')[0]}/..." for name in named if "/" in name})
+    shown = ([name for name in named if "/" not in name]
+             + sorted({f"{name.split('/')[0]}/..." for name in named if "/" in name}))
     raise SaltorchError(
         f"--trackers: unknown tracker {text!r}, allowed: {', '.join(TRACKERS)}, "
         f"a class as pkg.module:Class, the path of a saltorch config YAML or a named config ({', '.join(shown)})"
@@ -168,7 +169,9 @@ def _read_clip_list(path: Path) -> list[Path]:
     except FileNotFoundError:
         raise SaltorchError(f"--clip-list {path}: does not exist") from None
     except (OSError, UnicodeDecodeError) as error:
-        raise SaltorchError(f"--clip-list {path}: cannot read it ({getattr(error, 'strerror', None) or error})") from None
+        raise SaltorchError(
+            f"--clip-list {path}: cannot read it ({getattr(error, 'strerror', None) or error})"
+        ) from None
     folders = []
     for number, line in enumerate(lines, 1):
         line = line.strip()
@@ -201,9 +204,9 @@ def _find_clips_in(root: Path) -> list[Path]:
 class Job:
     """One tracker on one clip; picklable, so it can go to a worker process or a Ray task.
 
-    ``factory`` builds the tracker (see :func:`saltorch.tracking.registry.build_tracker`) from ``config`` (``tracker.init``
-    forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` counts. Results go
-    to ``<result>.txt`` and ``<result>.json``.
+    ``factory`` builds the tracker (see :func:`saltorch.tracking.registry.build_tracker`) from ``config``
+    (``tracker.init`` forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` counts.
+    Results go to ``<result>.txt`` and ``<result>.json``.
 
     ``threads`` is the torch and OpenCV thread count of a tracker built without the config (None: chosen by
     :func:`run_jobs` from the cores and the workers); a tracker built with the config runs at ``config.threads``
@@ -422,7 +425,8 @@ def score_job(job: Job, clip: Clip | None = None, ran: bool = False) -> Row:
     # across a threshold
     truth = clip.native_groundtruth
     scores = evaluate(boxes, truth, seconds)
-    note = "started from its own detection (no ground-truth box on frame 1)" if record.get("start") == "saliency" else ""
+    note = ("started from its own detection (no ground-truth box on frame 1)" if record.get("start") == "saliency"
+            else "")
     return Row(
         job.tracker,
         job.clip,
@@ -450,7 +454,8 @@ def run_job(job: Job) -> Row:
             boxes, seconds, start = track(job, clip)
         except StartBoxRequired:
             return Row(job.tracker, job.clip, status=SKIPPED,
-                       note=f"{job.tracker} cannot start on {job.clip}: no ground-truth box on frame 1, no score possible")
+                       note=f"{job.tracker} cannot start on {job.clip}: no ground-truth box on frame 1, "
+                            "no score possible")
         except (BoxTooSmall, BadStartBox) as error:
             return Row(job.tracker, job.clip, status=SKIPPED, note=str(error), ran=True)
         job.boxes_path.parent.mkdir(parents=True, exist_ok=True)

@@ -61,7 +61,8 @@ def common_clips(rows: Sequence[Row]) -> list[str]:
     tracker's mean is over the same clips. A tracker that scored no clip at all (every job failed or was not
     run) does not narrow them; it has no mean.
 
-    >>> rows = [Row("a", "c0"), Row("a", "c1"), Row("b", "c0"), Row("b", "c1", status=SKIPPED), Row("c", "c0", status=FAILED)]
+    >>> rows = [Row("a", "c0"), Row("a", "c1"), Row("b", "c0"), Row("b", "c1", status=SKIPPED),
+    ...         Row("c", "c0", status=FAILED)]
     >>> common_clips(rows)
     ['c0']
     """

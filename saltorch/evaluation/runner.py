@@ -272,7 +272,8 @@ def run_jobs(
 
         def record(index: int, row: Row) -> None:
             rows[index] = row
-            bar.set_postfix_str(f"{row.tracker}/{row.clip}" + (" failed" if row.status == FAILED else ""), refresh=False)
+            bar.set_postfix_str(f"{row.tracker}/{row.clip}" + (" failed" if row.status == FAILED else ""),
+                                refresh=False)
             bar.update()
 
         try:
@@ -290,8 +291,8 @@ def run_jobs(
 
 def with_threads(jobs: Sequence[Job], workers: int, backend: str = "local") -> list[Job]:
     """``jobs`` with the default thread count filled in where a job has none (no ``--threads``):
-    :func:`~saltorch.evaluation.experiment.threads_per_worker` of ``workers`` on the local backend, 1 on Ray (a task takes
-    one CPU). It counts for the trackers built without the config only (:attr:`Job.thread_count`)."""
+    :func:`~saltorch.evaluation.experiment.threads_per_worker` of ``workers`` on the local backend, 1 on Ray (a task
+    takes one CPU). It counts for the trackers built without the config only (:attr:`Job.thread_count`)."""
     spare = 1 if backend == "ray" else threads_per_worker(workers)
     return [job if job.threads is not None else dataclasses.replace(job, threads=spare) for job in jobs]
 

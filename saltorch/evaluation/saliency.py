@@ -191,19 +191,22 @@ class SaliencyEvaluator:
             started = time.perf_counter()
             ok, residual = self.spectral_residual.computeSaliency(cv2.cvtColor(working, cv2.COLOR_RGB2BGR))
             millis["opencv_spectral_residual"] = (time.perf_counter() - started) * 1000
-            residual = torch.from_numpy(np.asarray(residual, dtype=np.float32)) if ok else torch.zeros(working.shape[:2])
+            residual = (torch.from_numpy(np.asarray(residual, dtype=np.float32)) if ok
+                        else torch.zeros(working.shape[:2]))
             low, high = residual.min(), residual.max()
             residual = (residual - low) / (high - low) if high > low else torch.zeros_like(residual)
             out["opencv_spectral_residual"] = residual[None, None]
         full = {}
         for name, value in out.items():
             mode = "nearest" if name == "crf" else "bilinear"
-            resized = F.interpolate(value.float(), size=(height, width), mode=mode, **({} if mode == "nearest" else {"align_corners": False}))
+            resized = F.interpolate(value.float(), size=(height, width), mode=mode,
+                                    **({} if mode == "nearest" else {"align_corners": False}))
             full[name] = resized[0, 0].clamp(0, 1)
         return full, box, millis
 
 
-def score_maps(maps: dict[str, torch.Tensor], mask: np.ndarray, box: torch.Tensor | None) -> dict[str, dict[str, float]]:
+def score_maps(maps: dict[str, torch.Tensor], mask: np.ndarray,
+               box: torch.Tensor | None) -> dict[str, dict[str, float]]:
     """Scores of each map (and of the detected box, on the ``crf`` row) against the mask."""
     truth = torch.from_numpy(mask)
     rows = {}
@@ -283,7 +286,8 @@ def save_figure(path: Path, examples: list[tuple[str, np.ndarray, dict[str, torc
             axis.imshow(panel, cmap=None if panel.ndim == 3 else "gray", vmin=0, vmax=1)
             axis.set_xticks([]), axis.set_yticks([])
             if row == 0:
-                axis.set_title(label.replace("distribution_", "dist. ").replace("opencv_spectral_residual", "spectral res."), fontsize=7)
+                axis.set_title(label.replace("distribution_", "dist. ")
+                               .replace("opencv_spectral_residual", "spectral res."), fontsize=7)
         axes[row, 0].set_ylabel(stem, fontsize=7)
     figure.tight_layout()
     temporary = path.with_name(f".{path.stem}.partial.png")

@@ -132,7 +132,8 @@ def _parse_parameter(key: str, value: Any, mode: str, where: str) -> Parameter:
         return Parameter(key, "values", values=tuple(value))
     if not isinstance(value, dict):
         raise ConfigError(
-            f"{where}: got {value!r}, allowed: a list of values, {{low, high}} (with num for a grid) or {{simplex, step}}"
+            f"{where}: got {value!r}, allowed: a list of values, {{low, high}} (with num for a grid) "
+            f"or {{simplex, step}}"
         )
     if "simplex" in value:
         unknown = sorted(set(value) - {"simplex", "step", "around", "radius"})
@@ -149,15 +150,17 @@ def _parse_parameter(key: str, value: Any, mode: str, where: str) -> Parameter:
         if around is not None:
             if mode != "grid":
                 raise ConfigError(f"{where}.around: applies to mode grid only (random draws from the whole simplex)")
-            if (not isinstance(around, (list, tuple)) or len(around) != parts or not all(_number(a) and a >= 0 for a in around)
-                    or abs(sum(around) - 1) > 1e-6):
+            if (not isinstance(around, (list, tuple)) or len(around) != parts
+                    or not all(_number(a) and a >= 0 for a in around) or abs(sum(around) - 1) > 1e-6):
                 raise ConfigError(f"{where}.around: got {around!r}, allowed: {parts} non-negative numbers summing to 1")
             if isinstance(radius, bool) or not isinstance(radius, int) or not 1 <= radius <= 20:
                 raise ConfigError(f"{where}.radius: got {radius!r}, allowed: an integer in [1, 20] (steps from around)")
             if (2 * radius + 1) ** parts > 10**6:
-                raise ConfigError(f"{where}.radius: got {radius} for {parts} weights, allowed: (2 radius + 1)^simplex <= 10^6")
+                raise ConfigError(f"{where}.radius: got {radius} for {parts} weights, "
+                                  "allowed: (2 radius + 1)^simplex <= 10^6")
         elif mode == "grid" and abs(round(1 / step) * step - 1) > 1e-9:
-            raise ConfigError(f"{where}.step: got {step!r}, allowed: 1 / n for an integer n (0.5, 0.25, 0.1, 0.05, ...)")
+            raise ConfigError(f"{where}.step: got {step!r}, "
+                              "allowed: 1 / n for an integer n (0.5, 0.25, 0.1, 0.05, ...)")
         return Parameter(key, "simplex", parts=parts, step=step,
                          around=None if around is None else tuple(float(a) for a in around), radius=radius)
     if "low" in value or "high" in value:
@@ -168,7 +171,8 @@ def _parse_parameter(key: str, value: Any, mode: str, where: str) -> Parameter:
         if not _number(low) or not _number(high) or low > high:
             raise ConfigError(f"{where}: got low={low!r}, high={high!r}, allowed: two numbers with low <= high")
         if not isinstance(log, bool) or (log and low <= 0):
-            raise ConfigError(f"{where}.log: got {log!r} with low={low!r}, allowed: true or false, true only for low > 0")
+            raise ConfigError(f"{where}.log: got {log!r} with low={low!r}, "
+                              "allowed: true or false, true only for low > 0")
         num = value.get("num")
         if mode == "grid" and (isinstance(num, bool) or not isinstance(num, int) or num < 1):
             raise ConfigError(f"{where}.num: got {num!r}, allowed: an integer >= 1 (required in a grid)")
@@ -318,7 +322,8 @@ def expand_points(spec: SweepSpec) -> list[dict[str, Any]]:
     count = math.prod(sizes)
     if count > MAX_POINTS:
         named = " x ".join(f"{n} ({p.key})" for n, p in zip(sizes, spec.parameters))
-        raise ConfigError(f"{spec.source}: parameters: the grid has {count} points ({named}), allowed: at most {MAX_POINTS}")
+        raise ConfigError(f"{spec.source}: parameters: the grid has {count} points ({named}), "
+                          f"allowed: at most {MAX_POINTS}")
     axes = [grid_values(p) for p in spec.parameters]
     return [dict(zip((p.key for p in spec.parameters), combination)) for combination in itertools.product(*axes)]
 

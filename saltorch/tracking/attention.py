@@ -26,11 +26,11 @@ from dataclasses import replace
 import torch
 import torch.nn.functional as F
 
+from saltorch.boxes import iou
 from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
 from saltorch.tracking.filter import clamp_boxes, resize_boxes
-from saltorch.boxes import iou
 from saltorch.tracking.target import TargetColorModel
 from saltorch.tracking.template import CorrelationTemplate, TemplateResponse
 

@@ -1,9 +1,10 @@
 """The tracker made differentiable end to end, so its parameters can be fitted by gradient descent.
 
 :class:`LearnableTracker` is the differentiable twin of :class:`saltorch.tracking.tracker.SalientTracker` run with
-``fusion.weighting: fixed`` and ``fusion.selection: static``: the same fusion (:func:`~saltorch.saliency.fusion.fuse_maps`),
-the same particle scores (eqs. 12-14, 16: :mod:`saltorch.tracking.likelihood`'s functions on integral images) and the
-same filter order (:func:`~saltorch.tracking.filter.differentiable_step`), with two changes that let gradients through:
+``fusion.weighting: fixed`` and ``fusion.selection: static``: the same fusion
+(:func:`~saltorch.saliency.fusion.fuse_maps`), the same particle scores (eqs. 12-14, 16:
+:mod:`saltorch.tracking.likelihood`'s functions on integral images) and the same filter order
+(:func:`~saltorch.tracking.filter.differentiable_step`), with two changes that let gradients through:
 
 * resampling is soft (:func:`~saltorch.tracking.filter.soft_resample`, Karkus et al. 2018) instead of systematic;
 * the random walk is reparameterised: its standard normal draws are made up front (:func:`draw_noise`), so a
@@ -27,8 +28,10 @@ from typing import NamedTuple
 import torch
 import torch.nn as nn
 
+from saltorch.boxes import center_error, iou
 from saltorch.config import Config
 from saltorch.saliency.features.histogram import quantize_field
+from saltorch.saliency.fusion import StaticSaliency, fuse_maps
 from saltorch.tracking.filter import (
     ESTIMATORS,
     RESAMPLERS,
@@ -39,7 +42,6 @@ from saltorch.tracking.filter import (
     start_particles,
     systematic_resample,
 )
-from saltorch.saliency.fusion import StaticSaliency, fuse_maps
 from saltorch.tracking.likelihood import (
     ScoreTables,
     box_histograms,
@@ -51,7 +53,6 @@ from saltorch.tracking.likelihood import (
     object_description,
     particle_log_likelihood,
 )
-from saltorch.boxes import center_error, iou
 from saltorch.tracking.protocol import StartBoxRequired, StepLoop, TrackResult, TrackStep
 from saltorch.tracking.target import object_surround_likelihood, target_probability_map
 from saltorch.tracking.template import CorrelationTemplate, TemplateResponse

@@ -24,9 +24,9 @@ from collections.abc import Callable
 
 import torch
 
-from saltorch.tracking.baselines import BASELINES
 from saltorch.config import Config
 from saltorch.errors import SaltorchError
+from saltorch.tracking.baselines import BASELINES
 from saltorch.tracking.learning import LearnableTracker
 from saltorch.tracking.protocol import Tracker, TrackResult, track_clip
 from saltorch.tracking.tracker import SalientTracker
@@ -109,7 +109,8 @@ def build_tracker(name: str, config: Config) -> Tracker:
 
 def run_tracker(tracker: Tracker, clip, init_box: torch.Tensor | None = None,
                 progress: Callable[[int], None] | None = None) -> TrackResult:
-    """Track a whole clip: the tracker's own ``run`` when it has one, else :func:`~saltorch.tracking.protocol.track_clip`."""
+    """Track a whole clip: the tracker's own ``run`` when it has one, else
+    :func:`~saltorch.tracking.protocol.track_clip`."""
     run = getattr(tracker, "run", None)
     if callable(run):
         return run(clip, init_box, progress)

@@ -29,11 +29,9 @@ import torch
 import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
 
-from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
 from saltorch.config import Config
-from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.errors import ConfigError
-from saltorch.tracking.filter import ParticleFilter
+from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.fusion import (
     BOTH,
     FEATURE_SETS,
@@ -46,6 +44,8 @@ from saltorch.saliency.fusion import (
     fuse_maps,
     select_features,
 )
+from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
+from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import RegionScorer, edge_map
 from saltorch.tracking.protocol import TrackResult, TrackStep, check_start_box, result_of_steps, track_clip
 from saltorch.tracking.template import TemplateResponse

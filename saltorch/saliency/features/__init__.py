@@ -9,7 +9,13 @@ from saltorch.saliency.features.distribution import (
     color_spatial_distribution,
     gmm_spatial_distribution,
 )
-from saltorch.saliency.features.flow import motion_field, pyramidal_lucas_kanade, shi_tomasi_points, splat_flow, track_points
+from saltorch.saliency.features.flow import (
+    motion_field,
+    pyramidal_lucas_kanade,
+    shi_tomasi_points,
+    splat_flow,
+    track_points,
+)
 from saltorch.saliency.features.histogram import CenterSurroundHistogram, center_surround_histogram, integral_histogram
 from saltorch.saliency.features.integral import box_sum, integral_image
 from saltorch.saliency.features.segmentation import graph_segmentation, segment_mean_colors

@@ -40,8 +40,8 @@ from typing import Sequence, Union
 import torch
 import torch.nn.functional as F
 
-from saltorch.saliency.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
 from saltorch.saliency.features.integral import integral_image
+from saltorch.saliency.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
 
 __all__ = [
     "DEFAULT_ASPECT_RATIOS",
