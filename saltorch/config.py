@@ -231,7 +231,7 @@ class FeaturesConfig:
 class FlowConfig:
     """The motion field (section 2): pyramidal Lucas-Kanade on sparse points, splatted into a dense field."""
 
-    backend: Literal["torch", "opencv"] = "opencv"  # opencv: the faster on the CPU (README, "Motion")
+    backend: Literal["torch", "opencv"] = "opencv"  # opencv: the faster on the CPU (docs/speed.md)
     points: Literal["shi_tomasi", "grid"] = "shi_tomasi"
     max_points: int = _bounded(500, 1, 100_000)  # Shi-Tomasi corners per frame
     spacing: float = _bounded(8.0, 1.0, 1000.0)  # grid spacing, pixels

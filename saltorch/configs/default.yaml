@@ -11,7 +11,7 @@ data:
   groundtruth: ""                # ground truth for a video or a glob (OTB text, 1-based x,y,w,h per line)
   max_side: 320                  # frames with a longer side are shrunk (boxes scaled); null keeps the size
   max_frames: null               # track only the first N frames; null = all
-  on_bad_frame: stop             # a frame that does not decode mid-clip: stop | skip | hold (see README)
+  on_bad_frame: stop             # a frame that does not decode mid-clip: stop | skip | hold (docs/data.md)
   synthetic:
     scenario: moving_object      # moving_object | camera_pan | illumination_ramp | partial_occlusion |
                                  # shape_scale_change | attention_shift | multi_object | full_occlusion |
