@@ -1,6 +1,7 @@
 """A non-editable install carries what a user names: the configs and the checkpoint are package data, so
 ``python -m saltorch.run target_aware ...`` works from an empty directory of a fresh virtual environment."""
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -17,8 +18,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    # built from a copy: a build in the checkout leaves build/ behind, whose stale files a later wheel would take
+    source = tmp_path_factory.mktemp("source") / "saltorch"
+    shutil.copytree(REPO, source, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "dist", "*.egg-info", "results", "__pycache__", ".pytest_cache"))
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(REPO)], check=True,
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(source)], check=True,
                    capture_output=True)
     (found,) = out.glob("saltorch-*.whl")
     return found
