@@ -4,9 +4,9 @@
 
 The paper shows the two maps side by side on Berkeley images and prints no numbers; this scores both maps on
 images with ground-truth masks (default ../shared/data/saliency/ECSSD) with saltorch.saliency_eval, and
-writes ``table.csv`` / ``table.md`` (MAE, max F, ROC AUC of each), ``figure.png`` (image / segmentation map /
-GMM map / mask rows, as Fig. 3) and ``scatter.png`` (per-image max F, segmentation against GMM), plus a
-paired comparison: on how many images each method is better.
+writes ``table.csv`` / ``table.md`` (the field's metrics of each: max F, S-measure, MAE, ...), ``figure.png``
+(image / segmentation map / GMM map / mask rows, as Fig. 3) and ``scatter.png`` (each image's own best F,
+segmentation against GMM), plus a paired comparison: on how many images each method is better.
 """
 
 from __future__ import annotations
@@ -40,19 +40,19 @@ def main(argv: list[str] | None = None) -> int:
         rows = list(csv.DictReader(handle))
     by_image: dict[str, dict[str, float]] = {}
     for row in rows:
-        by_image.setdefault(row["image"], {})[row["map"]] = float(row["max_f"])
+        by_image.setdefault(row["image"], {})[row["map"]] = float(row["best_f"])  # each image's own best F
     pairs = [(v[MAPS[0]], v[MAPS[1]]) for v in by_image.values() if len(v) == 2]
     segmentation_wins = sum(s > g for s, g in pairs)
     figure, axis = plt.subplots(figsize=(4, 4))
     axis.scatter([g for _, g in pairs], [s for s, _ in pairs], s=10)
     axis.plot([0, 1], [0, 1], color="grey", lw=0.8)
-    axis.set(xlabel="GMM max F", ylabel="segmentation max F", xlim=(0, 1), ylim=(0, 1),
+    axis.set(xlabel="GMM: the image's best F", ylabel="segmentation: the image's best F", xlim=(0, 1), ylim=(0, 1),
              title=f"segmentation better on {segmentation_wins} / {len(pairs)}")
     figure.tight_layout()
     figure.savefig(args.out / "scatter.png", dpi=110)
     plt.close(figure)
     for row in table:
-        print(f"{row['map']:>26}: max F {row['max_f']:.3f}  MAE {row['mae']:.3f}  ROC AUC {row['roc_auc']:.3f}  "
+        print(f"{row['map']:>26}: max F {row['max_f']:.3f}  S {row['s_measure']:.3f}  MAE {row['mae']:.3f}  "
               f"{millis.get(row['map'], float('nan')):.1f} ms/image")
     print(f"segmentation better on {segmentation_wins} of {len(pairs)} images -> {args.out}")
     return 0

@@ -417,7 +417,8 @@ def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]
     (``<checkpoint>.json`` with ``heldout``), else every image under ``--saliency-images``."""
     from saltorch.saliency.fusion import checkpoint_path
     from saltorch.evaluation.metrics import max_f_measure
-    from saltorch.evaluation.saliency import SaliencyEvaluator, find_pairs, read_pair
+    from saltorch.data.saliency import SaliencySet, read_pair
+    from saltorch.evaluation.saliency import SaliencyEvaluator
 
     folder = args.saliency_images
     if not (folder / "images").is_dir():
@@ -425,11 +426,11 @@ def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]
         return
     config = load_config(args.config, base)
     start = config.fusion.learned.checkpoint
-    pairs = find_pairs(folder / "images", folder / "masks")
+    pairs = list(SaliencySet(folder / "images", folder / "masks"))
     record = Path(str(checkpoint_path(start))).with_suffix(".json") if start is not None else None
     if record is not None and record.exists():
         held = set(json.loads(record.read_text())["heldout"])
-        pairs = [pair for pair in pairs if pair[0].name in held]
+        pairs = [pair for pair in pairs if pair.name in held]
     learned = config.fusion.learned.name
     rows = {"hand-made fused": ("fused", ["fusion.learned.module=null"]),
             "start (the config's checkpoint)": (learned, [])}
@@ -439,10 +440,10 @@ def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]
     for label, (map_name, overrides) in rows.items():
         evaluator = SaliencyEvaluator(load_config(args.config, [*base, *overrides]), config.data.max_side, ["fused"])
         scores = []
-        for image_path, mask_path in pairs:
-            image, mask = read_pair(image_path, mask_path)
+        for pair in pairs:
+            image, mask = read_pair(pair)
             maps, _, _ = evaluator(image)
-            scores.append(max_f_measure(maps[map_name], torch.from_numpy(mask)))
+            scores.append(max_f_measure(maps[map_name], torch.from_numpy(mask > 127)))
         results[label] = _mean(scores)
     write_text(args.out / "saliency.csv", "map,images,max_f\n" + "".join(
         f'"{label}",{len(pairs)},{value:.4f}\n' for label, value in results.items()))

@@ -39,7 +39,7 @@ from saltorch.config import load_config
 from saltorch.errors import SaltorchError
 from saltorch.evaluation.experiment import ECSSD, add_arguments, command
 from saltorch.evaluation.metrics import max_f_measure
-from saltorch.evaluation.saliency import find_pairs, read_pair
+from saltorch.data.saliency import SaliencySet, read_pair
 from saltorch.saliency.fusion import StaticSaliency, fuse_maps
 from saltorch.saliency.models import TinySaliencyNet, saliency_loss
 
@@ -61,8 +61,9 @@ def save_checkpoint(net: torch.nn.Module, path: Path) -> None:
 def load_set(pairs, side: int) -> tuple[torch.Tensor, torch.Tensor, list[tuple[np.ndarray, np.ndarray]]]:
     """Images ``(N, 3, side, side)`` and soft masks ``(N, 1, side, side)`` for training, and the originals."""
     images, masks, originals = [], [], []
-    for image_path, mask_path in pairs:
-        image, mask = read_pair(image_path, mask_path)
+    for pair in pairs:
+        image, mask = read_pair(pair)
+        mask = mask > 127
         originals.append((image, mask))
         images.append(cv2.resize(image, (side, side), interpolation=cv2.INTER_AREA))
         masks.append(cv2.resize(mask.astype(np.float32), (side, side), interpolation=cv2.INTER_AREA))
@@ -214,7 +215,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SaltorchError(f"--holdout-fraction: got {args.holdout_fraction}, allowed: a number in (0, 1)")
     if args.side < 16 or args.steps < 1 or args.minutes <= 0 or args.batch_size < 1 or args.lr <= 0:
         raise SaltorchError("--side >= 16, --steps >= 1, --batch-size >= 1, --minutes > 0 and --lr > 0 expected")
-    pairs = find_pairs(args.images, args.masks)
+    for folder, option in ((args.images, "--images"), (args.masks, "--masks")):
+        if not folder.is_dir():
+            raise SaltorchError(f"{option} {folder}: not a folder")
+    pairs = list(SaliencySet(args.images, args.masks))
     if len(pairs) < 2:
         raise SaltorchError(f"--images {args.images}: {len(pairs)} image, need at least 2 (train and held out)")
     generator = torch.Generator().manual_seed(args.seed)
@@ -247,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         side=args.side,
         learned_weight=args.learned_weight,
         checkpoint=str(checkpoint),
-        heldout=[image.name for image, _ in held],
+        heldout=[pair.name for pair in held],
     )
     write_text(args.out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     print(

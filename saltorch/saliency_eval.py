@@ -23,8 +23,10 @@ def main(argv: list[str] | None = None) -> int:
     from saltorch.evaluation.experiment import add_arguments, run_command
 
     parser = argparse.ArgumentParser(prog="python -m saltorch.saliency_eval", description=__doc__.splitlines()[0])
-    parser.add_argument("--images", required=True, type=Path)
-    parser.add_argument("--masks", required=True, type=Path)
+    parser.add_argument("--images", required=True, type=Path,
+                        help="image folder (with --masks), or a data set's root: DUTS-TR-Image/ + DUTS-TR-Mask/, "
+                             "images/ + masks/, ...")
+    parser.add_argument("--masks", type=Path, default=None, help="mask folder, files paired with the images by stem")
     add_arguments(parser, out=True, config="YAML config (default: the built-in defaults)",
                   threads="torch and OpenCV threads: the override threads=N (default: the config's)")
     parser.add_argument("--max-side", type=int, default=320, help="long side the maps are computed at")
@@ -46,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
             save_maps=args.save_maps, resume=args.resume, skip_bad=args.skip_bad, show_progress=not args.quiet,
         )
         for row in table:
-            print(f"{row['map']:>26}: max F {row['max_f']:.3f}  MAE {row['mae']:.3f}  ROC AUC {row['roc_auc']:.3f}"
+            print(f"{row['map']:>26}: max F {row['max_f']:.3f}  S {row['s_measure']:.3f}  MAE {row['mae']:.3f}  "
+                  f"max E {row['max_e']:.3f}  wF {row['weighted_f']:.3f}"
                   + (f"  box F {row['box_f']:.3f}" if row["box_f"] is not None else ""))
         print(f"-> {args.out}")
         return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -42,7 +43,7 @@ def test_saliency_loss_by_hand():
 def test_training_steps_lower_the_loss_on_blobs(tmp_path, blob_images):
     images, masks = blob_images(tmp_path, count=4)
     script = load_script("train_saliency_cnn")
-    frames, targets, _ = script.load_set(script.find_pairs(images, masks), 48)
+    frames, targets, _ = script.load_set(list(script.SaliencySet(images, masks)), 48)
     torch.manual_seed(0)
     net = TinySaliencyNet()
     before = saliency_loss(net.logits(frames), targets).item()
@@ -115,7 +116,7 @@ def test_shipped_net_scores_its_held_out_images_as_recorded_and_beats_an_untrain
     import cv2
 
     from saltorch.evaluation.metrics import max_f_measure
-    from saltorch.evaluation.saliency import read_pair
+    from saltorch.data.saliency import SaliencyPair, read_pair
 
     record = json.loads(SHIPPED.with_suffix(".json").read_text())
     trained = TinySaliencyNet()
@@ -124,7 +125,8 @@ def test_shipped_net_scores_its_held_out_images_as_recorded_and_beats_an_untrain
     untrained = TinySaliencyNet()  # the same start, before training
     scores = {"trained": [], "untrained": []}
     for name in record["heldout"]:
-        image, mask = read_pair(ECSSD / "images" / name, ECSSD / "masks" / (name.rsplit(".", 1)[0] + ".png"))
+        image, mask = read_pair(SaliencyPair(ECSSD / "images" / name, ECSSD / "masks" / f"{Path(name).stem}.png"))
+        mask = mask > 127
         small = torch.from_numpy(cv2.resize(image, (record["side"],) * 2, interpolation=cv2.INTER_AREA))
         frames = small.permute(2, 0, 1).float().div(255)[None]
         for key, net in (("trained", trained), ("untrained", untrained)):

@@ -25,8 +25,10 @@ def test_scores_every_map_on_blobs(tmp_path, capsys, blob_images):
     assert main(["--images", str(images), "--masks", str(masks), "--out", str(out), "--save-maps", "--quiet"]) == 0
     table = read_table(out / "table.csv")
     assert list(table) == ROWS == list(ALL_MAPS)
-    assert set(next(iter(table.values()))) >= {"map", "mae", "max_f", "roc_auc", "box_precision", "box_recall", "box_f"}
-    assert float(table["fused"]["max_f"]) > 0.8 and float(table["fused"]["roc_auc"]) > 0.9
+    assert list(next(iter(table.values()))) == ["map", "max_f", "mean_f", "adaptive_f", "mae", "s_measure", "max_e",
+                                                "mean_e", "adaptive_e", "weighted_f", "box_precision", "box_recall",
+                                                "box_f", "images"]
+    assert float(table["fused"]["max_f"]) > 0.8 and float(table["fused"]["s_measure"]) > 0.7
     assert float(table["crf"]["box_f"]) > 0.8  # the detected box is the ellipse's box
     assert table["fused"]["box_f"] == ""
     for name in ROWS:
@@ -47,6 +49,39 @@ def test_resume_keeps_finished_images(tmp_path, blob_images):
     lines = (out / "per_image.csv").read_text().splitlines()
     assert lines[: len(first)] == first and len(lines) == 1 + 3 * len(ROWS)
     assert read_table(out / "table.csv")["fused"]["images"] == "3"
+    whole = tmp_path / "whole"
+    assert main(["--images", str(images), "--masks", str(masks), "--out", str(whole), "--quiet"]) == 0
+    # the data set's max F needs every image's curve: the resumed run read the first two back from curves/
+    assert read_table(out / "table.csv") == read_table(whole / "table.csv")
+
+
+def test_resume_refuses_a_per_image_file_of_another_version(tmp_path, capsys, blob_images):
+    images, masks = blob_images(tmp_path, 2)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "per_image.csv").write_text("image,map,mae,max_f,roc_auc\n0000.jpg,fused,0.1,0.9,0.9\n")
+    assert main(["--images", str(images), "--masks", str(masks), "--out", str(out), "--quiet", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "per_image.csv: its columns are not this version's" in err, err
+
+
+def test_the_table_is_pysodmetrics_of_the_saved_maps(tmp_path, shared_data):
+    """End to end: pysodmetrics run on the PNG maps the benchmark saved gives the benchmark's table."""
+    from test_saliency_metrics import reference_results
+
+    root = shared_data / "saliency" / "ECSSD"
+    out = tmp_path / "out"
+    assert main(["--images", str(root / "images"), "--masks", str(root / "masks"), "--out", str(out),
+                 "--limit", "3", "--save-maps", "--quiet"]) == 0
+    table = read_table(out / "table.csv")
+    for name in ("fused", "crf", "opencv_spectral_residual"):
+        pairs = [(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE),
+                  cv2.imread(str(root / "masks" / path.name), cv2.IMREAD_GRAYSCALE))
+                 for path in sorted((out / "maps" / name).glob("*.png"))]
+        assert len(pairs) == 3
+        expected = reference_results(pairs)
+        for key, value in expected.items():
+            assert float(table[name][key]) == pytest.approx(value, abs=6e-5), (name, key)  # 4 decimals written
 
 
 @pytest.mark.parametrize("case", ["missing mask", "size mismatch", "unreadable image", "no folder"])
@@ -54,7 +89,7 @@ def test_bad_files_are_one_line_naming_the_file(tmp_path, capsys, case, blob_ima
     images, masks = blob_images(tmp_path, 2)
     if case == "missing mask":
         (masks / "0001.png").unlink()
-        expected = r"0001\.jpg: no mask with this stem"
+        expected = r"0001\.jpg: no mask of this stem in .*masks"
     elif case == "size mismatch":
         cv2.imwrite(str(masks / "0001.png"), np.zeros((10, 10), np.uint8))
         expected = r"0001\.png: mask is 10x10, image 0001\.jpg is 96x72"

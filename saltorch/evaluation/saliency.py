@@ -7,11 +7,15 @@
 For every image (and the mask with the same stem) it computes, at ``--max-side``, the maps ``contrast``,
 ``center_surround``, ``distribution_segmentation``, ``distribution_gmm``, ``fused`` (the config's fusion),
 ``crf`` (the detection's mask) and OpenCV's ``opencv_spectral_residual`` as a baseline, brings them back to
-the image's size and scores each against the mask: MAE, maximum F-measure (beta^2 = 0.3) and ROC AUC, and
-the detected box against the mask's box (precision, recall, F of box pixels, [Liu07]).
+the image's size and scores each against the mask with the field's metrics, as pysodmetrics defines them
+(:mod:`saltorch.evaluation.saliency_metrics`): max F, mean F and adaptive F (beta^2 = 0.3; max and mean of the
+data set's mean F curve over 256 thresholds), MAE, S-measure, max, mean and adaptive E-measure and weighted F;
+and the detected box against the mask's box (precision, recall, F of box pixels, [Liu07]).
 
-Out: ``per_image.csv`` (a row per image and map, appended as each image finishes, so an interrupted run
-keeps what it did and ``--resume`` goes on from there), ``table.csv`` and ``table.md`` (means over images),
+Out: ``per_image.csv`` (a row per image and map: its per-image scores, and ``best_f``, that image's own best F
+over the thresholds, a per-image figure, not the data set's max F), with each image's F and E curves in
+``curves/<stem>.npz``, written as each image finishes (curves first), so an interrupted run keeps what it did
+and ``--resume`` goes on from there; ``table.csv`` and ``table.md`` (the data set's figures),
 ``figure.png`` (image / maps / mask rows) and, with ``--save-maps``, ``maps/<map>/<stem>.png``.
 
 The maps are computed at the config's ``threads`` (torch and OpenCV; PyTorch's resizing rounds differently at
@@ -36,14 +40,11 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from saltorch.config import Config
+from saltorch.data.saliency import SaliencyError, SaliencySet
 from saltorch.errors import SaltorchError
 from saltorch.evaluation.experiment import set_threads
-from saltorch.evaluation.metrics import (
-    box_pixel_scores,
-    max_f_measure,
-    mean_absolute_error,
-    roc_auc,
-)
+from saltorch.evaluation.metrics import box_pixel_scores
+from saltorch.evaluation.saliency_metrics import SALIENCY_SCORES, SaliencyScores, saliency_scores
 from saltorch.outputs import write_text
 from saltorch.saliency.detection import SalientObjectDetector, salient_box
 from saltorch.saliency.fusion import STATIC_FEATURES, StaticSaliency, fuse_maps
@@ -52,14 +53,12 @@ __all__ = [
     "ALL_MAPS",
     "BOX_SCORES",
     "FEATURE_MAPS",
-    "IMAGE_EXTENSIONS",
+    "PER_IMAGE_SCORES",
     "SCORES",
     "EvalError",
     "SaliencyEvaluator",
     "evaluate_folder",
-    "find_pairs",
     "mask_box",
-    "read_pair",
     "save_figure",
     "score_maps",
     "summarise",
@@ -69,9 +68,9 @@ __all__ = [
 
 FEATURE_MAPS = tuple(name for name in STATIC_FEATURES if name != "distribution")
 ALL_MAPS = FEATURE_MAPS + ("fused", "crf", "opencv_spectral_residual")
-SCORES = ("mae", "max_f", "roc_auc")
+SCORES = SALIENCY_SCORES  # the data set's figures, a column each of table.csv
+PER_IMAGE_SCORES = ("best_f", "adaptive_f", "mae", "s_measure", "adaptive_e", "weighted_f")
 BOX_SCORES = ("box_precision", "box_recall", "box_f")
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 
 
 class EvalError(SaltorchError):
@@ -81,39 +80,10 @@ class EvalError(SaltorchError):
 # -- inputs -----------------------------------------------------------------------------------------------
 
 
-def find_pairs(images: Path, masks: Path) -> list[tuple[Path, Path | None]]:
-    """Every image in ``images`` with the mask of the same stem in ``masks`` (None where it is missing)."""
-    for folder, what in ((images, "--images"), (masks, "--masks")):
-        if not folder.is_dir():
-            raise EvalError(f"{what} {folder}: not a folder")
-    files = sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS and not p.name.startswith("."))
-    if not files:
-        raise EvalError(f"--images {images}: no images ({', '.join(IMAGE_EXTENSIONS)})")
-    by_stem = {p.stem: p for p in masks.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS}
-    return [(image, by_stem.get(image.stem)) for image in files]
-
-
-def read_pair(image_path: Path, mask_path: Path | None) -> tuple[np.ndarray, np.ndarray]:
-    """``(H, W, 3)`` uint8 RGB image and ``(H, W)`` bool mask; EvalError naming the file on any problem."""
-    if mask_path is None:
-        raise EvalError(f"{image_path}: no mask with this stem")
-    image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise EvalError(f"{image_path}: cannot read the image")
-    mask = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
-    if mask is None:
-        raise EvalError(f"{mask_path}: cannot read the mask")
-    if mask.shape != image.shape[:2]:
-        raise EvalError(
-            f"{mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, image {image_path.name} is "
-            f"{image.shape[1]}x{image.shape[0]}"
-        )
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB), mask > 127
-
-
 def mask_box(mask: np.ndarray) -> torch.Tensor:
-    """The tight box ``(x, y, w, h)`` of a mask (NaN for an empty mask)."""
-    return salient_box(torch.from_numpy(mask)[None, None], 1.0)[0].double()
+    """The tight box ``(x, y, w, h)`` of a mask's foreground (above 128 in an 8-bit mask; NaN for an empty one)."""
+    foreground = mask > 128 if mask.dtype == np.uint8 else mask.astype(bool)
+    return salient_box(torch.from_numpy(foreground)[None, None], 1.0)[0].double()
 
 
 # -- maps -------------------------------------------------------------------------------------------------
@@ -206,18 +176,15 @@ class SaliencyEvaluator:
 
 
 def score_maps(maps: dict[str, torch.Tensor], mask: np.ndarray,
-               box: torch.Tensor | None) -> dict[str, dict[str, float]]:
-    """Scores of each map (and of the detected box, on the ``crf`` row) against the mask."""
-    truth = torch.from_numpy(mask)
+               box: torch.Tensor | None) -> dict[str, dict[str, object]]:
+    """The per-image scores of each map (:func:`~saltorch.evaluation.saliency_metrics.saliency_scores`, with its
+    F and E curves, and ``best_f``), scored as the 8-bit image it is saved as; on the ``crf`` row, the
+    detected box's scores against the mask's box."""
     rows = {}
     for name, value in maps.items():
-        # maps are scored as the 8-bit images they are saved as
-        quantized = (value * 255).round() / 255
-        rows[name] = {
-            "mae": mean_absolute_error(quantized, truth),
-            "max_f": max_f_measure(quantized, truth),
-            "roc_auc": roc_auc(quantized, truth),
-        }
+        scores = saliency_scores(value, mask)
+        scores["best_f"] = float(np.max(scores["f_curve"]))
+        rows[name] = scores
     if box is not None and "crf" in rows:
         rows["crf"].update(box_pixel_scores(box, mask_box(mask)))
     return rows
@@ -233,8 +200,30 @@ def _save_png(path: Path, value: torch.Tensor) -> None:
     os.replace(temporary, path)
 
 
-def summarise(per_image: list[dict], maps: Sequence[str]) -> list[dict]:
-    """Mean of every score over images, one row per map in ``maps`` order."""
+def _save_curves(path: Path, rows: dict[str, dict[str, object]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.stem}.partial.npz")
+    np.savez(temporary, **{f"{kind}_{name}": np.asarray(scores[f"{kind}_curve"], np.float64)
+                           for name, scores in rows.items() for kind in ("f", "e")})
+    os.replace(temporary, path)
+
+
+def _load_curves(path: Path, maps: Sequence[str]) -> dict[str, dict[str, np.ndarray]]:
+    try:
+        with np.load(path) as stored:
+            return {name: {"f_curve": stored[f"f_{name}"], "e_curve": stored[f"e_{name}"]} for name in maps}
+    except (OSError, KeyError, ValueError) as error:
+        raise EvalError(f"{path}: cannot read this image's curves ({error}); run again without --resume") from None
+
+
+def summarise(per_image: list[dict], curves: dict[str, dict[str, dict[str, np.ndarray]]],
+              maps: Sequence[str]) -> list[dict]:
+    """The data set's figures of each map, one row per map in ``maps`` order.
+
+    Args:
+        per_image: the rows of ``per_image.csv`` (``image``, ``map``, :data:`PER_IMAGE_SCORES`, box scores).
+        curves: image -> map -> ``{"f_curve", "e_curve"}``.
+    """
     grouped: dict[str, list[dict]] = defaultdict(list)
     for row in per_image:
         grouped[row["map"]].append(row)
@@ -243,8 +232,11 @@ def summarise(per_image: list[dict], maps: Sequence[str]) -> list[dict]:
         rows = grouped.get(name, [])
         if not rows:
             continue
-        summary = {"map": name, "images": len(rows)}
-        for key in SCORES + BOX_SCORES:
+        scores = SaliencyScores()
+        for row in rows:
+            scores.add(scores={**{k: float(row[k]) for k in PER_IMAGE_SCORES}, **curves[row["image"]][name]})
+        summary = {"map": name, "images": len(rows), **scores.results()}
+        for key in BOX_SCORES:
             values = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
             summary[key] = sum(values) / len(values) if values else None
         table.append(summary)
@@ -252,18 +244,24 @@ def summarise(per_image: list[dict], maps: Sequence[str]) -> list[dict]:
 
 
 def table_csv(table: list[dict]) -> str:
-    lines = ["map,mae,max_f,roc_auc,box_precision,box_recall,box_f,images"]
+    lines = [",".join(("map",) + SCORES + BOX_SCORES + ("images",))]
     for row in table:
         cells = [row["map"]] + ["" if row[k] is None else f"{row[k]:.4f}" for k in SCORES + BOX_SCORES]
         lines.append(",".join(cells + [str(row["images"])]))
     return "\n".join(lines) + "\n"
 
 
+_HEADINGS = {"max_f": "max F", "mean_f": "mean F", "adaptive_f": "adp. F", "mae": "MAE", "s_measure": "S",
+             "max_e": "max E", "mean_e": "mean E", "adaptive_e": "adp. E", "weighted_f": "wF",
+             "box_precision": "box P", "box_recall": "box R", "box_f": "box F"}
+
+
 def table_markdown(table: list[dict], title: str, millis: dict[str, float] | None = None) -> str:
-    header = "| map | MAE | max F | ROC AUC | box P | box R | box F | ms per image |"
-    lines = [f"### {title}", "", header, "|---|---|---|---|---|---|---|---|"]
+    columns = SCORES + BOX_SCORES
+    header = "| map | " + " | ".join(_HEADINGS[k] for k in columns) + " | ms per image |"
+    lines = [f"### {title}", "", header, "|" + "---|" * (len(columns) + 2)]
     for row in table:
-        cells = ["" if row[k] is None else f"{row[k]:.3f}" for k in SCORES + BOX_SCORES]
+        cells = ["" if row[k] is None else f"{row[k]:.3f}" for k in columns]
         ms = "" if not millis or row["map"] not in millis else f"{millis[row['map']]:.1f}"
         lines.append(f"| {row['map']} | " + " | ".join(cells) + f" | {ms} |")
     return "\n".join(lines) + "\n"
@@ -298,7 +296,7 @@ def save_figure(path: Path, examples: list[tuple[str, np.ndarray, dict[str, torc
 
 def evaluate_folder(
     images: Path,
-    masks: Path,
+    masks: Path | None,
     out: Path,
     config: Config,
     maps: Sequence[str] = ALL_MAPS,
@@ -312,20 +310,38 @@ def evaluate_folder(
 ) -> tuple[list[dict], dict[str, float]]:
     """Score every map on every image of ``images``; write the outputs into ``out``.
 
+    Args:
+        images: the image folder, with ``masks`` its mask folder (files pair by stem); or, with ``masks`` None,
+            a data set's root in a layout of :data:`~saltorch.data.saliency.SALIENCY_LAYOUTS` (DUTS,
+            ``images/`` + ``masks/`` ...).
+        skip_bad: an image without a mask, or a file that does not decode, is left out with a warning (else it
+            stops the run, naming it).
+
     Returns:
         The summary table (a dict per map) and the median milliseconds per image of each map.
     """
-    pairs = find_pairs(images, masks)[:limit]
+    for folder, option in ((images, "--images"), (masks, "--masks")):
+        if folder is not None and not Path(folder).is_dir():
+            raise EvalError(f"{option} {folder}: not a folder")
+    dataset = SaliencySet(images, masks, skip_unmatched=skip_bad)
+    for image in dataset.unmatched:
+        print(f"saltorch: skipped: {image}: no mask of this stem in {dataset.masks}", file=sys.stderr)
+    indices = range(len(dataset))[:limit]
     set_threads(config.threads)
     out.mkdir(parents=True, exist_ok=True)
     evaluator = SaliencyEvaluator(config, max_side, maps)
     per_image_path = out / "per_image.csv"
-    fields = ["image", "map"] + list(SCORES + BOX_SCORES)
+    fields = ["image", "map"] + list(PER_IMAGE_SCORES + BOX_SCORES)
     done: list[dict] = []
     if resume and per_image_path.exists():
         with open(per_image_path) as handle:
-            done = list(csv.DictReader(handle))
+            reader = csv.DictReader(handle)
+            if reader.fieldnames is not None and reader.fieldnames != fields:
+                raise EvalError(f"{per_image_path}: its columns are not this version's ({', '.join(fields)}); "
+                                "run again without --resume, or with another --out")
+            done = list(reader)
     finished = {row["image"] for row in done}
+    curves = {image: _load_curves(out / "curves" / f"{Path(image).stem}.npz", evaluator.maps) for image in finished}
     timings: dict[str, list[float]] = defaultdict(list)
     examples = []
     mode = "a" if resume and per_image_path.exists() else "w"
@@ -333,26 +349,30 @@ def evaluate_folder(
         writer = csv.DictWriter(handle, fieldnames=fields)
         if mode == "w":
             writer.writeheader()
-        for image_path, mask_path in tqdm(pairs, desc="saliency", unit="image", disable=not show_progress, leave=False):
+        for index in tqdm(indices, desc="saliency", unit="image", disable=not show_progress, leave=False):
+            image_path = dataset[index].image
             if image_path.name in finished and len(examples) >= figure_rows:
                 continue
             try:
-                image, mask = read_pair(image_path, mask_path)
-            except EvalError as error:
+                image, mask = dataset.load(index)
+            except SaliencyError as error:
                 if not skip_bad:
                     raise
                 print(f"saltorch: skipped: {error}", file=sys.stderr)
                 continue
             full, box, millis = evaluator(image)
             if len(examples) < figure_rows:
-                examples.append((image_path.stem, image / 255.0, full, mask))
+                examples.append((image_path.stem, image / 255.0, full, mask / 255.0))
             if image_path.name in finished:
                 continue
             for name, value in millis.items():
                 timings[name].append(value)
             rows = score_maps(full, mask, box)
+            _save_curves(out / "curves" / f"{image_path.stem}.npz", rows)  # before its rows: a row has its curves
+            curves[image_path.name] = {name: {k: rows[name][k] for k in ("f_curve", "e_curve")} for name in rows}
             for name in evaluator.maps:
-                row = {"image": image_path.name, "map": name, **{k: rows[name].get(k, "") for k in SCORES + BOX_SCORES}}
+                row = {"image": image_path.name, "map": name,
+                       **{k: rows[name].get(k, "") for k in PER_IMAGE_SCORES + BOX_SCORES}}
                 writer.writerow(row)
                 done.append(row)
             handle.flush()
@@ -361,7 +381,7 @@ def evaluate_folder(
                     _save_png(out / "maps" / name / f"{image_path.stem}.png", value)
     if not done:
         raise EvalError(f"--images {images}: no image could be scored")
-    table = summarise(done, evaluator.maps)
+    table = summarise(done, curves, evaluator.maps)
     millis = {name: float(np.median(values)) for name, values in timings.items()}
     write_text(out / "table.csv", table_csv(table))
     title = f"{images} ({len({r['image'] for r in done})} images, long side {max_side}, {config.threads} threads)"
