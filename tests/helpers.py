@@ -8,6 +8,7 @@ the test session's ``sys.path``).
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import cv2
@@ -23,6 +24,7 @@ def load_script(name: str):
     """``experiments/<name>.py`` as a module (its ``main`` can then be called with an argv list)."""
     spec = importlib.util.spec_from_file_location(name, REPO / "experiments" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # what a dataclass of the script looks itself up in
     spec.loader.exec_module(module)
     return module
 

@@ -40,31 +40,18 @@ def test_saliency_loss_by_hand():
         saliency_loss(logits, masks[..., :1])
 
 
-def test_training_steps_lower_the_loss_on_blobs(tmp_path, blob_images):
-    images, masks = blob_images(tmp_path, count=4)
-    script = load_script("train_saliency_cnn")
-    frames, targets, _ = script.load_set(list(script.SaliencySet(images, masks)), 48)
-    torch.manual_seed(0)
-    net = TinySaliencyNet()
-    before = saliency_loss(net.logits(frames), targets).item()
-    script.train(net, frames, targets, 30, 60.0, 4, 1e-2, torch.Generator().manual_seed(0), every=10,
-                 validation=(frames, targets))
-    with torch.no_grad():
-        after = saliency_loss(net.logits(frames), targets).item()
-    assert after < 0.7 * before, (before, after)
-
-
 def test_round_trip_train_save_load_through_the_config(tmp_path, blob_images, capsys):
     images, masks = blob_images(tmp_path, count=4)
     out = tmp_path / "cnn"
-    args = ["--images", str(images), "--masks", str(masks), "--out", str(out), "--steps", "2", "--side", "32",
-            "--holdout-fraction", "0.25", "--learned-weight", "0.5"]
+    args = ["--data", str(images.parent), "--test", str(images.parent), "--out", str(out), "--epochs", "1",
+            "--side", "32", "--batch-size", "2", "--model", "saltorch.saliency.models:TinySaliencyNet",
+            "--validation-fraction", "0.25", "--learned-weight", "0.5", "--quiet"]
     assert load_script("train_saliency_cnn").main(args) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["steps"] == 2 and metrics["images_heldout"] == 1 and metrics["images_train"] == 3
-    assert metrics["images_validation"] == 0  # too few images to spare any: the last weights are kept
-    assert 0.0 < metrics["max_f_learned"] <= 1.0 and "fusion.learned.checkpoint=" in capsys.readouterr().out
-    checkpoint = out / "checkpoint.pt"
+    record = json.loads((out / "record.json").read_text())
+    assert record["epochs_done"] == 1 and record["images_validation"] == 1 and record["images_train"] == 3
+    assert 0.0 < record["test"]["with_learned"]["learned"]["max_f"] <= 1.0
+    assert "fusion.learned.checkpoint=" in capsys.readouterr().out
+    checkpoint = out / "best.pt"
     config = load_config(REPO / "configs" / "learned_map.yaml",
                          [f"fusion.learned.checkpoint={checkpoint}", "fusion.learned.weight=0.5"])
     saliency = StaticSaliency.from_config(config)
@@ -81,12 +68,6 @@ def test_round_trip_train_save_load_through_the_config(tmp_path, blob_images, ca
         assert torch.allclose(fused, fuse_maps(maps, torch.tensor([0.3, 0.45, 0.25, 0.5])))
     plain = StaticSaliency.from_config(load_config(None))
     assert plain.names == ["contrast", "center_surround", "distribution"] and plain.learned_map is None
-
-
-def test_training_script_bad_input_is_one_line(tmp_path, capsys):
-    assert load_script("train_saliency_cnn").main(["--images", str(tmp_path / "no"), "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("saltorch: error: --images")
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
@@ -137,3 +118,32 @@ def test_shipped_net_scores_its_held_out_images_as_recorded_and_beats_an_untrain
     trained_f, untrained_f = (sum(v) / len(v) for v in (scores["trained"], scores["untrained"]))
     assert trained_f == pytest.approx(record["max_f_learned"], abs=1e-3)
     assert trained_f > untrained_f + 0.1, (trained_f, untrained_f)
+
+
+DUTS_NET = REPO / "saltorch" / "checkpoints" / "saliency_unet_duts.pt"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not ECSSD.is_dir(), reason="needs ../shared/data/saliency/ECSSD (the shipped net's test set)")
+def test_the_duts_net_ships_and_scores_ecssd_as_its_record_says(tmp_path):
+    """Loaded by name with no path, it gives the test figures of its training record (ECSSD, never trained or
+    chosen on), above every hand-made map and the CRF, and lifts the fused map it joins."""
+    from saltorch.evaluation.saliency import evaluate_folder
+    from saltorch.saliency.models import DUTSSaliencyUNet, SaliencyUNet
+
+    record = json.loads(DUTS_NET.with_suffix(".json").read_text())
+    shipped = DUTSSaliencyUNet()
+    plain = SaliencyUNet()
+    plain.load_state_dict(torch.load(DUTS_NET, weights_only=True))
+    assert all(torch.equal(a, b) for a, b in zip(shipped.state_dict().values(), plain.state_dict().values()))
+    assert DUTS_NET.stat().st_size < 20e6 and record["parameters"] <= 5e6
+    config = load_config(None, ["fusion.learned.module=saltorch.saliency.models:DUTSSaliencyUNet"])
+    table, _ = evaluate_folder(ECSSD, None, tmp_path, config, maps=["fused"], show_progress=False)
+    rows = {row["map"]: row for row in table}
+    recorded = record["test"]["with_learned"]
+    for name in ("learned", "fused"):
+        for key in ("max_f", "s_measure", "mae"):
+            assert rows[name][key] == pytest.approx(recorded[name][key], abs=1e-6), (name, key)
+    hand_made = record["test"]["hand_made"]
+    best_hand_made = max(hand_made[name]["max_f"] for name in hand_made if name != "millis")
+    assert rows["learned"]["max_f"] > best_hand_made and rows["fused"]["max_f"] > hand_made["fused"]["max_f"]

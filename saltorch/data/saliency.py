@@ -59,27 +59,26 @@ class SaliencyPair:
         return self.image.name
 
 
-def read_image(path: Path) -> np.ndarray:
-    """``(H, W, 3)`` uint8 RGB; :class:`SaliencyError` naming the file if it cannot be read or decoded."""
+def _decode(path: Path, flags: int, what: str) -> np.ndarray:
+    # from bytes, not cv2.imread: tells "cannot read" from "does not decode" and copes with any file name
     try:
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as error:
-        raise SaliencyError(f"{path}: cannot read the image ({error.strerror or error})") from None
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None:
-        raise SaliencyError(f"{path}: cannot read the image (it does not decode)")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        raise SaliencyError(f"{path}: cannot read the {what} ({error.strerror or error})") from None
+    decoded = cv2.imdecode(data, flags) if data.size else None
+    if decoded is None:
+        raise SaliencyError(f"{path}: cannot read the {what} (it does not decode)")
+    return decoded
+
+
+def read_image(path: Path) -> np.ndarray:
+    """``(H, W, 3)`` uint8 RGB; :class:`SaliencyError` naming the file if it cannot be read or decoded."""
+    return cv2.cvtColor(_decode(path, cv2.IMREAD_COLOR, "image"), cv2.COLOR_BGR2RGB)
 
 
 def read_mask(path: Path) -> np.ndarray:
     """``(H, W)`` uint8 grey, as stored (a colour mask is greyed; a 16-bit one scaled to 8 bits)."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as error:
-        raise SaliencyError(f"{path}: cannot read the mask ({error.strerror or error})") from None
-    mask = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if mask is None:
-        raise SaliencyError(f"{path}: cannot read the mask (it does not decode)")
+    mask = _decode(path, cv2.IMREAD_UNCHANGED, "mask")
     if mask.ndim == 3:
         mask = cv2.cvtColor(mask[..., :3], cv2.COLOR_BGR2GRAY)
     if mask.dtype == np.uint16:

@@ -3,7 +3,9 @@
 A model here maps frames ``(B, 3, H, W)`` RGB in [0, 1] to a map ``(B, 1, H, W)`` in [0, 1] at the frames'
 size, is built with no arguments (so a config can name it, ``"saltorch.saliency.models:TinySaliencyNet"``) and loads
 its weights from a ``state_dict`` checkpoint (:func:`saltorch.saliency.fusion.load_learned_map`).
-``experiments/train_saliency_cnn.py`` trains :class:`TinySaliencyNet` on salient-object masks.
+``experiments/train_saliency_cnn.py`` trains them on salient-object masks: :class:`SaliencyUNet` (an encoder-decoder
+with deep supervision, trained with BASNet's hybrid loss, :func:`hybrid_saliency_loss`) on DUTS-TR, and the small
+:class:`TinySaliencyNet`.
 """
 
 from __future__ import annotations
@@ -11,10 +13,145 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from kornia.losses import ssim_loss
 
 from saltorch.saliency.features.utils import check_field
 
-__all__ = ["TinySaliencyNet", "saliency_loss"]
+__all__ = ["DUTSSaliencyUNet", "SaliencyUNet", "TinySaliencyNet", "hybrid_saliency_loss", "saliency_loss"]
+
+
+def _check_frames(frames: torch.Tensor) -> None:
+    check_field(frames, "frames")
+    if frames.shape[1] != 3:
+        raise ValueError(f"frames: expected RGB (B, 3, H, W), got {tuple(frames.shape)}")
+
+
+def _conv_block(channels_in: int, channels_out: int) -> nn.Sequential:
+    """Two 3 x 3 convolutions, each with batch norm and ReLU (a U-Net stage)."""
+    return nn.Sequential(
+        nn.Conv2d(channels_in, channels_out, 3, padding=1, bias=False), nn.BatchNorm2d(channels_out), nn.ReLU(inplace=True),
+        nn.Conv2d(channels_out, channels_out, 3, padding=1, bias=False), nn.BatchNorm2d(channels_out), nn.ReLU(inplace=True),
+    )
+
+
+class SaliencyUNet(nn.Module):
+    """A compact encoder-decoder for salient-object detection, trained from scratch: U-Net's shape
+    (Ronneberger et al. 2015) with a stride-2 stem, and a side output at every decoder stage for deep
+    supervision (as U^2-Net and BASNet train theirs).
+
+    The frames are resized to ``working_side`` x ``working_side`` (as U^2-Net resizes its input), so the net
+    sees objects at the scale it trained at whatever the frame size; the stem halves that; five encoder stages
+    (``widths``) halve it again four times with max pooling; the decoder upsamples bilinearly, joins the
+    encoder's features of the same size and gives a map at each stage (coarse to fine). :meth:`side_logits`
+    returns them all at the frames' size (the training loss takes every one); :meth:`forward` the finest,
+    squashed by a sigmoid. Any frame size works.
+
+    Args:
+        widths: channels of the encoder stages, finest first.
+        working_side: the side the frames are resized to (None: their own size).
+
+    Shapes: ``forward(frames (B, 3, H, W) in [0, 1]) -> (B, 1, H, W) in (0, 1)``.
+
+    Example:
+        >>> net = SaliencyUNet().eval()
+        >>> maps = net(torch.rand(1, 3, 45, 60))
+        >>> maps.shape, len(net.side_logits(torch.rand(1, 3, 45, 60))), sum(p.numel() for p in net.parameters())
+        (torch.Size([1, 1, 45, 60]), 4, 926116)
+    """
+
+    def __init__(self, widths: tuple[int, ...] = (16, 32, 64, 96, 128), working_side: int | None = 160) -> None:
+        super().__init__()
+        widths = tuple(widths)
+        if len(widths) < 2 or not all(isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in widths):
+            raise ValueError(f"widths: expected two or more integers >= 1, got {widths!r}")
+        if working_side is not None and (isinstance(working_side, bool) or not isinstance(working_side, int)
+                                         or working_side < 2 ** len(widths)):
+            raise ValueError(f"working_side: expected None or an integer >= {2 ** len(widths)}, got {working_side!r}")
+        self.widths, self.working_side = widths, working_side
+        self.stem = nn.Sequential(nn.Conv2d(3, widths[0], 3, stride=2, padding=1, bias=False),
+                                  nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True))
+        self.encoder = nn.ModuleList(_conv_block(widths[max(i - 1, 0)], w) for i, w in enumerate(widths))
+        stages = list(reversed(range(len(widths) - 1)))
+        self.decoder = nn.ModuleList(_conv_block(widths[i + 1] + widths[i], widths[i]) for i in stages)
+        self.sides = nn.ModuleList(nn.Conv2d(widths[i], 1, 3, padding=1) for i in stages)
+        # ImageNet's channel statistics would be a choice of data the net never saw: the frames are centred only
+        self.register_buffer("center", torch.tensor([0.5, 0.5, 0.5]).view(1, 3, 1, 1), persistent=False)
+
+    def side_logits(self, frames: torch.Tensor) -> list[torch.Tensor]:
+        """Every decoder stage's pre-sigmoid map ``(B, 1, H, W)`` at the frames' size, coarse to fine."""
+        _check_frames(frames)
+        size = frames.shape[-2:]
+        side = self.working_side
+        if side is not None and tuple(size) != (side, side):
+            frames = F.interpolate(frames, size=(side, side), mode="bilinear", align_corners=False,
+                                   antialias=max(size) > side)
+        x = self.stem(frames - self.center)
+        skips = []
+        for index, stage in enumerate(self.encoder):
+            x = stage(x if index == 0 else F.max_pool2d(x, 2, ceil_mode=True))
+            skips.append(x)
+        x = skips.pop()
+        out = []
+        for stage, side in zip(self.decoder, self.sides):
+            skip = skips.pop()
+            x = stage(torch.cat([F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False), skip], 1))
+            out.append(F.interpolate(side(x), size=size, mode="bilinear", align_corners=False))
+        return out
+
+    def logits(self, frames: torch.Tensor) -> torch.Tensor:
+        """The finest pre-sigmoid map ``(B, 1, H, W)``."""
+        return self.side_logits(frames)[-1]
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.logits(frames))
+
+
+
+class DUTSSaliencyUNet(SaliencyUNet):
+    """:class:`SaliencyUNet` with the weights shipped in the package (``checkpoints/saliency_unet_duts.pt``):
+    trained from scratch on DUTS-TR by ``experiments/train_saliency_cnn.py``; its training record, with the
+    test figures on ECSSD, is ``checkpoints/saliency_unet_duts.json`` (docs/learning.md). A config names it
+    with no checkpoint: ``fusion.learned.module=saltorch.saliency.models:DUTSSaliencyUNet``.
+    """
+
+    CHECKPOINT = "checkpoints/saliency_unet_duts.pt"
+
+    def __init__(self) -> None:
+        super().__init__()
+        from importlib.resources import files
+
+        with files("saltorch").joinpath(self.CHECKPOINT).open("rb") as handle:
+            self.load_state_dict(torch.load(handle, map_location="cpu", weights_only=True))
+        self.eval()
+
+def hybrid_saliency_loss(logits: torch.Tensor | list[torch.Tensor], masks: torch.Tensor) -> torch.Tensor:
+    """BASNet's hybrid loss (Qin et al. 2019), summed over deep-supervision outputs: binary cross-entropy (the
+    pixels), 1 - SSIM over 11 x 11 Gaussian windows (the structure near edges) and 1 - soft IoU (the whole
+    map), each a mean over the batch.
+
+    Args:
+        logits: ``(B, 1, H, W)`` pre-sigmoid maps, or a list of them (every side output).
+        masks: ``(B, 1, H, W)`` targets in [0, 1] (soft masks as they are).
+
+    Returns:
+        0-dim tensor.
+    """
+    outputs = [logits] if isinstance(logits, torch.Tensor) else list(logits)
+    if not outputs:
+        raise ValueError("logits: expected a map or a non-empty list of maps")
+    masks = masks.to(outputs[0].dtype)
+    total = outputs[0].new_zeros(())
+    for output in outputs:
+        if output.shape != masks.shape:
+            raise ValueError(f"logits, masks: expected the same shape, got {tuple(output.shape)} and {tuple(masks.shape)}")
+        maps = torch.sigmoid(output)
+        bce = F.binary_cross_entropy_with_logits(output, masks)
+        structure = 2 * ssim_loss(maps, masks, window_size=11)  # kornia's is (1 - SSIM) / 2
+        overlap = (maps * masks).sum(dim=(1, 2, 3))
+        union = (maps + masks - maps * masks).sum(dim=(1, 2, 3))
+        iou = (1 - overlap / union.clamp(min=1e-6)).mean()
+        total = total + bce + structure + iou
+    return total
 
 
 class TinySaliencyNet(nn.Module):
@@ -58,9 +195,7 @@ class TinySaliencyNet(nn.Module):
 
     def logits(self, frames: torch.Tensor) -> torch.Tensor:
         """The pre-sigmoid map ``(B, 1, H, W)`` (what :func:`saliency_loss` takes)."""
-        check_field(frames, "frames")
-        if frames.shape[1] != 3:
-            raise ValueError(f"frames: expected RGB (B, 3, H, W), got {tuple(frames.shape)}")
+        _check_frames(frames)
         batch, _, height, width = frames.shape
         ys = torch.linspace(-1.0, 1.0, height, device=frames.device, dtype=frames.dtype)
         xs = torch.linspace(-1.0, 1.0, width, device=frames.device, dtype=frames.dtype)
