@@ -29,7 +29,6 @@ through the config, the CRF), as ``python -m saltorch.saliency_eval`` scores the
 from __future__ import annotations
 
 import argparse
-import copy
 import csv
 import io
 import json
@@ -208,8 +207,9 @@ def train(args: argparse.Namespace, settings: Settings) -> dict:
                 settings.seed * 1000 + state["epoch"]))
             while state["batch"] < per_epoch and time.perf_counter() - started < budget:
                 pick = order[state["batch"] * settings.batch_size:(state["batch"] + 1) * settings.batch_size]
-                # an interruption inside the step gives this back: the forward pass moves the batch norms
-                before = (copy.deepcopy(net.state_dict()), copy.deepcopy(optimizer.state_dict()))
+                # an interruption inside the step gives these back: the forward pass moves the batch norms'
+                # running statistics (the weights and the optimiser change only in optimizer.step)
+                before = [buffer.clone() for buffer in net.buffers()]
                 stepped = False
                 # each step's draws depend on the seed and the step only: a resumed run makes the same ones
                 draws = torch.Generator().manual_seed(settings.seed * 1_000_003 + state["steps"])
@@ -246,8 +246,9 @@ def train(args: argparse.Namespace, settings: Settings) -> dict:
             _write_log(log_path, log)
     except KeyboardInterrupt:
         if before is not None and not stepped:
-            net.load_state_dict(before[0])
-            optimizer.load_state_dict(before[1])
+            with torch.no_grad():
+                for buffer, kept in zip(net.buffers(), before):
+                    buffer.copy_(kept)
         state["seconds"] = time.perf_counter() - started
         checkpoint()
         _write_log(log_path, log)
