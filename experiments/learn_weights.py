@@ -4,7 +4,7 @@
                                         [--max-frames N] [--train-frames N] [--steps K] [--patience P]
                                         [--batch-clips B] [--lr LR] [--alpha A] [--loss iou|center]
                                         [--grid-step G] [--random R] [--seed SEED] [--workers W] [--threads N]
-                                        [--learn-map [--map-lr LR] [--saliency-images DIR]]
+                                        [--learn-map [--map-lr LR] [--map-only] [--saliency-images DIR]]
                                         [--config YAML] [key.sub=value ...]
 
 The clips under ``--clips`` (default ../shared/data/tracking) are dealt into ``--folds`` folds by ``--seed``
@@ -21,11 +21,15 @@ Every clip is held out once; for its fold, four parameter sets are chosen on the
   fifth of the training clips kept aside for validation: the parameters of the lowest validation loss are kept,
   and training stops after ``--patience`` steps without a better one (or ``--steps``).
 
-With ``--learn-map`` (and a config with a learned map, ``configs/learned_map.yaml``: ``fusion.learned``) the
+With ``--learn-map`` (and a config with a learned map, ``fusion.learned``: ``configs/learned_saliency.yaml``) the
 twin trains the map's network too, through the tracker: the network's map of each window's frames enters the
 loss in place of the cached one. Each fold's network is saved (``folds/<k>/learned_map.pt``), its held-out
-tracks use it, and every fold's map is scored for max F on salient-object images it never saw
-(``--saliency-images``, default ../shared/data/saliency/ECSSD; ``saliency.csv``) beside the hand-made fusion.
+tracks use it, and every fold's map is scored in the field's metrics (max F, S-measure, MAE, weighted F:
+:mod:`saltorch.evaluation.saliency_metrics`) on salient-object images it never saw (``--saliency-images``,
+default ../shared/data/saliency/ECSSD; ``saliency.csv``) beside the start and the hand-made fusion. With
+``--map-only`` the tracker's parameters keep the config's values and only the network trains, so the
+``learned`` row differs from ``paper`` by the network alone (``configs/learned_saliency.yaml``: the map is the
+only static one).
 
 Each row is then scored on the held-out clips with the plain tracker
 (:class:`saltorch.tracking.tracker.SalientTracker`), whole clips (``--max-frames`` caps them), ``--seeds``
@@ -210,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learn-map", action="store_true",
                         help="train the config's learned saliency map (fusion.learned) through the tracker too")
     parser.add_argument("--map-lr", type=float, default=1e-3, help="the learned map's Adam learning rate")
+    parser.add_argument("--map-only", action="store_true",
+                        help="with --learn-map: train the network alone, the tracker's parameters kept")
     parser.add_argument("--saliency-images", type=Path, default=ECSSD,
                         help="with --learn-map: salient-object images (images/, masks/) to score each fold's map on")
     args = parser.parse_intermixed_args(argv)
@@ -238,7 +244,9 @@ def main(argv: list[str] | None = None) -> int:
                             "fits; motion frames would give it no static maps)")
     if args.learn_map and config.fusion.learned.module is None:
         raise SaltorchError("--learn-map: the config names no learned map (fusion.learned.module); try --config "
-                            "configs/learned_map.yaml")
+                            "configs/learned_saliency.yaml")
+    if args.map_only and not args.learn_map:
+        raise SaltorchError("--map-only: allowed only with --learn-map (it trains the network alone)")
     try:
         LearnableTracker.from_config(config, alpha=args.alpha)
     except ValueError as error:  # the twin learns in log space: a gain or noise of 0 cannot be fitted
@@ -262,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. the twin on each fold (and on every clip), the grid and the random search on every clip
     count = len(config.fusion.weights)
-    grid = [[f"fusion.weights={point}"] for point in simplex_grid(count, args.grid_step)]
+    # no hand-made map (the learned one alone, configs/learned_saliency.yaml): the grid is the config's point
+    grid = [[f"fusion.weights={point}"] for point in simplex_grid(count, args.grid_step)] if count else [[]]
     randoms = random_points(config, args.random, args.seed)
     scores = Scores(args.out / "scores.json")
 
@@ -291,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
                 "steps": args.steps, "patience": args.patience, "batch_clips": args.batch_clips,
                 "loss": args.loss, "seed": args.seed, "state": str(folder / "training.pt"),
                 "map_checkpoint": str((folder / "learned_map.pt").resolve()) if args.learn_map else None,
-                "map_lr": args.map_lr}
+                "map_lr": args.map_lr, "map_only": args.map_only}
 
     names = [str(k + 1) for k in range(len(folds))]
     training_clips = {name: sorted(set(used) - set(fold)) for name, fold in zip(names, folds)}
@@ -410,15 +419,16 @@ def write_outputs(args, folds, names, chosen, trained, score, grid, randoms, use
 
 
 def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]) -> None:
-    """Mean max F (beta^2 = 0.3) on salient-object images of the hand-made fused map, the learned map the
-    folds started from and each fold's learned map, as :class:`saltorch.evaluation.saliency.SaliencyEvaluator`
-    scores them (at the config's frame size): ``saliency.csv`` and a table in ``table.md``. The images are
-    those the starting map did not train on where its checkpoint has a record beside it
-    (``<checkpoint>.json`` with ``heldout``), else every image under ``--saliency-images``."""
-    from saltorch.saliency.fusion import checkpoint_path
-    from saltorch.evaluation.metrics import max_f_measure
+    """The field's figures (:data:`~saltorch.evaluation.saliency_metrics.SALIENCY_SCORES`) on salient-object
+    images of the hand-made fused map (the default config's), the learned map the folds started from and each
+    fold's learned map, as :class:`saltorch.evaluation.saliency.SaliencyEvaluator` makes them (at the config's
+    frame size): ``saliency.csv`` and a table in ``table.md``. The images are those the starting map did not
+    train on where its checkpoint has a record beside it (``<checkpoint>.json`` with ``heldout``), else every
+    image under ``--saliency-images``."""
     from saltorch.data.saliency import SaliencySet, read_pair
     from saltorch.evaluation.saliency import SaliencyEvaluator
+    from saltorch.evaluation.saliency_metrics import SALIENCY_SCORES, SaliencyScores
+    from saltorch.saliency.fusion import checkpoint_path
 
     folder = args.saliency_images
     if not (folder / "images").is_dir():
@@ -429,26 +439,34 @@ def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]
     pairs = list(SaliencySet(folder / "images", folder / "masks"))
     record = Path(str(checkpoint_path(start))).with_suffix(".json") if start is not None else None
     if record is not None and record.exists():
-        held = set(json.loads(record.read_text())["heldout"])
+        held = set(json.loads(record.read_text()).get("heldout", [pair.name for pair in pairs]))
         pairs = [pair for pair in pairs if pair.name in held]
     learned = config.fusion.learned.name
-    rows = {"hand-made fused": ("fused", ["fusion.learned.module=null"]),
-            "start (the config's checkpoint)": (learned, [])}
-    rows.update({f"fold {name}": (learned, [o for o in trained[name]["overrides"]
-                                            if o.startswith("fusion.learned.checkpoint=")]) for name in names})
+    # the hand-made row is the default config's fusion: the config's own may have no hand-made map
+    rows = {"hand-made fused (the default config)": (None, "fused", base),
+            "start (the config's network)": (args.config, learned, base)}
+    rows.update({f"fold {name}": (args.config, learned, [*base, *(o for o in trained[name]["overrides"]
+                                                                  if o.startswith("fusion.learned.checkpoint="))])
+                 for name in names})
     results = {}
-    for label, (map_name, overrides) in rows.items():
-        evaluator = SaliencyEvaluator(load_config(args.config, [*base, *overrides]), config.data.max_side, ["fused"])
-        scores = []
-        for pair in pairs:
+    for label, (source, map_name, overrides) in rows.items():
+        evaluator = SaliencyEvaluator(load_config(source, overrides), config.data.max_side, ["fused"])
+        scores = SaliencyScores()
+        for pair in tqdm(pairs, desc=f"saliency: {label}", unit="image", leave=False):
             image, mask = read_pair(pair)
             maps, _, _ = evaluator(image)
-            scores.append(max_f_measure(maps[map_name], torch.from_numpy(mask > 127)))
-        results[label] = _mean(scores)
-    write_text(args.out / "saliency.csv", "map,images,max_f\n" + "".join(
-        f'"{label}",{len(pairs)},{value:.4f}\n' for label, value in results.items()))
-    lines = ["", f"Max F on {len(pairs)} salient-object images ({folder.name}) the starting map did not train on:",
-             "", "| map | mean max F |", "|---|---|"] + [f"| {k} | {v:.3f} |" for k, v in results.items()]
+            scores.add(maps[map_name], mask)
+        results[label] = scores.results()
+    header = ["map", "images", *SALIENCY_SCORES]
+    write_text(args.out / "saliency.csv", ",".join(header) + "\n" + "".join(
+        f'"{label}",{len(pairs)},' + ",".join(f"{figures[k]:.4f}" for k in SALIENCY_SCORES) + "\n"
+        for label, figures in results.items()))
+    shown = ("max_f", "s_measure", "mae", "weighted_f", "max_e")
+    lines = ["", f"On {len(pairs)} salient-object images ({folder.name}) the starting map did not train on "
+             "(the field's metrics, saltorch.evaluation.saliency_metrics):", "",
+             "| map | " + " | ".join(shown) + " |", "|---" * (len(shown) + 1) + "|"]
+    lines += [f"| {label} | " + " | ".join(f"{figures[k]:.3f}" for k in shown) + " |"
+              for label, figures in results.items()]
     write_text(args.out / "table.md", (args.out / "table.md").read_text() + "\n".join(lines) + "\n")
     print("\n".join(lines))
 

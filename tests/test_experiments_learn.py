@@ -149,7 +149,51 @@ def test_learn_map_trains_the_saliency_network_through_the_tracker(tmp_path, blo
     assert learned.fusion.learned.checkpoint == str((out / "folds" / "all" / "learned_map.pt").resolve())
     assert len(learned.fusion.weights) == 3 and learned.fusion.learned.weight > 0
     with open(out / "saliency.csv") as handle:
-        rows = {row["map"]: float(row["max_f"]) for row in csv.DictReader(handle)}
-    assert set(rows) == {"hand-made fused", "start (the config's checkpoint)", "fold 1", "fold 2", "fold 3", "fold all"}
-    assert all(0.0 <= value <= 1.0 for value in rows.values())
-    assert "Max F on 3 salient-object images" in (out / "table.md").read_text()
+        rows = {row["map"]: row for row in csv.DictReader(handle)}
+    assert set(rows) == {"hand-made fused (the default config)", "start (the config's network)", "fold 1", "fold 2",
+                         "fold 3", "fold all"}
+    for row in rows.values():
+        assert row["images"] == "3" and all(0.0 <= float(row[k]) <= 1.0 for k in ("max_f", "s_measure", "mae"))
+    # the start row is the start network's map, scored as saliency_eval scores it
+    from saltorch.data.saliency import SaliencySet, read_pair
+    from saltorch.evaluation.saliency import SaliencyEvaluator
+    from saltorch.evaluation.saliency_metrics import SaliencyScores
+
+    evaluator = SaliencyEvaluator(load_config(config, [f"fusion.learned.checkpoint={start}"]), 64, ["fused"])
+    expected = SaliencyScores()
+    for pair in SaliencySet(images, images.parent / "masks"):
+        image, mask = read_pair(pair)
+        expected.add(evaluator(image)[0]["learned"], mask)
+    figures = expected.results()
+    assert float(rows["start (the config's network)"]["max_f"]) == pytest.approx(figures["max_f"], abs=1e-4)
+    assert float(rows["start (the config's network)"]["mae"]) == pytest.approx(figures["mae"], abs=1e-4)
+    assert "On 3 salient-object images" in (out / "table.md").read_text()
+
+
+@pytest.mark.slow
+def test_map_only_trains_the_network_and_keeps_the_tracker_parameters(tmp_path, capsys):
+    import torch
+
+    from saltorch.saliency.models import TinySaliencyNet
+
+    clips = synthetic_folders(tmp_path / "clips", count=6)
+    torch.manual_seed(0)
+    start = tmp_path / "start.pt"
+    torch.save(TinySaliencyNet().state_dict(), start)
+    out = tmp_path / "out"
+    config = Path(__file__).resolve().parents[1] / "configs" / "learned_saliency.yaml"
+    args = ["--clips", str(clips), "--out", str(out), "--steps", "2", "--patience", "5", "--config", str(config),
+            "--learn-map", "--map-only", "--map-lr", "0.01", "--saliency-images", str(tmp_path / "none"), *ARGS,
+            "fusion.learned.module=saltorch.saliency.models:TinySaliencyNet", f"fusion.learned.checkpoint={start}"]
+    assert load_script("learn_weights").main(args) == 0
+    first = torch.load(start, weights_only=True)
+    state = torch.load(out / "folds" / "all" / "training.pt", weights_only=True)
+    assert any(not torch.equal(state["map"][k], first[k]) for k in first)
+    before = load_config(config, ["fusion.learned.module=saltorch.saliency.models:TinySaliencyNet"])
+    after = load_config(out / "learned.yaml")
+    assert after.fusion.learned.checkpoint == str((out / "folds" / "all" / "learned_map.pt").resolve())
+    for section, key in (("likelihood", "object_gain"), ("likelihood", "spatial_gain"), ("tracker", "motion_noise")):
+        assert getattr(getattr(after, section), key) == pytest.approx(getattr(getattr(before, section), key))
+    capsys.readouterr()
+    assert load_script("learn_weights").main(["--clips", str(clips), "--out", str(tmp_path / "o2"), "--map-only"]) == 2
+    assert "--map-only: allowed only with --learn-map" in capsys.readouterr().err

@@ -318,20 +318,23 @@ def train_fold(job: dict) -> dict:
     With ``map_checkpoint`` (a path) the config's learned saliency map (``fusion.learned``, its checkpoint the
     start) is trained too, through the tracker, at learning rate ``map_lr``: its map of each window's frames
     replaces the cached one in the loss. Its best weights are saved to ``map_checkpoint``, which the returned
-    overrides name.
+    overrides name. The network stays in eval mode: its batch norms keep the statistics it was trained with,
+    since a window is one clip's frames, too alike to give a batch's statistics. With ``map_only`` the
+    tracker's parameters stay the config's and only the network trains (what the map alone changes).
 
     ``job``: ``fit``, ``validation`` (lists of window files), ``config``, ``overrides``, ``alpha``, ``lr``,
     ``steps``, ``patience``, ``batch_clips``, ``loss``, ``seed``, ``state``; optional ``map_checkpoint``,
-    ``map_lr``. Returns ``{"log": [...], "best_step", "best_loss", "values", "overrides"}``.
+    ``map_lr``, ``map_only``. Returns ``{"log": [...], "best_step", "best_loss", "values", "overrides"}``.
     """
     from saltorch.saliency.fusion import load_learned_map
 
     config = load_config(job["config"], job["overrides"])
     twin = LearnableTracker.from_config(config, alpha=job["alpha"])
-    groups = [{"params": twin.parameters(), "lr": job["lr"]}]
+    map_only = bool(job.get("map_checkpoint") and job.get("map_only"))
+    groups = [] if map_only else [{"params": twin.parameters(), "lr": job["lr"]}]
     net = None
     if job.get("map_checkpoint"):
-        net = load_learned_map(config.fusion.learned).train()
+        net = load_learned_map(config.fusion.learned)  # in eval mode (see above)
         groups.append({"params": net.parameters(), "lr": job["map_lr"]})
     optimizer = torch.optim.Adam(groups)
     fit = [_Window(Path(p)) for p in job["fit"]]
@@ -342,7 +345,7 @@ def train_fold(job: dict) -> dict:
     fingerprint = settings_key(job["config"], job["overrides"], [Path(p).name for p in job["fit"]],
                                [Path(p).name for p in job["validation"]], job["alpha"],
                                job["lr"], job["batch_clips"], job["loss"], job["seed"],
-                               *([job["map_lr"]] if net is not None else []))
+                               *([job["map_lr"]] if net is not None else []), *(["map_only"] if map_only else []))
 
     def snapshot() -> dict:
         return {"model": copy.deepcopy(twin.state_dict()),
