@@ -124,6 +124,7 @@ class DUTSSaliencyUNet(SaliencyUNet):
             self.load_state_dict(torch.load(handle, map_location="cpu", weights_only=True))
         self.eval()
 
+
 def hybrid_saliency_loss(logits: torch.Tensor | list[torch.Tensor], masks: torch.Tensor) -> torch.Tensor:
     """BASNet's hybrid loss (Qin et al. 2019), summed over deep-supervision outputs: binary cross-entropy (the
     pixels), 1 - SSIM over 11 x 11 Gaussian windows (the structure near edges) and 1 - soft IoU (the whole
