@@ -113,6 +113,10 @@ class DataConfig:
     # a frame that does not decode (or has another size) mid-clip: stop with its name, skip it (not tracked,
     # its row repeats the last box) or hold (the last good frame is tracked again); marked in track.csv
     on_bad_frame: Literal["stop", "skip", "hold"] = "stop"
+    # px of the original frames added to the x and y of the first ground-truth box a track starts from
+    # (tracker.init: groundtruth, every tracker of an evaluation): OTB's spatial robustness check, how much a
+    # start that is not exactly the annotation changes a result (experiments/spread.py)
+    start_shift: list[float] = _bounded([0.0, 0.0], -10_000.0, 10_000.0)
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
 
@@ -496,6 +500,8 @@ class Config:
                 f"{len(self.fusion.motion_features)} motion features {self.fusion.motion_features}, allowed: one "
                 "weight per motion feature"
             )
+        if len(self.data.start_shift) != 2:
+            raise ConfigError(f"data.start_shift: got {self.data.start_shift}, allowed: 2 numbers (x, y)")
         if len(self.tracker.motion_noise) != 4:
             raise ConfigError(
                 f"tracker.motion_noise: got {self.tracker.motion_noise}, allowed: 4 numbers (x, y, w, h)"

@@ -413,3 +413,26 @@ def test_a_user_tracker_in_a_fresh_process(clips, tmp_path):
          "--out", str(out)], capture_output=True, text=True, timeout=120, env=environment,
     )
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "has no step method" in bad.stderr
+
+
+def test_start_shift_moves_every_trackers_start_and_only_the_start(clips, tmp_path):
+    """data.start_shift (original pixels) moves the first box of saltorch and of a tracker built without the
+    config alike; the ground truth they are scored against is not moved."""
+    out = tmp_path / "out"
+    rows = evaluate_trackers(clips / "clip0", "saltorch,helpers:HoldFirstBox", out,
+                             overrides=[*FAST, "data.max_side=48", "data.start_shift=[3,-2]"], progress=False)
+    truth = read_groundtruth(clips / "clip0" / "groundtruth_rect.txt")
+    for name in ("saltorch", "helpers.HoldFirstBox"):
+        boxes = read_groundtruth(out / name / "clip0.txt")
+        assert np.allclose(boxes[0], truth[0] + [3, -2, 0, 0], atol=1e-3), name
+    held = read_groundtruth(out / "helpers.HoldFirstBox" / "clip0.txt")
+    assert rows[1].auc == pytest.approx(evaluate(torch.from_numpy(held), torch.from_numpy(truth), [0.1] * 15)["auc"])
+    plain = plan_jobs([clips / "clip0"], ["helpers:HoldFirstBox"], tmp_path / "o")
+    shifted = plan_jobs([clips / "clip0"], ["helpers:HoldFirstBox"], tmp_path / "o", overrides=["data.start_shift=[0.5,0.5]"])
+    assert plain[0].fingerprint != shifted[0].fingerprint
+
+
+def test_start_shift_must_be_two_numbers(clips, tmp_path, capsys):
+    assert main(["--clips", str(clips), "--trackers", "kcf", "--out", str(tmp_path / "o"), "--quiet",
+                 "data.start_shift=[1]"]) == 2
+    assert "data.start_shift: got [1.0], allowed: 2 numbers (x, y)" in capsys.readouterr().err

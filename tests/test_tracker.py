@@ -244,3 +244,12 @@ def test_a_learned_map_with_the_motion_set_is_said_in_the_log(caplog):
         assert not caplog.records  # the static set only: the learned map is in every frame's fusion
         SalientTracker(config(*learned))
     assert "fusion.learned joins the static set only" in caplog.text and "auto" in caplog.text
+
+
+def test_start_shift_moves_the_start_box_in_original_pixels():
+    clip = SyntheticClip("moving_object", seed=0, frames=3, size=(120, 160), max_side=80)  # half size
+    plain = SalientTracker(config()).initial_box(clip)
+    assert torch.equal(plain, clip.groundtruth[0])
+    shifted = SalientTracker(config("data.start_shift=[1.0,-0.5]")).initial_box(clip)
+    assert torch.allclose(shifted - plain, torch.tensor([0.5, -0.25, 0.0, 0.0]), atol=1e-5)
+    assert SalientTracker(config("tracker.init=saliency", "data.start_shift=[1.0,-0.5]")).initial_box(clip) is None

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import abc
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import cv2
 import numpy as np
@@ -157,6 +157,22 @@ class Clip(abc.ABC):
         if self._native_groundtruth is None:
             return None
         return to_working_pixels(self._native_groundtruth, self.scale)
+
+    def start_box(self, shift: Sequence[float] = (0.0, 0.0)) -> torch.Tensor | None:
+        """Frame 1's ground-truth box ``(4,)`` in the yielded frames' pixels, its x and y moved by ``shift``
+        original pixels first (``data.start_shift``: OTB's spatial robustness check); ``None`` without one.
+        With no shift it is :attr:`groundtruth`'s first row to the bit.
+
+        >>> from saltorch.data import SyntheticClip
+        >>> clip = SyntheticClip("moving_object", seed=0, frames=2, size=(100, 200), max_side=100)
+        >>> (clip.start_box((1.0, -1.0)) - clip.start_box()).tolist()
+        [0.5, -0.5, 0.0, 0.0]
+        """
+        if self._native_groundtruth is None or np.isnan(self._native_groundtruth[0]).any():
+            return None
+        box = np.array(self._native_groundtruth[0], dtype=np.float64)
+        box[:2] += np.asarray(shift, dtype=np.float64)
+        return to_working_pixels(box, self.scale)
 
     def to_native(self, boxes: torch.Tensor) -> torch.Tensor:
         """Boxes ``(..., 4)`` in this clip's yielded pixels -> float64 boxes in its original frames' pixels (the

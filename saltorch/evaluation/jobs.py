@@ -205,7 +205,8 @@ class Job:
     """One tracker on one clip; picklable, so it can go to a worker process or a Ray task.
 
     ``factory`` builds the tracker (see :func:`saltorch.tracking.registry.build_tracker`) from ``config``
-    (``tracker.init`` forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` counts.
+    (``tracker.init`` forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` and
+    ``data.start_shift`` count.
     Results go to ``<result>.txt`` and ``<result>.json``.
 
     ``threads`` is the torch and OpenCV thread count of a tracker built without the config (None: chosen by
@@ -250,6 +251,8 @@ class Job:
             what["config"] = dump_config(self.config)
         else:
             what["max_side"] = self.config.data.max_side
+            if any(self.config.data.start_shift):  # (only then: the fingerprints of unshifted results stay)
+                what["start_shift"] = list(self.config.data.start_shift)
         return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -349,11 +352,10 @@ def open_job_clip(job: Job) -> Clip:
     return clip
 
 
-def start_box(clip: Clip) -> torch.Tensor | None:
-    """Frame 1's ground-truth box ``(4,)`` in working pixels, None when the clip has none there."""
-    if clip.groundtruth is None or torch.isnan(clip.groundtruth[0]).any():
-        return None
-    return clip.groundtruth[0]
+def start_box(clip: Clip, shift=(0.0, 0.0)) -> torch.Tensor | None:
+    """Frame 1's ground-truth box ``(4,)`` in working pixels, its x and y moved by ``shift`` original pixels
+    (``data.start_shift``), None when the clip has none there."""
+    return clip.start_box(shift)
 
 
 class BoxTooSmall(SaltorchError):
@@ -372,7 +374,7 @@ def track(job: Job, clip: Clip) -> tuple[torch.Tensor, list[float], str]:
             1 px a side: :func:`saltorch.tracking.protocol.check_start_box`), naming its file and line.
         BoxTooSmall: the start box's shorter side (working pixels) is under the tracker's ``min_box_side``.
     """
-    box = start_box(clip)
+    box = start_box(clip, job.config.data.start_shift)
     if box is not None:
         check_clip_start_box(clip)  # as read from the file, before a tracker is built
     config = job.config if box is not None else _with_init(job.config, "saliency")

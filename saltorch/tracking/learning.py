@@ -653,7 +653,7 @@ class LearnableTracker(StepLoop, nn.Module):
         if init_box is None:
             if clip.groundtruth is None or not torch.isfinite(clip.groundtruth[0]).all():
                 raise StartBoxRequired(f"LearnableTracker: {clip.name} has no ground-truth box on frame 1 to start from")
-            init_box = clip.groundtruth[0]
+            init_box = clip.start_box(self.config.data.start_shift)
         return super().run(clip, init_box, progress)
 
     @staticmethod

@@ -349,8 +349,9 @@ class SalientTracker:
 
     # -- batched API -------------------------------------------------------------------------------------
     def initial_box(self, clip) -> torch.Tensor | None:
-        """The box the track starts from: frame 1's ground truth with ``tracker.init: groundtruth``, ``None``
-        (detect it) with ``saliency``. Raises ConfigError when the clip has no box on frame 1 to start from."""
+        """The box the track starts from: frame 1's ground truth (moved by ``data.start_shift``) with
+        ``tracker.init: groundtruth``, ``None`` (detect it) with ``saliency``. Raises ConfigError when the clip
+        has no box on frame 1 to start from."""
         if self.config.tracker.init != "groundtruth":
             return None
         if clip.groundtruth is None or torch.isnan(clip.groundtruth[0]).any():
@@ -358,7 +359,7 @@ class SalientTracker:
                 f"tracker.init: got 'groundtruth', but {clip.name} has no ground-truth box on frame 1; "
                 "allowed here: 'saliency'"
             )
-        return clip.groundtruth[0]
+        return clip.start_box(self.config.data.start_shift)
 
     def run(self, clip, init_box: torch.Tensor | None = None, progress: Callable[[int], None] | None = None) -> TrackResult:
         """Track a whole clip (any :class:`~saltorch.data.base.Clip`).

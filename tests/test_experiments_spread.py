@@ -1,0 +1,53 @@
+"""experiments/spread.py: the per-clip range of a tracker's AUC over runs, checked by hand."""
+
+from __future__ import annotations
+
+import pytest
+
+from helpers import load_script
+
+
+def write_summary(path, rows):
+    path.write_text("tracker,clip,auc,precision_20,center_error,fps\n"
+                    + "".join(f"{tracker},{clip},{auc},0.5,10.0,30.0\n" for tracker, clip, auc in rows))
+    return path
+
+
+@pytest.fixture
+def runs(tmp_path):
+    a = write_summary(tmp_path / "a.csv", [("t", "A", 0.5), ("t", "B", 0.70), ("t", "C", 0.2), ("csrt", "A", 0.9)])
+    b = write_summary(tmp_path / "b.csv", [("t", "A", 0.6), ("t", "B", 0.70)])  # C not scored: left out
+    c = write_summary(tmp_path / "c.csv", [("t", "A", 0.4), ("t", "B", 0.71), ("t", "C", 0.3)])
+    return a, b, c
+
+
+def test_spreads_by_hand(runs, tmp_path, capsys):
+    script = load_script("spread")
+    a, b, c = runs
+    out = tmp_path / "table.md"
+    assert script.main(["--tracker", "t", "--seeds", str(a), str(b), str(c), "--shifts", str(a), str(c),
+                        "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert table == out.read_text()
+    lines = table.splitlines()
+    # seeds: A 0.5 / 0.6 / 0.4 (range 0.2), B 0.70 / 0.70 / 0.71 (0.01); C is not in b
+    assert "| A | 0.500 / 0.600 / 0.400 | 0.200 | 0.500 / 0.400 | 0.100 |" in lines
+    assert "| C |  |  | 0.200 / 0.300 | 0.100 |" in lines
+    assert "| **median range** |  | **0.105** |  | **0.100** |" in lines
+    assert "| **maximum range** |  | **0.200** |  | **0.100** |" in lines
+    assert "| clips with a range > 0.10 |  | 1 of 2 |  | 0 of 3 |" in lines
+    assert all(line.count("|") == 6 for line in lines)
+
+
+def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, capsys):
+    script = load_script("spread")
+    a, b, _ = runs
+    for args, message in ((["--seeds", str(a)], "--seeds: got 1 summary"),
+                          (["--seeds", str(a), str(tmp_path / "none.csv")], "none.csv: no such file"),
+                          (["--seeds", str(a), str(b), "--tracker", "kcf"], "--tracker: kcf not in"),
+                          ([], "give at least one group")):
+        if "--tracker" not in args:
+            args = [*args, "--tracker", "t"]
+        assert script.main(args) == 2
+        error = capsys.readouterr().err.strip()
+        assert message in error and "\n" not in error
