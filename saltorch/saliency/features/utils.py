@@ -25,7 +25,7 @@ def check_field(field: torch.Tensor, name: str = "field") -> None:
     # a sum is NaN or inf when any value is (faster than isfinite().all(), which allocates a mask; read as a
     # Python number, one op a call: the tracker checks a dozen fields a frame); only a sum overflowing float32
     # on huge finite values would be a false alarm
-    if field.numel() and not math.isfinite(field.sum()):
+    if field.numel() and not math.isfinite(field.detach().sum()):
         raise ValueError(f"{name}: contains NaN or inf")
 
 
