@@ -19,18 +19,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from select_by_halves import read_scores  # noqa: E402
+from select_by_halves import mean_over_runs, read_scores  # noqa: E402
 
 from saltorch.evaluation.crossval import bootstrap_interval  # noqa: E402
-
-
-def mean_over_runs(runs: list[dict[str, dict[str, float]]], tracker: str) -> dict[str, float]:
-    """``{clip: mean AUC over the runs that scored the tracker on it}``."""
-    clips: dict[str, list[float]] = {}
-    for run in runs:
-        for clip, auc in run.get(tracker, {}).items():
-            clips.setdefault(clip, []).append(auc)
-    return {clip: statistics.mean(values) for clip, values in clips.items()}
 
 
 def paired_difference(tracker: dict[str, float], against: dict[str, float]) -> dict:

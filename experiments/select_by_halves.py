@@ -1,17 +1,21 @@
 """Two-fold cross-validated choice among tracker variants, from an evaluation's per-clip scores.
 
-    python experiments/select_by_halves.py RESULTS/summary.csv --variants target_aware,target_aware_no_scale,...
+    python experiments/select_by_halves.py RESULTS/summary.csv [SEED1/summary.csv ...] \
+        --variants target_aware,target_aware_no_scale,...
 
 The clips (sorted by name) are split into two halves, alternately. For each half, the variant with the best
 mean success AUC on the *other* half is chosen and scored on this half; the reported figure is the mean over
 all clips of what the chosen variants scored on the half they were not chosen on. It is the honest figure for
 "pick the best variant on these clips": a variant's score on the clips it was picked on is not reported.
+With several summaries (runs with other seeds of the particle filter), a variant's score on a clip is its
+mean over the runs that scored it there.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import os
 import statistics
 import sys
 from collections import defaultdict
@@ -25,6 +29,15 @@ def read_scores(path: str) -> dict[str, dict[str, float]]:
             if row["auc"]:
                 scores[row["tracker"]][row["clip"]] = float(row["auc"])
     return scores
+
+
+def mean_over_runs(runs: list[dict[str, dict[str, float]]], tracker: str) -> dict[str, float]:
+    """``{clip: mean AUC over the runs that scored the tracker on it}``."""
+    clips: dict[str, list[float]] = {}
+    for run in runs:
+        for clip, auc in run.get(tracker, {}).items():
+            clips.setdefault(clip, []).append(auc)
+    return {clip: statistics.mean(values) for clip, values in clips.items()}
 
 
 def select_by_halves(scores: dict[str, dict[str, float]], variants: list[str]) -> tuple[float, list[tuple[str, str]]]:
@@ -42,16 +55,23 @@ def select_by_halves(scores: dict[str, dict[str, float]], variants: list[str]) -
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("summary")
+    parser.add_argument("summaries", nargs="+", help="summary.csv of saltorch.evaluate runs (several: seeds)")
     parser.add_argument("--variants", required=True, help="comma-separated tracker names of summary.csv")
     args = parser.parse_args(argv)
-    scores = read_scores(args.summary)
+    runs = []
+    for path in args.summaries:
+        if not os.path.isfile(path):
+            print(f"{path}: no such file", file=sys.stderr)
+            return 2
+        runs.append(read_scores(path))
     variants = args.variants.split(",")
-    missing = [v for v in variants if v not in scores]
+    missing = [v for v in variants if not any(v in run for run in runs)]
     if missing:
-        print(f"--variants: {', '.join(missing)} not in {args.summary} (it has {', '.join(sorted(scores))})",
+        known = sorted(set().union(*runs))
+        print(f"--variants: {', '.join(missing)} not in {', '.join(args.summaries)} (they have {', '.join(known)})",
               file=sys.stderr)
         return 2
+    scores = {variant: mean_over_runs(runs, variant) for variant in variants}
     mean, chosen = select_by_halves(scores, variants)
     for index, (variant, clips) in enumerate(chosen):
         print(f"half {index + 1} ({clips}): chosen on the other half: {variant}")

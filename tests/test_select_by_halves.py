@@ -24,3 +24,23 @@ def test_each_half_is_scored_by_the_variant_chosen_on_the_other(tmp_path, capsys
     assert abs(mean - 0.35) < 1e-12 and chosen == [("y", "a,c"), ("x", "b,d")]
     assert main([str(path), "--variants", "x,y"]) == 0 and "0.350" in capsys.readouterr().out
     assert main([str(path), "--variants", "x,w"]) == 2 and "w not in" in capsys.readouterr().err
+
+
+def test_several_runs_are_averaged_per_clip(tmp_path, capsys):
+    # on half 1 (a, c) x's two seeds average 0.9 and 0.9 against y's 0.5: x is chosen there and scores half 2
+    # (b, d) with its means, (0.1 + 0.3) / 2 and 0.2; on half 2 y is best (0.8, 0.6) and scores a, c 0.5 each
+    head = "tracker,clip,auc,precision_20,center_error,fps"
+    first = {"x": {"a": 1.0, "b": 0.1, "c": 0.8, "d": 0.2}, "y": {"a": 0.5, "b": 0.8, "c": 0.5, "d": 0.6}}
+    second = {"x": {"a": 0.8, "b": 0.3, "c": 1.0, "d": 0.2}}
+    paths = []
+    for index, table in enumerate((first, second)):
+        path = tmp_path / f"s{index}.csv"
+        path.write_text("\n".join([head] + [f"{t},{c},{v},0,0,0" for t, clips in table.items()
+                                            for c, v in clips.items()]) + "\n")
+        paths.append(str(path))
+    assert main([*paths, "--variants", "x,y"]) == 0
+    out = capsys.readouterr().out
+    assert "half 1 (a,c): chosen on the other half: y" in out and "half 2 (b,d): chosen on the other half: x" in out
+    assert "cross-validated mean AUC: 0.350" in out
+    assert main([*paths, str(tmp_path / "none.csv"), "--variants", "x"]) == 2
+    assert "none.csv: no such file" in capsys.readouterr().err
