@@ -68,10 +68,10 @@ def test_bad_sets_are_one_message_naming_the_file(tmp_path):
     with pytest.raises(SaliencyError, match=r"c\.png: mask is 5x5, image c\.jpg is 16x12"):
         dataset.load(1)
     (tmp_path / "images" / "a.jpg").write_bytes(b"not a jpeg")
-    with pytest.raises(SaliencyError, match=r"a\.jpg: cannot read the image \(it does not decode\)"):
+    with pytest.raises(SaliencyError, match=r"a\.jpg: image does not decode"):
         dataset.load(0)
     (tmp_path / "masks" / "a.png").write_bytes(b"")
-    with pytest.raises(SaliencyError, match=r"a\.png: cannot read the mask"):
+    with pytest.raises(SaliencyError, match=r"a\.png: mask does not decode"):
         read_pair(SaliencyPair(tmp_path / "images" / "c.jpg", tmp_path / "masks" / "a.png"))
     cv2.imwrite(str(tmp_path / "masks" / "c.bmp"), np.zeros((12, 16), np.uint8))
     with pytest.raises(SaliencyError, match=r"a second mask of stem 'c'"):

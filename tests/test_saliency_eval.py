@@ -95,7 +95,7 @@ def test_bad_files_are_one_line_naming_the_file(tmp_path, capsys, case, blob_ima
         expected = r"0001\.png: mask is 10x10, image 0001\.jpg is 96x72"
     elif case == "unreadable image":
         (images / "0001.jpg").write_text("not an image")
-        expected = r"0001\.jpg: cannot read the image"
+        expected = r"0001\.jpg: image does not decode"
     else:
         images = tmp_path / "nowhere"
         expected = r"--images .*nowhere: not a folder"

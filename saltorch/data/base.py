@@ -46,6 +46,21 @@ def resized_size(height: int, width: int, max_side: int | None) -> tuple[int, in
     return max(1, round(height * scale)), max(1, round(width * scale))
 
 
+def decode_image_file(path: os.PathLike | str, flags: int = cv2.IMREAD_COLOR, what: str = "image",
+                      error: type[Exception] = ClipError) -> np.ndarray:
+    """An image file decoded by OpenCV (``cv2.imdecode`` ``flags``); ``error`` naming the file (and ``what``
+    it is) when it cannot be read or does not decode."""
+    # from bytes, not cv2.imread: tells "cannot read" from "does not decode" and copes with any file name
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as failure:
+        raise error(f"{path}: cannot read the {what} ({failure.strerror or failure})") from None
+    image = cv2.imdecode(data, flags) if data.size else None
+    if image is None:
+        raise error(f"{path}: {what} does not decode")
+    return image
+
+
 def frame_tensor(frame: np.ndarray, size: tuple[int, int]) -> torch.Tensor:
     """A decoded frame ``(H0, W0, 3)`` uint8 RGB as the trackers take it: ``(3, H, W)`` float32 in [0, 1] at
     ``size`` ``(H, W)`` (OpenCV's area resampling when the size differs). Every clip's frames, and those a

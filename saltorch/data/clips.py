@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from saltorch.data.base import Clip
+from saltorch.data.base import Clip, decode_image_file
 from saltorch.data.datasets import (
     IMAGE_EXTENSIONS,
     LAYOUT_SUMMARY,
@@ -41,20 +41,6 @@ __all__ = [
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".wmv")
 _GLOB_CHARACTERS = frozenset("*?[")
-
-
-def _decode_image(path: Path, flags: int) -> np.ndarray:
-    """Decode an image file with OpenCV; ``ClipError`` naming the file if it cannot be read or decoded."""
-    try:
-        # imdecode from bytes instead of imread: tells "cannot read" from "does not decode" and copes with
-        # any file name.
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as error:
-        raise ClipError(f"{path}: cannot read the image ({error})") from None
-    image = cv2.imdecode(data, flags) if data.size else None
-    if image is None:
-        raise ClipError(f"{path}: image does not decode")
-    return image
 
 
 def _load_groundtruth(path: Path, num_frames: int, frame_size: tuple[int, int],
@@ -88,7 +74,7 @@ class _ImageListClip(Clip):
         self.name = name
         self.files = list(files)
         # The first frame fixes the size every other frame must have.
-        self.native_size = _decode_image(self.files[0], cv2.IMREAD_COLOR).shape[:2]
+        self.native_size = decode_image_file(self.files[0], cv2.IMREAD_COLOR).shape[:2]
         self._native_groundtruth = (
             None if groundtruth is None else _load_groundtruth(groundtruth, len(self), self.native_size, read)
         )
@@ -100,7 +86,7 @@ class _ImageListClip(Clip):
     def _decode_frame(self, index: int) -> np.ndarray:
         """Frame ``index`` as an ``(H, W, 3)`` uint8 RGB array (grey and 16-bit images are converted)."""
         path = self.files[index]
-        bgr = _decode_image(path, cv2.IMREAD_COLOR)
+        bgr = decode_image_file(path, cv2.IMREAD_COLOR)
         if bgr.shape[:2] != self.native_size:
             height, width = self.native_size
             raise ClipError(
@@ -185,7 +171,7 @@ class FolderClip(_ImageListClip):
         mask_file = self._mask_files.get(frame_file.stem)
         if mask_file is None:
             raise ClipError(f"{self.path / 'masks'}: no mask for frame {index} ({frame_file.name})")
-        mask = _decode_image(mask_file, cv2.IMREAD_GRAYSCALE)
+        mask = decode_image_file(mask_file, cv2.IMREAD_GRAYSCALE)
         if mask.shape != self.native_size:
             raise ClipError(
                 f"{mask_file}: mask is {mask.shape[1]}x{mask.shape[0]}, but the frames are "

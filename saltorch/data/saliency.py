@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from saltorch.data.base import decode_image_file
 from saltorch.data.datasets import IMAGE_EXTENSIONS
 from saltorch.errors import SaltorchError
 
@@ -59,26 +60,14 @@ class SaliencyPair:
         return self.image.name
 
 
-def _decode(path: Path, flags: int, what: str) -> np.ndarray:
-    # from bytes, not cv2.imread: tells "cannot read" from "does not decode" and copes with any file name
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as error:
-        raise SaliencyError(f"{path}: cannot read the {what} ({error.strerror or error})") from None
-    decoded = cv2.imdecode(data, flags) if data.size else None
-    if decoded is None:
-        raise SaliencyError(f"{path}: cannot read the {what} (it does not decode)")
-    return decoded
-
-
 def read_image(path: Path) -> np.ndarray:
     """``(H, W, 3)`` uint8 RGB; :class:`SaliencyError` naming the file if it cannot be read or decoded."""
-    return cv2.cvtColor(_decode(path, cv2.IMREAD_COLOR, "image"), cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(decode_image_file(path, cv2.IMREAD_COLOR, "image", SaliencyError), cv2.COLOR_BGR2RGB)
 
 
 def read_mask(path: Path) -> np.ndarray:
     """``(H, W)`` uint8 grey, as stored (a colour mask is greyed; a 16-bit one scaled to 8 bits)."""
-    mask = _decode(path, cv2.IMREAD_UNCHANGED, "mask")
+    mask = decode_image_file(path, cv2.IMREAD_UNCHANGED, "mask", SaliencyError)
     if mask.ndim == 3:
         mask = cv2.cvtColor(mask[..., :3], cv2.COLOR_BGR2GRAY)
     if mask.dtype == np.uint16:
