@@ -402,6 +402,11 @@ class TemplateConfig:
     # tracked frame, so that a target whose appearance drifts past the frozen models' reach lowers the bar
     # and is judged confident (and learnt from) again, rather than never
     history: Literal["confident", "every"] = "confident"
+    # particles that take the place of as many random-walk ones each frame, drawn about the filter's peak
+    # (MCPF, Zhang et al. 2017, samples about the correlation peak): the first exactly there, the others moved
+    # by proposal_spread x the box's sides (normal); 0: the random walk alone (eq. 15)
+    proposals: int = _bounded(0, 0, 100_000)
+    proposal_spread: float = _bounded(0.05, 0.0, 1.0)
 
 
 @dataclass
@@ -499,6 +504,11 @@ class Config:
                 f"fusion.motion_weights: got {len(self.fusion.motion_weights)} weights for "
                 f"{len(self.fusion.motion_features)} motion features {self.fusion.motion_features}, allowed: one "
                 "weight per motion feature"
+            )
+        if self.template.proposals >= self.tracker.particles:
+            raise ConfigError(
+                f"template.proposals: got {self.template.proposals} for tracker.particles {self.tracker.particles}, "
+                "allowed: fewer than the particles (the walk keeps the others)"
             )
         if len(self.data.start_shift) != 2:
             raise ConfigError(f"data.start_shift: got {self.data.start_shift}, allowed: 2 numbers (x, y)")

@@ -301,3 +301,27 @@ def test_soft_resample_draws_with_any_registered_resampler():
         share = (indices == 0).float().mean().item()
         assert share == pytest.approx(0.475, abs=0.02), name
         assert torch.allclose(new_weights.sum(-1), torch.ones(2000))
+
+
+def test_proposals_replace_the_last_predicted_particles_and_are_weighed_like_them():
+    start = torch.tensor([[40.0, 30.0, 10.0, 10.0]])
+    generator = torch.Generator().manual_seed(0)
+    plain = ParticleFilter(start, (120, 160), settings(20, [0.1, 0.1, 0.0, 0.0]), generator=generator)
+    generator = torch.Generator().manual_seed(0)
+    mixed = ParticleFilter(start, (120, 160), settings(20, [0.1, 0.1, 0.0, 0.0]), generator=generator)
+    target = torch.tensor([[[90.0, 60.0, 10.0, 10.0]]]).expand(1, 3, 4)  # far from every walked particle
+
+    def score(particles):  # a sharp peak at x = 90
+        return -((particles[..., 0] - 90.0) ** 2)
+
+    plain_box = plain.step(score)
+    box = mixed.step(score, lambda: target)
+    assert torch.equal(mixed.particles[:, :17], plain.particles[:, :17])  # the walk's first N - M are kept
+    assert torch.equal(mixed.particles[:, 17:], target)
+    assert torch.allclose(box, target[:, 0], atol=1e-4) and plain_box[0, 0] < 60  # the proposal wins the weight
+    with pytest.raises(ValueError, match=r"proposals: expected \(B=1, M < 20, 4\), got \(1, 20, 4\)"):
+        mixed.step(score, lambda: target[:, :1].expand(1, 20, 4))
+    with pytest.raises(ConfigError, match="template.proposals: got 300 for tracker.particles 300"):
+        from saltorch.config import load_config
+
+        load_config("target_aware", ["template.proposals=300"])

@@ -309,3 +309,20 @@ def test_smooth_grid_gives_fast_fft_sides_and_still_locates_the_target():
         found, _ = template.locate(moved, box[None])
         assert (found - truth).abs().max() <= template.base_window[0] / template.cells[1] + 0.5  # within a cell
     assert cells == {False: (38, 38), True: (36, 36)}  # round(37.5) = 38 = 2 x 19; 36 = 2^2 3^2
+
+
+def test_peak_proposals_sit_on_the_responses_peak_and_spread_by_the_box():
+    from saltorch.tracking.template import peak_proposals
+
+    values = torch.rand(2, 1, 6, 8, generator=torch.Generator().manual_seed(1))
+    values[0, 0, 4, 1], values[1, 0, 0, 7] = 2.0, 2.0
+    response = TemplateResponse(values, torch.tensor([[5.0, 7.0], [0.0, 0.0]]), torch.tensor([[2.0, 3.0], [1.0, 1.0]]))
+    boxes = torch.tensor([[0.0, 0.0, 20.0, 10.0], [3.0, 3.0, 4.0, 8.0]])
+    drawn = peak_proposals(response, boxes, 4000, 0.1, torch.Generator().manual_seed(0))
+    assert drawn.shape == (2, 4000, 4) and torch.equal(drawn[..., 2:], boxes[:, None, 2:].expand(-1, 4000, -1))
+    centers = drawn[..., :2] + drawn[..., 2:] / 2
+    peaks = torch.tensor([[5.0 + 1 * 2.0, 7.0 + 4 * 3.0], [7.0, 0.0]])  # origin + (column, row) * step
+    assert torch.allclose(centers[:, 0], peaks)
+    spread = centers[:, 1:].std(dim=1)
+    assert torch.allclose(spread, 0.1 * boxes[:, 2:], rtol=0.05)
+    assert torch.allclose(centers[:, 1:].mean(dim=1), peaks, atol=0.1 * boxes[:, 2:].max() * 0.1)

@@ -32,7 +32,7 @@ from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
 from saltorch.tracking.filter import clamp_boxes, resize_boxes
 from saltorch.tracking.target import TargetColorModel
-from saltorch.tracking.template import CorrelationTemplate, TemplateResponse
+from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, peak_proposals
 
 __all__ = [
     "ESTABLISHING",
@@ -331,6 +331,7 @@ class ObjectAttention:
         self.by_template = self.settings.confidence == "template"
         uses_template = self.template_gain > 0 or config.template.scales > 1 or self.by_template
         self.template = CorrelationTemplate(config.template) if uses_template else None
+        self.proposals, self.proposal_spread = config.template.proposals, config.template.proposal_spread
         self.segmenter = None  # the CRF on the target map, for the search of a lost known target
         if self.by_template and self.settings.redetect == "crf":
             self.segmenter = SalientObjectDetector(replace(config.detection, method="crf"), single_component=True)
@@ -417,7 +418,12 @@ class ObjectAttention:
         mine = self.own_map(view)
         response = self.template.respond(view.frame, self.box) if self.template is not None else None
         scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None)
-        box = self.filter.step(scorer)[0]
+        proposals = None
+        if response is not None and self.proposals > 0:
+            def proposals():
+                return peak_proposals(response, self.box.view(1, 4), self.proposals, self.proposal_spread,
+                                      self.filter.generator)
+        box = self.filter.step(scorer, proposals)[0]
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings

@@ -405,10 +405,22 @@ class ParticleFilter:
     def estimate(self) -> torch.Tensor:
         return self.estimator(self.particles, self.weights)
 
-    def step(self, score: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+    def step(self, score: Callable[[torch.Tensor], torch.Tensor],
+             proposals: Callable[[], torch.Tensor] | None = None) -> torch.Tensor:
         """One frame: resample (where needed), predict, weigh by ``score(particles) -> (B, N)`` log-likelihoods,
-        and return the estimate ``(B, 4)``."""
+        and return the estimate ``(B, 4)``. ``proposals() -> (B, M, 4)``: boxes drawn from a proposal beyond
+        the walk (the correlation filter's peak) that take the place of the last ``M`` predicted particles,
+        weighed by ``score`` like the others."""
         self.resample()
         self.particles = self.predict()
+        if proposals is not None:
+            drawn = proposals().to(self.particles)
+            if drawn.dim() != 3 or drawn.shape[0] != self.particles.shape[0] or drawn.shape[-1] != 4 \
+                    or drawn.shape[1] >= self.num_particles:
+                raise ValueError(f"proposals: expected (B={self.particles.shape[0]}, M < {self.num_particles}, 4), "
+                                 f"got {tuple(drawn.shape)}")
+            count = drawn.shape[1]
+            drawn = clamp_boxes(drawn, self.frame_size, self.min_size)
+            self.particles = torch.cat([self.particles[:, : self.num_particles - count], drawn], dim=1)
         self.update(score(self.particles))
         return self.estimate()

@@ -238,6 +238,9 @@ class LearnableTracker(StepLoop, nn.Module):
         if target.mix > 0 and target.distractors:
             raise ValueError("fusion.target.distractors: DAT's distractor-aware model is not in the twin; turn it "
                              "off to fit the others")
+        if config.template.proposals > 0:
+            raise ValueError("template.proposals: particles drawn about the correlation peak are not in the twin; "
+                             "set it to 0 to fit")
         if config.tracker.speed_noise_gain > 0:
             raise ValueError("tracker.speed_noise_gain: the speed-adapted walk is not in the twin; set it to 0 to fit")
         self.mix = float(target.mix)

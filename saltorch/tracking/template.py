@@ -22,6 +22,7 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
   (peak and APCE at least ``peak_ratio`` and ``apce_ratio`` of their means over the confident frames);
 * :class:`TemplateResponse` + :func:`sample_response`: the response placed in frame pixels and read at each
   particle's centre (the fourth term of the particle score, ``likelihood.template_gain``);
+  :func:`peak_proposals`: particles drawn about its peak (``template.proposals``);
 * :class:`CorrelationTemplate`: one object's filter (the ``template`` config section): fit, respond,
   search over scales (SAMF's search of the translation filter over a scale pool) and update.
 
@@ -55,6 +56,7 @@ __all__ = [
     "felzenszwalb_features",
     "gradient_histogram_features",
     "learn_filter",
+    "peak_proposals",
     "sample_response",
     "smooth_size",
 ]
@@ -314,6 +316,33 @@ def sample_response(response: TemplateResponse, boxes: torch.Tensor) -> torch.Te
     size = torch.tensor([max(width - 1, 1), max(height - 1, 1)], dtype=cells.dtype, device=cells.device)
     grid = (cells / size * 2 - 1).to(values.dtype).unsqueeze(1)  # (B, 1, N, 2), align_corners=True
     return F.grid_sample(values, grid, mode="bilinear", padding_mode="zeros", align_corners=True)[:, 0, 0]
+
+
+def peak_proposals(response: TemplateResponse, boxes: torch.Tensor, count: int, spread: float,
+                   generator: torch.Generator | None = None) -> torch.Tensor:
+    """Boxes about the response's peak (MCPF's particles about the correlation peak), each of ``boxes``' size:
+    the first centred on the peak cell, the others moved from it by normal draws of ``spread`` x the box's
+    width and height. ``response`` of ``B`` frames, ``boxes`` ``(B, 4)`` -> ``(B, count, 4)``.
+
+    Example:
+        >>> values = torch.zeros(1, 1, 5, 7); values[0, 0, 3, 2] = 1.0  # the peak: row 3, column 2
+        >>> response = TemplateResponse(values, torch.tensor([[10.0, 20.0]]), torch.tensor([[4.0, 4.0]]))
+        >>> peak_proposals(response, torch.tensor([[0.0, 0.0, 8.0, 6.0]]), 1, 0.1)  # centre (18, 32)
+        tensor([[[14., 29.,  8.,  6.]]])
+    """
+    values = response.map
+    if values.shape[0] != boxes.shape[0]:
+        raise ValueError(f"boxes: expected one per response map ({values.shape[0]}), got {tuple(boxes.shape)}")
+    width = values.shape[-1]
+    peak = values.flatten(1).argmax(dim=1)
+    cell = torch.stack([peak % width, peak // width], dim=-1).to(boxes)
+    center = response.origin.to(boxes) + cell * response.step.to(boxes)  # (B, 2)
+    sizes = boxes[:, 2:]
+    offsets = torch.randn(boxes.shape[0], count, 2, generator=generator, dtype=boxes.dtype, device=boxes.device)
+    offsets[:, 0] = 0.0
+    centers = center[:, None] + offsets * spread * sizes[:, None]
+    sizes = sizes[:, None].expand(-1, count, -1)
+    return torch.cat([centers - sizes / 2, sizes], dim=-1)
 
 
 class CorrelationTemplate:
