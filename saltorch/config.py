@@ -380,7 +380,8 @@ class TemplateConfig:
     scale step 1.02 (5 of its 33 scales, searched with the translation filter as SAMF does); LMCF's (Wang et
     al. 2017) confidence ratios."""
 
-    # the cells' features: HOG-like unsigned histograms, or Staple's fHOG (signed and unsigned, 28 channels)
+    # the cells' features: HOG-like unsigned histograms (hog), Staple's fHOG (signed and unsigned, 28 channels:
+    # fhog), or fHOG beside the cells' Colour Names (39 channels: fhog_cn, as CSR-DCF and ECO-HC)
     features: str = _choice("hog", "saltorch.tracking.template:CELL_FEATURES")
     cell: int = _bounded(4, 1, 32)
     padding: float = _bounded(1.0, 0.0, 10.0)  # the window: the box grown by padding x its mean side

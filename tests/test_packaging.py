@@ -35,7 +35,8 @@ def test_the_wheel_holds_every_named_config_and_the_checkpoint(wheel):
     for name, path in named_configs().items():
         assert f"saltorch/configs/{name}.yaml" in names, name
     assert "saltorch/configs/sweeps/fusion_weights.yaml" in names
-    assert {"saltorch/checkpoints/tiny_saliency_ecssd.pt", "saltorch/checkpoints/tiny_saliency_ecssd.json"} <= names
+    assert {"saltorch/checkpoints/tiny_saliency_ecssd.pt", "saltorch/checkpoints/tiny_saliency_ecssd.json",
+            "saltorch/checkpoints/saliency_unet_duts.pt", "saltorch/tables/color_names.npz"} <= names
     assert "saltorch/integrations/got10k.py" in names
     assert not any(name.startswith(("tests/", "configs/", "docs/")) for name in names)
     assert CONFIGS == REPO / "saltorch" / "configs" and (REPO / "configs").resolve() == CONFIGS

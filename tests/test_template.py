@@ -189,7 +189,7 @@ def _scene(shift: tuple[int, int] = (0, 0), zoom: float = 1.0) -> tuple[torch.Te
     return frame, torch.tensor([cx - side / 2, cy - side / 2, float(side), float(side)])
 
 
-@pytest.mark.parametrize("features", ["hog", "fhog"])
+@pytest.mark.parametrize("features", ["hog", "fhog", "fhog_cn"])
 def test_template_locates_the_moved_target_in_candidate_windows_and_judges_an_empty_window_unconfident(features):
     frame, box = _scene()
     template = CorrelationTemplate(TemplateConfig(features=features))
@@ -255,7 +255,7 @@ def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> to
     return torch.from_numpy(warped).permute(2, 0, 1)[None].contiguous()
 
 
-@pytest.mark.parametrize("features", ["hog", "fhog"])
+@pytest.mark.parametrize("features", ["hog", "fhog", "fhog_cn"])
 def test_template_scale_search_picks_the_zoom_of_the_scene(features):
     frame, box = _scene()
     template = CorrelationTemplate(TemplateConfig(scales=5, features=features))

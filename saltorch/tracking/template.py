@@ -9,7 +9,8 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
   gradient, ``orientations`` bins with linear interpolation, cell sums normalised by the energy of the 2x2
   block around each cell and truncated at 0.2, as Dalal and Triggs; plus the cell's mean intensity);
 * :func:`felzenszwalb_features`: Felzenszwalb's HOG (fHOG) as Staple uses it, contrast-sensitive and
-  -insensitive histograms normalised by the four blocks around each cell, plus the grey level
+  -insensitive histograms normalised by the four blocks around each cell, plus the grey level;
+  :func:`felzenszwalb_color_name_features`: fHOG and the cells' Colour Names, as CSR-DCF and ECO-HC
   (``template.features``, :data:`CELL_FEATURES`);
 * :func:`smooth_size`: the FFT-fast cell-grid side (``template.smooth_grid``);
 * :func:`crop_windows`: windows of a frame resampled to the template's size (bilinear, border replicated);
@@ -44,6 +45,7 @@ import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
 
 from saltorch.config import TemplateConfig, check_section
+from saltorch.tracking.color_names import color_name_cells
 
 __all__ = [
     "CELL_FEATURES",
@@ -53,6 +55,7 @@ __all__ = [
     "filter_response",
     "gaussian_label",
     "average_peak_correlation_energy",
+    "felzenszwalb_color_name_features",
     "felzenszwalb_features",
     "gradient_histogram_features",
     "learn_filter",
@@ -187,12 +190,26 @@ def _is_smooth(number: int) -> bool:
     return number == 1
 
 
+def felzenszwalb_color_name_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
+    """fHOG of the grey level beside the cells' Colour Names, as CSR-DCF and ECO-HC combine them: ``patches``
+    ``(B, 3, h * cell, w * cell)`` RGB in [0, 1] -> ``(B, 3 * orientations + 1 + 11, h, w)``: the 28 channels
+    of :func:`felzenszwalb_features` on the grey patches, then
+    :func:`~saltorch.tracking.color_names.color_name_cells` (11, centred)."""
+    if patches.shape[1] != 3:
+        raise ValueError(f"patches: expected RGB (B, 3, H, W) for the colour names, got {tuple(patches.shape)}")
+    return torch.cat([felzenszwalb_features(rgb_to_grayscale(patches), cell, orientations),
+                      color_name_cells(patches, cell)], dim=1)
+
+
+felzenszwalb_color_name_features.reads_color = True  # the template crops its windows in colour for it
+
 CELL_FEATURES = {
     "hog": gradient_histogram_features,
     "fhog": felzenszwalb_features,
+    "fhog_cn": felzenszwalb_color_name_features,
 }
 """The template's cell features (``template.features``): ``patches (B, C, H, W), cell -> (B, channels, h,
-w)``."""
+w)``; a function with ``reads_color = True`` gets RGB windows, the others grey ones."""
 
 
 @functools.lru_cache(maxsize=32)
@@ -508,12 +525,15 @@ class CorrelationTemplate:
         centers, sizes = self._windows(boxes, factors)
         rows, columns = self.cells
         cell = self.config.cell
-        # the features see only grey levels: the frame is made grey once, and its windows are cropped from that
-        if self._gray is None or self._gray[0] is not frame:
-            self._gray = (frame, rgb_to_grayscale(frame))
-        gray = self._gray[1]
-        patches = crop_windows(gray.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
-        return CELL_FEATURES[self.config.features](patches, cell)
+        features = CELL_FEATURES[self.config.features]
+        if getattr(features, "reads_color", False):
+            source = frame
+        else:  # features of grey levels alone: the frame is made grey once, and its windows cropped from that
+            if self._gray is None or self._gray[0] is not frame:
+                self._gray = (frame, rgb_to_grayscale(frame))
+            source = self._gray[1]
+        patches = crop_windows(source.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
+        return features(patches, cell)
 
     def _placed(self, response: torch.Tensor, boxes: torch.Tensor) -> TemplateResponse:
         centers, sizes = self._windows(boxes, 1.0)
