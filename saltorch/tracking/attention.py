@@ -17,6 +17,7 @@ particle filter on a box. Boxes are ``(x, y, w, h)`` pixels; maps ``(B, C, H, W)
 from __future__ import annotations
 
 import logging
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections import deque
@@ -420,9 +421,8 @@ class ObjectAttention:
         scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None)
         proposals = None
         if response is not None and self.proposals > 0:
-            def proposals():
-                return peak_proposals(response, self.box.view(1, 4), self.proposals, self.proposal_spread,
-                                      self.filter.generator)
+            proposals = functools.partial(peak_proposals, response, self.box.view(1, 4), self.proposals,
+                                          self.proposal_spread, self.filter.generator)
         box = self.filter.step(scorer, proposals)[0]
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
