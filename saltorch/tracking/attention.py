@@ -16,8 +16,8 @@ particle filter on a box. Boxes are ``(x, y, w, h)`` pixels; maps ``(B, C, H, W)
 
 from __future__ import annotations
 
-import logging
 import functools
+import logging
 import math
 from abc import ABC, abstractmethod
 from collections import deque
