@@ -278,8 +278,8 @@ def test_cli_error_has_no_traceback(clips, tmp_path):
     assert completed.stderr.strip().splitlines() == [
         f"saltorch: error: --trackers: unknown tracker 'nope', allowed: {', '.join(TRACKERS)}, "
         "a class as pkg.module:Class, the path of a saltorch config YAML or a named config (default, "
-        "fixed_weights, gmm_distribution, learned_map, motion_only, no_spatial_coherence, no_temporal_coherence, "
-        "static_only, target_aware, ablations/...)"
+        "fixed_weights, gmm_distribution, learned_map, learned_saliency, motion_only, no_spatial_coherence, "
+        "no_temporal_coherence, static_only, target_aware, ablations/...)"
     ]
 
 
