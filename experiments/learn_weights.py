@@ -28,7 +28,7 @@ tracks use it, and every fold's map is scored in the field's metrics (max F, S-m
 :mod:`saltorch.evaluation.saliency_metrics`) on salient-object images it never saw (``--saliency-images``,
 default ../shared/data/saliency/ECSSD; ``saliency.csv``) beside the start and the hand-made fusion. With
 ``--map-only`` the tracker's parameters keep the config's values and only the network trains, so the
-``learned`` row differs from ``paper`` by the network alone (``configs/learned_saliency.yaml``: the map is the
+``learned`` row differs from ``paper`` by the network alone (``configs/ablations/learned_alone.yaml``: the map is the
 only static one).
 
 Each row is then scored on the held-out clips with the plain tracker
@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. the twin on each fold (and on every clip), the grid and the random search on every clip
     count = len(config.fusion.weights)
-    # no hand-made map (the learned one alone, configs/learned_saliency.yaml): the grid is the config's point
+    # no hand-made map (the learned one alone, configs/ablations/learned_alone.yaml): the grid is the config's point
     grid = [[f"fusion.weights={point}"] for point in simplex_grid(count, args.grid_step)] if count else [[]]
     randoms = random_points(config, args.random, args.seed)
     scores = Scores(args.out / "scores.json")

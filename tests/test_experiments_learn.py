@@ -181,7 +181,7 @@ def test_map_only_trains_the_network_and_keeps_the_tracker_parameters(tmp_path, 
     start = tmp_path / "start.pt"
     torch.save(TinySaliencyNet().state_dict(), start)
     out = tmp_path / "out"
-    config = Path(__file__).resolve().parents[1] / "configs" / "learned_saliency.yaml"
+    config = Path(__file__).resolve().parents[1] / "configs" / "ablations" / "learned_alone.yaml"
     args = ["--clips", str(clips), "--out", str(out), "--steps", "2", "--patience", "5", "--config", str(config),
             "--learn-map", "--map-only", "--map-lr", "0.01", "--saliency-images", str(tmp_path / "none"), *ARGS,
             "fusion.learned.module=saltorch.saliency.models:TinySaliencyNet", f"fusion.learned.checkpoint={start}"]

@@ -149,15 +149,19 @@ def test_the_duts_net_ships_and_scores_ecssd_as_its_record_says(tmp_path):
     assert rows["learned"]["max_f"] > best_hand_made and rows["fused"]["max_f"] > hand_made["fused"]["max_f"]
 
 
-def test_learned_saliency_config_tracks_on_the_duts_net_alone():
-    """configs/learned_saliency.yaml: the shipped net is the only static map (no hand-made map is computed), its
-    fused map is the net's map stretched to [0, 1], and the paper's tracker runs on it."""
+def test_learned_saliency_configs_fuse_the_duts_net_and_track_on_it():
+    """configs/learned_saliency.yaml: the shipped net is a fourth static map; ablations/learned_alone.yaml: the only
+    one (no hand-made map is computed), its fused map the net's map stretched to [0, 1]; the paper's tracker runs
+    on it."""
     from saltorch.data import load_clip
     from saltorch.saliency.features.utils import min_max_normalize
     from saltorch.saliency.models import DUTSSaliencyUNet
     from saltorch.tracking.tracker import SalientTracker
 
-    config = load_config("learned_saliency", ["tracker.init=groundtruth", "data.synthetic.frames=6"])
+    fourth = StaticSaliency.from_config(load_config("learned_saliency"))
+    assert fourth.names == ["contrast", "center_surround", "distribution", "learned"]
+    assert torch.allclose(fourth.weights, torch.tensor([0.3, 0.45, 0.25, 0.25]))
+    config = load_config("ablations/learned_alone", ["tracker.init=groundtruth", "data.synthetic.frames=6"])
     static = StaticSaliency.from_config(config)
     assert static.names == ["learned"] and not static.operators
     frames = torch.rand(2, 3, 48, 64, generator=torch.Generator().manual_seed(0))
@@ -168,5 +172,3 @@ def test_learned_saliency_config_tracks_on_the_duts_net_alone():
     clip = load_clip(config.data, config.seed)
     result = SalientTracker(config).run(clip)
     assert result.boxes.shape == (6, 4) and torch.isfinite(result.boxes).all()
-    ablation = StaticSaliency.from_config(load_config("ablations/learned_fourth_map"))
-    assert ablation.names == ["contrast", "center_surround", "distribution", "learned"]

@@ -1,13 +1,13 @@
-# The paper's tracker (configs/default.yaml) on a learned static saliency map: DUTSSaliencyUNet, the network
-# shipped in the package (trained from scratch on DUTS-TR, docs/learning.md), is the only static map; the
-# hand-made static maps (contrast, center-surround, distribution) are not computed. Everything else is the
-# paper's: the motion maps on frames that move, the saliency-ratio fusion, the particle score, the attention.
-# The 21-clip run against the paper's default is in docs/learning.md.
+# The paper's tracker (configs/default.yaml) with a learned saliency map: DUTSSaliencyUNet, the network shipped in
+# the package (trained from scratch on DUTS-TR, docs/learning.md), as a fourth static map beside contrast,
+# center-surround and distribution. The saliency-ratio fusion (eqs. 10, 11) weighs all four each frame; 0.25 is
+# the learned map's fixed weight where the ratios cannot be read (the four 0.3 / 0.45 / 0.25 / 0.25 are
+# renormalised to sum 1). The network alone as the static map is ablations/learned_alone.yaml; which of these
+# (and of fixed weights) to ship was chosen on the 21 dev clips, and the cross-validated figure of that choice
+# is in docs/learning.md.
 fusion:
-  features: []
-  weights: []
   learned:
     module: saltorch.saliency.models:DUTSSaliencyUNet
     checkpoint: null
-    weight: 1.0
+    weight: 0.25
     name: learned

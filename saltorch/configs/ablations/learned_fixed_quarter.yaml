@@ -1,7 +1,7 @@
-# ablations/learned_fourth_map.yaml with fixed fusion weights (no saliency ratio): the learned map has a quarter
+# configs/learned_saliency.yaml with fixed fusion weights (no saliency ratio): the learned map has a quarter
 # of the weight (1/3 against the paper's 0.3 / 0.45 / 0.25, which keep their proportions). A candidate of the
 # cross-validated choice of fusion weights in docs/learning.md.
-base: learned_fourth_map.yaml
+base: ../learned_saliency.yaml
 fusion:
   weighting: fixed
   learned: {weight: 0.3333333}

@@ -1,4 +1,4 @@
-# configs/target_aware.yaml with the shipped DUTS-TR network's map (configs/learned_saliency.yaml: the learned
+# configs/target_aware.yaml with the shipped DUTS-TR network's map (ablations/learned_alone.yaml: the learned
 # map alone as the static map, the paper's motion maps on moving frames) mixed into the target map: the map the
 # particles are scored on is 0.25 of it and 0.75 of the target colour model's (fusion.target.mix). A
 # candidate of the cross-validated choice in docs/learning.md.
