@@ -59,7 +59,6 @@ __all__ = [
     "resolve_trackers",
     "run_job",
     "score_job",
-    "start_box",
     "track",
 ]
 
@@ -352,12 +351,6 @@ def open_job_clip(job: Job) -> Clip:
     return clip
 
 
-def start_box(clip: Clip, shift=(0.0, 0.0)) -> torch.Tensor | None:
-    """Frame 1's ground-truth box ``(4,)`` in working pixels, its x and y moved by ``shift`` original pixels
-    (``data.start_shift``), None when the clip has none there."""
-    return clip.start_box(shift)
-
-
 class BoxTooSmall(SaltorchError):
     """The start box is smaller than the tracker's ``min_box_side``: the job is skipped (see
     :mod:`saltorch.tracking.baselines`)."""
@@ -374,7 +367,7 @@ def track(job: Job, clip: Clip) -> tuple[torch.Tensor, list[float], str]:
             1 px a side: :func:`saltorch.tracking.protocol.check_start_box`), naming its file and line.
         BoxTooSmall: the start box's shorter side (working pixels) is under the tracker's ``min_box_side``.
     """
-    box = start_box(clip, job.config.data.start_shift)
+    box = clip.start_box(job.config.data.start_shift)  # frame 1's true box (None: none there)
     if box is not None:
         check_clip_start_box(clip)  # as read from the file, before a tracker is built
     config = job.config if box is not None else _with_init(job.config, "saliency")

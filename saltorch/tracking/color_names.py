@@ -61,6 +61,12 @@ def color_name_table(path: str | None = None) -> torch.Tensor:
     return torch.from_numpy(_table_array(str(files("saltorch").joinpath(TABLE)) if path is None else str(path)))
 
 
+@functools.lru_cache(maxsize=4)
+def _table_on(device: torch.device) -> torch.Tensor:
+    # the template looks colours up in every window of every frame: the table goes to a device once
+    return color_name_table().to(device)
+
+
 def _rows(images: torch.Tensor) -> torch.Tensor:
     if images.dim() != 4 or images.shape[1] != 3:
         raise ValueError(f"images: expected RGB (B, 3, H, W), got {tuple(images.shape)}")
@@ -77,7 +83,7 @@ def color_name_probabilities(images: torch.Tensor) -> torch.Tensor:
         >>> COLOR_NAMES[color_name_probabilities(red)[0, :, 0, 0].argmax()]
         'red'
     """
-    table = color_name_table().to(images.device)
+    table = _table_on(images.device)
     return table[_rows(images)].permute(0, 3, 1, 2).to(images.dtype)
 
 
