@@ -438,8 +438,9 @@ def write_saliency_scores(args, base: list[str], trained: dict, names: list[str]
     start = config.fusion.learned.checkpoint
     pairs = list(SaliencySet(folder / "images", folder / "masks"))
     record = Path(str(checkpoint_path(start))).with_suffix(".json") if start is not None else None
-    if record is not None and record.exists():
-        held = set(json.loads(record.read_text()).get("heldout", [pair.name for pair in pairs]))
+    held = json.loads(record.read_text()).get("heldout") if record is not None and record.exists() else None
+    if held is not None:  # a record that names no held-out images (DUTS-TR's net: ECSSD is all held out)
+        held = set(held)
         pairs = [pair for pair in pairs if pair.name in held]
     learned = config.fusion.learned.name
     # the hand-made row is the default config's fusion: the config's own may have no hand-made map
