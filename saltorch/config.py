@@ -408,6 +408,18 @@ class TemplateConfig:
     # by proposal_spread x the box's sides (normal); 0: the random walk alone (eq. 15)
     proposals: int = _bounded(0, 0, 100_000)
     proposal_spread: float = _bounded(0.05, 0.0, 1.0)
+    # CSR-DCF's constrained filter (Lukezic et al. 2017): each channel's filter learnt by ADMM with its spatial
+    # support held to the window's reliable cells, so that what surrounds the target is not learnt as part of
+    # it: none (the unconstrained DCF above), box (the box's cells: CSR-DCF without its segmentation), map
+    # (the object's own map in the window, the target map where fusion.target.mix is 1, times CSR-DCF's
+    # central prior, segmented by the CRF of section 6 on the cell grid with pairwise weight
+    # reliability_smoothing; under 5 % of the box's cells falls back to the box)
+    reliability: Literal["none", "box", "map"] = "none"
+    reliability_smoothing: float = _bounded(1.0, 0.0, 100.0)
+    admm_iterations: int = _bounded(4, 0, 100)  # CSR-DCF's 4 (mu 5, x3 a step up to 20, lambda mu / 100)
+    # CSR-DCF's channel reliability: each channel's response weighted by its filter's peak on the frames it
+    # was learnt on (normalised to sum 1, updated at `update`); off: every channel 1 / channels
+    channel_weights: bool = False
 
 
 @dataclass
@@ -511,6 +523,9 @@ class Config:
                 f"template.proposals: got {self.template.proposals} for tracker.particles {self.tracker.particles}, "
                 "allowed: fewer than the particles (the walk keeps the others)"
             )
+        if self.template.channel_weights and self.template.reliability == "none":
+            raise ConfigError("template.channel_weights: got true with template.reliability none, allowed: with "
+                              "box or map (the weights are of CSR-DCF's per-channel filters)")
         if len(self.data.start_shift) != 2:
             raise ConfigError(f"data.start_shift: got {self.data.start_shift}, allowed: 2 numbers (x, y)")
         if len(self.tracker.motion_noise) != 4:

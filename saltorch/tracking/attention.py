@@ -445,7 +445,7 @@ class ObjectAttention:
             elif value >= settings.drop_ratio * self.level:
                 self.level = settings.momentum * self.level + (1 - settings.momentum) * value
             if confident:
-                self.adapt(view, box)
+                self.adapt(view, box, mine)
                 self.remember(box, scorer)
             else:  # occluded: follow, but learn nothing from what covers the object
                 self.box = box
@@ -486,9 +486,9 @@ class ObjectAttention:
             self.histogram = None
             if self.target is not None:
                 self.target.fit(view.frame, box)
-            if self.template is not None:
-                self.template.fit(view.frame, box)
             mine = self.own_map(view)
+            if self.template is not None:  # CSR-DCF's reliable cells, with reliability: map, are the map's
+                self.template.fit(view.frame, box, mine)
         scorer = self.scorer(view, mine, coherent=False)
         if known:  # eq. 14's reference is the target's own: only the box moves
             self.box = box
@@ -496,10 +496,12 @@ class ObjectAttention:
             self.remember(box, scorer)
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
 
-    def adapt(self, view: FrameView, box: torch.Tensor) -> None:
+    def adapt(self, view: FrameView, box: torch.Tensor, mine: torch.Tensor) -> None:
         """After a confident estimate (the object is still there): blend the target model with its box (and,
-        with ``fusion.target.distractors``, with the look-alikes its map shows near it), and widen the walk to
-        the recent speed (``tracker.speed_noise_gain``; all beyond the paper, off by default)."""
+        with ``fusion.target.distractors``, with the look-alikes its map shows near it), the template with its
+        window (``mine``, the object's map the frame was tracked on, gives CSR-DCF's reliable cells), and
+        widen the walk to the recent speed (``tracker.speed_noise_gain``; all beyond the paper, off by
+        default)."""
         if self.target is not None:
             settings = self.target.config
             found = None
@@ -509,7 +511,7 @@ class ObjectAttention:
                     found = look_alikes(probability, box, settings.distractor_ratio, settings.search_padding)
             self.target.update(view.frame, box, found)
         if self.template is not None:
-            self.template.update(view.frame, box)
+            self.template.update(view.frame, box, mine)
         if self.speed_gain > 0 and self.box is not None:
             size = self.box[2:].clamp(min=1.0)
             moved = float(((box[:2] - self.box[:2]) / size).norm())

@@ -241,6 +241,9 @@ class LearnableTracker(StepLoop, nn.Module):
         if config.template.proposals > 0:
             raise ValueError("template.proposals: particles drawn about the correlation peak are not in the twin; "
                              "set it to 0 to fit")
+        if template.reliability != "none":
+            raise ValueError("template.reliability: CSR-DCF's constrained filter is not in the twin; set it to none "
+                             "to fit")
         if config.tracker.speed_noise_gain > 0:
             raise ValueError("tracker.speed_noise_gain: the speed-adapted walk is not in the twin; set it to 0 to fit")
         self.mix = float(target.mix)

@@ -17,6 +17,10 @@ Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, writ
 * :func:`learn_filter` / :func:`filter_response`: the closed-form multi-channel DCF
   ``conj(H_c) = Y conj(X_c) / (sum_c |X_c|^2 + lambda)`` and its response ``sum_c conj(H_c) Z_c``, kept as
   numerator and denominator so that an update is a running mean of both (Staple's);
+* :func:`constrained_filter`, :func:`reliability_mask`, :func:`channel_reliability`: CSR-DCF's filter
+  (Lukezic et al. 2017), each channel's learnt by ADMM on the window's reliable cells alone (``template.
+  reliability``: the box's, or the object's own map in the window segmented by the CRF of section 6), its
+  channels weighted by how well each was learnt (``template.channel_weights``);
 * :func:`average_peak_correlation_energy` (LMCF's APCE): how much the response is one sharp peak (MOSSE's
   absolute PSR threshold was tried first: on HOG cells of real targets the PSR sits near it);
   :class:`CorrelationTemplate` judges a frame confident by LMCF's rule
@@ -45,6 +49,7 @@ import torch.nn.functional as F
 from kornia.color import rgb_to_grayscale
 
 from saltorch.config import TemplateConfig, check_section
+from saltorch.saliency.detection import crf_min_cut
 from saltorch.tracking.color_names import color_name_cells
 
 __all__ = [
@@ -55,6 +60,11 @@ __all__ = [
     "filter_response",
     "gaussian_label",
     "average_peak_correlation_energy",
+    "box_cells",
+    "channel_reliability",
+    "constrained_filter",
+    "location_prior",
+    "reliability_mask",
     "felzenszwalb_color_name_features",
     "felzenszwalb_features",
     "gradient_histogram_features",
@@ -259,10 +269,11 @@ def learn_filter(features: torch.Tensor, label_spectrum: torch.Tensor, window: t
     return _filter_of_spectrum(_windowed_spectrum(features, window), label_spectrum)
 
 
-def filter_response(numerator: torch.Tensor, denominator: torch.Tensor, features: torch.Tensor,
+def filter_response(numerator: torch.Tensor, denominator: torch.Tensor | None, features: torch.Tensor,
                     window: torch.Tensor, regularization: float) -> torch.Tensor:
     """The filter's response on ``features`` ``(B, C, h, w)``: ``(B, 1, h, w)`` real, shifted so that zero
-    displacement is at index ``(h // 2, w // 2)`` (the numerator and denominator broadcast over B).
+    displacement is at index ``(h // 2, w // 2)`` (the numerator and denominator broadcast over B; a
+    denominator of None: the numerator is the filter itself, :func:`constrained_filter`'s).
 
     Example:
         >>> x = torch.randn(1, 10, 16, 16); window = torch.ones(16, 16)
@@ -286,11 +297,128 @@ def _filter_of_spectrum(spectrum: torch.Tensor, label_spectrum: torch.Tensor) ->
     return numerator, denominator
 
 
-def _response_of_spectrum(numerator: torch.Tensor, denominator: torch.Tensor, spectrum: torch.Tensor,
+def _response_of_spectrum(numerator: torch.Tensor, denominator: torch.Tensor | None, spectrum: torch.Tensor,
                           size: tuple[int, int], regularization: float) -> torch.Tensor:
-    response = torch.fft.irfft2((numerator * spectrum).sum(dim=1, keepdim=True) / (denominator + regularization),
-                                s=size)
-    return torch.fft.fftshift(response, dim=(-2, -1))
+    """``denominator`` None: ``numerator`` is the filter itself (CSR-DCF's, its channel weights folded in)."""
+    correlation = (numerator * spectrum).sum(dim=1, keepdim=True)
+    if denominator is not None:
+        correlation = correlation / (denominator + regularization)
+    return torch.fft.fftshift(torch.fft.irfft2(correlation, s=size), dim=(-2, -1))
+
+
+# CSR-DCF's ADMM, as OpenCV's TrackerCSRT runs it: the penalty mu starts at 5 and grows 3x a step up to 20, and
+# the filter's ridge weight lambda is mu's first value / 100
+ADMM_MU, ADMM_GROWTH, ADMM_MU_MAX = 5.0, 3.0, 20.0
+ADMM_LAMBDA = ADMM_MU / 100
+RELIABLE_AREA = 0.05  # CSR-DCF: a mask under this fraction of the box's cells is not trusted (the box instead)
+
+
+def constrained_filter(spectrum: torch.Tensor, label_spectrum: torch.Tensor, mask: torch.Tensor,
+                       iterations: int = 4) -> torch.Tensor:
+    """CSR-DCF's constrained filter (Lukezic et al. 2017, eqs. 5-11): each channel's filter learnt on its own,
+    ``min ||conj(H_c) X_c - Y||^2 + lambda ||h_c||^2`` with the spatial filter ``h_c`` zero outside ``mask``,
+    by ``iterations`` ADMM steps from the masked closed-form solution.
+
+    ``spectrum`` ``(B, C, h, w // 2 + 1)``: the windowed features' half spectra; ``label_spectrum`` ``(h, w //
+    2 + 1)``; ``mask`` ``(B, 1, h, w)`` in {0, 1}, in the window's cells (the filter's support: the target
+    sits in the middle of its window). Returns ``(B, C, h, w // 2 + 1)`` in :func:`learn_filter`'s convention:
+    the response on features ``Z`` is ``irfft2(returned * Z)`` per channel, each channel's peak near 1 on its
+    own training features. Differentiable.
+
+    Example:
+        >>> x = torch.randn(1, 4, 16, 16, generator=torch.Generator().manual_seed(0))
+        >>> label = torch.fft.rfft2(gaussian_label((16, 16), 1.0))
+        >>> mask = torch.zeros(1, 1, 16, 16); mask[..., 5:11, 5:11] = 1.0
+        >>> conj_filter = constrained_filter(torch.fft.rfft2(x), label, mask)
+        >>> outside = torch.fft.irfft2(conj_filter.conj(), s=(16, 16)) * (1 - mask)  # the spatial filter
+        >>> float(outside.abs().max()) < 1e-6
+        True
+    """
+    size = mask.shape[-2:]
+    label_spectrum = label_spectrum.to(spectrum.dtype)
+    correlation = spectrum * label_spectrum.conj()  # X conj(Y), OpenCV's Sxy
+    energy = spectrum.real ** 2 + spectrum.imag ** 2
+    mu = ADMM_MU
+    held = torch.fft.rfft2(torch.fft.irfft2(correlation / (energy + ADMM_LAMBDA), s=size) * mask)
+    multiplier = torch.zeros_like(held)
+    for _ in range(iterations):
+        free = (correlation + mu * held - multiplier) / (energy + mu)
+        held = torch.fft.rfft2(torch.fft.irfft2(mu * free + multiplier, s=size) * mask / (ADMM_LAMBDA + mu))
+        multiplier = multiplier + mu * (free - held)
+        mu = min(ADMM_MU_MAX, ADMM_GROWTH * mu)
+    return held.conj()
+
+
+def channel_reliability(spectrum: torch.Tensor, conj_filter: torch.Tensor) -> torch.Tensor:
+    """CSR-DCF's learning reliability of each channel: the peak of the channel's own response on the features it
+    was learnt on, ``spectrum`` and ``conj_filter`` ``(B, C, h, w // 2 + 1)`` -> ``(B, C)``, non-negative and
+    summing to 1 over the channels (a channel that cannot tell the target's place scores low)."""
+    size = (spectrum.shape[-2], 2 * (spectrum.shape[-1] - 1))
+    peaks = torch.fft.irfft2(conj_filter * spectrum, s=size).flatten(2).max(dim=2).values.clamp(min=0)
+    total = peaks.sum(dim=1, keepdim=True)
+    uniform = torch.full_like(peaks, 1.0 / peaks.shape[1])
+    return torch.where(total > 0, peaks / total.clamp(min=1e-12), uniform)
+
+
+def box_cells(cells: tuple[int, int], box: tuple[float, float], device=None, dtype=torch.float32) -> torch.Tensor:
+    """``(h, w)`` 1 on the cells whose centres lie in a box of ``box`` ``(w, h)`` cells centred in a grid of
+    ``cells`` ``(h, w)`` (at least the middle cell), 0 elsewhere: the filter's support without a segmentation."""
+    rows, columns = cells
+    dy = (torch.arange(rows, device=device, dtype=dtype) + 0.5 - rows / 2).abs()
+    dx = (torch.arange(columns, device=device, dtype=dtype) + 0.5 - columns / 2).abs()
+    inside = (dy[:, None] <= max(box[1] / 2, 0.5)) & (dx[None, :] <= max(box[0] / 2, 0.5))
+    return inside.to(dtype)
+
+
+def location_prior(cells: tuple[int, int], box: tuple[float, float], device=None, dtype=torch.float32) -> torch.Tensor:
+    """CSR-DCF's prior of the target's place ``(h, w)`` on a grid of ``cells``: an Epanechnikov kernel of radius
+    ``0.5 sqrt(2) s + 1`` about the middle, ``s`` the box's shorter side in cells (``box`` ``(w, h)``), scaled
+    to a peak of 1 and clipped to [0.5, 0.9] (far cells are as likely target as not).
+
+    Example:
+        >>> prior = location_prior((9, 9), (4.0, 4.0))
+        >>> round(float(prior[4, 4]), 2), round(float(prior[0, 0]), 2)
+        (0.9, 0.5)
+    """
+    rows, columns = cells
+    dy = torch.arange(rows, device=device, dtype=dtype) + 0.5 - rows / 2
+    dx = torch.arange(columns, device=device, dtype=dtype) + 0.5 - columns / 2
+    radius = 0.5 * min(box) * math.sqrt(2) + 1
+    kernel = (1 - (dy[:, None] ** 2 + dx[None, :] ** 2) / radius ** 2).clamp(min=0)
+    return (kernel / kernel.max().clamp(min=1e-12)).clamp(0.5, 0.9)
+
+
+def reliability_mask(probability: torch.Tensor, colours: torch.Tensor, prior: torch.Tensor, fallback: torch.Tensor,
+                     smoothing: float = 1.0) -> torch.Tensor:
+    """CSR-DCF's spatial reliability map from this project's own segmentation: each cell's ``probability`` of
+    being the object ``(B, 1, h, w)`` in [0, 1] (the object's map in the window) combined with the
+    :func:`location_prior` ``(h, w)`` (as two independent odds), labelled by the CRF of section 6
+    (:func:`~saltorch.saliency.detection.crf_min_cut`, its contrast term on the cells' ``colours`` ``(B, 3, h,
+    w)``, pairwise weight ``smoothing``; 0: the posterior over 0.5), the ``fallback`` ``(h, w)`` where under
+    5 % of its area is labelled, then dilated by one cell (4-neighbours, as OpenCV's CSRT). ``(B, 1, h, w)``
+    in {0, 1}; not differentiable.
+
+    Example:
+        >>> probability = torch.zeros(1, 1, 12, 12); probability[..., 3:9, 4:8] = 0.95  # the object's cells
+        >>> prior = location_prior((12, 12), (4.0, 6.0)); fallback = box_cells((12, 12), (4.0, 6.0))
+        >>> mask = reliability_mask(probability, probability.expand(-1, 3, -1, -1), prior, fallback)
+        >>> int(mask.sum()), int(mask[0, 0, 3:9, 4:8].sum())  # the 24 cells and a one-cell rim (20)
+        (44, 24)
+    """
+    prior = prior.to(probability)
+    probability = probability.clamp(0, 1)
+    odds = probability * prior
+    posterior = odds / (odds + (1 - probability) * (1 - prior)).clamp(min=1e-12)
+    if smoothing > 0:
+        labelled = crf_min_cut(posterior, colours, weights=(1.0,), pairwise_weight=smoothing).to(probability)
+    else:
+        labelled = (posterior > 0.5).to(probability)
+    fallback = fallback.to(probability)
+    trusted = labelled.sum(dim=(1, 2, 3), keepdim=True) >= RELIABLE_AREA * fallback.sum()
+    mask = torch.where(trusted, labelled, fallback.expand_as(labelled))
+    vertical = F.max_pool2d(mask, (3, 1), stride=1, padding=(1, 0))
+    horizontal = F.max_pool2d(mask, (1, 3), stride=1, padding=(0, 1))
+    return torch.maximum(vertical, horizontal)
 
 
 def average_peak_correlation_energy(response: torch.Tensor) -> torch.Tensor:
@@ -390,6 +518,10 @@ class CorrelationTemplate:
         self.cells: tuple[int, int] | None = None  # (h, w) of the cell grid
         self.window: torch.Tensor | None = None  # (h, w) cosine window
         self.label: torch.Tensor | None = None  # (h, w) label spectrum
+        self.filter: torch.Tensor | None = None  # CSR-DCF's per-channel filter (reliability box or map)
+        self.channel_weights: torch.Tensor | None = None  # (1, C, 1, 1) its channels' weights
+        self.prior: torch.Tensor | None = None  # (h, w) CSR-DCF's location prior on the cell grid
+        self.box_mask: torch.Tensor | None = None  # (h, w) the box's cells
         self.history = torch.zeros(3, dtype=torch.float64)  # the judged frames: count, sum of peaks, of APCEs
         self._searched: tuple | None = None  # the last scale search's frame, best window and its spectrum
         self._gray: tuple | None = None  # the last frame seen and its grey levels
@@ -398,8 +530,14 @@ class CorrelationTemplate:
     def ready(self) -> bool:
         return self.numerator is not None
 
-    def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
-        """Learn the filter afresh on ``frame`` ``(1, 3, H, W)`` at ``box`` ``(4,)`` (a new object)."""
+    @property
+    def constrained(self) -> bool:
+        """CSR-DCF's filter (``reliability`` box or map) rather than the joint closed-form one."""
+        return self.config.reliability != "none"
+
+    def fit(self, frame: torch.Tensor, box: torch.Tensor, probability: torch.Tensor | None = None) -> None:
+        """Learn the filter afresh on ``frame`` ``(1, 3, H, W)`` at ``box`` ``(4,)`` (a new object);
+        ``probability`` ``(1, 1, H, W)``: the object's map of the frame, which ``reliability: map`` segments."""
         settings = self.config
         box = box.detach().to(frame.device, frame.dtype).reshape(4)
         size = box[2:].clamp(min=1.0)
@@ -415,8 +553,20 @@ class CorrelationTemplate:
         # Staple's sigma: output_sigma_factor times the target's side, on the cell grid
         sigma = float(torch.sqrt(size[0] * size[1])) * normalize * settings.sigma / settings.cell
         self.label = torch.fft.rfft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
-        self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label, self.window)
         self.history.zero_()
+        if not self.constrained:
+            self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label,
+                                                            self.window)
+            return
+        # the box keeps the first box's aspect and the window's share of it: its cells are the same every frame
+        inner = (float(size[0] / window[0]) * columns, float(size[1] / window[1]) * rows)
+        self.prior = location_prior((rows, columns), inner, frame.device, frame.dtype)
+        self.box_mask = box_cells((rows, columns), inner, frame.device, frame.dtype)
+        spectrum = _windowed_spectrum(self._features(frame, box[None], 1.0), self.window)
+        self.filter = constrained_filter(spectrum, self.label, self._reliable_cells(frame, box[None], probability),
+                                         settings.admm_iterations)
+        self.channel_weights = self._weights_of(spectrum, self.filter)
+        self._fold_weights()
 
     def scale_of(self, box: torch.Tensor) -> torch.Tensor:
         """``(...)`` each box's size relative to the first box (the geometric mean of the two sides' ratios)."""
@@ -496,9 +646,10 @@ class CorrelationTemplate:
             self.history += torch.tensor([1.0, peak, apce], dtype=torch.float64)
         return confident
 
-    def update(self, frame: torch.Tensor, box: torch.Tensor) -> None:
+    def update(self, frame: torch.Tensor, box: torch.Tensor, probability: torch.Tensor | None = None) -> None:
         """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
-        numerator and the denominator)."""
+        numerator and the denominator; CSR-DCF's of the filter and its channel weights); ``probability``: as
+        in :meth:`fit`."""
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
         spectrum = None
         if self._searched is not None and self._searched[0] is frame:
@@ -507,13 +658,47 @@ class CorrelationTemplate:
             if torch.allclose(centers, wanted_centers, atol=1e-3) and torch.allclose(sizes, wanted_sizes, atol=1e-3):
                 spectrum = searched
         self._searched = None
+        rate = self.config.update
+        if self.constrained:
+            if spectrum is None:
+                spectrum = _windowed_spectrum(self._features(frame, box, 1.0), self.window)
+            learnt = constrained_filter(spectrum, self.label, self._reliable_cells(frame, box, probability),
+                                        self.config.admm_iterations)
+            self.filter = (1 - rate) * self.filter + rate * learnt
+            weights = (1 - rate) * self.channel_weights + rate * self._weights_of(spectrum, learnt)
+            self.channel_weights = weights / weights.sum(dim=1, keepdim=True)
+            self._fold_weights()
+            return
         if spectrum is None:
             numerator, denominator = self.learnt(frame, box.detach())
         else:
             numerator, denominator = _filter_of_spectrum(spectrum, self.label)
-        rate = self.config.update
         self.numerator = (1 - rate) * self.numerator + rate * numerator
         self.denominator = (1 - rate) * self.denominator + rate * denominator
+
+    # -- CSR-DCF's filter ----------------------------------------------------------------------------------
+    def _reliable_cells(self, frame: torch.Tensor, boxes: torch.Tensor, probability: torch.Tensor | None) -> torch.Tensor:
+        """``(1, 1, h, w)`` the cells the filter may use: the box's, or (``reliability: map``, with a map) the
+        :func:`reliability_mask` of the window's map and colours."""
+        if self.config.reliability == "box" or probability is None:
+            return self.box_mask[None, None]
+        centers, sizes = self._windows(boxes, 1.0)
+        rows, columns = self.cells
+        cell = self.config.cell
+        source = torch.cat([frame, probability.to(frame)], dim=1)
+        window = F.avg_pool2d(crop_windows(source, centers, sizes, (rows * cell, columns * cell)), cell)
+        return reliability_mask(window[:, 3:], window[:, :3], self.prior, self.box_mask,
+                                self.config.reliability_smoothing)
+
+    def _weights_of(self, spectrum: torch.Tensor, conj_filter: torch.Tensor) -> torch.Tensor:
+        channels = spectrum.shape[1]
+        if not self.config.channel_weights:
+            return spectrum.real.new_full((1, channels, 1, 1), 1.0 / channels)
+        return channel_reliability(spectrum, conj_filter)[..., None, None]
+
+    def _fold_weights(self) -> None:
+        """The response's model: the weighted per-channel filters, with no denominator."""
+        self.numerator, self.denominator = self.filter * self.channel_weights, None
 
     # -- geometry ------------------------------------------------------------------------------------------
     def _windows(self, boxes: torch.Tensor, factors) -> tuple[torch.Tensor, torch.Tensor]:
