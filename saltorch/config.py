@@ -412,8 +412,8 @@ class TemplateConfig:
     # support held to the window's reliable cells, so that what surrounds the target is not learnt as part of
     # it: none (the unconstrained DCF above), box (the box's cells: CSR-DCF without its segmentation), map
     # (the object's own map in the window, the target map where fusion.target.mix is 1, times CSR-DCF's
-    # central prior, segmented by the CRF of section 6 on the cell grid with pairwise weight
-    # reliability_smoothing; under 5 % of the box's cells falls back to the box)
+    # central prior, segmented by the CRF of section 6 on the cell grid, whose pairwise weight on the window's
+    # pixels is reliability_smoothing (detection.pairwise_weight's 1); under 5 % of the box's cells: the box)
     reliability: Literal["none", "box", "map"] = "none"
     reliability_smoothing: float = _bounded(1.0, 0.0, 100.0)
     admm_iterations: int = _bounded(4, 0, 100)  # CSR-DCF's 4 (mu 5, x3 a step up to 20, lambda mu / 100)

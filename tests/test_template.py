@@ -18,9 +18,14 @@ from saltorch.tracking.template import (
     filter_response,
     gaussian_label,
     average_peak_correlation_energy,
+    box_cells,
+    channel_reliability,
+    constrained_filter,
     felzenszwalb_features,
     gradient_histogram_features,
     learn_filter,
+    location_prior,
+    reliability_mask,
     sample_response,
     smooth_size,
 )
@@ -326,3 +331,139 @@ def test_peak_proposals_sit_on_the_responses_peak_and_spread_by_the_box():
     spread = centers[:, 1:].std(dim=1)
     assert torch.allclose(spread, 0.1 * boxes[:, 2:], rtol=0.05)
     assert torch.allclose(centers[:, 1:].mean(dim=1), peaks, atol=0.1 * boxes[:, 2:].max() * 0.1)
+
+
+def _admm_as_opencv_writes_it(features: np.ndarray, label: np.ndarray, mask: np.ndarray, iterations: int) -> np.ndarray:
+    """OpenCV's TrackerCSRT filter (ParallelCreateCSRFilter), channel by channel on full complex spectra in
+    numpy: ``features`` ``(C, h, w)``, ``label`` and ``mask`` ``(h, w)``; the filter's spectra ``H`` ``(C, h, w)``
+    (the response on ``Z`` is ``ifft2(Z conj(H))``)."""
+    filters = []
+    big_y = np.fft.fft2(label)
+    for channel in features:
+        big_f = np.fft.fft2(channel)
+        mu, beta, mu_max, lam = 5.0, 3.0, 20.0, 0.05
+        sxy, sxx = big_f * np.conj(big_y), big_f * np.conj(big_f)
+        h = np.fft.fft2(np.real(np.fft.ifft2(sxy / (sxx + lam))) * mask)
+        lagrange = np.zeros_like(h)
+        for _ in range(iterations):
+            g = (sxy + mu * h - lagrange) / (sxx + mu)
+            h = np.fft.fft2(np.real(np.fft.ifft2(mu * g + lagrange)) * mask / (lam + mu))
+            lagrange = lagrange + mu * (g - h)
+            mu = min(mu_max, beta * mu)
+        filters.append(h)
+    return np.stack(filters)
+
+
+@pytest.mark.parametrize("iterations", [0, 1, 4])
+def test_constrained_filter_is_opencvs_admm_channel_by_channel(iterations):
+    generator = torch.Generator().manual_seed(11)
+    features = torch.randn(1, 3, 10, 12, dtype=torch.float64, generator=generator)
+    label = gaussian_label((10, 12), 1.2, dtype=torch.float64)
+    mask = torch.zeros(1, 1, 10, 12, dtype=torch.float64)
+    mask[..., 3:8, 2:9] = 1.0
+    conj_filter = constrained_filter(torch.fft.rfft2(features), torch.fft.rfft2(label), mask, iterations)
+    expected = _admm_as_opencv_writes_it(features[0].numpy(), label.numpy(), mask[0, 0].numpy(), iterations)
+    assert np.allclose(conj_filter[0].conj().numpy(), expected[..., : 12 // 2 + 1], atol=1e-10)
+    spatial = torch.fft.irfft2(conj_filter.conj(), s=(10, 12))
+    assert spatial[..., mask[0, 0] == 0].abs().max() < 1e-12  # the support is the mask's
+
+
+def test_constrained_filter_with_the_whole_window_and_no_steps_is_each_channels_closed_form():
+    generator = torch.Generator().manual_seed(12)
+    spectrum = torch.fft.rfft2(torch.randn(2, 4, 8, 10, dtype=torch.float64, generator=generator))
+    label = torch.fft.rfft2(gaussian_label((8, 10), 1.0, dtype=torch.float64))
+    conj_filter = constrained_filter(spectrum, label, torch.ones(2, 1, 8, 10, dtype=torch.float64), 0)
+    assert torch.allclose(conj_filter, label * spectrum.conj() / (spectrum.abs() ** 2 + 0.05))
+
+
+def test_constrained_filter_and_channel_reliability_have_correct_gradients_in_float64():
+    generator = torch.Generator().manual_seed(13)
+    features = torch.randn(1, 2, 6, 8, dtype=torch.float64, generator=generator, requires_grad=True)
+    label = torch.fft.rfft2(gaussian_label((6, 8), 1.0, dtype=torch.float64))
+    mask = torch.zeros(1, 1, 6, 8, dtype=torch.float64)
+    mask[..., 1:5, 2:7] = 1.0
+    sample = torch.randn(1, 2, 6, 8, dtype=torch.float64, generator=generator)
+
+    def respond(x):
+        conj_filter = constrained_filter(torch.fft.rfft2(x), label, mask, 4)
+        return filter_response(conj_filter, None, sample, torch.ones(6, 8, dtype=torch.float64), 0.0)
+
+    assert torch.autograd.gradcheck(respond, (features,))
+    assert torch.autograd.gradcheck(
+        lambda x: channel_reliability(torch.fft.rfft2(x), constrained_filter(torch.fft.rfft2(x), label, mask, 2)),
+        (features,))
+
+
+def test_channel_reliability_is_each_channels_own_peak_over_their_sum():
+    generator = torch.Generator().manual_seed(14)
+    spectrum = torch.fft.rfft2(torch.randn(1, 5, 8, 10, dtype=torch.float64, generator=generator))
+    conj_filter = torch.fft.rfft2(torch.randn(1, 5, 8, 10, dtype=torch.float64, generator=generator))
+    weights = channel_reliability(spectrum, conj_filter)
+    peaks = []
+    for c in range(5):  # each channel's circular correlation written out, its maximum clipped at 0
+        x = torch.fft.irfft2(spectrum[0, c], s=(8, 10)).numpy()
+        h = torch.fft.irfft2(conj_filter[0, c].conj(), s=(8, 10)).numpy()
+        response = [sum(h[i, j] * x[(i + dy) % 8, (j + dx) % 10] for i in range(8) for j in range(10))
+                    for dy in range(8) for dx in range(10)]
+        peaks.append(max(max(response), 0.0))
+    assert np.allclose(weights[0].numpy(), np.array(peaks) / sum(peaks))
+    flat = channel_reliability(spectrum, torch.zeros_like(conj_filter))  # no channel answers: all alike
+    assert torch.allclose(flat, torch.full_like(flat, 0.2))
+
+
+def test_location_prior_and_box_cells_worked_by_hand():
+    prior = location_prior((9, 9), (4.0, 4.0), dtype=torch.float64)
+    radius_squared = (0.5 * 4 * math.sqrt(2) + 1) ** 2  # 14.66 cells^2
+    assert prior[4, 4] == pytest.approx(0.9)  # the middle, 1 clipped to 0.9
+    assert prior[4, 6] == pytest.approx(1 - 4 / radius_squared)  # two cells right: 0.727
+    assert prior[0, 0] == pytest.approx(0.5) and prior.min() >= 0.5
+    cells = box_cells((8, 10), (4.0, 2.0))  # 4 wide, 2 high, in the middle of 8 rows and 10 columns
+    assert cells.sum() == 8 and cells[3:5, 3:7].all()
+    assert box_cells((7, 7), (0.2, 0.2)).sum() == 1  # a box under a cell keeps the middle one
+
+
+def test_reliability_mask_smooths_speckle_away_and_falls_back_to_the_box_when_nothing_is_found():
+    prior = torch.full((12, 12), 0.5)  # no prior: the posterior is the map
+    fallback = box_cells((12, 12), (4.0, 4.0))
+    probability = torch.full((1, 1, 12, 12), 0.1)
+    probability[..., 3:9, 3:9] = 0.9
+    probability[..., 10, 1] = 0.95  # one stray cell of the object's colour
+    colours = torch.full((1, 3, 12, 12), 0.5)  # flat colours: every contrast weight 1
+    # the stray cell's margin |1 - 2 x 0.95| = 0.9 is under its boundary's cut, 0.25 (4 + 4 / sqrt(2)) = 1.71
+    smoothed = reliability_mask(probability, colours, prior, fallback, smoothing=0.25)
+    thresholded = reliability_mask(probability, colours, prior, fallback, smoothing=0.0)
+    square = torch.nn.functional.max_pool2d((probability > 0.5).float(), (3, 1), stride=1, padding=(1, 0))
+    square = torch.maximum(square, torch.nn.functional.max_pool2d((probability > 0.5).float(), (1, 3), stride=1,
+                                                                  padding=(0, 1)))
+    assert torch.equal(thresholded, square)  # the posterior over 0.5, dilated by a 4-neighbour rim
+    assert thresholded[0, 0, 10, 1] == 1 and smoothed[0, 0, 10, 1] == 0
+    assert torch.equal(smoothed[..., :9, 3:], square[..., :9, 3:])  # the square and its rim as they were
+    nothing = reliability_mask(torch.zeros(1, 1, 12, 12), colours, prior, fallback)
+    dilated = torch.nn.functional.max_pool2d(fallback[None, None], 3, stride=1, padding=1)
+    assert nothing.sum() == fallback.sum() + 4 * 4 and (nothing <= dilated).all()  # the box and its 4-rim
+
+
+@pytest.mark.parametrize("reliability", ["box", "map"])
+def test_constrained_template_locates_the_moved_target_and_updates_its_filter_and_weights_as_running_means(reliability):
+    frame, box = _scene()
+    config = TemplateConfig(features="fhog_cn", reliability=reliability, channel_weights=True, update=0.25)
+    template = CorrelationTemplate(config)
+    probability = torch.zeros(1, 1, *frame.shape[-2:])
+    x, y, w, h = box.int().tolist()
+    probability[..., y:y + h, x:x + w] = 0.9  # the object's map: its square
+    template.fit(frame, box, probability)
+    assert template.denominator is None and template.channel_weights.sum() == pytest.approx(1.0)
+    moved, truth = _scene(shift=(5, -4))
+    found, response = template.locate(moved, box[None])
+    assert (found - truth).abs().max() <= template.base_window[0] / template.cells[1] + 0.5  # within a cell
+    before, weights = template.filter.clone(), template.channel_weights.clone()
+    template.update(moved, truth, probability.roll((-4, 5), dims=(2, 3)))
+    spectrum = torch.fft.rfft2(template._features(moved, truth[None], 1.0) * template.window)
+    mask = template._reliable_cells(moved, truth[None], probability.roll((-4, 5), dims=(2, 3)))
+    learnt = constrained_filter(spectrum, template.label, mask, config.admm_iterations)
+    assert torch.allclose(template.filter, 0.75 * before + 0.25 * learnt, atol=1e-6)
+    blended = 0.75 * weights + 0.25 * channel_reliability(spectrum, learnt)[..., None, None]
+    assert torch.allclose(template.channel_weights, blended / blended.sum(), atol=1e-6)
+    assert torch.allclose(template.numerator, template.filter * template.channel_weights)
+    if reliability == "map":  # the mask follows the map: the square's cells and a rim, not the whole window
+        assert 0 < mask.sum() < 0.5 * mask.numel()

@@ -687,8 +687,10 @@ class CorrelationTemplate:
         cell = self.config.cell
         source = torch.cat([frame, probability.to(frame)], dim=1)
         window = F.avg_pool2d(crop_windows(source, centers, sizes, (rows * cell, columns * cell)), cell)
+        # the CRF's energy on the window's pixels summed over each cell: a cell's unary is cell^2 pixels', a
+        # boundary between two cells cell pixels' pairwise terms, so on cells the pairwise weight is gamma / cell
         return reliability_mask(window[:, 3:], window[:, :3], self.prior, self.box_mask,
-                                self.config.reliability_smoothing)
+                                self.config.reliability_smoothing / cell)
 
     def _weights_of(self, spectrum: torch.Tensor, conj_filter: torch.Tensor) -> torch.Tensor:
         channels = spectrum.shape[1]
