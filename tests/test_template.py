@@ -467,3 +467,13 @@ def test_constrained_template_locates_the_moved_target_and_updates_its_filter_an
     assert torch.allclose(template.numerator, template.filter * template.channel_weights)
     if reliability == "map":  # the mask follows the map: the square's cells and a rim, not the whole window
         assert 0 < mask.sum() < 0.5 * mask.numel()
+
+
+def test_channel_weights_need_the_constrained_filter_and_a_bad_reliability_is_named():
+    from saltorch.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="template.channel_weights: got true with template.reliability none"):
+        load_config("target_aware", ["template.channel_weights=true"])
+    with pytest.raises(ConfigError, match="template.reliability"):
+        load_config("target_aware", ["template.reliability=segmentation"])
+    assert load_config("ablations/target_aware_reliability_map").template.reliability == "map"

@@ -3,7 +3,8 @@
 # models of its own, learnt on the first box and updated from confident frames only:
 # - its colour against its surround (saltorch.tracking.target, DAT's P(object | colour)) replaces F;
 # - a correlation filter on its window's cells, described as Staple does (Felzenszwalb's HOG and the grey
-#   level, saltorch.tracking.template): its response at each particle's centre is a fourth term of the particle
+#   level, saltorch.tracking.template) beside the cells' Colour Names (van de Weijer et al. 2009's table, as
+#   CSR-DCF and ECO-HC use them): its response at each particle's centre is a fourth term of the particle
 #   score, it searches the box's size, and its confidence (LMCF's
 #   peak and APCE test, against their means over every tracked frame) freezes the models on occluded frames,
 #   loses the target, and finds it again;
@@ -14,6 +15,7 @@
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
 # (template : colour = 0.7 : 0.3 of the object gain 40, so template_gain = 40 x 0.7 / 0.3); DSST's scale step
 # 1.02 over 5 scales; LMCF's (Wang et al. 2017) confidence ratios; a walk of 0.25 box sizes and 300 particles.
+# The Colour Names were added after three seeds and two shifted starts on the dev clips (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
 fusion:
   target: {mix: 1.0, bins: 16, surround: 1.9, update: 0.05}
@@ -25,7 +27,7 @@ tracker:
   particles: 300
   motion_noise: [0.25, 0.25, 0.005, 0.005]
 template:
-  features: fhog
+  features: fhog_cn
   scales: 5
   history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
 attention:

@@ -62,15 +62,18 @@ def color_name_table(path: str | None = None) -> torch.Tensor:
 
 
 @functools.lru_cache(maxsize=4)
-def _table_on(device: torch.device) -> torch.Tensor:
-    # the template looks colours up in every window of every frame: the table goes to a device once
-    return color_name_table().to(device)
+def _names_by_row_on(device: torch.device) -> torch.Tensor:
+    """``(11, 32768)``: the table transposed, on ``device``. The template looks colours up in every window of
+    every frame: the table goes to a device once, and a look-up along its rows writes the channels-first
+    ``(11, pixels)`` directly (2-3x faster than ``table[rows]`` and its permute)."""
+    return color_name_table().t().contiguous().to(device)
 
 
 def _rows(images: torch.Tensor) -> torch.Tensor:
     if images.dim() != 4 or images.shape[1] != 3:
         raise ValueError(f"images: expected RGB (B, 3, H, W), got {tuple(images.shape)}")
-    levels = (images.clamp(0, 1) * 255 + 0.5).floor().long() // 8  # the 8-bit value's cube of side 8
+    # the 8-bit value's cube of side 8 (>> 3 is // 8 on these non-negative integers, and int32 is faster)
+    levels = (images.clamp(0, 1) * 255 + 0.5).floor().to(torch.int32) >> 3
     return levels[:, 0] + 32 * levels[:, 1] + 1024 * levels[:, 2]
 
 
@@ -83,8 +86,9 @@ def color_name_probabilities(images: torch.Tensor) -> torch.Tensor:
         >>> COLOR_NAMES[color_name_probabilities(red)[0, :, 0, 0].argmax()]
         'red'
     """
-    table = _table_on(images.device)
-    return table[_rows(images)].permute(0, 3, 1, 2).to(images.dtype)
+    rows = _rows(images)
+    names = _names_by_row_on(images.device).index_select(1, rows.flatten())
+    return names.view(len(COLOR_NAMES), *rows.shape).transpose(0, 1).to(images.dtype)
 
 
 def color_name_cells(images: torch.Tensor, cell: int = 4) -> torch.Tensor:

@@ -2,6 +2,5 @@
 # 200^2 px) with target_aware's unconstrained filter (what the window does without the constraint).
 base: ../target_aware.yaml
 template:
-  features: fhog_cn
   padding: 3.0
   area_side: 200
