@@ -86,12 +86,19 @@ def color_name_probabilities(images: torch.Tensor) -> torch.Tensor:
         >>> COLOR_NAMES[color_name_probabilities(red)[0, :, 0, 0].argmax()]
         'red'
     """
+    return _names_first(images).transpose(0, 1)
+
+
+def _names_first(images: torch.Tensor) -> torch.Tensor:
+    """``(11, B, H, W)``: :func:`color_name_probabilities` with the names first, as the look-up writes them."""
     rows = _rows(images)
     names = _names_by_row_on(images.device).index_select(1, rows.flatten())
-    return names.view(len(COLOR_NAMES), *rows.shape).transpose(0, 1).to(images.dtype)
+    return names.view(len(COLOR_NAMES), *rows.shape).to(images.dtype)
 
 
 def color_name_cells(images: torch.Tensor, cell: int = 4) -> torch.Tensor:
     """The colour names of ``images`` ``(B, 3, h * cell, w * cell)`` averaged over each ``cell`` x ``cell``
     cell and centred (minus 1/11, so a cell's channels sum to 0): ``(B, 11, h, w)``."""
-    return F.avg_pool2d(color_name_probabilities(images), cell) - 1.0 / len(COLOR_NAMES)
+    # pooled names first (the look-up's layout, contiguous), then transposed: 2x faster than pooling the
+    # transposed view, the same values
+    return F.avg_pool2d(_names_first(images), cell).transpose(0, 1) - 1.0 / len(COLOR_NAMES)
