@@ -390,24 +390,23 @@ def test_constrained_filter_and_channel_reliability_have_correct_gradients_in_fl
 
     assert torch.autograd.gradcheck(respond, (features,))
     assert torch.autograd.gradcheck(
-        lambda x: channel_reliability(torch.fft.rfft2(x), constrained_filter(torch.fft.rfft2(x), label, mask, 2)),
+        lambda x: channel_reliability(torch.fft.rfft2(x), constrained_filter(torch.fft.rfft2(x), label, mask, 2), (6, 8)),
         (features,))
 
 
 def test_channel_reliability_is_each_channels_own_peak_over_their_sum():
     generator = torch.Generator().manual_seed(14)
-    spectrum = torch.fft.rfft2(torch.randn(1, 5, 8, 10, dtype=torch.float64, generator=generator))
-    conj_filter = torch.fft.rfft2(torch.randn(1, 5, 8, 10, dtype=torch.float64, generator=generator))
-    weights = channel_reliability(spectrum, conj_filter)
+    x = torch.randn(1, 5, 8, 9, dtype=torch.float64, generator=generator)  # an odd width, as template grids have
+    h = torch.randn(1, 5, 8, 9, dtype=torch.float64, generator=generator)
+    spectrum, conj_filter = torch.fft.rfft2(x), torch.fft.rfft2(h).conj()
+    weights = channel_reliability(spectrum, conj_filter, (8, 9))
     peaks = []
-    for c in range(5):  # each channel's circular correlation written out, its maximum clipped at 0
-        x = torch.fft.irfft2(spectrum[0, c], s=(8, 10)).numpy()
-        h = torch.fft.irfft2(conj_filter[0, c].conj(), s=(8, 10)).numpy()
-        response = [sum(h[i, j] * x[(i + dy) % 8, (j + dx) % 10] for i in range(8) for j in range(10))
-                    for dy in range(8) for dx in range(10)]
+    for c in range(5):  # each channel's circular correlation sum_i h(i) x(i + d) written out, clipped at 0
+        response = [sum(float(h[0, c, i, j] * x[0, c, (i + dy) % 8, (j + dx) % 9]) for i in range(8) for j in range(9))
+                    for dy in range(8) for dx in range(9)]
         peaks.append(max(max(response), 0.0))
     assert np.allclose(weights[0].numpy(), np.array(peaks) / sum(peaks))
-    flat = channel_reliability(spectrum, torch.zeros_like(conj_filter))  # no channel answers: all alike
+    flat = channel_reliability(spectrum, torch.zeros_like(conj_filter), (8, 9))  # no channel answers: all alike
     assert torch.allclose(flat, torch.full_like(flat, 0.2))
 
 
@@ -462,7 +461,7 @@ def test_constrained_template_locates_the_moved_target_and_updates_its_filter_an
     mask = template._reliable_cells(moved, truth[None], probability.roll((-4, 5), dims=(2, 3)))
     learnt = constrained_filter(spectrum, template.label, mask, config.admm_iterations)
     assert torch.allclose(template.filter, 0.75 * before + 0.25 * learnt, atol=1e-6)
-    blended = 0.75 * weights + 0.25 * channel_reliability(spectrum, learnt)[..., None, None]
+    blended = 0.75 * weights + 0.25 * channel_reliability(spectrum, learnt, template.cells)[..., None, None]
     assert torch.allclose(template.channel_weights, blended / blended.sum(), atol=1e-6)
     assert torch.allclose(template.numerator, template.filter * template.channel_weights)
     if reliability == "map":  # the mask follows the map: the square's cells and a rim, not the whole window

@@ -349,11 +349,11 @@ def constrained_filter(spectrum: torch.Tensor, label_spectrum: torch.Tensor, mas
     return held.conj()
 
 
-def channel_reliability(spectrum: torch.Tensor, conj_filter: torch.Tensor) -> torch.Tensor:
+def channel_reliability(spectrum: torch.Tensor, conj_filter: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """CSR-DCF's learning reliability of each channel: the peak of the channel's own response on the features it
-    was learnt on, ``spectrum`` and ``conj_filter`` ``(B, C, h, w // 2 + 1)`` -> ``(B, C)``, non-negative and
-    summing to 1 over the channels (a channel that cannot tell the target's place scores low)."""
-    size = (spectrum.shape[-2], 2 * (spectrum.shape[-1] - 1))
+    was learnt on, ``spectrum`` and ``conj_filter`` ``(B, C, h, w // 2 + 1)`` of features ``size`` ``(h, w)``
+    (a half spectrum does not say whether w is odd) -> ``(B, C)``, non-negative and summing to 1 over the
+    channels (a channel that cannot tell the target's place scores low)."""
     peaks = torch.fft.irfft2(conj_filter * spectrum, s=size).flatten(2).max(dim=2).values.clamp(min=0)
     total = peaks.sum(dim=1, keepdim=True)
     uniform = torch.full_like(peaks, 1.0 / peaks.shape[1])
@@ -696,7 +696,7 @@ class CorrelationTemplate:
         channels = spectrum.shape[1]
         if not self.config.channel_weights:
             return spectrum.real.new_full((1, channels, 1, 1), 1.0 / channels)
-        return channel_reliability(spectrum, conj_filter)[..., None, None]
+        return channel_reliability(spectrum, conj_filter, self.cells)[..., None, None]
 
     def _fold_weights(self) -> None:
         """The response's model: the weighted per-channel filters, with no denominator."""
