@@ -65,7 +65,7 @@ def color_name_table(path: str | None = None) -> torch.Tensor:
 def _names_by_row_on(device: torch.device) -> torch.Tensor:
     """``(11, 32768)``: the table transposed, on ``device``. The template looks colours up in every window of
     every frame: the table goes to a device once, and a look-up along its rows writes the channels-first
-    ``(11, pixels)`` directly (2-3x faster than ``table[rows]`` and its permute)."""
+    ``(11, pixels)`` directly (faster than ``table[rows]`` and its permute)."""
     return color_name_table().t().contiguous().to(device)
 
 
@@ -99,6 +99,6 @@ def _names_first(images: torch.Tensor) -> torch.Tensor:
 def color_name_cells(images: torch.Tensor, cell: int = 4) -> torch.Tensor:
     """The colour names of ``images`` ``(B, 3, h * cell, w * cell)`` averaged over each ``cell`` x ``cell``
     cell and centred (minus 1/11, so a cell's channels sum to 0): ``(B, 11, h, w)``."""
-    # pooled names first (the look-up's layout, contiguous), then transposed: 2x faster than pooling the
+    # pooled names first (the look-up's layout, contiguous), then transposed: faster than pooling the
     # transposed view, the same values
     return F.avg_pool2d(_names_first(images), cell).transpose(0, 1) - 1.0 / len(COLOR_NAMES)
