@@ -86,12 +86,14 @@ def test_learn_weights_writes_its_outputs_and_resumes(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_learn_weights_fits_the_target_aware_terms(tmp_path):
-    # configs/target_aware.yaml with a mix to learn: every term the twin fits is in learned.yaml, which loads
+    # configs/target_aware.yaml with a mix to learn: every term the twin fits is in learned.yaml, which loads.
+    # learned.yaml holds the fit's step best on validation; on these synthetic clips that is step 1 with the fHOG
+    # cells (with the Colour Names it is step 0, the config's own values, which would not show the terms written)
     clips = synthetic_folders(tmp_path / "clips", count=6)
     out = tmp_path / "out"
     script = load_script("learn_weights")
     arguments = ["--clips", str(clips), "--out", str(out), "--steps", "2", "--config", "configs/target_aware.yaml",
-                 *ARGS, "fusion.target.mix=0.5"]
+                 *ARGS, "fusion.target.mix=0.5", "template.features=fhog"]
     assert script.main(arguments) == 0
     learned = load_config(out / "learned.yaml")
     fitted = {learned.fusion.target.mix, learned.fusion.target.update, learned.template.update,
