@@ -360,13 +360,18 @@ def channel_reliability(spectrum: torch.Tensor, conj_filter: torch.Tensor, size:
     return torch.where(total > 0, peaks / total.clamp(min=1e-12), uniform)
 
 
+def _cell_offsets(cells: tuple[int, int], device, dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each row's and column's centre ``(h,)``, ``(w,)`` from the middle of a grid of ``cells``, in cells."""
+    rows, columns = cells
+    return (torch.arange(rows, device=device, dtype=dtype) + 0.5 - rows / 2,
+            torch.arange(columns, device=device, dtype=dtype) + 0.5 - columns / 2)
+
+
 def box_cells(cells: tuple[int, int], box: tuple[float, float], device=None, dtype=torch.float32) -> torch.Tensor:
     """``(h, w)`` 1 on the cells whose centres lie in a box of ``box`` ``(w, h)`` cells centred in a grid of
     ``cells`` ``(h, w)`` (at least the middle cell), 0 elsewhere: the filter's support without a segmentation."""
-    rows, columns = cells
-    dy = (torch.arange(rows, device=device, dtype=dtype) + 0.5 - rows / 2).abs()
-    dx = (torch.arange(columns, device=device, dtype=dtype) + 0.5 - columns / 2).abs()
-    inside = (dy[:, None] <= max(box[1] / 2, 0.5)) & (dx[None, :] <= max(box[0] / 2, 0.5))
+    dy, dx = _cell_offsets(cells, device, dtype)
+    inside = (dy.abs()[:, None] <= max(box[1] / 2, 0.5)) & (dx.abs()[None, :] <= max(box[0] / 2, 0.5))
     return inside.to(dtype)
 
 
@@ -380,9 +385,7 @@ def location_prior(cells: tuple[int, int], box: tuple[float, float], device=None
         >>> round(float(prior[4, 4]), 2), round(float(prior[0, 0]), 2)
         (0.9, 0.5)
     """
-    rows, columns = cells
-    dy = torch.arange(rows, device=device, dtype=dtype) + 0.5 - rows / 2
-    dx = torch.arange(columns, device=device, dtype=dtype) + 0.5 - columns / 2
+    dy, dx = _cell_offsets(cells, device, dtype)
     radius = 0.5 * min(box) * math.sqrt(2) + 1
     kernel = (1 - (dy[:, None] ** 2 + dx[None, :] ** 2) / radius ** 2).clamp(min=0)
     return (kernel / kernel.max().clamp(min=1e-12)).clamp(0.5, 0.9)
