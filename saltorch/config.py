@@ -395,6 +395,15 @@ class TemplateConfig:
     update: float = _bounded(0.01, 0.0, 1.0)
     scales: int = _bounded(1, 1, 33)  # sizes searched per frame (1: no scale step)
     scale_step: float = _bounded(1.02, 1.0, 2.0)
+    # how the sizes are searched: windows (the translation filter's peak over `scales` whole windows, as SAMF),
+    # or dsst (DSST's own 1-D scale filter over `scales` sizes of the target, as CSRT: each size's fHOG at
+    # scale_model_area px, a label of sigma scale_sigma x sqrt(scales), learnt at scale_rate with lambda
+    # scale_regularization; DSST's 33 sizes, 512 px, 1/4, 0.025 and 0.01 from Danelljan et al. 2014)
+    scale_search: Literal["windows", "dsst"] = "windows"
+    scale_model_area: int = _bounded(512, 16, 65536)
+    scale_sigma: float = _bounded(0.25, 1e-3, 10.0)
+    scale_rate: float = _bounded(0.025, 0.0, 1.0)
+    scale_regularization: float = _bounded(0.01, 0.0, 1e6)
     # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
     # least these fractions of their historical means; others change no model (an occlusion)
     peak_ratio: float = _bounded(0.7, 0.0, 10.0)

@@ -163,6 +163,9 @@ template:                        # beyond the paper: the object's correlation fi
   update: 0.01                   # learning rate from confident frames
   scales: 1                      # sizes searched per frame (1: no scale step)
   scale_step: 1.02               # DSST's
+  scale_search: windows          # windows (the filter's peak over `scales` windows, SAMF) | dsst (DSST's 1-D
+                                 # scale filter over `scales` sizes of the target, as CSRT; scale_model_area,
+                                 # scale_sigma, scale_rate and scale_regularization are DSST's 512, 0.25, 0.025, 0.01)
   peak_ratio: 0.7                # LMCF's: a frame is confident when its response's peak and APCE are at least
   apce_ratio: 0.45               # these fractions of their means over the confident frames (else no model learns)
   history: confident             # the frames those means are over: confident | every (every tracked frame, so a

@@ -32,6 +32,7 @@ from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
 from saltorch.tracking.filter import clamp_boxes, resize_boxes
+from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
 from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, peak_proposals
 
@@ -332,6 +333,9 @@ class ObjectAttention:
         self.by_template = self.settings.confidence == "template"
         uses_template = self.template_gain > 0 or config.template.scales > 1 or self.by_template
         self.template = CorrelationTemplate(config.template) if uses_template else None
+        # DSST's scale filter searches the size in place of the template's windows (template.scale_search)
+        dsst = self.template is not None and config.template.scales > 1 and config.template.scale_search == "dsst"
+        self.scale_filter = ScaleFilter(config.template) if dsst else None
         self.proposals, self.proposal_spread = config.template.proposals, config.template.proposal_spread
         self.segmenter = None  # the CRF on the target map, for the search of a lost known target
         if self.by_template and self.settings.redetect == "crf":
@@ -489,6 +493,8 @@ class ObjectAttention:
             mine = self.own_map(view)
             if self.template is not None:  # CSR-DCF's reliable cells, with reliability: map, are the map's
                 self.template.fit(view.frame, box, mine)
+            if self.scale_filter is not None:
+                self.scale_filter.fit(view.frame, box)
         scorer = self.scorer(view, mine, coherent=False)
         if known:  # eq. 14's reference is the target's own: only the box moves
             self.box = box
@@ -512,6 +518,8 @@ class ObjectAttention:
             self.target.update(view.frame, box, found)
         if self.template is not None:
             self.template.update(view.frame, box, mine)
+        if self.scale_filter is not None:
+            self.scale_filter.update(view.frame, box)
         if self.speed_gain > 0 and self.box is not None:
             size = self.box[2:].clamp(min=1.0)
             moved = float(((box[:2] - self.box[:2]) / size).norm())
@@ -532,9 +540,13 @@ class ObjectAttention:
         return view.scorer(mine, previous_box, histogram, template=template)
 
     def rescale(self, view: FrameView, box: torch.Tensor) -> torch.Tensor:
-        """The template's scale step: ``box`` and every particle resized about their centres by the factor
-        whose window the filter answers most strongly."""
-        factor, _ = self.template.search_scale(view.frame, box)
+        """The scale step: ``box`` and every particle resized about their centres by the factor whose window
+        the template answers most strongly (or, ``template.scale_search: dsst``, whose size DSST's scale filter
+        does)."""
+        if self.scale_filter is not None:
+            factor, _ = self.scale_filter.search(view.frame, box)
+        else:
+            factor, _ = self.template.search_scale(view.frame, box)
         if factor == 1.0:
             return box
         self.filter.particles = clamp_boxes(resize_boxes(self.filter.particles, factor), view.size, self.min_size)

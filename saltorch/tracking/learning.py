@@ -244,6 +244,8 @@ class LearnableTracker(StepLoop, nn.Module):
         if template.reliability != "none":
             raise ValueError("template.reliability: CSR-DCF's constrained filter is not in the twin; set it to none "
                              "to fit")
+        if template.scales > 1 and template.scale_search != "windows":
+            raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
         if config.tracker.speed_noise_gain > 0:
             raise ValueError("tracker.speed_noise_gain: the speed-adapted walk is not in the twin; set it to 0 to fit")
         self.mix = float(target.mix)
