@@ -446,6 +446,9 @@ class TrackerConfig:
     resample: str = _choice("systematic", "saltorch.tracking.filter:RESAMPLERS")
     ess_fraction: float = _bounded(1.0, 0.0, 1.0)  # resample when ESS < fraction * N (1.0: every frame)
     estimate: str = _choice("mean", "saltorch.tracking.filter:ESTIMATORS")
+    # beyond the paper: the particles' drift before the walk, random_walk (eq. 15: none) or constant_velocity
+    # (by the estimate's last move, the second-order dynamics of Perez et al. 2002's colour particle filter)
+    motion: str = _choice("random_walk", "saltorch.tracking.filter:MOTION_MODELS")
     batch_frames: int = _bounded(16, 1, 4096)  # frames whose saliency maps are computed in one batch (live too)
 
 

@@ -31,7 +31,7 @@ from saltorch.boxes import iou
 from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
-from saltorch.tracking.filter import clamp_boxes, resize_boxes
+from saltorch.tracking.filter import clamp_boxes, no_drift, resize_boxes
 from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
 from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, peak_proposals
@@ -421,7 +421,7 @@ class ObjectAttention:
             if settled is not None:
                 return settled
         mine = self.own_map(view)
-        response = self.template.respond(view.frame, self.box) if self.template is not None else None
+        response = self.template.respond(view.frame, self.expected_box()) if self.template is not None else None
         scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None)
         proposals = None
         if response is not None and self.proposals > 0:
@@ -460,6 +460,14 @@ class ObjectAttention:
             return box, value, SEARCHING
         self.lost_box = box
         return self.policy.shift(self, view, mine, box, events)
+
+    def expected_box(self) -> torch.Tensor:
+        """Where the filter expects the object this frame: the last box, moved by its motion model's drift
+        (``tracker.motion``; none in eq. 15's walk). The template's window is searched there."""
+        if self.filter.motion is no_drift:
+            return self.box
+        drift = self.filter.drift()[0].to(self.box)
+        return torch.cat([self.box[:2] + drift, self.box[2:]])
 
     def settle(self, view: FrameView) -> Step | None:
         """Just after a shift the new object may still be entering the frame, and the filter, built to follow

@@ -21,15 +21,18 @@ from saltorch.config import TrackerConfig, check_section
 
 __all__ = [
     "ESTIMATORS",
+    "MOTION_MODELS",
     "RESAMPLERS",
     "ParticleFilter",
     "best_particle",
     "check_alpha",
     "clamp_boxes",
+    "constant_velocity",
     "differentiable_step",
     "effective_sample_size",
     "multinomial_resample",
     "random_walk",
+    "no_drift",
     "residual_resample",
     "resize_boxes",
     "soft_resample",
@@ -41,6 +44,7 @@ __all__ = [
 
 Resampler = Callable[[torch.Tensor, torch.Generator | None], torch.Tensor]
 Estimator = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+MotionModel = Callable[[torch.Tensor], torch.Tensor]
 
 
 def _inverse_cdf(weights: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
@@ -201,6 +205,23 @@ def clamp_boxes(boxes: torch.Tensor, frame_size: tuple[int, int], min_size: floa
     return torch.stack([x, y, w, h], dim=-1)
 
 
+def no_drift(moved: torch.Tensor) -> torch.Tensor:
+    """Eq. 15's zero-mean walk: no drift whatever the estimate did, ``(B, 2) -> (B, 2)`` zeros."""
+    return torch.zeros_like(moved)
+
+
+def constant_velocity(moved: torch.Tensor) -> torch.Tensor:
+    """The second-order dynamics of colour particle filters (Perez et al. 2002, Nummiaro et al. 2003): every
+    particle drifts by the estimate's last move ``moved`` ``(B, 2)`` (x, y pixels) before the walk, so a target
+    in steady motion is met where it will be, not where it was."""
+    return moved
+
+
+MOTION_MODELS: dict[str, MotionModel] = {"random_walk": no_drift, "constant_velocity": constant_velocity}
+"""The particles' drift before the walk (``tracker.motion``): ``drift(moved (B, 2)) -> (B, 2)`` pixels, from the
+estimate's last move (its centre's, zero on a filter's first step)."""
+
+
 def random_walk(
     particles: torch.Tensor,
     noise: torch.Tensor,
@@ -354,6 +375,9 @@ class ParticleFilter:
         self.frame_size, self.min_size = frame_size, settings.min_size
         self.resampler = RESAMPLERS[settings.resample] if resampler is None else resampler
         self.estimator = ESTIMATORS[settings.estimate] if estimator is None else estimator
+        self.motion = MOTION_MODELS[settings.motion]
+        self.moved = boxes.new_zeros(boxes.shape[0], 2)  # (B, 2) the estimate's last move, pixels
+        self._last_center = boxes[:, :2] + boxes[:, 2:] / 2
         self.ess_fraction = settings.ess_fraction
         self.generator = generator
         self.soft_alpha = None if soft_alpha is None else check_alpha(soft_alpha)
@@ -371,9 +395,17 @@ class ParticleFilter:
     def num_particles(self) -> int:
         return self.particles.shape[1]
 
+    def drift(self) -> torch.Tensor:
+        """``(B, 2)`` the motion model's drift of this step (``tracker.motion``), pixels."""
+        return self.motion(self.moved)
+
     def predict(self) -> torch.Tensor:
-        """The particles moved by one random-walk step (does not change the filter)."""
-        return random_walk(self.particles, self.noise, self.frame_size, self.min_size, self.generator)
+        """The particles moved by the motion model's drift and one random-walk step (does not change the
+        filter)."""
+        particles = self.particles
+        if self.motion is not no_drift:
+            particles = torch.cat([particles[..., :2] + self.drift()[:, None], particles[..., 2:]], dim=-1)
+        return random_walk(particles, self.noise, self.frame_size, self.min_size, self.generator)
 
     def update(self, log_likelihood: torch.Tensor) -> None:
         """Multiply the weights by ``exp(log_likelihood)`` ``(B, N)`` and normalise (in log space)."""
@@ -423,4 +455,7 @@ class ParticleFilter:
             drawn = clamp_boxes(drawn, self.frame_size, self.min_size)
             self.particles = torch.cat([self.particles[:, : self.num_particles - count], drawn], dim=1)
         self.update(score(self.particles))
-        return self.estimate()
+        estimate = self.estimate()
+        center = estimate[:, :2] + estimate[:, 2:] / 2
+        self.moved, self._last_center = center - self._last_center, center
+        return estimate

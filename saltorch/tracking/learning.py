@@ -246,6 +246,8 @@ class LearnableTracker(StepLoop, nn.Module):
                              "to fit")
         if template.scales > 1 and template.scale_search != "windows":
             raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
+        if config.tracker.motion != "random_walk":
+            raise ValueError("tracker.motion: the constant-velocity drift is not in the twin; set it to random_walk to fit")
         if config.tracker.speed_noise_gain > 0:
             raise ValueError("tracker.speed_noise_gain: the speed-adapted walk is not in the twin; set it to 0 to fit")
         self.mix = float(target.mix)

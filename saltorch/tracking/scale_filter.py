@@ -134,6 +134,7 @@ class ScaleFilter:
         self.numerator: torch.Tensor | None = None
         self.denominator: torch.Tensor | None = None
         self._factors = self._window = self._label = None
+        self._gray: tuple | None = None  # the last frame seen and its grey levels (searched, then updated on)
 
     @property
     def ready(self) -> bool:
@@ -173,6 +174,8 @@ class ScaleFilter:
         self.denominator = (1 - rate) * self.denominator + rate * denominator
 
     def _samples(self, frame: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
+        if self._gray is None or self._gray[0] is not frame:
+            self._gray = (frame, rgb_to_grayscale(frame) if frame.shape[1] == 3 else frame)
         center = box[:2] + box[2:] / 2
         sizes = box[2:].clamp(min=1.0)[None] * self._factors[:, None]
-        return scale_samples(frame, center, sizes, self.cells, self.config.cell) * self._window[:, None]
+        return scale_samples(self._gray[1], center, sizes, self.cells, self.config.cell) * self._window[:, None]
