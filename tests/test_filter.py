@@ -7,6 +7,7 @@ from saltorch.config import TrackerConfig
 from saltorch.errors import ConfigError
 from saltorch.tracking.filter import (
     ESTIMATORS,
+    MOTION_MODELS,
     RESAMPLERS,
     ParticleFilter,
     best_particle,
@@ -325,3 +326,51 @@ def test_proposals_replace_the_last_predicted_particles_and_are_weighed_like_the
         from saltorch.config import load_config
 
         load_config("target_aware", ["template.proposals=300"])
+
+
+def test_constant_velocity_drifts_the_particles_by_the_estimates_last_move():
+    # a score peaked at a target moving (+4, -2) px a frame, tracked with a walk too narrow to keep up: the
+    # random-walk filter falls behind, the constant-velocity one drifts by each step's move and stays on it
+    start = torch.tensor([[40.0, 50.0, 10.0, 10.0]])
+    walk = settings(50, [0.1, 0.1, 0.0, 0.0])
+    still = ParticleFilter(start, (160, 200), walk, generator=torch.Generator().manual_seed(1))
+    moving = ParticleFilter(start, (160, 200), settings(50, [0.1, 0.1, 0.0, 0.0], motion="constant_velocity"),
+                            generator=torch.Generator().manual_seed(1))
+    assert torch.equal(moving.drift(), torch.zeros(1, 2))  # no move before the first step
+    center = start[0, :2] + 5.0
+    for frame in range(1, 21):
+        target = start[0, :2] + frame * torch.tensor([4.0, -2.0])
+
+        def score(particles, target=target):
+            return -((particles[..., :2] - target) ** 2).sum(dim=-1) / 2.0
+
+        drift = moving.drift()
+        still_box, box = still.step(score), moving.step(score)
+        # the drift is the estimate's centre's last move, exactly
+        assert torch.equal(moving.moved, (box[:, :2] + box[:, 2:] / 2) - center)
+        center = box[0, :2] + box[0, 2:] / 2
+    assert torch.allclose(drift, torch.tensor([[4.0, -2.0]]), atol=0.5)
+    assert (box[0, :2] - target).abs().max() < 1.0 < (still_box[0, :2] - target).abs().max()
+    # predict: the particles drifted by the last move, then eq. 15's walk with the filter's own draws
+    state = moving.generator.get_state()
+    drifted = moving.particles.clone()
+    drifted[..., :2] += moving.moved[:, None]
+    expected = random_walk(drifted, moving.noise, moving.frame_size, moving.min_size,
+                           torch.Generator().set_state(state))
+    assert torch.equal(moving.predict(), expected)
+    # random_walk: no drift, eq. 15's walk alone
+    state = still.generator.get_state()
+    expected = random_walk(still.particles, still.noise, still.frame_size, still.min_size,
+                           torch.Generator().set_state(state))
+    assert still.motion is MOTION_MODELS["random_walk"] and torch.equal(still.predict(), expected)
+
+
+def test_motion_model_is_one_config_error():
+    from saltorch.config import load_config
+
+    with pytest.raises(ConfigError, match="tracker.motion"):
+        load_config(None, ["tracker.motion=teleport"])
+    from saltorch.tracking.learning import LearnableTracker
+
+    with pytest.raises(ValueError, match="tracker.motion: the constant-velocity drift is not in the twin"):
+        LearnableTracker(load_config("configs/ablations/target_aware_constant_velocity.yaml"))
