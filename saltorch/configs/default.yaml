@@ -130,7 +130,7 @@ tracker:
   resample: systematic           # systematic | multinomial | stratified | residual
   ess_fraction: 1.0              # resample when ESS < fraction * N (1.0: every frame)
   estimate: mean                 # mean | best
-  motion: random_walk            # beyond the paper: random_walk (eq. 15) | constant_velocity (drift by the last move)
+  motion: random_walk            # random_walk (eq. 15) | constant_velocity (beyond the paper: drift by the last move)
   batch_frames: 16               # frames mapped at once (a live source's box comes up to two batches late)
   objects: 1                     # K objects at once, one filter each (the others' boxes suppressed in its map)
 
