@@ -159,3 +159,21 @@ def test_the_tracker_follows_a_zoom_with_the_scale_filter():
         step = tracker.step(_zoomed(frame, (120.0, 100.0), 1.01 ** index))
     assert step.box[2:].tolist() == pytest.approx([40 * 1.01 ** 30] * 2, rel=0.06)
     assert step.box[:2].add(step.box[2:] / 2).tolist() == pytest.approx([120.0, 100.0], abs=2.0)
+
+
+def test_the_scale_filter_does_not_drift_on_a_still_noisy_scene():
+    # a tall thin target (21 x 95 px: its samples 2 cells wide, as Woman's), 40 frames of fresh noise, each
+    # searched, resized and learnt from: the size found stays the first
+    frame = _textured(240, 320, seed=5) * 0.5
+    frame[..., 70:165, 150:171] = _textured(95, 21, seed=6)
+    box = torch.tensor([150.0, 70.0, 21.0, 95.0])
+    scale = ScaleFilter(TemplateConfig(scale_search="dsst", scales=33))
+    scale.fit(frame, box)
+    assert scale.cells == (12, 2)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(40):
+        noisy = (frame + 0.03 * torch.randn(frame.shape, generator=generator)).clamp(0, 1)
+        factor, _ = scale.search(noisy, box)
+        box = torch.cat([box[:2] + box[2:] * (1 - factor) / 2, box[2:] * factor])
+        scale.update(noisy, box)
+    assert box.tolist() == pytest.approx([150.0, 70.0, 21.0, 95.0], abs=1e-4)
