@@ -404,6 +404,9 @@ class TemplateConfig:
     scale_sigma: float = _bounded(0.25, 1e-3, 10.0)
     scale_rate: float = _bounded(0.025, 0.0, 1.0)
     scale_regularization: float = _bounded(0.01, 0.0, 1e6)
+    # the frames whose size is searched: the confident ones (a frame the template doubts keeps its size), or
+    # every followed frame (LMCF gates only the models' updates; DSST and Staple search the size every frame)
+    scale_frames: Literal["confident", "every"] = "confident"
     # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
     # least these fractions of their historical means; others change no model (an occlusion)
     peak_ratio: float = _bounded(0.7, 0.0, 10.0)

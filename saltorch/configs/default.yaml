@@ -167,6 +167,7 @@ template:                        # beyond the paper: the object's correlation fi
   scale_search: windows          # windows (the filter's peak over `scales` windows, SAMF) | dsst (DSST's 1-D
                                  # scale filter over `scales` sizes of the target, as CSRT; scale_model_area,
                                  # scale_sigma, scale_rate and scale_regularization are DSST's 512, 0.25, 0.025, 0.01)
+  scale_frames: confident        # the frames whose size is searched: confident | every (every followed frame)
   peak_ratio: 0.7                # LMCF's: a frame is confident when its response's peak and APCE are at least
   apce_ratio: 0.45               # these fractions of their means over the confident frames (else no model learns)
   history: confident             # the frames those means are over: confident | every (every tracked frame, so a

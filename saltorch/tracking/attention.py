@@ -432,7 +432,8 @@ class ObjectAttention:
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings
         confident = not self.by_template or self.template.judge(response)
-        if confident and self.template is not None and self.template.config.scales > 1:
+        if self.template is not None and self.template.config.scales > 1 \
+                and (confident or self.template.config.scale_frames == "every"):
             box = self.rescale(view, box)
         if self.missing is not None:
             return self.search_known(view, events, box, value, confident, mine, scorer)
