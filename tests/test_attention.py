@@ -306,3 +306,22 @@ def test_a_lost_target_is_searched_for_while_its_filter_follows_and_models_do_no
         else:
             before = None
     assert searched >= 20  # the 30 hidden frames, less the frames it takes to lose it
+
+
+@pytest.mark.parametrize("scale_frames", ["confident", "every"])
+def test_the_size_is_searched_on_doubted_frames_only_with_scale_frames_every(scale_frames, monkeypatch):
+    # every frame judged unconfident: with scale_frames confident the size is never searched (nor learnt), with
+    # every it is searched on each followed frame while the models stay frozen
+    clip = SyntheticClip("moving_object", seed=0, frames=8)
+    config = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", f"template.scale_frames={scale_frames}"])
+    tracker = SalientTracker(config)
+    tracker.init(clip.frame(0), clip.groundtruth[0])
+    target = tracker.objects[0]
+    searched, updated = [], []
+    monkeypatch.setattr(target.template, "judge", lambda response, remember=True: False)
+    original = target.template.search_scale
+    monkeypatch.setattr(target.template, "search_scale", lambda *a, **k: searched.append(1) or original(*a, **k))
+    monkeypatch.setattr(target.template, "update", lambda *a, **k: updated.append(1))
+    for index in range(1, 5):
+        tracker.step(clip.frame(index))
+    assert updated == [] and len(searched) == (4 if scale_frames == "every" else 0)
