@@ -8,8 +8,9 @@ padding) is resampled to about ``scale_model_area`` pixels and described by fHOG
 weighted by a Hann window over the sizes, and a filter along the size axis (one 1-D FFT per feature) is learnt
 to answer with a Gaussian peaked at the current size:
 
-* :func:`scale_factors`, :func:`scale_label`: DSST's ``S`` factors ``step ** (ceil(S / 2) - k)`` (the largest
-  first, 1 at index ``ceil(S / 2) - 1``) and its label, of sigma ``scale_sigma x sqrt(S)`` peaked there;
+* :func:`scale_factors`, :func:`scale_label`, :func:`scale_window`: DSST's ``S`` factors ``step ** (ceil(S / 2)
+  - 1 - k)`` (the largest first, 1 at index ``ceil(S / 2) - 1``), its label, of sigma ``scale_sigma x sqrt(S)``
+  peaked there, and its Hann window over the sizes;
 * :func:`scale_samples`: the sizes' fHOG cells, flattened;
 * :func:`learn_scale_filter` / :func:`scale_response`: ``Y conj(X_d)`` and ``sum_d |X_d|^2``, and the response
   ``sum_d conj(H_d) Z_d / (sum_d |X_d|^2 + lambda)`` along the sizes;
@@ -32,7 +33,15 @@ from kornia.color import rgb_to_grayscale
 from saltorch.config import TemplateConfig, check_section
 from saltorch.tracking.template import crop_windows, felzenszwalb_features
 
-__all__ = ["ScaleFilter", "learn_scale_filter", "scale_factors", "scale_label", "scale_response", "scale_samples"]
+__all__ = [
+    "ScaleFilter",
+    "learn_scale_filter",
+    "scale_factors",
+    "scale_label",
+    "scale_response",
+    "scale_samples",
+    "scale_window",
+]
 
 
 def scale_factors(count: int, step: float, device=None, dtype=torch.float32) -> torch.Tensor:
