@@ -1,4 +1,5 @@
-"""Helpers shared by the tests: loading an experiment script, tiny OTB clip folders, and two user trackers.
+"""Helpers shared by the tests: loading an experiment script, tiny OTB clip folders, a camera zoom, and two user
+trackers.
 
 The trackers are what a researcher would write outside saltorch: plain classes that follow
 :class:`saltorch.tracking.protocol.Tracker`, named on the command line as ``helpers:HoldFirstBox`` (this folder is on
@@ -18,6 +19,18 @@ import torch
 from saltorch.tracking.protocol import StartBoxRequired, TrackStep
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> torch.Tensor:
+    """The whole frame ``(1, C, H, W)`` magnified by ``zoom`` about ``center`` (a camera zoom: the target and its
+    surround), by OpenCV's bilinear warp, the border replicated."""
+    cx, cy = center
+    # OpenCV's coordinates put pixel x's centre at x, ours at x + 0.5: the fixed point is centre - 0.5 there
+    matrix = np.array([[zoom, 0, (1 - zoom) * (cx - 0.5)], [0, zoom, (1 - zoom) * (cy - 0.5)]])
+    image = frame[0].permute(1, 2, 0).numpy()
+    warped = cv2.warpAffine(image, matrix, (frame.shape[-1], frame.shape[-2]), flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+    return torch.from_numpy(warped).permute(2, 0, 1)[None].contiguous()
 
 
 def load_script(name: str):

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from helpers import zoomed
 
 from saltorch.config import ConfigError, TemplateConfig, load_config
 from saltorch.tracking.learning import LearnableTracker
@@ -83,16 +84,6 @@ def _textured(height: int, width: int, seed: int) -> torch.Tensor:
     return torch.from_numpy(np.clip(image, 0, 1)).permute(2, 0, 1)[None].contiguous()
 
 
-def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> torch.Tensor:
-    """The frame magnified by ``zoom`` about ``center`` (pixel x's centre at x + 0.5, OpenCV's at x)."""
-    cx, cy = center
-    matrix = np.array([[zoom, 0, (1 - zoom) * (cx - 0.5)], [0, zoom, (1 - zoom) * (cy - 0.5)]])
-    image = frame[0].permute(1, 2, 0).numpy()
-    warped = cv2.warpAffine(image, matrix, (frame.shape[-1], frame.shape[-2]), flags=cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_REPLICATE)
-    return torch.from_numpy(warped).permute(2, 0, 1)[None].contiguous()
-
-
 @pytest.mark.parametrize("side", [40.0, 90.0])  # a box under the model's 512 px, and one shrunk to it
 def test_scale_filter_finds_the_zoom_of_the_scene(side):
     frame = _textured(200, 240, seed=5) * 0.5
@@ -104,7 +95,7 @@ def test_scale_filter_finds_the_zoom_of_the_scene(side):
     assert scale.search(frame, box)[0] == 1.0
     for steps in (-4, -2, 3, 6):
         zoom = 1.02 ** steps
-        factor, _ = scale.search(_zoomed(frame, (120.0, 100.0), zoom), box)
+        factor, _ = scale.search(zoomed(frame, (120.0, 100.0), zoom), box)
         assert abs(math.log(factor / zoom)) <= math.log(1.02) + 1e-6, (steps, factor)
 
 
@@ -156,7 +147,7 @@ def test_the_tracker_follows_a_zoom_with_the_scale_filter():
     tracker.init(frame, box)
     assert isinstance(tracker.objects[0].scale_filter, ScaleFilter)
     for index in range(1, 31):
-        step = tracker.step(_zoomed(frame, (120.0, 100.0), 1.01 ** index))
+        step = tracker.step(zoomed(frame, (120.0, 100.0), 1.01 ** index))
     assert step.box[2:].tolist() == pytest.approx([40 * 1.01 ** 30] * 2, rel=0.06)
     assert step.box[:2].add(step.box[2:] / 2).tolist() == pytest.approx([120.0, 100.0], abs=2.0)
 

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from helpers import zoomed
 
 from saltorch.config import TemplateConfig
 from saltorch.tracking.template import (
@@ -249,24 +250,13 @@ def test_judge_with_every_frame_in_the_history_trusts_a_steadily_weaker_response
     assert every.judge(single_peak(0.5), remember=False) and every.history.tolist()[0] == 7.0  # not joined
 
 
-def _zoomed(frame: torch.Tensor, center: tuple[float, float], zoom: float) -> torch.Tensor:
-    """The whole frame magnified by ``zoom`` about ``center`` (a camera zoom: the target and its surround)."""
-    cx, cy = center
-    # OpenCV's coordinates put pixel x's centre at x, ours at x + 0.5: the fixed point is centre - 0.5 there
-    matrix = np.array([[zoom, 0, (1 - zoom) * (cx - 0.5)], [0, zoom, (1 - zoom) * (cy - 0.5)]])
-    image = frame[0].permute(1, 2, 0).numpy()
-    warped = cv2.warpAffine(image, matrix, (frame.shape[-1], frame.shape[-2]), flags=cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_REPLICATE)
-    return torch.from_numpy(warped).permute(2, 0, 1)[None].contiguous()
-
-
 @pytest.mark.parametrize("features", ["hog", "fhog", "fhog_cn"])
 def test_template_scale_search_picks_the_zoom_of_the_scene(features):
     frame, box = _scene()
     template = CorrelationTemplate(TemplateConfig(scales=5, features=features))
     template.fit(frame, box)
     zooms = (1.02 ** 2, 1.02, 1.0, 1.02 ** -1, 1.02 ** -2)
-    factors = [template.search_scale(_zoomed(frame, (80.0, 60.0), zoom), box)[0] for zoom in zooms]
+    factors = [template.search_scale(zoomed(frame, (80.0, 60.0), zoom), box)[0] for zoom in zooms]
     if features == "hog":
         assert factors == pytest.approx(zooms, rel=1e-6)
     else:  # fHOG's four normalisations smooth its cells: the zoom is found within a step, in order
