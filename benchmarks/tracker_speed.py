@@ -5,10 +5,10 @@
 Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for the pieces, then the whole
 tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
 and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
-of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its fHOG-only ablation and its
-DSST scale-filter variant and of OpenCV's CSRT on the same clips (fps = frames / wall seconds of ``run``, the
-median of runs interleaved round by round, and each tracker's fps over CSRT's in the same round). Run it on a
-quiet machine: torch's intra-op threads slow down badly when other processes share the cores.
+of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its fHOG-only ablation, its
+DSST scale-filter and FFT-fast-grid variants and of OpenCV's CSRT on the same clips (fps = frames / wall seconds
+of ``run``, the median of runs interleaved round by round, and each tracker's fps over CSRT's in the same round).
+Run it on a quiet machine: torch's intra-op threads slow down badly when other processes share the cores.
 """
 
 from __future__ import annotations
@@ -141,6 +141,9 @@ def main() -> None:
                 # what the scale search costs: the size found by DSST's scale filter, not by 5 whole windows
                 ("saltorch, ablations/target_aware_dsst_scale.yaml", "saltorch",
                  CONFIGS / "ablations" / "target_aware_dsst_scale.yaml"),
+                # what the prime sides of the cell grid cost: the FFT-fast grid
+                ("saltorch, ablations/target_aware_smooth_grid.yaml", "saltorch",
+                 CONFIGS / "ablations" / "target_aware_smooth_grid.yaml"),
                 ("OpenCV CSRT", "csrt", None)]  # CSRT reads no saltorch setting: only the clip's size matters
     for name, clip, overrides in clips:
         seconds = whole_run_seconds(trackers, overrides, clip, threads)
