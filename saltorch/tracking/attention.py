@@ -31,7 +31,7 @@ from saltorch.boxes import iou
 from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
-from saltorch.tracking.filter import clamp_boxes, no_drift, resize_boxes
+from saltorch.tracking.filter import clamp_boxes, resize_boxes
 from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
 from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, peak_proposals
@@ -432,8 +432,7 @@ class ObjectAttention:
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings
         confident = not self.by_template or self.template.judge(response)
-        if self.template is not None and self.template.config.scales > 1 \
-                and (confident or self.template.config.scale_frames == "every"):
+        if self.template is not None and self.template.searches_size(confident):
             box = self.rescale(view, box)
         if self.missing is not None:
             return self.search_known(view, events, box, value, confident, mine, scorer)
@@ -464,9 +463,7 @@ class ObjectAttention:
 
     def expected_box(self) -> torch.Tensor:
         """Where the filter expects the object this frame: the last box, moved by its motion model's drift
-        (``tracker.motion``; none in eq. 15's walk). The template's window is searched there."""
-        if self.filter.motion is no_drift:
-            return self.box
+        (``tracker.motion``; zero in eq. 15's walk). The template's window is searched there."""
         drift = self.filter.drift()[0].to(self.box)
         return torch.cat([self.box[:2] + drift, self.box[2:]])
 

@@ -402,10 +402,8 @@ class ParticleFilter:
     def predict(self) -> torch.Tensor:
         """The particles moved by the motion model's drift and one random-walk step (does not change the
         filter)."""
-        particles = self.particles
-        if self.motion is not no_drift:
-            particles = torch.cat([particles[..., :2] + self.drift()[:, None], particles[..., 2:]], dim=-1)
-        return random_walk(particles, self.noise, self.frame_size, self.min_size, self.generator)
+        drifted = torch.cat([self.particles[..., :2] + self.drift()[:, None], self.particles[..., 2:]], dim=-1)
+        return random_walk(drifted, self.noise, self.frame_size, self.min_size, self.generator)
 
     def update(self, log_likelihood: torch.Tensor) -> None:
         """Multiply the weights by ``exp(log_likelihood)`` ``(B, N)`` and normalise (in log space)."""

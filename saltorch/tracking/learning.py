@@ -582,8 +582,7 @@ class LearnableTracker(StepLoop, nn.Module):
             if self.by_template:
                 confident = template.judge(TemplateResponse(response.map.detach(), response.origin, response.step))
             particles = state.particles
-            if template is not None and template.config.scales > 1 \
-                    and (confident or template.config.scale_frames == "every"):
+            if template is not None and template.searches_size(confident):
                 factor, _ = template.search_scale(frame, box[0].detach().to(frame.dtype),
                                                   (model[0].detach(), model[1].detach()))
                 if factor != 1.0:

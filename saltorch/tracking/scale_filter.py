@@ -145,10 +145,6 @@ class ScaleFilter:
         self._factors = self._window = self._label = None
         self._gray: tuple | None = None  # the last frame seen and its grey levels (searched, then updated on)
 
-    @property
-    def ready(self) -> bool:
-        return self.numerator is not None
-
     def fit(self, frame: torch.Tensor, box: torch.Tensor) -> None:
         """Learn afresh on ``frame`` ``(1, 3, H, W)`` at ``box`` ``(4,)`` (a new object): the samples' cell grid
         keeps this box's aspect at ``scale_model_area`` pixels (DSST: the box's own size where it is smaller)."""

@@ -571,6 +571,11 @@ class CorrelationTemplate:
         self.channel_weights = self._weights_of(spectrum, self.filter)
         self._fold_weights()
 
+    def searches_size(self, confident: bool) -> bool:
+        """Whether a frame judged ``confident`` (or not) has its size searched: with ``scales > 1``, on the
+        confident frames, or on every followed frame with ``scale_frames: every``."""
+        return self.config.scales > 1 and (confident or self.config.scale_frames == "every")
+
     def scale_of(self, box: torch.Tensor) -> torch.Tensor:
         """``(...)`` each box's size relative to the first box (the geometric mean of the two sides' ratios)."""
         ratio = box[..., 2:].to(self.base_size) / self.base_size
