@@ -62,11 +62,10 @@ def color_name_table(path: str | None = None) -> torch.Tensor:
 
 
 @functools.lru_cache(maxsize=4)
-def _names_by_row_on(device: torch.device) -> torch.Tensor:
-    """``(11, 32768)``: the table transposed, on ``device``. The template looks colours up in every window of
-    every frame: the table goes to a device once, and a look-up along its rows writes the channels-first
-    ``(11, pixels)`` directly (faster than ``table[rows]`` and its permute)."""
-    return color_name_table().t().contiguous().to(device)
+def _table_on(device: torch.device) -> torch.Tensor:
+    """:func:`color_name_table` on ``device``: the template looks colours up in every window of every frame,
+    so the table goes to a device once."""
+    return color_name_table().to(device).contiguous()  # row-major: the stored table is column-major
 
 
 def _rows(images: torch.Tensor) -> torch.Tensor:
@@ -79,26 +78,23 @@ def _rows(images: torch.Tensor) -> torch.Tensor:
 
 def color_name_probabilities(images: torch.Tensor) -> torch.Tensor:
     """Each pixel's probabilities of the 11 colour names: ``(B, 3, H, W)`` -> ``(B, 11, H, W)`` (a table
-    look-up: no gradient reaches the images).
+    look-up: no gradient reaches the images; the result is a channels-last view).
 
     Example:
         >>> red = torch.tensor([1.0, 0.0, 0.0]).view(1, 3, 1, 1)
         >>> COLOR_NAMES[color_name_probabilities(red)[0, :, 0, 0].argmax()]
         'red'
     """
-    return _names_first(images).transpose(0, 1)
-
-
-def _names_first(images: torch.Tensor) -> torch.Tensor:
-    """``(11, B, H, W)``: :func:`color_name_probabilities` with the names first, as the look-up writes them."""
     rows = _rows(images)
-    names = _names_by_row_on(images.device).index_select(1, rows.flatten())
-    return names.view(len(COLOR_NAMES), *rows.shape).to(images.dtype)
+    # each pixel's row whole (11 neighbouring values) in one read: about twice as fast as 11 reads along the
+    # transposed table's rows
+    names = _table_on(images.device).index_select(0, rows.flatten())
+    return names.view(*rows.shape, len(COLOR_NAMES)).to(images.dtype).permute(0, 3, 1, 2)
 
 
 def color_name_cells(images: torch.Tensor, cell: int = 4) -> torch.Tensor:
     """The colour names of ``images`` ``(B, 3, h * cell, w * cell)`` averaged over each ``cell`` x ``cell``
     cell and centred (minus 1/11, so a cell's channels sum to 0): ``(B, 11, h, w)``."""
-    # pooled names first (the look-up's layout, contiguous), then transposed: faster than pooling the
-    # transposed view, the same values
-    return F.avg_pool2d(_names_first(images), cell).transpose(0, 1) - 1.0 / len(COLOR_NAMES)
+    # pooled channels-last (the look-up's layout), then made contiguous: the FFTs of the template's cells are
+    # slow on a channels-last layout
+    return (F.avg_pool2d(color_name_probabilities(images), cell) - 1.0 / len(COLOR_NAMES)).contiguous()
