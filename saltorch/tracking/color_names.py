@@ -95,6 +95,4 @@ def color_name_probabilities(images: torch.Tensor) -> torch.Tensor:
 def color_name_cells(images: torch.Tensor, cell: int = 4) -> torch.Tensor:
     """The colour names of ``images`` ``(B, 3, h * cell, w * cell)`` averaged over each ``cell`` x ``cell``
     cell and centred (minus 1/11, so a cell's channels sum to 0): ``(B, 11, h, w)``."""
-    # pooled channels-last (the look-up's layout), then made contiguous: the FFTs of the template's cells are
-    # slow on a channels-last layout
-    return (F.avg_pool2d(color_name_probabilities(images), cell) - 1.0 / len(COLOR_NAMES)).contiguous()
+    return F.avg_pool2d(color_name_probabilities(images), cell) - 1.0 / len(COLOR_NAMES)  # pooled channels-last
