@@ -132,12 +132,14 @@ def felzenszwalb_features(patches: torch.Tensor, cell: int = 4, orientations: in
     # the energy of each 2x2 block of cells, the grid's border replicated: block (a, b) holds cells a-1..a, b-1..b
     blocks = 4 * F.avg_pool2d(F.pad(energy, (1, 1, 1, 1), mode="replicate"), 2, stride=1)
     histograms = torch.cat([signed, unsigned], dim=1)
-    features = 0
+    norms = torch.sqrt(blocks + FHOG_EPSILON)
+    features = None
     for dy in (0, 1):
         for dx in (0, 1):
-            norm = torch.sqrt(blocks[..., dy : dy + rows, dx : dx + columns] + FHOG_EPSILON)
-            features = features + 0.5 * (histograms / norm).clamp(max=HOG_TRUNCATION)
-    return torch.cat([features, F.avg_pool2d(gray, cell) - 0.5], dim=1)
+            normalized = (histograms / norms[..., dy : dy + rows, dx : dx + columns]).clamp_(max=HOG_TRUNCATION)
+            features = normalized if features is None else features.add_(normalized)
+    # the four normalisations' weight 0.5 applied once to their sum: a power of two, so the same values
+    return torch.cat([features.mul_(0.5), F.avg_pool2d(gray, cell) - 0.5], dim=1)
 
 
 def _first_bin_slot(bins: int, period: float) -> int:
