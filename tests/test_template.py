@@ -264,6 +264,31 @@ def test_template_scale_search_picks_the_zoom_of_the_scene(features):
         assert factors == sorted(factors, reverse=True) and factors[0] > 1 > factors[-1]
 
 
+def test_scale_penalty_and_damping_as_siamfc():
+    frame, box = _scene()
+    moved = zoomed(frame, (80.0, 60.0), 1.02 ** 2)
+    plain = CorrelationTemplate(TemplateConfig(scales=5, features="hog"))
+    plain.fit(frame, box)
+    # each window's peak by hand, one window at a time
+    exponents = [-2, -1, 0, 1, 2]
+    peaks = [float(filter_response(plain.numerator, plain.denominator, plain._features(moved, box[None], 1.02 ** k),
+                                   plain.window, plain.config.regularization).max()) for k in exponents]
+    chosen = set()
+    for penalty in (1.0, 0.999, 0.99, 0.9, 0.5):
+        template = CorrelationTemplate(TemplateConfig(scales=5, features="hog", scale_penalty=penalty))
+        template.fit(frame, box)
+        scored = [peak * (1.0 if k == 0 else penalty) for k, peak in zip(exponents, peaks)]
+        expected = exponents[max(range(5), key=scored.__getitem__)]
+        factor, peak = template.search_scale(moved, box)
+        assert factor == pytest.approx(1.02 ** expected, rel=1e-6) and peak == pytest.approx(peaks[expected + 2], rel=1e-5)
+        chosen.add(expected)
+    assert chosen >= {2, 0}  # the zoom is found without a penalty, and a strong enough one keeps the size
+    damped = CorrelationTemplate(TemplateConfig(scales=5, features="hog", scale_damping=0.59))
+    damped.fit(frame, box)
+    assert damped.search_scale(moved, box)[0] == pytest.approx(1 + 0.59 * (1.02 ** 2 - 1), rel=1e-6)
+    assert damped._searched is None  # the update crops the damped size's window itself
+
+
 def test_template_update_is_a_running_mean_of_numerator_and_denominator():
     frame, box = _scene()
     template = CorrelationTemplate(TemplateConfig(update=0.25))

@@ -170,6 +170,8 @@ template:                        # beyond the paper: the object's correlation fi
                                  # scale filter over `scales` sizes of the target, as CSRT; scale_model_area,
                                  # scale_sigma, scale_rate and scale_regularization are DSST's 512, 0.25, 0.025, 0.01)
   scale_frames: confident        # the frames whose size is searched: confident | every (every followed frame)
+  scale_penalty: 1.0             # the windows other than the current size score this x their peak (SiamFC: 0.9745)
+  scale_damping: 1.0             # the size moves this share of the way to the best window's (SiamFC: 0.59)
   peak_ratio: 0.7                # LMCF's: a frame is confident when its response's peak and APCE are at least
   apce_ratio: 0.45               # these fractions of their means over the confident frames (else no model learns)
   history: confident             # the frames those means are over: confident | every (every tracked frame, so a

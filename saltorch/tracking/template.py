@@ -615,7 +615,12 @@ class CorrelationTemplate:
         spectrum = _windowed_spectrum(features, self.window)
         response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
-        best = int(peaks.argmax())
+        penalty = torch.where(exponents == 0, 1.0, settings.scale_penalty).to(peaks)
+        best = int((peaks * penalty).argmax())
+        if settings.scale_damping < 1.0:
+            factor = 1.0 + settings.scale_damping * (float(factors[best]) - 1.0)
+            self._searched = None  # the window learnt from is the damped size's, not the best window
+            return factor, float(peaks[best])
         if model is not None:
             return float(factors[best]), float(peaks[best])
         # the best window is where a confident frame's update learns: its spectrum is kept so that the window
