@@ -411,7 +411,7 @@ class TemplateConfig:
     # count scale_penalty times theirs (a size changes only where a window answers clearly better, not on a
     # 2 % step's noise), and the size moves scale_damping of the way to the best window's (1, 1: SAMF's plain
     # argmax; SiamFC's 0.9745 and 0.59)
-    scale_penalty: float = _bounded(1.0, 0.0, 1.0)
+    scale_penalty: float = _bounded(1.0, 1e-3, 1.0)
     scale_damping: float = _bounded(1.0, 0.0, 1.0)
     # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
     # least these fractions of their historical means; others change no model (an occlusion)

@@ -603,8 +603,10 @@ class CorrelationTemplate:
     def search_scale(self, frame: torch.Tensor, box: torch.Tensor,
                      model: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[float, float]:
         """SAMF's scale step: the filter's peak response at ``box``'s centre over ``scales`` sizes ``scale_step
-        ** k`` about it; ``(factor, peak)`` of the best (``(1.0, peak)`` with one scale). ``model``: as in
-        :meth:`respond` (then the best window is not kept for :meth:`update`)."""
+        ** k`` about it; ``(factor, peak)`` of the best (``(1.0, peak)`` with one scale). With SiamFC's
+        ``scale_penalty`` the peaks of the sizes other than the current one count that much less, and with its
+        ``scale_damping`` the factor is ``1 + damping (best - 1)``. ``model``: as in :meth:`respond` (then the
+        best window is not kept for :meth:`update`)."""
         settings = self.config
         numerator, denominator = (self.numerator, self.denominator) if model is None else model
         count = settings.scales
@@ -616,7 +618,7 @@ class CorrelationTemplate:
         response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
         penalty = torch.where(exponents == 0, 1.0, settings.scale_penalty).to(peaks)
-        best = int((peaks * penalty).argmax())
+        best = int(torch.where(peaks >= 0, peaks * penalty, peaks / penalty).argmax())  # a penalty lowers either sign
         if settings.scale_damping < 1.0:
             factor = 1.0 + settings.scale_damping * (float(factors[best]) - 1.0)
             self._searched = None  # the window learnt from is the damped size's, not the best window
