@@ -13,14 +13,19 @@
 # - the box's size is the scale search's alone, on every frame, as Staple and DSST find it (the particles walk in
 #   position only; only the models' updates wait for a confident frame), and a lost target is found again only
 #   within the reach of the filter's walk since the loss (Bar-Shalom and Fortmann's 99 % validation gate in 2-D)
-#   of where it was lost or of where its filter, still following, is.
+#   of where it was lost or of where its filter, still following, is;
+# - a size changes only where a window answers clearly better than the current size's (SiamFC's scale
+#   penalty, Bertinetto et al. 2016: the other windows' peaks count 0.9745 times theirs), so that the 2 % steps
+#   do not walk the size on noise.
 # Every value is a published default or the issue's prototype's, none tuned on the dev clips: DAT (Possegger
 # et al. 2015) 16^3 bins, surround 1.9, update 0.05; Staple's (Bertinetto et al. 2016) model rate 0.05 for the
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
 # (template : colour = 0.7 : 0.3 of the object gain 40, so template_gain = 40 x 0.7 / 0.3); DSST's scale step
-# 1.02 over 5 scales; LMCF's (Wang et al. 2017) confidence ratios; a walk of 0.25 box sizes and 300 particles.
+# 1.02 over 5 scales; SiamFC's scale penalty 0.9745; LMCF's (Wang et al. 2017) confidence ratios; a walk of
+# 0.25 box sizes and 300 particles.
 # The Colour Names were added after three seeds and two shifted starts on the dev clips, the size by the scale
-# search alone and the gate after three seeds of each (docs/target_aware.md).
+# search alone and the gate after three seeds of each, the scale penalty after three seeds and two shifted
+# starts (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
 fusion:
   target: {mix: 1.0, bins: 16, surround: 1.9, update: 0.05}
@@ -35,6 +40,7 @@ template:
   features: fhog_cn
   scales: 5
   scale_frames: every
+  scale_penalty: 0.9745
   history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
 attention:
   confidence: template
