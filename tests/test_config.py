@@ -63,7 +63,7 @@ def test_a_config_starts_from_its_base_and_sets_only_what_it_changes(tmp_path):
 
 
 def test_every_target_aware_ablation_changes_one_component_of_target_aware():
-    # but target_aware_before, the config before its last three parts (one in each section), run beside it
+    # but target_aware_before, the config at cc4c758 (its later parts change three sections), run beside it
     target_aware = load_config(REPO / "configs" / "target_aware.yaml")
     for path in sorted((REPO / "configs" / "ablations").glob("target_aware_*.yaml")):
         ablation = load_config(path)
