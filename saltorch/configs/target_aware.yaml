@@ -16,7 +16,10 @@
 #   of where it was lost or of where its filter, still following, is;
 # - a size changes only where a window answers clearly better than the current size's (SiamFC's scale
 #   penalty, Bertinetto et al. 2016: the other windows' peaks count 0.9745 times theirs), so that the 2 % steps
-#   do not walk the size on noise.
+#   do not walk the size on noise;
+# - frames are tracked at their own size up to a long side of 640 (the VGA frames the anchors' benchmarks
+#   hold, at which CSRT and the others are run) rather than the paper's maps' 320, so that a small target's
+#   window and colours are read from the pixels the clip has, not from a frame shrunk to half of them.
 # Every value is a published default or the issue's prototype's, none tuned on the dev clips: DAT (Possegger
 # et al. 2015) 16^3 bins, surround 1.9, update 0.05; Staple's (Bertinetto et al. 2016) model rate 0.05 for the
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
@@ -25,8 +28,10 @@
 # 0.25 box sizes and 300 particles.
 # The Colour Names were added after three seeds and two shifted starts on the dev clips, the size by the scale
 # search alone and the gate after three seeds of each, the scale penalty after three seeds and two shifted
-# starts (docs/target_aware.md).
+# starts, the long side 640 after three seeds and two shifted starts (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
+data:
+  max_side: 640
 fusion:
   target: {mix: 1.0, bins: 16, surround: 1.9, update: 0.05}
 likelihood:
