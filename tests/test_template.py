@@ -13,6 +13,7 @@ from helpers import zoomed
 
 from saltorch.config import TemplateConfig
 from saltorch.tracking.template import (
+    _penalized_peaks,
     CorrelationTemplate,
     TemplateResponse,
     crop_windows,
@@ -287,6 +288,20 @@ def test_scale_penalty_and_damping_as_siamfc():
     damped.fit(frame, box)
     assert damped.search_scale(moved, box)[0] == pytest.approx(1 + 0.59 * (1.02 ** 2 - 1), rel=1e-6)
     assert damped._searched is None  # the update crops the damped size's window itself
+
+
+def test_the_scale_penalty_lowers_peaks_of_either_sign():
+    # by hand: current window 2; the others' positive peaks times 0.8, their negative ones divided by 0.8
+    peaks = torch.tensor([-0.4, -0.1, -0.12, 0.2, 0.05])
+    current = torch.tensor([False, False, True, False, False])
+    penalized = _penalized_peaks(peaks, current, 0.8)
+    assert torch.allclose(penalized, torch.tensor([-0.5, -0.125, -0.12, 0.16, 0.04]))
+    # all negative: multiplying by the penalty would raise the others' (-0.1 -> -0.08 beats -0.09) and move
+    # the size; dividing keeps the current window
+    negative = torch.tensor([-0.3, -0.1, -0.09, -0.2, -0.5])
+    assert int(_penalized_peaks(negative, current, 0.8).argmax()) == 2
+    assert int((negative * torch.where(current, 1.0, 0.8)).argmax()) == 1
+    assert torch.equal(_penalized_peaks(peaks, current, 1.0), peaks)  # no penalty: the plain argmax
 
 
 def test_template_update_is_a_running_mean_of_numerator_and_denominator():

@@ -495,6 +495,19 @@ def peak_proposals(response: TemplateResponse, boxes: torch.Tensor, count: int, 
     return torch.cat([centers - sizes / 2, sizes], dim=-1)
 
 
+def _penalized_peaks(peaks: torch.Tensor, current: torch.Tensor, penalty: float) -> torch.Tensor:
+    """SiamFC's scale penalty on the windows' ``peaks`` ``(S,)``: those not ``current`` (``(S,)`` bool) count
+    ``penalty`` (in (0, 1]) times theirs, a negative one divided instead, so that the penalty lowers a peak of
+    either sign.
+
+    Example:
+        >>> _penalized_peaks(torch.tensor([0.5, 0.4, -0.2]), torch.tensor([False, True, False]), 0.5)
+        tensor([ 0.2500,  0.4000, -0.4000])
+    """
+    factor = torch.where(current, 1.0, penalty).to(peaks)
+    return torch.where(peaks >= 0, peaks * factor, peaks / factor)
+
+
 class CorrelationTemplate:
     """One object's correlation filter (the ``template`` section): learnt on its window, updated at ``update``
     from confident estimates, answering where (the response), how sure (LMCF's confidence: :meth:`judge`) and
@@ -617,8 +630,7 @@ class CorrelationTemplate:
         spectrum = _windowed_spectrum(features, self.window)
         response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
-        penalty = torch.where(exponents == 0, 1.0, settings.scale_penalty).to(peaks)
-        best = int(torch.where(peaks >= 0, peaks * penalty, peaks / penalty).argmax())  # a penalty lowers either sign
+        best = int(_penalized_peaks(peaks, exponents == 0, settings.scale_penalty).argmax())
         if settings.scale_damping < 1.0:
             factor = 1.0 + settings.scale_damping * (float(factors[best]) - 1.0)
             self._searched = None  # the window learnt from is the damped size's, not the best window
