@@ -17,10 +17,10 @@
 # - a size changes only where a window answers clearly better than the current size's (SiamFC's scale
 #   penalty, Bertinetto et al. 2016: the other windows' peaks count 0.9745 times theirs), so that the 2 % steps
 #   do not walk the size on noise;
-# - frames are tracked at their own size up to a long side of 640 (the VGA frames the anchors' benchmarks
-#   hold, at which CSRT and the others are published) rather than the paper's maps' 320, so that a small
-#   target's window and colours are read from the pixels the clip has, not from a frame whose sides shrank by
-#   a third to a half.
+# - frames are tracked at their own size up to a long side of 640 (VGA, the dev clips' largest; the anchors,
+#   CSRT among them, are published on frames at their own size) rather than the paper's maps' 320, so that a
+#   small target's window and colours are read from the pixels the clip has, not from a frame whose sides
+#   shrank by a third to a half.
 # Every value is a published default or the issue's prototype's, none tuned on the dev clips: DAT (Possegger
 # et al. 2015) 16^3 bins, surround 1.9, update 0.05; Staple's (Bertinetto et al. 2016) model rate 0.05 for the
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
