@@ -249,6 +249,16 @@ def test_ray_missing_is_one_clear_error(clips, tmp_path, monkeypatch, capsys):
         (["--trackers", "saltorch", "tracker.partcles=3"], "tracker.partcles: unknown key"),
         (["--trackers", "kcf", "--max-frames", "0"], "--max-frames: got 0, allowed: an integer >= 1"),
         (["--trackers", "kcf", "--workers", "0"], "--workers: got 0, allowed: an integer >= 1"),
+        (["--trackers", "kcf@data.max_side=48"],
+         "--trackers: kcf@data.max_side=48: a tracker with overrides needs a name of its own, "
+         "NAME=kcf@data.max_side=48"),
+        (["--trackers", "k=kcf@seed=1"], "--trackers: k=kcf@seed=1: kcf is built without a saltorch config: only "
+                                         "data.max_side and data.start_shift bear on its track, not seed"),
+        (["--trackers", "k=kcf@seed"], "--trackers: k=kcf@seed: override 'seed' is not key.sub=value"),
+        (["--trackers", "../k=kcf"], "--trackers: ../k=kcf: the name '../k' is not allowed"),
+        (["--trackers", "kcf,kcf=saltorch"], "--trackers: two trackers are named 'kcf'"),
+        (["--trackers", "few=saltorch@tracker.particles=0"],
+         "--trackers few: config: tracker.particles: got 0, allowed: an integer in [1, 100000]"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(clips, tmp_path, capsys, args, message):
@@ -297,6 +307,34 @@ def test_a_config_yaml_is_a_tracker_named_by_its_stem(clips, tmp_path):
     assert all(j.config.tracker.init == "groundtruth" and j.config.seed == 3 for j in jobs)
     assert jobs[0].fingerprint != jobs[1].fingerprint
     assert str(jobs[1].boxes_path) == str(tmp_path / "out" / "few_particles" / "clip0.txt")
+
+
+def test_a_tracker_of_its_own_name_takes_overrides_of_its_own(clips, tmp_path):
+    specs = ["kcf", "kcf_half=kcf@data.max_side=48", "saltorch", "five=saltorch@seed=5@tracker.particles=20"]
+    jobs = plan_jobs([clips / "clip0"], specs, tmp_path / "out", overrides=["seed=3", "data.max_side=64"])
+    assert [j.tracker for j in jobs] == ["kcf", "kcf_half", "saltorch", "five"]
+    assert [j.factory for j in jobs] == ["kcf", "kcf", "saltorch", "saltorch"]
+    # the tracker's own overrides come after the run's: they win
+    assert [j.config.data.max_side for j in jobs] == [64, 48, 64, 64]
+    assert [(j.config.seed, j.config.tracker.particles) for j in jobs[2:]] == [(3, 100), (5, 20)]
+    assert len({j.fingerprint for j in jobs}) == 4
+    assert str(jobs[1].boxes_path) == str(tmp_path / "out" / "kcf_half" / "clip0.txt")
+    named = resolve_tracker("ta=ablations/target_aware_hog@seed=1")
+    assert (named.name, named.config_path, named.overrides) == (
+        "ta", str(named_configs()["ablations/target_aware_hog"]), ("seed=1",))
+
+
+def test_one_run_holds_a_tracker_at_two_sizes(clips, tmp_path):
+    """KCF at half the clips' size under a name of its own tracks as KCF does in a run whose every tracker is at
+    that size: the override reaches the job, and only that job."""
+    both, alone = tmp_path / "both", tmp_path / "alone"
+    evaluate_trackers(clips, "kcf,kcf_half=kcf@data.max_side=48", both, progress=False, plots=False)
+    evaluate_trackers(clips, "kcf", alone, overrides=["data.max_side=48"], progress=False, plots=False)
+    for clip in ("clip0", "clip1"):
+        half = read_groundtruth(both / "kcf_half" / f"{clip}.txt")
+        assert np.array_equal(half, read_groundtruth(alone / "kcf" / f"{clip}.txt"))
+        assert not np.array_equal(half, read_groundtruth(both / "kcf" / f"{clip}.txt"))
+    assert {row[0] for row in table(both)[1:]} == {"kcf", "kcf_half"}
 
 
 def test_summarise_by_hand(tmp_path):

@@ -107,7 +107,9 @@ def add_arguments(
 
         parser.add_argument("--trackers", default=None if trackers is REQUIRED else trackers,
                             required=trackers is REQUIRED,
-                            help=f"comma-separated: {', '.join(TRACKERS)}, pkg.module:Class or config YAML paths")
+                            help=f"comma-separated: {', '.join(TRACKERS)}, pkg.module:Class or config YAML paths; "
+                                 f"NAME=TRACKER names one, NAME=TRACKER@key.sub=value@... gives it overrides of "
+                                 f"its own (csrt_own_size=csrt@data.max_side=640)")
     if config is not None:
         parser.add_argument("--config", default=None, help=config)
     if quiet is not None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ import torch
 from saltorch.config import Config, dump_config, load_config, named_configs
 from saltorch.data import Clip, open_clip, read_groundtruth, write_groundtruth
 from saltorch.data.datasets import LAYOUT_SUMMARY, detect_layout, find_sequences
-from saltorch.errors import SaltorchError
+from saltorch.errors import ConfigError, SaltorchError
 from saltorch.evaluation.experiment import (
     at_least,
     available_cores,
@@ -51,6 +52,7 @@ __all__ = [
     "Job",
     "Row",
     "TrackerSpec",
+    "WITHOUT_CONFIG_KEYS",
     "find_clips",
     "is_finished",
     "open_job_clip",
@@ -71,12 +73,19 @@ SCORED, UNSCORED, SKIPPED, FAILED = "scored", "unscored", "skipped", "failed"
 @dataclass(frozen=True)
 class TrackerSpec:
     """A tracker to evaluate: ``name`` (its folder and its name in tables), ``factory`` (a key of
-    :data:`~saltorch.tracking.registry.TRACKERS` or a user's ``pkg.module:Class``) and ``config_path``, the config YAML
-    it is given (``None``: the run's config)."""
+    :data:`~saltorch.tracking.registry.TRACKERS` or a user's ``pkg.module:Class``), ``config_path``, the config YAML
+    it is given (``None``: the run's config), and ``overrides``, ``key.sub=value`` of its own, applied after the
+    run's."""
 
     name: str
     factory: str = SALTORCH
     config_path: str | None = None
+    overrides: tuple[str, ...] = ()
+
+
+# what bears on the track of a tracker built without the config (see Job)
+WITHOUT_CONFIG_KEYS = ("data.max_side", "data.start_shift")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
 def resolve_tracker(spec: str | TrackerSpec) -> TrackerSpec:
@@ -84,13 +93,23 @@ def resolve_tracker(spec: str | TrackerSpec) -> TrackerSpec:
     ships with saltorch (:func:`~saltorch.config.named_configs`, e.g. ``target_aware``), or ``pkg.module:Class``
     (imported and checked here, so a bad one stops the run before anything is tracked).
 
+    ``NAME=ITEM`` gives it a name of its own, and ``NAME=ITEM@key.sub=value@...`` overrides of its own, so that
+    one run holds one tracker at several settings (CSRT at two working sizes, a config at three seeds):
+    ``csrt_own_size=csrt@data.max_side=640``, ``target_aware_seed1=target_aware@seed=1``. A tracker built
+    without the config takes only the overrides that bear on its track (:data:`WITHOUT_CONFIG_KEYS`).
+
     Raises:
         SaltorchError: the item is none of these (the message lists the valid names), names a YAML file that
-            does not exist, or a class that does not import or lacks ``init`` or ``step``.
+            does not exist, or a class that does not import or lacks ``init`` or ``step``; overrides without a
+            name of their own, a name that is not a folder name, an override that is not ``key=value`` or does
+            not bear on the tracker.
     """
     if isinstance(spec, TrackerSpec):
         return spec
     text = str(spec).strip()
+    head, *overrides = text.split("@")
+    if ("=" in head or overrides) and not Path(text).expanduser().is_file():
+        return _named_tracker(text, head, overrides)
     if text in TRACKERS:
         return TrackerSpec(text, factory=text)
     if is_user_tracker(text):
@@ -110,6 +129,26 @@ def resolve_tracker(spec: str | TrackerSpec) -> TrackerSpec:
         f"--trackers: unknown tracker {text!r}, allowed: {', '.join(TRACKERS)}, "
         f"a class as pkg.module:Class, the path of a saltorch config YAML or a named config ({', '.join(shown)})"
     )
+
+
+def _named_tracker(text: str, head: str, overrides: list[str]) -> TrackerSpec:
+    """``NAME=ITEM@key=value@...`` (see :func:`resolve_tracker`)."""
+    if "=" not in head:
+        raise SaltorchError(f"--trackers: {text}: a tracker with overrides needs a name of its own, "
+                            f"NAME={text}")
+    name, item = (part.strip() for part in head.split("=", 1))
+    if not _NAME.fullmatch(name):
+        raise SaltorchError(f"--trackers: {text}: the name {name!r} is not allowed: letters, digits and _ . + - "
+                            f"(it is a folder's name), starting with a letter or digit")
+    base = resolve_tracker(item)
+    for override in overrides:
+        key, equals, _ = override.partition("=")
+        if not equals or not key.strip():
+            raise SaltorchError(f"--trackers: {text}: override {override!r} is not key.sub=value")
+        if not takes_config(tracker_factory(base.factory)) and key.strip() not in WITHOUT_CONFIG_KEYS:
+            raise SaltorchError(f"--trackers: {text}: {item} is built without a saltorch config: only "
+                                f"{' and '.join(WITHOUT_CONFIG_KEYS)} bear on its track, not {key.strip()}")
+    return dataclasses.replace(base, name=name, overrides=(*base.overrides, *overrides))
 
 
 def resolve_trackers(specs: str | Sequence[str | TrackerSpec]) -> list[TrackerSpec]:
@@ -287,11 +326,21 @@ def plan_jobs(
     if max_frames is not None and max_frames < 1:
         raise SaltorchError(f"--max-frames: got {max_frames}, allowed: an integer >= 1")
     at_least(threads, 1, "--threads")
-    forced = [*overrides, *([] if threads is None else [f"threads={threads}"]), "tracker.init=groundtruth"]
-    base = load_config(config, forced)
+
+    def forced(own: Sequence[str] = ()) -> list[str]:  # the tracker's own overrides after the run's
+        return [*overrides, *own, *([] if threads is None else [f"threads={threads}"]), "tracker.init=groundtruth"]
+
+    base = load_config(config, forced())
     jobs = []
     for tracker in resolve_trackers(list(trackers)):
-        tracker_config = base if tracker.config_path is None else load_config(tracker.config_path, forced)
+        if tracker.config_path is None and not tracker.overrides:
+            tracker_config = base
+        else:
+            path = config if tracker.config_path is None else tracker.config_path
+            try:
+                tracker_config = load_config(path, forced(tracker.overrides))
+            except ConfigError as error:
+                raise ConfigError(f"--trackers {tracker.name}: {error}") from None
         for folder in clip_folders:
             folder = Path(folder)
             jobs.append(
