@@ -7,7 +7,10 @@ tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the ru
 and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
 of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its fHOG-only ablation, its
 DSST scale-filter and FFT-fast-grid variants and of OpenCV's CSRT on the same clips (fps = frames / wall seconds
-of ``run``, the median of runs interleaved round by round, and each tracker's fps over CSRT's in the same round).
+of ``run``, the median of runs interleaved round by round, and each tracker's fps over CSRT's in the same round),
+each tracker on the frames at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David)
+every tracker sees the same frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own
+size and default at 320, and CSRT runs at both (the ratio is over CSRT at the clips' own size).
 Run it on a quiet machine: torch's intra-op threads slow down badly when other processes share the cores.
 """
 
@@ -16,6 +19,7 @@ from __future__ import annotations
 import platform
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -23,7 +27,7 @@ import torch
 from torch.utils.benchmark import Timer
 
 from saltorch.config import load_config
-from saltorch.data import SyntheticClip, open_clip
+from saltorch.data import Clip, SyntheticClip, open_clip
 from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
@@ -31,6 +35,9 @@ from interleaved import parse_threads  # benchmarks/interleaved.py, beside this 
 
 
 DAVID = TRACKING_CLIPS / "David"
+VGA = TRACKING_CLIPS / "tlp_CarChase2"  # 640x360, as the anchors' frames are
+OWN_SIZE = 640  # a long side no dev clip exceeds: the frames at their own size
+CSRT = "OpenCV CSRT"
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 WHOLE_RUNS = 5  # runs of each tracker on each clip in the fps table; the median is printed
 
@@ -51,30 +58,34 @@ def sequential_ms(tracker: SalientTracker, clip) -> float:
     return (time.perf_counter() - started) / done * 1000
 
 
-def whole_run_seconds(trackers: list[tuple[str, str, Path | None]], overrides: list[str], clip,
-                      threads: int) -> dict[str, list[float]]:
+def whole_run_seconds(trackers: list[tuple[str, str, Path | None, list[str]]], overrides: list[str],
+                      clip_at: Callable[[int], Clip], threads: int) -> dict[str, list[float]]:
     """Wall seconds of :data:`WHOLE_RUNS` whole runs (``run_tracker``: reading the frames and tracking them) of
-    a fresh tracker each, ``trackers`` ``(label, name, config path)``, from the clip's true first box, after
-    one warm-up run each on 3 frames. The runs go round by round (each tracker once a round), so that a
-    change in the machine's load hits every tracker alike.
+    a fresh tracker each, ``trackers`` ``(label, name, config path, its own overrides)``, each on
+    ``clip_at(max_side)`` at its config's ``data.max_side``, from that clip's true first box, after one warm-up
+    run each on 3 frames. The runs go round by round (each tracker once a round), so that a change in the
+    machine's load hits every tracker alike.
 
     The saltorch trackers run at their config's thread count (``threads``); OpenCV's (CSRT) is set to
     ``threads`` for these runs, then put back.
     """
-    configs = {label: load_config(path, [*overrides, f"threads={threads}", "tracker.init=groundtruth"])
-               for label, _, path in trackers}
-    start = clip.groundtruth[0]
+    configs = {label: load_config(path, [*overrides, *own, f"threads={threads}", "tracker.init=groundtruth"])
+               for label, _, path, own in trackers}
+    sizes = {config.data.max_side for config in configs.values()}
+    clips = {side: clip_at(side) for side in sizes}
     opencv_threads = cv2.getNumThreads()
     cv2.setNumThreads(threads)
     try:
-        for label, name, _ in trackers:
-            run_tracker(build_tracker(name, configs[label]), clip.slice(0, 3), start)  # warm-up
-        seconds: dict[str, list[float]] = {label: [] for label, _, _ in trackers}
+        for label, name, _, _ in trackers:
+            clip = clips[configs[label].data.max_side]
+            run_tracker(build_tracker(name, configs[label]), clip.slice(0, 3), clip.groundtruth[0])  # warm-up
+        seconds: dict[str, list[float]] = {label: [] for label, _, _, _ in trackers}
         for _ in range(WHOLE_RUNS):
-            for label, name, _ in trackers:
+            for label, name, _, _ in trackers:
+                clip = clips[configs[label].data.max_side]
                 tracker = build_tracker(name, configs[label])
                 started = time.perf_counter()
-                run_tracker(tracker, clip, start)
+                run_tracker(tracker, clip, clip.groundtruth[0])
                 seconds[label].append(time.perf_counter() - started)
     finally:
         cv2.setNumThreads(opencv_threads)
@@ -127,33 +138,43 @@ def main() -> None:
                 mean = sequential_ms(tracker, clip)
                 print(f"| {name}, sequential | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
 
-    print("\n## whole runs: the tracker's configs and OpenCV CSRT, frames per second, 320x240\n")
+    print("\n## whole runs: the tracker's configs and OpenCV CSRT, frames per second\n")
     print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs, the")
     print("trackers' runs interleaved round by round; / CSRT: the median over the rounds of the run's fps over")
     print("CSRT's in the same round, and the lowest and highest round's. Every tracker starts from the true first")
-    print(f"box; {threads} torch threads (the config's `threads`), CSRT with cv2.setNumThreads({threads}).\n")
-    print("| clip | tracker | frames | median wall s | fps | / CSRT | rounds' / CSRT |\n|---|---|---|---|---|---|---|")
-    trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml"),
-                ("saltorch, configs/target_aware.yaml", "saltorch", CONFIGS / "target_aware.yaml"),
+    print(f"box, on the frames at its config's data.max_side; {threads} torch threads (the config's `threads`),")
+    print(f"CSRT with cv2.setNumThreads({threads}).\n")
+    print("| clip | tracker | frames | size | median wall s | fps | / CSRT | rounds' / CSRT |")
+    print("|---|---|---|---|---|---|---|---|")
+    trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml", []),
+                ("saltorch, configs/target_aware.yaml", "saltorch", CONFIGS / "target_aware.yaml", []),
                 # what the Colour Names cost: the same tracker on fHOG cells alone
                 ("saltorch, ablations/target_aware_no_color_names.yaml", "saltorch",
-                 CONFIGS / "ablations" / "target_aware_no_color_names.yaml"),
+                 CONFIGS / "ablations" / "target_aware_no_color_names.yaml", []),
                 # what the scale search costs: the size found by DSST's scale filter, not by 5 whole windows
                 ("saltorch, ablations/target_aware_dsst_scale.yaml", "saltorch",
-                 CONFIGS / "ablations" / "target_aware_dsst_scale.yaml"),
+                 CONFIGS / "ablations" / "target_aware_dsst_scale.yaml", []),
                 # what the prime sides of the cell grid cost: the FFT-fast grid
                 ("saltorch, ablations/target_aware_smooth_grid.yaml", "saltorch",
-                 CONFIGS / "ablations" / "target_aware_smooth_grid.yaml"),
-                ("OpenCV CSRT", "csrt", None)]  # CSRT reads no saltorch setting: only the clip's size matters
-    for name, clip, overrides in clips:
-        seconds = whole_run_seconds(trackers, overrides, clip, threads)
-        csrt = seconds["OpenCV CSRT"]
-        for label, _, _ in trackers:
-            ratios = [c / s for s, c in zip(seconds[label], csrt)]
+                 CONFIGS / "ablations" / "target_aware_smooth_grid.yaml", []),
+                # CSRT reads no saltorch setting but the working size: at the clips' own size (target_aware's
+                # long side), and at the paper's 320
+                (CSRT, "csrt", None, [f"data.max_side={OWN_SIZE}"]),
+                ("OpenCV CSRT at a long side of 320", "csrt", None, ["data.max_side=320"])]
+    whole = [(name, (lambda side, clip=clip: clip), overrides) for name, clip, overrides in clips]
+    if VGA.is_dir():
+        whole.append((f"{VGA.name}, first 120 frames (640x360: a drone's view of a car)",
+                      lambda side: open_clip(str(VGA), max_side=side).slice(0, 120), []))
+    for name, clip_at, overrides in whole:
+        seconds = whole_run_seconds(trackers, overrides, clip_at, threads)
+        for label, _, path, own in trackers:
+            config = load_config(path, [*overrides, *own])
+            clip = clip_at(config.data.max_side)
+            height, width = clip.frame_size
+            ratios = [c / s for s, c in zip(seconds[label], seconds[CSRT])]
             median = statistics.median(seconds[label])
-            print(f"| {name} | {label} | {len(clip)} | {median:.2f} | {len(clip) / median:.1f} | "
+            print(f"| {name} | {label} | {len(clip)} | {width}x{height} | {median:.2f} | {len(clip) / median:.1f} | "
                   f"{statistics.median(ratios):.2f} | {min(ratios):.2f}-{max(ratios):.2f} |")
-
 
 if __name__ == "__main__":
     main()
