@@ -35,7 +35,7 @@ from interleaved import parse_threads  # benchmarks/interleaved.py, beside this 
 
 
 DAVID = TRACKING_CLIPS / "David"
-VGA = TRACKING_CLIPS / "tlp_CarChase2"  # 640x360, as the anchors' frames are
+VGA = TRACKING_CLIPS / "tlp_CarChase2"  # 640x360: a dev clip tracked at its own size by target_aware
 OWN_SIZE = 640  # a long side no dev clip exceeds: the frames at their own size
 CSRT = "OpenCV CSRT"
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -59,37 +59,37 @@ def sequential_ms(tracker: SalientTracker, clip) -> float:
 
 
 def whole_run_seconds(trackers: list[tuple[str, str, Path | None, list[str]]], overrides: list[str],
-                      clip_at: Callable[[int], Clip], threads: int) -> dict[str, list[float]]:
+                      clip_at: Callable[[int], Clip], threads: int) -> tuple[dict[str, list[float]], dict[str, Clip]]:
     """Wall seconds of :data:`WHOLE_RUNS` whole runs (``run_tracker``: reading the frames and tracking them) of
     a fresh tracker each, ``trackers`` ``(label, name, config path, its own overrides)``, each on
     ``clip_at(max_side)`` at its config's ``data.max_side``, from that clip's true first box, after one warm-up
     run each on 3 frames. The runs go round by round (each tracker once a round), so that a change in the
-    machine's load hits every tracker alike.
+    machine's load hits every tracker alike. Returns the seconds and the clip of each label.
 
     The saltorch trackers run at their config's thread count (``threads``); OpenCV's (CSRT) is set to
     ``threads`` for these runs, then put back.
     """
     configs = {label: load_config(path, [*overrides, *own, f"threads={threads}", "tracker.init=groundtruth"])
                for label, _, path, own in trackers}
-    sizes = {config.data.max_side for config in configs.values()}
-    clips = {side: clip_at(side) for side in sizes}
+    opened = {side: clip_at(side) for side in {config.data.max_side for config in configs.values()}}
+    clips = {label: opened[config.data.max_side] for label, config in configs.items()}
     opencv_threads = cv2.getNumThreads()
     cv2.setNumThreads(threads)
     try:
         for label, name, _, _ in trackers:
-            clip = clips[configs[label].data.max_side]
+            clip = clips[label]
             run_tracker(build_tracker(name, configs[label]), clip.slice(0, 3), clip.groundtruth[0])  # warm-up
         seconds: dict[str, list[float]] = {label: [] for label, _, _, _ in trackers}
         for _ in range(WHOLE_RUNS):
             for label, name, _, _ in trackers:
-                clip = clips[configs[label].data.max_side]
+                clip = clips[label]
                 tracker = build_tracker(name, configs[label])
                 started = time.perf_counter()
                 run_tracker(tracker, clip, clip.groundtruth[0])
                 seconds[label].append(time.perf_counter() - started)
     finally:
         cv2.setNumThreads(opencv_threads)
-    return seconds
+    return seconds, clips
 
 
 def median_ms(stmt: str, **globals_) -> float:
@@ -166,15 +166,15 @@ def main() -> None:
         whole.append((f"{VGA.name}, first 120 frames (640x360: a drone's view of a car)",
                       lambda side: open_clip(str(VGA), max_side=side).slice(0, 120), []))
     for name, clip_at, overrides in whole:
-        seconds = whole_run_seconds(trackers, overrides, clip_at, threads)
-        for label, _, path, own in trackers:
-            config = load_config(path, [*overrides, *own])
-            clip = clip_at(config.data.max_side)
+        seconds, clips_of = whole_run_seconds(trackers, overrides, clip_at, threads)
+        for label, _, _, _ in trackers:
+            clip = clips_of[label]
             height, width = clip.frame_size
             ratios = [c / s for s, c in zip(seconds[label], seconds[CSRT])]
             median = statistics.median(seconds[label])
             print(f"| {name} | {label} | {len(clip)} | {width}x{height} | {median:.2f} | {len(clip) / median:.1f} | "
                   f"{statistics.median(ratios):.2f} | {min(ratios):.2f}-{max(ratios):.2f} |")
+
 
 if __name__ == "__main__":
     main()

@@ -17,8 +17,8 @@ that protocol. The ``key.sub=value`` overrides apply to every saltorch config; i
 working size of every tracker. ``NAME=TRACKER`` names a tracker, and ``NAME=TRACKER@key.sub=value@...`` gives it
 overrides of its own, after those (so that one run holds CSRT at two working sizes, a config at three seeds:
 ``csrt_own_size=csrt@data.max_side=640``, ``target_aware_seed1=target_aware@seed=1``; a comparison tracker takes
-``data.max_side`` and ``data.start_shift`` alone). Every tracker starts from the clip's first ground-truth box (the config it is
-given says ``tracker.init: groundtruth``); on a clip without one it gets ``init(frame, None)`` (and
+``data.max_side`` and ``data.start_shift`` alone). Every tracker starts from the clip's first ground-truth box
+(the config it is given says ``tracker.init: groundtruth``); on a clip without one it gets ``init(frame, None)`` (and
 ``tracker.init: saliency``): saltorch starts from its own detection and its track is not scored, and a
 tracker that cannot find the object itself (it raises :class:`~saltorch.tracking.protocol.StartBoxRequired`, as the
 comparison trackers do) is not run there.
