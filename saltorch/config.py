@@ -426,6 +426,10 @@ class TemplateConfig:
     # by proposal_spread x the box's sides (normal); 0: the random walk alone (eq. 15)
     proposals: int = _bounded(0, 0, 100_000)
     proposal_spread: float = _bounded(0.05, 0.0, 1.0)
+    # MCPF's move (Zhang et al. 2017: the particles moved by the correlation filter toward its modes before
+    # they are weighed): each walked particle shifted by whole cells to the response's highest cell within this
+    # x the box's mean side of its own; 0: not moved
+    mode_reach: float = _bounded(0.0, 0.0, 2.0)
     # CSR-DCF's constrained filter (Lukezic et al. 2017): each channel's filter learnt by ADMM with its spatial
     # support held to the window's reliable cells, so that what surrounds the target is not learnt as part of
     # it: none (the unconstrained DCF above), box (the box's cells: CSR-DCF without its segmentation), map

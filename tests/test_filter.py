@@ -374,3 +374,25 @@ def test_motion_model_is_one_config_error():
 
     with pytest.raises(ValueError, match="tracker.motion: the constant-velocity drift is not in the twin"):
         LearnableTracker(load_config("configs/ablations/target_aware_constant_velocity.yaml"))
+
+
+def test_a_move_acts_on_the_walked_particles_before_they_are_weighed():
+    start = torch.tensor([[40.0, 30.0, 10.0, 10.0]])
+    walked = ParticleFilter(start, (120, 160), settings(20, [0.1, 0.1, 0.0, 0.0]),
+                            generator=torch.Generator().manual_seed(0))
+    moved = ParticleFilter(start, (120, 160), settings(20, [0.1, 0.1, 0.0, 0.0]),
+                           generator=torch.Generator().manual_seed(0))
+    seen = []
+
+    def score(particles):
+        seen.append(particles.clone())
+        return torch.zeros(particles.shape[:2])
+
+    walked.step(score)
+    shift = torch.tensor([3.0, -2.0, 0.0, 0.0])
+    moved.step(score, move=lambda particles: particles + shift)
+    assert torch.equal(seen[1], seen[0] + shift) and torch.equal(moved.particles, seen[1])
+    # a move that would leave the frame is clamped as the walk is
+    moved.step(score, move=lambda particles: particles + torch.tensor([500.0, 0.0, 0.0, 0.0]))
+    assert torch.equal(moved.particles, clamp_boxes(moved.particles, (120, 160), moved.min_size))
+    assert (moved.particles[..., 0] > seen[1][..., 0]).all()

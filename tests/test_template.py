@@ -506,3 +506,32 @@ def test_channel_weights_need_the_constrained_filter_and_a_bad_reliability_is_na
     with pytest.raises(ConfigError, match="template.reliability"):
         load_config("target_aware", ["template.reliability=segmentation"])
     assert load_config("ablations/target_aware_reliability_map").template.reliability == "map"
+
+
+def test_mode_moves_match_a_search_of_each_particles_neighbourhood_by_hand():
+    from saltorch.tracking.template import move_to_modes
+
+    generator = torch.Generator().manual_seed(2)
+    values = torch.rand(2, 1, 9, 11, generator=generator)  # no ties
+    response = TemplateResponse(values, torch.tensor([[5.0, 7.0], [-3.0, 2.0]]), torch.tensor([[2.0, 3.0], [4.0, 4.0]]))
+    boxes = torch.tensor([[10.0, 12.0, 6.0, 6.0], [0.0, 0.0, 8.0, 16.0]])
+    particles = torch.cat([torch.rand(2, 300, 2, generator=generator) * 60 - 10, boxes[:, None, 2:].expand(2, 300, 2)],
+                          dim=-1)
+    for reach in (0.2, 0.5, 1.5):
+        moved = move_to_modes(response, particles, boxes, reach)
+        for b in range(2):
+            step, origin = response.step[b], response.origin[b]
+            radius = max(1, round(reach * float(boxes[b, 2:].mean()) / float(step.mean())))
+            for n in range(300):
+                center = particles[b, n, :2] + particles[b, n, 2:] / 2
+                column, row = (int(v) for v in ((center - origin) / step).round())
+                expected = particles[b, n].clone()
+                if 0 <= column < 11 and 0 <= row < 9:
+                    best, where = -1.0, None
+                    for r in range(max(0, row - radius), min(9, row + radius + 1)):
+                        for c in range(max(0, column - radius), min(11, column + radius + 1)):
+                            if values[b, 0, r, c] > best:
+                                best, where = float(values[b, 0, r, c]), (c, r)
+                    expected[:2] += torch.tensor([where[0] - column, where[1] - row]) * step
+                assert torch.allclose(moved[b, n], expected), (reach, b, n)
+    assert torch.equal(moved[..., 2:], particles[..., 2:])  # sizes unchanged

@@ -34,7 +34,7 @@ from saltorch.saliency.features.integral import box_sum, integral_image
 from saltorch.tracking.filter import clamp_boxes, resize_boxes
 from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
-from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, peak_proposals
+from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, move_to_modes, peak_proposals
 
 __all__ = [
     "ESTABLISHING",
@@ -359,6 +359,7 @@ class ObjectAttention:
         dsst = self.template is not None and config.template.scales > 1 and config.template.scale_search == "dsst"
         self.scale_filter = ScaleFilter(config.template) if dsst else None
         self.proposals, self.proposal_spread = config.template.proposals, config.template.proposal_spread
+        self.mode_reach = config.template.mode_reach
         self.segmenter = None  # the CRF on the target map, for the search of a lost known target
         if self.by_template and self.settings.redetect == "crf":
             self.segmenter = SalientObjectDetector(replace(config.detection, method="crf"), single_component=True)
@@ -449,7 +450,11 @@ class ObjectAttention:
         if response is not None and self.proposals > 0:
             proposals = functools.partial(peak_proposals, response, self.box.view(1, 4), self.proposals,
                                           self.proposal_spread, self.filter.generator)
-        box = self.filter.step(scorer, proposals)[0]
+        move = None
+        if response is not None and self.mode_reach > 0:
+            move = functools.partial(move_to_modes, response, box=self.expected_box().view(1, 4),
+                                     reach=self.mode_reach)
+        box = self.filter.step(scorer, proposals, move)[0]
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings

@@ -436,11 +436,13 @@ class ParticleFilter:
         return self.estimator(self.particles, self.weights)
 
     def step(self, score: Callable[[torch.Tensor], torch.Tensor],
-             proposals: Callable[[], torch.Tensor] | None = None) -> torch.Tensor:
+             proposals: Callable[[], torch.Tensor] | None = None,
+             move: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
         """One frame: resample (where needed), predict, weigh by ``score(particles) -> (B, N)`` log-likelihoods,
         and return the estimate ``(B, 4)``. ``proposals() -> (B, M, 4)``: boxes drawn from a proposal beyond
         the walk (the correlation filter's peak) that take the place of the last ``M`` predicted particles,
-        weighed by ``score`` like the others."""
+        weighed by ``score`` like the others. ``move(particles) -> particles``: the particles moved after the
+        prediction and before they are weighed (MCPF's move toward the correlation filter's modes)."""
         self.resample()
         self.particles = self.predict()
         if proposals is not None:
@@ -452,6 +454,8 @@ class ParticleFilter:
             count = drawn.shape[1]
             drawn = clamp_boxes(drawn, self.frame_size, self.min_size)
             self.particles = torch.cat([self.particles[:, : self.num_particles - count], drawn], dim=1)
+        if move is not None:
+            self.particles = clamp_boxes(move(self.particles).to(self.particles), self.frame_size, self.min_size)
         self.update(score(self.particles))
         estimate = self.estimate()
         center = estimate[:, :2] + estimate[:, 2:] / 2

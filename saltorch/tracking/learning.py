@@ -249,6 +249,9 @@ class LearnableTracker(StepLoop, nn.Module):
         if config.template.proposals > 0:
             raise ValueError("template.proposals: particles drawn about the correlation peak are not in the twin; "
                              "set it to 0 to fit")
+        if config.template.mode_reach > 0:
+            raise ValueError("template.mode_reach: MCPF's move of the particles to the response's modes is not in "
+                             "the twin; set it to 0 to fit")
         if template.reliability != "none":
             raise ValueError("template.reliability: CSR-DCF's constrained filter is not in the twin; set it to none "
                              "to fit")

@@ -69,6 +69,7 @@ __all__ = [
     "felzenszwalb_features",
     "gradient_histogram_features",
     "learn_filter",
+    "move_to_modes",
     "peak_proposals",
     "sample_response",
     "smooth_size",
@@ -493,6 +494,43 @@ def peak_proposals(response: TemplateResponse, boxes: torch.Tensor, count: int, 
     centers = center[:, None] + offsets * spread * sizes[:, None]
     sizes = sizes[:, None].expand(-1, count, -1)
     return torch.cat([centers - sizes / 2, sizes], dim=-1)
+
+
+def move_to_modes(response: TemplateResponse, particles: torch.Tensor, box: torch.Tensor,
+                  reach: float) -> torch.Tensor:
+    """MCPF's move (Zhang et al. 2017: particles moved by the correlation filter toward its modes before they
+    are weighed, so that fewer suffice and runs vary less), on one response: each particle is shifted by whole
+    cells from the cell nearest its centre to the highest cell within ``reach`` x ``box``'s mean side of it (a
+    square of cells, at least one cell each way), so that its offset within the cell is kept; a particle whose
+    centre is off the map stays. ``particles`` ``(B, N, 4)``, ``box`` ``(B, 4)`` -> ``(B, N, 4)``.
+
+    Example:
+        >>> values = torch.zeros(1, 1, 5, 5); values[0, 0, 2, 3] = 1.0  # the mode: column 3, row 2
+        >>> response = TemplateResponse(values, torch.tensor([[0.0, 0.0]]), torch.tensor([[4.0, 4.0]]))
+        >>> particles = torch.tensor([[[2.5, 2.0, 4.0, 4.0], [-8.0, 0.0, 4.0, 4.0]]])  # centres (4.5, 4), (-6, 2)
+        >>> move_to_modes(response, particles, torch.tensor([[0.0, 0.0, 4.0, 4.0]]), reach=2.0)
+        tensor([[[10.5000,  6.0000,  4.0000,  4.0000],
+                 [-8.0000,  0.0000,  4.0000,  4.0000]]])
+    """
+    values = response.map
+    if values.shape[0] != particles.shape[0] or box.shape[0] != particles.shape[0]:
+        raise ValueError(f"particles, box: expected one per response map ({values.shape[0]}), got "
+                         f"{tuple(particles.shape)} and {tuple(box.shape)}")
+    height, width = values.shape[-2:]
+    moved = []
+    for b in range(values.shape[0]):
+        step, origin = response.step[b].to(particles), response.origin[b].to(particles)
+        radius = max(1, round(float(reach * box[b, 2:].mean() / step.mean())))
+        _, index = F.max_pool2d(values[b : b + 1], 2 * radius + 1, stride=1, padding=radius, return_indices=True)
+        centers = particles[b, :, :2] + particles[b, :, 2:] / 2
+        cells = ((centers - origin) / step).round().long()
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0) & (cells[:, 1] < height)
+        flat = cells[:, 1].clamp(0, height - 1) * width + cells[:, 0].clamp(0, width - 1)
+        mode = index.view(-1)[flat]
+        mode_cells = torch.stack([mode % width, mode // width], dim=-1)
+        shift = torch.where(inside[:, None], (mode_cells - cells).to(particles) * step, 0.0)
+        moved.append(torch.cat([particles[b, :, :2] + shift, particles[b, :, 2:]], dim=-1))
+    return torch.stack(moved)
 
 
 def _penalized_peaks(peaks: torch.Tensor, current: torch.Tensor, penalty: float) -> torch.Tensor:
