@@ -245,6 +245,8 @@ def test_target_aware_parts_the_twin_does_not_model_are_refused():
         LearnableTracker(load_config("configs/target_aware.yaml", ["template.update=0"]))
     with pytest.raises(ValueError, match="template.reliability: CSR-DCF's constrained filter is not in the twin"):
         LearnableTracker(load_config("configs/ablations/target_aware_reliability_map.yaml"))
+    with pytest.raises(ValueError, match="template.mode_reach: MCPF's move of the particles"):
+        LearnableTracker(load_config("configs/ablations/target_aware_mode_moves.yaml"))
 
 
 def test_tracking_loss_by_hand():
