@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from saltorch.config import Config, dump_config, load_config, named_configs
+from saltorch.config import Config, dump_config, load_config, named_configs, parse_override
 from saltorch.data import Clip, open_clip, read_groundtruth, write_groundtruth
 from saltorch.data.datasets import LAYOUT_SUMMARY, detect_layout, find_sequences
 from saltorch.errors import ConfigError, SaltorchError
@@ -142,12 +142,13 @@ def _named_tracker(text: str, head: str, overrides: list[str]) -> TrackerSpec:
                             f"(it is a folder's name), starting with a letter or digit")
     base = resolve_tracker(item)
     for override in overrides:
-        key, equals, _ = override.partition("=")
-        if not equals or not key.strip():
-            raise SaltorchError(f"--trackers: {text}: override {override!r} is not key.sub=value")
-        if not takes_config(tracker_factory(base.factory)) and key.strip() not in WITHOUT_CONFIG_KEYS:
+        try:
+            key, _ = parse_override(override)
+        except ConfigError:
+            raise SaltorchError(f"--trackers: {text}: override {override!r} is not key.sub=value") from None
+        if not takes_config(tracker_factory(base.factory)) and key not in WITHOUT_CONFIG_KEYS:
             raise SaltorchError(f"--trackers: {text}: {item} is built without a saltorch config: only "
-                                f"{' and '.join(WITHOUT_CONFIG_KEYS)} bear on its track, not {key.strip()}")
+                                f"{' and '.join(WITHOUT_CONFIG_KEYS)} bear on its track, not {key}")
     return dataclasses.replace(base, name=name, overrides=(*base.overrides, *overrides))
 
 
@@ -243,8 +244,8 @@ class Job:
     """One tracker on one clip; picklable, so it can go to a worker process or a Ray task.
 
     ``factory`` builds the tracker (see :func:`saltorch.tracking.registry.build_tracker`) from ``config``
-    (``tracker.init`` forced to ``groundtruth``); of a tracker built without the config only ``data.max_side`` and
-    ``data.start_shift`` count.
+    (``tracker.init`` forced to ``groundtruth``); of a tracker built without the config only
+    :data:`WITHOUT_CONFIG_KEYS` count (``data.max_side`` and ``data.start_shift``: :attr:`fingerprint`).
     Results go to ``<result>.txt`` and ``<result>.json``.
 
     ``threads`` is the torch and OpenCV thread count of a tracker built without the config (None: chosen by

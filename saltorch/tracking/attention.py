@@ -444,7 +444,8 @@ class ObjectAttention:
             if settled is not None:
                 return settled
         mine = self.own_map(view)
-        response = self.template.respond(view.frame, self.expected_box()) if self.template is not None else None
+        expected = self.expected_box()
+        response = self.template.respond(view.frame, expected) if self.template is not None else None
         scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None)
         proposals = None
         if response is not None and self.proposals > 0:
@@ -452,8 +453,7 @@ class ObjectAttention:
                                           self.proposal_spread, self.filter.generator)
         move = None
         if response is not None and self.mode_reach > 0:
-            move = functools.partial(move_to_modes, response, box=self.expected_box().view(1, 4),
-                                     reach=self.mode_reach)
+            move = functools.partial(move_to_modes, response, box=expected.view(1, 4), reach=self.mode_reach)
         box = self.filter.step(scorer, proposals, move)[0]
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
