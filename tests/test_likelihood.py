@@ -16,6 +16,7 @@ from saltorch.tracking.likelihood import (
     band_boxes,
     box_histograms,
     color_integral_histogram,
+    compact_color_integral_histogram,
     displacement,
     edge_map,
     log_weights_exponential,
@@ -207,6 +208,54 @@ def test_box_histograms_match_direct_counting(stride):
     assert torch.allclose(same, box_histograms(color_integral_histogram(frames, 3, 1), both))
 
 
+def _few_colors(batch: int, height: int, width: int, seed: int) -> torch.Tensor:
+    """Frames of a handful of colours, each jittered within its bins of 4 per channel: a few joint bins."""
+    generator = torch.Generator().manual_seed(seed)
+    palette = torch.tensor([[0.1, 0.1, 0.1], [0.9, 0.2, 0.1], [0.3, 0.6, 0.9], [0.6, 0.6, 0.4]])
+    choice = torch.randint(0, len(palette), (batch, height, width), generator=generator)
+    jitter = (torch.rand(batch, 3, height, width, generator=generator) - 0.5) * 0.04
+    return (palette[choice].permute(0, 3, 1, 2) + jitter).clamp(0, 1)
+
+
+@pytest.mark.parametrize("stride", [1, 2, 3])
+def test_compact_color_integral_histogram_is_the_full_one_over_the_bins_present(stride):
+    frames = _few_colors(2, 19, 23, seed=20)
+    frames[1, :, :3, :3] = 1.0  # a colour only the second frame has: the bins are the batch's union
+    full = color_integral_histogram(frames, bins=4, stride=stride)
+    compact, present = compact_color_integral_histogram(frames, bins=4, stride=stride)
+    expected = torch.unique(quantize_field(frames, 4))  # the bins some pixel falls in, by the definition
+    assert torch.equal(present, expected) and 63 in present.tolist() and len(present) == 5
+    assert torch.equal(compact, full[:, present])
+    assert compact.is_contiguous(memory_format=torch.channels_last)
+    absent = torch.ones(64, dtype=torch.bool)
+    absent[present] = False
+    assert not full[:, absent].any()
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+def test_box_histograms_of_a_compact_integral_equal_the_full_ones(stride):
+    frames = _few_colors(1, 24, 30, seed=21)
+    full = color_integral_histogram(frames, bins=4, stride=stride)
+    compact, present = compact_color_integral_histogram(frames, bins=4, stride=stride)
+    generator = torch.Generator().manual_seed(22)
+    boxes = torch.cat([torch.rand(1, 40, 2, generator=generator) * 34 - 4,
+                       torch.rand(1, 40, 2, generator=generator) * 16], dim=-1)
+    boxes[0, 0] = torch.tensor([40.0, 2.0, 4.0, 4.0])  # outside: uniform
+    boxes[0, 1] = torch.tensor([6.0, 6.0, 0.0, 4.0])  # no area: uniform
+    boxes.requires_grad_(True)
+    expected = box_histograms(full, boxes, stride=stride)
+    got = box_histograms(compact, boxes, stride=stride, bins=present, num_bins=64)
+    assert torch.equal(got, expected)  # the same numbers, not only close: the tracks cannot tell them apart
+    weights = torch.rand(1, 40, 64, generator=generator)
+    (grad_expected,) = torch.autograd.grad((expected * weights).sum(), boxes)
+    (grad_got,) = torch.autograd.grad((got * weights).sum(), boxes)
+    torch.testing.assert_close(grad_got, grad_expected)  # float32 sums, in another order
+    with pytest.raises(ValueError, match="bins and num_bins"):
+        box_histograms(compact, boxes, stride=stride, bins=present)
+    with pytest.raises(ValueError, match="bins: expected"):
+        box_histograms(compact, boxes, stride=stride, bins=present[:-1], num_bins=64)
+
+
 def test_box_histograms_partial_pixels_and_sums():
     frames = torch.zeros(1, 3, 4, 8)
     frames[..., 4:] = 1.0  # columns 0-3 black (bin 0), 4-7 white (bin 7)
@@ -307,7 +356,9 @@ def test_box_scorer_soft_histograms_option():
     assert not hard_first.config.soft_histograms  # the default stays the hard bins
     previous = hard_first.histograms(previous_box.unsqueeze(1))[:, 0].double()
     hard = BoxScorer(saliency, frames, previous_box=previous_box, previous_histogram=previous)
-    assert torch.equal(hard.histogram_integral, color_integral_histogram(frames, 4, 2))
+    full = color_integral_histogram(frames, 4, 2)
+    assert torch.equal(hard.histogram_integral, full[:, hard.histogram_bins])  # the bins present, in order
+    assert torch.equal(hard.histograms(particles), box_histograms(full, particles, stride=2))
     colors = frames.double().requires_grad_(True)
     soft = BoxScorer(saliency.double(), colors, likelihood(beta1=5.0, beta2=20.0, soft_histograms=True),
                      previous_box=previous_box, previous_histogram=previous)

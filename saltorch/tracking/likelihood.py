@@ -53,6 +53,7 @@ __all__ = [
     "box_histograms",
     "box_sum",
     "color_integral_histogram",
+    "compact_color_integral_histogram",
     "displacement",
     "edge_map",
     "fused_square_coefficients",
@@ -433,10 +434,63 @@ def color_integral_histogram(
         >>> integral.shape, integral[0, [0, 7], -1, -1].tolist()
         (torch.Size([1, 8, 3, 3]), [8.0, 8.0])
     """
+    low, high = _check_histogram_arguments(frames, bins, stride, value_range)
+    batch, channels, height, width = frames.shape
+    # quantize_field's bins (channel 0 most significant), in the frames' dtype rather than float64: much faster
+    # at 320 x 240, and the same indices for power-of-two bins over (0, 1) (elsewhere a value within rounding
+    # of a bin edge may land in the next bin)
+    position = (frames - low) / (high - low)
+    num_bins = bins**channels
+    rows, cols = -(-height // stride), -(-width // stride)
+    # one row of K counts per grid point, the zero first row and column included: (B, rows + 1, cols + 1, K)
+    grid = _grid_offsets(height, width, stride, cols, num_bins, frames.device)
+    if soft:
+        return _soft_integral_histogram(position, bins, grid, (batch, rows + 1, cols + 1, num_bins))
+    return _block_integral(_joint_bins(position, bins), grid, (batch, rows + 1, cols + 1, num_bins))
+
+
+def compact_color_integral_histogram(
+    frames: torch.Tensor, bins: int = 4, stride: int = 2, value_range: tuple[float, float] = (0.0, 1.0)
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`color_integral_histogram` (hard bins) over only the joint bins that occur in ``frames``.
+
+    A region of a frame holds a fraction of the ``bins ** 3`` joint colours (a third to a half of 64 on the
+    dev clips' search regions), and the table's cumulative sums are bound by its memory, so leaving out the
+    bins no pixel falls in saves that share of the time. The counts of the bins kept are those of the full
+    table, exactly; :func:`box_histograms` with ``bins=`` puts them back in place.
+
+    Args:
+        frames: ``(B, C, H, W)``; bins, stride, value_range: as :func:`color_integral_histogram`.
+
+    Returns:
+        ``(B, K', H' + 1, W' + 1)`` counts, channel ``k`` of joint bin ``present[k]``, and ``present`` ``(K',)``
+        long, increasing: the joint bins some pixel of some frame falls in (the union over the batch).
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 4, 4); frames[..., :, 2:] = 1.0  # black and white: 2 of 8 bins
+        >>> integral, present = compact_color_integral_histogram(frames, bins=2, stride=2)
+        >>> integral.shape, present.tolist(), integral[0, :, -1, -1].tolist()
+        (torch.Size([1, 2, 3, 3]), [0, 7], [8.0, 8.0])
+    """
+    low, high = _check_histogram_arguments(frames, bins, stride, value_range)
+    batch, channels, height, width = frames.shape
+    indices = _joint_bins((frames - low) / (high - low), bins)
+    num_bins = bins**channels
+    present = torch.bincount(indices.flatten(), minlength=num_bins).nonzero().squeeze(1)
+    slot = torch.zeros(num_bins, dtype=torch.long, device=frames.device)
+    slot[present] = torch.arange(len(present), device=frames.device)
+    rows, cols = -(-height // stride), -(-width // stride)
+    grid = _grid_offsets(height, width, stride, cols, len(present), frames.device)
+    return _block_integral(slot[indices], grid, (batch, rows + 1, cols + 1, len(present))), present
+
+
+def _check_histogram_arguments(frames: torch.Tensor, bins: int, stride: int,
+                               value_range: tuple[float, float]) -> tuple[float, float]:
+    """The checks of :func:`color_integral_histogram`'s arguments; returns ``value_range`` as numbers."""
     check_field(frames, "frames")
     if isinstance(stride, bool) or not isinstance(stride, numbers.Integral) or stride < 1:
         raise ValueError(f"stride: expected an integer >= 1, got {stride!r}")
-    batch, channels, height, width = frames.shape
+    channels, height, width = frames.shape[1:]
     if height < 1 or width < 1:
         raise ValueError(f"frames: expected H, W >= 1, got {tuple(frames.shape)}")
     if isinstance(bins, bool) or not isinstance(bins, numbers.Integral) or bins < 2 or bins**channels > 4096:
@@ -444,24 +498,32 @@ def color_integral_histogram(
     low, high = (_check_number(v, "value_range") for v in value_range)
     if not low < high:
         raise ValueError(f"value_range: expected (low, high) with low < high, got {value_range!r}")
-    # quantize_field's bins (channel 0 most significant), in the frames' dtype rather than float64: much faster
-    # at 320 x 240, and the same indices for power-of-two bins over (0, 1) (elsewhere a value within rounding
-    # of a bin edge may land in the next bin)
-    position = (frames - low) / (high - low)
-    num_bins = bins**channels
-    rows, cols = -(-height // stride), -(-width // stride)
-    # one row of K counts per grid point, the zero first row and column included: (B, rows + 1, cols + 1, K);
-    # pixel (y, x) counts at grid point (y // stride + 1, x // stride + 1)
-    grid_row = (torch.arange(height, device=frames.device) // stride + 1) * ((cols + 1) * num_bins)
-    grid_col = (torch.arange(width, device=frames.device) // stride + 1) * num_bins
-    grid = grid_row.view(-1, 1) + grid_col.view(1, -1)
-    if soft:
-        return _soft_integral_histogram(position, bins, grid, (batch, rows + 1, cols + 1, num_bins))
+    return low, high
+
+
+def _grid_offsets(height: int, width: int, stride: int, cols: int, num_bins: int, device) -> torch.Tensor:
+    """``(H, W)``: each pixel's flat offset in a ``(rows + 1, cols + 1, num_bins)`` count table; pixel ``(y,
+    x)`` counts at grid point ``(y // stride + 1, x // stride + 1)`` (the zero first row and column)."""
+    grid_row = (torch.arange(height, device=device) // stride + 1) * ((cols + 1) * num_bins)
+    grid_col = (torch.arange(width, device=device) // stride + 1) * num_bins
+    return grid_row.view(-1, 1) + grid_col.view(1, -1)
+
+
+def _joint_bins(position: torch.Tensor, bins: int) -> torch.Tensor:
+    """``(B, H, W)`` long: quantize_field's joint bin (channel 0 most significant) of ``position`` ``(B, C, H,
+    W)``, the colours scaled to [0, 1]."""
     per_channel = (position.clamp(0, 1) * bins).long().clamp_(max=bins - 1)  # truncation = floor on [0, bins]
     indices = per_channel[:, 0]
-    for c in range(1, channels):
+    for c in range(1, position.shape[1]):
         indices = indices * bins + per_channel[:, c]
-    counts = torch.zeros(batch, rows + 1, cols + 1, num_bins, dtype=torch.float32, device=frames.device)
+    return indices
+
+
+def _block_integral(indices: torch.Tensor, grid: torch.Tensor, shape: tuple[int, int, int, int]) -> torch.Tensor:
+    """The integral of the counts of ``indices`` ``(B, H, W)`` in a ``shape`` ``(B, rows + 1, cols + 1, K)``
+    table (``grid``: :func:`_grid_offsets`), as ``(B, K, rows + 1, cols + 1)`` in channels_last memory."""
+    batch = shape[0]
+    counts = torch.zeros(shape, dtype=torch.float32, device=indices.device)
     flat = (indices + grid).view(batch, -1)
     counts.view(batch, -1).scatter_add_(1, flat, torch.ones_like(flat, dtype=torch.float32))
     counts.cumsum_(dim=2).cumsum_(dim=1)  # exact integers up to 2 ** 24 pixels
@@ -503,7 +565,12 @@ def _bilinear_taps(coord: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.
 
 
 def box_histograms(
-    histogram_integral: torch.Tensor, boxes: torch.Tensor, stride: float = 1.0, min_count: float = 1e-2
+    histogram_integral: torch.Tensor,
+    boxes: torch.Tensor,
+    stride: float = 1.0,
+    min_count: float = 1e-2,
+    bins: torch.Tensor | None = None,
+    num_bins: int | None = None,
 ) -> torch.Tensor:
     """Normalised colour histogram of every box, ``(B, N, K)``, from an integral histogram in O(K) per box.
 
@@ -521,6 +588,9 @@ def box_histograms(
         min_count: a box holding fewer counts (an empty, zero-size or out-of-frame box) gets the uniform
             histogram ``1 / K``: an empty box has no colours to compare, and this keeps every histogram a
             distribution (never NaN).
+        bins: ``(K',)`` the joint bin of each of the integral's channels
+            (:func:`compact_color_integral_histogram`), with ``num_bins`` the bins in all (K); the other bins
+            count 0. ``None``: channel k is bin k.
 
     Returns:
         ``(B, N, K)``, each summing to 1, float32 (the integral's dtype). Differentiable in the boxes.
@@ -532,11 +602,18 @@ def box_histograms(
         [0.5, 0.5]
     """
     _check_integral(histogram_integral, "histogram_integral")
-    batch, num_bins, rows, cols = histogram_integral.shape
+    batch, channels, rows, cols = histogram_integral.shape
     _check_boxes(boxes, batch)
+    if (bins is None) != (num_bins is None):
+        raise ValueError("bins and num_bins: give both (a compact integral histogram) or neither")
+    if bins is None:
+        num_bins = channels
+    elif bins.shape != (channels,) or num_bins < channels:
+        raise ValueError(f"bins: expected ({channels},) joint bins of at most num_bins = {num_bins}, "
+                         f"got {tuple(bins.shape)}")
     stride = _check_number(stride, "stride", 0.0, low_inclusive=False)
     n = boxes.shape[1]
-    table = histogram_integral.permute(0, 2, 3, 1).contiguous().view(batch * rows * cols, num_bins)
+    table = histogram_integral.permute(0, 2, 3, 1).contiguous().view(batch * rows * cols, channels)
     coords = boxes.to(torch.float64) / stride
     x0, y0 = coords[..., 0], coords[..., 1]
     x1, y1 = x0 + coords[..., 2].clamp(min=0), y0 + coords[..., 3].clamp(min=0)
@@ -552,7 +629,9 @@ def box_histograms(
     base = (torch.arange(batch, device=boxes.device) * (rows * cols)).view(batch, 1, 1, 1)
     index = (base + row.unsqueeze(-1) * cols + col.unsqueeze(-2)).view(batch * n, 16)
     weight = (row_weight.unsqueeze(-1) * col_weight.unsqueeze(-2)).view(batch * n, 16).to(table.dtype)
-    counts = F.embedding_bag(index, table, mode="sum", per_sample_weights=weight).view(batch, n, num_bins)
+    counts = F.embedding_bag(index, table, mode="sum", per_sample_weights=weight).view(batch, n, channels)
+    if bins is not None:
+        counts = counts.new_zeros(batch, n, num_bins).index_copy(2, bins, counts)
     counts = counts.clamp(min=0)
     total = counts.sum(dim=-1, keepdim=True)
     empty = total < min_count
@@ -675,7 +754,9 @@ class ScoreTables(NamedTuple):
     :func:`color_integral_histogram`), ``None`` leaves the chi2 out; ``template``: the object's correlation-filter
     response in the tables' pixels (:class:`~saltorch.tracking.template.TemplateResponse`, beyond the paper), ``None``
     leaves its term out; ``object_weights`` ``(B, P)``: ``object_integral`` holds the ``P`` integral images of
-    :func:`fused_square_integrals` and F^2's is theirs with these coefficients (:func:`object_description`).
+    :func:`fused_square_integrals` and F^2's is theirs with these coefficients (:func:`object_description`);
+    ``histogram_bins`` ``(K',)``: ``histogram_integral`` is compact (:func:`compact_color_integral_histogram`),
+    its channels these joint bins of the previous histogram's K.
     """
 
     object_integral: torch.Tensor
@@ -683,6 +764,7 @@ class ScoreTables(NamedTuple):
     histogram_integral: torch.Tensor | None = None
     template: TemplateResponse | None = None
     object_weights: torch.Tensor | None = None
+    histogram_bins: torch.Tensor | None = None
 
 
 def likelihood_gains(settings) -> dict[str, float]:
@@ -734,7 +816,9 @@ def particle_terms(
     uses_histograms = previous_histogram is not None and tables.histogram_integral is not None and _nonzero(beta2)
     histograms = None
     if uses_histograms:
-        histograms = box_histograms(tables.histogram_integral, particles, stride=settings.histogram_stride)
+        bins = tables.histogram_bins
+        histograms = box_histograms(tables.histogram_integral, particles, stride=settings.histogram_stride,
+                                    bins=bins, num_bins=None if bins is None else previous_histogram.shape[-1])
     temporal = zeros
     if previous_box is not None and (_nonzero(beta1) or uses_histograms):
         temporal = temporal_coherence(
@@ -856,6 +940,7 @@ class BoxScorer:
                 raise ValueError(f"edges: expected (B={batch}, 1, {height}, {width}), got {tuple(edges.shape)}")
             self.edge_integral = integral_image(edges)
         self._histogram_integral: torch.Tensor | None = None
+        self._histogram_bins: torch.Tensor | None = None  # the compact integral's bins (hard binning)
         if self.uses_histograms:
             bins = settings.histogram_bins
             if previous_histogram.shape[1] != bins ** (frames.shape[1] if frames is not None else 3):
@@ -876,20 +961,36 @@ class BoxScorer:
             if self.frames is None:
                 raise ValueError("frames: needed for the colour histograms of eq. 14")
             settings = self.config
-            self._histogram_integral = color_integral_histogram(
-                self.frames, settings.histogram_bins, settings.histogram_stride, soft=settings.soft_histograms
-            )
+            if settings.soft_histograms:
+                self._histogram_integral = color_integral_histogram(
+                    self.frames, settings.histogram_bins, settings.histogram_stride, soft=True
+                )
+            else:
+                self._histogram_integral, self._histogram_bins = compact_color_integral_histogram(
+                    self.frames, settings.histogram_bins, settings.histogram_stride
+                )
         return self._histogram_integral
+
+    @property
+    def histogram_bins(self) -> torch.Tensor | None:
+        """The joint bin of each of :attr:`histogram_integral`'s channels (:func:`box_histograms`' ``bins``);
+        None: all the bins, in order (soft binning)."""
+        self.histogram_integral  # noqa: B018 (they are known once it is built)
+        return self._histogram_bins
 
     @property
     def tables(self) -> ScoreTables:
         """This frame's :class:`ScoreTables` (the colour table only where the score uses it)."""
-        return ScoreTables(self.object_integral, self.edge_integral,
-                           self.histogram_integral if self.uses_histograms else None, self.template)
+        if not self.uses_histograms:
+            return ScoreTables(self.object_integral, self.edge_integral, None, self.template)
+        return ScoreTables(self.object_integral, self.edge_integral, self.histogram_integral, self.template,
+                           histogram_bins=self.histogram_bins)
 
     def histograms(self, boxes: torch.Tensor) -> torch.Tensor:
         """Normalised colour histograms ``(B, N, K)`` of ``boxes`` ``(B, N, 4)`` on this frame."""
-        return box_histograms(self.histogram_integral, boxes, stride=self.config.histogram_stride)
+        bins = self.histogram_bins
+        return box_histograms(self.histogram_integral, boxes, stride=self.config.histogram_stride, bins=bins,
+                              num_bins=None if bins is None else self.config.histogram_bins ** self.frames.shape[1])
 
     def terms(self, particles: torch.Tensor) -> dict[str, torch.Tensor]:
         """``{"object": F, "spatial": Sc, "temporal": Tc}``, each ``(B, N)`` float64 (0 where left out)."""
