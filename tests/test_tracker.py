@@ -1,4 +1,5 @@
 import math
+import threading
 
 import pytest
 import torch
@@ -8,11 +9,13 @@ from kornia.color import rgb_to_grayscale
 from saltorch.boxes import iou
 from saltorch.config import dump_config, load_config
 from saltorch.data import SyntheticClip, load_clip, open_clip
-from saltorch.errors import ConfigError
+from saltorch.errors import ClipError, ConfigError
 from saltorch.evaluation.metrics import success_auc
 from saltorch.saliency.fusion import frame_difference_motion
 from saltorch.tracking.attention import ESTABLISHING, FOLLOWING, SEARCHING
 from saltorch.tracking.filter import RESAMPLERS
+from saltorch.tracking import tracker as tracker_module
+from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.tracker import SalientTracker
 
 
@@ -114,6 +117,45 @@ def test_the_scene_cut_difference_on_demand_is_the_half_size_frame_difference(mo
         pair = F.avg_pool2d(rgb_to_grayscale(torch.cat([previous[None], frame])), 2)
         expected = frame_difference_motion(pair[:1], pair[1:], settings.fusion.band, settings.fusion.smoothing / 2)[1]
         assert value == float(expected[0]) and value > 0
+
+
+@pytest.mark.parametrize("overrides", [[], ["likelihood.spatial_gain=0", "attention.cut_ratio=0"]])
+def test_frames_read_ahead_give_the_track_of_frames_read_in_turn(moving_clip, overrides, monkeypatch):
+    # the grey, edges and scene-cut change of each frame are made in the reading thread and taken by the step
+    # (not made again): the boxes, scores and events are those of the frames read one by one
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1", *overrides])
+    clip = moving_clip.slice(0, 8)
+    in_turn = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
+    threads = []
+    made = tracker_module._gray_levels
+
+    def recorded(frame):
+        threads.append(threading.current_thread().name)
+        return made(frame)
+
+    monkeypatch.setattr(tracker_module, "_gray_levels", recorded)
+    tracker = SalientTracker(settings)
+    ahead = track_frames(tracker, tracker.read_ahead(clip.frames()), clip.groundtruth[0])
+    assert torch.equal(ahead.boxes, in_turn.boxes) and torch.equal(ahead.scores, in_turn.scores)
+    assert ahead.events == in_turn.events and ahead.phases == in_turn.phases
+    assert len(threads) == len(clip) and all(name.startswith("frames") for name in threads)
+    assert tracker._ahead is None
+
+
+def test_a_frame_that_fails_to_read_ahead_raises_in_the_track(moving_clip):
+    tracker = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
+
+    def frames():
+        yield from moving_clip.frames(0, 3)
+        raise ClipError("frame 4 does not decode")
+
+    with pytest.raises(ClipError, match="frame 4"):
+        track_frames(tracker, tracker.read_ahead(frames()), moving_clip.groundtruth[0])
+    assert tracker._ahead is None
+    # the same tracker starts again cleanly, frames read in turn
+    again = track_frames(tracker, moving_clip.frames(0, 3), moving_clip.groundtruth[0])
+    fresh = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
+    assert torch.equal(again.boxes, track_frames(fresh, moving_clip.frames(0, 3), moving_clip.groundtruth[0]).boxes)
 
 
 def test_init_from_saliency_finds_the_object(moving_clip):

@@ -512,11 +512,13 @@ def _grid_offsets(height: int, width: int, stride: int, cols: int, num_bins: int
 def _joint_bins(position: torch.Tensor, bins: int) -> torch.Tensor:
     """``(B, H, W)`` long: quantize_field's joint bin (channel 0 most significant) of ``position`` ``(B, C, H,
     W)``, the colours scaled to [0, 1]."""
-    per_channel = (position.clamp(0, 1) * bins).long().clamp_(max=bins - 1)  # truncation = floor on [0, bins]
+    # in floats, converted once: the per-channel floors and the joint index are exact integers (under 2 ** 24),
+    # and float ops cost a fraction of long ones on a frame's pixels
+    per_channel = (position.clamp(0, 1) * bins).floor_().clamp_(max=bins - 1)
     indices = per_channel[:, 0]
     for c in range(1, position.shape[1]):
         indices = indices * bins + per_channel[:, c]
-    return indices
+    return indices.long()
 
 
 def _block_integral(indices: torch.Tensor, grid: torch.Tensor, shape: tuple[int, int, int, int]) -> torch.Tensor:

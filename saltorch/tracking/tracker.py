@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -47,10 +48,17 @@ from saltorch.saliency.fusion import (
 from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
 from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import RegionScorer, edge_map
-from saltorch.tracking.protocol import TrackResult, TrackStep, check_start_box, result_of_steps, track_clip
+from saltorch.tracking.protocol import (
+    TrackResult,
+    TrackStep,
+    check_clip_start_box,
+    check_start_box,
+    result_of_steps,
+    track_frames,
+)
 from saltorch.tracking.template import TemplateResponse
 
-__all__ = ["FrameSaliency", "SalientTracker"]
+__all__ = ["FrameAhead", "FrameSaliency", "SalientTracker"]
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +81,24 @@ class FrameSaliency(NamedTuple):
 
     def frame(self, index: int) -> FrameSaliency:
         return FrameSaliency(*(None if part is None else part[index : index + 1] for part in self))
+
+
+class FrameAhead(NamedTuple):
+    """A frame's work that no object's state enters, done in the reading thread while the frame before it is
+    tracked (:meth:`SalientTracker.run` on a config whose maps are computed on demand).
+
+    ``source``: the frame ``(3, H, W)`` as read; ``frame``: ``(1, 3, H, W)`` on the tracker's device; ``gray``,
+    ``half_gray``: its grey levels and their 2x2 means; ``edges``: its edge map (eq. 13; None where the score
+    has no spatial term); ``change``: the scene-cut test's mean difference from the frame before (NaN for the
+    first frame or without the test).
+    """
+
+    source: torch.Tensor
+    frame: torch.Tensor
+    gray: torch.Tensor
+    half_gray: torch.Tensor
+    edges: torch.Tensor | None
+    change: float
 
 
 class SalientTracker:
@@ -110,6 +136,8 @@ class SalientTracker:
         # (frame index, its grey levels (1, 1, H, W), and at half size): the scene-cut test and the edge map
         # share the one, the next frame's test reuses the other
         self._gray: tuple[int, torch.Tensor, torch.Tensor] | None = None
+        self._change_of: tuple[int, float] | None = None  # (frame index, its scene-cut change), read ahead
+        self._ahead: FrameAhead | None = None  # the frame read ahead that init or step is about to get
 
     @property
     def filter(self) -> ParticleFilter | None:
@@ -229,12 +257,76 @@ class SalientTracker:
         previous frame's half-size grey is the one kept from its own step where it made one."""
         if previous is None or self.config.attention.cut_ratio <= 0:
             return math.nan
-        settings = self.config.fusion
+        if self._change_of is not None and self._change_of[0] == self._frame_index:
+            return self._change_of[1]
         kept = self._gray
         before = kept[2] if kept is not None and kept[0] == self._frame_index - 1 else _gray_levels(previous[None])[1]
+        return self._half_size_change(before, self._frame_gray(frame)[1])
+
+    def _half_size_change(self, before: torch.Tensor, after: torch.Tensor) -> float:
+        settings = self.config.fusion
         with torch.no_grad():
-            whole = frame_difference_motion(before, self._frame_gray(frame)[1], settings.band, settings.smoothing / 2)[1]
-        return float(whole[0])
+            return float(frame_difference_motion(before, after, settings.band, settings.smoothing / 2)[1][0])
+
+    @property
+    def reads_ahead(self) -> bool:
+        """Whether :meth:`run` reads frames ahead (:meth:`read_ahead`) on a config whose maps are computed on
+        demand: where the torch threads (``threads``) leave one of this process's cores free. Beside two
+        threads on two cores it made whole runs slower (the two threads' ops compete for the cores)."""
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        return self.config.threads < cores
+
+    def read_ahead(self, frames: Iterable[torch.Tensor]) -> Iterator[torch.Tensor]:
+        """``frames`` ``(3, H, W)`` as they come, each read and given its :class:`FrameAhead` in a second
+        thread while the tracker tracks the frame before it (:meth:`init` and :meth:`step` take that work
+        when they get the frame yielded last): the frame's reading and decoding, grey levels, edge map and
+        scene-cut change cost about a fifth of a 640x360 frame's step, and the filter's many small ops leave
+        a core idle for them. The same numbers as without: the same functions on the same frames."""
+        frames = iter(frames)
+
+        def prepare_next(before: FrameAhead | None) -> FrameAhead | None:
+            frame = next(frames, None)
+            return None if frame is None else self._frame_ahead(frame, before)
+
+        threads = self.config.threads
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="frames", initializer=torch.set_num_threads,
+                                initargs=(threads,)) as pool:
+            pending = pool.submit(prepare_next, None)
+            try:
+                while (ready := pending.result()) is not None:
+                    pending = pool.submit(prepare_next, ready)
+                    self._ahead = ready
+                    yield ready.source
+            finally:
+                self._ahead = None
+
+    def _frame_ahead(self, source: torch.Tensor, before: FrameAhead | None) -> FrameAhead:
+        frame = _as_batch(source).to(self.device)
+        gray, half_gray = _gray_levels(frame)
+        edges = None
+        if self.config.likelihood.spatial_gain != 0:
+            edges = edge_map(gray, self.config.likelihood.edges)
+        change = math.nan
+        if before is not None and self.config.attention.cut_ratio > 0 and before.frame.shape == frame.shape:
+            change = self._half_size_change(before.half_gray, half_gray)
+        return FrameAhead(source, frame, gray, half_gray, edges, change)
+
+    def _take_ahead(self, frame: torch.Tensor) -> tuple[torch.Tensor, FrameAhead | None]:
+        """``frame`` as ``(1, 3, H, W)`` on the device, and its work done ahead where :meth:`read_ahead` did it."""
+        ahead = self._ahead
+        if ahead is not None and ahead.source is frame:
+            return ahead.frame, ahead
+        return _as_batch(frame).to(self.device), None
+
+    def _adopt(self, ahead: FrameAhead | None) -> None:
+        """Keep the work done ahead on the current frame as this frame's (its caches' frame index)."""
+        if ahead is None:
+            return
+        index = self._frame_index
+        self._gray = (index, ahead.gray, ahead.half_gray)
+        if ahead.edges is not None:
+            self._edges = (index, ahead.edges)
+        self._change_of = (index, ahead.change)
 
     def _use_threads(self) -> None:
         """Track at ``config.threads`` torch threads (process-wide: torch has one intra-op pool): the boxes
@@ -315,12 +407,13 @@ class SalientTracker:
                 1 px a side inside it (:func:`~saltorch.tracking.protocol.check_start_box`).
         """
         self._use_threads()
-        frame = _as_batch(frame).to(self.device)
+        frame, ahead = self._take_ahead(frame)
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
         # a new track: nothing of an earlier one (its last frame, its grey) reaches this one's first maps
-        self._previous_frame = self._edges = self._gray = None
+        self._previous_frame = self._edges = self._gray = self._change_of = None
+        self._adopt(ahead)
         self.scene_cut.reset()
         self.objects = [ObjectAttention(k, self._new_filter, self.config) for k in range(self.config.tracker.objects)]
         starts: list[torch.Tensor | None] = [None] * len(self.objects)
@@ -340,9 +433,10 @@ class SalientTracker:
         have been computed with the previous frame as ``previous``)."""
         if self._frame_size is None:
             raise RuntimeError("SalientTracker.step called before init")
-        frame = _as_batch(frame).to(self.device)
+        frame, ahead = self._take_ahead(frame)
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
+        self._adopt(ahead)
         if analysis is None and not self.maps_on_demand:
             analysis = self.analyze(frame, self._previous_frame)
         return self._frame_step(frame, analysis, None)
@@ -376,7 +470,10 @@ class SalientTracker:
             init_box = self.initial_box(clip)
         if self.maps_on_demand:
             self._use_threads()
-            return track_clip(self, clip, init_box, progress)
+            if init_box is not None:
+                check_clip_start_box(clip, init_box)
+            frames = self.read_ahead(clip.frames()) if self.reads_ahead else clip.frames()
+            return track_frames(self, frames, init_box, progress)
         steps, seconds = [], []
         for step, elapsed in self.track_batches(_batches(clip, self.config.tracker.batch_frames), init_box):
             steps.append(step)
