@@ -14,6 +14,7 @@ from saltorch.evaluation.metrics import success_auc
 from saltorch.saliency.fusion import frame_difference_motion
 from saltorch.tracking.attention import ESTABLISHING, FOLLOWING, SEARCHING
 from saltorch.tracking.filter import RESAMPLERS
+from saltorch.tracking import target as target_module
 from saltorch.tracking import tracker as tracker_module
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.tracker import SalientTracker
@@ -133,12 +134,23 @@ def test_frames_read_ahead_give_the_track_of_frames_read_in_turn(moving_clip, ov
         threads.append(threading.current_thread().name)
         return made(frame)
 
+    quantized = []
+    quantize = target_module.quantize_field
+
+    def recorded_bins(frame, bins):
+        quantized.append(threading.current_thread().name)
+        return quantize(frame, bins)
+
     monkeypatch.setattr(tracker_module, "_gray_levels", recorded)
+    monkeypatch.setattr(tracker_module, "quantize_field", recorded_bins)
+    monkeypatch.setattr(target_module, "quantize_field", recorded_bins)
     tracker = SalientTracker(settings)
     ahead = track_frames(tracker, tracker.read_ahead(clip.frames()), clip.groundtruth[0])
     assert torch.equal(ahead.boxes, in_turn.boxes) and torch.equal(ahead.scores, in_turn.scores)
     assert ahead.events == in_turn.events and ahead.phases == in_turn.phases
     assert len(threads) == len(clip) and all(name.startswith("frames") for name in threads)
+    # the colour models took each frame's bins from the reading thread rather than quantise it again
+    assert len(quantized) == len(clip) and all(name.startswith("frames") for name in quantized)
     assert tracker._ahead is None
 
 

@@ -296,14 +296,15 @@ class FrameView:
     number (for events); ``detect(suppress) -> (4,)`` the detection on this frame with the boxes ``suppress``
     zeroed (NaN where nothing is salient); ``scorer(saliency, previous_box, previous_histogram,
     template=None)`` the particle score on this frame (a :class:`~saltorch.tracking.likelihood.RegionScorer`;
-    ``template``: the object's correlation-filter response, beyond the paper).
+    ``template``: the object's correlation-filter response, beyond the paper); ``color_bins`` ``(1, H, W)``: the
+    frame's joint bins at ``fusion.target.bins`` where they were made ahead (None: the colour model makes them).
     """
 
     def __init__(self, frame: torch.Tensor, fused: torch.Tensor | Callable[[], torch.Tensor],
                  others: torch.Tensor | None, index: int, detect: Callable[[torch.Tensor | None], torch.Tensor],
-                 scorer: Callable[..., object]) -> None:
+                 scorer: Callable[..., object], color_bins: torch.Tensor | None = None) -> None:
         self.frame, self._fused, self.others, self.index = frame, fused, others, index
-        self.detect, self.scorer = detect, scorer
+        self.detect, self.scorer, self.color_bins = detect, scorer, color_bins
 
     @property
     def fused(self) -> torch.Tensor:
@@ -385,6 +386,8 @@ class ObjectAttention:
                  starting: bool = False) -> Step:
         """This object on one frame: its box, score and phase; events are appended to ``events``.
         ``starting`` (the tracker's first frame): establish on ``start`` or on the detection."""
+        if self.target is not None and view.color_bins is not None:
+            self.target.know_bins(view.frame, view.color_bins)
         if starting or not self.holds:
             return self.establish(view, start, events)
         return self.follow(view, events)

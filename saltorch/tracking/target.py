@@ -218,6 +218,11 @@ class TargetColorModel:
             self._mapped = (*key, target_probability_map(frame, table.to(frame), self.config.bins, self._bins(frame)))
         return self._mapped[3]
 
+    def know_bins(self, frame: torch.Tensor, index: torch.Tensor) -> None:
+        """Take ``index`` ``(1, H, W)``, ``quantize_field(frame, config.bins)`` made elsewhere (the frame read
+        ahead), as ``frame``'s joint bins: its map and the model's update on it do not quantise it again."""
+        self._quantized = (frame, index)
+
     def _bins(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's joint bins, quantised once for the frame's map and its update."""
         if self._quantized is None or self._quantized[0] is not frame:

@@ -33,6 +33,7 @@ from kornia.color import rgb_to_grayscale
 from saltorch.config import Config
 from saltorch.errors import ConfigError
 from saltorch.saliency.detection import SalientObjectDetector
+from saltorch.saliency.features.histogram import quantize_field
 from saltorch.saliency.fusion import (
     BOTH,
     FEATURE_SETS,
@@ -90,7 +91,8 @@ class FrameAhead(NamedTuple):
     ``source``: the frame ``(3, H, W)`` as read; ``frame``: ``(1, 3, H, W)`` on the tracker's device; ``gray``,
     ``half_gray``: its grey levels and their 2x2 means; ``edges``: its edge map (eq. 13; None where the score
     has no spatial term); ``change``: the scene-cut test's mean difference from the frame before (NaN for the
-    first frame or without the test).
+    first frame or without the test); ``color_bins``: its joint bins at ``fusion.target.bins`` for the objects'
+    colour models (None without them).
     """
 
     source: torch.Tensor
@@ -99,6 +101,7 @@ class FrameAhead(NamedTuple):
     half_gray: torch.Tensor
     edges: torch.Tensor | None
     change: float
+    color_bins: torch.Tensor | None
 
 
 class SalientTracker:
@@ -137,6 +140,7 @@ class SalientTracker:
         # share the one, the next frame's test reuses the other
         self._gray: tuple[int, torch.Tensor, torch.Tensor] | None = None
         self._change_of: tuple[int, float] | None = None  # (frame index, its scene-cut change), read ahead
+        self._color_bins: tuple[int, torch.Tensor | None] | None = None  # (frame index, its colour bins), read ahead
         self._ahead: FrameAhead | None = None  # the frame read ahead that init or step is about to get
 
     @property
@@ -279,9 +283,10 @@ class SalientTracker:
     def read_ahead(self, frames: Iterable[torch.Tensor]) -> Iterator[torch.Tensor]:
         """``frames`` ``(3, H, W)`` as they come, each read and given its :class:`FrameAhead` in a second
         thread while the tracker tracks the frame before it (:meth:`init` and :meth:`step` take that work
-        when they get the frame yielded last): the frame's reading and decoding, grey levels, edge map and
-        scene-cut change cost about a fifth of a 640x360 frame's step, and the filter's many small ops leave
-        a core idle for them. The same numbers as without: the same functions on the same frames."""
+        when they get the frame yielded last): the frame's reading and decoding, grey levels, edge map,
+        scene-cut change and colour bins cost about a fifth of a 640x360 frame's step at one thread, and the
+        filter's many small ops leave a core idle for them. The same numbers as without: the same functions on
+        the same frames."""
         frames = iter(frames)
 
         def prepare_next(before: FrameAhead | None) -> FrameAhead | None:
@@ -309,7 +314,9 @@ class SalientTracker:
         change = math.nan
         if before is not None and self.config.attention.cut_ratio > 0 and before.frame.shape == frame.shape:
             change = self._half_size_change(before.half_gray, half_gray)
-        return FrameAhead(source, frame, gray, half_gray, edges, change)
+        target = self.config.fusion.target
+        color_bins = quantize_field(frame, target.bins) if target.mix > 0 else None
+        return FrameAhead(source, frame, gray, half_gray, edges, change, color_bins)
 
     def _take_ahead(self, frame: torch.Tensor) -> tuple[torch.Tensor, FrameAhead | None]:
         """``frame`` as ``(1, 3, H, W)`` on the device, and its work done ahead where :meth:`read_ahead` did it."""
@@ -327,6 +334,7 @@ class SalientTracker:
         if ahead.edges is not None:
             self._edges = (index, ahead.edges)
         self._change_of = (index, ahead.change)
+        self._color_bins = (index, ahead.color_bins)
 
     def _use_threads(self) -> None:
         """Track at ``config.threads`` torch threads (process-wide: torch has one intra-op pool): the boxes
@@ -361,6 +369,8 @@ class SalientTracker:
         else:
             change = self._change(frame, previous_frame)
         cut = starts is None and self.scene_cut(change)
+        kept = self._color_bins
+        color_bins = kept[1] if kept is not None and kept[0] == self._frame_index else None
 
         def detect(suppress: torch.Tensor | None) -> torch.Tensor:
             return self.detect(frame, frame_analysis(), suppress)
@@ -370,7 +380,7 @@ class SalientTracker:
 
         for index, target in enumerate(self.objects):
             # the others as they stand when this object's turn comes (earlier objects have moved)
-            view = FrameView(frame, fused_map, self._others(target), self._frame_index, detect, scorer)
+            view = FrameView(frame, fused_map, self._others(target), self._frame_index, detect, scorer, color_bins)
             if cut and target.holds:  # the scene changed under every held object
                 target.lose(view, SCENE_CUT, events)
             start = starts[index] if starts is not None else None
@@ -412,7 +422,7 @@ class SalientTracker:
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
         # a new track: nothing of an earlier one (its last frame, its grey) reaches this one's first maps
-        self._previous_frame = self._edges = self._gray = self._change_of = None
+        self._previous_frame = self._edges = self._gray = self._change_of = self._color_bins = None
         self._adopt(ahead)
         self.scene_cut.reset()
         self.objects = [ObjectAttention(k, self._new_filter, self.config) for k in range(self.config.tracker.objects)]
