@@ -154,6 +154,22 @@ def test_frames_read_ahead_give_the_track_of_frames_read_in_turn(moving_clip, ov
     assert tracker._ahead is None
 
 
+def test_frames_read_ahead_after_a_start_in_turn_keep_the_scene_cut_test(moving_clip):
+    # the first frame read ahead has none read before it: its scene-cut change is the step's own, from the
+    # tracker's previous frame, so a reader started mid-track gives the track of frames read in turn
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])
+    clip = moving_clip.slice(0, 6)
+    tracks = []
+    for reads_ahead in (False, True):
+        tracker = SalientTracker(settings)
+        tracker.init(clip.frame(0), clip.groundtruth[0])
+        frames = tracker.read_ahead(clip.frames(1)) if reads_ahead else clip.frames(1)
+        boxes = torch.stack([tracker.step(frame).box for frame in frames])
+        tracks.append((boxes, list(tracker.scene_cut.changes)))
+    assert torch.equal(tracks[0][0], tracks[1][0])
+    assert tracks[0][1] == tracks[1][1] and len(tracks[1][1]) == 5  # every frame after the first tested
+
+
 def test_a_frame_that_fails_to_read_ahead_raises_in_the_track(moving_clip):
     tracker = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
 

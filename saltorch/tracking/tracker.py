@@ -90,8 +90,8 @@ class FrameAhead(NamedTuple):
 
     ``source``: the frame ``(3, H, W)`` as read; ``frame``: ``(1, 3, H, W)`` on the tracker's device; ``gray``,
     ``half_gray``: its grey levels and their 2x2 means; ``edges``: its edge map (eq. 13; None where the score
-    has no spatial term); ``change``: the scene-cut test's mean difference from the frame before (NaN for the
-    first frame or without the test); ``color_bins``: its joint bins at ``fusion.target.bins`` for the objects'
+    has no spatial term); ``change``: the scene-cut test's mean difference from the frame read before it (None
+    for the first frame read, or without the test: the step then takes it as it does); ``color_bins``: its joint bins at ``fusion.target.bins`` for the objects'
     colour models (None without them).
     """
 
@@ -100,7 +100,7 @@ class FrameAhead(NamedTuple):
     gray: torch.Tensor
     half_gray: torch.Tensor
     edges: torch.Tensor | None
-    change: float
+    change: float | None
     color_bins: torch.Tensor | None
 
 
@@ -311,7 +311,7 @@ class SalientTracker:
         edges = None
         if self.config.likelihood.spatial_gain != 0:
             edges = edge_map(gray, self.config.likelihood.edges)
-        change = math.nan
+        change = None
         if before is not None and self.config.attention.cut_ratio > 0 and before.frame.shape == frame.shape:
             change = self._half_size_change(before.half_gray, half_gray)
         target = self.config.fusion.target
@@ -333,7 +333,8 @@ class SalientTracker:
         self._gray = (index, ahead.gray, ahead.half_gray)
         if ahead.edges is not None:
             self._edges = (index, ahead.edges)
-        self._change_of = (index, ahead.change)
+        if ahead.change is not None:
+            self._change_of = (index, ahead.change)
         self._color_bins = (index, ahead.color_bins)
 
     def _use_threads(self) -> None:
