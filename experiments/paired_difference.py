@@ -5,7 +5,9 @@
 
 Several ``summary.csv`` may hold the same tracker (runs with other seeds of the particle filter): a tracker's
 score on a clip is then its mean over the runs that scored it there, and its mean over clips is printed for
-each run. The comparison is over the clips both trackers scored: the mean of the per-clip differences, its
+each run. Names joined by ``+`` pool runs held in one summary under names of their own (``--tracker
+target_aware+target_aware_seed1+target_aware_seed2``, from ``saltorch.evaluate --trackers
+target_aware_seed1=target_aware@seed=1,...``). The comparison is over the clips both trackers scored: the mean of the per-clip differences, its
 95 % percentile bootstrap interval over clips (:func:`saltorch.evaluation.crossval.bootstrap_interval`; the clips, not
 the frames, are the unit that varies) and on how many clips the tracker is ahead.
 """
@@ -19,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from select_by_halves import mean_over_runs, read_scores  # noqa: E402
+from select_by_halves import POOL, mean_over_runs, missing_names, read_scores  # noqa: E402
 
 from saltorch.evaluation.crossval import bootstrap_interval  # noqa: E402
 
@@ -39,7 +41,7 @@ def paired_difference(tracker: dict[str, float], against: dict[str, float]) -> d
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("summaries", nargs="+", help="summary.csv of saltorch.evaluate runs")
-    parser.add_argument("--tracker", required=True, help="a tracker name of the summaries")
+    parser.add_argument("--tracker", required=True, help="a tracker name of the summaries (a+b: a's and b's runs)")
     parser.add_argument("--against", required=True, help="comma-separated tracker names to compare it with")
     args = parser.parse_args(argv)
     runs = []
@@ -49,14 +51,15 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         runs.append(read_scores(path))
     names = [args.tracker] + args.against.split(",")
-    missing = [name for name in names if not any(name in run for run in runs)]
+    missing = missing_names(runs, names)
     if missing:
         print(f"--tracker/--against: {', '.join(missing)} in none of the summaries", file=sys.stderr)
         return 2
     for path, run in zip(args.summaries, runs):
-        if args.tracker in run:
-            scores = run[args.tracker]
-            print(f"{args.tracker} in {path}: mean AUC {statistics.mean(scores.values()):.3f} over {len(scores)} clips")
+        for name in args.tracker.split(POOL):
+            if name in run:
+                scores = run[name]
+                print(f"{name} in {path}: mean AUC {statistics.mean(scores.values()):.3f} over {len(scores)} clips")
     tracker = mean_over_runs(runs, args.tracker)
     for name in names[1:]:
         result = paired_difference(tracker, mean_over_runs(runs, name))

@@ -8,7 +8,9 @@ mean success AUC on the *other* half is chosen and scored on this half; the repo
 all clips of what the chosen variants scored on the half they were not chosen on. It is the honest figure for
 "pick the best variant on these clips": a variant's score on the clips it was picked on is not reported.
 With several summaries (runs with other seeds of the particle filter), a variant's score on a clip is its
-mean over the runs that scored it there.
+mean over the runs that scored it there. Seeds run in one evaluation under names of their own
+(``--trackers target_aware_seed1=target_aware@seed=1``) are pooled the same way by joining the names with
+``+`` (``--variants target_aware+target_aware_seed1+target_aware_seed2,...``).
 """
 
 from __future__ import annotations
@@ -31,13 +33,24 @@ def read_scores(path: str) -> dict[str, dict[str, float]]:
     return scores
 
 
+POOL = "+"  # joins the names of one tracker's runs held in one summary (its seeds under names of their own)
+
+
 def mean_over_runs(runs: list[dict[str, dict[str, float]]], tracker: str) -> dict[str, float]:
-    """``{clip: mean AUC over the runs that scored the tracker on it}``."""
+    """``{clip: mean AUC over the runs that scored the tracker on it}``; ``tracker`` may be names joined by
+    :data:`POOL`, each name's scores in each run counting as a run of it."""
     clips: dict[str, list[float]] = {}
     for run in runs:
-        for clip, auc in run.get(tracker, {}).items():
-            clips.setdefault(clip, []).append(auc)
+        for name in tracker.split(POOL):
+            for clip, auc in run.get(name, {}).items():
+                clips.setdefault(clip, []).append(auc)
     return {clip: statistics.mean(values) for clip, values in clips.items()}
+
+
+def missing_names(runs: list[dict[str, dict[str, float]]], trackers: list[str]) -> list[str]:
+    """The names in ``trackers`` (pooled ones split at :data:`POOL`) that no run scored."""
+    names = [name for tracker in trackers for name in tracker.split(POOL)]
+    return [name for name in names if not any(name in run for run in runs)]
 
 
 def select_by_halves(scores: dict[str, dict[str, float]], variants: list[str]) -> tuple[float, list[tuple[str, str]]]:
@@ -56,7 +69,8 @@ def select_by_halves(scores: dict[str, dict[str, float]], variants: list[str]) -
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("summaries", nargs="+", help="summary.csv of saltorch.evaluate runs (several: seeds)")
-    parser.add_argument("--variants", required=True, help="comma-separated tracker names of summary.csv")
+    parser.add_argument("--variants", required=True,
+                        help="comma-separated tracker names of summary.csv (a+b: the runs of a and b pooled)")
     args = parser.parse_args(argv)
     runs = []
     for path in args.summaries:
@@ -65,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         runs.append(read_scores(path))
     variants = args.variants.split(",")
-    missing = [v for v in variants if not any(v in run for run in runs)]
+    missing = missing_names(runs, variants)
     if missing:
         known = sorted(set().union(*runs))
         print(f"--variants: {', '.join(missing)} not in {', '.join(args.summaries)} (they have {', '.join(known)})",

@@ -10,6 +10,11 @@ robustness check). For every clip scored in all runs of a group, the range of th
 the runs (max - min) is the clip's spread; the table gives each clip's AUCs and spread, and per group the
 median and maximum spread and how many clips move by more than 0.10. A difference between two variants
 smaller than the typical spread is noise. ``--out FILE`` also writes the table (markdown).
+
+An entry ``SUMMARY:NAME`` takes the run of tracker ``NAME`` in that summary instead of ``--tracker``'s: seeds
+run in one evaluation under names of their own (``saltorch.evaluate --trackers
+target_aware,target_aware_seed1=target_aware@seed=1,target_aware_seed2=target_aware@seed=2``) are
+``--seeds R/summary.csv R/summary.csv:target_aware_seed1 R/summary.csv:target_aware_seed2``.
 """
 
 from __future__ import annotations
@@ -26,6 +31,15 @@ from select_by_halves import read_scores  # noqa: E402
 from saltorch.outputs import write_text  # noqa: E402
 
 LARGE = 0.10  # a spread that changes the outcome of a clip
+
+
+def summary_and_tracker(entry: str, tracker: str) -> tuple[str, str]:
+    """``(summary path, tracker name)`` of a group's entry: ``SUMMARY:NAME``, or ``SUMMARY`` for ``tracker``
+    (a path that is a file as it stands is never split, so a colon in a file's name is read as part of it)."""
+    path, colon, name = entry.rpartition(":")
+    if not colon or not path or not name or Path(entry).is_file():
+        return entry, tracker
+    return path, name
 
 
 def clip_spreads(runs: list[dict[str, float]]) -> dict[str, tuple[list[float], float]]:
@@ -68,8 +82,9 @@ def spread_table(groups: dict[str, dict[str, tuple[list[float], float]]]) -> str
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tracker", required=True, help="the tracker's name in the summaries")
-    parser.add_argument("--seeds", nargs="+", default=[], metavar="SUMMARY", help="runs that differ in the seed")
-    parser.add_argument("--shifts", nargs="+", default=[], metavar="SUMMARY",
+    parser.add_argument("--seeds", nargs="+", default=[], metavar="SUMMARY[:NAME]",
+                        help="runs that differ in the seed (SUMMARY:NAME: tracker NAME's run in SUMMARY)")
+    parser.add_argument("--shifts", nargs="+", default=[], metavar="SUMMARY[:NAME]",
                         help="runs that differ in data.start_shift")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here (markdown)")
     args = parser.parse_args(argv)
@@ -81,15 +96,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"--{name}: got 1 summary, allowed: 2 or more (a spread is over runs)", file=sys.stderr)
             return 2
         runs = []
-        for path in paths:
+        for entry in paths:
+            path, tracker = summary_and_tracker(entry, args.tracker)
             if not Path(path).is_file():
                 print(f"--{name}: {path}: no such file", file=sys.stderr)
                 return 2
             scores = read_scores(path)
-            if args.tracker not in scores:
-                print(f"--tracker: {args.tracker} not in {path} (it has {', '.join(sorted(scores))})", file=sys.stderr)
+            if tracker not in scores:
+                option = "--tracker" if tracker == args.tracker and path == entry else f"--{name}"
+                print(f"{option}: {tracker} not in {path} (it has {', '.join(sorted(scores))})", file=sys.stderr)
                 return 2
-            runs.append(scores[args.tracker])
+            runs.append(scores[tracker])
         spreads = clip_spreads(runs)
         if not spreads:
             print(f"--{name}: no clip is scored in every one of {', '.join(paths)}", file=sys.stderr)

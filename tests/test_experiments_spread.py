@@ -51,3 +51,21 @@ def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, capsys):
         assert script.main(args) == 2
         error = capsys.readouterr().err.strip()
         assert message in error and "\n" not in error
+
+
+def test_runs_in_one_summary_under_names_of_their_own(runs, tmp_path, capsys):
+    # the three seed runs of the first case held in one summary as t, t_seed1 and t_seed2 give the same table
+    script = load_script("spread")
+    a, b, c = runs
+    assert script.main(["--tracker", "t", "--seeds", str(a), str(b), str(c)]) == 0
+    expected = capsys.readouterr().out
+    one = write_summary(tmp_path / "one.csv", [("t", "A", 0.5), ("t", "B", 0.70), ("t", "C", 0.2),
+                                               ("t_seed1", "A", 0.6), ("t_seed1", "B", 0.70),
+                                               ("t_seed2", "A", 0.4), ("t_seed2", "B", 0.71), ("t_seed2", "C", 0.3)])
+    assert script.main(["--tracker", "t", "--seeds", str(one), f"{one}:t_seed1", f"{one}:t_seed2"]) == 0
+    assert capsys.readouterr().out == expected
+    assert script.main(["--tracker", "t", "--seeds", str(one), f"{one}:t_seed9"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "--seeds: t_seed9 not in" in error and "\n" not in error
+    assert script.main(["--tracker", "t", "--seeds", str(one), f"{tmp_path / 'none.csv'}:t_seed1"]) == 2
+    assert "none.csv: no such file" in capsys.readouterr().err

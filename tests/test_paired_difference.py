@@ -34,3 +34,17 @@ def test_an_unknown_tracker_or_file_is_one_message(tmp_path, capsys):
     assert "kcf in none of the summaries" in capsys.readouterr().err
     assert main([str(tmp_path / "absent.csv"), "--tracker", "t", "--against", "kcf"]) == 2
     assert "absent.csv: no such file" in capsys.readouterr().err
+
+
+def test_seeds_in_one_summary_pool_as_runs(tmp_path, capsys):
+    # the first case with t's second run in the same summary under a name of its own: the same comparison
+    one = _summary(tmp_path / "one.csv", {"t": {"a": 0.6, "b": 0.4, "c": 0.8}, "t_seed1": {"a": 0.8, "b": 0.6},
+                                          "csrt": {"a": 0.5, "b": 0.5}})
+    assert main([one, "--tracker", "t+t_seed1", "--against", "csrt"]) == 0
+    out = capsys.readouterr().out
+    assert "t in " in out and "mean AUC 0.600 over 3 clips" in out
+    assert "t_seed1 in " in out and "mean AUC 0.700 over 2 clips" in out
+    assert ("t+t_seed1 - csrt over the 2 clips both scored: 0.600 - 0.500 = +0.100 (95 % bootstrap +0.000 to "
+            "+0.200); ahead on 1 of 2") in out
+    assert main([one, "--tracker", "t+t_seed2", "--against", "csrt"]) == 2
+    assert "t_seed2 in none of the summaries" in capsys.readouterr().err

@@ -44,3 +44,17 @@ def test_several_runs_are_averaged_per_clip(tmp_path, capsys):
     assert "cross-validated mean AUC: 0.350" in out
     assert main([*paths, str(tmp_path / "none.csv"), "--variants", "x"]) == 2
     assert "none.csv: no such file" in capsys.readouterr().err
+
+
+def test_seeds_in_one_summary_pool_as_runs(tmp_path, capsys):
+    # the case above with x's second seed in the same summary as x_seed1: "x+x_seed1" is x over two runs
+    head = "tracker,clip,auc,precision_20,center_error,fps"
+    table = {"x": {"a": 1.0, "b": 0.1, "c": 0.8, "d": 0.2}, "x_seed1": {"a": 0.8, "b": 0.3, "c": 1.0, "d": 0.2},
+             "y": {"a": 0.5, "b": 0.8, "c": 0.5, "d": 0.6}}
+    path = tmp_path / "one.csv"
+    path.write_text("\n".join([head] + [f"{t},{c},{v},0,0,0" for t, clips in table.items()
+                                        for c, v in clips.items()]) + "\n")
+    assert main([str(path), "--variants", "x+x_seed1,y"]) == 0
+    out = capsys.readouterr().out
+    assert "half 2 (b,d): chosen on the other half: x+x_seed1" in out and "cross-validated mean AUC: 0.350" in out
+    assert main([str(path), "--variants", "x+x_seed9,y"]) == 2 and "x_seed9 not in" in capsys.readouterr().err
