@@ -8,6 +8,9 @@ on what it holds). Prints medians (torch.utils.benchmark, blocked_autorange) in 
 
 * per frame, once: the integral images (F^2; Sobel or Canny edges; the colour integral histogram for several
   bins and strides) and what the default :class:`~saltorch.tracking.likelihood.BoxScorer` builds in all;
+* the colour integral histogram (4^3 bins, stride 2) on a 640x360 dev clip's particle region (tlp_CarChase2
+  frame 11, its true box grown by 0.75 of its sides each way, where target_aware's walk of 0.25 box sizes
+  puts its particles): over all 64 bins and over the bins present (what the tracker builds);
 * per frame, per particle count: each term alone, the whole score (``scorer(particles)``), and one filter
   step around it (resample, predict, score, update, estimate), then the step plus the per-frame build, with
   its ratio to the 100-particle figure (the team target: 10,000 particles under 3x what 100 cost, for the
@@ -25,12 +28,14 @@ import torch
 from torch.utils.benchmark import Timer
 
 from saltorch.config import TrackerConfig
+from saltorch.data import open_clip
 from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import (
     BoxScorer,
     box_histograms,
     color_integral_histogram,
+    compact_color_integral_histogram,
     edge_map,
     integral_image,
     object_description,
@@ -60,6 +65,32 @@ def clip() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         source = "synthetic texture"
     frames = torch.stack([torch.from_numpy(np.ascontiguousarray(i)).permute(2, 0, 1).float() / 255 for i in images])
     return frames, box, source
+
+
+def region_histograms(min_run_time: float) -> None:
+    """The colour integral histogram on tlp_CarChase2's particle region, over all bins and the bins present."""
+    folder = TRACKING_CLIPS / "tlp_CarChase2"
+    if not folder.is_dir():
+        print(f"\n(no {folder}: the 640x360 region's histograms are not measured)")
+        return
+    sequence = open_clip(str(folder), max_side=640)
+    frame = sequence.frame(10)[None]
+    x, y, w, h = sequence.groundtruth[10].tolist()
+    height, width = frame.shape[-2:]
+    left, top = max(0, int(x - 0.75 * w)), max(0, int(y - 0.75 * h))
+    region = frame[..., top : min(height, int(y + 1.75 * h)), left : min(width, int(x + 1.75 * w))].contiguous()
+    full = color_integral_histogram(region, 4, 2)
+    compact, present = compact_color_integral_histogram(region, 4, 2)
+    print(f"\n## the colour integral histogram on a 640x360 particle region\n\n"
+          f"tlp_CarChase2 frame 11, region {region.shape[-1]}x{region.shape[-2]} px, 4^3 bins, stride 2\n\n"
+          "| table | bins | MB | ms |\n|---|---|---|---|")
+    for label, table, statement in (
+        ("all the bins (color_integral_histogram)", full, "color_integral_histogram(region, 4, 2)"),
+        ("the bins present (compact_color_integral_histogram)", compact, "compact_color_integral_histogram(region, 4, 2)"),
+    ):
+        ms = median_ms(statement, min_run_time, region=region, color_integral_histogram=color_integral_histogram,
+                       compact_color_integral_histogram=compact_color_integral_histogram)
+        print(f"| {label} | {table.shape[1]} | {table.numel() * 4 / 1e6:.1f} | {ms:.2f} |")
 
 
 def median_ms(stmt: str, min_run_time: float, **globals_) -> float:
@@ -106,6 +137,8 @@ def main() -> None:
     build = median_ms("BoxScorer(saliency, frame, **arguments)", t, BoxScorer=BoxScorer, saliency=saliency,
                       frame=frame, arguments=arguments)
     print(f"| all of BoxScorer's defaults (the default config: F^2, Sobel, 4^3 bins at stride 2) | | {build:.2f} |")
+
+    region_histograms(t)
 
     scorer = BoxScorer(saliency, frame, **arguments)
     print("\n## per frame, scoring N particles (ms)\n")
