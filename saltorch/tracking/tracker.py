@@ -139,8 +139,7 @@ class SalientTracker:
         # (frame index, its grey levels (1, 1, H, W), and at half size): the scene-cut test and the edge map
         # share the one, the next frame's test reuses the other
         self._gray: tuple[int, torch.Tensor, torch.Tensor] | None = None
-        self._change_of: tuple[int, float] | None = None  # (frame index, its scene-cut change), read ahead
-        self._color_bins: tuple[int, torch.Tensor | None] | None = None  # (frame index, its colour bins), read ahead
+        self._adopted: tuple[int, FrameAhead] | None = None  # (frame index, its work read ahead)
         self._ahead: FrameAhead | None = None  # the frame read ahead that init or step is about to get
 
     @property
@@ -261,8 +260,9 @@ class SalientTracker:
         previous frame's half-size grey is the one kept from its own step where it made one."""
         if previous is None or self.config.attention.cut_ratio <= 0:
             return math.nan
-        if self._change_of is not None and self._change_of[0] == self._frame_index:
-            return self._change_of[1]
+        ahead = self._ahead_of_this_frame()
+        if ahead is not None and ahead.change is not None:
+            return ahead.change
         kept = self._gray
         before = kept[2] if kept is not None and kept[0] == self._frame_index - 1 else _gray_levels(previous[None])[1]
         return self._half_size_change(before, self._frame_gray(frame)[1])
@@ -333,9 +333,11 @@ class SalientTracker:
         self._gray = (index, ahead.gray, ahead.half_gray)
         if ahead.edges is not None:
             self._edges = (index, ahead.edges)
-        if ahead.change is not None:
-            self._change_of = (index, ahead.change)
-        self._color_bins = (index, ahead.color_bins)
+        self._adopted = (index, ahead)
+
+    def _ahead_of_this_frame(self) -> FrameAhead | None:
+        adopted = self._adopted
+        return adopted[1] if adopted is not None and adopted[0] == self._frame_index else None
 
     def _use_threads(self) -> None:
         """Track at ``config.threads`` torch threads (process-wide: torch has one intra-op pool): the boxes
@@ -370,8 +372,8 @@ class SalientTracker:
         else:
             change = self._change(frame, previous_frame)
         cut = starts is None and self.scene_cut(change)
-        kept = self._color_bins
-        color_bins = kept[1] if kept is not None and kept[0] == self._frame_index else None
+        ahead = self._ahead_of_this_frame()
+        color_bins = None if ahead is None else ahead.color_bins
 
         def detect(suppress: torch.Tensor | None) -> torch.Tensor:
             return self.detect(frame, frame_analysis(), suppress)
@@ -423,7 +425,7 @@ class SalientTracker:
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
         # a new track: nothing of an earlier one (its last frame, its grey) reaches this one's first maps
-        self._previous_frame = self._edges = self._gray = self._change_of = self._color_bins = None
+        self._previous_frame = self._edges = self._gray = self._adopted = None
         self._adopt(ahead)
         self.scene_cut.reset()
         self.objects = [ObjectAttention(k, self._new_filter, self.config) for k in range(self.config.tracker.objects)]
