@@ -442,6 +442,11 @@ class TemplateConfig:
     # CSR-DCF's channel reliability: each channel's response weighted by its filter's peak on the frames it
     # was learnt on (normalised to sum 1, updated at `update`); off: every channel 1 / channels
     channel_weights: bool = False
+    # the frames the filter behind the particle score's template term learns on: the confident ones (the one
+    # filter, which also judges, sizes and finds the lost target again), or every followed frame, LCT's
+    # translation filter (Ma et al. 2015) beside the filter of the confident frames that keeps judging, sizing
+    # and finding: a target whose look changes while the filter doubts it stays followed
+    translation_frames: Literal["confident", "every"] = "confident"
 
 
 @dataclass
@@ -556,6 +561,10 @@ class Config:
         if self.template.channel_weights and self.template.reliability == "none":
             raise ConfigError("template.channel_weights: got true with template.reliability none, allowed: with "
                               "box or map (the weights are of CSR-DCF's per-channel filters)")
+        if self.template.translation_frames == "every" and self.template.reliability != "none":
+            raise ConfigError("template.translation_frames: got every with template.reliability "
+                              f"{self.template.reliability}, allowed: with none (the translation filter is the "
+                              "unconstrained DCF)")
         if len(self.data.start_shift) != 2:
             raise ConfigError(f"data.start_shift: got {self.data.start_shift}, allowed: 2 numbers (x, y)")
         if len(self.tracker.motion_noise) != 4:

@@ -464,6 +464,8 @@ class ObjectAttention:
         confident = not self.by_template or self.template.judge(response)
         if self.template is not None and self.template.searches_size(confident):
             box = self.rescale(view, box)
+        if not confident and self.template is not None:  # only a translation filter learns from a doubted frame
+            self.template.update(view.frame, box, mine, confident=False)
         if self.missing is not None:
             return self.search_known(view, events, box, value, confident, mine, scorer)
         reason = None

@@ -255,6 +255,9 @@ class LearnableTracker(StepLoop, nn.Module):
         if template.reliability != "none":
             raise ValueError("template.reliability: CSR-DCF's constrained filter is not in the twin; set it to none "
                              "to fit")
+        if template.translation_frames != "confident":
+            raise ValueError("template.translation_frames: LCT's translation filter is not in the twin; set it to "
+                             "confident to fit")
         if template.scales > 1 and template.scale_search != "windows":
             raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
         if config.tracker.motion != "random_walk":

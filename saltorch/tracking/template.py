@@ -446,15 +446,18 @@ def average_peak_correlation_energy(response: torch.Tensor) -> torch.Tensor:
 
 class TemplateResponse(NamedTuple):
     """A filter response placed in frame pixels: ``map`` ``(B, 1, h, w)``, cell ``(i, j)`` centred at
-    ``origin + (j, i) * step`` (``origin``, ``step``: ``(B, 2)`` pixels, ``(x, y)``)."""
+    ``origin + (j, i) * step`` (``origin``, ``step``: ``(B, 2)`` pixels, ``(x, y)``); ``judged``: the response
+    of the same window that LMCF's test reads where it is another filter's (``template.translation_frames:
+    every``: the filter of the confident frames, ``map`` the translation filter's), else None."""
 
     map: torch.Tensor
     origin: torch.Tensor
     step: torch.Tensor
+    judged: torch.Tensor | None = None
 
     def shifted(self, offset: torch.Tensor) -> TemplateResponse:
         """The same response in a frame crop whose corner is ``offset`` ``(2,)`` pixels."""
-        return TemplateResponse(self.map, self.origin - offset.to(self.origin), self.step)
+        return self._replace(origin=self.origin - offset.to(self.origin))
 
 
 def sample_response(response: TemplateResponse, boxes: torch.Tensor) -> torch.Tensor:
@@ -579,6 +582,9 @@ class CorrelationTemplate:
         self.prior: torch.Tensor | None = None  # (h, w) CSR-DCF's location prior on the cell grid
         self.box_mask: torch.Tensor | None = None  # (h, w) the box's cells
         self.history = torch.zeros(3, dtype=torch.float64)  # the judged frames: count, sum of peaks, of APCEs
+        # LCT's translation filter (translation_frames: every): (numerator, denominator) learnt on every
+        # followed frame, answering for the particle score; the filter above then learns on confident ones
+        self.translation: tuple[torch.Tensor, torch.Tensor] | None = None
         self._searched: tuple | None = None  # the last scale search's frame, best window and its spectrum
         self._gray: tuple | None = None  # the last frame seen and its grey levels
 
@@ -613,6 +619,8 @@ class CorrelationTemplate:
         if not self.constrained:
             self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label,
                                                             self.window)
+            if settings.translation_frames == "every":
+                self.translation = (self.numerator, self.denominator)
             return
         # the box keeps the first box's aspect and the window's share of it: its cells are the same every frame
         inner = (float(size[0] / window[0]) * columns, float(size[1] / window[1]) * rows)
@@ -641,9 +649,17 @@ class CorrelationTemplate:
         differentiable twin's, carried in its graph)."""
         numerator, denominator = (self.numerator, self.denominator) if model is None else model
         box = box.to(frame.device, frame.dtype).reshape(1, 4)  # a box with grad (the twin's) keeps it
-        response = filter_response(numerator, denominator, self._features(frame, box, 1.0),
-                                   self.window, self.config.regularization)
-        return self._placed(response, box)
+        if self.translation is None or model is not None:
+            response = filter_response(numerator, denominator, self._features(frame, box, 1.0),
+                                       self.window, self.config.regularization)
+            return self._placed(response, box)
+        # both filters answer on the one window's spectrum: the translation filter for the particle score,
+        # the confident frames' filter for LMCF's test
+        spectrum = _windowed_spectrum(self._features(frame, box, 1.0), self.window)
+        regularization = self.config.regularization
+        judged = _response_of_spectrum(numerator, denominator, spectrum, self.cells, regularization)
+        response = _response_of_spectrum(*self.translation, spectrum, self.cells, regularization)
+        return self._placed(response, box)._replace(judged=judged)
 
     def learnt(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(numerator, denominator)`` of the filter learnt on ``frame`` at ``box`` ``(4,)`` alone (what
@@ -703,8 +719,9 @@ class CorrelationTemplate:
         least ``peak_ratio`` and ``apce_ratio`` of their means over the frames so far (the first frame, with no
         history, is). With ``remember`` the frame joins the means: a confident one always, any with
         ``history: every``; a candidate window tested while searching passes ``remember=False``."""
-        peak = float(response.map.flatten().max())
-        apce = float(average_peak_correlation_energy(response.map)[0])
+        values = response.map if response.judged is None else response.judged
+        peak = float(values.flatten().max())
+        apce = float(average_peak_correlation_energy(values)[0])
         count, peaks, apces = self.history.tolist()
         settings = self.config
         confident = count == 0 or (peak >= settings.peak_ratio * peaks / count
@@ -713,10 +730,14 @@ class CorrelationTemplate:
             self.history += torch.tensor([1.0, peak, apce], dtype=torch.float64)
         return confident
 
-    def update(self, frame: torch.Tensor, box: torch.Tensor, probability: torch.Tensor | None = None) -> None:
+    def update(self, frame: torch.Tensor, box: torch.Tensor, probability: torch.Tensor | None = None,
+               confident: bool = True) -> None:
         """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
         numerator and the denominator; CSR-DCF's of the filter and its channel weights); ``probability``: as
-        in :meth:`fit`."""
+        in :meth:`fit`. ``confident=False``: a followed frame the filter doubts, which only the translation
+        filter (``translation_frames: every``) learns from; without one, nothing changes."""
+        if not confident and self.translation is None:
+            return
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
         spectrum = None
         if self._searched is not None and self._searched[0] is frame:
@@ -740,8 +761,13 @@ class CorrelationTemplate:
             numerator, denominator = self.learnt(frame, box.detach())
         else:
             numerator, denominator = _filter_of_spectrum(spectrum, self.label)
-        self.numerator = (1 - rate) * self.numerator + rate * numerator
-        self.denominator = (1 - rate) * self.denominator + rate * denominator
+        if self.translation is not None:
+            translation_numerator, translation_denominator = self.translation
+            self.translation = ((1 - rate) * translation_numerator + rate * numerator,
+                                (1 - rate) * translation_denominator + rate * denominator)
+        if confident:
+            self.numerator = (1 - rate) * self.numerator + rate * numerator
+            self.denominator = (1 - rate) * self.denominator + rate * denominator
 
     # -- CSR-DCF's filter ----------------------------------------------------------------------------------
     def _reliable_cells(self, frame: torch.Tensor, boxes: torch.Tensor, probability: torch.Tensor | None) -> torch.Tensor:
