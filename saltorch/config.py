@@ -454,8 +454,11 @@ class TrackerConfig:
     init: Literal["groundtruth", "saliency"] = "saliency"  # detection on frame 1 (section 6), or its true box
     objects: int = _bounded(1, 1, 64)  # K filters, each on its own object (the others' boxes suppressed)
     particles: int = _bounded(100, 1, 100_000)
-    # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box width / height
+    # random-walk std (eq. 15) of x, y, w, h, as fractions of the current box's sides (walk_scale)
     motion_noise: list[float] = _bounded([0.08, 0.08, 0.005, 0.005], 0.0, 1.0)
+    # what the x / y deviations are fractions of: sides (each box's width and height), or mean_side (the
+    # mean of the two in x and y alike, as the template's window grows; w / h stay fractions of their own)
+    walk_scale: str = _choice("sides", "saltorch.tracking.filter:WALK_SCALES")
     # beyond the paper: the x / y walk widened to speed_noise_gain times the recent speed (box sizes per frame,
     # a running mean), at most max_motion_noise; 0: the fixed walk of eq. 15
     speed_noise_gain: float = _bounded(0.0, 0.0, 100.0)

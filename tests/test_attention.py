@@ -357,6 +357,26 @@ def test_a_lost_target_is_searched_for_while_its_filter_follows_and_models_do_no
     assert searched >= 20  # the 30 hidden frames, less the frames it takes to lose it
 
 
+def test_a_translation_filter_keeps_learning_while_the_lost_target_is_searched_for():
+    # LCT's translation filter: the judging filter and the colour model are frozen while searching, the
+    # translation filter (behind the particle score) learns on every followed frame
+    config = load_config("ablations/target_aware_translation_filter", ["tracker.init=groundtruth"])
+    clip = SyntheticClip("full_occlusion", seed=0)
+    tracker = SalientTracker(config)
+    searched, learnt, before = 0, 0, None
+    for index, frame in enumerate(clip):
+        step = tracker.init(frame, clip.groundtruth[0]) if index == 0 else tracker.step(frame)
+        template = tracker.objects[0].template
+        if step.phase == SEARCHING:
+            if before is not None:
+                assert torch.equal(template.numerator, before[0])
+                learnt += not torch.equal(template.translation[0], before[1])
+            before, searched = (template.numerator.clone(), template.translation[0].clone()), searched + 1
+        else:
+            before = None
+    assert searched >= 20 and learnt == searched - 1  # every searched frame after the first taught it
+
+
 @pytest.mark.parametrize("scale_frames", ["confident", "every"])
 def test_the_size_is_searched_on_doubted_frames_only_with_scale_frames_every(scale_frames, monkeypatch):
     # every frame judged unconfident: with scale_frames confident the size is never searched (nor learnt), with
@@ -370,7 +390,8 @@ def test_the_size_is_searched_on_doubted_frames_only_with_scale_frames_every(sca
     monkeypatch.setattr(target.template, "judge", lambda response, remember=True: False)
     original = target.template.search_scale
     monkeypatch.setattr(target.template, "search_scale", lambda *a, **k: searched.append(1) or original(*a, **k))
-    monkeypatch.setattr(target.template, "update", lambda *a, **k: updated.append(1))
+    # a doubted frame's update (confident=False) teaches only a translation filter, which this config has not
+    monkeypatch.setattr(target.template, "update", lambda *a, confident=True, **k: confident and updated.append(1))
     for index in range(1, 5):
         tracker.step(clip.frame(index))
     assert updated == [] and len(searched) == (4 if scale_frames == "every" else 0)

@@ -317,6 +317,66 @@ def test_template_update_is_a_running_mean_of_numerator_and_denominator():
     assert torch.allclose(template.denominator, 0.75 * denominator + 0.25 * new_denominator)
 
 
+def test_translation_filter_learns_every_frame_and_the_judging_filter_the_confident_ones_alone():
+    # LCT's two filters, each checked against its running mean worked out from learn_filter frame by frame
+    frame, box = _scene()
+    template = CorrelationTemplate(TemplateConfig(update=0.25, translation_frames="every"))
+    template.fit(frame, box)
+    def learnt(image, at):
+        return learn_filter(template._features(image, at[None], 1.0), template.label, template.window)
+
+    kept = translation = learnt(frame, box)
+    for step, confident in enumerate([True, False, False, True]):
+        image, at = _scene(shift=(4 * step + 3, -2 * step))
+        template.update(image, at, confident=confident)
+        new = learnt(image, at)
+        translation = tuple(0.75 * old + 0.25 * part for old, part in zip(translation, new))
+        if confident:
+            kept = tuple(0.75 * old + 0.25 * part for old, part in zip(kept, new))
+    for got, want in zip((template.numerator, template.denominator), kept):
+        assert torch.allclose(got, want, rtol=1e-5, atol=1e-6)
+    for got, want in zip(template.translation, translation):
+        assert torch.allclose(got, want, rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(template.translation[0], template.numerator)  # two frames apart
+
+    # the particle score reads the translation filter's response, LMCF's test the judging filter's, one window
+    near, _ = _scene(shift=(5, 1))
+    response = template.respond(near, box)
+    features = template._features(near, box[None], 1.0)
+    by_translation = filter_response(*template.translation, features, template.window, 1e-3)
+    by_judging = filter_response(template.numerator, template.denominator, features, template.window, 1e-3)
+    assert torch.allclose(response.map, by_translation, atol=1e-6)
+    assert torch.allclose(response.judged, by_judging, atol=1e-6)
+    history = template.history.clone()
+    template.judge(response)
+    assert template.history[1] - history[1] == pytest.approx(float(by_judging.max()), rel=1e-6)
+    assert torch.equal(response.shifted(torch.tensor([2.0, 3.0])).judged, response.judged)
+
+
+def test_a_doubted_frame_changes_nothing_without_a_translation_filter():
+    frame, box = _scene()
+    template = CorrelationTemplate(TemplateConfig(update=0.25))
+    template.fit(frame, box)
+    numerator, denominator = template.numerator.clone(), template.denominator.clone()
+    other, other_box = _scene(shift=(10, 5))
+    template.update(other, other_box, confident=False)
+    assert template.translation is None
+    assert torch.equal(template.numerator, numerator) and torch.equal(template.denominator, denominator)
+    assert template.respond(other, other_box).judged is None
+
+
+def test_translation_filter_needs_the_unconstrained_filter_and_is_not_in_the_twin():
+    from saltorch.config import ConfigError, load_config
+    from saltorch.tracking.learning import LearnableTracker
+
+    with pytest.raises(ConfigError, match="template.translation_frames: got every with template.reliability box"):
+        load_config("ablations/target_aware_translation_filter", ["template.reliability=box"])
+    config = load_config("ablations/target_aware_translation_filter")
+    assert config.template.translation_frames == "every"
+    with pytest.raises(ValueError, match="template.translation_frames: LCT's translation filter is not in the twin"):
+        LearnableTracker(config)
+
+
 def test_smooth_size_is_the_nearest_five_smooth_integer():
     def smooth(n):
         for prime in (2, 3, 5):

@@ -31,7 +31,7 @@ from saltorch.boxes import iou
 from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
-from saltorch.tracking.filter import clamp_boxes, resize_boxes
+from saltorch.tracking.filter import box_sides, clamp_boxes, resize_boxes
 from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
 from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, move_to_modes, peak_proposals
@@ -188,10 +188,11 @@ def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4)
 
 
 def within_gate(centers: torch.Tensor, boxes: torch.Tensor, noise: torch.Tensor, frames: int,
-                gate: float) -> torch.Tensor:
+                gate: float, scale_of: Callable[[torch.Tensor], torch.Tensor] = box_sides) -> torch.Tensor:
     """Which of ``centers`` ``(M, 2)`` (``(x, y)`` pixels) lie within ``gate`` standard deviations of the centre
     of any of ``boxes`` ``(K, 4)``, ``frames`` steps of a random walk from it: ``(M,)`` bool. ``noise`` ``(2,)``
-    is one step's deviation in x and y as fractions of the box's width and height (eq. 15's); after ``k``
+    is one step's deviation in x and y as fractions of the box's width and height (eq. 15's; of ``scale_of``
+    the box, the walk's :data:`~saltorch.tracking.filter.WALK_SCALES`); after ``k``
     independent steps it is ``sqrt(k)`` times that. The distance is the Mahalanobis distance under that walk, so
     ``gate`` = 3.03 keeps 99 % of where the walk puts the target (chi-square, 2 degrees of freedom).
 
@@ -202,7 +203,7 @@ def within_gate(centers: torch.Tensor, boxes: torch.Tensor, noise: torch.Tensor,
         [True, True, True, False]
     """
     boxes = boxes.to(centers)
-    spread = noise.to(centers) * boxes[:, 2:] * math.sqrt(frames)  # (K, 2)
+    spread = noise.to(centers) * scale_of(boxes)[:, :2] * math.sqrt(frames)  # (K, 2)
     offsets = centers[:, None] - (boxes[:, :2] + boxes[:, 2:] / 2)[None]  # (M, K, 2)
     # a walk that leaves an axis still (noise 0) reaches along it only the origin itself (0 / 0 counts as 0)
     scaled = torch.where(offsets == 0, torch.zeros_like(offsets), offsets / spread[None])
@@ -617,7 +618,7 @@ class ObjectAttention:
             # the target stayed where it was lost (occluded) or moved on with the filter, which kept following
             origins = torch.stack([self.lost_box, box])
             centers = centers[within_gate(centers, origins, self.filter.base_noise[:2], self.missing,
-                                          self.settings.reacquire_gate)]
+                                          self.settings.reacquire_gate, self.filter.walk_scale)]
         windows = torch.cat([centers - size.to(centers) / 2, size.to(centers).expand(len(centers), 2)], dim=1)
         found, response = self.template.locate(view.frame, windows)
         if self.template.judge(response, remember=False):

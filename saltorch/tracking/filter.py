@@ -23,14 +23,17 @@ __all__ = [
     "ESTIMATORS",
     "MOTION_MODELS",
     "RESAMPLERS",
+    "WALK_SCALES",
     "ParticleFilter",
     "best_particle",
+    "box_sides",
     "check_alpha",
     "clamp_boxes",
     "constant_velocity",
     "differentiable_step",
     "effective_sample_size",
     "multinomial_resample",
+    "mean_side",
     "no_drift",
     "random_walk",
     "residual_resample",
@@ -45,6 +48,7 @@ __all__ = [
 Resampler = Callable[[torch.Tensor, torch.Generator | None], torch.Tensor]
 Estimator = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 MotionModel = Callable[[torch.Tensor], torch.Tensor]
+WalkScale = Callable[[torch.Tensor], torch.Tensor]
 
 
 def _inverse_cdf(weights: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
@@ -222,6 +226,26 @@ MOTION_MODELS: dict[str, MotionModel] = {"random_walk": no_drift, "constant_velo
 estimate's last move (its centre's, zero on a filter's first step)."""
 
 
+def box_sides(boxes: torch.Tensor) -> torch.Tensor:
+    """Eq. 15's walk scaled to each box's own sides: ``(..., 4) -> (..., 4)`` ``(w, h, w, h)``."""
+    # by slicing: a list index is a host tensor, copied to the device (a blocking copy on CUDA)
+    return boxes[..., 2:4].tile(2)
+
+
+def mean_side(boxes: torch.Tensor) -> torch.Tensor:
+    """The position's walk scaled to the mean of each box's sides in x and y alike, the size's to its own
+    sides: ``(..., 4) -> (..., 4)`` ``(m, m, w, h)``, ``m = (w + h) / 2``. The template's window grows by the
+    mean side in x and y alike (Staple's padding), and a thin target then moves across its thin side as far
+    as along its long one."""
+    sides = boxes[..., 2:4]
+    return torch.cat([sides.mean(dim=-1, keepdim=True).expand_as(sides), sides], dim=-1)
+
+
+WALK_SCALES: dict[str, WalkScale] = {"sides": box_sides, "mean_side": mean_side}
+"""What the walk's deviations are fractions of (``tracker.walk_scale``): ``scale(boxes (..., 4)) -> (..., 4)``
+pixels per unit of ``motion_noise`` in x, y, w and h."""
+
+
 def random_walk(
     particles: torch.Tensor,
     noise: torch.Tensor,
@@ -230,23 +254,25 @@ def random_walk(
     generator: torch.Generator | None = None,
     *,
     draws: torch.Tensor | None = None,
+    scale_of: WalkScale = box_sides,
 ) -> torch.Tensor:
     """Eq. 15: ``X_t = X_{t-1} + v``, ``v ~ N(0, Sigma)``, Sigma scaled to each box.
 
-    Reparameterised, ``v = draws * noise * (w, h, w, h)``: differentiable in ``particles`` and ``noise``
-    (a learnable noise scale gets a gradient), and a deterministic function when ``draws`` is given.
+    Reparameterised, ``v = draws * noise * scale_of(particles)`` (``(w, h, w, h)``): differentiable in
+    ``particles`` and ``noise`` (a learnable noise scale gets a gradient), and a deterministic function when
+    ``draws`` is given.
 
     Args:
         particles: ``(B, N, 4)``.
-        noise: ``(4,)`` standard deviations of x, y, w, h as fractions of each particle's (w, h, w, h).
+        noise: ``(4,)`` standard deviations of x, y, w, h as fractions of ``scale_of`` each particle (one of
+            :data:`WALK_SCALES`; :func:`box_sides`: its (w, h, w, h)).
         frame_size: ``(H, W)``: boxes are clamped by :func:`clamp_boxes`.
         draws: ``(B, N, 4)`` standard normal draws to use instead of drawing from ``generator``.
 
     Returns:
         ``(B, N, 4)`` moved particles.
     """
-    # (w, h, w, h) by slicing: a list index is a host tensor, copied to the device (a blocking copy on CUDA)
-    scale = particles[..., 2:4].tile(2) * noise.to(particles)
+    scale = scale_of(particles) * noise.to(particles)
     if draws is None:
         step = torch.randn(particles.shape, generator=generator, device=particles.device, dtype=particles.dtype)
     elif draws.shape != particles.shape:
@@ -311,16 +337,18 @@ def start_particles(
     min_size: float,
     generator: torch.Generator | None = None,
     draws: torch.Tensor | None = None,
+    scale_of: WalkScale = box_sides,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """A filter's start: every particle at its box ``(B, 4)`` (clamped to the frame and ``min_size``), spread
-    by one random-walk step (``draws`` or ``generator``, :func:`random_walk`), uniform weights.
+    by one random-walk step (``draws`` or ``generator``, :func:`random_walk` with ``scale_of``), uniform
+    weights.
 
     Returns:
         ``particles`` ``(B, N, 4)`` and ``weights`` ``(B, N)``, in the boxes' dtype.
     """
     start = clamp_boxes(boxes, frame_size, min_size)
     particles = start.unsqueeze(1).expand(-1, num_particles, -1).contiguous()
-    particles = random_walk(particles, noise, frame_size, min_size, generator, draws=draws)
+    particles = random_walk(particles, noise, frame_size, min_size, generator, draws=draws, scale_of=scale_of)
     weights = torch.full(particles.shape[:2], 1.0 / num_particles, device=boxes.device, dtype=boxes.dtype)
     return particles, weights
 
@@ -376,13 +404,14 @@ class ParticleFilter:
         self.resampler = RESAMPLERS[settings.resample] if resampler is None else resampler
         self.estimator = ESTIMATORS[settings.estimate] if estimator is None else estimator
         self.motion = MOTION_MODELS[settings.motion]
+        self.walk_scale = WALK_SCALES[settings.walk_scale]
         self.moved = boxes.new_zeros(boxes.shape[0], 2)  # (B, 2) the estimate's last move, pixels
         self._last_center = boxes[:, :2] + boxes[:, 2:] / 2
         self.ess_fraction = settings.ess_fraction
         self.generator = generator
         self.soft_alpha = None if soft_alpha is None else check_alpha(soft_alpha)
         self.particles, self.weights = start_particles(
-            boxes, settings.particles, self.noise, frame_size, self.min_size, generator
+            boxes, settings.particles, self.noise, frame_size, self.min_size, generator, scale_of=self.walk_scale
         )
 
     @classmethod
@@ -403,7 +432,8 @@ class ParticleFilter:
         """The particles moved by the motion model's drift and one random-walk step (does not change the
         filter)."""
         drifted = torch.cat([self.particles[..., :2] + self.drift()[:, None], self.particles[..., 2:]], dim=-1)
-        return random_walk(drifted, self.noise, self.frame_size, self.min_size, self.generator)
+        return random_walk(drifted, self.noise, self.frame_size, self.min_size, self.generator,
+                           scale_of=self.walk_scale)
 
     def update(self, log_likelihood: torch.Tensor) -> None:
         """Multiply the weights by ``exp(log_likelihood)`` ``(B, N)`` and normalise (in log space)."""

@@ -260,6 +260,8 @@ class LearnableTracker(StepLoop, nn.Module):
                              "confident to fit")
         if template.scales > 1 and template.scale_search != "windows":
             raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
+        if config.tracker.walk_scale != "sides":
+            raise ValueError("tracker.walk_scale: the walk on the mean side is not in the twin; set it to sides to fit")
         if config.tracker.motion != "random_walk":
             raise ValueError("tracker.motion: the constant-velocity drift is not in the twin; set it to random_walk to fit")
         if config.tracker.speed_noise_gain > 0:
