@@ -319,6 +319,17 @@ def test_within_gate_of_a_walk_still_along_an_axis_reaches_the_origin_alone_alon
     assert within_gate(centers, boxes, torch.tensor([0.0, 0.25]), frames=4, gate=3.0).tolist() == [True, True, False, True]
 
 
+def test_within_gate_of_a_walk_on_the_mean_side_reaches_as_far_in_x_as_in_y():
+    from saltorch.tracking.filter import mean_side
+
+    thin = torch.tensor([[0.0, 0.0, 4.0, 16.0]])  # centre (2, 8), mean side 10: sigma 2.5 a step in x and y
+    centers = torch.tensor([[2.0 + 7.4, 8.0], [2.0, 8.0 + 7.4], [2.0 + 7.6, 8.0], [2.0 + 2.9, 8.0]])
+    noise = torch.tensor([0.25, 0.25])
+    assert within_gate(centers, thin, noise, frames=1, gate=3.0, scale_of=mean_side).tolist() == [True, True, False, True]
+    # on the box's own sides sigma is (1, 4): 7.4 px in x is out of reach, 7.4 px in y within it
+    assert within_gate(centers, thin, noise, frames=1, gate=3.0).tolist() == [False, True, False, True]
+
+
 def test_a_gated_search_looks_only_within_the_walks_reach_of_the_lost_box(monkeypatch):
     gate = 1.0
     searches = _recorded_searches(monkeypatch, ["tracker.init=groundtruth", f"attention.reacquire_gate={gate}"])

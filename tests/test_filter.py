@@ -9,11 +9,13 @@ from saltorch.tracking.filter import (
     ESTIMATORS,
     MOTION_MODELS,
     RESAMPLERS,
+    WALK_SCALES,
     ParticleFilter,
     best_particle,
     clamp_boxes,
     differentiable_step,
     effective_sample_size,
+    mean_side,
     random_walk,
     residual_resample,
     soft_resample,
@@ -87,6 +89,30 @@ def test_random_walk_spread_scales_with_the_box():
     spread = (moved - particles).std(dim=1)[0]
     assert torch.allclose(spread, torch.tensor([2.0, 4.0, 1.0, 2.0]), rtol=0.05)
     assert (moved - particles).mean(dim=1).abs().max() < 0.1
+
+
+def test_walk_on_the_mean_side_moves_a_thin_box_as_far_across_as_along():
+    box = torch.tensor([[[50.0, 60.0, 4.0, 16.0]]])
+    assert mean_side(box).tolist() == [[[10.0, 10.0, 4.0, 16.0]]]  # (4 + 16) / 2 in x and y, own sides for w, h
+    assert WALK_SCALES["sides"](box).tolist() == [[[4.0, 16.0, 4.0, 16.0]]]
+    draws = torch.tensor([[[1.0, -2.0, 0.5, 1.0]]])
+    moved = random_walk(box, torch.tensor([0.25, 0.25, 0.1, 0.1]), (200, 200), 1.0, draws=draws, scale_of=mean_side)
+    assert moved[0, 0].tolist() == pytest.approx([52.5, 55.0, 4.2, 17.6])  # 1 * 0.25 * 10, -2 * 0.25 * 10, ...
+    # the filter's walk, from the config: x and y spread alike about a thin box, by the mean side
+    config = settings(20000, [0.25, 0.25, 0.0, 0.0], walk_scale="mean_side")
+    pf = ParticleFilter(box[0], (1000, 1000), config, generator=torch.Generator().manual_seed(3))
+    spread = (pf.particles - box).std(dim=1)[0]
+    assert torch.allclose(spread[:2], torch.tensor([2.5, 2.5]), rtol=0.05) and spread[2:].abs().max() == 0
+    sides = ParticleFilter(box[0], (1000, 1000), settings(20000, [0.25, 0.25, 0.0, 0.0]),
+                           generator=torch.Generator().manual_seed(3))
+    assert torch.allclose((sides.particles - box).std(dim=1)[0, :2], torch.tensor([1.0, 4.0]), rtol=0.05)
+    from saltorch.config import load_config
+    from saltorch.tracking.learning import LearnableTracker
+
+    with pytest.raises(ConfigError, match="tracker.walk_scale"):
+        load_config(None, ["tracker.walk_scale=diagonal"])
+    with pytest.raises(ValueError, match="tracker.walk_scale: the walk on the mean side is not in the twin"):
+        LearnableTracker(load_config("ablations/target_aware_mean_side_walk"))
 
 
 def test_clamp_keeps_centers_in_frame_and_minimum_size():
