@@ -315,6 +315,11 @@ def test_template_update_is_a_running_mean_of_numerator_and_denominator():
                                                   template.window)
     assert torch.allclose(template.numerator, 0.75 * numerator + 0.25 * new_numerator)
     assert torch.allclose(template.denominator, 0.75 * denominator + 0.25 * new_denominator)
+    # a doubted frame teaches only a translation filter (translation_frames: every), which this one has not
+    numerator, denominator = template.numerator.clone(), template.denominator.clone()
+    template.update(frame, box, confident=False)
+    assert template.translation is None and template.respond(other, other_box).judged is None
+    assert torch.equal(template.numerator, numerator) and torch.equal(template.denominator, denominator)
 
 
 def test_translation_filter_learns_every_frame_and_the_judging_filter_the_confident_ones_alone():
@@ -351,18 +356,6 @@ def test_translation_filter_learns_every_frame_and_the_judging_filter_the_confid
     template.judge(response)
     assert template.history[1] - history[1] == pytest.approx(float(by_judging.max()), rel=1e-6)
     assert torch.equal(response.shifted(torch.tensor([2.0, 3.0])).judged, response.judged)
-
-
-def test_a_doubted_frame_changes_nothing_without_a_translation_filter():
-    frame, box = _scene()
-    template = CorrelationTemplate(TemplateConfig(update=0.25))
-    template.fit(frame, box)
-    numerator, denominator = template.numerator.clone(), template.denominator.clone()
-    other, other_box = _scene(shift=(10, 5))
-    template.update(other, other_box, confident=False)
-    assert template.translation is None
-    assert torch.equal(template.numerator, numerator) and torch.equal(template.denominator, denominator)
-    assert template.respond(other, other_box).judged is None
 
 
 def test_translation_filter_needs_the_unconstrained_filter_and_is_not_in_the_twin():
