@@ -353,6 +353,10 @@ class LikelihoodConfig:
     band_unit: str = _choice("pixels", "saltorch.tracking.likelihood:BAND_UNITS")
     edges: str = _choice("sobel", "saltorch.tracking.likelihood:EDGE_METHODS")
     displacement_gain: float = _bounded(5.0, 0.0, 10_000.0)  # beta1: eq. 14, the box's move relative to its size
+    # beyond the paper: the frames the displacement is counted on, every one or only those the template doubts
+    # (attention.confidence: template): on a confident frame the box moves as far as the walk and the evidence
+    # take it, and a doubted one holds it near the last box
+    displacement_frames: Literal["every", "doubted"] = "every"
     histogram_gain: float = _bounded(60.0, 0.0, 10_000.0)  # beta2: eq. 14, chi2 of the colour histograms
     histogram_bins: int = _bounded(4, 2, 16)  # per RGB channel, joint
     histogram_stride: int = _bounded(2, 1, 16)  # block side of the colour integral histogram, pixels
@@ -564,6 +568,9 @@ class Config:
         if self.template.channel_weights and self.template.reliability == "none":
             raise ConfigError("template.channel_weights: got true with template.reliability none, allowed: with "
                               "box or map (the weights are of CSR-DCF's per-channel filters)")
+        if self.likelihood.displacement_frames == "doubted" and self.attention.confidence != "template":
+            raise ConfigError("likelihood.displacement_frames: got doubted with attention.confidence "
+                              f"{self.attention.confidence}, allowed: with template (the template doubts a frame)")
         if self.template.translation_frames == "every" and self.template.reliability != "none":
             raise ConfigError("template.translation_frames: got every with template.reliability "
                               f"{self.template.reliability}, allowed: with none (the translation filter is the "

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from saltorch.boxes import iou
-from saltorch.config import AttentionConfig, load_config
+from saltorch.config import AttentionConfig, ConfigError, load_config
 from saltorch.data import SyntheticClip
 from saltorch.saliency.detection import detect_salient_object
 from saltorch.tracking.attention import (
@@ -386,6 +386,54 @@ def test_a_translation_filter_keeps_learning_while_the_lost_target_is_searched_f
         else:
             before = None
     assert searched >= 20 and learnt == searched - 1  # every searched frame after the first taught it
+
+
+def test_the_displacement_is_counted_on_doubted_frames_alone_with_displacement_frames_doubted(monkeypatch):
+    clip = SyntheticClip("moving_object", seed=0, frames=9)
+    config = load_config("ablations/target_aware_doubted_displacement", ["tracker.init=groundtruth"])
+    tracker = SalientTracker(config)
+    tracker.init(clip.frame(0), clip.groundtruth[0])
+    target = tracker.objects[0]
+    verdicts, counted = iter([True, False] * 4), []
+    judged = []
+    monkeypatch.setattr(target.template, "judge", lambda response, remember=True: judged.append(next(verdicts)) or judged[-1])
+    original = target.scorer
+    def scorer(view, mine, coherent=True, template=None, displacement=True):
+        made = original(view, mine, coherent, template, displacement)
+        if coherent:
+            counted.append(made.previous_box is not None)
+        return made
+    monkeypatch.setattr(target, "scorer", scorer)
+    for index in range(1, 9):
+        tracker.step(clip.frame(index))
+    assert judged == [True, False] * 4
+    assert counted == [not confident for confident in judged]  # the last box given to eq. 14 on doubted frames
+    with pytest.raises(ConfigError, match="likelihood.displacement_frames: got doubted with attention.confidence"):
+        load_config("ablations/target_aware_doubted_displacement", ["attention.confidence=saliency"])
+    from saltorch.tracking.learning import LearnableTracker
+
+    with pytest.raises(ValueError, match="likelihood.displacement_frames: the displacement on doubted frames alone"):
+        LearnableTracker(config)
+
+
+def test_a_scorer_without_the_last_box_scores_as_a_displacement_gain_of_zero():
+    # what ObjectAttention.scorer(displacement=False) leaves out: eq. 14's move, the colour chi2 kept
+    from dataclasses import replace
+
+    from saltorch.tracking.likelihood import RegionScorer
+
+    generator = torch.Generator().manual_seed(5)
+    frame = torch.rand(1, 3, 60, 80, generator=generator)
+    saliency = torch.rand(1, 1, 60, 80, generator=generator)
+    likelihood = load_config("configs/target_aware.yaml").likelihood
+    last = torch.tensor([20.0, 15.0, 24.0, 18.0], dtype=torch.float64)
+    particles = last.float() + torch.randn(1, 40, 4, generator=generator) * torch.tensor([4.0, 4.0, 0.0, 0.0])
+    histogram = RegionScorer(saliency, frame, likelihood).histograms(last.view(1, 1, 4))[:, 0]
+    without = RegionScorer(saliency, frame, likelihood, None, histogram)(particles)
+    zero = RegionScorer(saliency, frame, replace(likelihood, displacement_gain=0.0), last, histogram)(particles)
+    counted = RegionScorer(saliency, frame, likelihood, last, histogram)(particles)
+    assert torch.allclose(without, zero, atol=1e-4)
+    assert (counted < without - 1e-3).any()  # the move from the last box costs where it is counted
 
 
 @pytest.mark.parametrize("scale_frames", ["confident", "every"])

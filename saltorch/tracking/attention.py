@@ -362,6 +362,7 @@ class ObjectAttention:
         self.scale_filter = ScaleFilter(config.template) if dsst else None
         self.proposals, self.proposal_spread = config.template.proposals, config.template.proposal_spread
         self.mode_reach = config.template.mode_reach
+        self.displacement_frames = config.likelihood.displacement_frames
         self.segmenter = None  # the CRF on the target map, for the search of a lost known target
         if self.by_template and self.settings.redetect == "crf":
             self.segmenter = SalientObjectDetector(replace(config.detection, method="crf"), single_component=True)
@@ -450,7 +451,9 @@ class ObjectAttention:
         mine = self.own_map(view)
         expected = self.expected_box()
         response = self.template.respond(view.frame, expected) if self.template is not None else None
-        scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None)
+        confident = not self.by_template or self.template.judge(response)
+        scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None,
+                             displacement=not confident or self.displacement_frames == "every")
         proposals = None
         if response is not None and self.proposals > 0:
             proposals = functools.partial(peak_proposals, response, self.box.view(1, 4), self.proposals,
@@ -462,7 +465,6 @@ class ObjectAttention:
         scores = scorer.object_scores(torch.cat([box.view(1, 1, 4), self.filter.particles], 1))
         value, best = scores[0, 0].item(), scores[0, 1:].max().item()
         settings = self.settings
-        confident = not self.by_template or self.template.judge(response)
         if self.template is not None and self.template.searches_size(confident):
             box = self.rescale(view, box)
         if not confident and self.template is not None:  # only a translation filter learns from a doubted frame
@@ -568,11 +570,12 @@ class ObjectAttention:
             self.filter.noise[:2] = torch.maximum(widened, base).clamp(max=self.max_noise)
 
     def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True,
-               template: TemplateResponse | None = None):
+               template: TemplateResponse | None = None, displacement: bool = True):
         """The particle score of this frame against the last estimate and its histogram (``coherent=False``:
-        no temporal coherence, for a new filter or particles spread over the frame), with the template's
-        ``template`` response as a term where given."""
-        previous_box = self.box if coherent and self.box is not None else None
+        no temporal coherence, for a new filter or particles spread over the frame; ``displacement=False``:
+        the histogram's alone, eq. 14's displacement left out), with the template's ``template`` response as a
+        term where given."""
+        previous_box = self.box if coherent and displacement and self.box is not None else None
         histogram = self.histogram if coherent else None
         if template is None:  # a scorer written for the paper's terms alone takes three arguments
             return view.scorer(mine, previous_box, histogram)

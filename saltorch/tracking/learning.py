@@ -255,6 +255,9 @@ class LearnableTracker(StepLoop, nn.Module):
         if template.reliability != "none":
             raise ValueError("template.reliability: CSR-DCF's constrained filter is not in the twin; set it to none "
                              "to fit")
+        if likelihood.displacement_frames != "every":
+            raise ValueError("likelihood.displacement_frames: the displacement on doubted frames alone is not in the "
+                             "twin; set it to every to fit")
         if template.translation_frames != "confident":
             raise ValueError("template.translation_frames: LCT's translation filter is not in the twin; set it to "
                              "confident to fit")
