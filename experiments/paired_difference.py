@@ -7,9 +7,10 @@ Several ``summary.csv`` may hold the same tracker (runs with other seeds of the 
 score on a clip is then its mean over the runs that scored it there, and its mean over clips is printed for
 each run. Names joined by ``+`` pool runs held in one summary under names of their own (``--tracker
 target_aware+target_aware_seed1+target_aware_seed2``, from ``saltorch.evaluate --trackers
-target_aware_seed1=target_aware@seed=1,...``). The comparison is over the clips both trackers scored: the mean of the per-clip differences, its
-95 % percentile bootstrap interval over clips (:func:`saltorch.evaluation.crossval.bootstrap_interval`; the clips, not
-the frames, are the unit that varies) and on how many clips the tracker is ahead.
+target_aware_seed1=target_aware@seed=1,...``). The comparison is over the clips both trackers scored: the mean
+of the per-clip differences, its 95 % percentile bootstrap interval over clips
+(:func:`saltorch.evaluation.crossval.bootstrap_interval`; the clips, not the frames, are the unit that varies)
+and on how many clips the tracker is ahead.
 """
 
 from __future__ import annotations

@@ -394,9 +394,13 @@ def test_the_displacement_is_counted_on_doubted_frames_alone_with_displacement_f
     tracker = SalientTracker(config)
     tracker.init(clip.frame(0), clip.groundtruth[0])
     target = tracker.objects[0]
-    verdicts, counted = iter([True, False] * 4), []
-    judged = []
-    monkeypatch.setattr(target.template, "judge", lambda response, remember=True: judged.append(next(verdicts)) or judged[-1])
+    verdicts, judged, counted = iter([True, False] * 4), [], []
+
+    def judge(response, remember=True):
+        judged.append(next(verdicts))
+        return judged[-1]
+
+    monkeypatch.setattr(target.template, "judge", judge)
     original = target.scorer
     def scorer(view, mine, coherent=True, template=None, displacement=True):
         made = original(view, mine, coherent, template, displacement)

@@ -91,8 +91,8 @@ class FrameAhead(NamedTuple):
     ``source``: the frame ``(3, H, W)`` as read; ``frame``: ``(1, 3, H, W)`` on the tracker's device; ``gray``,
     ``half_gray``: its grey levels and their 2x2 means; ``edges``: its edge map (eq. 13; None where the score
     has no spatial term); ``change``: the scene-cut test's mean difference from the frame read before it (None
-    for the first frame read, or without the test: the step then takes it as it does); ``color_bins``: its joint bins at ``fusion.target.bins`` for the objects'
-    colour models (None without them).
+    for the first frame read, or without the test: the step then takes it as it does); ``color_bins``: its
+    joint bins at ``fusion.target.bins`` for the objects' colour models (None without them).
     """
 
     source: torch.Tensor
