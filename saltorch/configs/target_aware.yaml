@@ -31,6 +31,10 @@
 # search alone and the gate after three seeds of each, the scale penalty after three seeds and two shifted
 # starts, the long side 640 after three seeds and two shifted starts (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
+# One torch thread: the thread count the results were tracked at (the boxes depend on it), and on a machine of
+# two cores the faster on 640x360 frames: the second core reads the frames ahead and takes half of the scale
+# search's windows (saltorch.tracking.cores; docs/speed.md).
+threads: 1
 data:
   max_side: 640
 fusion:

@@ -38,6 +38,7 @@ from saltorch.config import LikelihoodConfig, check_section
 from saltorch.saliency.features.histogram import chi_square_distance
 from saltorch.saliency.features.integral import box_sum, integral_image
 from saltorch.saliency.features.utils import check_field, min_max_normalize
+from saltorch.tracking.cores import both
 from saltorch.tracking.template import TemplateResponse, sample_response
 
 __all__ = [
@@ -528,7 +529,11 @@ def _block_integral(indices: torch.Tensor, grid: torch.Tensor, shape: tuple[int,
     counts = torch.zeros(shape, dtype=torch.float32, device=indices.device)
     flat = (indices + grid).view(batch, -1)
     counts.view(batch, -1).scatter_add_(1, flat, torch.ones_like(flat, dtype=torch.float32))
-    counts.cumsum_(dim=2).cumsum_(dim=1)  # exact integers up to 2 ** 24 pixels
+    # the running sums along each row, then down each column (exact integers up to 2 ** 24 pixels): each a
+    # pass over the whole table, made in halves of the rows (then of the columns), one on a spare core
+    rows, cols = shape[1], shape[2]
+    both(lambda: counts[:, : rows // 2].cumsum_(dim=2), lambda: counts[:, rows // 2 :].cumsum_(dim=2))
+    both(lambda: counts[:, :, : cols // 2].cumsum_(dim=1), lambda: counts[:, :, cols // 2 :].cumsum_(dim=1))
     return counts.permute(0, 3, 1, 2)
 
 

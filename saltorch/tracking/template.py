@@ -51,6 +51,7 @@ from kornia.color import rgb_to_grayscale
 from saltorch.config import TemplateConfig, check_section
 from saltorch.saliency.detection import crf_min_cut
 from saltorch.tracking.color_names import color_name_cells
+from saltorch.tracking.cores import in_parts
 
 __all__ = [
     "CELL_FEATURES",
@@ -680,8 +681,11 @@ class CorrelationTemplate:
         exponents = torch.arange(count, device=frame.device, dtype=frame.dtype) - (count - 1) / 2
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
-        features = self._features(frame, box, factors)
-        spectrum = _windowed_spectrum(features, self.window)
+        # each window's spectrum is its own crop's: on a spare core half the windows are made there (the grey
+        # levels, where the features read them, made first, once)
+        self._source(frame)
+        spectrum = in_parts(lambda part: _windowed_spectrum(self._features(frame, box[part], factors[part]),
+                                                            self.window), count)
         response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
         best = int(_penalized_peaks(peaks, exponents == 0, settings.scale_penalty).argmax())
@@ -806,14 +810,18 @@ class CorrelationTemplate:
         rows, columns = self.cells
         cell = self.config.cell
         features = CELL_FEATURES[self.config.features]
-        if getattr(features, "reads_color", False):
-            source = frame
-        else:  # features of grey levels alone: the frame is made grey once, and its windows cropped from that
-            if self._gray is None or self._gray[0] is not frame:
-                self._gray = (frame, rgb_to_grayscale(frame))
-            source = self._gray[1]
-        patches = crop_windows(source.expand(len(boxes), -1, -1, -1), centers, sizes, (rows * cell, columns * cell))
+        patches = crop_windows(self._source(frame).expand(len(boxes), -1, -1, -1), centers, sizes,
+                               (rows * cell, columns * cell))
         return features(patches, cell)
+
+    def _source(self, frame: torch.Tensor) -> torch.Tensor:
+        """What the cells' features read: ``frame``, or for features of grey levels alone its grey levels (made
+        once a frame, and the windows cropped from that)."""
+        if getattr(CELL_FEATURES[self.config.features], "reads_color", False):
+            return frame
+        if self._gray is None or self._gray[0] is not frame:
+            self._gray = (frame, rgb_to_grayscale(frame))
+        return self._gray[1]
 
     def _placed(self, response: torch.Tensor, boxes: torch.Tensor) -> TemplateResponse:
         centers, sizes = self._windows(boxes, 1.0)

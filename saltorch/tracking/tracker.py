@@ -18,6 +18,7 @@ object. Object 0 is the primary track (``TrackStep.box``, ``TrackResult.boxes``)
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -47,6 +48,7 @@ from saltorch.saliency.fusion import (
     select_features,
 )
 from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
+from saltorch.tracking.cores import spare_core
 from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import RegionScorer, edge_map
 from saltorch.tracking.protocol import (
@@ -275,27 +277,33 @@ class SalientTracker:
     @property
     def reads_ahead(self) -> bool:
         """Whether :meth:`run` reads frames ahead (:meth:`read_ahead`) on a config whose maps are computed on
-        demand: where the torch threads (``threads``) leave one of this process's cores free. Beside two
-        threads on two cores it made whole runs slower (the two threads' ops compete for the cores)."""
+        demand: where the torch threads (``threads``) leave one of this process's cores free. On the CPU the
+        thread that reads ahead is then also the steps' spare core
+        (:func:`~saltorch.tracking.cores.spare_core`). Beside two threads on two cores it made whole runs
+        slower (the two threads' ops compete for the cores)."""
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         return self.config.threads < cores
 
-    def read_ahead(self, frames: Iterable[torch.Tensor]) -> Iterator[torch.Tensor]:
+    def read_ahead(self, frames: Iterable[torch.Tensor],
+                   pool: ThreadPoolExecutor | None = None) -> Iterator[torch.Tensor]:
         """``frames`` ``(3, H, W)`` as they come, each read and given its :class:`FrameAhead` in a second
         thread while the tracker tracks the frame before it (:meth:`init` and :meth:`step` take that work
         when they get the frame yielded last): the frame's reading and decoding, grey levels, edge map,
         scene-cut change and colour bins cost about a fifth of a 640x360 frame's step at one thread, and the
         filter's many small ops leave a core idle for them. The same numbers as without: the same functions on
-        the same frames."""
+        the same frames. ``pool``: the one-thread executor to read in (:meth:`run` gives its spare core's);
+        None: a thread of its own."""
         frames = iter(frames)
 
         def prepare_next(before: FrameAhead | None) -> FrameAhead | None:
             frame = next(frames, None)
             return None if frame is None else self._frame_ahead(frame, before)
 
-        threads = self.config.threads
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="frames", initializer=torch.set_num_threads,
-                                initargs=(threads,)) as pool:
+        with contextlib.ExitStack() as stack:
+            if pool is None:
+                pool = stack.enter_context(ThreadPoolExecutor(max_workers=1, thread_name_prefix="frames",
+                                                              initializer=torch.set_num_threads,
+                                                              initargs=(self.config.threads,)))
             pending = pool.submit(prepare_next, None)
             try:
                 while (ready := pending.result()) is not None:
@@ -485,8 +493,13 @@ class SalientTracker:
             self._use_threads()
             if init_box is not None:
                 check_clip_start_box(clip, init_box)
-            frames = self.read_ahead(clip.frames()) if self.reads_ahead else clip.frames()
-            return track_frames(self, frames, init_box, progress)
+            if not self.reads_ahead:
+                return track_frames(self, clip.frames(), init_box, progress)
+            if self.device.type != "cpu":  # the ops go to the device's queue: a second thread would only wait
+                return track_frames(self, self.read_ahead(clip.frames()), init_box, progress)
+            # the thread that reads ahead is also the steps' spare core: one thread beside this one, not two
+            with spare_core(self.config.threads) as pool:
+                return track_frames(self, self.read_ahead(clip.frames(), pool), init_box, progress)
         steps, seconds = [], []
         for step, elapsed in self.track_batches(_batches(clip, self.config.tracker.batch_frames), init_box):
             steps.append(step)

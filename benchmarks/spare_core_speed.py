@@ -1,0 +1,112 @@
+"""What the second core gains target_aware, beside OpenCV's CSRT at one and at two threads.
+
+    python benchmarks/spare_core_speed.py [--rounds 8]
+
+Whole runs of configs/target_aware.yaml (120 frames of tlp_CarChase2, 640x360, and of David, 320x240, at their
+own size, from the true first box), each way of using a machine's cores:
+
+- one torch thread, the frames read in turn (``track_frames`` over ``clip.frames()``: one core);
+- one torch thread, the frames read ahead in a second thread (``tracker.read_ahead``) and nothing else there;
+- one torch thread and its spare core (``tracker.run``, the config's own ``threads: 1`` on a machine of two
+  cores or more): the second thread reads the frames ahead and takes half of the scale search's windows and of
+  the colour integral histogram's running sums (``saltorch.tracking.cores``);
+- two torch threads, frames read in turn (``threads=2``: what ``run`` does where two torch threads fill two
+  cores; other boxes, as the thread count decides the rounding);
+
+and CSRT at the same size with ``cv2.setNumThreads(1)`` and ``(2)``. The runs go round by round (``--rounds``).
+Prints each one's median ms a frame and the median over the rounds of CSRT's time at two threads over its own.
+The three one-thread ways give the same boxes (checked here too). Run it on a quiet machine of two cores or
+more.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+
+import cv2
+import torch
+
+from saltorch.config import load_config
+from saltorch.data import open_clip
+from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.tracking.protocol import track_frames
+from saltorch.tracking.registry import build_tracker, run_tracker
+from saltorch.tracking.tracker import SalientTracker
+from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
+
+CLIPS = ("tlp_CarChase2", "David")
+FRAMES = 120
+CSRT_TWO = "OpenCV CSRT, 2 threads"
+
+
+def cases_of(clip) -> dict[str, tuple]:
+    start = clip.groundtruth[0]
+    one = load_config("target_aware", ["threads=1", "tracker.init=groundtruth"])
+    two = load_config("target_aware", ["threads=2", "tracker.init=groundtruth"])
+    csrt = load_config(None, ["tracker.init=groundtruth", "data.max_side=640"])
+
+    def in_turn(config=one):  # init sets torch's threads to the config's
+        return track_frames(SalientTracker(config), clip.frames(), start)
+
+    def ahead():
+        tracker = SalientTracker(one)
+        return track_frames(tracker, tracker.read_ahead(clip.frames()), start)
+
+    def spare_core():
+        return SalientTracker(one).run(clip, start)
+
+    def csrt_at(threads: int):
+        def run():
+            cv2.setNumThreads(threads)
+            return run_tracker(build_tracker("csrt", csrt), clip, start)
+        return run
+
+    return {"target_aware, 1 thread, frames read in turn": (in_turn, FRAMES),
+            "target_aware, 1 thread, frames read ahead": (ahead, FRAMES),
+            "target_aware, 1 thread and its spare core (`run`)": (spare_core, FRAMES),
+            "target_aware, 2 threads, frames read in turn": (lambda: in_turn(two), FRAMES),
+            "OpenCV CSRT, 1 thread": (csrt_at(1), FRAMES),
+            CSRT_TWO: (csrt_at(2), FRAMES)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=8, help="rounds of the runs")
+    args = parser.parse_args()
+    missing = [name for name in CLIPS if not (TRACKING_CLIPS / name).is_dir()]
+    if missing:
+        print(f"{TRACKING_CLIPS}: {', '.join(missing)} not there (../shared/data): nothing to measure", file=sys.stderr)
+        return 2
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if cores < 2:
+        print(f"this process has {cores} core: the spare core needs two", file=sys.stderr)
+        return 2
+    opencv_threads = cv2.getNumThreads()
+    print(f"# {platform.processor() or platform.machine()}, {cores} cores, torch {torch.__version__}, OpenCV "
+          f"{cv2.__version__}; {FRAMES} frames a clip; {args.rounds} rounds")
+    try:
+        for name in CLIPS:
+            clip = open_clip(str(TRACKING_CLIPS / name), max_side=640).slice(0, FRAMES)
+            cases = cases_of(clip)
+            one_thread = [run().boxes for label, (run, _) in cases.items() if label.startswith("target_aware, 1 ")]
+            if not all(torch.equal(boxes, one_thread[0]) for boxes in one_thread[1:]):
+                print(f"{name}: the one-thread ways gave other boxes than the frames read in turn", file=sys.stderr)
+                return 1
+            times, load_before, load_after = interleaved_times(cases, args.rounds)
+            height, width = clip.frame_size
+            print(f"\n{name}, {width}x{height}; load {load_before:.1f} before, {load_after:.1f} after\n")
+            print("| run | median ms a frame | CSRT at 2 threads / it (rounds' median) |\n|---|---|---|")
+            for label, values in times.items():
+                ratio = statistics.median(c / v for c, v in zip(times[CSRT_TWO], values))
+                print(f"| {label} | {statistics.median(values):.1f} | {ratio:.2f} |")
+    finally:
+        cv2.setNumThreads(opencv_threads)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

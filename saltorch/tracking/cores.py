@@ -1,0 +1,81 @@
+"""A spare core for one frame's step: work that splits into independent parts, one of them done in a second thread.
+
+A tracker's step on the CPU is many small torch ops run one after the other (about 1,350 on a 640x360 frame of
+target_aware), which torch's intra-op threads split badly: on two cores two torch threads make it barely
+faster. Where the tracker runs at fewer torch threads than the process has cores, its run lends a second
+thread (:func:`spare_core`), and the steps whose work falls into independent parts (the scale search's
+windows, the Colour Names beside fHOG) hand one part to it (:func:`in_parts`, :func:`both`). Each part is the
+same ops on the same inputs at the same torch thread count, so the numbers are the same as in turn (the tests
+check them bit for bit): only the wall time changes. Without a spare core, or inside its own thread, the parts
+run in turn.
+
+The spare core is a context variable: set by :func:`spare_core` in the thread that tracks, unseen in any other
+(the spare thread among them, which therefore never waits on itself).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor, wait
+from typing import TypeVar
+
+import torch
+
+__all__ = ["both", "in_parts", "lent_core", "spare_core"]
+
+T = TypeVar("T")
+U = TypeVar("U")
+
+_SPARE: contextvars.ContextVar[ThreadPoolExecutor | None] = contextvars.ContextVar("saltorch_spare_core", default=None)
+
+
+@contextlib.contextmanager
+def spare_core(threads: int) -> Iterator[ThreadPoolExecutor]:
+    """Lend this thread a second one for the parts of its steps (:func:`both`, :func:`in_parts`) until the
+    block ends; the thread runs torch at ``threads`` intra-op threads, as the tracker does (a new thread
+    starts at torch's default count, and the boxes depend on the count). Yields its executor, which the
+    tracker also gives work of its own (the frames it reads ahead)."""
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="spare-core", initializer=torch.set_num_threads,
+                            initargs=(threads,)) as pool:
+        token = _SPARE.set(pool)
+        try:
+            yield pool
+        finally:
+            _SPARE.reset(token)
+
+
+def lent_core() -> ThreadPoolExecutor | None:
+    """The spare core lent to this thread (:func:`spare_core`), or None."""
+    return _SPARE.get()
+
+
+def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
+    """``(first(), second())``, ``second`` on the spare core while ``first`` runs here where one is lent (in
+    turn otherwise). An exception in either is raised here, once both have ended."""
+    pool = _SPARE.get()
+    if pool is None:
+        return first(), second()
+    pending: Future[U] = pool.submit(second)
+    taken = _SPARE.set(None)  # the spare core is busy with the second: what the first splits runs in turn
+    try:
+        result = first()
+    except BaseException:
+        wait([pending])  # the second part may touch what the first's caller cleans up: it ends first
+        raise
+    finally:
+        _SPARE.reset(taken)
+    return result, pending.result()
+
+
+def in_parts(function: Callable[[slice], torch.Tensor], count: int, dim: int = 0) -> torch.Tensor:
+    """``function(slice(0, count))`` for a ``function`` whose rows along ``dim`` are each computed from its own
+    input alone (a batch of windows): made as two parts, the second half on the spare core where one is lent,
+    and concatenated. Exact, not approximate: each row goes through the same ops as in one batch (the
+    callers' tests check the parts against the whole bit for bit)."""
+    if count < 2 or _SPARE.get() is None:
+        return function(slice(0, count))
+    half = (count + 1) // 2
+    head, tail = both(lambda: function(slice(0, half)), lambda: function(slice(half, count)))
+    return torch.cat([head, tail], dim=dim)

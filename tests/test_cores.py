@@ -1,0 +1,153 @@
+"""saltorch.tracking.cores: the spare core's parts run in a second thread and give the numbers of the parts run in
+turn, bit for bit (the scale search's windows, the colour integral histogram, whole tracks); without a spare
+core, or inside its own thread, the parts run in turn."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+import torch
+from helpers import zoomed
+
+from saltorch.config import TemplateConfig, load_config
+from saltorch.tracking import tracker as tracker_module
+from saltorch.tracking.cores import both, in_parts, lent_core, spare_core
+from saltorch.tracking.likelihood import color_integral_histogram, compact_color_integral_histogram
+from saltorch.tracking.protocol import track_frames
+from saltorch.tracking.template import CorrelationTemplate
+from saltorch.tracking.tracker import SalientTracker
+from test_likelihood import _few_colors
+from test_template import _scene
+from test_tracker import moving_clip  # noqa: F401 (a fixture)
+
+
+def _thread() -> str:
+    return threading.current_thread().name
+
+
+def test_without_a_spare_core_both_parts_run_here_in_order():
+    order = []
+    assert lent_core() is None
+    assert both(lambda: order.append(("first", _thread())) or 1, lambda: order.append(("second", _thread())) or 2) == (1, 2)
+    assert order == [("first", _thread()), ("second", _thread())]
+
+
+def test_on_a_spare_core_the_second_part_runs_there_and_nothing_nests():
+    here = _thread()
+    with spare_core(1) as pool:
+        assert lent_core() is pool
+        seen = {}
+
+        def first():
+            seen["first"] = (_thread(), lent_core())
+            return both(lambda: "inner-a", lambda: _thread())  # the spare core is busy: in turn, here
+
+        def second():
+            seen["second"] = (_thread(), lent_core(), torch.get_num_threads())
+            return "b"
+
+        (inner, result) = both(first, second)
+        assert result == "b" and inner == ("inner-a", here)
+        assert seen["first"] == (here, None)
+        name, lent, threads = seen["second"]
+        assert name.startswith("spare-core") and lent is None and threads == 1  # the tracker's torch threads
+        assert lent_core() is pool  # lent again once the parts are done
+    assert lent_core() is None
+
+
+@pytest.mark.parametrize("failing", ["first", "second"])
+def test_an_error_in_either_part_is_raised_once_both_have_ended(failing):
+    ended = threading.Event()
+
+    def first():
+        if failing == "first":
+            raise ValueError("the first part failed")
+        return 1
+
+    def second():
+        try:
+            if failing == "second":
+                raise ValueError("the second part failed")
+            return 2
+        finally:
+            ended.set()
+
+    with spare_core(1), pytest.raises(ValueError, match=f"the {failing} part failed"):
+        both(first, second)
+    assert ended.is_set()
+
+
+@pytest.mark.parametrize("count", [1, 2, 5])
+def test_in_parts_halves_the_rows_on_a_spare_core(count):
+    rows = torch.arange(count * 3, dtype=torch.float64).view(count, 3)
+    asked = []
+
+    def square(part: slice) -> torch.Tensor:
+        asked.append((part.start, part.stop))
+        return rows[part] ** 2
+
+    assert torch.equal(in_parts(square, count), rows ** 2) and asked == [(0, count)]
+    asked.clear()
+    with spare_core(1):
+        assert torch.equal(in_parts(square, count), rows ** 2)
+    half = (count + 1) // 2
+    assert sorted(asked) == ([(0, 1)] if count == 1 else [(0, half), (half, count)])
+
+
+@pytest.mark.parametrize("features", ["fhog", "fhog_cn"])
+def test_the_scale_search_on_a_spare_core_is_the_search_in_turn(features):
+    # fhog reads the grey frame (made once, before the windows split), fhog_cn the colours
+    frame, box = _scene()
+    found = []
+    for lent in (False, True):
+        template = CorrelationTemplate(TemplateConfig(scales=5, features=features))
+        template.fit(frame, box)
+        moved = zoomed(frame, (80.0, 60.0), 1.02 ** 2)
+        if lent:
+            with spare_core(1):
+                searched = template.search_scale(moved, box)
+        else:
+            searched = template.search_scale(moved, box)
+        found.append((searched, template._searched[3]))
+    (in_turn, spectrum), (on_spare, spare_spectrum) = found
+    assert in_turn == on_spare and in_turn[0] > 1  # the zoom found (within a step, as in test_template)
+    assert torch.equal(spectrum, spare_spectrum)  # the window kept for the update: the same numbers
+
+
+@pytest.mark.parametrize("stride", [1, 2, 3])
+def test_the_colour_integral_histogram_on_a_spare_core_is_the_one_in_turn(stride):
+    frames = _few_colors(2, 21, 26, seed=30)
+    full = color_integral_histogram(frames, bins=4, stride=stride)  # counts by the definition, in turn
+    with spare_core(1):
+        compact, present = compact_color_integral_histogram(frames, bins=4, stride=stride)
+    assert torch.equal(compact, full[:, present])
+
+
+def test_a_run_lent_a_spare_core_gives_the_track_in_turn(moving_clip, monkeypatch):
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])
+    clip = moving_clip.slice(0, 8)
+    in_turn = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
+    lent = []
+    search = CorrelationTemplate.search_scale
+
+    def recorded(self, *args, **kwargs):
+        lent.append(lent_core() is not None)
+        return search(self, *args, **kwargs)
+
+    monkeypatch.setattr(CorrelationTemplate, "search_scale", recorded)
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))  # as on a machine of 2 cores
+    spare = SalientTracker(settings).run(clip)
+    assert torch.equal(spare.boxes, in_turn.boxes) and torch.equal(spare.scores, in_turn.scores)
+    assert spare.events == in_turn.events and spare.phases == in_turn.phases
+    assert lent and all(lent)  # every scale search had the spare core
+    assert lent_core() is None
+
+
+def test_a_run_on_the_tracker_threads_of_every_core_lends_no_spare_core(moving_clip, monkeypatch):
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: False))
+    opened = []
+    monkeypatch.setattr(tracker_module, "spare_core", lambda threads: opened.append(threads))
+    SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])).run(
+        moving_clip.slice(0, 3))
+    assert opened == []
