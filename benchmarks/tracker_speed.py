@@ -11,11 +11,15 @@ of ``run``, the median of runs interleaved round by round, and each tracker's fp
 each tracker on the frames at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David)
 every tracker sees the same frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own
 size and default at 320, and CSRT runs at both (the ratio is over CSRT at the clips' own size).
+``--threads N`` is what every tracker may use in the whole runs: CSRT at N OpenCV threads, a saltorch config
+at N torch threads or at its own ``threads`` where that is lower (target_aware's 1, and its spare core where
+the process has more cores than that: pin the process, ``taskset -c 0``, to compare on one core).
 Run it on a quiet machine: torch's intra-op threads slow down badly when other processes share the cores.
 """
 
 from __future__ import annotations
 
+import os
 import platform
 import statistics
 import time
@@ -66,11 +70,16 @@ def whole_run_seconds(trackers: list[tuple[str, str, Path | None, list[str]]], o
     run each on 3 frames. The runs go round by round (each tracker once a round), so that a change in the
     machine's load hits every tracker alike. Returns the seconds and the clip of each label.
 
-    The saltorch trackers run at their config's thread count (``threads``); OpenCV's (CSRT) is set to
-    ``threads`` for these runs, then put back.
+    ``threads`` is what each tracker may use: OpenCV's (CSRT) is set to it for these runs, then put back; a
+    saltorch config runs at its own thread count (``threads``, on which its boxes depend) where that is
+    lower (target_aware's one, with its spare core where the process has a second: :meth:`SalientTracker.run`),
+    at ``threads`` otherwise.
     """
-    configs = {label: load_config(path, [*overrides, *own, f"threads={threads}", "tracker.init=groundtruth"])
-               for label, _, path, own in trackers}
+    configs = {}
+    for label, _, path, own in trackers:
+        settings = [*overrides, *own, "tracker.init=groundtruth"]
+        own_threads = load_config(path, settings).threads
+        configs[label] = load_config(path, [*settings, f"threads={min(own_threads, threads)}"])
     opened = {side: clip_at(side) for side in {config.data.max_side for config in configs.values()}}
     clips = {label: opened[config.data.max_side] for label, config in configs.items()}
     opencv_threads = cv2.getNumThreads()
@@ -98,7 +107,9 @@ def median_ms(stmt: str, **globals_) -> float:
 
 def main() -> None:
     threads = parse_threads(__doc__.splitlines()[0])
-    print(f"# {platform.processor() or platform.machine()}, {threads} torch threads, torch {torch.__version__}")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print(f"# {platform.processor() or platform.machine()}, {cores} cores, {threads} torch threads, torch "
+          f"{torch.__version__}")
     threading = [f"threads={threads}"]  # the tracker runs at its config's thread count
     tracker = SalientTracker(load_config(None, threading))
     print("\n| stage | size | batch | ms per frame |\n|---|---|---|---|")
@@ -142,8 +153,10 @@ def main() -> None:
     print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs, the")
     print("trackers' runs interleaved round by round; / CSRT: the median over the rounds of the run's fps over")
     print("CSRT's in the same round, and the lowest and highest round's. Every tracker starts from the true first")
-    print(f"box, on the frames at its config's data.max_side; {threads} torch threads (the config's `threads`),")
-    print(f"CSRT with cv2.setNumThreads({threads}).\n")
+    print(f"box, on the frames at its config's data.max_side; {threads} torch threads (the config's `threads`)")
+    lent = "a spare core lent" if cores > 1 else "no spare core: one core"
+    print(f"or its own where lower (target_aware's 1; {cores} cores here, {lent}), CSRT with")
+    print(f"cv2.setNumThreads({threads}).\n")
     print("| clip | tracker | frames | size | median wall s | fps | / CSRT | rounds' / CSRT |")
     print("|---|---|---|---|---|---|---|---|")
     trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml", []),

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import saltorch.evaluation.jobs as jobs
 import saltorch.evaluation.results as results
@@ -77,6 +78,7 @@ def test_another_config_under_the_same_name_is_refused_not_mixed(clips, tmp_path
     assert read_groundtruth(out / "more_particles" / "clip0.txt").shape == (6, 4)
     assert main([*args, "tracker.particles=31", "--overwrite"]) == 0  # asked to: replaced
     record = json.loads((out / "saltorch" / "clip0.json").read_text())
+    assert record["threads"] == 2 and record["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     assert record["fingerprint"] == jobs.plan_jobs([clips / "clip0"], ["saltorch"], out,
                                                           overrides=[*FAST, "tracker.particles=31"])[0].fingerprint
 

@@ -506,8 +506,11 @@ def run_job(job: Job) -> Row:
         job.boxes_path.parent.mkdir(parents=True, exist_ok=True)
         job.record_path.unlink(missing_ok=True)  # an old record must not vouch for the new boxes
         write_groundtruth(job.boxes_path, clip.to_native(boxes))
+        # the boxes depend on the thread count and on the vector unit torch's kernels were built for (AVX2 and
+        # AVX-512 round sums differently): both are recorded beside them
         record = {"tracker": job.tracker, "clip": job.clip, "frames": len(seconds), "start": start,
-                  "fingerprint": job.fingerprint, "threads": threads, "seconds": [float(s) for s in seconds]}
+                  "fingerprint": job.fingerprint, "threads": threads,
+                  "cpu_capability": torch.backends.cpu.get_cpu_capability(), "seconds": [float(s) for s in seconds]}
         write_text(job.record_path, json.dumps(record) + "\n")
         job.error_path.unlink(missing_ok=True)
         return score_job(job, clip, ran=True)
