@@ -108,8 +108,8 @@ def median_ms(stmt: str, **globals_) -> float:
 def main() -> None:
     threads = parse_threads(__doc__.splitlines()[0])
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    print(f"# {platform.processor() or platform.machine()}, {cores} cores, {threads} torch threads, torch "
-          f"{torch.__version__}")
+    print(f"# {platform.processor() or platform.machine()}, {cores} core{'s' * (cores != 1)}, {threads} torch "
+          f"thread{'s' * (threads != 1)}, torch {torch.__version__}")
     threading = [f"threads={threads}"]  # the tracker runs at its config's thread count
     tracker = SalientTracker(load_config(None, threading))
     print("\n| stage | size | batch | ms per frame |\n|---|---|---|---|")
@@ -154,8 +154,8 @@ def main() -> None:
     print("trackers' runs interleaved round by round; / CSRT: the median over the rounds of the run's fps over")
     print("CSRT's in the same round, and the lowest and highest round's. Every tracker starts from the true first")
     print(f"box, on the frames at its config's data.max_side; {threads} torch threads (the config's `threads`)")
-    lent = "a spare core lent" if cores > 1 else "no spare core: one core"
-    print(f"or its own where lower (target_aware's 1; {cores} cores here, {lent}), CSRT with")
+    lent = f"{cores} cores here, a spare core lent" if cores > 1 else "one core here, no spare core"
+    print(f"or its own where lower (target_aware's 1; {lent}), CSRT with")
     print(f"cv2.setNumThreads({threads}).\n")
     print("| clip | tracker | frames | size | median wall s | fps | / CSRT | rounds' / CSRT |")
     print("|---|---|---|---|---|---|---|---|")
