@@ -56,9 +56,20 @@ def test_on_a_spare_core_the_second_part_runs_there_and_nothing_nests():
     assert lent_core() is None
 
 
+def test_a_part_the_busy_spare_core_has_not_begun_is_taken_back_and_run_here():
+    release = threading.Event()
+    with spare_core(1) as pool:
+        blocker = pool.submit(release.wait, 10)  # the spare core busy (a frame read ahead)
+        seen = []
+        result = both(lambda: 1, lambda: seen.append(_thread()) or 2)
+        release.set()
+        assert blocker.result() is True
+    assert result == (1, 2) and seen == [_thread()]  # it did not wait for the spare core
+
+
 @pytest.mark.parametrize("failing", ["first", "second"])
-def test_an_error_in_either_part_is_raised_once_both_have_ended(failing):
-    ended = threading.Event()
+def test_an_error_in_either_part_is_raised_once_the_other_is_not_running(failing):
+    started, ended = threading.Event(), threading.Event()
 
     def first():
         if failing == "first":
@@ -66,6 +77,7 @@ def test_an_error_in_either_part_is_raised_once_both_have_ended(failing):
         return 1
 
     def second():
+        started.set()
         try:
             if failing == "second":
                 raise ValueError("the second part failed")
@@ -75,7 +87,8 @@ def test_an_error_in_either_part_is_raised_once_both_have_ended(failing):
 
     with spare_core(1), pytest.raises(ValueError, match=f"the {failing} part failed"):
         both(first, second)
-    assert ended.is_set()
+    assert started.is_set() == ended.is_set()  # the second ended, or was taken back before it began
+    assert failing == "first" or ended.is_set()
 
 
 @pytest.mark.parametrize("count", [1, 2, 5])

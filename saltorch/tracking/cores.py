@@ -1,16 +1,17 @@
 """A spare core for one frame's step: work that splits into independent parts, one of them done in a second thread.
 
 A tracker's step on the CPU is many small torch ops run one after the other (about 1,350 on a 640x360 frame of
-target_aware), which torch's intra-op threads split badly: on two cores two torch threads make it barely
-faster. Where the tracker runs at fewer torch threads than the process has cores, its run lends a second
-thread (:func:`spare_core`), and the steps whose work falls into independent parts (the scale search's
-windows, the Colour Names beside fHOG) hand one part to it (:func:`in_parts`, :func:`both`). Each part is the
-same ops on the same inputs at the same torch thread count, so the numbers are the same as in turn (the tests
-check them bit for bit): only the wall time changes. Without a spare core, or inside its own thread, the parts
-run in turn.
+target_aware). Where the tracker runs at fewer torch threads than the process has cores, its run lends the
+tracking thread a second one (:func:`spare_core`), which reads the frames ahead, and the steps whose work falls
+into independent parts made of big ops (the scale search's windows, the colour integral histogram's running
+sums) hand one part to it (:func:`in_parts`, :func:`both`). Parts made of small ops are left whole: the two
+threads would take turns at Python's lock (docs/speed.md). Each part is the same ops on the same inputs at the
+same torch thread count, so the numbers are the same as in turn (the tests check them bit for bit): only the
+wall time changes. Without a spare core, or inside a part, the parts run in turn.
 
 The spare core is a context variable: set by :func:`spare_core` in the thread that tracks, unseen in any other
-(the spare thread among them, which therefore never waits on itself).
+(the spare thread among them, which therefore never waits on itself). A loop over
+:meth:`~saltorch.tracking.tracker.SalientTracker.step` is lent one inside ``with spare_core(threads):``.
 """
 
 from __future__ import annotations
@@ -53,7 +54,9 @@ def lent_core() -> ThreadPoolExecutor | None:
 
 def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
     """``(first(), second())``, ``second`` on the spare core while ``first`` runs here where one is lent (in
-    turn otherwise). An exception in either is raised here, once both have ended."""
+    turn otherwise). A ``second`` the spare core has not begun when ``first`` ends (it was busy with other
+    work) is taken back and run here: a part never waits in the spare core's queue. An exception in either is
+    raised here, once both have ended."""
     pool = _SPARE.get()
     if pool is None:
         return first(), second()
@@ -62,10 +65,13 @@ def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
     try:
         result = first()
     except BaseException:
-        wait([pending])  # the second part may touch what the first's caller cleans up: it ends first
+        if not pending.cancel():
+            wait([pending])  # the second part may touch what the first's caller cleans up: it ends first
         raise
     finally:
         _SPARE.reset(taken)
+    if pending.cancel():  # the spare core was still busy with other work (a frame read ahead): do it here
+        return result, second()
     return result, pending.result()
 
 
