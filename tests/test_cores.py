@@ -37,13 +37,15 @@ def test_on_a_spare_core_the_second_part_runs_there_and_nothing_nests():
     here = _thread()
     with spare_core(1) as pool:
         assert lent_core() is pool
-        seen = {}
+        seen, begun = {}, threading.Event()
 
         def first():
             seen["first"] = (_thread(), lent_core())
+            assert begun.wait(10)  # the second is under way there (else it would be taken back at the end)
             return both(lambda: "inner-a", lambda: _thread())  # the spare core is busy: in turn, here
 
         def second():
+            begun.set()
             seen["second"] = (_thread(), lent_core(), torch.get_num_threads())
             return "b"
 
