@@ -17,6 +17,7 @@ from saltorch.tracking.likelihood import (
     box_histograms,
     color_integral_histogram,
     compact_color_integral_histogram,
+    joint_color_bins,
     displacement,
     edge_map,
     log_weights_exponential,
@@ -230,6 +231,22 @@ def test_compact_color_integral_histogram_is_the_full_one_over_the_bins_present(
     absent = torch.ones(64, dtype=torch.bool)
     absent[present] = False
     assert not full[:, absent].any()
+
+
+def test_joint_color_bins_by_the_definition_and_a_region_cropped_from_the_frame():
+    frames = _few_colors(1, 17, 22, seed=23)
+    bins = joint_color_bins(frames, bins=4)
+    per_channel = [[[min(int(frames[0, c, y, x] * 4), 3) for x in range(22)] for y in range(17)] for c in range(3)]
+    expected = [[per_channel[0][y][x] * 16 + per_channel[1][y][x] * 4 + per_channel[2][y][x] for x in range(22)]
+                for y in range(17)]
+    assert bins.dtype == torch.long and bins[0].tolist() == expected
+    region = (..., slice(3, 15), slice(4, 20))  # the frame's bins, cropped, are the region's
+    assert torch.equal(joint_color_bins(frames[region].contiguous(), bins=4), bins[region])
+    full, present = compact_color_integral_histogram(frames[region], bins=4, stride=2)
+    given, given_present = compact_color_integral_histogram(frames[region], bins=4, stride=2, indices=bins[region])
+    assert torch.equal(given, full) and torch.equal(given_present, present)
+    with pytest.raises(ValueError, match="indices: expected"):
+        compact_color_integral_histogram(frames, bins=4, stride=2, indices=bins[..., :5])
 
 
 @pytest.mark.parametrize("stride", [1, 2])

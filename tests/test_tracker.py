@@ -14,6 +14,7 @@ from saltorch.evaluation.metrics import success_auc
 from saltorch.saliency.fusion import frame_difference_motion
 from saltorch.tracking.attention import ESTABLISHING, FOLLOWING, SEARCHING
 from saltorch.tracking.filter import RESAMPLERS
+from saltorch.tracking import likelihood as likelihood_module
 from saltorch.tracking import target as target_module
 from saltorch.tracking import tracker as tracker_module
 from saltorch.tracking.protocol import track_frames
@@ -141,16 +142,26 @@ def test_frames_read_ahead_give_the_track_of_frames_read_in_turn(moving_clip, ov
         quantized.append(threading.current_thread().name)
         return quantize(frame, bins)
 
+    histogram_bins = []
+    joint_bins = likelihood_module._joint_bins
+
+    def recorded_joint_bins(position, bins):
+        histogram_bins.append(threading.current_thread().name)
+        return joint_bins(position, bins)
+
     monkeypatch.setattr(tracker_module, "_gray_levels", recorded)
     monkeypatch.setattr(tracker_module, "quantize_field", recorded_bins)
     monkeypatch.setattr(target_module, "quantize_field", recorded_bins)
+    monkeypatch.setattr(likelihood_module, "_joint_bins", recorded_joint_bins)
     tracker = SalientTracker(settings)
     ahead = track_frames(tracker, tracker.read_ahead(clip.frames()), clip.groundtruth[0])
     assert torch.equal(ahead.boxes, in_turn.boxes) and torch.equal(ahead.scores, in_turn.scores)
     assert ahead.events == in_turn.events and ahead.phases == in_turn.phases
     assert len(threads) == len(clip) and all(name.startswith("frames") for name in threads)
-    # the colour models took each frame's bins from the reading thread rather than quantise it again
+    # the colour models took each frame's bins from the reading thread rather than quantise it again, and so
+    # did eq. 14's colour integral histogram (its region's bins cropped from the frame's)
     assert len(quantized) == len(clip) and all(name.startswith("frames") for name in quantized)
+    assert len(histogram_bins) == len(clip) and all(name.startswith("frames") for name in histogram_bins)
     assert tracker._ahead is None
 
 

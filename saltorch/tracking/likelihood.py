@@ -60,6 +60,7 @@ __all__ = [
     "fused_square_coefficients",
     "fused_square_integrals",
     "integral_image",
+    "joint_color_bins",
     "likelihood_gains",
     "log_weights_exponential",
     "log_weights_product",
@@ -450,8 +451,23 @@ def color_integral_histogram(
     return _block_integral(_joint_bins(position, bins), grid, (batch, rows + 1, cols + 1, num_bins))
 
 
+def joint_color_bins(frames: torch.Tensor, bins: int = 4, value_range: tuple[float, float] = (0.0, 1.0)) -> torch.Tensor:
+    """``(B, H, W)`` long: each pixel's hard joint bin (channel 0 most significant, ``bins`` per channel over
+    ``value_range``), as :func:`compact_color_integral_histogram` counts it: made once for a whole frame (ahead
+    of its step), a region's are that frame's cropped, exactly.
+
+    Example:
+        >>> frames = torch.zeros(1, 3, 1, 2); frames[..., 1] = 1.0  # black, white
+        >>> joint_color_bins(frames, bins=2).tolist()
+        [[[0, 7]]]
+    """
+    low, high = _check_histogram_arguments(frames, bins, 1, value_range)
+    return _joint_bins((frames - low) / (high - low), bins)
+
+
 def compact_color_integral_histogram(
-    frames: torch.Tensor, bins: int = 4, stride: int = 2, value_range: tuple[float, float] = (0.0, 1.0)
+    frames: torch.Tensor, bins: int = 4, stride: int = 2, value_range: tuple[float, float] = (0.0, 1.0),
+    indices: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """:func:`color_integral_histogram` (hard bins) over only the joint bins that occur in ``frames``.
 
@@ -462,6 +478,7 @@ def compact_color_integral_histogram(
 
     Args:
         frames: ``(B, C, H, W)``; bins, stride, value_range: as :func:`color_integral_histogram`.
+        indices: ``(B, H, W)`` the frames' :func:`joint_color_bins` where already made (not made again).
 
     Returns:
         ``(B, K', H' + 1, W' + 1)`` counts, channel ``k`` of joint bin ``present[k]``, and ``present`` ``(K',)``
@@ -475,7 +492,10 @@ def compact_color_integral_histogram(
     """
     low, high = _check_histogram_arguments(frames, bins, stride, value_range)
     batch, channels, height, width = frames.shape
-    indices = _joint_bins((frames - low) / (high - low), bins)
+    if indices is None:
+        indices = _joint_bins((frames - low) / (high - low), bins)
+    elif indices.shape != (batch, height, width) or indices.dtype != torch.long:
+        raise ValueError(f"indices: expected (B={batch}, {height}, {width}) long, got {tuple(indices.shape)} {indices.dtype}")
     num_bins = bins**channels
     present = torch.bincount(indices.flatten(), minlength=num_bins).nonzero().squeeze(1)
     slot = torch.zeros(num_bins, dtype=torch.long, device=frames.device)
@@ -897,6 +917,8 @@ class BoxScorer:
         previous_box: ``(B, 4)`` X_{t-1}; previous_histogram: ``(B, K)`` h(X_{t-1}).
         template: the object's correlation-filter response on these frames (beyond the paper; read where
             ``template_gain != 0``).
+        color_bins: ``(B, H, W)`` the frames' :func:`joint_color_bins` at ``histogram_bins`` where already made
+            (hard histograms: the colour integral histogram does not make them again).
 
     Example:
         >>> frames = torch.zeros(1, 3, 32, 32); frames[:, 0, 8:24, 8:24] = 1.0
@@ -915,10 +937,12 @@ class BoxScorer:
         previous_box: torch.Tensor | None = None,
         previous_histogram: torch.Tensor | None = None,
         template: TemplateResponse | None = None,
+        color_bins: torch.Tensor | None = None,
     ) -> None:
         self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         self.template = template
+        self.color_bins = color_bins
         check_field(saliency, "saliency")
         if saliency.shape[1] != 1:
             raise ValueError(f"saliency: expected (B, 1, H, W), got {tuple(saliency.shape)}")
@@ -974,7 +998,7 @@ class BoxScorer:
                 )
             else:
                 self._histogram_integral, self._histogram_bins = compact_color_integral_histogram(
-                    self.frames, settings.histogram_bins, settings.histogram_stride
+                    self.frames, settings.histogram_bins, settings.histogram_stride, indices=self.color_bins
                 )
         return self._histogram_integral
 
@@ -1028,17 +1052,20 @@ class RegionScorer:
         edges: ``(1, 1, H, W)`` the frame's edge map (computed here when the score has a spatial term and
             none is given).
         template: the object's correlation-filter response in frame pixels, or None.
+        color_bins: ``(1, H, W)`` the frame's :func:`joint_color_bins` at ``histogram_bins`` where already
+            made (the frame read ahead); the region's are cropped from them.
     """
 
     def __init__(self, saliency: torch.Tensor, frames: torch.Tensor, config=None, previous_box: torch.Tensor | None = None,
                  previous_histogram: torch.Tensor | None = None, edges: torch.Tensor | None = None,
-                 template: TemplateResponse | None = None) -> None:
+                 template: TemplateResponse | None = None, color_bins: torch.Tensor | None = None) -> None:
         self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         if edges is None and settings.spatial_gain != 0:
             edges = edge_map(frames, settings.edges)
         self.saliency, self.frames, self.previous_box = saliency, frames, previous_box
         self.previous_histogram, self.edges, self.template = previous_histogram, edges, template
+        self.color_bins = color_bins
         # the band reaches band px outside a box (a fraction of its side: at most half of it), the edge
         # filter (Sobel 3x3, Canny's 5x5 blur and 3x3 gradient) 3 px further
         band = settings.band if settings.band_unit == "pixels" else settings.band * 0.5 * max(saliency.shape[-2:])
@@ -1075,10 +1102,12 @@ class RegionScorer:
         previous = None if self.previous_box is None else self.previous_box - self._offset.to(self.previous_box)
         crop = (..., slice(top, bottom), slice(left, right))
         edges = None if self.edges is None else self.edges[crop]
+        color_bins = None if self.color_bins is None else self.color_bins[crop]
         self._scorer = BoxScorer(self.saliency[crop], self.frames[crop], self.config, edges=edges,
                                  previous_box=None if previous is None else previous.view(1, 4),
                                  previous_histogram=self.previous_histogram,
-                                 template=None if self.template is None else self.template.shifted(self._offset[:2]))
+                                 template=None if self.template is None else self.template.shifted(self._offset[:2]),
+                                 color_bins=color_bins)
 
     def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
         return boxes - self._offset.to(boxes)

@@ -50,7 +50,7 @@ from saltorch.saliency.fusion import (
 from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
 from saltorch.tracking.cores import spare_core
 from saltorch.tracking.filter import ParticleFilter
-from saltorch.tracking.likelihood import RegionScorer, edge_map
+from saltorch.tracking.likelihood import RegionScorer, edge_map, joint_color_bins
 from saltorch.tracking.protocol import (
     TrackResult,
     TrackStep,
@@ -94,7 +94,9 @@ class FrameAhead(NamedTuple):
     ``half_gray``: its grey levels and their 2x2 means; ``edges``: its edge map (eq. 13; None where the score
     has no spatial term); ``change``: the scene-cut test's mean difference from the frame read before it (None
     for the first frame read, or without the test: the step then takes it as it does); ``color_bins``: its
-    joint bins at ``fusion.target.bins`` for the objects' colour models (None without them).
+    joint bins at ``fusion.target.bins`` for the objects' colour models (None without them);
+    ``histogram_bins``: its joint bins at ``likelihood.histogram_bins`` for eq. 14's colour integral histogram
+    (None without its hard histograms).
     """
 
     source: torch.Tensor
@@ -104,6 +106,7 @@ class FrameAhead(NamedTuple):
     edges: torch.Tensor | None
     change: float | None
     color_bins: torch.Tensor | None
+    histogram_bins: torch.Tensor | None = None
 
 
 class SalientTracker:
@@ -225,7 +228,9 @@ class SalientTracker:
         region the particles cover."""
         likelihood = self.config.likelihood
         edges = self._frame_edges(frame) if likelihood.spatial_gain != 0 else None
-        return RegionScorer(fused, frame, likelihood, previous_box, previous_histogram, edges, template)
+        ahead = self._ahead_of_this_frame()
+        color_bins = ahead.histogram_bins if ahead is not None and ahead.frame is frame else None
+        return RegionScorer(fused, frame, likelihood, previous_box, previous_histogram, edges, template, color_bins)
 
     def _frame_edges(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's edge map (eq. 13), once per frame however many scorers (objects, restarts) use it."""
@@ -324,7 +329,11 @@ class SalientTracker:
             change = self._half_size_change(before.half_gray, half_gray)
         target = self.config.fusion.target
         color_bins = quantize_field(frame, target.bins) if target.mix > 0 else None
-        return FrameAhead(source, frame, gray, half_gray, edges, change, color_bins)
+        likelihood = self.config.likelihood
+        histogram_bins = None
+        if likelihood.histogram_gain != 0 and not likelihood.soft_histograms:
+            histogram_bins = joint_color_bins(frame, likelihood.histogram_bins)
+        return FrameAhead(source, frame, gray, half_gray, edges, change, color_bins, histogram_bins)
 
     def _take_ahead(self, frame: torch.Tensor) -> tuple[torch.Tensor, FrameAhead | None]:
         """``frame`` as ``(1, 3, H, W)`` on the device, and its work done ahead where :meth:`read_ahead` did it."""
