@@ -451,6 +451,11 @@ class TemplateConfig:
     # translation filter (Ma et al. 2015) beside the filter of the confident frames that keeps judging, sizing
     # and finding: a target whose look changes while the filter doubts it stays followed
     translation_frames: Literal["confident", "every"] = "confident"
+    # CACF (Mueller et al. 2017, the context-aware correlation filter): the four windows one box height above
+    # and below and one box width left and right of the target's learnt to answer 0, their energy weighted by
+    # this in the filter's denominator, so that what stands beside the target is not followed (Staple-CA's 0.5
+    # with Staple's denominator summed over the channels, as here); 0: no context (the DCF above)
+    context_weight: float = _bounded(0.0, 0.0, 1e3)
 
 
 @dataclass
@@ -571,6 +576,10 @@ class Config:
         if self.likelihood.displacement_frames == "doubted" and self.attention.confidence != "template":
             raise ConfigError("likelihood.displacement_frames: got doubted with attention.confidence "
                               f"{self.attention.confidence}, allowed: with template (the template doubts a frame)")
+        if self.template.context_weight > 0 and self.template.reliability != "none":
+            raise ConfigError("template.context_weight: got a context with template.reliability "
+                              f"{self.template.reliability!r}; CACF's context is learnt by the unconstrained DCF "
+                              "alone (set template.reliability: none, or template.context_weight: 0)")
         if self.template.translation_frames == "every" and self.template.reliability != "none":
             raise ConfigError("template.translation_frames: got every with template.reliability "
                               f"{self.template.reliability}, allowed: with none (the translation filter is the "

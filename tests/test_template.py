@@ -370,6 +370,66 @@ def test_translation_filter_needs_the_unconstrained_filter_and_is_not_in_the_twi
         LearnableTracker(config)
 
 
+def test_context_adds_the_four_neighbouring_windows_energy_to_the_denominator():
+    # CACF's closed form with Staple's denominator: sum_c |X_c|^2 + weight * sum_j sum_c |X_j,c|^2, the windows
+    # X_j one box height above and below and one box width left and right (worked out here window by window)
+    frame, box = _scene()
+    plain = CorrelationTemplate(TemplateConfig(features="fhog_cn"))
+    plain.fit(frame, box)
+    aware = CorrelationTemplate(TemplateConfig(features="fhog_cn", context_weight=0.5))
+    aware.fit(frame, box)
+    x, y, w, h = box.tolist()
+    beside = [(x, y - h), (x - w, y), (x, y + h), (x + w, y)]
+    energy = sum(learn_filter(plain._features(frame, torch.tensor([[bx, by, w, h]]), 1.0), plain.label,
+                              plain.window)[1] for bx, by in beside)
+    assert torch.equal(aware.numerator, plain.numerator)
+    assert torch.allclose(aware.denominator, plain.denominator + 0.5 * energy, rtol=1e-5)
+    # an update blends in the frame's filter with its own context, at the same rate
+    moved, moved_box = _scene(shift=(2, 1))
+    context_free = plain.denominator.clone()
+    plain.update(moved, moved_box)
+    aware_before = aware.denominator.clone()
+    aware.update(moved, moved_box)
+    frame_energy = sum(learn_filter(plain._features(moved, (moved_box + torch.tensor([dx, dy, 0, 0]))[None], 1.0),
+                                    plain.label, plain.window)[1]
+                       for dx, dy in [(0, -h), (-w, 0), (0, h), (w, 0)])
+    learnt_plain = (plain.denominator - 0.99 * context_free) / 0.01
+    expected = 0.99 * aware_before + 0.01 * (learnt_plain + 0.5 * frame_energy)
+    assert torch.allclose(aware.denominator, expected, rtol=1e-4)
+
+
+def test_context_answers_less_on_what_stands_beside_the_target():
+    # CACF's objective: the response over the four context windows (their energy, against the target's own
+    # peak squared) is what the context term lowers
+    frame, box = _scene()
+    frame[..., 40:80, 100:140] = _textured(40, 40, seed=9)  # another textured square, one box width to the right
+    x, y, w, h = box.tolist()
+    answers = {}
+    for weight in (0.0, 0.5):
+        template = CorrelationTemplate(TemplateConfig(features="fhog_cn", context_weight=weight))
+        template.fit(frame, box)
+        peak = float(template.respond(frame, box).map.max())
+        beside = sum(float((template.respond(frame, box + torch.tensor([dx, dy, 0.0, 0.0])).map ** 2).sum())
+                     for dx, dy in [(0, -h), (-w, 0), (0, h), (w, 0)])
+        answers[weight] = beside / peak ** 2
+    assert answers[0.5] < 0.95 * answers[0.0]
+
+
+def test_context_needs_the_unconstrained_filter_and_is_not_in_the_twin():
+    from saltorch.config import ConfigError, load_config
+    from saltorch.tracking.learning import LearnableTracker
+
+    with pytest.raises(ConfigError, match="template.context_weight: got a context with template.reliability 'box'"):
+        load_config("ablations/target_aware_context", ["template.reliability=box"])
+    config = load_config("ablations/target_aware_context")
+    assert config.template.context_weight == 0.5
+    with pytest.raises(ValueError, match="template.context_weight: CACF's context windows are not in the twin"):
+        LearnableTracker(config)
+    template = CorrelationTemplate(TemplateConfig())
+    denominator = torch.ones(1, 1, 4, 3)
+    assert template._with_context(torch.zeros(1, 3, 8, 8), torch.tensor([1.0, 1.0, 4.0, 4.0]), denominator) is denominator
+
+
 def test_smooth_size_is_the_nearest_five_smooth_integer():
     def smooth(n):
         for prime in (2, 3, 5):

@@ -261,6 +261,8 @@ class LearnableTracker(StepLoop, nn.Module):
         if template.translation_frames != "confident":
             raise ValueError("template.translation_frames: LCT's translation filter is not in the twin; set it to "
                              "confident to fit")
+        if template.context_weight != 0:
+            raise ValueError("template.context_weight: CACF's context windows are not in the twin; set it to 0 to fit")
         if template.scales > 1 and template.scale_search != "windows":
             raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
         if config.tracker.walk_scale != "sides":

@@ -620,6 +620,7 @@ class CorrelationTemplate:
         if not self.constrained:
             self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label,
                                                             self.window)
+            self.denominator = self._with_context(frame, box, self.denominator)
             if settings.translation_frames == "every":
                 self.translation = (self.numerator, self.denominator)
             return
@@ -765,6 +766,7 @@ class CorrelationTemplate:
             numerator, denominator = self.learnt(frame, box.detach())
         else:
             numerator, denominator = _filter_of_spectrum(spectrum, self.label)
+        denominator = self._with_context(frame, box[0], denominator)
         if self.translation is not None:
             translation_numerator, translation_denominator = self.translation
             self.translation = ((1 - rate) * translation_numerator + rate * numerator,
@@ -772,6 +774,25 @@ class CorrelationTemplate:
         if confident:
             self.numerator = (1 - rate) * self.numerator + rate * numerator
             self.denominator = (1 - rate) * self.denominator + rate * denominator
+
+    def _with_context(self, frame: torch.Tensor, box: torch.Tensor, denominator: torch.Tensor) -> torch.Tensor:
+        """``denominator`` ``(1, 1, h, w // 2 + 1)`` of a filter learnt at ``box`` ``(4,)``, with CACF's context
+        term where ``context_weight`` is set: the weight times the summed energy ``sum_j sum_c |X_j,c|^2`` of
+        the four windows one box height above and below and one box width left and right of it (Mueller et al.
+        2017: the filter's ridge regression asked to answer 0 on them, whose closed form adds their energy to
+        the denominator)."""
+        weight = self.config.context_weight
+        if weight == 0:
+            return denominator
+        width, height = box[2], box[3]
+        zero = torch.zeros_like(width)
+        moves = torch.stack([torch.stack([zero, -height]), torch.stack([-width, zero]),
+                             torch.stack([zero, height]), torch.stack([width, zero])])
+        beside = torch.cat([box[:2] + moves, box[2:].expand(4, 2)], dim=1)
+        self._source(frame)  # the grey levels, where the features read them, made once before the windows split
+        spectra = in_parts(lambda part: _windowed_spectrum(self._features(frame, beside[part], 1.0), self.window), 4)
+        energy = (spectra.real ** 2 + spectra.imag ** 2).sum(dim=(0, 1), keepdim=True)
+        return denominator + weight * energy
 
     # -- CSR-DCF's filter ----------------------------------------------------------------------------------
     def _reliable_cells(self, frame: torch.Tensor, boxes: torch.Tensor, probability: torch.Tensor | None) -> torch.Tensor:
