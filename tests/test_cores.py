@@ -11,6 +11,7 @@ import torch
 from helpers import zoomed
 
 from saltorch.config import TemplateConfig, load_config
+from saltorch.errors import ClipError
 from saltorch.tracking import tracker as tracker_module
 from saltorch.tracking.cores import both, in_parts, lent_core, spare_core
 from saltorch.tracking.likelihood import color_integral_histogram, compact_color_integral_histogram
@@ -166,3 +167,21 @@ def test_a_run_on_the_tracker_threads_of_every_core_lends_no_spare_core(moving_c
     SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])).run(
         moving_clip.slice(0, 3))
     assert opened == []
+
+
+def test_a_run_lent_a_spare_core_raises_a_frame_that_fails_to_read(moving_clip, monkeypatch):
+    clip = moving_clip.slice(0, 6)
+
+    def frames(*_):
+        yield from moving_clip.frames(0, 3)
+        raise ClipError("frame 4 does not decode")
+
+    monkeypatch.setattr(clip, "frames", frames)
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))
+    tracker = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
+    with pytest.raises(ClipError, match="frame 4"):
+        tracker.run(clip)
+    assert lent_core() is None and tracker._ahead is None
+    again = tracker.run(moving_clip.slice(0, 3))  # the same tracker runs again, lent a fresh spare core
+    fresh = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
+    assert torch.equal(again.boxes, track_frames(fresh, moving_clip.frames(0, 3), moving_clip.groundtruth[0]).boxes)
