@@ -75,8 +75,8 @@ def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
     return result, pending.result()
 
 
-def in_parts(function: Callable[[slice], torch.Tensor], count: int, dim: int = 0) -> torch.Tensor:
-    """``function(slice(0, count))`` for a ``function`` whose rows along ``dim`` are each computed from its own
+def in_parts(function: Callable[[slice], torch.Tensor], count: int) -> torch.Tensor:
+    """``function(slice(0, count))`` for a ``function`` whose rows (along dim 0) are each computed from its own
     input alone (a batch of windows): made as two parts, the second half on the spare core where one is lent,
     and concatenated. Exact, not approximate: each row goes through the same ops as in one batch (the
     callers' tests check the parts against the whole bit for bit)."""
@@ -84,4 +84,4 @@ def in_parts(function: Callable[[slice], torch.Tensor], count: int, dim: int = 0
         return function(slice(0, count))
     half = (count + 1) // 2
     head, tail = both(lambda: function(slice(0, half)), lambda: function(slice(half, count)))
-    return torch.cat([head, tail], dim=dim)
+    return torch.cat([head, tail])

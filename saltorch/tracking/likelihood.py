@@ -917,7 +917,7 @@ class BoxScorer:
         previous_box: ``(B, 4)`` X_{t-1}; previous_histogram: ``(B, K)`` h(X_{t-1}).
         template: the object's correlation-filter response on these frames (beyond the paper; read where
             ``template_gain != 0``).
-        color_bins: ``(B, H, W)`` the frames' :func:`joint_color_bins` at ``histogram_bins`` where already made
+        joint_bins: ``(B, H, W)`` the frames' :func:`joint_color_bins` at ``histogram_bins`` where already made
             (hard histograms: the colour integral histogram does not make them again).
 
     Example:
@@ -937,12 +937,12 @@ class BoxScorer:
         previous_box: torch.Tensor | None = None,
         previous_histogram: torch.Tensor | None = None,
         template: TemplateResponse | None = None,
-        color_bins: torch.Tensor | None = None,
+        joint_bins: torch.Tensor | None = None,
     ) -> None:
         self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         self.template = template
-        self.color_bins = color_bins
+        self.joint_bins = joint_bins
         check_field(saliency, "saliency")
         if saliency.shape[1] != 1:
             raise ValueError(f"saliency: expected (B, 1, H, W), got {tuple(saliency.shape)}")
@@ -998,7 +998,7 @@ class BoxScorer:
                 )
             else:
                 self._histogram_integral, self._histogram_bins = compact_color_integral_histogram(
-                    self.frames, settings.histogram_bins, settings.histogram_stride, indices=self.color_bins
+                    self.frames, settings.histogram_bins, settings.histogram_stride, indices=self.joint_bins
                 )
         return self._histogram_integral
 
@@ -1052,20 +1052,20 @@ class RegionScorer:
         edges: ``(1, 1, H, W)`` the frame's edge map (computed here when the score has a spatial term and
             none is given).
         template: the object's correlation-filter response in frame pixels, or None.
-        color_bins: ``(1, H, W)`` the frame's :func:`joint_color_bins` at ``histogram_bins`` where already
+        joint_bins: ``(1, H, W)`` the frame's :func:`joint_color_bins` at ``histogram_bins`` where already
             made (the frame read ahead); the region's are cropped from them.
     """
 
     def __init__(self, saliency: torch.Tensor, frames: torch.Tensor, config=None, previous_box: torch.Tensor | None = None,
                  previous_histogram: torch.Tensor | None = None, edges: torch.Tensor | None = None,
-                 template: TemplateResponse | None = None, color_bins: torch.Tensor | None = None) -> None:
+                 template: TemplateResponse | None = None, joint_bins: torch.Tensor | None = None) -> None:
         self.config = check_section(LikelihoodConfig() if config is None else config, "likelihood")
         settings = self.config
         if edges is None and settings.spatial_gain != 0:
             edges = edge_map(frames, settings.edges)
         self.saliency, self.frames, self.previous_box = saliency, frames, previous_box
         self.previous_histogram, self.edges, self.template = previous_histogram, edges, template
-        self.color_bins = color_bins
+        self.joint_bins = joint_bins
         # the band reaches band px outside a box (a fraction of its side: at most half of it), the edge
         # filter (Sobel 3x3, Canny's 5x5 blur and 3x3 gradient) 3 px further
         band = settings.band if settings.band_unit == "pixels" else settings.band * 0.5 * max(saliency.shape[-2:])
@@ -1102,12 +1102,12 @@ class RegionScorer:
         previous = None if self.previous_box is None else self.previous_box - self._offset.to(self.previous_box)
         crop = (..., slice(top, bottom), slice(left, right))
         edges = None if self.edges is None else self.edges[crop]
-        color_bins = None if self.color_bins is None else self.color_bins[crop]
+        joint_bins = None if self.joint_bins is None else self.joint_bins[crop]
         self._scorer = BoxScorer(self.saliency[crop], self.frames[crop], self.config, edges=edges,
                                  previous_box=None if previous is None else previous.view(1, 4),
                                  previous_histogram=self.previous_histogram,
                                  template=None if self.template is None else self.template.shifted(self._offset[:2]),
-                                 color_bins=color_bins)
+                                 joint_bins=joint_bins)
 
     def _shift(self, boxes: torch.Tensor) -> torch.Tensor:
         return boxes - self._offset.to(boxes)

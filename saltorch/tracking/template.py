@@ -682,11 +682,7 @@ class CorrelationTemplate:
         exponents = torch.arange(count, device=frame.device, dtype=frame.dtype) - (count - 1) / 2
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
-        # each window's spectrum is its own crop's: on a spare core half the windows are made there (the grey
-        # levels, where the features read them, made first, once)
-        self._source(frame)
-        spectrum = in_parts(lambda part: _windowed_spectrum(self._features(frame, box[part], factors[part]),
-                                                            self.window), count)
+        spectrum = self._spectra(frame, box, factors)
         response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
         best = int(_penalized_peaks(peaks, exponents == 0, settings.scale_penalty).argmax())
@@ -789,8 +785,7 @@ class CorrelationTemplate:
         moves = torch.stack([torch.stack([zero, -height]), torch.stack([-width, zero]),
                              torch.stack([zero, height]), torch.stack([width, zero])])
         beside = torch.cat([box[:2] + moves, box[2:].expand(4, 2)], dim=1)
-        self._source(frame)  # the grey levels, where the features read them, made once before the windows split
-        spectra = in_parts(lambda part: _windowed_spectrum(self._features(frame, beside[part], 1.0), self.window), 4)
+        spectra = self._spectra(frame, beside, torch.ones(4, device=frame.device, dtype=frame.dtype))
         energy = (spectra.real ** 2 + spectra.imag ** 2).sum(dim=(0, 1), keepdim=True)
         return denominator + weight * energy
 
@@ -834,6 +829,14 @@ class CorrelationTemplate:
         patches = crop_windows(self._source(frame).expand(len(boxes), -1, -1, -1), centers, sizes,
                                (rows * cell, columns * cell))
         return features(patches, cell)
+
+    def _spectra(self, frame: torch.Tensor, boxes: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
+        """The windowed spectra ``(M, C, h, w // 2 + 1)`` of the windows of ``boxes`` ``(M, 4)`` times
+        ``factors`` ``(M,)``: each window's its own crop's, so on a spare core half of them are made there (the
+        grey levels, where the features read them, made first, once)."""
+        self._source(frame)
+        return in_parts(lambda part: _windowed_spectrum(self._features(frame, boxes[part], factors[part]),
+                                                        self.window), len(boxes))
 
     def _source(self, frame: torch.Tensor) -> torch.Tensor:
         """What the cells' features read: ``frame``, or for features of grey levels alone its grey levels (made

@@ -229,8 +229,8 @@ class SalientTracker:
         likelihood = self.config.likelihood
         edges = self._frame_edges(frame) if likelihood.spatial_gain != 0 else None
         ahead = self._ahead_of_this_frame()
-        color_bins = ahead.histogram_bins if ahead is not None and ahead.frame is frame else None
-        return RegionScorer(fused, frame, likelihood, previous_box, previous_histogram, edges, template, color_bins)
+        joint_bins = ahead.histogram_bins if ahead is not None and ahead.frame is frame else None
+        return RegionScorer(fused, frame, likelihood, previous_box, previous_histogram, edges, template, joint_bins)
 
     def _frame_edges(self, frame: torch.Tensor) -> torch.Tensor:
         """The frame's edge map (eq. 13), once per frame however many scorers (objects, restarts) use it."""
