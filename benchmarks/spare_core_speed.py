@@ -5,8 +5,11 @@
 Whole runs of configs/target_aware.yaml (120 frames of tlp_CarChase2, 640x360, and of David, 320x240, at their
 own size, from the true first box), each way of using a machine's cores:
 
-- one torch thread, the frames read in turn (``track_frames`` over ``clip.frames()``: one core);
+- one torch thread, the frames read in turn (``track_frames`` over ``clip.frames()`` inside
+  ``cores.in_turn()``: one core);
 - one torch thread, the frames read ahead in a second thread (``tracker.read_ahead``) and nothing else there;
+- one torch thread, frames given one at a time (``init`` / ``step``, as a toolkit's adapter does) with the
+  tracker's own spare core: each frame's edge map beside its bins, and the steps' parts as below;
 - one torch thread and its spare core (``tracker.run``, the config's own ``threads: 1`` on a machine of two
   cores or more): the second thread reads the frames ahead and takes half of the scale search's windows and of
   the colour integral histogram's running sums (``saltorch.tracking.cores``);
@@ -33,6 +36,7 @@ import torch
 from saltorch.config import load_config
 from saltorch.data import open_clip
 from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.tracking.cores import in_turn
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
@@ -49,12 +53,17 @@ def cases_of(clip) -> dict[str, tuple]:
     two = load_config("target_aware", ["threads=2", "tracker.init=groundtruth"])
     csrt = load_config(None, ["tracker.init=groundtruth", "data.max_side=640"])
 
-    def in_turn(config=one):  # init sets torch's threads to the config's
-        return track_frames(SalientTracker(config), clip.frames(), start)
+    def read_in_turn(config=one):  # init sets torch's threads to the config's
+        with in_turn():
+            return track_frames(SalientTracker(config), clip.frames(), start)
 
     def ahead():
         tracker = SalientTracker(one)
-        return track_frames(tracker, tracker.read_ahead(clip.frames()), start)
+        with in_turn():
+            return track_frames(tracker, tracker.read_ahead(clip.frames()), start)
+
+    def frame_by_frame():
+        return track_frames(SalientTracker(one), clip.frames(), start)
 
     def spare_core():
         return SalientTracker(one).run(clip, start)
@@ -65,10 +74,11 @@ def cases_of(clip) -> dict[str, tuple]:
             return run_tracker(build_tracker("csrt", csrt), clip, start)
         return run
 
-    return {"target_aware, 1 thread, frames read in turn": (in_turn, FRAMES),
+    return {"target_aware, 1 thread, frames read in turn": (read_in_turn, FRAMES),
             "target_aware, 1 thread, frames read ahead": (ahead, FRAMES),
+            "target_aware, 1 thread, frame by frame (`init` / `step`) and its own spare core": (frame_by_frame, FRAMES),
             "target_aware, 1 thread and its spare core (`run`)": (spare_core, FRAMES),
-            "target_aware, 2 threads, frames read in turn": (lambda: in_turn(two), FRAMES),
+            "target_aware, 2 threads, frames read in turn": (lambda: read_in_turn(two), FRAMES),
             "OpenCV CSRT, 1 thread": (csrt_at(1), FRAMES),
             CSRT_TWO: (csrt_at(2), FRAMES)}
 

@@ -13,7 +13,7 @@ from helpers import zoomed
 from saltorch.config import TemplateConfig, load_config
 from saltorch.errors import ClipError
 from saltorch.tracking import tracker as tracker_module
-from saltorch.tracking.cores import both, in_parts, lent_core, spare_core
+from saltorch.tracking.cores import both, in_parts, in_turn, lent_core, may_lend, spare_core, spare_thread
 from saltorch.tracking.likelihood import color_integral_histogram, compact_color_integral_histogram
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.template import CorrelationTemplate
@@ -143,7 +143,8 @@ def test_the_colour_integral_histogram_on_a_spare_core_is_the_one_in_turn(stride
 def test_a_run_lent_a_spare_core_gives_the_track_in_turn(moving_clip, monkeypatch):
     settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])
     clip = moving_clip.slice(0, 8)
-    in_turn = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
+    with in_turn():
+        in_turn_track = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
     lent = []
     search = CorrelationTemplate.search_scale
 
@@ -154,8 +155,8 @@ def test_a_run_lent_a_spare_core_gives_the_track_in_turn(moving_clip, monkeypatc
     monkeypatch.setattr(CorrelationTemplate, "search_scale", recorded)
     monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))  # as on a machine of 2 cores
     spare = SalientTracker(settings).run(clip)
-    assert torch.equal(spare.boxes, in_turn.boxes) and torch.equal(spare.scores, in_turn.scores)
-    assert spare.events == in_turn.events and spare.phases == in_turn.phases
+    assert torch.equal(spare.boxes, in_turn_track.boxes) and torch.equal(spare.scores, in_turn_track.scores)
+    assert spare.events == in_turn_track.events and spare.phases == in_turn_track.phases
     assert lent and all(lent)  # every scale search had the spare core
     assert lent_core() is None
 
@@ -184,4 +185,100 @@ def test_a_run_lent_a_spare_core_raises_a_frame_that_fails_to_read(moving_clip, 
     assert lent_core() is None and tracker._ahead is None
     again = tracker.run(moving_clip.slice(0, 3))  # the same tracker runs again, lent a fresh spare core
     fresh = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
-    assert torch.equal(again.boxes, track_frames(fresh, moving_clip.frames(0, 3), moving_clip.groundtruth[0]).boxes)
+    with in_turn():
+        expected = track_frames(fresh, moving_clip.frames(0, 3), moving_clip.groundtruth[0]).boxes
+    assert torch.equal(again.boxes, expected)
+
+
+def test_a_kept_pool_is_lent_inside_the_block_and_left_running():
+    pool = spare_thread(1)
+    try:
+        for _ in range(2):
+            with spare_core(1, pool) as lent:
+                assert lent is pool and lent_core() is pool and not may_lend()
+                begun = threading.Event()
+                first, second = both(lambda: begun.wait(10), lambda: begun.set() or _thread())
+                assert first and second.startswith("spare-core")
+            assert lent_core() is None and may_lend()
+        assert pool.submit(lambda: 2).result() == 2  # not shut down by the blocks
+    finally:
+        pool.shutdown()
+
+
+def test_in_turn_refuses_a_tracker_its_own_core_but_not_one_lent_inside():
+    with in_turn():
+        assert not may_lend() and lent_core() is None
+        with spare_core(1) as pool:
+            assert lent_core() is pool
+    assert may_lend()
+
+
+def _lent_and_threads(monkeypatch, wait_for_bins=False):
+    """Records, of each scale search, whether a spare core was lent; of each frame's edge map and bins, the
+    thread that made it. ``wait_for_bins``: the edge map ends only once the bins are begun (so that the spare
+    core, lent, is never too late to take them)."""
+    lent, made = [], {"edges": [], "bins": []}
+    begun = threading.Event()
+    search = CorrelationTemplate.search_scale
+
+    def recorded_search(self, *args, **kwargs):
+        lent.append(lent_core() is not None)
+        return search(self, *args, **kwargs)
+
+    edge_map, joint_bins = tracker_module.edge_map, tracker_module.joint_color_bins
+
+    def recorded_edges(*args):
+        made["edges"].append(_thread())
+        if wait_for_bins:
+            assert begun.wait(10)
+            begun.clear()
+        return edge_map(*args)
+
+    def recorded_bins(*args):
+        made["bins"].append(_thread())
+        begun.set()
+        return joint_bins(*args)
+
+    monkeypatch.setattr(CorrelationTemplate, "search_scale", recorded_search)
+    monkeypatch.setattr(tracker_module, "edge_map", recorded_edges)
+    monkeypatch.setattr(tracker_module, "joint_color_bins", recorded_bins)
+    return lent, made
+
+
+def test_a_tracker_driven_frame_by_frame_lends_itself_a_kept_spare_core(moving_clip, monkeypatch):
+    # init and step outside run (a toolkit's adapter): the same track as in turn, each step's parts split
+    # with one spare thread kept across the calls, and the frame's edge map beside its bins
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])
+    clip = moving_clip.slice(0, 8)
+    with in_turn():
+        expected = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))  # as on a machine of 2 cores
+    lent, made = _lent_and_threads(monkeypatch, wait_for_bins=True)
+    tracker = SalientTracker(settings)
+    streamed = track_frames(tracker, clip.frames(), clip.groundtruth[0])
+    assert torch.equal(streamed.boxes, expected.boxes) and torch.equal(streamed.scores, expected.scores)
+    assert streamed.events == expected.events and streamed.phases == expected.phases
+    assert len(lent) == len(clip) - 1 and all(lent)  # every step's scale search had the spare core
+    assert len(made["edges"]) == len(made["bins"]) == len(clip)  # each frame's once, not again in the scorer
+    assert all(name == _thread() for name in made["edges"])
+    assert all(name.startswith("spare-core") for name in made["bins"])
+    assert len({name for name in made["bins"]}) == 1  # the one thread, kept
+    assert lent_core() is None and tracker._spare is not None
+    pool = tracker._spare
+    tracker.init(clip.frame(0), clip.groundtruth[0])  # a new track keeps the thread
+    assert tracker._spare is pool
+
+
+def test_in_turn_or_on_the_tracker_threads_of_every_core_a_tracker_lends_itself_none(moving_clip, monkeypatch):
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"])
+    clip = moving_clip.slice(0, 4)
+    lent, made = _lent_and_threads(monkeypatch)
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))
+    with in_turn():
+        tracker = SalientTracker(settings)
+        track_frames(tracker, clip.frames(), clip.groundtruth[0])
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: False))
+    other = SalientTracker(settings)
+    track_frames(other, clip.frames(), clip.groundtruth[0])
+    assert lent == [False] * 2 * (len(clip) - 1) and tracker._spare is None and other._spare is None
+    assert made["bins"] == []  # in turn each step makes the bins of its particles' region alone

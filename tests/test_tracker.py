@@ -1,3 +1,4 @@
+import contextlib
 import math
 import threading
 
@@ -12,6 +13,7 @@ from saltorch.data import SyntheticClip, load_clip, open_clip
 from saltorch.errors import ClipError, ConfigError
 from saltorch.evaluation.metrics import success_auc
 from saltorch.saliency.fusion import frame_difference_motion
+from saltorch.tracking import cores
 from saltorch.tracking.attention import ESTABLISHING, FOLLOWING, SEARCHING
 from saltorch.tracking.filter import RESAMPLERS
 from saltorch.tracking import likelihood as likelihood_module
@@ -127,7 +129,8 @@ def test_frames_read_ahead_give_the_track_of_frames_read_in_turn(moving_clip, ov
     # (not made again): the boxes, scores and events are those of the frames read one by one
     settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1", *overrides])
     clip = moving_clip.slice(0, 8)
-    in_turn = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
+    with cores.in_turn():
+        in_turn = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
     threads = []
     made = tracker_module._gray_levels
 
@@ -173,9 +176,10 @@ def test_frames_read_ahead_after_a_start_in_turn_keep_the_scene_cut_test(moving_
     tracks = []
     for reads_ahead in (False, True):
         tracker = SalientTracker(settings)
-        tracker.init(clip.frame(0), clip.groundtruth[0])
-        frames = tracker.read_ahead(clip.frames(1)) if reads_ahead else clip.frames(1)
-        boxes = torch.stack([tracker.step(frame).box for frame in frames])
+        with contextlib.nullcontext() if reads_ahead else cores.in_turn():
+            tracker.init(clip.frame(0), clip.groundtruth[0])
+            frames = tracker.read_ahead(clip.frames(1)) if reads_ahead else clip.frames(1)
+            boxes = torch.stack([tracker.step(frame).box for frame in frames])
         tracks.append((boxes, list(tracker.scene_cut.changes)))
     assert torch.equal(tracks[0][0], tracks[1][0])
     assert tracks[0][1] == tracks[1][1] and len(tracks[1][1]) == 5  # every frame after the first tested
@@ -192,7 +196,8 @@ def test_a_frame_that_fails_to_read_ahead_raises_in_the_track(moving_clip):
         track_frames(tracker, tracker.read_ahead(frames()), moving_clip.groundtruth[0])
     assert tracker._ahead is None
     # the same tracker starts again cleanly, frames read in turn
-    again = track_frames(tracker, moving_clip.frames(0, 3), moving_clip.groundtruth[0])
+    with cores.in_turn():
+        again = track_frames(tracker, moving_clip.frames(0, 3), moving_clip.groundtruth[0])
     fresh = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
     assert torch.equal(again.boxes, track_frames(fresh, moving_clip.frames(0, 3), moving_clip.groundtruth[0]).boxes)
 

@@ -10,8 +10,10 @@ same torch thread count, so the numbers are the same as in turn (the tests check
 wall time changes. Without a spare core, or inside a part, the parts run in turn.
 
 The spare core is a context variable: set by :func:`spare_core` in the thread that tracks, unseen in any other
-(the spare thread among them, which therefore never waits on itself). A loop over
-:meth:`~saltorch.tracking.tracker.SalientTracker.step` is lent one inside ``with spare_core(threads):``.
+(the spare thread among them, which therefore never waits on itself). A tracker driven one frame at a time
+(:meth:`~saltorch.tracking.tracker.SalientTracker.init` and ``step``: a toolkit's adapter, a live source) lends
+itself a spare core of its own for each call, kept across calls (:func:`spare_thread`); inside ``with
+in_turn():`` it does not (one core's measurement, trackers run side by side in threads).
 """
 
 from __future__ import annotations
@@ -24,27 +26,60 @@ from typing import TypeVar
 
 import torch
 
-__all__ = ["both", "in_parts", "lent_core", "spare_core"]
+__all__ = ["both", "in_parts", "in_turn", "lent_core", "may_lend", "spare_core", "spare_thread"]
 
 T = TypeVar("T")
 U = TypeVar("U")
 
 _SPARE: contextvars.ContextVar[ThreadPoolExecutor | None] = contextvars.ContextVar("saltorch_spare_core", default=None)
+_IN_TURN: contextvars.ContextVar[bool] = contextvars.ContextVar("saltorch_in_turn", default=False)
+
+
+def spare_thread(threads: int) -> ThreadPoolExecutor:
+    """A one-thread executor to lend as a spare core (:func:`spare_core`), its thread at ``threads`` torch
+    intra-op threads, as the tracker's (a new thread starts at torch's default count, and the boxes depend on
+    the count). Its thread ends with :meth:`~concurrent.futures.Executor.shutdown`, or once the executor is
+    garbage-collected."""
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="spare-core", initializer=torch.set_num_threads,
+                              initargs=(threads,))
 
 
 @contextlib.contextmanager
-def spare_core(threads: int) -> Iterator[ThreadPoolExecutor]:
+def spare_core(threads: int, pool: ThreadPoolExecutor | None = None) -> Iterator[ThreadPoolExecutor]:
     """Lend this thread a second one for the parts of its steps (:func:`both`, :func:`in_parts`) until the
-    block ends; the thread runs torch at ``threads`` intra-op threads, as the tracker does (a new thread
-    starts at torch's default count, and the boxes depend on the count). Yields its executor, which the
-    tracker also gives work of its own (the frames it reads ahead)."""
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="spare-core", initializer=torch.set_num_threads,
-                            initargs=(threads,)) as pool:
+    block ends. Yields its executor, which the tracker also gives work of its own (the frames it reads ahead).
+
+    Args:
+        threads: the torch threads of the spare core's thread (the tracker's).
+        pool: an executor kept across blocks (:func:`spare_thread`: a streaming tracker's), left running at the
+            end; None: one of the block's own, shut down at its end.
+    """
+    with contextlib.ExitStack() as stack:
+        if pool is None:
+            pool = stack.enter_context(spare_thread(threads))
         token = _SPARE.set(pool)
         try:
             yield pool
         finally:
             _SPARE.reset(token)
+
+
+@contextlib.contextmanager
+def in_turn() -> Iterator[None]:
+    """Inside the block this thread's trackers lend themselves no spare core (:func:`may_lend` is False): the
+    parts run in turn on one core, as a one-core measurement wants, or beside other trackers' threads. A
+    spare core lent by :func:`spare_core` inside the block is lent still."""
+    token = _IN_TURN.set(True)
+    try:
+        yield
+    finally:
+        _IN_TURN.reset(token)
+
+
+def may_lend() -> bool:
+    """Whether a tracker may lend itself a spare core here: none is lent and this is not an :func:`in_turn`
+    block."""
+    return _SPARE.get() is None and not _IN_TURN.get()
 
 
 def lent_core() -> ThreadPoolExecutor | None:

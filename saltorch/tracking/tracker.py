@@ -48,7 +48,7 @@ from saltorch.saliency.fusion import (
     select_features,
 )
 from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
-from saltorch.tracking.cores import spare_core
+from saltorch.tracking.cores import both, lent_core, may_lend, spare_core, spare_thread
 from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import RegionScorer, edge_map, joint_color_bins
 from saltorch.tracking.protocol import (
@@ -146,6 +146,7 @@ class SalientTracker:
         self._gray: tuple[int, torch.Tensor, torch.Tensor] | None = None
         self._adopted: tuple[int, FrameAhead] | None = None  # (frame index, its work read ahead)
         self._ahead: FrameAhead | None = None  # the frame read ahead that init or step is about to get
+        self._spare: ThreadPoolExecutor | None = None  # the spare core lent to init and step outside run
 
     @property
     def filter(self) -> ParticleFilter | None:
@@ -319,28 +320,54 @@ class SalientTracker:
                 self._ahead = None
 
     def _frame_ahead(self, source: torch.Tensor, before: FrameAhead | None) -> FrameAhead:
+        """``source``'s work that no object's state enters, ``before`` the frame's before it. The edge map on
+        one side, the scene-cut change and the bins on the other: in two parts on a spare core where one is
+        lent (a frame taken one at a time), in turn in the thread that reads ahead."""
         frame = _as_batch(source).to(self.device)
         gray, half_gray = _gray_levels(frame)
-        edges = None
-        if self.config.likelihood.spatial_gain != 0:
-            edges = edge_map(gray, self.config.likelihood.edges)
-        change = None
-        if before is not None and self.config.attention.cut_ratio > 0 and before.frame.shape == frame.shape:
-            change = self._half_size_change(before.half_gray, half_gray)
-        target = self.config.fusion.target
-        color_bins = quantize_field(frame, target.bins) if target.mix > 0 else None
         likelihood = self.config.likelihood
-        histogram_bins = None
-        if likelihood.histogram_gain != 0 and not likelihood.soft_histograms:
-            histogram_bins = joint_color_bins(frame, likelihood.histogram_bins)
-        return FrameAhead(source, frame, gray, half_gray, edges, change, color_bins, histogram_bins)
 
-    def _take_ahead(self, frame: torch.Tensor) -> tuple[torch.Tensor, FrameAhead | None]:
-        """``frame`` as ``(1, 3, H, W)`` on the device, and its work done ahead where :meth:`read_ahead` did it."""
+        def edges() -> torch.Tensor | None:
+            return edge_map(gray, likelihood.edges) if likelihood.spatial_gain != 0 else None
+
+        def change_and_bins() -> tuple[float | None, torch.Tensor | None, torch.Tensor | None]:
+            change = None
+            if before is not None and self.config.attention.cut_ratio > 0 and before.frame.shape == frame.shape:
+                change = self._half_size_change(before.half_gray, half_gray)
+            target = self.config.fusion.target
+            color_bins = quantize_field(frame, target.bins) if target.mix > 0 else None
+            histogram_bins = None
+            if likelihood.histogram_gain != 0 and not likelihood.soft_histograms:
+                histogram_bins = joint_color_bins(frame, likelihood.histogram_bins)
+            return change, color_bins, histogram_bins
+
+        edge_map_of_frame, (change, color_bins, histogram_bins) = both(edges, change_and_bins)
+        return FrameAhead(source, frame, gray, half_gray, edge_map_of_frame, change, color_bins, histogram_bins)
+
+    def _take_ahead(self, frame: torch.Tensor, before: FrameAhead | None) -> tuple[torch.Tensor, FrameAhead | None]:
+        """``frame`` as ``(1, 3, H, W)`` on the device, and its work done ahead where :meth:`read_ahead` did it.
+        A frame not read ahead, with a spare core lent, has that work done now in two parts (``before``: the
+        previous frame's)."""
         ahead = self._ahead
         if ahead is not None and ahead.source is frame:
             return ahead.frame, ahead
+        if lent_core() is not None and self.maps_on_demand:
+            ahead = self._frame_ahead(frame, before)
+            return ahead.frame, ahead
         return _as_batch(frame).to(self.device), None
+
+    @contextlib.contextmanager
+    def _lent_own_core(self) -> Iterator[None]:
+        """Where :meth:`run` would lend a spare core and none is lent (``init`` and ``step`` driven one frame
+        at a time: a toolkit's adapter, a live source), lend the tracker's own for the call, one thread kept
+        across calls (it ends with the tracker). The same numbers: only the wall time changes."""
+        if not (may_lend() and self.maps_on_demand and self.reads_ahead and self.device.type == "cpu"):
+            yield
+            return
+        if self._spare is None:
+            self._spare = spare_thread(self.config.threads)
+        with spare_core(self.config.threads, self._spare):
+            yield
 
     def _adopt(self, ahead: FrameAhead | None) -> None:
         """Keep the work done ahead on the current frame as this frame's (its caches' frame index)."""
@@ -437,7 +464,11 @@ class SalientTracker:
                 1 px a side inside it (:func:`~saltorch.tracking.protocol.check_start_box`).
         """
         self._use_threads()
-        frame, ahead = self._take_ahead(frame)
+        with self._lent_own_core():
+            return self._init(frame, box, analysis)
+
+    def _init(self, frame: torch.Tensor, box: torch.Tensor | None, analysis: FrameSaliency | None) -> TrackStep:
+        frame, ahead = self._take_ahead(frame, None)
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
         self._frame_index = 0
@@ -463,7 +494,13 @@ class SalientTracker:
         have been computed with the previous frame as ``previous``)."""
         if self._frame_size is None:
             raise RuntimeError("SalientTracker.step called before init")
-        frame, ahead = self._take_ahead(frame)
+        with self._lent_own_core():
+            return self._step(frame, analysis)
+
+    def _step(self, frame: torch.Tensor, analysis: FrameSaliency | None) -> TrackStep:
+        adopted = self._adopted  # the previous frame's work ahead, for the scene-cut change
+        before = adopted[1] if adopted is not None and adopted[0] == self._frame_index - 1 else None
+        frame, ahead = self._take_ahead(frame, before)
         if tuple(frame.shape[-2:]) != self._frame_size:
             raise ValueError(f"frame: expected size {self._frame_size}, got {tuple(frame.shape[-2:])}")
         self._adopt(ahead)
