@@ -285,7 +285,8 @@ class SalientTracker:
         """Whether :meth:`run` reads frames ahead (:meth:`read_ahead`) on a config whose maps are computed on
         demand: where the torch threads (``threads``) leave one of this process's cores free. On the CPU the
         thread that reads ahead is then also the steps' spare core
-        (:func:`~saltorch.tracking.cores.spare_core`). Beside two threads on two cores it made whole runs
+        (:func:`~saltorch.tracking.cores.spare_core`), and ``init`` and ``step`` called outside ``run`` lend
+        themselves one of their own. Beside two threads on two cores it made whole runs
         slower (the two threads' ops compete for the cores)."""
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         return self.config.threads < cores
