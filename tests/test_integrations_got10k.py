@@ -13,14 +13,17 @@ from PIL import Image
 pytest.importorskip("got10k", reason="the got10k toolkit is an optional extra: pip install 'saltorch[got10k]'")
 
 from got10k.experiments import ExperimentGOT10k  # noqa: E402
+from got10k.trackers import Tracker  # noqa: E402
 
 from saltorch.boxes import iou  # noqa: E402
 from saltorch.config import Config  # noqa: E402
+from saltorch.data import SyntheticClip  # noqa: E402
 from saltorch.data.groundtruth import read_groundtruth  # noqa: E402
 from saltorch.errors import ConfigError  # noqa: E402
 from saltorch.evaluation.experiment import TRACKING_CLIPS  # noqa: E402
 from saltorch.integrations.got10k import SaltorchTracker  # noqa: E402
 from saltorch.run import main as run_main  # noqa: E402
+from saltorch.tracking.tracker import SalientTracker  # noqa: E402
 
 CLIPS = {"Couple": 30, "vot_ball1": 25}  # dev clips and the frames of each that the val folder holds
 
@@ -146,6 +149,45 @@ def test_adapter_boxes_come_back_in_the_images_pixels(monkeypatch):
     assert abs(box[0] + box[2] / 2 - 172) < 8 and abs(box[1] + box[3] / 2 - 132) < 8  # the square's centre, 1-based
     with pytest.raises(ValueError, match="expected 320x240"):
         tracker.update(Image.fromarray(frame[:200]))
+
+
+def _sequence_files(folder: Path, frames: int = 10) -> tuple[list[str], np.ndarray]:
+    """A synthetic clip's frames written as PNG files (lossless: every reader decodes the same pixels), and its
+    first box as the toolkit gives it (1-based)."""
+    clip = SyntheticClip("moving_object", seed=3, frames=frames, size=(120, 160))
+    files = []
+    for index, frame in enumerate(clip.frames()):
+        files.append(str(folder / f"{index + 1:08d}.png"))
+        Image.fromarray((frame.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)).save(files[-1])
+    return files, clip.groundtruth[0].numpy().astype(np.float64) + np.array([1, 1, 0, 0])
+
+
+@pytest.mark.parametrize("config", ["target_aware", "default"])
+def test_a_whole_sequence_gives_the_boxes_of_the_toolkits_own_loop(config, tmp_path, monkeypatch):
+    # target_aware's maps are made on demand: its sequence is tracked by SalientTracker.run, its images read
+    # ahead; default's goes through the toolkit's loop of init and update
+    files, box = _sequence_files(tmp_path)
+    overrides = ["data.max_side=80"]  # the images twice the frames' size: the boxes scaled both ways
+    in_loop, loop_times = Tracker.track(SaltorchTracker(config, overrides), files, box)
+    runs = []
+    run = SalientTracker.run
+    monkeypatch.setattr(SalientTracker, "run", lambda self, *args, **kwargs: runs.append(1) or run(self, *args, **kwargs))
+    tracker = SaltorchTracker(config, overrides)
+    boxes, times = tracker.track(files, box)
+    assert runs == ([1] if config == "target_aware" else [])
+    np.testing.assert_array_equal(boxes, in_loop)
+    assert boxes.dtype == np.float64 and np.array_equal(boxes[0], box)
+    assert times.shape == loop_times.shape == (len(files),) and (times > 0).all()
+    assert np.abs(boxes[1:, :2] - box[:2]).max() > 3  # the box moves: the comparison is of a track
+    np.testing.assert_array_equal(tracker.update(Image.open(files[-1])), SaltorchTracker(config, overrides).track(
+        [*files, files[-1]], box)[0][-1])  # and the tracker goes on from the sequence's last frame
+
+
+def test_a_whole_sequence_with_an_image_of_another_size_names_it(tmp_path):
+    files, box = _sequence_files(tmp_path, frames=4)
+    Image.open(files[2]).resize((80, 60)).save(files[2])
+    with pytest.raises(ValueError, match=r"00000003.png: image: expected 160x120 as the sequence's first image, got 80x60"):
+        SaltorchTracker("target_aware").track(files, box)
 
 
 def test_the_extra_declares_what_the_toolkit_imports():

@@ -22,15 +22,24 @@ the track does, by the pixel the start box covers.
 
 The tracker is seeded (``seed`` of the config), so it tells the toolkit it is deterministic and the toolkit
 runs each sequence once instead of three times.
+
+The toolkit's OTB, UAV123, GOT-10k, LaSOT and DTB70 experiments hand a whole sequence to ``track(img_files,
+box)``. For a config whose maps are computed on demand (target_aware) the adapter tracks it as
+:meth:`~saltorch.tracking.tracker.SalientTracker.run` does, the images read ahead in a second thread beside the
+tracking (and that thread its spare core, where the config's threads leave a core free): the boxes of the
+toolkit's own loop of ``init`` and ``update``, faster. The times it reports are each frame's tracking, reading
+not counted, as the toolkit's loop times them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from PIL import Image
 
 try:
     from got10k.trackers import Tracker
@@ -40,7 +49,7 @@ except ImportError as error:  # the toolkit 0.1.3 also imports six without decla
     ) from error
 
 from saltorch.config import Config, load_config
-from saltorch.data.base import frame_tensor, resized_size, to_native_pixels, to_working_pixels
+from saltorch.data.base import Clip, frame_tensor, resized_size, to_native_pixels, to_working_pixels
 from saltorch.evaluation.experiment import set_threads
 from saltorch.tracking.tracker import SalientTracker
 
@@ -87,19 +96,12 @@ class SaltorchTracker(Tracker):
         self._scale = (1.0, 1.0)  # (sx, sy): frame size over native size
 
     def _frame(self, image) -> torch.Tensor:
-        rgb = np.asarray(image if image.mode == "RGB" else image.convert("RGB"))
-        if rgb.shape[:2] != self._size:
-            raise ValueError(f"image: expected {self._size[1]}x{self._size[0]} as the sequence's first image, "
-                             f"got {rgb.shape[1]}x{rgb.shape[0]}")
-        return frame_tensor(rgb, self._frame_size)
+        return frame_tensor(_rgb(image, self._size), self._frame_size)
 
-    def init(self, image, box) -> None:
-        """Start on ``image`` (a PIL image) from ``box`` ``(x, y, w, h)`` in its pixels.
-
-        Raises:
-            BadStartBox: a box no tracker can start from (:func:`~saltorch.tracking.protocol.check_start_box`).
-        """
-        self._size = (image.height, image.width)
+    def _start(self, size: tuple[int, int], box) -> torch.Tensor:
+        """A new sequence of images ``size`` ``(H, W)`` from ``box`` ``(x, y, w, h)`` in their pixels: the start
+        box in the tracker's pixels, the seed and the threads set as ``saltorch.run`` sets them."""
+        self._size = size
         self._frame_size = resized_size(*self._size, self.config.data.max_side)
         self._scale = (self._frame_size[1] / self._size[1], self._frame_size[0] / self._size[0])
         start = np.asarray(box, dtype=np.float64).reshape(4).copy()
@@ -107,14 +109,77 @@ class SaltorchTracker(Tracker):
             start[:2] -= 1
         torch.manual_seed(self.config.seed)
         set_threads(self.config.threads)  # as saltorch.run: OpenCV's pool too
-        self.tracker.init(self._frame(image), to_working_pixels(start, self._scale))
+        return to_working_pixels(start, self._scale)
+
+    def _native(self, boxes: torch.Tensor) -> np.ndarray:
+        """Boxes ``(..., 4)`` in the tracker's pixels as the toolkit takes them: the images' pixels, float64."""
+        native = to_native_pixels(boxes, self._scale).numpy().copy()
+        if self.one_based:
+            native[..., :2] += 1
+        return native
+
+    def init(self, image, box) -> None:
+        """Start on ``image`` (a PIL image) from ``box`` ``(x, y, w, h)`` in its pixels.
+
+        Raises:
+            BadStartBox: a box no tracker can start from (:func:`~saltorch.tracking.protocol.check_start_box`).
+        """
+        start = self._start((image.height, image.width), box)
+        self.tracker.init(self._frame(image), start)
 
     def update(self, image) -> np.ndarray:
         """The box ``(x, y, w, h)`` of the next image, in its pixels (float64)."""
         if self._size is None:
             raise RuntimeError("SaltorchTracker.update called before init")
-        step = self.tracker.step(self._frame(image))
-        box = to_native_pixels(step.box, self._scale).numpy().copy()
-        if self.one_based:
-            box[:2] += 1
-        return box
+        return self._native(self.tracker.step(self._frame(image)).box)
+
+    def track(self, img_files: Sequence[str], box, visualize: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """A whole sequence, as the toolkit's experiments call it: ``boxes`` ``(N, 4)`` (the first the given
+        ``box``) and each frame's ``times`` in seconds ``(N,)``. With maps computed on demand, the images are
+        read ahead in a second thread (:meth:`~saltorch.tracking.tracker.SalientTracker.run`); otherwise, or
+        with ``visualize``, the toolkit's own loop of :meth:`init` and :meth:`update`. The same boxes either
+        way.
+
+        Raises:
+            BadStartBox: as :meth:`init`.
+            ValueError: an image of another size than the first's.
+        """
+        if visualize or not self.tracker.maps_on_demand:
+            return super().track(img_files, box, visualize)
+        images = _SequenceImages(img_files, self.config.data.max_side)
+        start = self._start(images.native_size, box)
+        result = self.tracker.run(images, start)
+        boxes = self._native(result.boxes)
+        boxes[0] = box  # as the toolkit's loop: the given box, not its round trip
+        return boxes, np.asarray(result.seconds, dtype=np.float64)
+
+
+class _SequenceImages(Clip):
+    """The toolkit's image files of a sequence as a clip, decoded as its own loop decodes them (PIL, in RGB)."""
+
+    def __init__(self, files: Sequence[str], max_side: int | None) -> None:
+        super().__init__(max_side)
+        self.files = [str(file) for file in files]
+        if not self.files:
+            raise ValueError("img_files: got no image")
+        self.name = Path(self.files[0]).parent.name
+        with Image.open(self.files[0]) as first:
+            self.native_size = (first.height, first.width)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def _read(self, start: int, stop: int) -> Iterator[np.ndarray]:
+        for file in self.files[start:stop]:
+            with Image.open(file) as image:
+                yield _rgb(image, self.native_size, file)
+
+
+def _rgb(image, size: tuple[int, int], file: str | None = None) -> np.ndarray:
+    """A PIL image as an ``(H, W, 3)`` uint8 RGB array of the sequence's ``size`` ``(H, W)``."""
+    rgb = np.asarray(image if image.mode == "RGB" else image.convert("RGB"))
+    if rgb.shape[:2] != size:
+        where = f"{file}: " if file is not None else ""
+        raise ValueError(f"{where}image: expected {size[1]}x{size[0]} as the sequence's first image, "
+                         f"got {rgb.shape[1]}x{rgb.shape[0]}")
+    return rgb
