@@ -2,6 +2,7 @@
 saltorch's own IoU of the same boxes, and the adapter's boxes are ``saltorch.run``'s on the same clip."""
 
 import json
+import time
 import tomllib
 from pathlib import Path
 
@@ -173,11 +174,13 @@ def test_a_whole_sequence_gives_the_boxes_of_the_toolkits_own_loop(config, tmp_p
     run = SalientTracker.run
     monkeypatch.setattr(SalientTracker, "run", lambda self, *args, **kwargs: runs.append(1) or run(self, *args, **kwargs))
     tracker = SaltorchTracker(config, overrides)
+    called = time.perf_counter()
     boxes, times = tracker.track(files, box)
+    wall = time.perf_counter() - called
     assert runs == ([1] if config == "target_aware" else [])
     np.testing.assert_array_equal(boxes, in_loop)
     assert boxes.dtype == np.float64 and np.array_equal(boxes[0], box)
-    assert times.shape == loop_times.shape == (len(files),) and (times > 0).all()
+    assert times.shape == loop_times.shape == (len(files),) and (times > 0).all() and times.sum() <= wall
     assert np.abs(boxes[1:, :2] - box[:2]).max() > 3  # the box moves: the comparison is of a track
     np.testing.assert_array_equal(tracker.update(Image.open(files[-1])), SaltorchTracker(config, overrides).track(
         [*files, files[-1]], box)[0][-1])  # and the tracker goes on from the sequence's last frame

@@ -27,12 +27,14 @@ The toolkit's OTB, UAV123, GOT-10k, LaSOT and DTB70 experiments hand a whole seq
 box)``. For a config whose maps are computed on demand (target_aware) the adapter tracks it as
 :meth:`~saltorch.tracking.tracker.SalientTracker.run` does, the images read ahead in a second thread beside the
 tracking (and that thread its spare core, where the config's threads leave a core free): the boxes of the
-toolkit's own loop of ``init`` and ``update``, faster. The times it reports are each frame's tracking, reading
-not counted, as the toolkit's loop times them.
+toolkit's own loop of ``init`` and ``update``, faster. The time it reports for a frame is the wall time from
+the previous frame's box to its own, so their sum is the sequence's (in the toolkit's loop PIL decodes each
+image inside the timed call too).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -135,7 +137,8 @@ class SaltorchTracker(Tracker):
 
     def track(self, img_files: Sequence[str], box, visualize: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """A whole sequence, as the toolkit's experiments call it: ``boxes`` ``(N, 4)`` (the first the given
-        ``box``) and each frame's ``times`` in seconds ``(N,)``. With maps computed on demand, the images are
+        ``box``) and each frame's ``times`` in seconds ``(N,)`` (from the previous frame's box to its own; the
+        first from the call). With maps computed on demand, the images are
         read ahead in a second thread (:meth:`~saltorch.tracking.tracker.SalientTracker.run`); otherwise, or
         with ``visualize``, the toolkit's own loop of :meth:`init` and :meth:`update`. The same boxes either
         way.
@@ -148,10 +151,11 @@ class SaltorchTracker(Tracker):
             return super().track(img_files, box, visualize)
         images = _SequenceImages(img_files, self.config.data.max_side)
         start = self._start(images.native_size, box)
-        result = self.tracker.run(images, start)
+        ended = [time.perf_counter()]  # when each frame's box came: a frame's time is the wait for it
+        result = self.tracker.run(images, start, progress=lambda done: ended.append(time.perf_counter()))
         boxes = self._native(result.boxes)
         boxes[0] = box  # as the toolkit's loop: the given box, not its round trip
-        return boxes, np.asarray(result.seconds, dtype=np.float64)
+        return boxes, np.diff(np.asarray(ended, dtype=np.float64))
 
 
 class _SequenceImages(Clip):
