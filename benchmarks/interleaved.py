@@ -1,12 +1,15 @@
 """Timing shared by the benchmark scripts: cases run interleaved, round after round, so that a change in the
-machine's load hits all of them alike; and the ``--threads`` option of the scripts that take no other."""
+machine's load hits all of them alike; the ``--threads`` option of the scripts that take no other, the
+``--rounds`` option of those on whole dev clips, and the cores the process may use."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import torch
 
@@ -19,6 +22,24 @@ def parse_threads(description: str) -> int:
     threads = parser.parse_args().threads
     torch.set_num_threads(threads)
     return threads
+
+
+def parse_rounds(description: str, clips_folder: Path, clips: Sequence[str]) -> int | None:
+    """Parse the command line of a benchmark on whole dev clips, whose only option is ``--rounds`` (default 8),
+    and return it; None, said on stderr, where one of ``clips`` is not in ``clips_folder``."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--rounds", type=int, default=8, help="rounds of the runs")
+    rounds = parser.parse_args().rounds
+    missing = [name for name in clips if not (clips_folder / name).is_dir()]
+    if missing:
+        print(f"{clips_folder}: {', '.join(missing)} not there (../shared/data): nothing to measure", file=sys.stderr)
+        return None
+    return rounds
+
+
+def process_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def interleaved_times(

@@ -24,8 +24,6 @@ more.
 
 from __future__ import annotations
 
-import argparse
-import os
 import platform
 import statistics
 import sys
@@ -40,7 +38,7 @@ from saltorch.tracking.cores import in_turn
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
-from interleaved import interleaved_times  # benchmarks/interleaved.py, beside this script
+from interleaved import interleaved_times, parse_rounds, process_cores  # benchmarks/interleaved.py, beside this script
 
 CLIPS = ("tlp_CarChase2", "David")
 FRAMES = 120
@@ -84,20 +82,16 @@ def cases_of(clip) -> dict[str, tuple]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=8, help="rounds of the runs")
-    args = parser.parse_args()
-    missing = [name for name in CLIPS if not (TRACKING_CLIPS / name).is_dir()]
-    if missing:
-        print(f"{TRACKING_CLIPS}: {', '.join(missing)} not there (../shared/data): nothing to measure", file=sys.stderr)
+    rounds = parse_rounds(__doc__.splitlines()[0], TRACKING_CLIPS, CLIPS)
+    if rounds is None:
         return 2
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cores = process_cores()
     if cores < 2:
         print(f"this process has {cores} core: the spare core needs two", file=sys.stderr)
         return 2
     opencv_threads = cv2.getNumThreads()
     print(f"# {platform.processor() or platform.machine()}, {cores} cores, torch {torch.__version__}, OpenCV "
-          f"{cv2.__version__}; {FRAMES} frames a clip; {args.rounds} rounds")
+          f"{cv2.__version__}; {FRAMES} frames a clip; {rounds} rounds")
     try:
         for name in CLIPS:
             clip = open_clip(str(TRACKING_CLIPS / name), max_side=640).slice(0, FRAMES)
@@ -106,7 +100,7 @@ def main() -> int:
             if not all(torch.equal(boxes, one_thread[0]) for boxes in one_thread[1:]):
                 print(f"{name}: the one-thread ways gave other boxes than the frames read in turn", file=sys.stderr)
                 return 1
-            times, load_before, load_after = interleaved_times(cases, args.rounds)
+            times, load_before, load_after = interleaved_times(cases, rounds)
             height, width = clip.frame_size
             print(f"\n{name}, {width}x{height}; load {load_before:.1f} before, {load_after:.1f} after\n")
             print("| run | median ms a frame | CSRT at 2 threads / it (rounds' median) |\n|---|---|---|")

@@ -22,7 +22,6 @@ machine; it needs the toolkit (``pip install 'saltorch[got10k]'``).
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import statistics
@@ -41,6 +40,7 @@ except ImportError as error:
 from saltorch.data.groundtruth import read_groundtruth
 from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.integrations.got10k import SaltorchTracker
+from interleaved import parse_rounds, process_cores  # benchmarks/interleaved.py, beside this script
 
 CLIPS = ("tlp_CarChase2", "David")
 FRAMES = 120
@@ -62,17 +62,13 @@ class CSRT(Tracker):
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=8, help="rounds of the runs")
-    args = parser.parse_args()
-    missing = [name for name in CLIPS if not (TRACKING_CLIPS / name).is_dir()]
-    if missing:
-        print(f"{TRACKING_CLIPS}: {', '.join(missing)} not there (../shared/data): nothing to measure", file=sys.stderr)
+    rounds = parse_rounds(__doc__.splitlines()[0], TRACKING_CLIPS, CLIPS)
+    if rounds is None:
         return 2
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cores = process_cores()
     opencv_threads = cv2.getNumThreads()
     print(f"# {platform.processor() or platform.machine()}, {cores} cores, torch {torch.__version__}, OpenCV "
-          f"{cv2.__version__}; {FRAMES} images a sequence; {args.rounds} rounds")
+          f"{cv2.__version__}; {FRAMES} images a sequence; {rounds} rounds")
     try:
         for name in CLIPS:
             folder = TRACKING_CLIPS / name
@@ -103,7 +99,7 @@ def main() -> int:
             for run in ways.values():  # warm up
                 run()
             load_before = os.getloadavg()[0]
-            for _ in range(args.rounds):
+            for _ in range(rounds):
                 for label, run in ways.items():
                     started = time.perf_counter()
                     _, times = run()

@@ -19,7 +19,6 @@ Run it on a quiet machine: torch's intra-op threads slow down badly when other p
 
 from __future__ import annotations
 
-import os
 import platform
 import statistics
 import time
@@ -35,7 +34,7 @@ from saltorch.data import Clip, SyntheticClip, open_clip
 from saltorch.evaluation.experiment import TRACKING_CLIPS
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
-from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
+from interleaved import parse_threads, process_cores  # benchmarks/interleaved.py, beside this script
 
 
 DAVID = TRACKING_CLIPS / "David"
@@ -107,7 +106,7 @@ def median_ms(stmt: str, **globals_) -> float:
 
 def main() -> None:
     threads = parse_threads(__doc__.splitlines()[0])
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cores = process_cores()
     print(f"# {platform.processor() or platform.machine()}, {cores} core{'s' * (cores != 1)}, {threads} torch "
           f"thread{'s' * (threads != 1)}, torch {torch.__version__}")
     threading = [f"threads={threads}"]  # the tracker runs at its config's thread count
