@@ -321,9 +321,9 @@ class SalientTracker:
                 self._ahead = None
 
     def _frame_ahead(self, source: torch.Tensor, before: FrameAhead | None) -> FrameAhead:
-        """``source``'s work that no object's state enters, ``before`` the frame's before it. The edge map on
-        one side, the scene-cut change and the bins on the other: in two parts on a spare core where one is
-        lent (a frame taken one at a time), in turn in the thread that reads ahead."""
+        """The work on ``source`` that no object's state enters (``before``: that of the frame before it). The
+        edge map on one side, the scene-cut change and the bins on the other: in two parts on a spare core
+        where one is lent (a frame taken one at a time), in turn in the thread that reads ahead."""
         frame = _as_batch(source).to(self.device)
         gray, half_gray = _gray_levels(frame)
         likelihood = self.config.likelihood
