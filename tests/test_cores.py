@@ -267,6 +267,11 @@ def test_a_tracker_driven_frame_by_frame_lends_itself_a_kept_spare_core(moving_c
     pool = tracker._spare
     tracker.init(clip.frame(0), clip.groundtruth[0])  # a new track keeps the thread
     assert tracker._spare is pool
+    kept = list(pool._threads)  # the executor's worker
+    tracker.close()  # its thread ends; the tracker goes on, lent a new one
+    assert len(kept) == 1 and not kept[0].is_alive() and tracker._spare is None
+    assert torch.equal(tracker.step(clip.frame(1)).box, expected.boxes[1]) and tracker._spare is not None
+    tracker.close()
 
 
 def test_in_turn_or_on_the_tracker_threads_of_every_core_a_tracker_lends_itself_none(moving_clip, monkeypatch):

@@ -370,6 +370,13 @@ class SalientTracker:
         with spare_core(self.config.threads, self._spare):
             yield
 
+    def close(self) -> None:
+        """End the thread of the spare core that ``init`` and ``step`` lent themselves (it also ends once the
+        tracker is garbage-collected); a later call lends a new one. For a program that makes many trackers."""
+        spare, self._spare = self._spare, None
+        if spare is not None:
+            spare.shutdown()
+
     def _adopt(self, ahead: FrameAhead | None) -> None:
         """Keep the work done ahead on the current frame as this frame's (its caches' frame index)."""
         if ahead is None:
