@@ -7,6 +7,7 @@ import torch
 from saltorch.config import TargetConfig, load_config
 from saltorch.data import SyntheticClip
 from saltorch.evaluation.metrics import success_auc
+from saltorch.saliency.features.histogram import quantize_field
 from saltorch.tracking.attention import look_alikes
 from saltorch.tracking.target import (
     TargetColorModel,
@@ -55,6 +56,28 @@ def test_likelihood_matches_a_pixel_by_pixel_count():
     assert has_surround.all()
     probability = target_probability_map(frames, table, 3)
     assert probability.shape == (2, 1, 18, 22) and 0 <= probability.min() and probability.max() <= 1
+
+
+def test_frames_whose_bins_are_given_are_checked_for_their_shape_alone():
+    # with the bins given the colours are not read: a frame holding NaN gives the clean frame's numbers, and
+    # without them it is refused
+    frames = torch.rand(1, 3, 18, 22, generator=torch.Generator().manual_seed(0))
+    index = quantize_field(frames, 3)
+    spoiled = frames.clone()
+    spoiled[0, 1, 4, 5] = float("nan")
+    box, others = torch.tensor([[4.0, 3.0, 9.0, 7.5]]), torch.tensor([[12.0, 6.0, 5.0, 5.0]])
+    table, _ = object_surround_likelihood(frames, box, bins=3, index=index)
+    assert torch.equal(object_surround_likelihood(spoiled, box, bins=3, index=index)[0], table)
+    assert torch.equal(target_probability_map(spoiled, table, 3, index), target_probability_map(frames, table, 3))
+    assert torch.equal(object_distractor_likelihood(spoiled, box[0], others, 3, index),
+                       object_distractor_likelihood(frames, box[0], others, 3))
+    for call in (lambda: object_surround_likelihood(spoiled, box, bins=3),
+                 lambda: target_probability_map(spoiled, table, 3),
+                 lambda: object_distractor_likelihood(spoiled, box[0], others, 3)):
+        with pytest.raises(ValueError, match="contains NaN or inf"):
+            call()
+    with pytest.raises(ValueError, match=r"expected shape \(B, C, H, W\)"):
+        target_probability_map(frames[0], table, 3, index)  # the shape is still checked
 
 
 @pytest.mark.parametrize("boxes", [

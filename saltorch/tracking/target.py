@@ -66,7 +66,8 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
         frames: ``(B, 3, H, W)`` RGB in [0, 1]; boxes: ``(B, 4)``.
         bins: bins per RGB channel (joint: ``bins ** 3``; DAT: 16).
         surround: the surround is the box grown this many times (DAT: 1.9 on each side's length).
-        index: ``(B, H, W)`` the frames' joint bins when already quantised (:func:`quantize_field`).
+        index: ``(B, H, W)`` the frames' joint bins when already quantised (:func:`quantize_field`; the
+            frames' colours are then not read, nor checked).
 
     Returns:
         ``(table (B, bins ** 3), has_surround (B,) bool)``: ``H_O / (H_O + H_S)`` from raw pixel counts, 0.5
@@ -79,7 +80,7 @@ def object_surround_likelihood(frames: torch.Tensor, boxes: torch.Tensor, bins: 
         >>> table[0, [0, 4, 7]].tolist(), ok.tolist()  # black: surround only; red: object only; white: unseen
         ([0.0, 1.0, 0.5], [True])
     """
-    check_field(frames, "frames")
+    check_field(frames, "frames", values=index is None)  # given bins: the colours are not read
     if frames.shape[1] != 3 or boxes.shape != (frames.shape[0], 4):
         raise ValueError(f"frames, boxes: expected (B, 3, H, W) and (B, 4), got {tuple(frames.shape)}, {tuple(boxes.shape)}")
     index = quantize_field(frames, bins) if index is None else index  # (B, H, W)
@@ -127,7 +128,7 @@ def object_distractor_likelihood(frame: torch.Tensor, box: torch.Tensor, distrac
 
     Args:
         frame: ``(1, 3, H, W)`` RGB in [0, 1]; box: ``(4,)``; index: ``(1, H, W)`` its joint bins when
-            already quantised.
+            already quantised (its colours are then not read, nor checked).
 
     Returns:
         ``(1, bins ** 3)``.
@@ -140,7 +141,7 @@ def object_distractor_likelihood(frame: torch.Tensor, box: torch.Tensor, distrac
         >>> table[0, [4, 5, 0]].tolist()  # red: 50 of its 150 pixels on the object; magenta: only there; black: neither
         [0.3333333432674408, 1.0, 0.5]
     """
-    check_field(frame, "frame")
+    check_field(frame, "frame", values=index is None)
     index = (quantize_field(frame, bins) if index is None else index).flatten(1)
     size = tuple(frame.shape[-2:])
     on_object = region_masks(size, box.reshape(1, 4), 1.0)[0]  # (the surround of factor 1 is empty)
@@ -152,8 +153,9 @@ def object_distractor_likelihood(frame: torch.Tensor, box: torch.Tensor, distrac
 def target_probability_map(frames: torch.Tensor, table: torch.Tensor, bins: int,
                            index: torch.Tensor | None = None) -> torch.Tensor:
     """Each pixel's ``P(object | colour)``: the table ``(B, bins ** 3)`` looked up at the frames' joint bins
-    (``index`` ``(B, H, W)`` when already quantised), ``(B, 1, H, W)`` in [0, 1] (differentiable in the table)."""
-    check_field(frames, "frames")
+    (``index`` ``(B, H, W)`` when already quantised: the frames' colours are then not read, nor checked),
+    ``(B, 1, H, W)`` in [0, 1] (differentiable in the table)."""
+    check_field(frames, "frames", values=index is None)
     index = (quantize_field(frames, bins) if index is None else index).flatten(1)
     return table.gather(1, index).view(frames.shape[0], 1, *frames.shape[-2:])
 

@@ -14,8 +14,9 @@ from torch import nn
 __all__ = ["FeatureModule", "check_field", "min_max_normalize", "shrink_to_side", "working_size"]
 
 
-def check_field(field: torch.Tensor, name: str = "field") -> None:
-    """Raise a ValueError unless ``field`` is a floating ``(B, C, H, W)`` tensor with finite values."""
+def check_field(field: torch.Tensor, name: str = "field", values: bool = True) -> None:
+    """Raise a ValueError unless ``field`` is a floating ``(B, C, H, W)`` tensor with finite values (``values``
+    False: whatever its values, for a field whose shape alone is read, such as frames whose bins are given)."""
     if not isinstance(field, torch.Tensor):
         raise ValueError(f"{name}: expected a tensor (B, C, H, W), got {type(field).__name__}")
     if field.dim() != 4:
@@ -25,7 +26,7 @@ def check_field(field: torch.Tensor, name: str = "field") -> None:
     # a sum is NaN or inf when any value is (faster than isfinite().all(), which allocates a mask; read as a
     # Python number, one op a call: the tracker checks a dozen fields a frame); only a sum overflowing float32
     # on huge finite values would be a false alarm
-    if field.numel() and not math.isfinite(field.detach().sum()):
+    if values and field.numel() and not math.isfinite(field.detach().sum()):
         raise ValueError(f"{name}: contains NaN or inf")
 
 
