@@ -165,7 +165,8 @@ class _SequenceImages(Clip):
         self.files = [str(file) for file in files]
         if not self.files:
             raise ValueError("img_files: got no image")
-        self.name = Path(self.files[0]).parent.name
+        folder = Path(self.files[0]).parent  # an OTB sequence's frames are in its img/ folder
+        self.name = folder.parent.name if folder.name == "img" else folder.name
         with Image.open(self.files[0]) as first:
             self.native_size = (first.height, first.width)
 
