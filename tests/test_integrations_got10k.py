@@ -24,6 +24,7 @@ from saltorch.errors import ConfigError  # noqa: E402
 from saltorch.evaluation.experiment import TRACKING_CLIPS  # noqa: E402
 from saltorch.integrations.got10k import SaltorchTracker  # noqa: E402
 from saltorch.run import main as run_main  # noqa: E402
+from saltorch.tracking.protocol import BadStartBox  # noqa: E402
 from saltorch.tracking.tracker import SalientTracker  # noqa: E402
 
 CLIPS = {"Couple": 30, "vot_ball1": 25}  # dev clips and the frames of each that the val folder holds
@@ -191,6 +192,14 @@ def test_a_whole_sequence_with_an_image_of_another_size_names_it(tmp_path):
     Image.open(files[2]).resize((80, 60)).save(files[2])
     with pytest.raises(ValueError, match=r"00000003.png: image: expected 160x120 as the sequence's first image, got 80x60"):
         SaltorchTracker("target_aware").track(files, box)
+
+
+def test_a_whole_sequence_from_a_start_box_off_the_images_names_the_sequence(tmp_path):
+    folder = tmp_path / "Basketball" / "img"  # OTB's layout: the frames in the sequence's img/ folder
+    folder.mkdir(parents=True)
+    files, _ = _sequence_files(folder, frames=3)
+    with pytest.raises(BadStartBox, match=r"the start box given for Basketball: .* lies outside the 160x120 frame"):
+        SaltorchTracker("target_aware").track(files, [300, 200, 10, 10])
 
 
 def test_the_extra_declares_what_the_toolkit_imports():
