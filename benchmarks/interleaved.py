@@ -1,6 +1,6 @@
 """Timing shared by the benchmark scripts: cases run interleaved, round after round, so that a change in the
-machine's load hits all of them alike; the ``--threads`` option of the scripts that take no other, the
-``--rounds`` option of those on whole dev clips, and the cores the process may use."""
+machine's load hits all of them alike; the ``--threads`` option of the scripts that take no other, and the
+``--rounds`` option of those on whole dev clips."""
 
 from __future__ import annotations
 
@@ -35,11 +35,6 @@ def parse_rounds(description: str, clips_folder: Path, clips: Sequence[str]) -> 
         print(f"{clips_folder}: {', '.join(missing)} not there (../shared/data): nothing to measure", file=sys.stderr)
         return None
     return rounds
-
-
-def process_cores() -> int:
-    """The cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def interleaved_times(

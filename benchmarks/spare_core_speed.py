@@ -33,12 +33,12 @@ import torch
 
 from saltorch.config import load_config
 from saltorch.data import open_clip
-from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.evaluation.experiment import TRACKING_CLIPS, available_cores
 from saltorch.tracking.cores import in_turn
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
-from interleaved import interleaved_times, parse_rounds, process_cores  # benchmarks/interleaved.py, beside this script
+from interleaved import interleaved_times, parse_rounds  # benchmarks/interleaved.py, beside this script
 
 CLIPS = ("tlp_CarChase2", "David")
 FRAMES = 120
@@ -85,7 +85,7 @@ def main() -> int:
     rounds = parse_rounds(__doc__.splitlines()[0], TRACKING_CLIPS, CLIPS)
     if rounds is None:
         return 2
-    cores = process_cores()
+    cores = available_cores()
     if cores < 2:
         print(f"this process has {cores} core: the spare core needs two", file=sys.stderr)
         return 2

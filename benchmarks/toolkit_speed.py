@@ -38,9 +38,9 @@ except ImportError as error:
     sys.exit(f"benchmarks/toolkit_speed.py needs the got10k toolkit ({error}): pip install 'saltorch[got10k]'")
 
 from saltorch.data.groundtruth import read_groundtruth
-from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.evaluation.experiment import TRACKING_CLIPS, available_cores
 from saltorch.integrations.got10k import SaltorchTracker
-from interleaved import parse_rounds, process_cores  # benchmarks/interleaved.py, beside this script
+from interleaved import parse_rounds  # benchmarks/interleaved.py, beside this script
 
 CLIPS = ("tlp_CarChase2", "David")
 FRAMES = 120
@@ -65,7 +65,7 @@ def main() -> int:
     rounds = parse_rounds(__doc__.splitlines()[0], TRACKING_CLIPS, CLIPS)
     if rounds is None:
         return 2
-    cores = process_cores()
+    cores = available_cores()
     opencv_threads = cv2.getNumThreads()
     print(f"# {platform.processor() or platform.machine()}, {cores} cores, torch {torch.__version__}, OpenCV "
           f"{cv2.__version__}; {FRAMES} images a sequence; {rounds} rounds")

@@ -31,10 +31,10 @@ from torch.utils.benchmark import Timer
 
 from saltorch.config import load_config
 from saltorch.data import Clip, SyntheticClip, open_clip
-from saltorch.evaluation.experiment import TRACKING_CLIPS
+from saltorch.evaluation.experiment import TRACKING_CLIPS, available_cores
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
-from interleaved import parse_threads, process_cores  # benchmarks/interleaved.py, beside this script
+from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
 
 
 DAVID = TRACKING_CLIPS / "David"
@@ -106,7 +106,7 @@ def median_ms(stmt: str, **globals_) -> float:
 
 def main() -> None:
     threads = parse_threads(__doc__.splitlines()[0])
-    cores = process_cores()
+    cores = available_cores()
     print(f"# {platform.processor() or platform.machine()}, {cores} core{'s' * (cores != 1)}, {threads} torch "
           f"thread{'s' * (threads != 1)}, torch {torch.__version__}")
     threading = [f"threads={threads}"]  # the tracker runs at its config's thread count

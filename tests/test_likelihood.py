@@ -247,6 +247,11 @@ def test_joint_color_bins_by_the_definition_and_a_region_cropped_from_the_frame(
     assert torch.equal(given, full) and torch.equal(given_present, present)
     with pytest.raises(ValueError, match="indices: expected"):
         compact_color_integral_histogram(frames, bins=4, stride=2, indices=bins[..., :5])
+    spoiled = frames[region].clone()
+    spoiled[0, 0, 2, 3] = float("nan")  # with its bins given the colours are not read; without, refused
+    assert torch.equal(compact_color_integral_histogram(spoiled, bins=4, stride=2, indices=bins[region])[0], full)
+    with pytest.raises(ValueError, match="contains NaN or inf"):
+        compact_color_integral_histogram(spoiled, bins=4, stride=2)
 
 
 @pytest.mark.parametrize("stride", [1, 2])

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import os
 import signal
 import sys
 import threading
@@ -28,6 +27,7 @@ import torch
 from saltorch.errors import SaltorchError
 from saltorch.evaluation.viz import save_figure
 from saltorch.outputs import write_text
+from saltorch.tracking.cores import available_cores
 
 __all__ = [
     "ECSSD", "OMIT", "REQUIRED", "RESUMES", "RESUMES_CLIPS", "SHARED_DATA", "TRACKING_CLIPS", "add_arguments",
@@ -152,15 +152,6 @@ def set_threads(threads: int | None) -> None:
     if threads is not None:
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
-
-
-def available_cores() -> int:
-    """The CPU cores this process may run on: its affinity mask (what a container or ``taskset`` allows),
-    else the machine's count; at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # no affinity on this platform
-        return max(1, os.cpu_count() or 1)
 
 
 def threads_per_worker(workers: int, cores: int | None = None) -> int:

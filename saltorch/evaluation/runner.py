@@ -299,7 +299,7 @@ def with_threads(jobs: Sequence[Job], workers: int, backend: str = "local") -> l
 
 def oversubscription(jobs: Sequence[Job], workers: int, cores: int | None = None) -> str | None:
     """The warning when ``workers`` parallel jobs of these would run more threads than ``cores`` (default
-    :func:`~saltorch.evaluation.experiment.available_cores`), naming who and what fits; None when they fit. Too many
+    :func:`~saltorch.tracking.cores.available_cores`), naming who and what fits; None when they fit. Too many
     threads only slow the jobs (each waits for the others' cores): no box changes."""
     cores = available_cores() if cores is None else cores
     parallel = min(workers, len(jobs))

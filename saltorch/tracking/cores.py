@@ -20,16 +20,26 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import os
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from typing import TypeVar
 
 import torch
 
-__all__ = ["both", "in_parts", "in_turn", "lent_core", "may_lend", "spare_core", "spare_thread"]
+__all__ = ["available_cores", "both", "in_parts", "in_turn", "lent_core", "may_lend", "spare_core", "spare_thread"]
 
 T = TypeVar("T")
 U = TypeVar("U")
+
+def available_cores() -> int:
+    """The CPU cores this process may run on: its affinity mask (what a container or ``taskset`` allows),
+    else the machine's count; at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity on this platform
+        return max(1, os.cpu_count() or 1)
+
 
 _SPARE: contextvars.ContextVar[ThreadPoolExecutor | None] = contextvars.ContextVar("saltorch_spare_core", default=None)
 _IN_TURN: contextvars.ContextVar[bool] = contextvars.ContextVar("saltorch_in_turn", default=False)

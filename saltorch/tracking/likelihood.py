@@ -478,7 +478,8 @@ def compact_color_integral_histogram(
 
     Args:
         frames: ``(B, C, H, W)``; bins, stride, value_range: as :func:`color_integral_histogram`.
-        indices: ``(B, H, W)`` the frames' :func:`joint_color_bins` where already made (not made again).
+        indices: ``(B, H, W)`` the frames' :func:`joint_color_bins` where already made (not made again; the
+            frames' colours are then not read, nor checked).
 
     Returns:
         ``(B, K', H' + 1, W' + 1)`` counts, channel ``k`` of joint bin ``present[k]``, and ``present`` ``(K',)``
@@ -490,7 +491,7 @@ def compact_color_integral_histogram(
         >>> integral.shape, present.tolist(), integral[0, :, -1, -1].tolist()
         (torch.Size([1, 2, 3, 3]), [0, 7], [8.0, 8.0])
     """
-    low, high = _check_histogram_arguments(frames, bins, stride, value_range)
+    low, high = _check_histogram_arguments(frames, bins, stride, value_range, values=indices is None)
     batch, channels, height, width = frames.shape
     if indices is None:
         indices = _joint_bins((frames - low) / (high - low), bins)
@@ -506,9 +507,10 @@ def compact_color_integral_histogram(
 
 
 def _check_histogram_arguments(frames: torch.Tensor, bins: int, stride: int,
-                               value_range: tuple[float, float]) -> tuple[float, float]:
-    """The checks of :func:`color_integral_histogram`'s arguments; returns ``value_range`` as numbers."""
-    check_field(frames, "frames")
+                               value_range: tuple[float, float], values: bool = True) -> tuple[float, float]:
+    """The checks of :func:`color_integral_histogram`'s arguments; returns ``value_range`` as numbers.
+    ``values`` False: the frames' colours are not read (their bins are given), nor checked."""
+    check_field(frames, "frames", values=values)
     if isinstance(stride, bool) or not isinstance(stride, numbers.Integral) or stride < 1:
         raise ValueError(f"stride: expected an integer >= 1, got {stride!r}")
     channels, height, width = frames.shape[1:]

@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import os
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -48,7 +47,7 @@ from saltorch.saliency.fusion import (
     select_features,
 )
 from saltorch.tracking.attention import SCENE_CUT, FrameView, ObjectAttention, SceneCut, suppress_boxes
-from saltorch.tracking.cores import both, lent_core, may_lend, spare_core, spare_thread
+from saltorch.tracking.cores import available_cores, both, lent_core, may_lend, spare_core, spare_thread
 from saltorch.tracking.filter import ParticleFilter
 from saltorch.tracking.likelihood import RegionScorer, edge_map, joint_color_bins
 from saltorch.tracking.protocol import (
@@ -288,8 +287,7 @@ class SalientTracker:
         (:func:`~saltorch.tracking.cores.spare_core`), and ``init`` and ``step`` called outside ``run`` lend
         themselves one of their own. Beside two threads on two cores it made whole runs
         slower (the two threads' ops compete for the cores)."""
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        return self.config.threads < cores
+        return self.config.threads < available_cores()
 
     def read_ahead(self, frames: Iterable[torch.Tensor],
                    pool: ThreadPoolExecutor | None = None) -> Iterator[torch.Tensor]:
