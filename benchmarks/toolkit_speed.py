@@ -11,8 +11,8 @@ sequence to a tracker (the image files and the first box, 1-based):
   thread on a machine of two cores or more);
 - ``got10k.trackers.Tracker.track`` on the same adapter: the toolkit's loop, each image opened, then
   ``init`` or ``update`` (frame by frame, with the tracker's own spare core);
-- OpenCV's CSRT at 2 threads on the same images, through the same loop (``cv2.TrackerCSRT`` in a got10k
-  ``Tracker``), at their own size.
+- OpenCV's CSRT at 2 threads on the same images, through the same loop (saltorch's comparison tracker
+  ``csrt`` in a got10k ``Tracker``), at their own size.
 
 Prints for each the median over the rounds of the wall ms a frame (images read and decoded included) and of
 the ms a frame the toolkit reports (its ``times``: the tracker's calls alone, which its fps come from), and
@@ -37,28 +37,36 @@ try:
 except ImportError as error:
     sys.exit(f"benchmarks/toolkit_speed.py needs the got10k toolkit ({error}): pip install 'saltorch[got10k]'")
 
+from saltorch.config import load_config
+from saltorch.data.base import frame_tensor
 from saltorch.data.groundtruth import read_groundtruth
 from saltorch.evaluation.experiment import TRACKING_CLIPS, available_cores
 from saltorch.integrations.got10k import SaltorchTracker
+from saltorch.tracking.registry import build_tracker
 from interleaved import parse_rounds  # benchmarks/interleaved.py, beside this script
 
 CLIPS = ("tlp_CarChase2", "David")
 FRAMES = 120
+ONE_BASED = torch.tensor([1.0, 1.0, 0.0, 0.0])
 
 
-class CSRT(Tracker):
-    """OpenCV's CSRT as a toolkit tracker (the toolkit's loop opens each image with PIL)."""
+class ToolkitLoop(Tracker):
+    """One of saltorch's comparison trackers (``build_tracker``: OpenCV's CSRT through ``OpenCVTracker``, as
+    every evaluation runs it) in the toolkit's loop: each PIL image made a frame as the adapter makes it, the
+    boxes 1-based."""
 
-    def __init__(self) -> None:
-        super().__init__(name="CSRT", is_deterministic=True)
+    def __init__(self, name: str) -> None:
+        super().__init__(name=name, is_deterministic=True)
+        self.tracker = build_tracker(name, load_config(None, ["tracker.init=groundtruth"]))
+
+    def _frame(self, image) -> torch.Tensor:
+        return frame_tensor(np.asarray(image), (image.height, image.width))  # its own size
 
     def init(self, image, box) -> None:
-        self.tracker = cv2.TrackerCSRT_create()
-        self.tracker.init(cv2.cvtColor(np.asarray(image), cv2.COLOR_RGB2BGR), tuple(int(round(v)) for v in box))
+        self.tracker.init(self._frame(image), torch.tensor(box, dtype=torch.float32) - ONE_BASED)
 
     def update(self, image) -> np.ndarray:
-        found, box = self.tracker.update(cv2.cvtColor(np.asarray(image), cv2.COLOR_RGB2BGR))
-        return np.asarray(box, dtype=np.float64)
+        return (self.tracker.step(self._frame(image)).box + ONE_BASED).numpy().astype(np.float64)
 
 
 def main() -> int:
@@ -84,7 +92,7 @@ def main() -> int:
             def csrt():
                 cv2.setNumThreads(2)
                 try:
-                    return CSRT().track(files, box)
+                    return ToolkitLoop("csrt").track(files, box)
                 finally:
                     cv2.setNumThreads(opencv_threads)
 
