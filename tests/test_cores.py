@@ -70,6 +70,18 @@ def test_a_part_the_busy_spare_core_has_not_begun_is_taken_back_and_run_here():
     assert result == (1, 2) and seen == [_thread()]  # it did not wait for the spare core
 
 
+def test_the_second_part_runs_in_the_callers_inference_mode():
+    # torch's inference mode is thread-local: a part made to update the caller's inference tensors in place
+    # must run in it on the spare core too (outside it, torch refuses the update)
+    with spare_core(1):
+        with torch.inference_mode():
+            made = torch.zeros(4)
+            _, second = both(lambda: None, lambda: (torch.is_inference_mode_enabled(), _thread(), made.add_(1)))
+        assert second[0] and second[1].startswith("spare-core") and torch.equal(made, torch.ones(4))
+        _, outside = both(lambda: None, lambda: torch.is_inference_mode_enabled())
+    assert outside is False
+
+
 @pytest.mark.parametrize("failing", ["first", "second"])
 def test_an_error_in_either_part_is_raised_once_the_other_is_not_running(failing):
     started, ended = threading.Event(), threading.Event()

@@ -17,7 +17,8 @@ from saltorch.saliency.features import (
 )
 from saltorch.saliency.features.flow import LucasKanade, MotionField, SplatFlow, motion_field, splat_flow, track_points
 from saltorch.saliency.features.segmentation import GraphSegmentation, graph_segmentation
-from saltorch.saliency.features.utils import FeatureModule
+from saltorch.saliency.features.utils import FeatureModule, cached_tensors
+from saltorch.saliency.fusion import frame_difference_motion
 
 MODULE_FORMS = [
     (MultiScaleContrast, multi_scale_contrast),
@@ -84,3 +85,33 @@ def test_forward_takes_exactly_its_inputs():
 def test_repr_names_the_settings():
     assert repr(CenterSurroundHistogram(bins=8, stride=3)) == "CenterSurroundHistogram(bins=8, stride=3)"
     assert issubclass(CenterSurroundHistogram, FeatureModule)
+
+
+def test_cached_tensors_are_built_outside_inference_mode_once():
+    built = []
+
+    @cached_tensors(maxsize=2)
+    def ramp(side: int) -> torch.Tensor:
+        built.append(side)
+        return torch.arange(float(side))
+
+    with torch.inference_mode():  # the tracker's steps: the first call builds it
+        first = ramp(3)
+    assert not first.is_inference() and ramp(3) is first and built == [3]
+    x = torch.ones(3, requires_grad=True)
+    (x * first).sum().backward()  # a later differentiable caller saves it for backward
+    assert torch.equal(x.grad, first)
+
+
+def test_a_mask_first_built_in_inference_mode_serves_a_differentiable_caller():
+    # the frame-difference test's border band, cached per frame size (a size no other test uses): built on
+    # the tracker's first frame in inference mode, then read with gradients (torch refuses to save an
+    # inference tensor for backward)
+    before, after = torch.rand(1, 1, 23, 17), torch.rand(1, 1, 23, 17)
+    with torch.inference_mode():
+        expected = frame_difference_motion(before, after, band=0.2, sigma=1.0)
+    moved = after.clone().requires_grad_()
+    border, whole = frame_difference_motion(before, moved, band=0.2, sigma=1.0)
+    (border + whole).sum().backward()
+    assert torch.equal(border, expected[0]) and torch.equal(whole, expected[1])
+    assert moved.grad is not None and torch.isfinite(moved.grad).all() and moved.grad.abs().sum() > 0

@@ -87,6 +87,30 @@ def test_a_tracker_started_again_forgets_its_last_track(moving_clip, name):
     assert torch.equal(track(reused), track(fresh))
 
 
+@pytest.mark.parametrize("name", ["default", "target_aware"])
+def test_steps_in_inference_mode_give_the_track_without_it_and_the_callers_own_boxes(moving_clip, name, monkeypatch):
+    # inference mode is for speed alone (no version counters, no autograd records on the many small ops): the
+    # reference is the same tracker without it, and what it hands back is the caller's to change
+    settings = load_config(name, ["tracker.init=groundtruth"])
+    clip = moving_clip.slice(0, 8)
+    tracker = SalientTracker(settings)
+    result = tracker.run(clip)
+    step = tracker.step(moving_clip.frame(8))
+    assert tracker.objects[0].box.is_inference()  # its state was made in inference mode
+    assert not result.boxes.is_inference() and not step.box.is_inference() and not step.boxes.is_inference()
+    box = step.box.clone()
+    step.box += 1  # in place: refused on an inference tensor outside inference mode
+    assert torch.equal(step.box, box + 1) and torch.equal(step.boxes[0], step.box)
+    with monkeypatch.context() as patched:
+        patched.setattr(torch, "inference_mode", lambda mode=True: contextlib.nullcontext())
+        plain = SalientTracker(settings)
+        expected = plain.run(clip)
+        expected_step = plain.step(moving_clip.frame(8))
+        assert not plain.objects[0].box.is_inference()
+    assert torch.equal(result.boxes, expected.boxes) and torch.equal(result.scores, expected.scores)
+    assert result.events == expected.events and torch.equal(box, expected_step.box)
+
+
 def test_same_seed_same_track_other_seed_other_track(moving_clip):
     first = SalientTracker(config("seed=5")).run(moving_clip).boxes
     assert torch.equal(first, SalientTracker(config("seed=5")).run(moving_clip).boxes)

@@ -17,7 +17,6 @@ static and the motion set, and their fusion (section 3, eqs. 10 and 11).
 
 from __future__ import annotations
 
-import functools
 import importlib
 import importlib.resources
 import math
@@ -45,7 +44,7 @@ from saltorch.saliency.features.distribution import color_spatial_distribution, 
 from saltorch.saliency.features.flow import motion_field
 from saltorch.saliency.features.histogram import center_surround_histogram
 from saltorch.saliency.features.integral import box_sum, integral_image
-from saltorch.saliency.features.utils import check_field, min_max_normalize, shrink_to_side
+from saltorch.saliency.features.utils import cached_tensors, check_field, min_max_normalize, shrink_to_side
 
 __all__ = [
     "BOTH",
@@ -586,7 +585,7 @@ def frame_difference_motion(
     return border, difference.mean(dim=(-2, -1))
 
 
-@functools.lru_cache(maxsize=16)
+@cached_tensors(maxsize=16)
 def _border_band(height: int, width: int, reach: int, device: torch.device,
                  dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
     """The ``(H, W)`` 0 / 1 mask of the pixels less than ``reach`` from an edge, and its pixel count (a 0-dim
@@ -597,7 +596,7 @@ def _border_band(height: int, width: int, reach: int, device: torch.device,
     return in_band, in_band.sum()
 
 
-@functools.lru_cache(maxsize=16)
+@cached_tensors(maxsize=16)
 def _gaussian_kernel(side: int, sigma: float, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """kornia's ``(1, side)`` Gaussian kernel, as ``gaussian_blur2d`` builds it, made once: the frame-difference
     test runs on every frame, and building the kernel took longer than blurring a half-size frame with it."""

@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from saltorch.errors import SaltorchError
+from saltorch.saliency.features.utils import cached_tensors
 
 __all__ = ["COLOR_NAMES", "TABLE", "color_name_cells", "color_name_probabilities", "color_name_table"]
 
@@ -61,7 +62,7 @@ def color_name_table(path: str | None = None) -> torch.Tensor:
     return torch.from_numpy(_table_array(str(files("saltorch").joinpath(TABLE)) if path is None else str(path)))
 
 
-@functools.lru_cache(maxsize=4)
+@cached_tensors(maxsize=4)
 def _table_on(device: torch.device) -> torch.Tensor:
     """:func:`color_name_table` on ``device``: the template looks colours up in every window of every frame,
     so the table goes to a device once."""

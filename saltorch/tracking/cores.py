@@ -105,7 +105,7 @@ def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
     pool = _SPARE.get()
     if pool is None:
         return first(), second()
-    pending: Future[U] = pool.submit(second)
+    pending: Future[U] = pool.submit(_in_callers_mode(second))
     taken = _SPARE.set(None)  # the spare core is busy with the second: what the first splits runs in turn
     try:
         result = first()
@@ -118,6 +118,20 @@ def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
     if pending.cancel():  # the spare core was still busy with other work (a frame read ahead): do it here
         return result, second()
     return result, pending.result()
+
+
+def _in_callers_mode(function: Callable[[], U]) -> Callable[[], U]:
+    """``function`` to run in another thread under this thread's :func:`torch.inference_mode` (thread-local in
+    torch: a pool's thread starts outside it, where the tensors the caller made inside it could not be
+    updated in place)."""
+    if not torch.is_inference_mode_enabled():
+        return function
+
+    def in_inference_mode() -> U:
+        with torch.inference_mode():
+            return function()
+
+    return in_inference_mode
 
 
 def in_parts(function: Callable[[slice], torch.Tensor], count: int) -> torch.Tensor:

@@ -39,7 +39,6 @@ Everything is batched over frames (or over scales and candidates) and differenti
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 from typing import NamedTuple
@@ -50,6 +49,7 @@ from kornia.color import rgb_to_grayscale
 
 from saltorch.config import TemplateConfig, check_section
 from saltorch.saliency.detection import crf_min_cut
+from saltorch.saliency.features.utils import cached_tensors
 from saltorch.tracking.color_names import color_name_cells
 from saltorch.tracking.cores import in_parts
 
@@ -226,7 +226,7 @@ CELL_FEATURES = {
 w)``; a function with ``reads_color = True`` gets RGB windows, the others grey ones."""
 
 
-@functools.lru_cache(maxsize=32)
+@cached_tensors(maxsize=32)
 def _cell_index(batch: int, height: int, width: int, cell: int, slots: int, device: torch.device) -> torch.Tensor:
     """``(B, H, W)`` int32: each pixel's cell in the flattened ``(B, slots, rows, columns)`` vote array, at slot
     0 (the same for every patch of a shape: the template's windows keep theirs, so it is built once)."""

@@ -19,6 +19,7 @@ object. Object 0 is the primary track (``TrackStep.box``, ``TrackResult.boxes``)
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 import time
@@ -470,8 +471,9 @@ class SalientTracker:
                 1 px a side inside it (:func:`~saltorch.tracking.protocol.check_start_box`).
         """
         self._use_threads()
-        with self._lent_own_core():
-            return self._init(frame, box, analysis)
+        with self._lent_own_core(), torch.inference_mode():
+            step = self._init(frame, box, analysis)
+        return _outside_inference_mode(step)
 
     def _init(self, frame: torch.Tensor, box: torch.Tensor | None, analysis: FrameSaliency | None) -> TrackStep:
         frame, ahead = self._take_ahead(frame, None)
@@ -500,8 +502,9 @@ class SalientTracker:
         have been computed with the previous frame as ``previous``)."""
         if self._frame_size is None:
             raise RuntimeError("SalientTracker.step called before init")
-        with self._lent_own_core():
-            return self._step(frame, analysis)
+        with self._lent_own_core(), torch.inference_mode():
+            step = self._step(frame, analysis)
+        return _outside_inference_mode(step)
 
     def _step(self, frame: torch.Tensor, analysis: FrameSaliency | None) -> TrackStep:
         adopted = self._adopted  # the previous frame's work ahead, for the scene-cut change
@@ -613,6 +616,13 @@ def _gray_levels(frame: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     with torch.no_grad():
         gray = rgb_to_grayscale(frame)
         return gray, F.avg_pool2d(gray, 2)
+
+
+def _outside_inference_mode(step: TrackStep) -> TrackStep:
+    """``step`` with its boxes copied out of inference mode, as a caller's own tensors (which it may update in
+    place or take gradients through); the tracker's state stays in it."""
+    boxes = step.boxes.clone()
+    return dataclasses.replace(step, box=boxes[0], boxes=boxes)
 
 
 def _as_batch(frame: torch.Tensor) -> torch.Tensor:

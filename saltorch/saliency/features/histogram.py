@@ -34,14 +34,13 @@ from __future__ import annotations
 
 import math
 import numbers
-from functools import lru_cache
 from typing import Sequence, Union
 
 import torch
 import torch.nn.functional as F
 
 from saltorch.saliency.features.integral import integral_image
-from saltorch.saliency.features.utils import FeatureModule, check_field, min_max_normalize, shrink_to_side
+from saltorch.saliency.features.utils import FeatureModule, cached_tensors, check_field, min_max_normalize, shrink_to_side
 
 __all__ = [
     "DEFAULT_ASPECT_RATIOS",
@@ -286,7 +285,7 @@ def center_grid(length: int, stride: int) -> torch.Tensor:
     return torch.arange(start, length, stride)
 
 
-@lru_cache(maxsize=32)
+@cached_tensors(maxsize=32)
 def _pair_geometry(
     height: int, width: int, stride: int, sizes: tuple[float, ...], aspect_ratios: tuple[float, ...]
 ) -> dict[str, torch.Tensor]:
@@ -340,7 +339,7 @@ def _pair_geometry(
     }
 
 
-@lru_cache(maxsize=32)
+@cached_tensors(maxsize=32)
 def _device_geometry(
     height: int,
     width: int,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from collections.abc import Callable
@@ -11,7 +12,25 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["FeatureModule", "check_field", "min_max_normalize", "shrink_to_side", "working_size"]
+__all__ = ["FeatureModule", "cached_tensors", "check_field", "min_max_normalize", "shrink_to_side", "working_size"]
+
+
+def cached_tensors(maxsize: int) -> Callable[[Callable], Callable]:
+    """:func:`functools.lru_cache` for a function that builds tensors kept across calls (masks, index tables),
+    the tensors built outside :func:`torch.inference_mode`. The tracker steps in inference mode; a tensor
+    first built there would be an inference tensor, which a later differentiable caller (the learnable
+    tracker, a training loop) could not save for backward, nor anyone update in place."""
+
+    def decorate(function: Callable) -> Callable:
+        @functools.lru_cache(maxsize=maxsize)
+        @functools.wraps(function)
+        def built(*args, **kwargs):
+            with torch.inference_mode(False):
+                return function(*args, **kwargs)
+
+        return built
+
+    return decorate
 
 
 def check_field(field: torch.Tensor, name: str = "field", values: bool = True) -> None:
