@@ -524,6 +524,9 @@ class AttentionConfig:
     # (tracker.motion_noise) spreads to over the frames since (the validation gate of Bar-Shalom and Fortmann;
     # 3.03 is the 99 % gate in 2-D); 0: anywhere
     reacquire_gate: float = _bounded(0.0, 0.0, 1000.0)
+    # with a gate, where the strongest windows of the target map are chosen: "frame", over the whole frame (then
+    # the gate keeps those inside it); "gate", among the windows whose centres the gate keeps
+    reacquire_places: Literal["frame", "gate"] = "frame"
 
 
 @dataclass

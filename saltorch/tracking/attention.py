@@ -154,10 +154,12 @@ def confidence_check(confident: bool, inside: float, low_frames: int, settings) 
     return LOW_CONFIDENCE, 0
 
 
-def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4) -> torch.Tensor:
+def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4,
+                     allowed: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
     """The centres ``(count', 2)`` (``(x, y)`` pixels, count' <= count) of the ``count`` windows of ``size``
     ``(w, h)`` holding the most of ``saliency`` ``(1, 1, H, W)``, no two closer than a window: where a lost
-    object is looked for first.
+    object is looked for first. ``allowed``: a test of window centres, ``(M, 2) -> (M,)`` bool (the
+    re-detection's gate, :func:`within_gate`); only the windows it passes are chosen.
 
     Example:
         >>> saliency = torch.zeros(1, 1, 40, 60); saliency[..., 5:15, 40:50] = 1.0; saliency[..., 25:35, 5:15] = 0.5
@@ -172,8 +174,12 @@ def strongest_places(saliency: torch.Tensor, size: torch.Tensor, count: int = 4)
     # a window's neighbourhood maximum, separably (a rectangle's max is the max of its rows' maxima)
     peaks = sums == running_maximum(running_maximum(sums, w // 2, dim=-1), h // 2, dim=-2)
     values = torch.where(peaks, sums, torch.full_like(sums, -1.0)).flatten()
-    order = values.argsort(descending=True)[: 16 * count]  # a flat plateau is all peaks: look no further
     columns = sums.shape[-1]
+    if allowed is not None:  # tested at the peaks alone: a few of the windows
+        index = peaks.flatten().nonzero()[:, 0]
+        centers = torch.stack([index % columns + w / 2, index // columns + h / 2], dim=1).to(saliency.dtype)
+        values[index[~allowed(centers)]] = -1.0
+    order = values.argsort(descending=True)[: 16 * count]  # a flat plateau is all peaks: look no further
     chosen: list[torch.Tensor] = []
     for index in order.tolist():
         if float(values[index]) <= 0 or len(chosen) == count:
@@ -610,18 +616,22 @@ class ObjectAttention:
             events.append(self.event(view, "reacquired", box=box))
             return box, value, SHIFTING
         size = box[2:]
-        candidates = [strongest_places(mine, size, count=4),
+        gated = None
+        if self.settings.reacquire_gate > 0:  # the target stayed where it was lost (occluded) or moved on with
+            # the filter, which kept following
+            gated = functools.partial(within_gate, boxes=torch.stack([self.lost_box, box]),
+                                      noise=self.filter.base_noise[:2], frames=self.missing,
+                                      gate=self.settings.reacquire_gate, scale_of=self.filter.walk_scale)
+        in_gate = gated if self.settings.reacquire_places == "gate" else None
+        candidates = [strongest_places(mine, size, count=4, allowed=in_gate),
                       (self.lost_box[:2] + self.lost_box[2:] / 2).view(1, 2).to(mine)]
         if self.segmenter is not None:
             segmented = self.segmenter(mine, view.frame, [1.0])[1][0].to(mine)
             if torch.isfinite(segmented).all():
                 candidates.append((segmented[:2] + segmented[2:] / 2).view(1, 2))
         centers = torch.cat(candidates)
-        if self.settings.reacquire_gate > 0:  # the lost box's centre always passes: centers is never empty
-            # the target stayed where it was lost (occluded) or moved on with the filter, which kept following
-            origins = torch.stack([self.lost_box, box])
-            centers = centers[within_gate(centers, origins, self.filter.base_noise[:2], self.missing,
-                                          self.settings.reacquire_gate, self.filter.walk_scale)]
+        if gated is not None:  # the lost box's centre always passes: centers is never empty
+            centers = centers[gated(centers)]
         windows = torch.cat([centers - size.to(centers) / 2, size.to(centers).expand(len(centers), 2)], dim=1)
         found, response = self.template.locate(view.frame, windows)
         if self.template.judge(response, remember=False):
