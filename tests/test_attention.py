@@ -253,6 +253,24 @@ def test_strongest_places_match_a_brute_force_window_search():
     assert places.tolist() == [[x + 4.5, y + 3.5] for x, y in chosen]
 
 
+def test_strongest_places_allowed_are_the_best_windows_whose_centres_pass():
+    generator = torch.Generator().manual_seed(5)
+    saliency = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 44, 56, generator=generator), 5, 1, 2)
+    saliency[..., 30:37, 40:49] += 1.0  # the strongest window, outside what is allowed
+    size = torch.tensor([9.0, 7.0])
+    allowed = lambda centers: centers[:, 0] < 30  # noqa: E731 (the left half of the frame)
+    places = strongest_places(saliency, size, count=3, allowed=allowed)
+    everywhere = strongest_places(saliency, size, count=10)
+    assert everywhere[0].tolist() == [44.5, 33.5]
+    # by hand: the frame's best windows in order, the disallowed ones left out, no two within a window
+    chosen = []
+    for center in everywhere[everywhere[:, 0] < 30].tolist():
+        if len(chosen) < 3 and all(abs(center[0] - a) >= 9 or abs(center[1] - b) >= 7 for a, b in chosen):
+            chosen.append(center)
+    assert places.tolist() == chosen and len(chosen) == 3
+    assert strongest_places(saliency, size, count=2, allowed=lambda centers: centers[:, 0] < 0).shape == (0, 2)
+
+
 def _recorded_searches(monkeypatch, overrides: list[str]) -> list[tuple]:
     """target_aware with ``overrides`` on the synthetic occlusion, with each search of the lost target recorded
     as it calls the template's locate: (frame, the filter's box, its map, the windows searched, the lost box,
@@ -348,6 +366,25 @@ def test_a_gated_search_looks_only_within_the_walks_reach_of_the_lost_box(monkey
         places = strongest_places(mine, box[2:], count=4)
         dropped += len(places) + 1 - len(centers)
     assert dropped > 0  # the gate did leave places out
+
+
+def test_gated_places_are_the_strongest_windows_inside_the_gate(monkeypatch):
+    # attention.reacquire_places: gate: the places are chosen among the windows the gate keeps, not over the
+    # frame and then gated (where the frame's strongest lie outside the gate, others inside it are looked at)
+    gate = 1.0
+    searches = _recorded_searches(monkeypatch, ["tracker.init=groundtruth", f"attention.reacquire_gate={gate}",
+                                                "attention.reacquire_places=gate"])
+    assert len(searches) >= 10
+    more = 0
+    for _, box, mine, windows, lost, missing, noise in searches:
+        centers = windows[:, :2] + windows[:, 2:] / 2
+        gated = lambda c: within_gate(c, torch.stack([lost, box]), noise, missing, gate)  # noqa: E731
+        places = strongest_places(mine, box[2:], count=4, allowed=gated)
+        assert torch.allclose(centers[:-1], places) and torch.allclose(centers[-1], lost[:2] + lost[2:] / 2)
+        assert gated(centers).all()
+        framewide = strongest_places(mine, box[2:], count=4)
+        more += len(places) - int(gated(framewide).sum())
+    assert more > 0  # it looked at places the frame's strongest four left out
 
 
 def test_a_lost_target_is_searched_for_while_its_filter_follows_and_models_do_not_learn():
