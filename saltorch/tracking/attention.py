@@ -606,7 +606,8 @@ class ObjectAttention:
         ``value``; ``confident``: the template's test of that step). Held again in place (confident, inside the
         frame), or found at the strongest places of its map or where it was lost (LMCF's test on the template's
         best window there; with ``attention.reacquire_gate``, only at places within that many deviations of the
-        filter's walk since the loss of where it was lost or of ``box``): re-acquired, its models kept. Gone from
+        filter's walk since the loss of where it was lost or of ``box``, the strongest chosen over the frame or,
+        ``attention.reacquire_places: gate``, among those inside the gate): re-acquired, its models kept. Gone from
         the frame for ``attention.search_frames`` frames: the shift policy. Otherwise the filter keeps following,
         learning nothing."""
         self.missing += 1
