@@ -33,6 +33,7 @@ __all__ = ["available_cores", "both", "in_parts", "in_turn", "lent_core", "may_l
 T = TypeVar("T")
 U = TypeVar("U")
 
+
 def available_cores() -> int:
     """The CPU cores this process may run on: its affinity mask (what a container or ``taskset`` allows),
     else the machine's count; at least 1."""
@@ -46,12 +47,12 @@ _SPARE: contextvars.ContextVar[ThreadPoolExecutor | None] = contextvars.ContextV
 _IN_TURN: contextvars.ContextVar[bool] = contextvars.ContextVar("saltorch_in_turn", default=False)
 
 
-def spare_thread(threads: int) -> ThreadPoolExecutor:
-    """A one-thread executor to lend as a spare core (:func:`spare_core`), its thread at ``threads`` torch
-    intra-op threads, as the tracker's (a new thread starts at torch's default count, and the boxes depend on
-    the count). Its thread ends with :meth:`~concurrent.futures.Executor.shutdown`, or once the executor is
-    garbage-collected."""
-    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="spare-core", initializer=torch.set_num_threads,
+def spare_thread(threads: int, name: str = "spare-core") -> ThreadPoolExecutor:
+    """A one-thread executor to lend as a spare core (:func:`spare_core`), or to read frames ahead in, its
+    thread (named ``name``) at ``threads`` torch intra-op threads, as the tracker's (a new thread starts at
+    torch's default count, and the boxes depend on the count). Its thread ends with
+    :meth:`~concurrent.futures.Executor.shutdown`, or once the executor is garbage-collected."""
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix=name, initializer=torch.set_num_threads,
                               initargs=(threads,))
 
 

@@ -307,9 +307,7 @@ class SalientTracker:
 
         with contextlib.ExitStack() as stack:
             if pool is None:
-                pool = stack.enter_context(ThreadPoolExecutor(max_workers=1, thread_name_prefix="frames",
-                                                              initializer=torch.set_num_threads,
-                                                              initargs=(self.config.threads,)))
+                pool = stack.enter_context(spare_thread(self.config.threads, name="frames"))
             pending = pool.submit(prepare_next, None)
             try:
                 while (ready := pending.result()) is not None:
