@@ -468,6 +468,10 @@ class TrackerConfig:
     # what the x / y deviations are fractions of: sides (each box's width and height), or mean_side (the
     # mean of the two in x and y alike, as the template's window grows; w / h stay fractions of their own)
     walk_scale: str = _choice("sides", "saltorch.tracking.filter:WALK_SCALES")
+    # how the walk's normal draws are made: gaussian (Monte Carlo, from the seed's generator) or sobol (a scrambled
+    # Sobol sequence through the normal's inverse CDF: randomised quasi-Monte Carlo, a cloud that varies less
+    # with the seed)
+    walk_draws: str = _choice("gaussian", "saltorch.tracking.filter:WALK_DRAWS")
     # beyond the paper: the x / y walk widened to speed_noise_gain times the recent speed (box sizes per frame,
     # a running mean), at most max_motion_noise; 0: the fixed walk of eq. 15
     speed_noise_gain: float = _bounded(0.0, 0.0, 100.0)

@@ -124,6 +124,7 @@ tracker:
   init: saliency                 # saliency (the CRF detection on frame 1) | groundtruth (its true box)
   particles: 100
   motion_noise: [0.08, 0.08, 0.005, 0.005]   # random-walk std of x, y, w, h as fractions of box w, h
+  walk_draws: gaussian           # gaussian (eq. 15, Monte Carlo) | sobol (beyond the paper: quasi-Monte Carlo)
   speed_noise_gain: 0.0          # beyond the paper: x, y walk widened to this x the recent speed (0: eq. 15)
   max_motion_noise: 0.3          # ... at most this
   min_size: 4.0

@@ -23,8 +23,11 @@ __all__ = [
     "ESTIMATORS",
     "MOTION_MODELS",
     "RESAMPLERS",
+    "WALK_DRAWS",
     "WALK_SCALES",
+    "GaussianDraws",
     "ParticleFilter",
+    "SobolDraws",
     "best_particle",
     "box_sides",
     "check_alpha",
@@ -49,6 +52,7 @@ Resampler = Callable[[torch.Tensor, torch.Generator | None], torch.Tensor]
 Estimator = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 MotionModel = Callable[[torch.Tensor], torch.Tensor]
 WalkScale = Callable[[torch.Tensor], torch.Tensor]
+WalkDraws = Callable[[tuple[int, ...], torch.device, torch.dtype], torch.Tensor]
 
 
 def _inverse_cdf(weights: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
@@ -246,6 +250,60 @@ WALK_SCALES: dict[str, WalkScale] = {"sides": box_sides, "mean_side": mean_side}
 pixels per unit of ``motion_noise`` in x, y, w and h."""
 
 
+class GaussianDraws:
+    """Eq. 15's walk drawn by Monte Carlo: independent standard normal draws from ``generator``, ``draws(shape,
+    device, dtype) -> shape`` (what :func:`random_walk` draws itself when it is given none)."""
+
+    def __init__(self, generator: torch.Generator | None = None) -> None:
+        self.generator = generator
+
+    def __call__(self, shape: tuple[int, ...], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+        return torch.randn(shape, generator=self.generator, device=device, dtype=dtype)
+
+
+class SobolDraws:
+    """The walk drawn by randomised quasi-Monte Carlo: standard normal draws made from one scrambled Sobol
+    sequence (Owen's scrambling, torch's :class:`~torch.quasirandom.SobolEngine`, seeded from ``generator``)
+    through the normal's inverse CDF, as quasi-Monte Carlo particle filters draw their moves (Guo and Wang
+    2006; Gerber and Chopin 2015). A step's ``B N`` points are the sequence's next ones, each filter's ``N``
+    consecutive: consecutive Sobol points cover the unit cube evenly, so a resampled particle's copies (next
+    to each other after systematic resampling) spread evenly about it instead of clumping by chance, and the
+    cloud's moments vary less from one seed to the next than the Monte Carlo walk's.
+
+    The last dimension of ``shape`` is the sequence's (``dimension``: 4, x, y, w, h); every call continues
+    the sequence.
+
+    Example:
+        >>> draws = SobolDraws(torch.Generator().manual_seed(0))
+        >>> step = draws((1, 1024, 4), torch.device("cpu"), torch.float64)
+        >>> bool(step.mean(dim=1).abs().max() < 0.01), bool(((step.std(dim=1) - 1).abs() < 0.01).all())
+        (True, True)
+    """
+
+    def __init__(self, generator: torch.Generator | None = None, dimension: int = 4) -> None:
+        device = generator.device if generator is not None else None
+        seed = int(torch.randint(2**31 - 1, (1,), generator=generator, device=device))
+        self.engine = torch.quasirandom.SobolEngine(dimension, scramble=True, seed=seed)
+        self.dimension = dimension
+
+    def __call__(self, shape: tuple[int, ...], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+        if shape[-1] != self.dimension:
+            raise ValueError(f"shape: expected a last dimension of {self.dimension}, got {tuple(shape)}")
+        count = 1
+        for side in shape[:-1]:
+            count *= side
+        points = self.engine.draw(count, dtype=torch.float64)
+        # the engine's points are multiples of 2 ** -30 in [0, 1): their dyadic cells' centres, never 0 or 1,
+        # map to finite draws (at most 6.1 deviations)
+        normal = torch.special.ndtri(points + 2.0**-31)
+        return normal.reshape(shape).to(device=device, dtype=dtype)
+
+
+WALK_DRAWS: dict[str, Callable[[torch.Generator | None], WalkDraws]] = {"gaussian": GaussianDraws, "sobol": SobolDraws}
+"""How the walk's standard normal draws are made (``tracker.walk_draws``): ``factory(generator) -> draws``,
+``draws(shape, device, dtype) -> shape``; a filter makes one when it starts."""
+
+
 def random_walk(
     particles: torch.Tensor,
     noise: torch.Tensor,
@@ -410,8 +468,10 @@ class ParticleFilter:
         self.ess_fraction = settings.ess_fraction
         self.generator = generator
         self.soft_alpha = None if soft_alpha is None else check_alpha(soft_alpha)
+        self.draws = WALK_DRAWS[settings.walk_draws](generator)
         self.particles, self.weights = start_particles(
-            boxes, settings.particles, self.noise, frame_size, self.min_size, generator, scale_of=self.walk_scale
+            boxes, settings.particles, self.noise, frame_size, self.min_size, generator, scale_of=self.walk_scale,
+            draws=self.draws((boxes.shape[0], settings.particles, 4), boxes.device, boxes.dtype)
         )
 
     @classmethod
@@ -433,7 +493,7 @@ class ParticleFilter:
         filter)."""
         drifted = torch.cat([self.particles[..., :2] + self.drift()[:, None], self.particles[..., 2:]], dim=-1)
         return random_walk(drifted, self.noise, self.frame_size, self.min_size, self.generator,
-                           scale_of=self.walk_scale)
+                           scale_of=self.walk_scale, draws=self.draws(drifted.shape, drifted.device, drifted.dtype))
 
     def update(self, log_likelihood: torch.Tensor) -> None:
         """Multiply the weights by ``exp(log_likelihood)`` ``(B, N)`` and normalise (in log space)."""

@@ -267,6 +267,8 @@ class LearnableTracker(StepLoop, nn.Module):
             raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
         if config.tracker.walk_scale != "sides":
             raise ValueError("tracker.walk_scale: the walk on the mean side is not in the twin; set it to sides to fit")
+        if config.tracker.walk_draws != "gaussian":
+            raise ValueError("tracker.walk_draws: the quasi-Monte Carlo walk is not in the twin; set it to gaussian to fit")
         if config.tracker.motion != "random_walk":
             raise ValueError("tracker.motion: the constant-velocity drift is not in the twin; set it to random_walk to fit")
         if config.tracker.speed_noise_gain > 0:
