@@ -9,8 +9,11 @@ from saltorch.tracking.filter import (
     ESTIMATORS,
     MOTION_MODELS,
     RESAMPLERS,
+    WALK_DRAWS,
     WALK_SCALES,
+    GaussianDraws,
     ParticleFilter,
+    SobolDraws,
     best_particle,
     clamp_boxes,
     differentiable_step,
@@ -113,6 +116,87 @@ def test_walk_on_the_mean_side_moves_a_thin_box_as_far_across_as_along():
         load_config(None, ["tracker.walk_scale=diagonal"])
     with pytest.raises(ValueError, match="tracker.walk_scale: the walk on the mean side is not in the twin"):
         LearnableTracker(load_config("ablations/target_aware_mean_side_walk"))
+
+
+def test_gaussian_draws_are_the_walks_own():
+    # the Monte Carlo walk through its draws is the walk that draws for itself, bit for bit (the same tracks)
+    particles = torch.tensor([50.0, 60.0, 20.0, 40.0], dtype=torch.float64).expand(1, 300, 4).contiguous()
+    noise = torch.tensor([0.25, 0.25, 0.0, 0.0], dtype=torch.float64)
+    itself = random_walk(particles, noise, (200, 200), 4.0, torch.Generator().manual_seed(5))
+    draws = GaussianDraws(torch.Generator().manual_seed(5))(particles.shape, particles.device, particles.dtype)
+    assert torch.equal(random_walk(particles, noise, (200, 200), 4.0, draws=draws), itself)
+    assert set(WALK_DRAWS) == {"gaussian", "sobol"}
+
+
+def test_sobol_draws_put_one_point_in_every_stratum_of_each_axis():
+    # 2^m consecutive points of a scrambled Sobol sequence, from its start or any multiple of 2^m on, hold
+    # exactly one point in each of the 2^m equal intervals of every axis; the draws are those points through
+    # the normal's inverse CDF, so their normal CDF falls once in each of the intervals
+    draws = SobolDraws(torch.Generator().manual_seed(2))
+    for _ in range(2):  # the first 256 points, then the next 256
+        step = draws((1, 256, 4), torch.device("cpu"), torch.float64)
+        assert torch.isfinite(step).all()
+        strata = (torch.special.ndtr(step[0]) * 256).floor().long()  # (256, 4)
+        for axis in range(4):
+            assert sorted(strata[:, axis].tolist()) == list(range(256))
+    # the same seed, the same draws; another seed, other draws
+    again = SobolDraws(torch.Generator().manual_seed(2))((1, 256, 4), torch.device("cpu"), torch.float64)
+    other = SobolDraws(torch.Generator().manual_seed(3))((1, 256, 4), torch.device("cpu"), torch.float64)
+    first = SobolDraws(torch.Generator().manual_seed(2))((1, 256, 4), torch.device("cpu"), torch.float64)
+    assert torch.equal(again, first) and not torch.equal(other, first)
+    with pytest.raises(ValueError, match="last dimension of 4"):
+        draws((1, 8, 2), torch.device("cpu"), torch.float64)
+
+
+def test_sobol_walk_varies_less_with_the_seed_and_walks_as_far():
+    box = torch.tensor([[50.0, 60.0, 20.0, 40.0]], dtype=torch.float64)
+    target = torch.tensor([63.0, 86.0], dtype=torch.float64)  # the object 3 px right, 6 px below the box
+
+    def informative(particles):  # seen with 4 px of noise
+        center = particles[..., :2] + particles[..., 2:] / 2
+        return -((center - target) ** 2).sum(-1) / (2 * 4.0**2)
+
+    def flat(particles):  # nothing to tell the particles apart: each keeps its index, walking every step
+        return torch.zeros(particles.shape[:2], dtype=particles.dtype)
+
+    def runs(walk_draws, score, steps):
+        estimates, spreads = [], []
+        for seed in range(24):
+            config = settings(300, [0.25, 0.25, 0.0, 0.0], walk_draws=walk_draws)
+            pf = ParticleFilter(box, (1000, 1000), config, generator=torch.Generator().manual_seed(seed))
+            for _ in range(steps):
+                estimate = pf.step(score)
+            estimates.append(estimate[0, :2])
+            spreads.append(pf.particles[0, :, :2].std(dim=0))
+        return torch.stack(estimates), torch.stack(spreads).mean(dim=0)
+
+    # the same filter on average: where the object is seen, the estimate is the Monte Carlo walk's
+    sobol, _ = runs("sobol", informative, 1)
+    monte_carlo, _ = runs("gaussian", informative, 1)
+    assert torch.allclose(sobol.mean(0), monte_carlo.mean(0), atol=0.3)
+    # ... and the posterior mean worked by hand: the start and one step put the prior at the box's centre with
+    # variance 2 (5, 10)^2, the likelihood at the object's with 4^2: the mean moves by 3 x 50 / 66, 6 x 200 / 216
+    posterior = torch.tensor([60.0 + 3 * 50 / 66, 80.0 + 6 * 200 / 216], dtype=torch.float64) - box[0, 2:] / 2
+    assert torch.allclose(sobol.mean(0), posterior, atol=0.15)
+    # the cloud's centre varies with the seed a fraction of the Monte Carlo walk's (0.35 and 0.73 px)
+    sobol, sobol_spread = runs("sobol", flat, 5)
+    monte_carlo, _ = runs("gaussian", flat, 5)
+    assert (sobol.std(0) < 0.1 * monte_carlo.std(0)).all()
+    # and after the start and 5 steps the walk has spread sqrt(6) steps of (5, 10) px, as independent steps
+    # do: the points of consecutive steps are not paired by index
+    assert torch.allclose(sobol_spread, torch.tensor([5.0, 10.0], dtype=torch.float64) * math.sqrt(6), rtol=0.03)
+
+
+def test_sobol_walk_is_a_config_choice_the_twin_refuses():
+    from saltorch.config import load_config
+    from saltorch.tracking.learning import LearnableTracker
+
+    with pytest.raises(ConfigError, match="tracker.walk_draws"):
+        load_config(None, ["tracker.walk_draws=halton"])
+    config = load_config("ablations/target_aware_sobol_walk")
+    assert config.tracker.walk_draws == "sobol" and load_config("target_aware").tracker.walk_draws == "gaussian"
+    with pytest.raises(ValueError, match="tracker.walk_draws: the quasi-Monte Carlo walk is not in the twin"):
+        LearnableTracker(config)
 
 
 def test_clamp_keeps_centers_in_frame_and_minimum_size():

@@ -263,12 +263,16 @@ class GaussianDraws:
 
 class SobolDraws:
     """The walk drawn by randomised quasi-Monte Carlo: standard normal draws made from one scrambled Sobol
-    sequence (Owen's scrambling, torch's :class:`~torch.quasirandom.SobolEngine`, seeded from ``generator``)
-    through the normal's inverse CDF, as quasi-Monte Carlo particle filters draw their moves (Guo and Wang
-    2006; Gerber and Chopin 2015). A step's ``B N`` points are the sequence's next ones, each filter's ``N``
-    consecutive: consecutive Sobol points cover the unit cube evenly, so a resampled particle's copies (next
-    to each other after systematic resampling) spread evenly about it instead of clumping by chance, and the
-    cloud's moments vary less from one seed to the next than the Monte Carlo walk's.
+    sequence (torch's :class:`~torch.quasirandom.SobolEngine`, seeded from ``generator``) through the normal's
+    inverse CDF, as quasi-Monte Carlo particle filters draw their moves (Guo and Wang 2006). A step's ``B N``
+    draws are the sequence's next points, which cover the walk's every axis evenly (``2^m`` consecutive points
+    put one in each of ``2^m`` equal strata of the unit interval), so the cloud's spread and centre vary less
+    from one seed to the next than under independent draws.
+
+    The points are handed to the particles in an order drawn from ``generator`` every step: a particle keeps
+    its index from one step to the next (resampled onto itself), and points of one index in consecutive
+    blocks of a Sobol sequence are strongly correlated (in x, about 0.99 for blocks of 128), so in sequence
+    order a particle would walk by their sum, twice as far as the walk.
 
     The last dimension of ``shape`` is the sequence's (``dimension``: 4, x, y, w, h); every call continues
     the sequence.
@@ -281,8 +285,9 @@ class SobolDraws:
     """
 
     def __init__(self, generator: torch.Generator | None = None, dimension: int = 4) -> None:
-        device = generator.device if generator is not None else None
-        seed = int(torch.randint(2**31 - 1, (1,), generator=generator, device=device))
+        self.generator = generator
+        self.device = generator.device if generator is not None else torch.device("cpu")
+        seed = int(torch.randint(2**31 - 1, (1,), generator=generator, device=self.device))
         self.engine = torch.quasirandom.SobolEngine(dimension, scramble=True, seed=seed)
         self.dimension = dimension
 
@@ -293,9 +298,10 @@ class SobolDraws:
         for side in shape[:-1]:
             count *= side
         points = self.engine.draw(count, dtype=torch.float64)
+        order = torch.randperm(count, generator=self.generator, device=self.device).cpu()
         # the engine's points are multiples of 2 ** -30 in [0, 1): their dyadic cells' centres, never 0 or 1,
         # map to finite draws (at most 6.1 deviations)
-        normal = torch.special.ndtri(points + 2.0**-31)
+        normal = torch.special.ndtri(points[order] + 2.0**-31)
         return normal.reshape(shape).to(device=device, dtype=dtype)
 
 
