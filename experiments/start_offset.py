@@ -9,9 +9,11 @@ median over the frames of the box centre's offset from the true centre (x and y,
 run, and the kept share: the least-squares slope of the offset against the start's shift, the mean of x's
 and y's. A tracker that forgets where it started keeps 0; one whose box holds the start's offset to the
 object for the whole clip keeps 1, and then a start half a pixel off moves its IoU with the truth, and its
-AUC, on every frame (most on a small box), whatever else happens. The last row is the median over clips (a
-clip lost in some run has a meaningless slope: the median is what it does not move). ``--out FILE`` also
-writes the table (markdown).
+AUC, on every frame (most on a small box), whatever else happens. How much is the last column, the AUC
+range of the offset alone: the track of the run started closest to the true box, moved by each run's shift
+relative to it (x and y), scored against the truth: the range over the starts of a tracker that kept all of
+the offset and nothing else changed. The last row is the median over clips (a clip lost in some run has a
+meaningless slope: the median is what it does not move). ``--out FILE`` also writes the table (markdown).
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from saltorch.data.groundtruth import read_groundtruth
 from saltorch.errors import SaltorchError
+from saltorch.evaluation.metrics import success_auc
 from saltorch.outputs import write_text
 
 
@@ -46,28 +50,43 @@ def kept_share(shifts: list[float], offsets: np.ndarray) -> float:
     return float(slopes.mean())
 
 
+def offset_alone_range(track: np.ndarray, truth: np.ndarray, moves: list[float]) -> float:
+    """The range of the success AUC of ``track`` moved by each of ``moves`` px (x and y together)."""
+    count = min(len(track), len(truth))
+    truth_boxes = torch.from_numpy(truth[:count])
+    aucs = []
+    for move in moves:
+        moved = torch.from_numpy(track[:count].copy())
+        moved[:, :2] += move
+        aucs.append(float(success_auc(moved, truth_boxes)))
+    return max(aucs) - min(aucs)
+
+
 def offsets_table(tracker: str, clips: Path, runs: list[Path], shifts: list[float]) -> str:
     """The markdown table of every clip's median offsets in each run and its kept share, with their summary."""
     names = sorted(path.stem for path in (runs[0] / tracker).glob("*.txt") if not path.name.endswith(".error.txt"))
-    header = ["clip"] + [f"offset x, y from {shift:+g} px" for shift in shifts] + ["kept"]
+    header = ["clip"] + [f"offset x, y from {shift:+g} px" for shift in shifts] + ["kept", "AUC range of the offset alone"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    kept = []
+    reference = min(range(len(shifts)), key=lambda index: abs(shifts[index]))
+    kept, alone = [], []
     for name in names:
         tracks = [run / tracker / f"{name}.txt" for run in runs]
         truth_file = clips / name / "groundtruth_rect.txt"
         if not all(path.is_file() for path in tracks) or not truth_file.is_file():
             continue
         truth = read_groundtruth(truth_file)
-        offsets = np.stack([median_offset(read_groundtruth(path), truth) for path in tracks])
+        boxes = [read_groundtruth(path) for path in tracks]
+        offsets = np.stack([median_offset(track, truth) for track in boxes])
         if not np.isfinite(offsets).all():
             continue
         kept.append(kept_share(shifts, offsets))
+        alone.append(offset_alone_range(boxes[reference], truth, [shift - shifts[reference] for shift in shifts]))
         cells = [f"{x:+.2f}, {y:+.2f}" for x, y in offsets]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {kept[-1]:.2f} |")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {kept[-1]:.2f} | {alone[-1]:.3f} |")
     if not kept:
         raise SaltorchError(f"no clip has a track of {tracker} in every run and a groundtruth_rect.txt in {clips}")
     blank = " |" * len(shifts)
-    lines.append(f"| **median kept** |{blank} **{statistics.median(kept):.2f}** |")
+    lines.append(f"| **median** |{blank} **{statistics.median(kept):.2f}** | **{statistics.median(alone):.3f}** |")
     return "\n".join(lines) + "\n"
 
 

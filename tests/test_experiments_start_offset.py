@@ -46,9 +46,22 @@ def test_offsets_and_kept_share_by_hand(runs, tmp_path, capsys):
     assert table == out.read_text()
     lines = table.splitlines()
     # offsets: x = shift, y = shift / 2 + 2; the slopes 1 and 0.5, kept (1 + 0.5) / 2
-    assert "| A | -0.50, +1.75 | +0.00, +2.00 | +0.50, +2.25 | 0.75 |" in lines
+    # the offset alone: run 0's track moved by -0.5, 0, +0.5 px and scored (worked by hand in the next test)
+    alone = script.offset_alone_range(np.loadtxt(folders[1] / "t" / "A.txt", delimiter=",") - [1, 1, 0, 0],
+                                      script.read_groundtruth(clips / "A" / "groundtruth_rect.txt"), [-0.5, 0, 0.5])
+    assert f"| A | -0.50, +1.75 | +0.00, +2.00 | +0.50, +2.25 | 0.75 | {alone:.3f} |" in lines
     assert not any(line.startswith("| B |") for line in lines)
-    assert lines[-1] == "| **median kept** | | | | **0.75** |"
+    assert lines[-1] == f"| **median** | | | | **0.75** | **{alone:.3f}** |"
+
+
+def test_the_offset_alone_by_hand():
+    # a 10x10 box on the truth, then moved by 0.5 px in x and y: IoU 9.5^2 / (200 - 9.5^2) = 0.8196 on every
+    # frame. The AUC is the success rate over the 21 thresholds t = 0, 0.05, ..., 1 (IoU > t): 20 of 21 at IoU
+    # 1, 17 of 21 at 0.8196 (t up to 0.80)
+    script = load_script("start_offset")
+    truth = np.array([[10.0, 20.0, 10.0, 10.0]] * 4)
+    assert script.offset_alone_range(truth, truth, [0.0, 0.5]) == pytest.approx((20 - 17) / 21)
+    assert script.offset_alone_range(truth, truth, [0.0, 0.0]) == 0.0
 
 
 def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, capsys):
