@@ -187,16 +187,23 @@ def test_sobol_walk_varies_less_with_the_seed_and_walks_as_far():
     assert torch.allclose(sobol_spread, torch.tensor([5.0, 10.0], dtype=torch.float64) * math.sqrt(6), rtol=0.03)
 
 
-def test_sobol_walk_is_a_config_choice_the_twin_refuses():
+def test_sobol_walk_is_a_config_choice():
     from saltorch.config import load_config
-    from saltorch.tracking.learning import LearnableTracker
+    from saltorch.tracking.learning import draw_noise
 
     with pytest.raises(ConfigError, match="tracker.walk_draws"):
         load_config(None, ["tracker.walk_draws=halton"])
     config = load_config("ablations/target_aware_sobol_walk")
     assert config.tracker.walk_draws == "sobol" and load_config("target_aware").tracker.walk_draws == "gaussian"
-    with pytest.raises(ValueError, match="tracker.walk_draws: the quasi-Monte Carlo walk is not in the twin"):
-        LearnableTracker(config)
+    # the twin's pre-drawn walk is the filter's: the same draws, from the same generator, in the same order
+    noise = draw_noise(3, 16, torch.Generator().manual_seed(7), walk_draws="sobol")
+    generator = torch.Generator().manual_seed(7)
+    draws = SobolDraws(generator)
+    first = draws((1, 16, 4), torch.device("cpu"), torch.float32)
+    torch.rand(1, 1, generator=generator)  # the first step's resampling offset
+    assert torch.equal(noise.walk[0], first) and torch.equal(noise.walk[1], draws((1, 16, 4), torch.device("cpu"), torch.float32))
+    with pytest.raises(ValueError, match="walk_draws: expected one of gaussian, sobol"):
+        draw_noise(3, 16, walk_draws="halton")
 
 
 def test_clamp_keeps_centers_in_frame_and_minimum_size():

@@ -176,7 +176,8 @@ TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.se
                 "tracker.particles=60"]
 
 
-@pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"]])
+@pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"],
+                                       ["tracker.walk_draws=sobol"]])
 def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(overrides):
     # configs/target_aware.yaml (colour map, template term, its scale step and confidence, running reference)
     # against SalientTracker itself, whose ObjectAttention runs the same models frame by frame

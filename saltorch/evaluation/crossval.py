@@ -304,7 +304,8 @@ class _Window:
 
 
 def _draws(window: _Window, twin: LearnableTracker, seed: int):
-    return draw_noise(len(window.truth), twin.num_particles, torch.Generator().manual_seed(seed))
+    return draw_noise(len(window.truth), twin.num_particles, torch.Generator().manual_seed(seed),
+                      walk_draws=twin.config.tracker.walk_draws)
 
 
 def train_fold(job: dict) -> dict:
@@ -389,7 +390,8 @@ def train_fold(job: dict) -> dict:
         optimizer.zero_grad()
         losses = []
         for index in chosen:
-            draws = draw_noise(len(fit[index].truth), twin.num_particles, generator)
+            draws = draw_noise(len(fit[index].truth), twin.num_particles, generator,
+                               walk_draws=twin.config.tracker.walk_draws)
             loss = fit[index].loss(twin, draws, job["loss"], net) / len(chosen)
             loss.backward()  # one window's graph in memory at a time
             losses.append(loss.item() * len(chosen))

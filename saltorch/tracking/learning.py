@@ -33,6 +33,7 @@ from saltorch.config import Config
 from saltorch.saliency.features.histogram import quantize_field
 from saltorch.saliency.fusion import StaticSaliency, fuse_maps
 from saltorch.tracking.filter import (
+    WALK_DRAWS,
     ESTIMATORS,
     RESAMPLERS,
     check_alpha,
@@ -88,24 +89,29 @@ class NoiseDraws(NamedTuple):
 
 
 def draw_noise(
-    num_frames: int, num_particles: int, generator: torch.Generator | None = None, device: torch.device | str = "cpu"
+    num_frames: int, num_particles: int, generator: torch.Generator | None = None, device: torch.device | str = "cpu",
+    walk_draws: str = "gaussian",
 ) -> NoiseDraws:
     """The draws of a ``num_frames`` track of ``num_particles``, in the plain filter's order and dtype.
 
     :class:`~saltorch.tracking.filter.ParticleFilter` takes, from one generator, a walk for its start, then per frame
-    a resampling offset and a walk, all float32 (the tracker's boxes); drawing the same sequence here makes
-    :class:`LearnableTracker` with ``alpha = 1`` move its particles as the plain tracker does for the same
+    a resampling offset and a walk, all float32 (the tracker's boxes), the walk's made as ``walk_draws`` (a key of
+    :data:`~saltorch.tracking.filter.WALK_DRAWS`, ``tracker.walk_draws``) makes them; drawing the same sequence here
+    makes :class:`LearnableTracker` with ``alpha = 1`` move its particles as the plain tracker does for the same
     seed. The draws are made on the generator's device and moved to ``device``.
     """
     if num_frames < 1 or num_particles < 1:
         raise ValueError(f"num_frames, num_particles: expected >= 1, got {num_frames}, {num_particles}")
+    if walk_draws not in WALK_DRAWS:
+        raise ValueError(f"walk_draws: expected one of {', '.join(sorted(WALK_DRAWS))}, got {walk_draws!r}")
     source = generator.device if generator is not None else torch.device("cpu")
+    draws = WALK_DRAWS[walk_draws](generator)
     walk = torch.empty(num_frames, 1, num_particles, 4, device=source)
     offsets = torch.zeros(num_frames, 1, 1, device=source)
-    walk[0] = torch.randn(1, num_particles, 4, generator=generator, device=source)
+    walk[0] = draws((1, num_particles, 4), source, torch.float32)
     for t in range(1, num_frames):
         offsets[t] = torch.rand(1, 1, generator=generator, device=source)
-        walk[t] = torch.randn(1, num_particles, 4, generator=generator, device=source)
+        walk[t] = draws((1, num_particles, 4), source, torch.float32)
     return NoiseDraws(walk.to(device), offsets.to(device))
 
 
@@ -267,8 +273,6 @@ class LearnableTracker(StepLoop, nn.Module):
             raise ValueError("template.scale_search: DSST's scale filter is not in the twin; set it to windows to fit")
         if config.tracker.walk_scale != "sides":
             raise ValueError("tracker.walk_scale: the walk on the mean side is not in the twin; set it to sides to fit")
-        if config.tracker.walk_draws != "gaussian":
-            raise ValueError("tracker.walk_draws: the quasi-Monte Carlo walk is not in the twin; set it to gaussian to fit")
         if config.tracker.motion != "random_walk":
             raise ValueError("tracker.motion: the constant-velocity drift is not in the twin; set it to random_walk to fit")
         if config.tracker.speed_noise_gain > 0:
@@ -536,7 +540,7 @@ class LearnableTracker(StepLoop, nn.Module):
         inputs = self.prepare(maps, frames, tables, map_tables)
         frames_count = maps.shape[0]
         if draws is None:
-            draws = draw_noise(frames_count, self.num_particles, generator, maps.device)
+            draws = draw_noise(frames_count, self.num_particles, generator, maps.device, self.config.tracker.walk_draws)
         if draws.walk.shape != (frames_count, 1, self.num_particles, 4) or draws.offsets.shape != (frames_count, 1, 1):
             raise ValueError(
                 f"draws: expected walk (T={frames_count}, 1, N={self.num_particles}, 4) and offsets (T, 1, 1), "
@@ -662,9 +666,10 @@ class LearnableTracker(StepLoop, nn.Module):
         device = self.fusion_logits.device
         saliency = StaticSaliency.from_config(self.config).to(device)
         generator = torch.Generator(device=device).manual_seed(self.config.seed)
-        self._stream = {"saliency": saliency, "generator": generator}
+        draws = WALK_DRAWS[self.config.tracker.walk_draws](generator)
+        self._stream = {"saliency": saliency, "generator": generator, "draws": draws}
         inputs = self._frame_inputs(frame)
-        walk = torch.randn(1, self.num_particles, 4, generator=generator, device=device)
+        walk = draws((1, self.num_particles, 4), device, torch.float32)
         start = torch.as_tensor(box, dtype=torch.float64).reshape(4)
         self._stream["state"] = self.initial_state(inputs, start, walk)
         return self._track_step(self._stream["state"].previous_box, inputs, "establishing")
@@ -675,7 +680,7 @@ class LearnableTracker(StepLoop, nn.Module):
         inputs = self._frame_inputs(frame)
         generator, device = self._stream["generator"], self.fusion_logits.device
         offset = torch.rand(1, 1, generator=generator, device=device)
-        walk = torch.randn(1, self.num_particles, 4, generator=generator, device=device)
+        walk = self._stream["draws"]((1, self.num_particles, 4), device, torch.float32)
         state, box = self.filter_step(self._stream["state"], inputs.object_integral, inputs.edge_integral,
                                       inputs.histogram_integral, walk, offset, generator)
         self._stream["state"] = state
