@@ -33,9 +33,9 @@ from saltorch.config import Config
 from saltorch.saliency.features.histogram import quantize_field
 from saltorch.saliency.fusion import StaticSaliency, fuse_maps
 from saltorch.tracking.filter import (
-    WALK_DRAWS,
     ESTIMATORS,
     RESAMPLERS,
+    WALK_DRAWS,
     check_alpha,
     clamp_boxes,
     differentiable_step,
