@@ -13,6 +13,7 @@ Shapes: particles ``(B, N, 4)`` boxes ``(x, y, w, h)``; weights ``(B, N)`` norma
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import torch
@@ -252,7 +253,7 @@ pixels per unit of ``motion_noise`` in x, y, w and h."""
 
 class GaussianDraws:
     """Eq. 15's walk drawn by Monte Carlo: independent standard normal draws from ``generator``, ``draws(shape,
-    device, dtype) -> shape`` (what :func:`random_walk` draws itself when it is given none)."""
+    device, dtype) -> shape`` (:func:`random_walk` draws with it when it is given no draws)."""
 
     def __init__(self, generator: torch.Generator | None = None) -> None:
         self.generator = generator
@@ -294,15 +295,14 @@ class SobolDraws:
     def __call__(self, shape: tuple[int, ...], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
         if shape[-1] != self.dimension:
             raise ValueError(f"shape: expected a last dimension of {self.dimension}, got {tuple(shape)}")
-        count = 1
-        for side in shape[:-1]:
-            count *= side
-        points = self.engine.draw(count, dtype=torch.float64)
-        order = torch.randperm(count, generator=self.generator, device=self.device).cpu()
+        count = math.prod(shape[:-1])
+        # the order on the generator's device, the points taken there (a CUDA order brought to the host would
+        # wait for the device every step)
+        order = torch.randperm(count, generator=self.generator, device=self.device)
+        points = self.engine.draw(count, dtype=torch.float64).to(self.device)[order]
         # the engine's points are multiples of 2 ** -30 in [0, 1): their dyadic cells' centres, never 0 or 1,
         # map to finite draws (at most 6.1 deviations)
-        normal = torch.special.ndtri(points[order] + 2.0**-31)
-        return normal.reshape(shape).to(device=device, dtype=dtype)
+        return torch.special.ndtri(points + 2.0**-31).reshape(shape).to(device=device, dtype=dtype)
 
 
 WALK_DRAWS: dict[str, Callable[[torch.Generator | None], WalkDraws]] = {"gaussian": GaussianDraws, "sobol": SobolDraws}
@@ -338,7 +338,7 @@ def random_walk(
     """
     scale = scale_of(particles) * noise.to(particles)
     if draws is None:
-        step = torch.randn(particles.shape, generator=generator, device=particles.device, dtype=particles.dtype)
+        step = GaussianDraws(generator)(particles.shape, particles.device, particles.dtype)
     elif draws.shape != particles.shape:
         raise ValueError(f"draws: expected {tuple(particles.shape)} like the particles, got {tuple(draws.shape)}")
     else:
