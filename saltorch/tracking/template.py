@@ -71,6 +71,7 @@ __all__ = [
     "gradient_histogram_features",
     "learn_filter",
     "move_to_modes",
+    "parabola_vertex",
     "peak_proposals",
     "sample_response",
     "smooth_size",
@@ -537,6 +538,26 @@ def move_to_modes(response: TemplateResponse, particles: torch.Tensor, box: torc
     return torch.stack(moved)
 
 
+def parabola_vertex(values: torch.Tensor, index: int) -> float:
+    """Where between its neighbours the maximum of a sampled curve lies: the vertex of the parabola through
+    ``values`` ``(S,)`` at ``index - 1``, ``index`` and ``index + 1`` (equally spaced), in steps from ``index``,
+    in [-0.5, 0.5] where ``values[index]`` is the highest of the three; 0 at either end (no neighbour on one
+    side) and where the three do not curve down.
+
+    Example:
+        >>> xs = torch.arange(5.0) - 2  # the curve -(x - 0.3)^2, sampled at -2 .. 2: highest at x = 0
+        >>> round(parabola_vertex(-(xs - 0.3) ** 2, 2), 6)
+        0.3
+    """
+    if index <= 0 or index >= len(values) - 1:
+        return 0.0
+    before, at, after = (float(v) for v in values[index - 1 : index + 2])
+    curvature = before - 2 * at + after
+    if not curvature < 0:
+        return 0.0
+    return 0.5 * (before - after) / curvature
+
+
 def _penalized_peaks(peaks: torch.Tensor, current: torch.Tensor, penalty: float) -> torch.Tensor:
     """SiamFC's scale penalty on the windows' ``peaks`` ``(S,)``: those not ``current`` (``(S,)`` bool) count
     ``penalty`` (in (0, 1]) times theirs, a negative one divided instead, so that the penalty lowers a peak of
@@ -673,9 +694,11 @@ class CorrelationTemplate:
                      model: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[float, float]:
         """SAMF's scale step: the filter's peak response at ``box``'s centre over ``scales`` sizes ``scale_step
         ** k`` about it; ``(factor, peak)`` of the best (``(1.0, peak)`` with one scale). With SiamFC's
-        ``scale_penalty`` the peaks of the sizes other than the current one count that much less, and with its
-        ``scale_damping`` the factor is ``1 + damping (best - 1)``. ``model``: as in :meth:`respond` (then the
-        best window is not kept for :meth:`update`)."""
+        ``scale_penalty`` the peaks of the sizes other than the current one count that much less; with
+        ``scale_interpolation: parabola`` the factor is ``scale_step ** (k + d)``, ``d`` the
+        :func:`parabola_vertex` of the penalised peaks about the best ``k``; and with SiamFC's ``scale_damping``
+        it is ``1 + damping (factor - 1)``. The peak is the best window's. ``model``: as in :meth:`respond`
+        (then the best window is not kept for :meth:`update`)."""
         settings = self.config
         numerator, denominator = (self.numerator, self.denominator) if model is None else model
         count = settings.scales
@@ -685,13 +708,18 @@ class CorrelationTemplate:
         spectrum = self._spectra(frame, box, factors)
         response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
         peaks = response.flatten(1).max(dim=1).values
-        best = int(_penalized_peaks(peaks, exponents == 0, settings.scale_penalty).argmax())
+        penalized = _penalized_peaks(peaks, exponents == 0, settings.scale_penalty)
+        best = int(penalized.argmax())
+        factor = float(factors[best])
+        if settings.scale_interpolation == "parabola":
+            factor *= settings.scale_step ** parabola_vertex(penalized, best)
         if settings.scale_damping < 1.0:
-            factor = 1.0 + settings.scale_damping * (float(factors[best]) - 1.0)
-            self._searched = None  # the window learnt from is the damped size's, not the best window
+            factor = 1.0 + settings.scale_damping * (factor - 1.0)
+        if settings.scale_damping < 1.0 or factor != float(factors[best]):
+            self._searched = None  # the window learnt from is the size found's, not the best window
             return factor, float(peaks[best])
         if model is not None:
-            return float(factors[best]), float(peaks[best])
+            return factor, float(peaks[best])
         # the best window is where a confident frame's update learns: its spectrum is kept so that the window
         # is not cropped, described and transformed twice
         centers, sizes = self._windows(box[best : best + 1], factors[best])
