@@ -27,6 +27,7 @@ from saltorch.tracking.template import (
     gradient_histogram_features,
     learn_filter,
     location_prior,
+    parabola_vertex,
     reliability_mask,
     sample_response,
     smooth_size,
@@ -288,6 +289,65 @@ def test_scale_penalty_and_damping_as_siamfc():
     damped.fit(frame, box)
     assert damped.search_scale(moved, box)[0] == pytest.approx(1 + 0.59 * (1.02 ** 2 - 1), rel=1e-6)
     assert damped._searched is None  # the update crops the damped size's window itself
+
+
+def test_parabola_vertex_by_hand():
+    xs = torch.arange(7.0) - 3
+    for vertex in (-0.45, -0.2, 0.0, 0.1, 0.49):
+        curve = 2.0 - 3.0 * (xs - vertex) ** 2  # highest sample at x = 0, index 3
+        assert parabola_vertex(curve, 3) == pytest.approx(vertex, abs=1e-6)
+    # three points by hand: 1, 3, 2 -> the parabola 3 + 0.5 x - 1.5 x^2, vertex at 1/6
+    assert parabola_vertex(torch.tensor([1.0, 3.0, 2.0]), 1) == pytest.approx(1 / 6)
+    assert parabola_vertex(torch.tensor([3.0, 2.0, 1.0]), 0) == 0.0  # an end: nothing on one side
+    assert parabola_vertex(torch.tensor([1.0, 2.0, 3.0]), 2) == 0.0
+    assert parabola_vertex(torch.tensor([1.0, 1.0, 1.0]), 1) == 0.0  # flat: no vertex
+    assert parabola_vertex(torch.tensor([2.0, 1.0, 2.0]), 1) == 0.0  # curving up: not a maximum
+
+
+def _interpolated_and_stepped(frame, box, zoom_steps, penalty):
+    """The scale search's size, in steps, with the parabola and without, and the one worked by hand: each
+    window's peak found one window at a time, penalised as SiamFC, the parabola through the best three fitted by
+    numpy (its best window's peak too)."""
+    exponents = [-2, -1, 0, 1, 2]
+    moved = zoomed(frame, (80.0, 60.0), 1.02 ** zoom_steps)
+    settings = dict(scales=5, features="hog", scale_penalty=penalty)
+    plain = CorrelationTemplate(TemplateConfig(**settings))
+    plain.fit(frame, box)
+    peaks = [float(filter_response(plain.numerator, plain.denominator, plain._features(moved, box[None], 1.02 ** k),
+                                   plain.window, plain.config.regularization).max()) for k in exponents]
+    scored = [peak * (1.0 if k == 0 else penalty) for k, peak in zip(exponents, peaks)]
+    best = max(range(5), key=scored.__getitem__)
+    by_hand = float(exponents[best])
+    if 0 < best < 4:
+        a, b, _ = np.polyfit([-1.0, 0.0, 1.0], scored[best - 1 : best + 2], 2)
+        by_hand -= b / (2 * a)
+    template = CorrelationTemplate(TemplateConfig(**settings, scale_interpolation="parabola"))
+    template.fit(frame, box)
+    factor, peak = template.search_scale(moved, box)
+    assert peak == pytest.approx(peaks[best], rel=1e-5)  # the best window's peak
+    assert template._searched is None or by_hand == round(by_hand)  # the update crops the size found's window
+    return math.log(factor, 1.02), math.log(plain.search_scale(moved, box)[0], 1.02), by_hand
+
+
+def test_scale_interpolation_moves_the_size_by_parts_of_a_step():
+    frame, box = _scene()
+    found, stepped = [], []
+    for zoom_steps in np.arange(-1.0, 1.8, 0.25):
+        interpolated, windows, by_hand = _interpolated_and_stepped(frame, box, float(zoom_steps), 1.0)
+        assert interpolated == pytest.approx(by_hand, abs=1e-4)
+        found.append(interpolated)
+        stepped.append(windows)
+    # the size follows the zoom in order, by parts of a step, where the windows alone jump by whole ones
+    assert found == sorted(found) and found[-1] - found[0] > 2
+    assert max(b - a for a, b in zip(found, found[1:])) < 0.5
+    assert all(s == pytest.approx(round(s), abs=1e-6) for s in stepped) and round(stepped[-1] - stepped[0]) >= 2
+    # with SiamFC's penalty the current window's neighbours count less: the size stays within half a step of
+    # it where the windows alone keep it, and still moves with the zoom
+    held = [_interpolated_and_stepped(frame, box, zoom_steps, 0.9745) for zoom_steps in (-1.0, 0.0, 1.0, 1.75)]
+    assert all(interpolated == pytest.approx(by_hand, abs=1e-4) for interpolated, _, by_hand in held)
+    assert all(windows == pytest.approx(0.0, abs=1e-6) for _, windows, _ in held)
+    assert [round(interpolated, 2) for interpolated, _, _ in held] == sorted(round(i, 2) for i, _, _ in held)
+    assert all(abs(interpolated) < 0.5 for interpolated, _, _ in held) and held[-1][0] - held[0][0] > 0.4
 
 
 def test_the_scale_penalty_lowers_peaks_of_either_sign():
