@@ -417,10 +417,10 @@ class TemplateConfig:
     # argmax; SiamFC's 0.9745 and 0.59)
     scale_penalty: float = _bounded(1.0, 1e-3, 1.0)
     scale_damping: float = _bounded(1.0, 0.0, 1.0)
-    # the size between the windows' steps (fDSST's sub-grid interpolation of the scale scores, Danelljan et al.
-    # 2017): none (the best window's size), or parabola (the vertex of the parabola through the best window's
-    # penalised peak and its two neighbours', in steps), so that the size has no dead zone to stick in where
-    # the penalty keeps the current window and a sub-pixel change moves it by part of a step, not a whole one
+    # the size between the windows' steps, as fDSST interpolates its scale scores between the sampled scales
+    # (Danelljan et al. 2017, with a trigonometric polynomial there): none (the best window's size), or
+    # parabola (the vertex of the parabola through the best window's penalised peak and its two neighbours',
+    # in steps), so that a sub-pixel change moves the size by part of a step, not a whole one
     scale_interpolation: Literal["none", "parabola"] = "none"
     # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
     # least these fractions of their historical means; others change no model (an occlusion)
