@@ -177,7 +177,7 @@ TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.se
 
 
 @pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"],
-                                       ["tracker.walk_draws=sobol"]])
+                                       ["tracker.walk_draws=sobol"], ["template.translation_frames=every"]])
 def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(overrides):
     # configs/target_aware.yaml (colour map, template term, its scale step and confidence, running reference)
     # against SalientTracker itself, whose ObjectAttention runs the same models frame by frame
@@ -191,6 +191,51 @@ def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(over
         boxes = tracker(maps, clip.batch(), clip.groundtruth[0], torch.Generator().manual_seed(config.seed))
     assert (plain.boxes[1:, 2:] != plain.boxes[0, 2:]).any()  # the scale step resized the box
     assert torch.allclose(boxes.float(), plain.boxes, atol=2e-3), (boxes.float() - plain.boxes).abs().max()
+
+
+def test_the_twin_learns_lcts_translation_filter_on_every_frame_and_the_judging_one_on_confident_frames(monkeypatch):
+    # a partial occlusion the template doubts for a dozen frames, followed throughout (patience): the models the
+    # twin answers with each frame, against their running means worked out here from each frame's own filter at
+    # the twin's box, the judging one blended only where the frame was judged confident
+    from saltorch.tracking.template import CorrelationTemplate
+
+    config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, "attention.patience=1000",
+                                                       "template.translation_frames=every"])
+    clip = SyntheticClip("partial_occlusion", seed=0, frames=30)
+    frames = clip.batch()
+    answered, verdicts = [], []
+    respond, judge = CorrelationTemplate.respond, CorrelationTemplate.judge
+
+    def recorded_respond(self, frame, box, model=None):
+        answered.append(model)
+        return respond(self, frame, box, model)
+
+    def recorded_judge(self, response, remember=True):
+        verdicts.append(judge(self, response, remember))
+        return verdicts[-1]
+
+    monkeypatch.setattr(CorrelationTemplate, "respond", recorded_respond)
+    monkeypatch.setattr(CorrelationTemplate, "judge", recorded_judge)
+    with torch.no_grad():
+        maps = StaticSaliency.from_config(config).feature_maps(frames).double()
+        boxes = LearnableTracker(config, alpha=1.0)(maps, frames, clip.groundtruth[0], torch.Generator().manual_seed(0))
+    monkeypatch.undo()
+    assert len(answered) == 2 * (len(frames) - 1) and False in verdicts and True in verdicts
+    template = CorrelationTemplate(config.template)
+    template.fit(frames[:1], clip.groundtruth[0])
+    judging = translation = (template.numerator, template.denominator)
+    rate = config.template.update
+
+    def close(model, expected):
+        return all(torch.allclose(a.to(b.dtype), b, rtol=1e-4, atol=1e-6) for a, b in zip(model, expected))
+
+    for t in range(1, len(frames)):
+        assert close(answered[2 * t - 2], judging) and close(answered[2 * t - 1], translation), t
+        learnt = template.learnt(frames[t : t + 1], boxes[t].float())
+        translation = tuple((1 - rate) * old + rate * new for old, new in zip(translation, learnt))
+        if verdicts[t - 1]:
+            judging = tuple((1 - rate) * old + rate * new for old, new in zip(judging, learnt))
+    assert not close(translation, judging)  # the doubted frames taught the translation filter alone
 
 
 def test_the_target_aware_terms_are_parameters_the_clip_loss_reaches():

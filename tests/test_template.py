@@ -418,16 +418,12 @@ def test_translation_filter_learns_every_frame_and_the_judging_filter_the_confid
     assert torch.equal(response.shifted(torch.tensor([2.0, 3.0])).judged, response.judged)
 
 
-def test_translation_filter_needs_the_unconstrained_filter_and_is_not_in_the_twin():
+def test_translation_filter_needs_the_unconstrained_filter():
     from saltorch.config import ConfigError, load_config
-    from saltorch.tracking.learning import LearnableTracker
 
     with pytest.raises(ConfigError, match="template.translation_frames: got every with template.reliability box"):
         load_config("ablations/target_aware_translation_filter", ["template.reliability=box"])
-    config = load_config("ablations/target_aware_translation_filter")
-    assert config.template.translation_frames == "every"
-    with pytest.raises(ValueError, match="template.translation_frames: LCT's translation filter is not in the twin"):
-        LearnableTracker(config)
+    assert load_config("ablations/target_aware_translation_filter").template.translation_frames == "every"
 
 
 def test_context_adds_the_four_neighbouring_windows_energy_to_the_denominator():

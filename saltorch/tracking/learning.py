@@ -192,7 +192,8 @@ class LearnableTracker(StepLoop, nn.Module):
     ``template.scales > 1`` the
     estimate and the particles are resized by the template's best scale (a choice, without gradient), and
     with ``attention.confidence: template`` a frame the template is not confident of teaches no model, as in
-    the plain tracker. Its searching and re-acquiring a lost target, DAT's distractor-aware model and the
+    the plain tracker, but LCT's translation filter (``template.translation_frames: every``), which learns on
+    every frame at the same rate and answers for the score while the other filter judges and sizes. Its searching and re-acquiring a lost target, DAT's distractor-aware model and the
     speed-adapted walk are not modelled (the last two are refused).
 
     The rest of the score (form, band, edges, histogram bins and stride) is the ``likelihood`` section's, the
@@ -264,9 +265,6 @@ class LearnableTracker(StepLoop, nn.Module):
         if likelihood.displacement_frames != "every":
             raise ValueError("likelihood.displacement_frames: the displacement on doubted frames alone is not in the "
                              "twin; set it to every to fit")
-        if template.translation_frames != "confident":
-            raise ValueError("template.translation_frames: LCT's translation filter is not in the twin; set it to "
-                             "confident to fit")
         if template.context_weight != 0:
             raise ValueError("template.context_weight: CACF's context windows are not in the twin; set it to 0 to fit")
         if template.scales > 1 and template.scale_search != "windows":
@@ -579,11 +577,13 @@ class LearnableTracker(StepLoop, nn.Module):
         table = None
         if self.mix > 0:
             table = self._colour_table(frames[:1], start, quantized[:1])
-        template, model = None, None
+        template, model, translation = None, None, None
         if self.uses_template:
             template = CorrelationTemplate(config.template)
             template.fit(frames[:1], start.to(frames.dtype))
             model = (template.numerator, template.denominator)
+            if config.template.translation_frames == "every":  # LCT's translation filter, learnt on every frame
+                translation = model
         rates, gains = self.rates, self.gains
         stride = self.likelihood.histogram_stride
         object_integrals = inputs.object_integral.split(1)
@@ -599,15 +599,19 @@ class LearnableTracker(StepLoop, nn.Module):
                 object_integral, weights = integral_image(mixed * mixed), None
             elif fused is not None:  # no colour model yet (a box with no surround): the paper's F
                 object_integral, weights = integral_image(fused[t : t + 1] ** 2), None
-            reference, response = state.previous_histogram, None
+            reference, response, judged = state.previous_histogram, None, None
             if template is not None:
-                response = template.respond(frame, state.previous_box[0], model)
+                # the particle score reads the translation filter where there is one, LMCF's test the filter of
+                # the confident frames (the plain tracker answers both on one window's spectrum)
+                judged = template.respond(frame, state.previous_box[0], model)
+                response = judged if translation is None else template.respond(frame, state.previous_box[0],
+                                                                               translation)
                 response = TemplateResponse(response.map.to(torch.float64), response.origin, response.step)
             state, box = self.filter_step(state, object_integral, edge_integrals[t], histogram_integrals[t], walk[t],
                                           offsets[t], generator, weights, response if "template" in gains else None)
             confident = True
             if self.by_template:
-                confident = template.judge(TemplateResponse(response.map.detach(), response.origin, response.step))
+                confident = template.judge(TemplateResponse(judged.map.detach(), judged.origin, judged.step))
             particles = state.particles
             if template is not None and template.searches_size(confident):
                 factor, _ = template.search_scale(frame, box[0].detach().to(frame.dtype),
@@ -625,17 +629,25 @@ class LearnableTracker(StepLoop, nn.Module):
                         rate = rates["fusion.target.update"]
                         table = (1 - rate) * table + rate * learnt
                 if template is not None:
-                    numerator, denominator = template.learnt(frame, box[0])
-                    rate = rates["template.update"].to(numerator.real.dtype)
-                    model = ((1 - rate) * model[0] + rate * numerator, (1 - rate) * model[1] + rate * denominator)
+                    model = self._blended(template, model, frame, box[0])
                 if self.reference != "first":
                     histogram = box_histograms(histogram_integrals[t], box.unsqueeze(1), stride)[:, 0]
                     if self.reference == "running":
                         rate = rates["likelihood.reference_rate"]
                         histogram = (1 - rate) * reference + rate * histogram
+            if translation is not None:  # it learns on the doubted frames too, at the one filter's rate
+                translation = self._blended(template, translation, frame, box[0])
             state = FilterState(particles, state.weights, box, histogram)
             boxes.append(box)
         return torch.cat(boxes)
+
+    def _blended(self, template: CorrelationTemplate, model: tuple[torch.Tensor, torch.Tensor], frame: torch.Tensor,
+                 box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``model`` ``(numerator, denominator)`` with the filter learnt on ``frame`` at ``box`` blended in at
+        ``template.update`` (the plain filter's running mean, differentiable in the rate and the box)."""
+        numerator, denominator = template.learnt(frame, box)
+        rate = self.rates["template.update"].to(numerator.real.dtype)
+        return (1 - rate) * model[0] + rate * numerator, (1 - rate) * model[1] + rate * denominator
 
     def _colour_table(self, frame: torch.Tensor, box: torch.Tensor, quantized: torch.Tensor) -> torch.Tensor | None:
         """DAT's ``P(object | colour)`` table ``(1, bins ** 3)`` float64 of ``box`` on ``frame`` (None: the box
