@@ -95,6 +95,16 @@ def test_random_points_draw_the_target_aware_terms_the_twin_fits():
     assert all(len(point) == 6 for point in random_points(load_config(None), 3, seed=3))
 
 
+def test_random_points_leave_out_a_term_the_config_leaves_out():
+    config = load_config("configs/target_aware.yaml", ["likelihood.displacement_gain=0"])
+    points = random_points(config, 5, seed=3)
+    assert all(not any(line.startswith("likelihood.displacement_gain=") for line in point) for point in points)
+    assert all(load_config("configs/target_aware.yaml", ["likelihood.displacement_gain=0", *point])
+               .likelihood.displacement_gain == 0 for point in points)
+    # the other terms are drawn as before: the same draws without the left-out one's
+    assert all(any(line.startswith("likelihood.histogram_gain=") for line in point) for point in points)
+
+
 def test_random_points_load_and_stay_within_their_factors():
     config = load_config(None)
     points = random_points(config, 20, seed=1)

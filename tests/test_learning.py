@@ -177,7 +177,8 @@ TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.se
 
 
 @pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"],
-                                       ["tracker.walk_draws=sobol"], ["template.translation_frames=every"]])
+                                       ["tracker.walk_draws=sobol"], ["template.translation_frames=every"],
+                                       ["likelihood.displacement_gain=0", "template.scale_interpolation=parabola"]])
 def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(overrides):
     # configs/target_aware.yaml (colour map, template term, its scale step and confidence, running reference)
     # against SalientTracker itself, whose ObjectAttention runs the same models frame by frame
@@ -236,6 +237,19 @@ def test_the_twin_learns_lcts_translation_filter_on_every_frame_and_the_judging_
         if verdicts[t - 1]:
             judging = tuple((1 - rate) * old + rate * new for old, new in zip(judging, learnt))
     assert not close(translation, judging)  # the doubted frames taught the translation filter alone
+
+
+def test_a_term_the_config_leaves_out_is_no_parameter_of_the_twin():
+    for key, parameter, gain in (("displacement_gain", "log_displacement_gain", "beta1"),
+                                 ("histogram_gain", "log_histogram_gain", "beta2")):
+        config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, f"likelihood.{key}=0"])
+        tracker = LearnableTracker(config)
+        assert parameter not in dict(tracker.named_parameters())
+        assert {name for name, _ in tracker.named_parameters()} == (PARAMETERS - {parameter}) | {
+            "log_template_gain", "template_update_logit", "target_update_logit", "reference_rate_logit"}
+        assert float(tracker.gains[gain]) == 0.0 and tracker.learned_values()[f"likelihood.{key}"] == 0.0
+        overlay = load_config("configs/target_aware.yaml", tracker.config_overrides()).likelihood
+        assert getattr(overlay, key) == 0.0
 
 
 def test_the_target_aware_terms_are_parameters_the_clip_loss_reaches():

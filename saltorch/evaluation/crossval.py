@@ -149,11 +149,13 @@ def random_points(config, count: int, seed: int = 0, gain_factor: float = 4.0,
         return Parameter(key, "range", low=value / factor, high=value * factor, log=True)
 
     weights = Parameter("fusion.weights", "simplex", parts=len(config.fusion.weights))
+    names = ("object_gain", "spatial_gain", "displacement_gain", "histogram_gain")
+    # a term the config leaves out (gain 0) stays out: the twin does not learn it, and it is not drawn
     gains = [around(f"likelihood.{name}", getattr(config.likelihood, name), gain_factor)
-             for name in ("object_gain", "spatial_gain", "displacement_gain", "histogram_gain")]
+             for name in names if getattr(config.likelihood, name) != 0]
     noise = [around("tracker.motion_noise", value, noise_factor) for value in config.tracker.motion_noise]
     noise_bounds = field_bounds(config, "tracker.motion_noise")
-    paper = {"fusion.weights", "tracker.motion_noise", *(p.key for p in gains)}
+    paper = {"fusion.weights", "tracker.motion_noise", *(f"likelihood.{name}" for name in names)}
     # drawn after the paper's terms, so a config without target-aware terms draws what it always drew
     beyond = [Parameter(key, "range", low=0.0, high=1.0) if key == "fusion.target.mix" else around(key, value, gain_factor)
               for key, value in LearnableTracker(config).learned_values().items() if key not in paper]

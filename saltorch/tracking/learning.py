@@ -171,7 +171,8 @@ class LearnableTracker(StepLoop, nn.Module):
       :class:`~saltorch.saliency.fusion.StaticSaliency`'s maps);
     * ``log_object_gain``, ``log_spatial_gain``, ``log_displacement_gain``, ``log_histogram_gain``: ``a``,
       ``b``, ``beta1``, ``beta2`` of eqs. 14, 16 (``exp``: positive, and a step changes them by a ratio,
-      which suits gains of 5 to 60), from the ``likelihood`` section;
+      which suits gains of 5 to 60), from the ``likelihood`` section; eq. 14's two only where the config's
+      gain is not 0 (a term the config leaves out stays out, not learned);
     * ``log_motion_noise`` ``(4,)``: the random-walk scale of x, y, w, h (``tracker.motion_noise``; a component
       that is 0 there stays 0).
 
@@ -227,10 +228,15 @@ class LearnableTracker(StepLoop, nn.Module):
         self.fusion_logits = nn.Parameter(_positive_log(weights / weights.sum(), "fusion.weights"))
         self.log_object_gain = nn.Parameter(_positive_log(likelihood.object_gain, "likelihood.object_gain")[0])
         self.log_spatial_gain = nn.Parameter(_positive_log(likelihood.spatial_gain, "likelihood.spatial_gain")[0])
-        self.log_displacement_gain = nn.Parameter(
-            _positive_log(likelihood.displacement_gain, "likelihood.displacement_gain")[0]
-        )
-        self.log_histogram_gain = nn.Parameter(_positive_log(likelihood.histogram_gain, "likelihood.histogram_gain")[0])
+        # eq. 14's terms: a gain of 0 is a term the config leaves out, which stays out (no parameter, not learned)
+        if likelihood.displacement_gain != 0:
+            self.log_displacement_gain = nn.Parameter(
+                _positive_log(likelihood.displacement_gain, "likelihood.displacement_gain")[0]
+            )
+        if likelihood.histogram_gain != 0:
+            self.log_histogram_gain = nn.Parameter(
+                _positive_log(likelihood.histogram_gain, "likelihood.histogram_gain")[0]
+            )
         noise = torch.as_tensor(tracker.motion_noise, dtype=torch.float64)
         if not torch.isfinite(noise).all() or (noise < 0).any() or not (noise > 0).any():
             raise ValueError(f"tracker.motion_noise: expected finite values >= 0, not all 0 (the positive ones are "
@@ -307,11 +313,12 @@ class LearnableTracker(StepLoop, nn.Module):
     def gains(self) -> dict[str, torch.Tensor]:
         """``{"a", "b", "beta1", "beta2"}`` as 0-dim tensors (differentiable), and ``"template"`` where the
         template's response is a term."""
+        left_out = torch.zeros((), dtype=self.log_object_gain.dtype, device=self.log_object_gain.device)
         gains = {
             "a": self.log_object_gain.exp(),
             "b": self.log_spatial_gain.exp(),
-            "beta1": self.log_displacement_gain.exp(),
-            "beta2": self.log_histogram_gain.exp(),
+            "beta1": self.log_displacement_gain.exp() if hasattr(self, "log_displacement_gain") else left_out,
+            "beta2": self.log_histogram_gain.exp() if hasattr(self, "log_histogram_gain") else left_out,
         }
         if hasattr(self, "log_template_gain"):
             gains["template"] = self.log_template_gain.exp()
