@@ -63,14 +63,14 @@ def test_a_config_starts_from_its_base_and_sets_only_what_it_changes(tmp_path):
 
 
 def test_every_target_aware_ablation_changes_one_component_of_target_aware():
-    # but target_aware_before, the config at cc4c758 (its later parts change four sections), run beside it
+    # but target_aware_before, the config at cc4c758 (its later parts change five sections), run beside it
     target_aware = load_config(REPO / "configs" / "target_aware.yaml")
     for path in sorted((REPO / "configs" / "ablations").glob("target_aware_*.yaml")):
         ablation = load_config(path)
         changed = {section for section in ("data", "fusion", "likelihood", "tracker", "template", "attention")
                    if getattr(ablation, section) != getattr(target_aware, section)}
         if path.name == "target_aware_before.yaml":
-            assert changed == {"data", "tracker", "template", "attention"}, changed
+            assert changed == {"data", "likelihood", "tracker", "template", "attention"}, changed
         else:
             assert len(changed) == 1, (path.name, changed)
 

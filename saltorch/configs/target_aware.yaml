@@ -17,6 +17,11 @@
 # - a size changes only where a window answers clearly better than the current size's (SiamFC's scale
 #   penalty, Bertinetto et al. 2016: the other windows' peaks count 0.9745 times theirs), so that the 2 % steps
 #   do not walk the size on noise;
+# - the size is found between the scale search's 2 % steps, at the vertex of the parabola through the best
+#   window's penalised peak and its neighbours' (fDSST interpolates its scale scores between the sampled
+#   scales), so that a seed or a sub-pixel start moves the size by part of a step, not a whole one;
+# - the particles are weighed without eq. 14's displacement term: the walk that draws them about the last box
+#   is the filter's motion prior already, and the term counted it a second time;
 # - frames are tracked at their own size up to a long side of 640 (VGA, the dev clips' largest; the anchors,
 #   CSRT among them, are published on frames at their own size) rather than the paper's maps' 320, so that a
 #   small target's window and colours are read from the pixels the clip has, not from a frame whose sides
@@ -29,7 +34,9 @@
 # 0.25 box sizes and 300 particles.
 # The Colour Names were added after three seeds and two shifted starts on the dev clips, the size by the scale
 # search alone and the gate after three seeds of each, the scale penalty after three seeds and two shifted
-# starts, the long side 640 after three seeds and two shifted starts (docs/target_aware.md).
+# starts, the long side 640 after three seeds and two shifted starts, the interpolated size and no displacement
+# term together after three seeds and two shifted starts and the cross-validation by halves
+# (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
 # One torch thread: the thread count the results were tracked at (the boxes depend on it), and on a machine of
 # two cores the faster on 640x360 frames: the second core reads the frames ahead and takes half of the scale
@@ -43,6 +50,7 @@ likelihood:
   reference: running
   reference_rate: 0.05
   template_gain: 93.33
+  displacement_gain: 0.0
 tracker:
   particles: 300
   motion_noise: [0.25, 0.25, 0.0, 0.0]
@@ -51,6 +59,7 @@ template:
   scales: 5
   scale_frames: every
   scale_penalty: 0.9745
+  scale_interpolation: parabola
   history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
 attention:
   confidence: template
