@@ -178,7 +178,7 @@ TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.se
 
 @pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"],
                                        ["tracker.walk_draws=sobol"], ["template.translation_frames=every"],
-                                       ["likelihood.displacement_gain=0", "template.scale_interpolation=parabola"]])
+                                       ["likelihood.displacement_gain=5", "template.scale_interpolation=none"]])
 def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(overrides):
     # configs/target_aware.yaml (colour map, template term, its scale step and confidence, running reference)
     # against SalientTracker itself, whose ObjectAttention runs the same models frame by frame
@@ -240,9 +240,10 @@ def test_the_twin_learns_lcts_translation_filter_on_every_frame_and_the_judging_
 
 
 def test_a_term_the_config_leaves_out_is_no_parameter_of_the_twin():
-    for key, parameter, gain in (("displacement_gain", "log_displacement_gain", "beta1"),
-                                 ("histogram_gain", "log_histogram_gain", "beta2")):
-        config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, f"likelihood.{key}=0"])
+    # target_aware leaves out the displacement term; with it (the paper's 5) every other term is a parameter
+    for key, parameter, gain, other in (("displacement_gain", "log_displacement_gain", "beta1", "histogram_gain=60"),
+                                        ("histogram_gain", "log_histogram_gain", "beta2", "displacement_gain=5")):
+        config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, f"likelihood.{key}=0", f"likelihood.{other}"])
         tracker = LearnableTracker(config)
         assert parameter not in dict(tracker.named_parameters())
         assert {name for name, _ in tracker.named_parameters()} == (PARAMETERS - {parameter}) | {
@@ -260,7 +261,8 @@ def test_the_target_aware_terms_are_parameters_the_clip_loss_reaches():
     maps = StaticSaliency.from_config(config).feature_maps(frames).double()
     tracker = LearnableTracker(config, alpha=0.5)
     new = {"mix_logit", "target_update_logit", "log_template_gain", "template_update_logit", "reference_rate_logit"}
-    assert {name for name, _ in tracker.named_parameters()} == PARAMETERS | new
+    # target_aware leaves eq. 14's displacement term out: no parameter for it
+    assert {name for name, _ in tracker.named_parameters()} == (PARAMETERS - {"log_displacement_gain"}) | new
     for kind in ("iou", "center"):
         tracker.zero_grad()
         tracking_loss(tracker(maps, frames, truth[0], torch.Generator().manual_seed(2)), truth, kind).backward()
@@ -288,8 +290,11 @@ def test_gradcheck_of_a_target_aware_track_in_every_parameter():
     # a finite difference sees and no derivative can
     frames[:, :, 8:16, 10:20] = 0.6 + 0.3 * torch.rand(4, 3, 8, 10, generator=generator, dtype=torch.float64)
     maps = torch.rand(4, 3, 24, 32, generator=generator, dtype=torch.float64)
+    # the scale step is a choice the twin passes no gradient through: in whole steps, a finite difference does not
+    # see it either (the interpolated size moves with every input, so one would)
     config = load_config("configs/target_aware.yaml", [*TARGET_AWARE, "tracker.particles=8", "fusion.target.mix=0.5",
-                                                       "likelihood.soft_histograms=true", "template.area_side=32"])
+                                                       "likelihood.soft_histograms=true", "template.area_side=32",
+                                                       "template.scale_interpolation=none"])
     tracker = LearnableTracker(config)
     draws = draw_noise(4, 8, torch.Generator().manual_seed(1))
     assert gradcheck_track(tracker, maps, frames, torch.tensor([10.0, 8.0, 10.0, 8.0]), draws=draws,

@@ -191,7 +191,8 @@ class LearnableTracker(StepLoop, nn.Module):
     and the estimates through the template's crops (its response is read in the window of the last estimate,
     and it learns in the window of each; the colour model's pixel counts pass no gradient). With
     ``template.scales > 1`` the
-    estimate and the particles are resized by the template's best scale (a choice, without gradient), and
+    estimate and the particles are resized by the template's best scale (a choice, without gradient, the size
+    between the steps of ``template.scale_interpolation`` too), and
     with ``attention.confidence: template`` a frame the template is not confident of teaches no model, as in
     the plain tracker, but LCT's translation filter (``template.translation_frames: every``), which learns on
     every frame at the same rate and answers for the score while the other filter judges and sizes. Its searching and re-acquiring a lost target, DAT's distractor-aware model and the
