@@ -466,7 +466,7 @@ def test_a_scorer_without_the_last_box_scores_as_a_displacement_gain_of_zero():
     generator = torch.Generator().manual_seed(5)
     frame = torch.rand(1, 3, 60, 80, generator=generator)
     saliency = torch.rand(1, 1, 60, 80, generator=generator)
-    likelihood = load_config("configs/target_aware.yaml").likelihood
+    likelihood = load_config("ablations/target_aware_displacement_term").likelihood  # the term at the paper's 5
     last = torch.tensor([20.0, 15.0, 24.0, 18.0], dtype=torch.float64)
     particles = last.float() + torch.randn(1, 40, 4, generator=generator) * torch.tensor([4.0, 4.0, 0.0, 0.0])
     histogram = RegionScorer(saliency, frame, likelihood).histograms(last.view(1, 1, 4))[:, 0]
