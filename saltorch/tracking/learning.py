@@ -195,8 +195,9 @@ class LearnableTracker(StepLoop, nn.Module):
     between the steps of ``template.scale_interpolation`` too), and
     with ``attention.confidence: template`` a frame the template is not confident of teaches no model, as in
     the plain tracker, but LCT's translation filter (``template.translation_frames: every``), which learns on
-    every frame at the same rate and answers for the score while the other filter judges and sizes. Its searching and re-acquiring a lost target, DAT's distractor-aware model and the
-    speed-adapted walk are not modelled (the last two are refused).
+    every frame at the same rate and answers for the score while the other filter judges and sizes. Its
+    searching and re-acquiring a lost target, DAT's distractor-aware model and the speed-adapted walk are not
+    modelled (the last two are refused).
 
     The rest of the score (form, band, edges, histogram bins and stride) is the ``likelihood`` section's, the
     filter's N, ``min_size``, estimator and resampler the ``tracker`` section's.
@@ -637,23 +638,25 @@ class LearnableTracker(StepLoop, nn.Module):
                         rate = rates["fusion.target.update"]
                         table = (1 - rate) * table + rate * learnt
                 if template is not None:
-                    model = self._blended(template, model, frame, box[0])
+                    frame_filter = template.learnt(frame, box[0])
+                    model = self._blended(model, frame_filter)
                 if self.reference != "first":
                     histogram = box_histograms(histogram_integrals[t], box.unsqueeze(1), stride)[:, 0]
                     if self.reference == "running":
                         rate = rates["likelihood.reference_rate"]
                         histogram = (1 - rate) * reference + rate * histogram
             if translation is not None:  # it learns on the doubted frames too, at the one filter's rate
-                translation = self._blended(template, translation, frame, box[0])
+                translation = self._blended(translation, frame_filter if confident else template.learnt(frame, box[0]))
             state = FilterState(particles, state.weights, box, histogram)
             boxes.append(box)
         return torch.cat(boxes)
 
-    def _blended(self, template: CorrelationTemplate, model: tuple[torch.Tensor, torch.Tensor], frame: torch.Tensor,
-                 box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``model`` ``(numerator, denominator)`` with the filter learnt on ``frame`` at ``box`` blended in at
-        ``template.update`` (the plain filter's running mean, differentiable in the rate and the box)."""
-        numerator, denominator = template.learnt(frame, box)
+    def _blended(self, model: tuple[torch.Tensor, torch.Tensor],
+                 learnt: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """``model`` ``(numerator, denominator)`` with a frame's ``learnt`` filter (:meth:`~saltorch.tracking.
+        template.CorrelationTemplate.learnt`) blended in at ``template.update``: the plain filter's running mean,
+        differentiable in the rate and the box."""
+        numerator, denominator = learnt
         rate = self.rates["template.update"].to(numerator.real.dtype)
         return (1 - rate) * model[0] + rate * numerator, (1 - rate) * model[1] + rate * denominator
 
