@@ -42,6 +42,14 @@ def load_script(name: str):
     return module
 
 
+def write_boxes(path: Path, boxes) -> Path:
+    """Write ``boxes`` (rows of ``x, y, w, h``) to ``path`` as an OTB box file (1-based pixels, one per line),
+    its folders made."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join(",".join(f"{v:g}" for v in box) + "\n" for box in boxes))
+    return path
+
+
 def write_square_clips(root: Path, squares: list[tuple[tuple[int, int, int], int, int]], frames: int,
                        size: tuple[int, int], side: int, speed: int) -> Path:
     """One OTB folder ``clip<k>`` per ``(BGR colour, x0, y0)`` of ``squares``: a ``side`` px square moving

@@ -6,13 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import load_script
-
-
-def write_boxes(path, boxes):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(",".join(f"{v:g}" for v in box) + "\n" for box in boxes))  # OTB: 1-based pixels
-    return path
+from helpers import load_script, write_boxes
 
 
 @pytest.fixture
