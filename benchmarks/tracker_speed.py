@@ -5,8 +5,9 @@
 Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for the pieces, then the whole
 tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
 and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
-of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its fHOG-only ablation, its
-DSST scale-filter and FFT-fast-grid variants and of OpenCV's CSRT on the same clips (fps = frames / wall seconds
+of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its ablation with the size
+in whole steps, its fHOG-only ablation, its DSST scale-filter and FFT-fast-grid variants and of OpenCV's CSRT on
+the same clips (fps = frames / wall seconds
 of ``run``, the median of runs interleaved round by round, and each tracker's fps over CSRT's in the same round),
 each tracker on the frames at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David)
 every tracker sees the same frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own
@@ -160,6 +161,10 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     trackers = [("saltorch, configs/default.yaml", "saltorch", CONFIGS / "default.yaml", []),
                 ("saltorch, configs/target_aware.yaml", "saltorch", CONFIGS / "target_aware.yaml", []),
+                # what the interpolated size costs: the size in whole steps (its update reuses the best window's
+                # spectrum; the interpolated size crops, describes and transforms its own)
+                ("saltorch, ablations/target_aware_no_scale_interpolation.yaml", "saltorch",
+                 CONFIGS / "ablations" / "target_aware_no_scale_interpolation.yaml", []),
                 # what the Colour Names cost: the same tracker on fHOG cells alone
                 ("saltorch, ablations/target_aware_no_color_names.yaml", "saltorch",
                  CONFIGS / "ablations" / "target_aware_no_color_names.yaml", []),
