@@ -207,9 +207,9 @@ def test_the_twin_learns_lcts_translation_filter_on_every_frame_and_the_judging_
     answered, verdicts = [], []
     respond, judge = CorrelationTemplate.respond, CorrelationTemplate.judge
 
-    def recorded_respond(self, frame, box, model=None):
-        answered.append(model)
-        return respond(self, frame, box, model)
+    def recorded_respond(self, frame, box, model=None, translation=None):
+        answered.append((model, translation))
+        return respond(self, frame, box, model, translation)
 
     def recorded_judge(self, response, remember=True):
         verdicts.append(judge(self, response, remember))
@@ -221,7 +221,7 @@ def test_the_twin_learns_lcts_translation_filter_on_every_frame_and_the_judging_
         maps = StaticSaliency.from_config(config).feature_maps(frames).double()
         boxes = LearnableTracker(config, alpha=1.0)(maps, frames, clip.groundtruth[0], torch.Generator().manual_seed(0))
     monkeypatch.undo()
-    assert len(answered) == 2 * (len(frames) - 1) and False in verdicts and True in verdicts
+    assert len(answered) == len(frames) - 1 and False in verdicts and True in verdicts
     template = CorrelationTemplate(config.template)
     template.fit(frames[:1], clip.groundtruth[0])
     judging = translation = (template.numerator, template.denominator)
@@ -231,7 +231,7 @@ def test_the_twin_learns_lcts_translation_filter_on_every_frame_and_the_judging_
         return all(torch.allclose(a.to(b.dtype), b, rtol=1e-4, atol=1e-6) for a, b in zip(model, expected))
 
     for t in range(1, len(frames)):
-        assert close(answered[2 * t - 2], judging) and close(answered[2 * t - 1], translation), t
+        assert close(answered[t - 1][0], judging) and close(answered[t - 1][1], translation), t
         learnt = template.learnt(frames[t : t + 1], boxes[t].float())
         translation = tuple((1 - rate) * old + rate * new for old, new in zip(translation, learnt))
         if verdicts[t - 1]:

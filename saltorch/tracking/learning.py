@@ -611,16 +611,15 @@ class LearnableTracker(StepLoop, nn.Module):
             reference, response, judged = state.previous_histogram, None, None
             if template is not None:
                 # the particle score reads the translation filter where there is one, LMCF's test the filter of
-                # the confident frames (the plain tracker answers both on one window's spectrum)
-                judged = template.respond(frame, state.previous_box[0], model)
-                response = judged if translation is None else template.respond(frame, state.previous_box[0],
-                                                                               translation)
+                # the confident frames, both on the one window's spectrum
+                response = template.respond(frame, state.previous_box[0], model, translation)
+                judged = (response.map if response.judged is None else response.judged).to(torch.float64)
                 response = TemplateResponse(response.map.to(torch.float64), response.origin, response.step)
             state, box = self.filter_step(state, object_integral, edge_integrals[t], histogram_integrals[t], walk[t],
                                           offsets[t], generator, weights, response if "template" in gains else None)
             confident = True
             if self.by_template:
-                confident = template.judge(TemplateResponse(judged.map.detach(), judged.origin, judged.step))
+                confident = template.judge(TemplateResponse(judged.detach(), response.origin, response.step))
             particles = state.particles
             if template is not None and template.searches_size(confident):
                 factor, _ = template.search_scale(frame, box[0].detach().to(frame.dtype),

@@ -665,14 +665,15 @@ class CorrelationTemplate:
         ratio = box[..., 2:].to(self.base_size) / self.base_size
         return torch.sqrt(ratio[..., 0] * ratio[..., 1])
 
-    def respond(self, frame: torch.Tensor, box: torch.Tensor,
-                model: tuple[torch.Tensor, torch.Tensor] | None = None) -> TemplateResponse:
+    def respond(self, frame: torch.Tensor, box: torch.Tensor, model: tuple[torch.Tensor, torch.Tensor] | None = None,
+                translation: tuple[torch.Tensor, torch.Tensor] | None = None) -> TemplateResponse:
         """The response around ``box`` ``(4,)`` (the last estimate) on ``frame``, placed in frame pixels;
-        ``model``: a ``(numerator, denominator)`` to answer with instead of the filter's own (the
-        differentiable twin's, carried in its graph)."""
+        ``model`` (and ``translation``): a ``(numerator, denominator)`` to answer with instead of the filter's
+        own (and of its translation filter's: the differentiable twin's, carried in its graph)."""
         numerator, denominator = (self.numerator, self.denominator) if model is None else model
+        translation = self.translation if model is None else translation
         box = box.to(frame.device, frame.dtype).reshape(1, 4)  # a box with grad (the twin's) keeps it
-        if self.translation is None or model is not None:
+        if translation is None:
             response = filter_response(numerator, denominator, self._features(frame, box, 1.0),
                                        self.window, self.config.regularization)
             return self._placed(response, box)
@@ -681,7 +682,7 @@ class CorrelationTemplate:
         spectrum = _windowed_spectrum(self._features(frame, box, 1.0), self.window)
         regularization = self.config.regularization
         judged = _response_of_spectrum(numerator, denominator, spectrum, self.cells, regularization)
-        response = _response_of_spectrum(*self.translation, spectrum, self.cells, regularization)
+        response = _response_of_spectrum(*translation, spectrum, self.cells, regularization)
         return self._placed(response, box)._replace(judged=judged)
 
     def learnt(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
