@@ -14,6 +14,7 @@ from saltorch.config import TemplateConfig, load_config
 from saltorch.errors import ClipError
 from saltorch.tracking import tracker as tracker_module
 from saltorch.tracking.cores import both, in_parts, in_turn, lent_core, may_lend, spare_core, spare_thread
+from saltorch.tracking import likelihood
 from saltorch.tracking.likelihood import color_integral_histogram, compact_color_integral_histogram
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.template import CorrelationTemplate
@@ -144,7 +145,9 @@ def test_the_scale_search_on_a_spare_core_is_the_search_in_turn(features):
 
 
 @pytest.mark.parametrize("stride", [1, 2, 3])
-def test_the_colour_integral_histogram_on_a_spare_core_is_the_one_in_turn(stride):
+def test_the_colour_integral_histogram_on_a_spare_core_is_the_one_in_turn(stride, monkeypatch):
+    # torch's running sums, in halves (OpenCV's integral, used on the CPU, sums in one call)
+    monkeypatch.setattr(likelihood, "_OPENCV_MAX_CHANNELS", 0)
     frames = _few_colors(2, 21, 26, seed=30)
     full = color_integral_histogram(frames, bins=4, stride=stride)  # counts by the definition, in turn
     with spare_core(1):

@@ -8,6 +8,7 @@ from saltorch.errors import ConfigError
 from saltorch.saliency.features.histogram import chi_square_distance, integral_histogram, quantize_field
 from saltorch.saliency.features.integral import integral_image
 from saltorch.saliency.fusion import fuse_maps
+from saltorch.tracking import likelihood as likelihood_module
 from saltorch.tracking.likelihood import (
     PARTICLE_WEIGHTS,
     BoxScorer,
@@ -231,6 +232,25 @@ def test_compact_color_integral_histogram_is_the_full_one_over_the_bins_present(
     absent = torch.ones(64, dtype=torch.bool)
     absent[present] = False
     assert not full[:, absent].any()
+
+
+@pytest.mark.parametrize("bins, stride", [(4, 1), (4, 3), (2, 16), (9, 2)])
+def test_opencvs_integral_and_torchs_running_sums_give_the_counts_by_the_definition(bins, stride, monkeypatch):
+    # 9 bins: 729 joint bins, more channels than an OpenCV image holds (torch's sums); stride 16: 256 per cell
+    frames = torch.rand(2, 3, 37, 41, generator=torch.Generator().manual_seed(24))
+    indices = quantize_field(frames, bins)
+    rows, cols = -(-37 // stride), -(-41 // stride)
+    expected = torch.zeros(2, bins**3, rows + 1, cols + 1)
+    for y in range(rows + 1):
+        for x in range(cols + 1):  # the pixels above and left of grid point (y, x), counted
+            block = indices[:, : y * stride, : x * stride].reshape(2, -1)
+            for b in range(2):
+                expected[b, :, y, x] = torch.bincount(block[b], minlength=bins**3).float()
+    on_cpu = color_integral_histogram(frames, bins=bins, stride=stride)
+    monkeypatch.setattr(likelihood_module, "_OPENCV_MAX_CHANNELS", 0)  # torch's running sums, as on a GPU
+    by_torch = color_integral_histogram(frames, bins=bins, stride=stride)
+    assert torch.equal(on_cpu, expected) and torch.equal(by_torch, expected)
+    assert on_cpu.is_contiguous(memory_format=torch.channels_last)
 
 
 def test_joint_color_bins_by_the_definition_and_a_region_cropped_from_the_frame():

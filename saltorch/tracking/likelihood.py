@@ -30,6 +30,7 @@ import numbers
 from collections.abc import Callable
 from typing import NamedTuple
 
+import cv2
 import kornia
 import torch
 import torch.nn.functional as F
@@ -524,6 +525,9 @@ def _check_histogram_arguments(frames: torch.Tensor, bins: int, stride: int,
     return low, high
 
 
+_OPENCV_MAX_CHANNELS = 512  # CV_CN_MAX: the most channels an OpenCV image has
+
+
 def _grid_offsets(height: int, width: int, stride: int, cols: int, num_bins: int, device) -> torch.Tensor:
     """``(H, W)``: each pixel's flat offset in a ``(rows + 1, cols + 1, num_bins)`` count table; pixel ``(y,
     x)`` counts at grid point ``(y // stride + 1, x // stride + 1)`` (the zero first row and column)."""
@@ -551,8 +555,17 @@ def _block_integral(indices: torch.Tensor, grid: torch.Tensor, shape: tuple[int,
     counts = torch.zeros(shape, dtype=torch.float32, device=indices.device)
     flat = (indices + grid).view(batch, -1)
     counts.view(batch, -1).scatter_add_(1, flat, torch.ones_like(flat, dtype=torch.float32))
-    # the running sums along each row, then down each column (exact integers up to 2 ** 24 pixels): each a
-    # pass over the whole table, made in halves of the rows (then of the columns), one on a spare core
+    # the counts are integers, and so is every partial sum (exact in float32 up to 2 ** 24 pixels): any order
+    # of summing gives the same table, bit for bit
+    if counts.device.type == "cpu" and shape[3] <= _OPENCV_MAX_CHANNELS:
+        # OpenCV's integral image sums a row's K counts as one pixel's channels: about a quarter of the time of
+        # torch's two running sums, whose scans along a row step K floats at a time
+        for table in counts:
+            cells = table[1:, 1:].numpy()  # the zero first row and column are the integral's
+            table.copy_(torch.from_numpy(cv2.integral(cells, sdepth=cv2.CV_32F)).view_as(table))
+        return counts.permute(0, 3, 1, 2)
+    # the running sums along each row, then down each column: each a pass over the whole table, made in halves
+    # of the rows (then of the columns), one on a spare core
     rows, cols = shape[1], shape[2]
     both(lambda: counts[:, : rows // 2].cumsum_(dim=2), lambda: counts[:, rows // 2 :].cumsum_(dim=2))
     both(lambda: counts[:, :, : cols // 2].cumsum_(dim=1), lambda: counts[:, :, cols // 2 :].cumsum_(dim=1))
