@@ -10,6 +10,26 @@ def test_integral_image_by_hand():
     assert torch.equal(integral_image(maps)[0, 0], expected)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_opencvs_integral_image_is_the_running_sums_bit_for_bit(dtype):
+    # the tracker's maps (no gradient) go to cv2.integral; a map with a gradient to torch's two running sums
+    generator = torch.Generator().manual_seed(5)
+    maps = (torch.rand(2, 3, 57, 83, generator=generator) ** 3 * 7.3).to(dtype)
+    by_opencv = integral_image(maps)
+    by_torch = integral_image(maps.clone().requires_grad_(True)).detach()
+    reference = torch.zeros(2, 3, 58, 84, dtype=torch.float64)
+    reference[..., 1:, 1:] = maps.double().cumsum(dim=-1).cumsum(dim=-2)
+    assert torch.equal(by_opencv, by_torch) and torch.equal(by_torch, reference)
+    assert by_opencv.dtype == torch.float64 and by_opencv.shape == (2, 3, 58, 84)
+    strided = maps.transpose(-1, -2)  # not contiguous: read plane by plane
+    assert torch.equal(integral_image(strided), integral_image(strided.clone().requires_grad_(True)).detach())
+    for height, width in [(1, 6), (6, 1)]:  # one row, one column
+        line = maps[:1, :1, :height, :width]
+        expected = torch.zeros(1, 1, height + 1, width + 1, dtype=torch.float64)
+        expected[..., 1:, 1:] = line.double().cumsum(dim=-1).cumsum(dim=-2)
+        assert torch.equal(integral_image(line), expected)
+
+
 def test_integer_boxes_match_direct_sum():
     generator = torch.Generator().manual_seed(0)
     maps = torch.rand(3, 2, 31, 45, dtype=torch.float64, generator=generator)

@@ -31,6 +31,7 @@ from saltorch.boxes import iou
 from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
+from saltorch.tracking.cores import both
 from saltorch.tracking.filter import box_sides, clamp_boxes, resize_boxes
 from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
@@ -490,8 +491,7 @@ class ObjectAttention:
             elif value >= settings.drop_ratio * self.level:
                 self.level = settings.momentum * self.level + (1 - settings.momentum) * value
             if confident:
-                self.adapt(view, box, mine)
-                self.remember(box, scorer)
+                self.adapt(view, box, mine, then=lambda: self.remember(box, scorer))
             else:  # occluded: follow, but learn nothing from what covers the object
                 self.box = box
             return box, value, SHIFTING if self.settling > 0 else FOLLOWING
@@ -549,31 +549,43 @@ class ObjectAttention:
             self.remember(box, scorer)
         return box, scorer.object_scores(box.view(1, 1, 4)).item()
 
-    def adapt(self, view: FrameView, box: torch.Tensor, mine: torch.Tensor) -> None:
+    def adapt(self, view: FrameView, box: torch.Tensor, mine: torch.Tensor,
+              then: Callable[[], None] | None = None) -> None:
         """After a confident estimate (the object is still there): blend the target model with its box (and,
         with ``fusion.target.distractors``, with the look-alikes its map shows near it), the template with its
         window (``mine``, the object's map the frame was tracked on, gives CSR-DCF's reliable cells), and
         widen the walk to the recent speed (``tracker.speed_noise_gain``; all beyond the paper, off by
-        default)."""
-        if self.target is not None:
-            settings = self.target.config
-            found = None
-            if settings.distractors:
-                probability = self.target.map(view.frame)
-                if probability is not None:
-                    found = look_alikes(probability, box, settings.distractor_ratio, settings.search_padding)
-            self.target.update(view.frame, box, found)
-        if self.template is not None:
-            self.template.update(view.frame, box, mine)
-        if self.scale_filter is not None:
-            self.scale_filter.update(view.frame, box)
-        if self.speed_gain > 0 and self.box is not None:
+        default). ``then``: more of the frame's work that reads none of the template's models (the box's
+        histogram, :meth:`remember`), done beside its update."""
+        if self.speed_gain > 0 and self.box is not None:  # before ``then`` moves the box
             size = self.box[2:].clamp(min=1.0)
             moved = float(((box[:2] - self.box[:2]) / size).norm())
             self.speed = 0.5 * self.speed + 0.5 * moved  # the last few frames' speed
             base = self.filter.base_noise[:2]
             widened = torch.full_like(base, self.speed_gain * self.speed)
             self.filter.noise[:2] = torch.maximum(widened, base).clamp(max=self.max_noise)
+
+        def colour() -> None:
+            if self.target is not None:
+                settings = self.target.config
+                found = None
+                if settings.distractors:
+                    probability = self.target.map(view.frame)
+                    if probability is not None:
+                        found = look_alikes(probability, box, settings.distractor_ratio, settings.search_padding)
+                self.target.update(view.frame, box, found)
+            if then is not None:
+                then()
+
+        def window() -> None:
+            if self.template is not None:
+                self.template.update(view.frame, box, mine)
+            if self.scale_filter is not None:
+                self.scale_filter.update(view.frame, box)
+
+        # the template's update (a window cropped, described and transformed, where the size found is not a
+        # searched window's) shares nothing with the colour model's: on a spare core, the two at once
+        both(colour, window)
 
     def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True,
                template: TemplateResponse | None = None, displacement: bool = True):

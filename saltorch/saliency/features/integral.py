@@ -7,6 +7,7 @@ and keeps a box sum continuous, and differentiable, in the box coordinates as we
 
 from __future__ import annotations
 
+import cv2
 import torch
 import torch.nn.functional as F
 
@@ -36,8 +37,25 @@ def integral_image(maps: torch.Tensor, dtype: torch.dtype = torch.float64) -> to
         ``(B, C, H + 1, W + 1)`` with a zero first row and column.
     """
     check_field(maps, "maps")
+    if _by_opencv(maps, dtype):
+        # OpenCV's integral image adds the same numbers in the same order as the two running sums (each row's
+        # running sum in float64, plus the row above's), so the same table bit for bit, at about a tenth of
+        # their time on a 444x332 region (cv2.integral's generic loop for float64)
+        batch, channels, height, width = maps.shape
+        out = torch.empty(batch, channels, height + 1, width + 1, dtype=dtype)
+        for plane, table in zip(maps.detach().reshape(-1, height, width), out.view(-1, height + 1, width + 1)):
+            table.copy_(torch.from_numpy(cv2.integral(plane.contiguous().numpy(), sdepth=cv2.CV_64F)))
+        return out
     summed = maps.to(dtype).cumsum(dim=-1).cumsum(dim=-2)
     return F.pad(summed, (1, 0, 1, 0))
+
+
+def _by_opencv(maps: torch.Tensor, dtype: torch.dtype) -> bool:
+    """Whether :func:`integral_image` may use OpenCV's: on the CPU, float maps summed in float64, no gradient
+    wanted (a float32 table stays torch's: its passes round to float32 after each running sum, OpenCV's after
+    each addition)."""
+    return (maps.device.type == "cpu" and dtype == torch.float64 and maps.dtype in (torch.float32, torch.float64)
+            and maps.numel() > 0 and not (maps.requires_grad and torch.is_grad_enabled()))
 
 
 def _sample_corners(integral: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
