@@ -559,10 +559,14 @@ def _block_integral(indices: torch.Tensor, grid: torch.Tensor, shape: tuple[int,
     # of summing gives the same table, bit for bit
     if counts.device.type == "cpu" and shape[3] <= _OPENCV_MAX_CHANNELS:
         # OpenCV's integral image sums a row's K counts as one pixel's channels: about a quarter of the time of
-        # torch's two running sums, whose scans along a row step K floats at a time
+        # torch's two running sums, whose scans along a row step K floats at a time. In two bands of rows, one
+        # on a spare core: the lower band's integral plus the upper band's last row is the whole one's
         for table in counts:
-            cells = table[1:, 1:].numpy()  # the zero first row and column are the integral's
-            table.copy_(torch.from_numpy(cv2.integral(cells, sdepth=cv2.CV_32F)).view_as(table))
+            cells = table[1:, 1:]  # the zero first row and column are the integral's
+            half = cells.shape[0] // 2
+            upper, lower = both(lambda: _opencv_integral(cells[:half]), lambda: _opencv_integral(cells[half:]))
+            table[: half + 1].copy_(upper.view_as(table[: half + 1]))
+            torch.add(lower[1:].view_as(table[half + 1 :]), table[half], out=table[half + 1 :])
         return counts.permute(0, 3, 1, 2)
     # the running sums along each row, then down each column: each a pass over the whole table, made in halves
     # of the rows (then of the columns), one on a spare core
@@ -570,6 +574,12 @@ def _block_integral(indices: torch.Tensor, grid: torch.Tensor, shape: tuple[int,
     both(lambda: counts[:, : rows // 2].cumsum_(dim=2), lambda: counts[:, rows // 2 :].cumsum_(dim=2))
     both(lambda: counts[:, :, : cols // 2].cumsum_(dim=1), lambda: counts[:, :, cols // 2 :].cumsum_(dim=1))
     return counts.permute(0, 3, 1, 2)
+
+
+def _opencv_integral(cells: torch.Tensor) -> torch.Tensor:
+    """``cv2.integral`` of ``cells`` ``(h, w, K)`` float32: ``(h + 1, w + 1[, K])`` float32, a zero first row
+    and column."""
+    return torch.from_numpy(cv2.integral(cells.numpy(), sdepth=cv2.CV_32F))
 
 
 def _soft_integral_histogram(
