@@ -422,6 +422,11 @@ class TemplateConfig:
     # parabola (the vertex of the parabola through the best window's penalised peak and its two neighbours',
     # in steps), so that a sub-pixel change moves the size by part of a step, not a whole one
     scale_interpolation: Literal["none", "parabola"] = "none"
+    # the window a confident frame's update learns from where the size found lies between the searched
+    # windows' (scale_interpolation, scale_damping): found (one of that size, cropped, described and
+    # transformed afresh), or nearest (the searched window nearest the size found, whose spectrum the search
+    # made: the model learns on a window up to half a step off the box's size, and no window is made again)
+    update_window: Literal["found", "nearest"] = "found"
     # LMCF's confidence (Wang et al. 2017): a frame is confident when the response's peak and APCE are at
     # least these fractions of their historical means; others change no model (an occlusion)
     peak_ratio: float = _bounded(0.7, 0.0, 10.0)

@@ -12,6 +12,7 @@ import torch
 from helpers import zoomed
 
 from saltorch.config import TemplateConfig
+from saltorch.tracking.filter import resize_boxes
 from saltorch.tracking.template import (
     _penalized_peaks,
     CorrelationTemplate,
@@ -348,6 +349,37 @@ def test_scale_interpolation_moves_the_size_by_parts_of_a_step():
     assert all(windows == pytest.approx(0.0, abs=1e-6) for _, windows, _ in held)
     assert [round(interpolated, 2) for interpolated, _, _ in held] == sorted(round(i, 2) for i, _, _ in held)
     assert all(abs(interpolated) < 0.5 for interpolated, _, _ in held) and held[-1][0] - held[0][0] > 0.4
+
+
+@pytest.mark.parametrize("update_window", ["found", "nearest"])
+def test_an_update_between_the_steps_learns_on_the_size_founds_window_or_the_nearest_searched(update_window,
+                                                                                               monkeypatch):
+    frame, box = _scene()
+    moved = zoomed(frame, (80.0, 60.0), 1.02 ** 0.6)  # 0.6 of a step larger: the size found lies between two
+    settings = dict(scales=5, features="hog", scale_interpolation="parabola", update=0.25,
+                    update_window=update_window)
+    template = CorrelationTemplate(TemplateConfig(**settings))
+    template.fit(frame, box)
+    numerator, denominator = template.numerator.clone(), template.denominator.clone()
+    factor, _ = template.search_scale(moved, box)
+    steps = math.log(factor, 1.02)
+    assert 0.0 < steps < 1.5 and abs(steps - round(steps)) > 0.05  # larger, and between two windows' sizes
+    found = resize_boxes(box, factor)
+    nearest = 1.02 ** round(steps)  # the searched window nearest the size found, cropped by hand
+    learnt_at = (found[None], 1.0) if update_window == "found" else (box[None], nearest)
+    expected = learn_filter(template._features(moved, *learnt_at), template.label, template.window)
+    crops = []
+    monkeypatch.setattr(template, "_features", lambda *args: crops.append(args) or CorrelationTemplate._features(
+        template, *args))
+    template.update(moved, found)
+    assert len(crops) == (1 if update_window == "found" else 0)  # the nearest window's spectrum is the search's
+    torch.testing.assert_close(template.numerator, 0.75 * numerator + 0.25 * expected[0])
+    torch.testing.assert_close(template.denominator, 0.75 * denominator + 0.25 * expected[1])
+    # a box elsewhere does not take the searched window's spectrum
+    template.search_scale(moved, box)
+    crops.clear()
+    template.update(moved, found + torch.tensor([6.0, 0.0, 0.0, 0.0]))
+    assert len(crops) == 1
 
 
 def test_the_scale_penalty_lowers_peaks_of_either_sign():

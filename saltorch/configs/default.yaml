@@ -174,6 +174,7 @@ template:                        # beyond the paper: the object's correlation fi
   scale_penalty: 1.0             # the windows other than the current size score this x their peak (SiamFC: 0.9745)
   scale_damping: 1.0             # the size moves this share of the way to the best window's (SiamFC: 0.59)
   scale_interpolation: none      # or parabola: the size between the steps, at the peaks' vertex (fDSST's sub-grid scores)
+  update_window: found           # or nearest: between the steps the update learns on the nearest searched window
   peak_ratio: 0.7                # LMCF's: a frame is confident when its response's peak and APCE are at least
   apce_ratio: 0.45               # these fractions of their means over the confident frames (else no model learns)
   history: confident             # the frames those means are over: confident | every (every tracked frame, so a

@@ -716,16 +716,16 @@ class CorrelationTemplate:
             factor *= settings.scale_step ** parabola_vertex(penalized, best)
         if settings.scale_damping < 1.0:
             factor = 1.0 + settings.scale_damping * (factor - 1.0)
-        if settings.scale_damping < 1.0 or factor != float(factors[best]):
-            self._searched = None  # the window learnt from is the size found's, not the best window
+        between = settings.scale_damping < 1.0 or factor != float(factors[best])
+        if model is not None or (between and settings.update_window == "found"):
+            self._searched = None  # the window learnt from is the size found's, not a searched one
             return factor, float(peaks[best])
-        if model is not None:
-            return factor, float(peaks[best])
-        # the best window is where a confident frame's update learns: its spectrum is kept so that the window
-        # is not cropped, described and transformed twice
-        centers, sizes = self._windows(box[best : best + 1], factors[best])
-        self._searched = (frame, centers, sizes, spectrum[best : best + 1])
-        return float(factors[best]), float(peaks[best])
+        # the window where a confident frame's update learns (the best one, or the one nearest a size found
+        # between them): its spectrum is kept so that the window is not cropped, described and transformed twice
+        nearest = int((torch.log(factors) - math.log(factor)).abs().argmin()) if between else best
+        centers, sizes = self._windows(box[nearest : nearest + 1], factors[nearest])
+        self._searched = (frame, centers, sizes * (factor / float(factors[nearest])), spectrum[nearest : nearest + 1])
+        return factor, float(peaks[best])
 
     def locate(self, frame: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, TemplateResponse]:
         """Where the object is, searched in the windows of ``boxes`` ``(M, 4)`` at once: the box ``(4,)`` (the
