@@ -12,9 +12,9 @@ from helpers import zoomed
 
 from saltorch.config import TemplateConfig, load_config
 from saltorch.errors import ClipError
+from saltorch.tracking import likelihood
 from saltorch.tracking import tracker as tracker_module
 from saltorch.tracking.cores import both, in_parts, in_turn, lent_core, may_lend, spare_core, spare_thread
-from saltorch.tracking import likelihood
 from saltorch.tracking.likelihood import color_integral_histogram, compact_color_integral_histogram
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.template import CorrelationTemplate

@@ -607,7 +607,7 @@ class CorrelationTemplate:
         # LCT's translation filter (translation_frames: every): (numerator, denominator) learnt on every
         # followed frame, answering for the particle score; the filter above then learns on confident ones
         self.translation: tuple[torch.Tensor, torch.Tensor] | None = None
-        self._searched: tuple | None = None  # the last scale search's frame, best window and its spectrum
+        self._searched: tuple | None = None  # the last search's frame, the window an update may take, its spectrum
         self._gray: tuple | None = None  # the last frame seen and its grey levels
 
     @property
@@ -698,8 +698,9 @@ class CorrelationTemplate:
         ``scale_penalty`` the peaks of the sizes other than the current one count that much less; with
         ``scale_interpolation: parabola`` the factor is ``scale_step ** (k + d)``, ``d`` the
         :func:`parabola_vertex` of the penalised peaks about the best ``k``; and with SiamFC's ``scale_damping``
-        it is ``1 + damping (factor - 1)``. The peak is the best window's. ``model``: as in :meth:`respond`
-        (then the best window is not kept for :meth:`update`)."""
+        it is ``1 + damping (factor - 1)``. The peak is the best window's. The best window's spectrum is kept for
+        :meth:`update` (with ``update_window: nearest`` the one nearest a size found between the windows'; with
+        ``found`` none then). ``model``: as in :meth:`respond` (then no window is kept)."""
         settings = self.config
         numerator, denominator = (self.numerator, self.denominator) if model is None else model
         count = settings.scales
