@@ -628,6 +628,9 @@ class LearnableTracker(StepLoop, nn.Module):
                     particles = clamp_boxes(resize_boxes(particles, factor), frame_size, self.min_size)
                     box = clamp_boxes(resize_boxes(box, factor), frame_size, self.min_size)
             histogram = reference  # kept where this frame teaches nothing
+            frame_filter = None  # the filter learnt on this frame, where a model learns from it
+            if template is not None and (confident or translation is not None):
+                frame_filter = template.learnt(frame, box[0])
             if confident:
                 if self.mix > 0:
                     learnt = self._colour_table(frame, box[0], quantized[t : t + 1])
@@ -637,7 +640,6 @@ class LearnableTracker(StepLoop, nn.Module):
                         rate = rates["fusion.target.update"]
                         table = (1 - rate) * table + rate * learnt
                 if template is not None:
-                    frame_filter = template.learnt(frame, box[0])
                     model = self._blended(model, frame_filter)
                 if self.reference != "first":
                     histogram = box_histograms(histogram_integrals[t], box.unsqueeze(1), stride)[:, 0]
@@ -645,7 +647,7 @@ class LearnableTracker(StepLoop, nn.Module):
                         rate = rates["likelihood.reference_rate"]
                         histogram = (1 - rate) * reference + rate * histogram
             if translation is not None:  # it learns on the doubted frames too, at the one filter's rate
-                translation = self._blended(translation, frame_filter if confident else template.learnt(frame, box[0]))
+                translation = self._blended(translation, frame_filter)
             state = FilterState(particles, state.weights, box, histogram)
             boxes.append(box)
         return torch.cat(boxes)
