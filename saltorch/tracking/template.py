@@ -52,6 +52,7 @@ from saltorch.saliency.detection import crf_min_cut
 from saltorch.saliency.features.utils import cached_tensors
 from saltorch.tracking.color_names import color_name_cells
 from saltorch.tracking.cores import in_parts
+from saltorch.tracking.spectra import TRANSFORMS, Transform
 
 __all__ = [
     "CELL_FEATURES",
@@ -266,19 +267,22 @@ def gaussian_label(size: tuple[int, int], sigma: float, device=None, dtype=torch
     return torch.fft.ifftshift(label)
 
 
-def learn_filter(features: torch.Tensor, label_spectrum: torch.Tensor, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def learn_filter(features: torch.Tensor, label_spectrum: torch.Tensor, window: torch.Tensor,
+                 transform: str = "fft") -> tuple[torch.Tensor, torch.Tensor]:
     """The numerator ``Y conj(X_c)`` ``(B, C, h, w // 2 + 1)`` and denominator ``sum_c |X_c|^2`` ``(B, 1, h, w // 2
     + 1)`` of the multi-channel DCF learnt on ``features`` ``(B, C, h, w)`` (multiplied by the cosine ``window``
     ``(h, w)``) for the label's spectrum ``(h, w // 2 + 1)``. The spectra are half spectra (``rfft2``): the
-    features are real, so the other half is their conjugate, and the FFTs cost half."""
-    return _filter_of_spectrum(_windowed_spectrum(features, window), label_spectrum)
+    features are real, so the other half is their conjugate, and the FFTs cost half), made by ``transform``
+    (a name of :data:`~saltorch.tracking.spectra.TRANSFORMS`)."""
+    return _filter_of_spectrum(_windowed_spectrum(features, window, TRANSFORMS[transform].forward), label_spectrum)
 
 
 def filter_response(numerator: torch.Tensor, denominator: torch.Tensor | None, features: torch.Tensor,
-                    window: torch.Tensor, regularization: float) -> torch.Tensor:
+                    window: torch.Tensor, regularization: float, transform: str = "fft") -> torch.Tensor:
     """The filter's response on ``features`` ``(B, C, h, w)``: ``(B, 1, h, w)`` real, shifted so that zero
     displacement is at index ``(h // 2, w // 2)`` (the numerator and denominator broadcast over B; a
-    denominator of None: the numerator is the filter itself, :func:`constrained_filter`'s).
+    denominator of None: the numerator is the filter itself, :func:`constrained_filter`'s; ``transform``: as
+    in :func:`learn_filter`).
 
     Example:
         >>> x = torch.randn(1, 10, 16, 16); window = torch.ones(16, 16)
@@ -288,12 +292,13 @@ def filter_response(numerator: torch.Tensor, denominator: torch.Tensor | None, f
         >>> divmod(int(response.flatten().argmax()), 16)  # the pattern moved down 2, left 3: peak at (8+2, 8-3)
         (10, 5)
     """
-    return _response_of_spectrum(numerator, denominator, _windowed_spectrum(features, window), features.shape[-2:],
-                                 regularization)
+    made = TRANSFORMS[transform]
+    return _response_of_spectrum(numerator, denominator, _windowed_spectrum(features, window, made.forward),
+                                 features.shape[-2:], regularization, made.inverse_shifted)
 
 
-def _windowed_spectrum(features: torch.Tensor, window: torch.Tensor) -> torch.Tensor:
-    return torch.fft.rfft2(features * window)
+def _windowed_spectrum(features: torch.Tensor, window: torch.Tensor, transform=torch.fft.rfft2) -> torch.Tensor:
+    return transform(features * window)
 
 
 def _filter_of_spectrum(spectrum: torch.Tensor, label_spectrum: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -303,12 +308,13 @@ def _filter_of_spectrum(spectrum: torch.Tensor, label_spectrum: torch.Tensor) ->
 
 
 def _response_of_spectrum(numerator: torch.Tensor, denominator: torch.Tensor | None, spectrum: torch.Tensor,
-                          size: tuple[int, int], regularization: float) -> torch.Tensor:
+                          size: tuple[int, int], regularization: float,
+                          inverse_shifted=TRANSFORMS["fft"].inverse_shifted) -> torch.Tensor:
     """``denominator`` None: ``numerator`` is the filter itself (CSR-DCF's, its channel weights folded in)."""
     correlation = (numerator * spectrum).sum(dim=1, keepdim=True)
     if denominator is not None:
         correlation = correlation / (denominator + regularization)
-    return torch.fft.fftshift(torch.fft.irfft2(correlation, s=size), dim=(-2, -1))
+    return inverse_shifted(correlation, size)
 
 
 # CSR-DCF's ADMM, as OpenCV's TrackerCSRT runs it: the penalty mu starts at 5 and grows 3x a step up to 20, and
@@ -639,8 +645,7 @@ class CorrelationTemplate:
         self.label = torch.fft.rfft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
         self.history.zero_()
         if not self.constrained:
-            self.numerator, self.denominator = learn_filter(self._features(frame, box[None], 1.0), self.label,
-                                                            self.window)
+            self.numerator, self.denominator = _filter_of_spectrum(self._spectrum(frame, box[None]), self.label)
             self.denominator = self._with_context(frame, box, self.denominator)
             if settings.translation_frames == "every":
                 self.translation = (self.numerator, self.denominator)
@@ -649,7 +654,7 @@ class CorrelationTemplate:
         inner = (float(size[0] / window[0]) * columns, float(size[1] / window[1]) * rows)
         self.prior = location_prior((rows, columns), inner, frame.device, frame.dtype)
         self.box_mask = box_cells((rows, columns), inner, frame.device, frame.dtype)
-        spectrum = _windowed_spectrum(self._features(frame, box[None], 1.0), self.window)
+        spectrum = self._spectrum(frame, box[None])
         self.filter = constrained_filter(spectrum, self.label, self._reliable_cells(frame, box[None], probability),
                                          settings.admm_iterations)
         self.channel_weights = self._weights_of(spectrum, self.filter)
@@ -674,22 +679,23 @@ class CorrelationTemplate:
         translation = self.translation if model is None else translation
         box = box.to(frame.device, frame.dtype).reshape(1, 4)  # a box with grad (the twin's) keeps it
         if translation is None:
-            response = filter_response(numerator, denominator, self._features(frame, box, 1.0),
-                                       self.window, self.config.regularization)
+            response = _response_of_spectrum(numerator, denominator, self._spectrum(frame, box), self.cells,
+                                             self.config.regularization, self._transform.inverse_shifted)
             return self._placed(response, box)
         # both filters answer on the one window's spectrum: the translation filter for the particle score,
         # the confident frames' filter for LMCF's test
-        spectrum = _windowed_spectrum(self._features(frame, box, 1.0), self.window)
+        spectrum = self._spectrum(frame, box)
         regularization = self.config.regularization
-        judged = _response_of_spectrum(numerator, denominator, spectrum, self.cells, regularization)
-        response = _response_of_spectrum(*translation, spectrum, self.cells, regularization)
+        inverse = self._transform.inverse_shifted
+        judged = _response_of_spectrum(numerator, denominator, spectrum, self.cells, regularization, inverse)
+        response = _response_of_spectrum(*translation, spectrum, self.cells, regularization, inverse)
         return self._placed(response, box)._replace(judged=judged)
 
     def learnt(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(numerator, denominator)`` of the filter learnt on ``frame`` at ``box`` ``(4,)`` alone (what
         :meth:`update` blends in; differentiable in the box and the frame)."""
         box = box.to(frame.device, frame.dtype).reshape(1, 4)
-        return learn_filter(self._features(frame, box, 1.0), self.label, self.window)
+        return _filter_of_spectrum(self._spectrum(frame, box), self.label)
 
     def search_scale(self, frame: torch.Tensor, box: torch.Tensor,
                      model: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[float, float]:
@@ -708,7 +714,8 @@ class CorrelationTemplate:
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
         spectrum = self._spectra(frame, box, factors)
-        response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization)
+        response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization,
+                                         self._transform.inverse_shifted)
         peaks = response.flatten(1).max(dim=1).values
         penalized = _penalized_peaks(peaks, exponents == 0, settings.scale_penalty)
         best = int(penalized.argmax())
@@ -732,8 +739,8 @@ class CorrelationTemplate:
         """Where the object is, searched in the windows of ``boxes`` ``(M, 4)`` at once: the box ``(4,)`` (the
         size of the first of ``boxes``) at the highest peak, and that window's response."""
         boxes = boxes.detach().to(frame.device, frame.dtype).reshape(-1, 4)
-        response = filter_response(self.numerator, self.denominator, self._features(frame, boxes, 1.0),
-                                   self.window, self.config.regularization)
+        response = _response_of_spectrum(self.numerator, self.denominator, self._spectrum(frame, boxes), self.cells,
+                                         self.config.regularization, self._transform.inverse_shifted)
         placed = self._placed(response, boxes)
         peaks, cells = response.flatten(1).max(dim=1)
         best = int(peaks.argmax())
@@ -780,7 +787,7 @@ class CorrelationTemplate:
         rate = self.config.update
         if self.constrained:
             if spectrum is None:
-                spectrum = _windowed_spectrum(self._features(frame, box, 1.0), self.window)
+                spectrum = self._spectrum(frame, box)
             learnt = constrained_filter(spectrum, self.label, self._reliable_cells(frame, box, probability),
                                         self.config.admm_iterations)
             self.filter = (1 - rate) * self.filter + rate * learnt
@@ -865,8 +872,16 @@ class CorrelationTemplate:
         ``factors`` ``(M,)``: each window's its own crop's, so on a spare core half of them are made there (the
         grey levels, where the features read them, made first, once)."""
         self._source(frame)
-        return in_parts(lambda part: _windowed_spectrum(self._features(frame, boxes[part], factors[part]),
-                                                        self.window), len(boxes))
+        return in_parts(lambda part: self._spectrum(frame, boxes[part], factors[part]), len(boxes))
+
+    def _spectrum(self, frame: torch.Tensor, boxes: torch.Tensor, factors=1.0) -> torch.Tensor:
+        """The windowed half spectra ``(M, C, h, w // 2 + 1)`` of the windows of ``boxes`` ``(M, 4)`` times
+        ``factors`` (``template.transform``'s)."""
+        return _windowed_spectrum(self._features(frame, boxes, factors), self.window, self._transform.forward)
+
+    @property
+    def _transform(self) -> Transform:
+        return TRANSFORMS[self.config.transform]
 
     def _source(self, frame: torch.Tensor) -> torch.Tensor:
         """What the cells' features read: ``frame``, or for features of grey levels alone its grey levels (made
