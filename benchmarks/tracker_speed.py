@@ -174,6 +174,10 @@ def main() -> None:
                 # what the prime sides of the cell grid cost: the FFT-fast grid
                 ("saltorch, ablations/target_aware_smooth_grid.yaml", "saltorch",
                  CONFIGS / "ablations" / "target_aware_smooth_grid.yaml", []),
+                # what the FFTs on those sides cost: the same tracker with the DFT's matrices (tracks moved by
+                # rounding alone)
+                ("saltorch, ablations/target_aware_matrix_transform.yaml", "saltorch",
+                 CONFIGS / "ablations" / "target_aware_matrix_transform.yaml", []),
                 # CSRT reads no saltorch setting but the working size: at the clips' own size (target_aware's
                 # long side), and at the paper's 320
                 (CSRT, "csrt", None, [f"data.max_side={OWN_SIZE}"]),

@@ -124,13 +124,13 @@ def test_in_parts_halves_the_rows_on_a_spare_core(count):
     assert sorted(asked) == ([(0, 1)] if count == 1 else [(0, half), (half, count)])
 
 
-@pytest.mark.parametrize("features", ["fhog", "fhog_cn"])
-def test_the_scale_search_on_a_spare_core_is_the_search_in_turn(features):
+@pytest.mark.parametrize("features, transform", [("fhog", "fft"), ("fhog_cn", "fft"), ("fhog_cn", "matrix")])
+def test_the_scale_search_on_a_spare_core_is_the_search_in_turn(features, transform):
     # fhog reads the grey frame (made once, before the windows split), fhog_cn the colours
     frame, box = _scene()
     found = []
     for lent in (False, True):
-        template = CorrelationTemplate(TemplateConfig(scales=5, features=features))
+        template = CorrelationTemplate(TemplateConfig(scales=5, features=features, transform=transform))
         template.fit(frame, box)
         moved = zoomed(frame, (80.0, 60.0), 1.02 ** 2)
         if lent:

@@ -147,15 +147,16 @@ def test_crop_windows_match_opencv_get_rect_sub_pix_without_resizing():
         np.testing.assert_allclose(crop[0].permute(1, 2, 0).numpy(), expected, atol=2e-3)
 
 
-def test_filter_learnt_on_a_sample_answers_it_with_the_label_and_a_shift_with_the_shifted_peak():
+@pytest.mark.parametrize("transform", ["fft", "matrix"])
+def test_filter_learnt_on_a_sample_answers_it_with_the_label_and_a_shift_with_the_shifted_peak(transform):
     features = torch.randn(1, 10, 20, 24, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
     window = torch.ones(20, 24, dtype=torch.float64)
     label = gaussian_label((20, 24), 1.5, dtype=torch.float64)
-    numerator, denominator = learn_filter(features, torch.fft.rfft2(label), window)
-    response = filter_response(numerator, denominator, features, window, 1e-9)
+    numerator, denominator = learn_filter(features, torch.fft.rfft2(label), window, transform)
+    response = filter_response(numerator, denominator, features, window, 1e-9, transform)
     np.testing.assert_allclose(response[0, 0].numpy(), torch.fft.fftshift(label).numpy(), atol=1e-6)
     for dy, dx in [(3, -5), (-7, 2), (0, 0)]:
-        moved = filter_response(numerator, denominator, features.roll((dy, dx), dims=(2, 3)), window, 1e-3)
+        moved = filter_response(numerator, denominator, features.roll((dy, dx), dims=(2, 3)), window, 1e-3, transform)
         assert divmod(int(moved.flatten().argmax()), 24) == (10 + dy, 12 + dx)
 
 
@@ -170,7 +171,8 @@ def test_sample_response_is_bilinear_between_cells_and_zero_outside():
     assert sample_response(shifted, boxes - torch.tensor([10.0, 20.0, 0, 0]))[0].tolist() == pytest.approx(sampled.tolist())
 
 
-def test_filter_response_and_features_have_correct_gradients_in_float64():
+@pytest.mark.parametrize("transform", ["fft", "matrix"])
+def test_filter_response_and_features_have_correct_gradients_in_float64(transform):
     generator = torch.Generator().manual_seed(4)
     features = torch.randn(1, 3, 6, 8, dtype=torch.float64, generator=generator, requires_grad=True)
     sample = torch.randn(1, 3, 6, 8, dtype=torch.float64, generator=generator)
@@ -178,10 +180,12 @@ def test_filter_response_and_features_have_correct_gradients_in_float64():
     label = torch.fft.rfft2(gaussian_label((6, 8), 1.0, dtype=torch.float64))
 
     def respond(x):
-        numerator, denominator = learn_filter(x, label, window)
-        return filter_response(numerator, denominator, sample, window, 1e-2)
+        numerator, denominator = learn_filter(x, label, window, transform)
+        return filter_response(numerator, denominator, sample, window, 1e-2, transform)
 
     assert torch.autograd.gradcheck(respond, (features,))
+    if transform == "matrix":
+        return
     patch = _textured(8, 8, seed=5).double().requires_grad_(True)
     assert torch.autograd.gradcheck(lambda p: gradient_histogram_features(p, cell=4), (patch,), atol=1e-5)
     assert torch.autograd.gradcheck(lambda p: felzenszwalb_features(p, cell=4), (patch,), atol=1e-5)
@@ -212,6 +216,24 @@ def test_template_locates_the_moved_target_in_candidate_windows_and_judges_an_em
     assert template.judge(response, remember=False)
     _, empty = template.locate(moved, box[None])  # only the emptied place: no target there
     assert not template.judge(empty, remember=False)
+
+
+def test_the_matrix_transform_gives_the_ffts_template_up_to_rounding():
+    frame, box = _scene()
+    made = {}
+    for transform in ("fft", "matrix"):
+        template = CorrelationTemplate(TemplateConfig(features="fhog_cn", scales=5, transform=transform))
+        template.fit(frame, box)
+        near, _ = _scene(shift=(3, -2))
+        response = template.respond(near, box)
+        factor, peak = template.search_scale(zoomed(frame, (80.0, 60.0), 1.02), box)
+        template.update(near, box)
+        made[transform] = (response.map, factor, peak, template.numerator, template.denominator)
+    (fft_map, fft_factor, fft_peak, *fft_model), (map_, factor, peak, *model) = made["fft"], made["matrix"]
+    torch.testing.assert_close(map_, fft_map, atol=1e-5 * float(fft_map.abs().max()), rtol=0)
+    assert factor == pytest.approx(fft_factor, rel=1e-4) and peak == pytest.approx(fft_peak, rel=1e-4)
+    for ours, theirs in zip(model, fft_model):
+        torch.testing.assert_close(ours, theirs, atol=1e-5 * float(theirs.abs().max()), rtol=0)
 
 
 def test_judge_is_lmcf_rule_on_peak_and_apce_against_the_confident_frames_means():

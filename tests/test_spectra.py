@@ -1,0 +1,107 @@
+import math
+
+import pytest
+import torch
+
+from saltorch.tracking.spectra import TRANSFORMS, dft_irfft2_shifted, dft_rfft2
+
+SIDES = [(35, 41), (7, 10), (8, 9), (4, 4), (1, 5), (6, 1)]
+
+
+def dft_by_definition(x: torch.Tensor) -> torch.Tensor:
+    """The half spectrum by the DFT's double sum, term by term in float64: X[k, l] = sum_j sum_n x[j, n]
+    exp(-2 pi i (k j / h + l n / w))."""
+    height, width = x.shape[-2:]
+    out = torch.zeros(*x.shape[:-2], height, width // 2 + 1, dtype=torch.complex128)
+    for k in range(height):
+        for l in range(width // 2 + 1):
+            for j in range(height):
+                for n in range(width):
+                    angle = -2 * math.pi * (k * j / height + l * n / width)
+                    out[..., k, l] += x[..., j, n].to(torch.complex128) * complex(math.cos(angle), math.sin(angle))
+    return out
+
+
+def inverse_by_definition(spectrum: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """The real signal of a half spectrum by the definition: the full spectrum completed by Hermitian symmetry
+    (X[-k, -l] = conj(X[k, l])), its inverse DFT's double sum, then the zero index moved to the middle."""
+    height, width = size
+    full = torch.zeros(*spectrum.shape[:-2], height, width, dtype=torch.complex128)
+    for k in range(height):
+        for l in range(width):
+            if l <= width // 2:
+                full[..., k, l] = spectrum[..., k, l]
+            else:
+                full[..., k, l] = spectrum[..., (-k) % height, width - l].conj()
+    signal = torch.zeros(*spectrum.shape[:-2], height, width, dtype=torch.float64)
+    for j in range(height):
+        for n in range(width):
+            for k in range(height):
+                for l in range(width):
+                    angle = 2 * math.pi * (k * j / height + l * n / width)
+                    signal[..., j, n] += (full[..., k, l] * complex(math.cos(angle), math.sin(angle))).real
+    signal /= height * width
+    return signal.roll((height // 2, width // 2), dims=(-2, -1))
+
+
+@pytest.mark.parametrize("size", [(5, 7), (4, 6), (3, 1)])
+def test_the_forward_transform_is_the_dfts_double_sum(size):
+    x = torch.randn(2, *size, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(dft_rfft2(x), dft_by_definition(x), atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("size", [(5, 7), (4, 6), (3, 1)])
+def test_the_inverse_is_the_definitions_of_a_real_signal_shifted(size):
+    x = torch.randn(2, *size, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    spectrum = dft_by_definition(x)
+    torch.testing.assert_close(dft_irfft2_shifted(spectrum, size), inverse_by_definition(spectrum, size),
+                               atol=1e-12, rtol=0)
+    torch.testing.assert_close(dft_irfft2_shifted(spectrum, size), x.roll((size[0] // 2, size[1] // 2), dims=(-2, -1)),
+                               atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("size", SIDES)
+def test_both_transforms_agree_with_torchs_fft_in_float32(size):
+    generator = torch.Generator().manual_seed(2)
+    x = torch.randn(3, 39, *size, generator=generator)
+    reference = torch.fft.rfft2(x.double())
+    scale = float(reference.abs().max())
+    assert float((dft_rfft2(x) - reference).abs().max()) < 1e-6 * scale
+    # any half spectrum, not only a real signal's: torch's irfft2 ignores the same imaginary parts
+    spectrum = torch.randn(3, 2, size[0], size[1] // 2 + 1, dtype=torch.complex64, generator=generator)
+    expected = torch.fft.fftshift(torch.fft.irfft2(spectrum.to(torch.complex128), s=size), dim=(-2, -1))
+    assert float((dft_irfft2_shifted(spectrum, size) - expected).abs().max()) < 1e-6 * float(expected.abs().max())
+
+
+def test_the_registrys_pairs_invert_each_other_to_the_shifted_signal():
+    x = torch.randn(2, 3, 9, 13, dtype=torch.float64)
+    for name, transform in TRANSFORMS.items():
+        restored = transform.inverse_shifted(transform.forward(x), (9, 13))
+        torch.testing.assert_close(restored, torch.fft.fftshift(x, dim=(-2, -1)), atol=1e-12, rtol=0, msg=name)
+
+
+def test_a_batchs_parts_give_the_wholes_values_bit_for_bit():
+    # the template makes a search's windows in two parts on two cores (saltorch.tracking.cores.in_parts)
+    x = torch.randn(5, 39, 35, 41, generator=torch.Generator().manual_seed(3))
+    whole = dft_rfft2(x)
+    assert torch.equal(torch.cat([dft_rfft2(x[:3]), dft_rfft2(x[3:])]), whole)
+    spectrum = whole[:, :1]
+    response = dft_irfft2_shifted(spectrum, (35, 41))
+    assert torch.equal(torch.cat([dft_irfft2_shifted(spectrum[:3], (35, 41)), dft_irfft2_shifted(spectrum[3:], (35, 41))]),
+                       response)
+
+
+def test_both_are_differentiable():
+    x = torch.randn(2, 5, 6, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda t: torch.view_as_real(dft_rfft2(t)), (x,))
+    spectrum = torch.randn(2, 5, 4, dtype=torch.complex128, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda s: dft_irfft2_shifted(s, (5, 6)), (spectrum,))
+
+
+def test_wrong_inputs_are_named():
+    with pytest.raises(ValueError, match="x: expected a real floating tensor"):
+        dft_rfft2(torch.zeros(4, 4, dtype=torch.complex64))
+    with pytest.raises(ValueError, match="x: expected a real floating tensor"):
+        dft_rfft2(torch.zeros(4, dtype=torch.int64))
+    with pytest.raises(ValueError, match=r"spectrum: expected complex \(\.\.\., 4, 3\) for size \(4, 5\)"):
+        dft_irfft2_shifted(torch.zeros(4, 4, dtype=torch.complex64), (4, 5))
