@@ -394,9 +394,9 @@ class TemplateConfig:
     # sides FFT fast (a prime side such as 37 costs 3-6x what 36 does), as OpenCV's trackers use its
     # getOptimalDFTSize; a side of 30 to 50 cells (the usual) moves by 6 % at most
     smooth_grid: bool = False
-    # how the windows' half spectra are made: fft (torch.fft.rfft2) or matrix (two products with the DFT's
-    # matrices, saltorch.tracking.spectra: the same values up to float rounding, 2.5-3x faster on the CPU on
-    # grids whose sides are prime, as the template's often are)
+    # how the windows' half spectra and the responses are made: fft (torch.fft) or matrix (products with the
+    # DFT's matrices, saltorch.tracking.spectra: the same values up to float rounding; on one CPU thread about
+    # 4x faster on grids with a prime side, as the template's often are, and slower on smooth ones)
     transform: str = _choice("fft", "saltorch.tracking.spectra:TRANSFORMS")
     sigma: float = _bounded(1 / 16, 1e-3, 1.0)  # the label's sigma over the target's side
     regularization: float = _bounded(1e-3, 0.0, 1e6)

@@ -2,12 +2,12 @@
 
 A correlation filter transforms every window it reads: on target_aware, seven a frame, each 39 channels on a
 grid of about 35 x 41 cells. Such a grid's sides are whatever the target's aspect makes them, often prime
-(41, 37), and there an FFT (pocketfft, on the CPU) falls back to its slow general-radix pass. A DFT written as
-matrix products costs ``h w (h + w)`` multiply-adds a channel whatever the sides, in BLAS's fast kernels: on a
-35 x 41 grid 2.5 to 3 times less time than ``torch.fft.rfft2`` on one CPU thread (``benchmarks/spectra_speed.py``,
-docs/speed.md). Its values equal the FFT's up to float rounding (both about 1e-7 of the largest
-coefficient in float32), so the filter is the same filter; the tracks, which a rounding can move, are not
-the same (``template.transform``).
+(41, 37), and there torch's CPU FFT (MKL's in the pip build) takes 5 to 7 times what it takes on a smooth side.
+A DFT written as matrix products costs ``h w (h + w)`` multiply-adds a channel whatever the sides' factors, in
+BLAS's kernels: on a 35 x 41 or 37 x 37 grid about a quarter of ``torch.fft.rfft2``'s time on one CPU thread,
+on a smooth one (36 x 40) more than it (``benchmarks/spectra_speed.py``, docs/speed.md). Its values equal the
+FFT's up to float rounding (about 2e-7 of the largest coefficient in float32, the FFT's 1e-7), so the filter
+is the same filter; the tracks, which a rounding can move, are not the same (``template.transform``).
 
 * :func:`dft_rfft2`: ``torch.fft.rfft2`` over the last two dims, by the matrices; :func:`dft_irfft2_shifted`:
   the response's inverse, ``irfft2`` then ``fftshift`` (both differentiable, any device, float32 or float64);

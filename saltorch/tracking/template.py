@@ -3,7 +3,8 @@
 Bottom-up saliency and a colour model both say *what kind* of pixels the target has; neither says *where* its
 structure is. Every tracker at CSRT's level in the literature adds a target-specific template, most often a
 discriminative correlation filter (DCF: MOSSE, Bolme et al. 2010; the multi-channel form of DSST and Staple,
-Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, written with torch FFTs:
+Danelljan et al. 2014, Bertinetto et al. 2016). This module is that filter, written with torch FFTs (or the DFT's
+matrices, ``template.transform``: :mod:`saltorch.tracking.spectra`):
 
 * :func:`gradient_histogram_features`: HOG-like cell features (unsigned orientation histograms of the
   gradient, ``orientations`` bins with linear interpolation, cell sums normalised by the energy of the 2x2
