@@ -51,7 +51,7 @@ def test_the_forward_transform_is_the_dfts_double_sum(size):
 
 
 @pytest.mark.parametrize("size", [(5, 7), (4, 6), (3, 1)])
-def test_the_inverse_is_the_definitions_of_a_real_signal_shifted(size):
+def test_the_inverse_is_the_definitions_signal_moved_to_the_middle(size):
     x = torch.randn(2, *size, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
     spectrum = dft_by_definition(x)
     torch.testing.assert_close(dft_irfft2_shifted(spectrum, size), inverse_by_definition(spectrum, size),
