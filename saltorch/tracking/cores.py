@@ -7,7 +7,8 @@ into independent parts made of big ops (the scale search's windows, the colour i
 of rows, the template's update beside the colour model's) hand one part to it (:func:`in_parts`,
 :func:`both`). Parts made of small ops are left whole: the two threads would take turns at Python's lock
 (docs/speed.md). Each part is the same ops on the same inputs at the same torch thread count, so the numbers
-are the same as in turn (the tests check them bit for bit): only the wall time changes. Without a spare core, or inside a part, the parts run in turn. A part runs in its caller's
+are the same as in turn (the tests check them bit for bit): only the wall time changes. Without a spare core,
+or inside a part, the parts run in turn. A part runs in its caller's
 :func:`torch.inference_mode` (the tracker's steps run in it; torch keeps the mode per thread).
 
 The spare core is a context variable: set by :func:`spare_core` in the thread that tracks, unseen in any other

@@ -27,19 +27,23 @@ from saltorch.saliency.features.utils import cached_tensors
 __all__ = ["TRANSFORMS", "Transform", "dft_irfft2_shifted", "dft_rfft2"]
 
 
+def _angles(first: torch.Tensor, second: torch.Tensor, side: int) -> torch.Tensor:
+    """``2 pi j k / side`` ``(len(first), len(second))`` in float64 for the integers ``j`` of ``first`` and ``k``
+    of ``second``, ``j k`` taken modulo ``side`` first (exact integers: cos and sin are evaluated on [0, 2 pi))."""
+    return ((first[:, None] * second) % side).to(torch.float64) * (2 * math.pi / side)
+
+
 @cached_tensors(maxsize=16)
 def _dft_matrices(height: int, width: int, device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
     """The row transform ``(w, 2 (w // 2 + 1))`` real, each frequency's cosine and minus sine side by side (the
     product's pairs read as complex numbers), and the column transform ``(h, h)`` complex; made in float64 and
     rounded once to ``dtype``. A window's grid is the same every frame: they are built once."""
     half = width // 2 + 1
-    # j k taken modulo the side before the angle (exact integers): cos and sin are evaluated on [0, 2 pi)
-    row_angles = ((torch.arange(width)[:, None] * torch.arange(half)) % width).to(torch.float64) * (2 * math.pi / width)
+    row_angles = _angles(torch.arange(width), torch.arange(half), width)
     rows = torch.stack([torch.cos(row_angles), -torch.sin(row_angles)], dim=-1).reshape(width, 2 * half)
-    column_angles = ((torch.arange(height)[:, None] * torch.arange(height)) % height).to(torch.float64) * (2 * math.pi / height)
+    column_angles = _angles(torch.arange(height), torch.arange(height), height)
     columns = torch.polar(torch.ones_like(column_angles), -column_angles)
-    complex_dtype = torch.complex128 if dtype == torch.float64 else torch.complex64
-    return rows.to(device, dtype), columns.to(device, complex_dtype)
+    return rows.to(device, dtype), columns.to(device, dtype.to_complex())
 
 
 def dft_rfft2(x: torch.Tensor) -> torch.Tensor:
@@ -67,17 +71,15 @@ def _inverse_matrices(height: int, width: int, device: torch.device, dtype: torc
     output's rows and columns in ``fftshift``'s order."""
     half = width // 2 + 1
     shifted_rows = (torch.arange(height) - height // 2) % height  # output row i holds the inverse's row shifted_rows[i]
-    column_angles = ((shifted_rows[:, None] * torch.arange(height)) % height).to(torch.float64) * (2 * math.pi / height)
+    column_angles = _angles(shifted_rows, torch.arange(height), height)
     columns = torch.polar(torch.full_like(column_angles, 1.0 / height), column_angles)
-    shifted_columns = (torch.arange(width) - width // 2) % width
-    row_angles = ((torch.arange(half)[:, None] * shifted_columns) % width).to(torch.float64) * (2 * math.pi / width)
+    row_angles = _angles(torch.arange(half), (torch.arange(width) - width // 2) % width, width)
     weights = torch.full((half, 1), 2.0 / width, dtype=torch.float64)
     weights[0] = 1.0 / width
     if width % 2 == 0:
         weights[-1] = 1.0 / width
     rows = torch.stack([weights * torch.cos(row_angles), -weights * torch.sin(row_angles)], dim=1).reshape(2 * half, width)
-    complex_dtype = torch.complex128 if dtype == torch.float64 else torch.complex64
-    return columns.to(device, complex_dtype), rows.to(device, dtype)
+    return columns.to(device, dtype.to_complex()), rows.to(device, dtype)
 
 
 def dft_irfft2_shifted(spectrum: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:

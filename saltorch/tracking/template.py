@@ -53,7 +53,7 @@ from saltorch.saliency.detection import crf_min_cut
 from saltorch.saliency.features.utils import cached_tensors
 from saltorch.tracking.color_names import color_name_cells
 from saltorch.tracking.cores import in_parts
-from saltorch.tracking.spectra import TRANSFORMS, Transform
+from saltorch.tracking.spectra import TRANSFORMS
 
 __all__ = [
     "CELL_FEATURES",
@@ -680,17 +680,12 @@ class CorrelationTemplate:
         translation = self.translation if model is None else translation
         box = box.to(frame.device, frame.dtype).reshape(1, 4)  # a box with grad (the twin's) keeps it
         if translation is None:
-            response = _response_of_spectrum(numerator, denominator, self._spectrum(frame, box), self.cells,
-                                             self.config.regularization, self._transform.inverse_shifted)
-            return self._placed(response, box)
+            return self._placed(self._response(numerator, denominator, self._spectrum(frame, box)), box)
         # both filters answer on the one window's spectrum: the translation filter for the particle score,
         # the confident frames' filter for LMCF's test
         spectrum = self._spectrum(frame, box)
-        regularization = self.config.regularization
-        inverse = self._transform.inverse_shifted
-        judged = _response_of_spectrum(numerator, denominator, spectrum, self.cells, regularization, inverse)
-        response = _response_of_spectrum(*translation, spectrum, self.cells, regularization, inverse)
-        return self._placed(response, box)._replace(judged=judged)
+        judged = self._response(numerator, denominator, spectrum)
+        return self._placed(self._response(*translation, spectrum), box)._replace(judged=judged)
 
     def learnt(self, frame: torch.Tensor, box: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(numerator, denominator)`` of the filter learnt on ``frame`` at ``box`` ``(4,)`` alone (what
@@ -715,8 +710,7 @@ class CorrelationTemplate:
         factors = settings.scale_step ** exponents
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4).expand(count, 4)
         spectrum = self._spectra(frame, box, factors)
-        response = _response_of_spectrum(numerator, denominator, spectrum, self.cells, settings.regularization,
-                                         self._transform.inverse_shifted)
+        response = self._response(numerator, denominator, spectrum)
         peaks = response.flatten(1).max(dim=1).values
         penalized = _penalized_peaks(peaks, exponents == 0, settings.scale_penalty)
         best = int(penalized.argmax())
@@ -740,8 +734,7 @@ class CorrelationTemplate:
         """Where the object is, searched in the windows of ``boxes`` ``(M, 4)`` at once: the box ``(4,)`` (the
         size of the first of ``boxes``) at the highest peak, and that window's response."""
         boxes = boxes.detach().to(frame.device, frame.dtype).reshape(-1, 4)
-        response = _response_of_spectrum(self.numerator, self.denominator, self._spectrum(frame, boxes), self.cells,
-                                         self.config.regularization, self._transform.inverse_shifted)
+        response = self._response(self.numerator, self.denominator, self._spectrum(frame, boxes))
         placed = self._placed(response, boxes)
         peaks, cells = response.flatten(1).max(dim=1)
         best = int(peaks.argmax())
@@ -878,11 +871,15 @@ class CorrelationTemplate:
     def _spectrum(self, frame: torch.Tensor, boxes: torch.Tensor, factors=1.0) -> torch.Tensor:
         """The windowed half spectra ``(M, C, h, w // 2 + 1)`` of the windows of ``boxes`` ``(M, 4)`` times
         ``factors`` (``template.transform``'s)."""
-        return _windowed_spectrum(self._features(frame, boxes, factors), self.window, self._transform.forward)
+        return _windowed_spectrum(self._features(frame, boxes, factors), self.window,
+                                  TRANSFORMS[self.config.transform].forward)
 
-    @property
-    def _transform(self) -> Transform:
-        return TRANSFORMS[self.config.transform]
+    def _response(self, numerator: torch.Tensor, denominator: torch.Tensor | None,
+                  spectrum: torch.Tensor) -> torch.Tensor:
+        """The response ``(M, 1, h, w)`` of the filter ``(numerator, denominator)`` on the windows' ``spectrum``
+        (:func:`filter_response`'s, by ``template.transform``'s inverse)."""
+        return _response_of_spectrum(numerator, denominator, spectrum, self.cells, self.config.regularization,
+                                     TRANSFORMS[self.config.transform].inverse_shifted)
 
     def _source(self, frame: torch.Tensor) -> torch.Tensor:
         """What the cells' features read: ``frame``, or for features of grey levels alone its grey levels (made
