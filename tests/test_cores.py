@@ -14,7 +14,7 @@ from saltorch.config import TemplateConfig, load_config
 from saltorch.errors import ClipError
 from saltorch.tracking import likelihood
 from saltorch.tracking import tracker as tracker_module
-from saltorch.tracking.cores import both, in_parts, in_turn, lent_core, may_lend, spare_core, spare_thread
+from saltorch.tracking.cores import Beside, both, in_parts, in_turn, lent_core, may_lend, spare_core, spare_thread
 from saltorch.tracking.likelihood import color_integral_histogram, compact_color_integral_histogram
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.template import CorrelationTemplate
@@ -107,6 +107,48 @@ def test_an_error_in_either_part_is_raised_once_the_other_is_not_running(failing
     assert failing == "first" or ended.is_set()
 
 
+def test_beside_without_a_spare_core_runs_at_once():
+    order = []
+    later = Beside(lambda: order.append("beside") or 3)
+    order.append("after")
+    assert order == ["beside", "after"] and later.result() == 3 and later.result() == 3
+
+
+def test_beside_runs_on_the_spare_core_while_the_caller_goes_on():
+    caller_went_on = threading.Event()
+
+    def work():
+        assert caller_went_on.wait(10)  # the caller was not held until it ended
+        return _thread(), torch.is_inference_mode_enabled()
+
+    with spare_core(1), torch.inference_mode():
+        later = Beside(work)
+        caller_went_on.set()
+        name, in_inference_mode = later.result()
+    assert name.startswith("spare-core") and in_inference_mode
+
+
+def test_beside_not_begun_by_the_busy_spare_core_is_taken_back_and_its_error_raised():
+    release = threading.Event()
+    with spare_core(1) as pool:
+        blocker = pool.submit(release.wait, 10)
+        seen = []
+        later = Beside(lambda: seen.append(_thread()) or 1 / 0)
+        with pytest.raises(ZeroDivisionError):
+            later.result()
+        release.set()
+        assert blocker.result() is True
+    assert seen == [_thread()]
+
+
+def test_beside_raises_the_error_of_work_done_on_the_spare_core():
+    with spare_core(1):
+        later = Beside(lambda: int("x"))
+        later.end()  # ended, its error kept
+        with pytest.raises(ValueError, match="invalid literal"):
+            later.result()
+
+
 @pytest.mark.parametrize("count", [1, 2, 5])
 def test_in_parts_halves_the_rows_on_a_spare_core(count):
     rows = torch.arange(count * 3, dtype=torch.float64).view(count, 3)
@@ -174,6 +216,64 @@ def test_a_run_lent_a_spare_core_gives_the_track_in_turn(moving_clip, monkeypatc
     assert spare.events == in_turn_track.events and spare.phases == in_turn_track.phases
     assert lent and all(lent)  # every scale search had the spare core
     assert lent_core() is None
+
+
+@pytest.mark.parametrize("features", ["fhog_cn", "fhog"])  # fhog: the template's grey levels, made in both threads
+def test_the_template_update_runs_on_into_the_next_frame_until_its_models_are_read(moving_clip, monkeypatch,
+                                                                                 features):
+    # each of the first updates on the spare core waits (10 s at most) until the next frame's window has been
+    # made, which a tracker that waited for its update at the end of the frame would never do
+    settings = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1",
+                                                         f"template.features={features}"])
+    clip = moving_clip.slice(0, 8)
+    with in_turn():
+        expected = track_frames(SalientTracker(settings), clip.frames(), clip.groundtruth[0])
+    made, waited, changed = [], [], threading.Condition()
+    update, window_spectrum = CorrelationTemplate.update, CorrelationTemplate.window_spectrum
+
+    def recorded_spectrum(self, frame, box):
+        with changed:
+            made.append(frame)
+            changed.notify_all()
+        return window_spectrum(self, frame, box)
+
+    def waiting_update(self, frame, *args, **kwargs):
+        if _thread().startswith("spare-core") and len(waited) < 3:
+            with changed:
+                waited.append(changed.wait_for(lambda: made[-1] is not frame, timeout=10))
+        return update(self, frame, *args, **kwargs)
+
+    monkeypatch.setattr(CorrelationTemplate, "window_spectrum", recorded_spectrum)
+    monkeypatch.setattr(CorrelationTemplate, "update", waiting_update)
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))
+    track = SalientTracker(settings).run(clip)
+    assert waited == [True, True, True]
+    assert torch.equal(track.boxes, expected.boxes) and torch.equal(track.scores, expected.scores)
+
+
+@pytest.mark.parametrize("frames", [2, 5])
+@pytest.mark.parametrize("driven", ["run", "init and step"])
+def test_an_error_in_the_template_update_on_the_spare_core_is_raised(moving_clip, monkeypatch, frames, driven):
+    # the update of frame 1 fails on the spare core: the next frame's step raises it, or with no next frame
+    # the run's end (or close, for a tracker driven frame by frame)
+    update = CorrelationTemplate.update
+
+    def failing_update(self, *args, **kwargs):
+        if _thread().startswith("spare-core"):
+            raise RuntimeError("the update failed")
+        return update(self, *args, **kwargs)
+
+    monkeypatch.setattr(CorrelationTemplate, "update", failing_update)
+    monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))
+    clip = moving_clip.slice(0, frames)
+    tracker = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth", "threads=1"]))
+    with pytest.raises(RuntimeError, match="the update failed"):
+        if driven == "run":
+            tracker.run(clip)
+        else:
+            track_frames(tracker, clip.frames(), clip.groundtruth[0])
+            tracker.close()
+    tracker.close()
 
 
 def test_a_run_on_the_tracker_threads_of_every_core_lends_no_spare_core(moving_clip, monkeypatch):

@@ -218,6 +218,23 @@ def test_template_locates_the_moved_target_in_candidate_windows_and_judges_an_em
     assert not template.judge(empty, remember=False)
 
 
+@pytest.mark.parametrize("translation_frames", ["confident", "every"])
+def test_a_response_on_the_window_spectrum_made_beforehand_is_the_response(translation_frames):
+    # the tracker makes the window before an update of the models has ended: the spectrum is the window's
+    # whatever the models, and the response on it is respond's own, bit for bit
+    frame, box = _scene()
+    template = CorrelationTemplate(TemplateConfig(features="fhog_cn", translation_frames=translation_frames))
+    template.fit(frame, box)
+    near, _ = _scene(shift=(3, -2))
+    spectrum = template.window_spectrum(near, box)
+    template.update(near, box + torch.tensor([1.0, 0.0, 0.0, 0.0]))  # the models change after it was made
+    made, own = template.respond(near, box, spectrum=spectrum), template.respond(near, box)
+    assert torch.equal(spectrum, template.window_spectrum(near, box))
+    assert torch.equal(made.map, own.map) and torch.equal(made.origin, own.origin)
+    assert (made.judged is None) == (translation_frames == "confident")
+    assert made.judged is None or torch.equal(made.judged, own.judged)
+
+
 def test_the_matrix_transform_gives_the_ffts_template_up_to_rounding():
     frame, box = _scene()
     made = {}

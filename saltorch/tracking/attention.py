@@ -31,7 +31,7 @@ from saltorch.boxes import iou
 from saltorch.config import Config
 from saltorch.saliency.detection import SalientObjectDetector
 from saltorch.saliency.features.integral import box_sum, integral_image
-from saltorch.tracking.cores import both
+from saltorch.tracking.cores import Beside
 from saltorch.tracking.filter import box_sides, clamp_boxes, resize_boxes
 from saltorch.tracking.scale_filter import ScaleFilter
 from saltorch.tracking.target import TargetColorModel
@@ -377,6 +377,9 @@ class ObjectAttention:
         self.left = False  # the lost target left the frame (not only the template's confidence)
         self.speed = 0.0  # running mean of the estimate's move, in box sizes per frame
         self.filter = None
+        # the template's update at the last confident frame, on the spare core: it may run on into this frame
+        # until the template's models are read (:meth:`models_ready`)
+        self.learning: Beside | None = None
         self.box: torch.Tensor | None = None  # (4,) the last estimate, on the device
         self.histogram: torch.Tensor | None = None  # (1, K) eq. 14's colour reference
         self.level = math.nan  # running level of F(estimate)
@@ -398,8 +401,16 @@ class ObjectAttention:
         if self.target is not None and view.color_bins is not None:
             self.target.know_bins(view.frame, view.color_bins)
         if starting or not self.holds:
+            self.models_ready()
             return self.establish(view, start, events)
         return self.follow(view, events)
+
+    def models_ready(self) -> None:
+        """Wait for the template's update (:attr:`learning`) where one still runs; its exception is raised
+        here."""
+        learning, self.learning = self.learning, None
+        if learning is not None:
+            learning.result()
 
     def lose(self, view: FrameView, reason: str, events: list[dict]) -> None:
         """The held object is gone (e.g. a scene cut): drop the filter, keep reporting the last box."""
@@ -452,12 +463,18 @@ class ObjectAttention:
     def follow(self, view: FrameView, events: list[dict]) -> Step:
         """One filter step of the held object, then the attention check."""
         if self.settling > 0:
+            self.models_ready()
             settled = self.settle(view)
             if settled is not None:
                 return settled
         mine = self.own_map(view)
         expected = self.expected_box()
-        response = self.template.respond(view.frame, expected) if self.template is not None else None
+        response = None
+        if self.template is not None:
+            # the window's spectrum reads no model: made while the last frame's update may still run
+            spectrum = self.template.window_spectrum(view.frame, expected)
+            self.models_ready()
+            response = self.template.respond(view.frame, expected, spectrum=spectrum)
         confident = not self.by_template or self.template.judge(response)
         scorer = self.scorer(view, mine, template=response if self.template_gain > 0 else None,
                              displacement=not confident or self.displacement_frames == "every")
@@ -584,8 +601,10 @@ class ObjectAttention:
                 self.scale_filter.update(view.frame, box)
 
         # the template's update (a window cropped, described and transformed, where the size found is not a
-        # searched window's) shares nothing with the colour model's: on a spare core, the two at once
-        both(colour, window)
+        # searched window's) shares nothing with the colour model's: on a spare core, the two at once, and the
+        # update may run on until the next frame's window has been made (:meth:`follow`)
+        self.learning = Beside(window)
+        colour()
 
     def scorer(self, view: FrameView, mine: torch.Tensor, coherent: bool = True,
                template: TemplateResponse | None = None, displacement: bool = True):

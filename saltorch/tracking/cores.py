@@ -25,11 +25,12 @@ import contextvars
 import os
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor, wait
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 import torch
 
-__all__ = ["available_cores", "both", "in_parts", "in_turn", "lent_core", "may_lend", "spare_core", "spare_thread"]
+__all__ = ["Beside", "available_cores", "both", "in_parts", "in_turn", "lent_core", "may_lend", "spare_core",
+           "spare_thread"]
 
 T = TypeVar("T")
 U = TypeVar("U")
@@ -100,26 +101,56 @@ def lent_core() -> ThreadPoolExecutor | None:
     return _SPARE.get()
 
 
+class Beside(Generic[U]):
+    """``function()`` begun on the spare core where one is lent (here and now otherwise), its value taken when
+    it is needed (:meth:`result`), so that this thread goes on meanwhile: with work beyond the caller's
+    block (the template's update, which may run on into the next frame until its models are read). Where the
+    spare core has not begun it by then (busy with other work: a frame read ahead) it is taken back and run
+    here: it never waits in the spare core's queue. An exception in it is raised by :meth:`result`.
+
+    Example:
+        >>> with spare_core(threads=1):
+        ...     later = Beside(lambda: torch.arange(4).sum())
+        ...     here = torch.arange(3).sum()  # meanwhile
+        ...     int(here + later.result())
+        9
+    """
+
+    def __init__(self, function: Callable[[], U]) -> None:
+        pool = _SPARE.get()
+        self._function = function
+        self._future: Future[U] | None = None if pool is None else pool.submit(_in_callers_mode(function))
+        if self._future is None:
+            self._value = function()
+
+    def result(self) -> U:
+        """The function's value (its exception raised), once it has ended."""
+        if self._future is not None and self._future.cancel():  # not begun: run here
+            self._future = None
+            self._value = self._function()
+        return self._value if self._future is None else self._future.result()
+
+    def end(self) -> None:
+        """Make sure it has ended, or will not begin (a caller that fails must not clean up under it)."""
+        if self._future is not None and not self._future.cancel():
+            wait([self._future])
+
+
 def both(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
     """``(first(), second())``, ``second`` on the spare core while ``first`` runs here where one is lent (in
-    turn otherwise). A ``second`` the spare core has not begun when ``first`` ends (it was busy with other
-    work) is taken back and run here: a part never waits in the spare core's queue. An exception in either is
-    raised here, once both have ended."""
-    pool = _SPARE.get()
-    if pool is None:
+    turn otherwise; :class:`Beside`: taken back if the spare core has not begun it when ``first`` ends). An
+    exception in either is raised here, once both have ended."""
+    if _SPARE.get() is None:
         return first(), second()
-    pending: Future[U] = pool.submit(_in_callers_mode(second))
+    pending = Beside(second)
     taken = _SPARE.set(None)  # the spare core is busy with the second: what the first splits runs in turn
     try:
         result = first()
     except BaseException:
-        if not pending.cancel():
-            wait([pending])  # the second part may touch what the first's caller cleans up: it ends first
+        pending.end()  # the second part may touch what the first's caller cleans up: it ends first
         raise
     finally:
         _SPARE.reset(taken)
-    if pending.cancel():  # the spare core was still busy with other work (a frame read ahead): do it here
-        return result, second()
     return result, pending.result()
 
 

@@ -671,19 +671,27 @@ class CorrelationTemplate:
         ratio = box[..., 2:].to(self.base_size) / self.base_size
         return torch.sqrt(ratio[..., 0] * ratio[..., 1])
 
+    def window_spectrum(self, frame: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
+        """The windowed half spectrum ``(1, C, h, w // 2 + 1)`` of the window :meth:`respond` answers on around
+        ``box`` ``(4,)``: it reads none of the models, so it can be made while an update of them still runs."""
+        return self._spectrum(frame, box.to(frame.device, frame.dtype).reshape(1, 4))
+
     def respond(self, frame: torch.Tensor, box: torch.Tensor, model: tuple[torch.Tensor, torch.Tensor] | None = None,
-                translation: tuple[torch.Tensor, torch.Tensor] | None = None) -> TemplateResponse:
+                translation: tuple[torch.Tensor, torch.Tensor] | None = None,
+                spectrum: torch.Tensor | None = None) -> TemplateResponse:
         """The response around ``box`` ``(4,)`` (the last estimate) on ``frame``, placed in frame pixels;
         ``model`` (and ``translation``): a ``(numerator, denominator)`` to answer with instead of the filter's
-        own (and of its translation filter's: the differentiable twin's, carried in its graph)."""
+        own (and of its translation filter's: the differentiable twin's, carried in its graph); ``spectrum``:
+        the window's :meth:`window_spectrum`, where made already."""
         numerator, denominator = (self.numerator, self.denominator) if model is None else model
         translation = self.translation if model is None else translation
         box = box.to(frame.device, frame.dtype).reshape(1, 4)  # a box with grad (the twin's) keeps it
+        if spectrum is None:
+            spectrum = self._spectrum(frame, box)
         if translation is None:
-            return self._placed(self._response(numerator, denominator, self._spectrum(frame, box)), box)
+            return self._placed(self._response(numerator, denominator, spectrum), box)
         # both filters answer on the one window's spectrum: the translation filter for the particle score,
         # the confident frames' filter for LMCF's test
-        spectrum = self._spectrum(frame, box)
         judged = self._response(numerator, denominator, spectrum)
         return self._placed(self._response(*translation, spectrum), box)._replace(judged=judged)
 
@@ -886,9 +894,10 @@ class CorrelationTemplate:
         once a frame, and the windows cropped from that)."""
         if getattr(CELL_FEATURES[self.config.features], "reads_color", False):
             return frame
-        if self._gray is None or self._gray[0] is not frame:
-            self._gray = (frame, rgb_to_grayscale(frame))
-        return self._gray[1]
+        gray = self._gray  # read once: an update on the spare core may set it for another frame meanwhile
+        if gray is None or gray[0] is not frame:
+            gray = self._gray = (frame, rgb_to_grayscale(frame))
+        return gray[1]
 
     def _placed(self, response: torch.Tensor, boxes: torch.Tensor) -> TemplateResponse:
         centers, sizes = self._windows(boxes, 1.0)

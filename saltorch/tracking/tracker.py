@@ -367,9 +367,16 @@ class SalientTracker:
         with spare_core(self.config.threads, self._spare):
             yield
 
+    def _models_ready(self) -> None:
+        """Every object's template update that still runs on the spare core (:meth:`ObjectAttention.models_ready
+        <saltorch.tracking.attention.ObjectAttention.models_ready>`) ended."""
+        for target in self.objects:
+            target.models_ready()
+
     def close(self) -> None:
         """End the thread of the spare core that ``init`` and ``step`` lent themselves (it also ends once the
         tracker is garbage-collected); a later call lends a new one. For a program that makes many trackers."""
+        self._models_ready()
         spare, self._spare = self._spare, None
         if spare is not None:
             spare.shutdown()
@@ -474,6 +481,7 @@ class SalientTracker:
         return _outside_inference_mode(step)
 
     def _init(self, frame: torch.Tensor, box: torch.Tensor | None, analysis: FrameSaliency | None) -> TrackStep:
+        self._models_ready()  # an earlier track's last update: its exception is not lost with its objects
         frame, ahead = self._take_ahead(frame, None)
         self._frame_size = tuple(frame.shape[-2:])
         self._generator = torch.Generator(device=self.device).manual_seed(self.config.seed)
@@ -552,7 +560,9 @@ class SalientTracker:
                 return track_frames(self, self.read_ahead(clip.frames()), init_box, progress)
             # the thread that reads ahead is also the steps' spare core: one thread beside this one, not two
             with spare_core(self.config.threads) as pool:
-                return track_frames(self, self.read_ahead(clip.frames(), pool), init_box, progress)
+                result = track_frames(self, self.read_ahead(clip.frames(), pool), init_box, progress)
+                self._models_ready()  # the last frame's update, with its exception, before its core goes
+                return result
         steps, seconds = [], []
         for step, elapsed in self.track_batches(_batches(clip, self.config.tracker.batch_frames), init_box):
             steps.append(step)
