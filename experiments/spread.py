@@ -8,8 +8,11 @@ Each group (``--seeds``, ``--shifts``) is a list of ``saltorch.evaluate`` runs o
 in one thing: the seed (``seed=1``), or the start box (``data.start_shift=[-0.5,-0.5]``: OTB's spatial
 robustness check). For every clip scored in all runs of a group, the range of the tracker's success AUC over
 the runs (max - min) is the clip's spread; the table gives each clip's AUCs and spread, and per group the
-median and maximum spread and how many clips move by more than 0.10. A difference between two variants
-smaller than the typical spread is noise. ``--out FILE`` also writes the table (markdown).
+median and maximum spread and how many clips move by more than 0.10, and the median's 95 % interval over
+clips (a percentile bootstrap: the clips drawn with replacement, 10,000 times, seed 0): how far the median
+itself would move on other clips like these, against which a bound on it (0.02, say) is read. A difference
+between two variants smaller than the typical spread is noise. ``--out FILE`` also writes the table
+(markdown).
 
 An entry ``SUMMARY:NAME`` takes the run of tracker ``NAME`` in that summary instead of ``--tracker``'s: seeds
 run in one evaluation under names of their own (``saltorch.evaluate --trackers
@@ -24,6 +27,8 @@ import statistics
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from select_by_halves import read_scores  # noqa: E402
@@ -31,6 +36,7 @@ from select_by_halves import read_scores  # noqa: E402
 from saltorch.outputs import write_text  # noqa: E402
 
 LARGE = 0.10  # a spread that changes the outcome of a clip
+BOOTSTRAP_DRAWS = 10_000
 
 
 def summary_and_tracker(entry: str, tracker: str) -> tuple[str, str]:
@@ -49,11 +55,21 @@ def clip_spreads(runs: list[dict[str, float]]) -> dict[str, tuple[list[float], f
             for clip in clips}
 
 
+def median_interval(ranges: list[float], draws: int = BOOTSTRAP_DRAWS, seed: int = 0) -> tuple[float, float]:
+    """The 95 % percentile-bootstrap interval of the median of ``ranges``: the medians of ``draws`` samples of
+    as many clips drawn with replacement, their 2.5th and 97.5th percentiles."""
+    values = np.asarray(ranges, dtype=float)
+    drawn = np.random.default_rng(seed).integers(0, len(values), size=(draws, len(values)))
+    low, high = np.percentile(np.median(values[drawn], axis=1), [2.5, 97.5])
+    return float(low), float(high)
+
+
 def summary(spreads: dict[str, tuple[list[float], float]]) -> dict[str, float]:
-    """Median and maximum spread over clips, and the number of clips whose spread exceeds :data:`LARGE`."""
+    """Median and maximum spread over clips, the median's :func:`median_interval`, and the number of clips
+    whose spread exceeds :data:`LARGE`."""
     ranges = [spread for _, spread in spreads.values()]
-    return {"median": statistics.median(ranges), "max": max(ranges), "large": sum(r > LARGE for r in ranges),
-            "clips": len(ranges)}
+    return {"median": statistics.median(ranges), "median_interval": median_interval(ranges), "max": max(ranges),
+            "large": sum(r > LARGE for r in ranges), "clips": len(ranges)}
 
 
 def spread_table(groups: dict[str, dict[str, tuple[list[float], float]]]) -> str:
@@ -73,6 +89,8 @@ def spread_table(groups: dict[str, dict[str, tuple[list[float], float]]]) -> str
         lines.append(f"| {clip} | " + " | ".join(cells) + " |")
     figures = {name: summary(groups[name]) for name in names}
     lines.append("| **median range** | " + " | ".join(f" | **{figures[n]['median']:.3f}**" for n in names) + " |")
+    lines.append("| median range, 95 % interval over clips | "
+                 + " | ".join(" | {:.3f} to {:.3f}".format(*figures[n]["median_interval"]) for n in names) + " |")
     lines.append("| **maximum range** | " + " | ".join(f" | **{figures[n]['max']:.3f}**" for n in names) + " |")
     lines.append(f"| clips with a range > {LARGE:.2f} | "
                  + " | ".join(f" | {figures[n]['large']} of {figures[n]['clips']}" for n in names) + " |")

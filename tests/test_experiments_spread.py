@@ -34,9 +34,22 @@ def test_spreads_by_hand(runs, tmp_path, capsys):
     assert "| A | 0.500 / 0.600 / 0.400 | 0.200 | 0.500 / 0.400 | 0.100 |" in lines
     assert "| C |  |  | 0.200 / 0.300 | 0.100 |" in lines
     assert "| **median range** |  | **0.105** |  | **0.100** |" in lines
+    # seeds: two ranges (0.2, 0.01): a resample's median is 0.01, 0.105 or 0.2 (1/4, 1/2, 1/4); shifts: 0.1,
+    # 0.01 and 0.1, a resample's median 0.01 in 7 of the 27 (two or three draws of B)
+    assert "| median range, 95 % interval over clips |  | 0.010 to 0.200 |  | 0.010 to 0.100 |" in lines
     assert "| **maximum range** |  | **0.200** |  | **0.100** |" in lines
     assert "| clips with a range > 0.10 |  | 1 of 2 |  | 0 of 3 |" in lines
     assert all(line.count("|") == 6 for line in lines)
+
+
+def test_the_medians_interval_is_the_bootstrap_distributions_by_enumeration():
+    # three clips: all 27 resamples are equally likely; the median of one is 0.01 in 7 of them (two or three
+    # draws of 0.01), 0.05 in 7 and 0.02 in 13, so the 2.5th and 97.5th percentiles are 0.01 and 0.05
+    script = load_script("spread")
+    assert script.median_interval([0.05, 0.01, 0.02]) == pytest.approx((0.01, 0.05))
+    assert script.median_interval([0.03] * 5) == pytest.approx((0.03, 0.03))
+    low, high = script.median_interval(list(range(21)))  # the median of 21 resampled ranks
+    assert 5 < low < 10 < high < 15
 
 
 def test_bad_input_is_one_line_and_exit_2(runs, tmp_path, capsys):

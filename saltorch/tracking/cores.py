@@ -5,10 +5,11 @@ target_aware). Where the tracker runs at fewer torch threads than the process ha
 tracking thread a second one (:func:`spare_core`), which reads the frames ahead, and the steps whose work falls
 into independent parts made of big ops (the scale search's windows, the colour integral histogram's two bands
 of rows, the template's update beside the colour model's) hand one part to it (:func:`in_parts`,
-:func:`both`). Parts made of small ops are left whole: the two threads would take turns at Python's lock
-(docs/speed.md). Each part is the same ops on the same inputs at the same torch thread count, so the numbers
-are the same as in turn (the tests check them bit for bit): only the wall time changes. Without a spare core,
-or inside a part, the parts run in turn. A part runs in its caller's
+:func:`both`; :class:`Beside` where the part may run on past the caller's block: the template's update goes on
+into the next frame until its models are read). Parts made of small ops are left whole: the two threads would
+take turns at Python's lock (docs/speed.md). Each part is the same ops on the same inputs at the same torch
+thread count, so the numbers are the same as in turn (the tests check them bit for bit): only the wall time
+changes. Without a spare core, or inside a part, the parts run in turn. A part runs in its caller's
 :func:`torch.inference_mode` (the tracker's steps run in it; torch keeps the mode per thread).
 
 The spare core is a context variable: set by :func:`spare_core` in the thread that tracks, unseen in any other
