@@ -12,13 +12,17 @@ own size, from the true first box), each way of using a machine's cores:
   tracker's own spare core: each frame's edge map beside its bins, and the steps' parts as below;
 - one torch thread and its spare core (``tracker.run``, the config's own ``threads: 1`` on a machine of two
   cores or more): the second thread reads the frames ahead and takes half of the scale search's windows and of
-  the colour integral histogram's running sums (``saltorch.tracking.cores``);
+  the colour integral histogram's running sums (``saltorch.tracking.cores``), and a confident frame's template
+  update runs there on into the next frame until its models are read;
+- the same, each update waited for at the end of its frame (as before 422b74f: ``ObjectAttention.adapt``
+  followed by ``models_ready`` for these runs);
 - two torch threads, frames read in turn (``threads=2``: what ``run`` does where two torch threads fill two
   cores; other boxes, as the thread count decides the rounding);
 
 and CSRT at the same size with ``cv2.setNumThreads(1)`` and ``(2)``. The runs go round by round (``--rounds``).
-Prints each one's median ms a frame and the median over the rounds of CSRT's time at two threads over its own.
-The three one-thread ways give the same boxes (checked here too). Run it on a quiet machine of two cores or
+Prints each one's median ms a frame, and the medians over the rounds of its time over ``run``'s and of CSRT's
+time at two threads over its own.
+The one-thread ways give the same boxes (checked here too). Run it on a quiet machine of two cores or
 more.
 """
 
@@ -34,6 +38,7 @@ import torch
 from saltorch.config import load_config
 from saltorch.data import open_clip
 from saltorch.evaluation.experiment import TRACKING_CLIPS, available_cores
+from saltorch.tracking.attention import ObjectAttention
 from saltorch.tracking.cores import in_turn
 from saltorch.tracking.protocol import track_frames
 from saltorch.tracking.registry import build_tracker, run_tracker
@@ -43,6 +48,7 @@ from interleaved import interleaved_times, parse_rounds  # benchmarks/interleave
 CLIPS = ("tlp_CarChase2", "David")
 FRAMES = 120
 CSRT_TWO = "OpenCV CSRT, 2 threads"
+RUN = "target_aware, 1 thread and its spare core (`run`)"
 
 
 def cases_of(clip) -> dict[str, tuple]:
@@ -66,6 +72,19 @@ def cases_of(clip) -> dict[str, tuple]:
     def spare_core():
         return SalientTracker(one).run(clip, start)
 
+    def update_waited_for():
+        adapt = ObjectAttention.adapt
+
+        def adapt_and_wait(self, *args, **kwargs):
+            adapt(self, *args, **kwargs)
+            self.models_ready()
+
+        ObjectAttention.adapt = adapt_and_wait
+        try:
+            return SalientTracker(one).run(clip, start)
+        finally:
+            ObjectAttention.adapt = adapt
+
     def csrt_at(threads: int):
         def run():
             cv2.setNumThreads(threads)
@@ -75,7 +94,8 @@ def cases_of(clip) -> dict[str, tuple]:
     return {"target_aware, 1 thread, frames read in turn": (read_in_turn, FRAMES),
             "target_aware, 1 thread, frames read ahead": (ahead, FRAMES),
             "target_aware, 1 thread, frame by frame (`init` / `step`) and its own spare core": (frame_by_frame, FRAMES),
-            "target_aware, 1 thread and its spare core (`run`)": (spare_core, FRAMES),
+            RUN: (spare_core, FRAMES),
+            "target_aware, 1 thread and its spare core, each update waited for at its frame's end": (update_waited_for, FRAMES),
             "target_aware, 2 threads, frames read in turn": (lambda: read_in_turn(two), FRAMES),
             "OpenCV CSRT, 1 thread": (csrt_at(1), FRAMES),
             CSRT_TWO: (csrt_at(2), FRAMES)}
@@ -103,10 +123,12 @@ def main() -> int:
             times, load_before, load_after = interleaved_times(cases, rounds)
             height, width = clip.frame_size
             print(f"\n{name}, {width}x{height}; load {load_before:.1f} before, {load_after:.1f} after\n")
-            print("| run | median ms a frame | CSRT at 2 threads / it (rounds' median) |\n|---|---|---|")
+            print("| run | median ms a frame | it / `run` (rounds' median) | CSRT at 2 threads / it (rounds' median) |\n"
+                  "|---|---|---|---|")
             for label, values in times.items():
+                over_run = statistics.median(v / r for v, r in zip(values, times[RUN]))
                 ratio = statistics.median(c / v for c, v in zip(times[CSRT_TWO], values))
-                print(f"| {label} | {statistics.median(values):.1f} | {ratio:.2f} |")
+                print(f"| {label} | {statistics.median(values):.1f} | {over_run:.3f} | {ratio:.2f} |")
     finally:
         cv2.setNumThreads(opencv_threads)
     return 0
