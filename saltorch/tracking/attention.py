@@ -595,11 +595,13 @@ class ObjectAttention:
                 then()
 
         def window() -> None:
-            if self.template is not None:
-                self.template.update(view.frame, box, mine)
+            self.template.update(view.frame, box, mine)
             if self.scale_filter is not None:
                 self.scale_filter.update(view.frame, box)
 
+        if self.template is None:
+            colour()
+            return
         # the template's update (a window cropped, described and transformed, where the size found is not a
         # searched window's) shares nothing with the colour model's: on a spare core, the two at once, and the
         # update may run on until the next frame's window has been made (:meth:`follow`)
