@@ -247,21 +247,18 @@ def test_the_template_update_runs_on_into_the_next_frame_until_its_models_are_re
     monkeypatch.setattr(CorrelationTemplate, "update", waiting_update)
     monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))
     track = SalientTracker(settings).run(clip)
-    assert waited == [True, True, True]
+    assert waited and all(waited)  # (an update taken back from a busy spare core runs here, unrecorded)
     assert torch.equal(track.boxes, expected.boxes) and torch.equal(track.scores, expected.scores)
 
 
 @pytest.mark.parametrize("frames", [2, 5])
 @pytest.mark.parametrize("driven", ["run", "init and step"])
 def test_an_error_in_the_template_update_on_the_spare_core_is_raised(moving_clip, monkeypatch, frames, driven):
-    # the update of frame 1 fails on the spare core: the next frame's step raises it, or with no next frame
-    # the run's end (or close, for a tracker driven frame by frame)
-    update = CorrelationTemplate.update
-
+    # the update of frame 1 fails (on the spare core, or here where that was still busy and it was taken back):
+    # the next frame's step raises it, or with no next frame the run's end (or close, for a tracker driven frame
+    # by frame)
     def failing_update(self, *args, **kwargs):
-        if _thread().startswith("spare-core"):
-            raise RuntimeError("the update failed")
-        return update(self, *args, **kwargs)
+        raise RuntimeError("the update failed")
 
     monkeypatch.setattr(CorrelationTemplate, "update", failing_update)
     monkeypatch.setattr(SalientTracker, "reads_ahead", property(lambda self: True))

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
@@ -298,7 +299,8 @@ def filter_response(numerator: torch.Tensor, denominator: torch.Tensor | None, f
                                  features.shape[-2:], regularization, made.inverse_shifted)
 
 
-def _windowed_spectrum(features: torch.Tensor, window: torch.Tensor, transform=torch.fft.rfft2) -> torch.Tensor:
+def _windowed_spectrum(features: torch.Tensor, window: torch.Tensor,
+                       transform: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
     return transform(features * window)
 
 
@@ -310,7 +312,7 @@ def _filter_of_spectrum(spectrum: torch.Tensor, label_spectrum: torch.Tensor) ->
 
 def _response_of_spectrum(numerator: torch.Tensor, denominator: torch.Tensor | None, spectrum: torch.Tensor,
                           size: tuple[int, int], regularization: float,
-                          inverse_shifted=TRANSFORMS["fft"].inverse_shifted) -> torch.Tensor:
+                          inverse_shifted: Callable[[torch.Tensor, tuple[int, int]], torch.Tensor]) -> torch.Tensor:
     """``denominator`` None: ``numerator`` is the filter itself (CSR-DCF's, its channel weights folded in)."""
     correlation = (numerator * spectrum).sum(dim=1, keepdim=True)
     if denominator is not None:
