@@ -394,9 +394,11 @@ class TemplateConfig:
     # sides FFT fast (a prime side such as 37 costs 3-6x what 36 does), as OpenCV's trackers use its
     # getOptimalDFTSize; a side of 30 to 50 cells (the usual) moves by 6 % at most
     smooth_grid: bool = False
-    # how the windows' half spectra and the responses are made: fft (torch.fft) or matrix (products with the
+    # how the windows' half spectra and the responses are made: fft (torch.fft), matrix (products with the
     # DFT's matrices, saltorch.tracking.spectra: the same values up to float rounding; on one CPU thread about
-    # 4x faster on grids with a prime side, as the template's often are, and slower on smooth ones)
+    # 4x faster on grids with a prime side, as the template's often are, and slower on smooth ones), or by_side
+    # (each side by the FFT where its prime factors are at most 13, by the matrix where not: the FFT's values
+    # bit for bit on a grid of two such sides, and as fast as the faster of the two elsewhere)
     transform: str = _choice("fft", "saltorch.tracking.spectra:TRANSFORMS")
     sigma: float = _bounded(1 / 16, 1e-3, 1.0)  # the label's sigma over the target's side
     regularization: float = _bounded(1e-3, 0.0, 1e6)
