@@ -1,6 +1,6 @@
 """Timing shared by the benchmark scripts: cases run interleaved, round after round, so that a change in the
-machine's load hits all of them alike; the ``--threads`` option of the scripts that take no other, and the
-``--rounds`` option of those on whole dev clips."""
+machine's load hits all of them alike; the ``--threads`` option of the scripts that take no other (and
+``--rounds`` beside it), and the ``--rounds`` option of those on whole dev clips."""
 
 from __future__ import annotations
 
@@ -17,11 +17,24 @@ import torch
 def parse_threads(description: str) -> int:
     """Parse a benchmark's command line, whose only option is ``--threads`` (default: torch's count), set
     torch's intra-op threads to it and return it."""
+    return _parse_threads(argparse.ArgumentParser(description=description)).threads
+
+
+def parse_threads_and_rounds(description: str, rounds: int) -> tuple[int, int]:
+    """:func:`parse_threads` with a ``--rounds`` option as well (default ``rounds``): ``(threads, rounds)``."""
     parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--rounds", type=int, default=rounds, help="rounds of the interleaved runs")
+    options = _parse_threads(parser)
+    if options.rounds < 1:
+        parser.error(f"--rounds: expected at least 1, got {options.rounds}")
+    return options.threads, options.rounds
+
+
+def _parse_threads(parser: argparse.ArgumentParser) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
-    threads = parser.parse_args().threads
-    torch.set_num_threads(threads)
-    return threads
+    options = parser.parse_args()
+    torch.set_num_threads(options.threads)
+    return options
 
 
 def parse_rounds(description: str, clips_folder: Path, clips: Sequence[str]) -> int | None:

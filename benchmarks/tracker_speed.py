@@ -1,17 +1,17 @@
 """Speed of the tracker's pieces: saliency maps per frame, particle scoring and the filter step.
 
-    python benchmarks/tracker_speed.py [--threads N]
+    python benchmarks/tracker_speed.py [--threads N] [--rounds R]
 
 Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for the pieces, then the whole
 tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
 and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
 of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its ablation with the size
-in whole steps, its fHOG-only ablation, its DSST scale-filter and FFT-fast-grid variants and of OpenCV's CSRT on
-the same clips (fps = frames / wall seconds
-of ``run``, the median of runs interleaved round by round, and each tracker's fps over CSRT's in the same round),
-each tracker on the frames at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David)
-every tracker sees the same frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own
-size and default at 320, and CSRT runs at both (the ratio is over CSRT at the clips' own size).
+in whole steps, its fHOG-only ablation, its DSST scale-filter, FFT-fast-grid and all-FFT variants and of OpenCV's CSRT on
+the same clips (fps = frames / wall seconds of ``run``, the median of ``--rounds`` runs, 5 by default,
+interleaved round by round, and each tracker's fps over CSRT's in the same round), each tracker on the frames
+at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David) every tracker sees the same
+frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own size and default at 320,
+and CSRT runs at both (the ratio is over CSRT at the clips' own size).
 ``--threads N`` is what every tracker may use in the whole runs: CSRT at N OpenCV threads, a saltorch config
 at N torch threads or at its own ``threads`` where that is lower (target_aware's 1, and its spare core where
 the process has more cores than that: pin the process, ``taskset -c 0``, to compare on one core).
@@ -35,7 +35,7 @@ from saltorch.data import Clip, SyntheticClip, open_clip
 from saltorch.evaluation.experiment import TRACKING_CLIPS, available_cores
 from saltorch.tracking.registry import build_tracker, run_tracker
 from saltorch.tracking.tracker import SalientTracker
-from interleaved import parse_threads  # benchmarks/interleaved.py, beside this script
+from interleaved import parse_threads_and_rounds  # benchmarks/interleaved.py, beside this script
 
 
 DAVID = TRACKING_CLIPS / "David"
@@ -43,7 +43,7 @@ VGA = TRACKING_CLIPS / "tlp_CarChase2"  # 640x360: a dev clip tracked at its own
 OWN_SIZE = 640  # a long side no dev clip exceeds: the frames at their own size
 CSRT = "OpenCV CSRT"
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-WHOLE_RUNS = 5  # runs of each tracker on each clip in the fps table; the median is printed
+WHOLE_RUNS = 5  # runs of each tracker on each clip in the fps table (--rounds); the median is printed
 
 
 def sequential_ms(tracker: SalientTracker, clip) -> float:
@@ -63,8 +63,9 @@ def sequential_ms(tracker: SalientTracker, clip) -> float:
 
 
 def whole_run_seconds(trackers: list[tuple[str, str, Path | None, list[str]]], overrides: list[str],
-                      clip_at: Callable[[int], Clip], threads: int) -> tuple[dict[str, list[float]], dict[str, Clip]]:
-    """Wall seconds of :data:`WHOLE_RUNS` whole runs (``run_tracker``: reading the frames and tracking them) of
+                      clip_at: Callable[[int], Clip], threads: int,
+                      rounds: int = WHOLE_RUNS) -> tuple[dict[str, list[float]], dict[str, Clip]]:
+    """Wall seconds of ``rounds`` whole runs (``run_tracker``: reading the frames and tracking them) of
     a fresh tracker each, ``trackers`` ``(label, name, config path, its own overrides)``, each on
     ``clip_at(max_side)`` at its config's ``data.max_side``, from that clip's true first box, after one warm-up
     run each on 3 frames. The runs go round by round (each tracker once a round), so that a change in the
@@ -89,7 +90,7 @@ def whole_run_seconds(trackers: list[tuple[str, str, Path | None, list[str]]], o
             clip = clips[label]
             run_tracker(build_tracker(name, configs[label]), clip.slice(0, 3), clip.groundtruth[0])  # warm-up
         seconds: dict[str, list[float]] = {label: [] for label, _, _, _ in trackers}
-        for _ in range(WHOLE_RUNS):
+        for _ in range(rounds):
             for label, name, _, _ in trackers:
                 clip = clips[label]
                 tracker = build_tracker(name, configs[label])
@@ -106,7 +107,7 @@ def median_ms(stmt: str, **globals_) -> float:
 
 
 def main() -> None:
-    threads = parse_threads(__doc__.splitlines()[0])
+    threads, rounds = parse_threads_and_rounds(__doc__.splitlines()[0], WHOLE_RUNS)
     cores = available_cores()
     print(f"# {platform.processor() or platform.machine()}, {cores} core{'s' * (cores != 1)}, {threads} torch "
           f"thread{'s' * (threads != 1)}, torch {torch.__version__}")
@@ -150,7 +151,7 @@ def main() -> None:
                 print(f"| {name}, sequential | {particles} | {mean:.1f} | {1000 / mean:.1f} | |")
 
     print("\n## whole runs: the tracker's configs and OpenCV CSRT, frames per second\n")
-    print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {WHOLE_RUNS} runs, the")
+    print(f"fps = frames / wall seconds of a whole run (frames read and tracked), median of {rounds} runs, the")
     print("trackers' runs interleaved round by round; / CSRT: the median over the rounds of the run's fps over")
     print("CSRT's in the same round, and the lowest and highest round's. Every tracker starts from the true first")
     print(f"box, on the frames at its config's data.max_side; {threads} torch threads (the config's `threads`)")
@@ -174,10 +175,10 @@ def main() -> None:
                 # what the prime sides of the cell grid cost: the FFT-fast grid
                 ("saltorch, ablations/target_aware_smooth_grid.yaml", "saltorch",
                  CONFIGS / "ablations" / "target_aware_smooth_grid.yaml", []),
-                # what the FFTs on those sides cost: the same tracker with the DFT's matrices (tracks moved by
-                # rounding alone)
-                ("saltorch, ablations/target_aware_matrix_transform.yaml", "saltorch",
-                 CONFIGS / "ablations" / "target_aware_matrix_transform.yaml", []),
+                # what the FFTs on those sides cost: the same tracker with torch's FFT on every side (tracks
+                # moved by rounding alone, on the clips with a side the FFT is slow on)
+                ("saltorch, ablations/target_aware_fft_transform.yaml", "saltorch",
+                 CONFIGS / "ablations" / "target_aware_fft_transform.yaml", []),
                 # CSRT reads no saltorch setting but the working size: at the clips' own size (target_aware's
                 # long side), and at the paper's 320
                 (CSRT, "csrt", None, [f"data.max_side={OWN_SIZE}"]),
@@ -187,7 +188,7 @@ def main() -> None:
         whole.append((f"{VGA.name}, first 120 frames (640x360: a drone's view of a car)",
                       lambda side: open_clip(str(VGA), max_side=side).slice(0, 120), []))
     for name, clip_at, overrides in whole:
-        seconds, clips_of = whole_run_seconds(trackers, overrides, clip_at, threads)
+        seconds, clips_of = whole_run_seconds(trackers, overrides, clip_at, threads, rounds)
         for label, _, _, _ in trackers:
             clip = clips_of[label]
             height, width = clip.frame_size

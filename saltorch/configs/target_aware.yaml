@@ -25,7 +25,10 @@
 # - frames are tracked at their own size up to a long side of 640 (VGA, the dev clips' largest; the anchors,
 #   CSRT among them, are published on frames at their own size) rather than the paper's maps' 320, so that a
 #   small target's window and colours are read from the pixels the clip has, not from a frame whose sides
-#   shrank by a third to a half.
+#   shrank by a third to a half;
+# - each side of the template's spectra is transformed by the FFT where its prime factors are at most 13 and by
+#   the DFT's matrix where not (template.transform: by_side): the same filter up to float rounding, faster on the
+#   prime-sided grids a box's aspect often gives (35x41, 38x37).
 # Every value is a published default or the issue's prototype's, none tuned on the dev clips: DAT (Possegger
 # et al. 2015) 16^3 bins, surround 1.9, update 0.05; Staple's (Bertinetto et al. 2016) model rate 0.05 for the
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
@@ -35,8 +38,8 @@
 # The Colour Names were added after three seeds and two shifted starts on the dev clips, the size by the scale
 # search alone and the gate after three seeds of each, the scale penalty after three seeds and two shifted
 # starts, the long side 640 after three seeds and two shifted starts, the interpolated size and no displacement
-# term together after three seeds and two shifted starts and the cross-validation by halves
-# (docs/target_aware.md).
+# term together after three seeds and two shifted starts and the cross-validation by halves, the by-side
+# transform for its speed after three seeds and two shifted starts (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
 # One torch thread: the thread count the results were tracked at (the boxes depend on it), and on a machine of
 # two cores the faster on 640x360 frames: the second core reads the frames ahead and takes half of the scale
@@ -60,6 +63,7 @@ template:
   scale_frames: every
   scale_penalty: 0.9745
   scale_interpolation: parabola
+  transform: by_side
   history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
 attention:
   confidence: template
