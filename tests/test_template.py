@@ -235,22 +235,37 @@ def test_a_response_on_the_window_spectrum_made_beforehand_is_the_response(trans
     assert made.judged is None or torch.equal(made.judged, own.judged)
 
 
-def test_the_matrix_transform_gives_the_ffts_template_up_to_rounding():
-    frame, box = _scene()
-    made = {}
-    for transform in ("fft", "matrix"):
-        template = CorrelationTemplate(TemplateConfig(features="fhog_cn", scales=5, transform=transform))
-        template.fit(frame, box)
-        near, _ = _scene(shift=(3, -2))
-        response = template.respond(near, box)
-        factor, peak = template.search_scale(zoomed(frame, (80.0, 60.0), 1.02), box)
-        template.update(near, box)
-        made[transform] = (response.map, factor, peak, template.numerator, template.denominator)
-    (fft_map, fft_factor, fft_peak, *fft_model), (map_, factor, peak, *model) = made["fft"], made["matrix"]
+def _template_run(transform: str, box: torch.Tensor) -> tuple:
+    """A template's response, scale search and update with ``transform``, on the scene around ``box``."""
+    frame, _ = _scene()
+    template = CorrelationTemplate(TemplateConfig(features="fhog_cn", scales=5, transform=transform))
+    template.fit(frame, box)
+    near, _ = _scene(shift=(3, -2))
+    response = template.respond(near, box)
+    factor, peak = template.search_scale(zoomed(frame, (80.0, 60.0), 1.02), box)
+    template.update(near, box)
+    return template.cells, response.map, factor, peak, template.numerator, template.denominator
+
+
+@pytest.mark.parametrize("transform", ["matrix", "by_side"])
+def test_the_other_transforms_give_the_ffts_template_up_to_rounding(transform):
+    _, box = _scene()  # a square box: a 38x38 grid, where by_side takes the matrices on both sides
+    cells, fft_map, fft_factor, fft_peak, *fft_model = _template_run("fft", box)
+    assert cells == (38, 38)
+    _, map_, factor, peak, *model = _template_run(transform, box)
     torch.testing.assert_close(map_, fft_map, atol=1e-5 * float(fft_map.abs().max()), rtol=0)
     assert factor == pytest.approx(fft_factor, rel=1e-4) and peak == pytest.approx(fft_peak, rel=1e-4)
     for ours, theirs in zip(model, fft_model):
         torch.testing.assert_close(ours, theirs, atol=1e-5 * float(theirs.abs().max()), rtol=0)
+
+
+def test_the_by_side_transform_is_the_ffts_template_bit_for_bit_where_the_fft_is_fast_on_both_sides():
+    box = torch.tensor([64.0, 46.0, 32.0, 28.0])  # a 36x39 grid: 2^2 3^2 and 3 x 13
+    fft, by_side = _template_run("fft", box), _template_run("by_side", box)
+    assert fft[0] == (36, 39)
+    assert fft[2:4] == by_side[2:4]
+    for ours, theirs in zip(by_side[1:], fft[1:]):
+        assert not isinstance(ours, torch.Tensor) or torch.equal(ours, theirs)
 
 
 def test_judge_is_lmcf_rule_on_peak_and_apce_against_the_confident_frames_means():
