@@ -162,7 +162,7 @@ template:                        # beyond the paper: the object's correlation fi
   padding: 1.0                   # the window: the box grown by this x its mean side
   area_side: 150                 # the window resampled to this side^2 px
   smooth_grid: false             # true: the cell grid's sides 2^a 3^b 5^c (fast FFTs), not the nearest integer
-  transform: fft                 # fft | matrix (the windows' spectra by the DFT's matrices: fast on prime sides)
+  transform: fft                 # fft | matrix | by_side (the DFT's matrices; by_side: each side the fast way)
   sigma: 0.0625                  # the label's sigma over the target's side (1/16)
   regularization: 0.001          # lambda
   update: 0.01                   # learning rate from confident frames
