@@ -6,12 +6,12 @@ Prints medians (torch.utils.benchmark, blocked_autorange) in milliseconds for th
 tracker's mean wall time per frame (``TrackResult.seconds``, whose sum is the run's wall time) at 100, 1,000
 and 10,000 particles, on the synthetic clip and on David (when ../shared/data is there), then frames per second
 of whole runs of the tracker with configs/default.yaml, configs/target_aware.yaml, its ablation with the size
-in whole steps, its fHOG-only ablation, its DSST scale-filter, FFT-fast-grid and all-FFT variants and of OpenCV's CSRT on
-the same clips (fps = frames / wall seconds of ``run``, the median of ``--rounds`` runs, 5 by default,
-interleaved round by round, and each tracker's fps over CSRT's in the same round), each tracker on the frames
-at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David) every tracker sees the same
-frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own size and default at 320,
-and CSRT runs at both (the ratio is over CSRT at the clips' own size).
+in whole steps, its fHOG-only ablation, its DSST scale-filter, FFT-fast-grid and all-FFT variants and of
+OpenCV's CSRT on the same clips (fps = frames / wall seconds of ``run``, the median of ``--rounds`` runs, 5 by
+default, interleaved round by round, and each tracker's fps over CSRT's in the same round), each tracker on
+the frames at its config's ``data.max_side``: on the 320x240 clips (the synthetic one, David) every tracker
+sees the same frames; on a 640x360 dev clip (tlp_CarChase2) target_aware tracks them at their own size and
+default at 320, and CSRT runs at both (the ratio is over CSRT at the clips' own size).
 ``--threads N`` is what every tracker may use in the whole runs: CSRT at N OpenCV threads, a saltorch config
 at N torch threads or at its own ``threads`` where that is lower (target_aware's 1, and its spare core where
 the process has more cores than that: pin the process, ``taskset -c 0``, to compare on one core).
