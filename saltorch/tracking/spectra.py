@@ -32,7 +32,7 @@ import torch
 from saltorch.saliency.features.utils import cached_tensors
 
 __all__ = ["FFT_RADICES", "TRANSFORMS", "Transform", "by_side_irfft2_shifted", "by_side_rfft2", "dft_irfft2_shifted",
-           "dft_rfft2", "fft_friendly"]
+           "dft_rfft2", "factors_into", "fft_friendly"]
 
 FFT_RADICES = (2, 3, 5, 7, 11, 13)  # the primes FFT libraries have kernels of their own for
 
@@ -43,6 +43,14 @@ def _angles(first: torch.Tensor, second: torch.Tensor, side: int) -> torch.Tenso
     return ((first[:, None] * second) % side).to(torch.float64) * (2 * math.pi / side)
 
 
+def factors_into(number: int, primes: tuple[int, ...]) -> bool:
+    """Whether ``number`` (>= 1) is a product of ``primes`` alone (1: the empty product)."""
+    for prime in primes:
+        while number % prime == 0:
+            number //= prime
+    return number == 1
+
+
 def fft_friendly(side: int) -> bool:
     """Whether ``side`` (>= 1) is a product of :data:`FFT_RADICES` alone: a length an FFT is fast on.
 
@@ -50,10 +58,7 @@ def fft_friendly(side: int) -> bool:
         >>> [n for n in range(30, 40) if not fft_friendly(n)]  # 31, 37 prime; 34 = 2 x 17, 38 = 2 x 19
         [31, 34, 37, 38]
     """
-    for prime in FFT_RADICES:
-        while side % prime == 0:
-            side //= prime
-    return side == 1
+    return factors_into(side, FFT_RADICES)
 
 
 # the matrices are made in float64 and rounded once to the dtype; a window's grid is the same every frame, so
@@ -164,11 +169,11 @@ def by_side_rfft2(x: torch.Tensor) -> torch.Tensor:
         True
     """
     _check_real(x)
-    height, width = x.shape[-2:]
-    if fft_friendly(height) and fft_friendly(width):
+    columns_by_fft, rows_by_fft = (fft_friendly(side) for side in x.shape[-2:])
+    if columns_by_fft and rows_by_fft:
         return torch.fft.rfft2(x)
-    rows = torch.fft.rfft(x, dim=-1) if fft_friendly(width) else _rows_by_matrix(x)
-    return torch.fft.fft(rows, dim=-2) if fft_friendly(height) else _columns_by_matrix(rows)
+    rows = torch.fft.rfft(x, dim=-1) if rows_by_fft else _rows_by_matrix(x)
+    return torch.fft.fft(rows, dim=-2) if columns_by_fft else _columns_by_matrix(rows)
 
 
 def by_side_irfft2_shifted(spectrum: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -182,14 +187,15 @@ def by_side_irfft2_shifted(spectrum: torch.Tensor, size: tuple[int, int]) -> tor
         True
     """
     _check_half_spectrum(spectrum, size)
-    height, width = size
-    if fft_friendly(height) and fft_friendly(width):
+    width = size[1]
+    columns_by_fft, rows_by_fft = (fft_friendly(side) for side in size)
+    if columns_by_fft and rows_by_fft:
         return _fft_irfft2_shifted(spectrum, size)
-    if fft_friendly(height):
+    if columns_by_fft:
         rows = torch.fft.fftshift(torch.fft.ifft(spectrum, dim=-2), dim=-2)
     else:
         rows = _inverse_columns_by_matrix(spectrum)
-    if fft_friendly(width):
+    if rows_by_fft:
         return torch.fft.fftshift(torch.fft.irfft(rows, n=width, dim=-1), dim=-1)
     return _inverse_rows_by_matrix(rows, width)
 

@@ -54,7 +54,7 @@ from saltorch.saliency.detection import crf_min_cut
 from saltorch.saliency.features.utils import cached_tensors
 from saltorch.tracking.color_names import color_name_cells
 from saltorch.tracking.cores import in_parts
-from saltorch.tracking.spectra import TRANSFORMS
+from saltorch.tracking.spectra import TRANSFORMS, factors_into
 
 __all__ = [
     "CELL_FEATURES",
@@ -82,6 +82,7 @@ __all__ = [
 
 HOG_TRUNCATION = 0.2  # Dalal and Triggs' clipping of the normalised histogram
 FHOG_EPSILON = 1e-6  # keeps a flat block's normalisation finite
+SMOOTH_PRIMES = (2, 3, 5)  # smooth_size's sides: 2^a 3^b 5^c
 
 
 def gradient_histogram_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
@@ -196,16 +197,9 @@ def smooth_size(length: float) -> int:
     """
     if not length > 0:
         raise ValueError(f"length: expected > 0, got {length}")
-    above = next(n for n in itertools.count(max(1, math.ceil(length))) if _is_smooth(n))
-    below = next((n for n in range(math.floor(length), 0, -1) if _is_smooth(n)), None)
+    above = next(n for n in itertools.count(max(1, math.ceil(length))) if factors_into(n, SMOOTH_PRIMES))
+    below = next((n for n in range(math.floor(length), 0, -1) if factors_into(n, SMOOTH_PRIMES)), None)
     return above if below is None or above - length <= length - below else below
-
-
-def _is_smooth(number: int) -> bool:
-    for prime in (2, 3, 5):
-        while number % prime == 0:
-            number //= prime
-    return number == 1
 
 
 def felzenszwalb_color_name_features(patches: torch.Tensor, cell: int = 4, orientations: int = 9) -> torch.Tensor:
