@@ -403,6 +403,11 @@ class TemplateConfig:
     sigma: float = _bounded(1 / 16, 1e-3, 1.0)  # the label's sigma over the target's side
     regularization: float = _bounded(1e-3, 0.0, 1e6)
     update: float = _bounded(0.01, 0.0, 1.0)
+    # ECO's sparse update (Danelljan et al. 2017, N_S = 6; ECO-HC's model rate 0.009 is Staple's 0.01): the
+    # filter learns on every update_every-th frame it would learn on (a confident one), that frame blended in
+    # at 1 - (1 - update)^k for the k such frames since the last update, so that the model's memory in frames
+    # stays update's while it changes, and is learnt, k times less often; 1: on each of them (Staple)
+    update_every: int = _bounded(1, 1, 1000)
     scales: int = _bounded(1, 1, 33)  # sizes searched per frame (1: no scale step)
     scale_step: float = _bounded(1.02, 1.0, 2.0)
     # how the sizes are searched: windows (the translation filter's peak over `scales` whole windows, as SAMF),
@@ -593,6 +598,10 @@ class Config:
                 f"template.proposals: got {self.template.proposals} for tracker.particles {self.tracker.particles}, "
                 "allowed: fewer than the particles (the walk keeps the others)"
             )
+        if self.template.update_every > 1 and self.template.translation_frames == "every":
+            raise ConfigError(
+                f"template.update_every: got {self.template.update_every} with template.translation_frames every, "
+                "allowed: 1 there (the translation filter learns on every followed frame)")
         if self.template.channel_weights and self.template.reliability == "none":
             raise ConfigError("template.channel_weights: got true with template.reliability none, allowed: with "
                               "box or map (the weights are of CSR-DCF's per-channel filters)")

@@ -166,6 +166,7 @@ template:                        # beyond the paper: the object's correlation fi
   sigma: 0.0625                  # the label's sigma over the target's side (1/16)
   regularization: 0.001          # lambda
   update: 0.01                   # learning rate from confident frames
+  update_every: 1                # ECO's sparse update (its 6): learn on every k-th of them, at 1 - (1 - update)^k
   scales: 1                      # sizes searched per frame (1: no scale step)
   scale_step: 1.02               # DSST's
   scale_search: windows          # windows (the filter's peak over `scales` windows, SAMF) | dsst (DSST's 1-D

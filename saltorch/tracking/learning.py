@@ -56,7 +56,7 @@ from saltorch.tracking.likelihood import (
 )
 from saltorch.tracking.protocol import StartBoxRequired, StepLoop, TrackResult, TrackStep
 from saltorch.tracking.target import object_surround_likelihood, target_probability_map
-from saltorch.tracking.template import CorrelationTemplate, TemplateResponse
+from saltorch.tracking.template import CorrelationTemplate, TemplateResponse, sparse_rate
 
 __all__ = [
     "LOSSES",
@@ -593,6 +593,7 @@ class LearnableTracker(StepLoop, nn.Module):
             model = (template.numerator, template.denominator)
             if config.template.translation_frames == "every":  # LCT's translation filter, learnt on every frame
                 translation = model
+        unlearnt = 0  # the confident frames since the filter last learnt
         rates, gains = self.rates, self.gains
         stride = self.likelihood.histogram_stride
         object_integrals = inputs.object_integral.split(1)
@@ -629,7 +630,11 @@ class LearnableTracker(StepLoop, nn.Module):
                     box = clamp_boxes(resize_boxes(box, factor), frame_size, self.min_size)
             histogram = reference  # kept where this frame teaches nothing
             frame_filter = None  # the filter learnt on this frame, where a model learns from it
-            if template is not None and (confident or translation is not None):
+            learns = False  # whether the filter learns on this frame (ECO's sparse update: every k-th confident one)
+            if template is not None and confident:
+                unlearnt += 1
+                learns = unlearnt >= config.template.update_every
+            if template is not None and (learns or translation is not None):
                 frame_filter = template.learnt(frame, box[0])
             if confident:
                 if self.mix > 0:
@@ -639,8 +644,9 @@ class LearnableTracker(StepLoop, nn.Module):
                     elif learnt is not None:
                         rate = rates["fusion.target.update"]
                         table = (1 - rate) * table + rate * learnt
-                if template is not None:
-                    model = self._blended(model, frame_filter)
+                if learns:
+                    model = self._blended(model, frame_filter, unlearnt)
+                    unlearnt = 0
                 if self.reference != "first":
                     histogram = box_histograms(histogram_integrals[t], box.unsqueeze(1), stride)[:, 0]
                     if self.reference == "running":
@@ -652,13 +658,14 @@ class LearnableTracker(StepLoop, nn.Module):
             boxes.append(box)
         return torch.cat(boxes)
 
-    def _blended(self, model: tuple[torch.Tensor, torch.Tensor],
-                 learnt: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def _blended(self, model: tuple[torch.Tensor, torch.Tensor], learnt: tuple[torch.Tensor, torch.Tensor],
+                 frames: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
         """``model`` ``(numerator, denominator)`` with a frame's ``learnt`` filter (:meth:`~saltorch.tracking.
-        template.CorrelationTemplate.learnt`) blended in at ``template.update``: the plain filter's running mean,
-        differentiable in the rate and the box."""
+        template.CorrelationTemplate.learnt`) blended in at ``template.update`` (its :func:`~saltorch.tracking.
+        template.sparse_rate` for ``frames`` frames): the plain filter's running mean, differentiable in the rate
+        and the box."""
         numerator, denominator = learnt
-        rate = self.rates["template.update"].to(numerator.real.dtype)
+        rate = sparse_rate(self.rates["template.update"].to(numerator.real.dtype), frames)
         return (1 - rate) * model[0] + rate * numerator, (1 - rate) * model[1] + rate * denominator
 
     def _colour_table(self, frame: torch.Tensor, box: torch.Tensor, quantized: torch.Tensor) -> torch.Tensor | None:

@@ -561,6 +561,20 @@ def parabola_vertex(values: torch.Tensor, index: int) -> float:
     return 0.5 * (before - after) / curvature
 
 
+def sparse_rate(rate, frames: int):
+    """The weight of one frame's filter standing in for ``frames`` frames of a running mean at ``rate`` (a float
+    or a tensor): ``1 - (1 - rate) ** frames``, which is what the ``frames`` updates at ``rate`` give their own
+    filters together (ECO's sparse update: the model learns every ``frames``-th frame and keeps its memory).
+
+    Example:
+        >>> sparse_rate(0.01, 1), round(sparse_rate(0.01, 6), 6)  # 1 is the rate itself, bit for bit
+        (0.01, 0.058515)
+    """
+    if frames < 1:
+        raise ValueError(f"frames: expected >= 1, got {frames}")
+    return rate if frames == 1 else 1 - (1 - rate) ** frames
+
+
 def _penalized_peaks(peaks: torch.Tensor, current: torch.Tensor, penalty: float) -> torch.Tensor:
     """SiamFC's scale penalty on the windows' ``peaks`` ``(S,)``: those not ``current`` (``(S,)`` bool) count
     ``penalty`` (in (0, 1]) times theirs, a negative one divided instead, so that the penalty lowers a peak of
@@ -611,6 +625,7 @@ class CorrelationTemplate:
         # followed frame, answering for the particle score; the filter above then learns on confident ones
         self.translation: tuple[torch.Tensor, torch.Tensor] | None = None
         self._searched: tuple | None = None  # the last search's frame, the window an update may take, its spectrum
+        self.unlearnt = 0  # the frames to learn on since the last update (update_every), blended in at the next
         self._gray: tuple | None = None  # the last frame seen and its grey levels
 
     @property
@@ -641,6 +656,7 @@ class CorrelationTemplate:
         sigma = float(torch.sqrt(size[0] * size[1])) * normalize * settings.sigma / settings.cell
         self.label = torch.fft.rfft2(gaussian_label((rows, columns), max(sigma, 0.5), frame.device, frame.dtype))
         self.history.zero_()
+        self.unlearnt = 0
         if not self.constrained:
             self.numerator, self.denominator = _filter_of_spectrum(self._spectrum(frame, box[None]), self.label)
             self.denominator = self._with_context(frame, box, self.denominator)
@@ -771,9 +787,16 @@ class CorrelationTemplate:
         """Blend in the filter learnt at a confident estimate ``box`` at ``update`` (Staple's running mean of the
         numerator and the denominator; CSR-DCF's of the filter and its channel weights); ``probability``: as
         in :meth:`fit`. ``confident=False``: a followed frame the filter doubts, which only the translation
-        filter (``translation_frames: every``) learns from; without one, nothing changes."""
+        filter (``translation_frames: every``) learns from; without one, nothing changes. With ``update_every``
+        k > 1 only every k-th such call learns, at :func:`sparse_rate` of k frames (ECO's sparse update)."""
         if not confident and self.translation is None:
             return
+        self.unlearnt += 1
+        if self.unlearnt < self.config.update_every:  # ECO's sparse update: this frame waits for the next due one
+            self._searched = None
+            return
+        rate = sparse_rate(self.config.update, self.unlearnt)
+        self.unlearnt = 0
         box = box.detach().to(frame.device, frame.dtype).reshape(1, 4)
         spectrum = None
         if self._searched is not None and self._searched[0] is frame:
@@ -782,7 +805,6 @@ class CorrelationTemplate:
             if torch.allclose(centers, wanted_centers, atol=1e-3) and torch.allclose(sizes, wanted_sizes, atol=1e-3):
                 spectrum = searched
         self._searched = None
-        rate = self.config.update
         if self.constrained:
             if spectrum is None:
                 spectrum = self._spectrum(frame, box)
