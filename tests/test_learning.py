@@ -178,6 +178,7 @@ TARGET_AWARE = ["tracker.init=groundtruth", "fusion.weighting=fixed", "fusion.se
 
 @pytest.mark.parametrize("overrides", [[], ["fusion.target.mix=0.5", "likelihood.reference=first"],
                                        ["tracker.walk_draws=sobol"], ["template.translation_frames=every"],
+                                       ["template.update_every=3"],
                                        ["likelihood.displacement_gain=5", "template.scale_interpolation=none"]])
 def test_the_target_aware_twin_with_alpha_one_tracks_like_the_plain_tracker(overrides):
     # configs/target_aware.yaml (colour map, template term, its scale step and confidence, running reference)

@@ -32,6 +32,7 @@ from saltorch.tracking.template import (
     reliability_mask,
     sample_response,
     smooth_size,
+    sparse_rate,
 )
 
 
@@ -466,6 +467,44 @@ def test_template_update_is_a_running_mean_of_numerator_and_denominator():
     template.update(frame, box, confident=False)
     assert template.translation is None and template.respond(other, other_box).judged is None
     assert torch.equal(template.numerator, numerator) and torch.equal(template.denominator, denominator)
+
+
+def test_sparse_update_learns_on_every_kth_confident_frame_at_the_rate_of_k_frames():
+    # ECO's sparse update, update_every 3 at rate 1/4: two confident frames and a doubted one change nothing, the
+    # third confident frame is blended in at 1 - (3/4)^3 = 37/64, what three updates by its own filter would give
+    frame, box = _scene()
+    template = CorrelationTemplate(TemplateConfig(update=0.25, update_every=3))
+    template.fit(frame, box)
+    numerator, denominator = template.numerator.clone(), template.denominator.clone()
+    for step, confident in enumerate([True, False, True]):
+        image, at = _scene(shift=(3 * step + 2, step))
+        template.update(image, at, confident=confident)
+        assert torch.equal(template.numerator, numerator) and torch.equal(template.denominator, denominator)
+    assert template.unlearnt == 2
+    last, last_box = _scene(shift=(10, 5))
+    template.update(last, last_box)
+    new = learn_filter(template._features(last, last_box[None], 1.0), template.label, template.window)
+    kept = (numerator, denominator)
+    for _ in range(3):
+        kept = tuple(0.75 * old + 0.25 * part for old, part in zip(kept, new))
+    for got, before, learnt, thrice in zip((template.numerator, template.denominator), (numerator, denominator),
+                                           new, kept):
+        assert torch.allclose(got, 27 / 64 * before + 37 / 64 * learnt)
+        assert torch.allclose(got, thrice)
+    assert template.unlearnt == 0
+    template.fit(frame, box)  # a new object starts its count afresh
+    assert template.unlearnt == 0
+    assert sparse_rate(0.25, 1) == 0.25 and sparse_rate(0.25, 3) == 37 / 64
+    with pytest.raises(ValueError, match="frames: expected >= 1, got 0"):
+        sparse_rate(0.25, 0)
+
+
+def test_sparse_update_is_refused_beside_the_translation_filter():
+    from saltorch.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="template.update_every: got 6 with template.translation_frames every"):
+        load_config("ablations/target_aware_sparse_update", ["template.translation_frames=every"])
+    assert load_config("ablations/target_aware_sparse_update").template.update_every == 6
 
 
 def test_translation_filter_learns_every_frame_and_the_judging_filter_the_confident_ones_alone():
