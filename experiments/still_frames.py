@@ -1,7 +1,7 @@
 """How far a tracker's box moves where nothing in the scene does: each clip's first frame held still, or moved
 by whole pixels a frame.
 
-    python experiments/still_frames.py --clips ../shared/data/tracking --config target_aware \
+    python experiments/still_frames.py [--clips ../shared/data/tracking] [--config target_aware] \
         [--names David,Crossing] [--frames 30] [--step 0,0] [--particles 300,1000,3000] [--out FILE] [key=value ...]
 
 For each clip, a clip of its own: its first frame ``--frames`` times, moved by ``--step`` whole pixels (x, y) a
@@ -12,7 +12,8 @@ the frames at the config's ``data.max_side``) starts on the first true box; for 
 from the truth, original pixels. On a still frame an exact estimate does not move at all: what a particle
 filter's moves by is its Monte Carlo error, which falls as the square root of the particles, plus what its
 models learn on a box that is off. With a step the mean offset shows a lag (against the step) or a lead.
-The last row is the median over clips. Exit 0; 2 for bad input (one line naming it).
+The last row is the median over clips. Exit 0; 2 for bad input (one line naming it); 130 interrupted (nothing
+is written before the table is whole).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from saltorch.config import load_config
 from saltorch.data import open_clip
 from saltorch.data.base import Clip
 from saltorch.errors import SaltorchError
+from saltorch.evaluation.experiment import TRACKING_CLIPS, at_least, command
 from saltorch.outputs import write_text
 from saltorch.tracking.registry import build_tracker, run_tracker
 
@@ -114,32 +116,30 @@ def _counts(text: str) -> list[int]:
     return counts
 
 
+@command("nothing was written")
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--clips", type=Path, required=True, help="the clips' folder (OTB layout)")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--clips", type=Path, default=TRACKING_CLIPS, help="the clips' folder (OTB layout)")
     parser.add_argument("--config", default="target_aware", help="a config name or YAML path")
-    parser.add_argument("--names", help="comma-separated clip names (default: every clip with a true first box)")
+    parser.add_argument("--names", help="comma-separated clip names (default: every clip with a groundtruth_rect.txt)")
     parser.add_argument("--frames", type=int, default=30, help="frames of each clip made (>= 2)")
     parser.add_argument("--step", type=_step, default=(0, 0), help="whole pixels x,y the frame moves a frame")
     parser.add_argument("--particles", type=_counts, default=[300], help="comma-separated tracker.particles")
     parser.add_argument("--out", type=Path, help="also write the table here (markdown)")
     parser.add_argument("overrides", nargs="*", help="key.sub=value config overrides")
     args = parser.parse_args(argv)
-    if args.frames < 2:
-        parser.error(f"--frames: expected at least 2, got {args.frames}")
+    at_least(args.frames, 2, "--frames")
     if not args.clips.is_dir():
-        parser.error(f"--clips: {args.clips} is not a folder")
+        raise SaltorchError(f"--clips: {args.clips} is not a folder")
     names = args.names.split(",") if args.names else sorted(
         path.name for path in args.clips.iterdir() if (path / "groundtruth_rect.txt").is_file())
+    if not names:
+        raise SaltorchError(f"--clips: {args.clips} has no clip with a groundtruth_rect.txt")
     missing = [name for name in names if not (args.clips / name).is_dir()]
-    if missing or not names:
-        parser.error(f"--names: no clip {', '.join(missing)} in {args.clips}" if missing
-                     else f"--clips: {args.clips} has no clip with a groundtruth_rect.txt")
-    try:
-        table = still_table(args.clips, names, args.config, args.overrides, args.frames, args.step, args.particles)
-    except SaltorchError as error:  # a bad config, key or clip names its file and what is wrong
-        print(error, file=sys.stderr)
-        return 2
+    if missing:
+        raise SaltorchError(f"--names: no clip {', '.join(missing)} in {args.clips}")
+    table = still_table(args.clips, names, args.config, args.overrides, args.frames, args.step, args.particles)
     print(table, end="")
     if args.out is not None:
         write_text(args.out, table)

@@ -53,10 +53,8 @@ def test_more_particles_move_the_box_on_a_still_frame_less(clips, tmp_path, caps
 @pytest.mark.parametrize("arguments, message", [
     (["--step", "1.5,0"], "--step: expected two whole pixels x,y, got '1.5,0'"),
     (["--particles", "0"], "--particles: expected counts of at least 1, got '0'"),
-    (["--names", "nowhere"], "--names: no clip nowhere in"),
-    (["--frames", "1"], "--frames: expected at least 2, got 1"),
 ])
-def test_bad_arguments_get_one_line_and_exit_2(clips, capsys, arguments, message):
+def test_bad_option_values_get_argparses_line_and_exit_2(clips, capsys, arguments, message):
     script = load_script("still_frames")
     with pytest.raises(SystemExit) as exit_:
         script.main(["--clips", str(clips), *arguments])
@@ -64,8 +62,13 @@ def test_bad_arguments_get_one_line_and_exit_2(clips, capsys, arguments, message
     assert message in capsys.readouterr().err
 
 
-def test_a_bad_override_is_named_in_one_line(clips, capsys):
+@pytest.mark.parametrize("arguments, message", [
+    (["--names", "nowhere"], "--names: no clip nowhere in"),
+    (["--frames", "1"], "--frames: got 1, allowed: an integer >= 2"),
+    (["tracker.particle=3"], "tracker.particle"),
+])
+def test_bad_input_is_named_in_one_line_and_exit_2(clips, capsys, arguments, message):
     script = load_script("still_frames")
-    assert script.main(["--clips", str(clips), "tracker.particle=3"]) == 2
+    assert script.main(["--clips", str(clips), *arguments]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and "tracker.particle" in error[0]
+    assert len(error) == 1 and error[0].startswith("saltorch: error: ") and message in error[0], error
