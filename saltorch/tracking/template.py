@@ -563,12 +563,12 @@ def parabola_vertex(values: torch.Tensor, index: int) -> float:
 
 def sparse_rate(rate, frames: int):
     """The weight of one frame's filter standing in for ``frames`` frames of a running mean at ``rate`` (a float
-    or a tensor): ``1 - (1 - rate) ** frames``, which is what the ``frames`` updates at ``rate`` give their own
-    filters together (ECO's sparse update: the model learns every ``frames``-th frame and keeps its memory).
+    or a tensor): ``1 - (1 - rate) ** frames``, the weight ``frames`` updates at ``rate`` by that one filter would
+    give it together (ECO's sparse update: the model learns every ``frames``-th frame and keeps its memory).
 
     Example:
-        >>> sparse_rate(0.01, 1), round(sparse_rate(0.01, 6), 6)  # 1 is the rate itself, bit for bit
-        (0.01, 0.058515)
+        >>> sparse_rate(0.01, 1), round(sparse_rate(0.01, 6), 5)  # 1 is the rate itself, bit for bit
+        (0.01, 0.05852)
     """
     if frames < 1:
         raise ValueError(f"frames: expected >= 1, got {frames}")
