@@ -25,8 +25,8 @@ import torch
 
 from saltorch.data.groundtruth import read_groundtruth
 from saltorch.errors import SaltorchError
+from saltorch.evaluation.experiment import print_table
 from saltorch.evaluation.metrics import success_auc
-from saltorch.outputs import write_text
 
 
 def recombined(centres_of: np.ndarray, sizes_of: np.ndarray) -> np.ndarray:
@@ -102,10 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     except SaltorchError as error:  # a track or ground truth that does not read names its file and line
         print(error, file=sys.stderr)
         return 2
-    print(table, end="")
-    if args.out is not None:
-        write_text(args.out, table)
-    return 0
+    return print_table(table, args.out)
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from select_by_halves import read_scores  # noqa: E402
 
-from saltorch.outputs import write_text  # noqa: E402
+from saltorch.evaluation.experiment import print_table  # noqa: E402
 
 LARGE = 0.10  # a spread that changes the outcome of a clip
 BOOTSTRAP_DRAWS = 10_000
@@ -134,10 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         print("--seeds, --shifts: give at least one group of summaries", file=sys.stderr)
         return 2
     table = spread_table(groups)
-    print(table, end="")
-    if args.out is not None:
-        write_text(args.out, table)
-    return 0
+    return print_table(table, args.out)
 
 
 if __name__ == "__main__":

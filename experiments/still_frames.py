@@ -30,8 +30,7 @@ from saltorch.config import load_config
 from saltorch.data import open_clip
 from saltorch.data.base import Clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.experiment import TRACKING_CLIPS, at_least, command
-from saltorch.outputs import write_text
+from saltorch.evaluation.experiment import TRACKING_CLIPS, at_least, command, print_table
 from saltorch.tracking.registry import build_tracker, run_tracker
 
 
@@ -140,10 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         raise SaltorchError(f"--names: no clip {', '.join(missing)} in {args.clips}")
     table = still_table(args.clips, names, args.config, args.overrides, args.frames, args.step, args.particles)
-    print(table, end="")
-    if args.out is not None:
-        write_text(args.out, table)
-    return 0
+    return print_table(table, args.out)
 
 
 if __name__ == "__main__":

@@ -264,6 +264,15 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list
                                                                             for cells in rows]
 
 
+def print_table(table: str, out: Path | None = None) -> int:
+    """The end of a script that reads runs and prints one Markdown ``table``: printed, and written to ``out``
+    (atomically) where given; exit code 0."""
+    print(table, end="")
+    if out is not None:
+        write_text(out, table)
+    return 0
+
+
 def scored_note(entry: dict) -> str:
     """`` [k of n clips]`` for a table entry whose ``clips_scored`` is short of its ``clips``, else ``""``.
 
