@@ -30,7 +30,7 @@ from saltorch.config import load_config
 from saltorch.data import open_clip
 from saltorch.data.base import Clip
 from saltorch.errors import SaltorchError
-from saltorch.evaluation.experiment import TRACKING_CLIPS, at_least, command, print_table
+from saltorch.evaluation.experiment import TRACKING_CLIPS, at_least, clip_names, command, print_table
 from saltorch.tracking.registry import build_tracker, run_tracker
 
 
@@ -129,15 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("overrides", nargs="*", help="key.sub=value config overrides")
     args = parser.parse_args(argv)
     at_least(args.frames, 2, "--frames")
-    if not args.clips.is_dir():
-        raise SaltorchError(f"--clips: {args.clips} is not a folder")
-    names = args.names.split(",") if args.names else sorted(
-        path.name for path in args.clips.iterdir() if (path / "groundtruth_rect.txt").is_file())
-    if not names:
-        raise SaltorchError(f"--clips: {args.clips} has no clip with a groundtruth_rect.txt")
-    missing = [name for name in names if not (args.clips / name).is_dir()]
-    if missing:
-        raise SaltorchError(f"--names: no clip {', '.join(missing)} in {args.clips}")
+    names = clip_names(args.clips, args.names)
     table = still_table(args.clips, names, args.config, args.overrides, args.frames, args.step, args.particles)
     return print_table(table, args.out)
 

@@ -264,6 +264,22 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list
                                                                             for cells in rows]
 
 
+def clip_names(clips: Path, names: str | None = None) -> list[str]:
+    """The clips a script tracks: the comma-separated ``names`` (``--names``), each a folder of ``clips``
+    (``--clips``), or every folder of it with a ``groundtruth_rect.txt``. Raises :class:`SaltorchError`
+    naming the option when ``clips`` is not a folder, holds no such clip, or lacks a name."""
+    if not clips.is_dir():
+        raise SaltorchError(f"--clips: {clips} is not a folder")
+    found = names.split(",") if names else sorted(
+        path.name for path in clips.iterdir() if (path / "groundtruth_rect.txt").is_file())
+    if not found:
+        raise SaltorchError(f"--clips: {clips} has no clip with a groundtruth_rect.txt")
+    missing = [name for name in found if not (clips / name).is_dir()]
+    if missing:
+        raise SaltorchError(f"--names: no clip {', '.join(missing)} in {clips}")
+    return found
+
+
 def print_table(table: str, out: Path | None = None) -> int:
     """The end of a script that reads runs and prints one Markdown ``table``: printed, and written to ``out``
     (atomically) where given; exit code 0."""
