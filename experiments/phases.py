@@ -91,6 +91,7 @@ def _tracked(clips: Path, names: list[str], config: str, overrides: list[str], w
 
 
 def phases_table(clips: Path, names: list[str], config: str, overrides: list[str], workers: int) -> str:
+    """The markdown table: a row of :data:`COLUMNS` per clip of ``names``, in that order, then their sums."""
     load_config(config, ["tracker.init=groundtruth", *overrides])  # a bad config is named before any clip runs
     rows = {}
     for name, counts in _tracked(clips, names, config, overrides, workers):
