@@ -5,8 +5,9 @@
 The windowed features' half spectra (39 channels: fhog_cn) of 1 window (a frame's response, its update) and of
 5 (target_aware's scale search), and a response's inverse (one channel, irfft2 and fftshift), on cell grids of
 the sizes the template makes: 35x41 (tlp_CarChase2's, a prime side), 37x37, 36x40 (``smooth_grid``'s sides,
-where the FFT is fastest), 50x30, and 47x30 and 38x34 (one side friendly to the FFT, and none, for ``by_side``). Medians of torch.utils.benchmark's blocked_autorange, in milliseconds,
-with the largest difference from torch's float64 FFT over the largest coefficient.
+where the FFT is fastest), 50x30, and 47x30 and 38x34 (one side friendly to the FFT, and none, for
+``by_side``). Medians of torch.utils.benchmark's blocked_autorange, in milliseconds, with the largest difference
+from torch's float64 FFT over the largest coefficient.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ def main() -> None:
                 times = {name: median_ms(transform.inverse_shifted, spectrum, grid) for name, transform in TRANSFORMS.items()}
                 print(f"| {grid[0]}x{grid[1]} | {windows} | " + " | ".join(f"{times[name]:.3f}" for name in names)
                       + " | " + " | ".join(f"{times['fft'] / times[name]:.2f}" for name in others) + " |")
+
 
 if __name__ == "__main__":
     main()

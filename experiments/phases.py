@@ -9,8 +9,8 @@ from its first true box. Per clip, of the frames with a true box: how many were 
 (:data:`~saltorch.tracking.attention.PHASES`: establishing, following, shifting, searching: the target lost and
 looked for), how many the tracker searched with its box on the target (IoU > 0.5: it believed the target lost,
 learning nothing, though it was not) and how many it followed with its box off it (IoU < 0.1: a drift it did not
-notice). The last row sums over the clips. Each clip is printed as it finishes (``--workers`` processes, one
-torch thread each, spawned; with one, in this process); the table is written whole at the end. Exit 0; 2 for
+notice). The last row sums over the clips. Each clip is printed as it finishes (``--workers`` processes,
+spawned, one torch thread each; with one, in this process); the table is written whole at the end. Exit 0; 2 for
 bad input (one line naming it); 130 interrupted (nothing written).
 """
 
@@ -30,6 +30,7 @@ from saltorch.data import open_clip
 from saltorch.errors import SaltorchError
 from saltorch.evaluation.experiment import TRACKING_CLIPS, add_arguments, at_least, clip_names, command, print_table
 from saltorch.evaluation.metrics import iou
+from saltorch.evaluation.runner import stop_pool
 from saltorch.tracking.attention import PHASES, SEARCHING
 from saltorch.tracking.registry import build_tracker, run_tracker
 
@@ -58,7 +59,8 @@ HEADER = ("clip", "frames with a true box", *PHASES, "searching, box on the targ
 
 
 def track_clip(folder: Path, config: str, overrides: list[str]) -> dict[str, int]:
-    """:func:`phase_counts` of saltorch's whole track of the clip in ``folder`` (one torch thread)."""
+    """:func:`phase_counts` of saltorch's whole track of the clip in ``folder``, the process at one torch
+    thread as the evaluation's workers are (the tracker then takes its config's ``threads``)."""
     torch.set_num_threads(1)
     settings = load_config(config, ["tracker.init=groundtruth", *overrides])
     clip = open_clip(folder, max_side=settings.data.max_side)
@@ -83,9 +85,7 @@ def _tracked(clips: Path, names: list[str], config: str, overrides: list[str], w
         for future in as_completed(futures):
             yield futures[future], future.result()
     except BaseException:
-        for process in list((getattr(executor, "_processes", None) or {}).values()):
-            process.terminate()
-        executor.shutdown(wait=False, cancel_futures=True)
+        stop_pool(executor)
         raise
     executor.shutdown(wait=True)
 

@@ -56,6 +56,7 @@ __all__ = [
     "oversubscription",
     "run_job_groups",
     "run_jobs",
+    "stop_pool",
     "with_threads",
 ]
 
@@ -82,13 +83,19 @@ def _run_local(pending, jobs, workers, record) -> None:
     except BaseException:
         # Ctrl-C reached the workers too, but they would go on with the jobs already queued to them: stop them
         # (what they were writing is atomic, so nothing half-written is ever taken as finished)
-        processes = list((getattr(executor, "_processes", None) or {}).values())
-        for process in processes:
-            process.terminate()
-        _wait_for(processes)
-        executor.shutdown(wait=False, cancel_futures=True)
+        stop_pool(executor)
         raise
     executor.shutdown(wait=True)
+
+
+def stop_pool(executor: ProcessPoolExecutor) -> None:
+    """End a process pool's workers now (terminated, joined, killed if they linger) and drop its queued work:
+    what a run interrupted in its parent does, so that no worker goes on with the jobs queued to it."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for process in processes:
+        process.terminate()
+    _wait_for(processes)
+    executor.shutdown(wait=False, cancel_futures=True)
 
 
 def _wait_for(processes, seconds: float = 10.0) -> None:
