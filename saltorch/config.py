@@ -446,6 +446,11 @@ class TemplateConfig:
     # tracked frame, so that a target whose appearance drifts past the frozen models' reach lowers the bar
     # and is judged confident (and learnt from) again, rather than never
     history: Literal["confident", "every"] = "confident"
+    # how long the means remember: clip (every frame judged since the object's first, LMCF's historical
+    # average), or model (the same until the frames judged outnumber the filter's memory, 1 / update, then
+    # running means at its rate: the level of the frames the filter still remembers, so that a long clip's
+    # early peaks do not keep a target whose look changed doubted, and unlearnt, for good)
+    history_span: Literal["clip", "model"] = "clip"
     # particles that take the place of as many random-walk ones each frame, drawn about the filter's peak
     # (MCPF, Zhang et al. 2017, samples about the correlation peak): the first exactly there, the others moved
     # by proposal_spread x the box's sides (normal); 0: the random walk alone (eq. 15)
@@ -552,6 +557,10 @@ class AttentionConfig:
     # with a gate, where the strongest windows of the target map are chosen: "frame", over the whole frame (then
     # the gate keeps those inside it); "gate", among the windows whose centres the gate keeps
     reacquire_places: Literal["frame", "gate"] = "frame"
+    # the search also tries the window of the box the filter follows, so that a place elsewhere re-acquires the
+    # target only where the template answers it above that box (and the box itself, where it answers best and
+    # passes LMCF's test, is held again where the peak is)
+    search_followed: bool = False
 
 
 @dataclass

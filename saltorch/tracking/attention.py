@@ -640,7 +640,8 @@ class ObjectAttention:
         frame), or found at the strongest places of its map or where it was lost (LMCF's test on the template's
         best window there; with ``attention.reacquire_gate``, only at places within that many deviations of the
         filter's walk since the loss of where it was lost or of ``box``, the strongest chosen over the frame or,
-        ``attention.reacquire_places: gate``, among those inside the gate): re-acquired, its models kept. Gone from
+        ``attention.reacquire_places: gate``, among those inside the gate; with ``attention.search_followed``,
+        at ``box`` too): re-acquired, its models kept. Gone from
         the frame for ``attention.search_frames`` frames: the shift policy. Otherwise the filter keeps following,
         learning nothing."""
         self.missing += 1
@@ -659,6 +660,8 @@ class ObjectAttention:
         in_gate = gated if self.settings.reacquire_places == "gate" else None
         candidates = [strongest_places(mine, size, count=4, allowed=in_gate),
                       (self.lost_box[:2] + self.lost_box[2:] / 2).view(1, 2).to(mine)]
+        if self.settings.search_followed:  # a place elsewhere must answer above the box followed
+            candidates.append((box[:2] + box[2:] / 2).view(1, 2).to(mine))
         if self.segmenter is not None:
             segmented = self.segmenter(mine, view.frame, [1.0])[1][0].to(mine)
             if torch.isfinite(segmented).all():

@@ -770,7 +770,9 @@ class CorrelationTemplate:
         """LMCF's test of a frame's response ``(1, 1, h, w)``: confident when its peak and its APCE are at
         least ``peak_ratio`` and ``apce_ratio`` of their means over the frames so far (the first frame, with no
         history, is). With ``remember`` the frame joins the means: a confident one always, any with
-        ``history: every``; a candidate window tested while searching passes ``remember=False``."""
+        ``history: every``; a candidate window tested while searching passes ``remember=False``. With
+        ``history_span: model`` the means are running ones at the filter's rate ``update`` once the frames
+        judged outnumber its memory (``1 / update``)."""
         values = response.map if response.judged is None else response.judged
         peak = float(values.flatten().max())
         apce = float(average_peak_correlation_energy(values)[0])
@@ -779,7 +781,15 @@ class CorrelationTemplate:
         confident = count == 0 or (peak >= settings.peak_ratio * peaks / count
                                    and apce >= settings.apce_ratio * apces / count)
         if remember and (confident or settings.history == "every"):
-            self.history += torch.tensor([1.0, peak, apce], dtype=torch.float64)
+            judged = torch.tensor([1.0, peak, apce], dtype=torch.float64)
+            if settings.history_span == "model":
+                # the mean of the frames so far until they are as many as the filter remembers, then a running
+                # mean at its rate (kept as a sum, count times the mean, as the clip's)
+                rate = max(settings.update, 1 / (count + 1))
+                means = (1 - rate) * self.history[1:] / max(count, 1) + rate * judged[1:]
+                self.history = torch.cat([self.history[:1] + 1, means * (count + 1)])
+            else:
+                self.history += judged
         return confident
 
     def update(self, frame: torch.Tensor, box: torch.Tensor, probability: torch.Tensor | None = None,
