@@ -387,6 +387,40 @@ def test_gated_places_are_the_strongest_windows_inside_the_gate(monkeypatch):
     assert more > 0  # it looked at places the frame's strongest four left out
 
 
+def test_a_search_with_the_followed_box_moves_the_target_only_to_a_place_answering_above_it(monkeypatch):
+    # attention.search_followed: the box the filter follows is one of the windows searched, so the place found
+    # is elsewhere only where the template answers there above the box followed
+    tracker = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth",
+                                                                         "attention.search_followed=true"]))
+    searches = []
+    search_known = ObjectAttention.search_known
+
+    def recording(self, view, events, box, value, confident, mine, scorer):
+        locate = self.template.locate
+        def recorded(frame, windows):
+            found, response = locate(frame, windows)
+            _, followed = locate(frame, box.view(1, 4))  # the box followed's window alone
+            searches.append((box.clone(), windows.clone(), found, float(response.map.max()),
+                             float(followed.map.max())))
+            return found, response
+        monkeypatch.setattr(self.template, "locate", recorded)
+        try:
+            return search_known(self, view, events, box, value, confident, mine, scorer)
+        finally:
+            monkeypatch.delattr(self.template, "locate")
+
+    monkeypatch.setattr(ObjectAttention, "search_known", recording)
+    tracker.run(SyntheticClip("full_occlusion", seed=0))
+    assert len(searches) >= 10
+    elsewhere = 0
+    for box, windows, found, peak, followed_peak in searches:
+        centers = windows[:, :2] + windows[:, 2:] / 2
+        assert torch.allclose(centers[-1], box[:2] + box[2:] / 2)  # after the places and where it was lost
+        assert peak >= followed_peak
+        elsewhere += peak > followed_peak
+    assert 0 < elsewhere < len(searches)  # both: another place answered above the box, and the box best
+
+
 def test_a_lost_target_is_searched_for_while_its_filter_follows_and_models_do_not_learn():
     config = load_config("configs/target_aware.yaml", ["tracker.init=groundtruth"])
     clip = SyntheticClip("full_occlusion", seed=0)

@@ -308,6 +308,32 @@ def test_judge_with_every_frame_in_the_history_trusts_a_steadily_weaker_response
     assert every.judge(single_peak(0.5), remember=False) and every.history.tolist()[0] == 7.0  # not joined
 
 
+def test_judge_over_the_models_span_is_the_frames_mean_up_to_its_memory_then_a_running_mean():
+    def single_peak(peak: float) -> TemplateResponse:  # APCE 100 whatever the peak: only the peak decides
+        values = torch.zeros(1, 1, 10, 10)
+        values[0, 0, 5, 5] = peak
+        return TemplateResponse(values, torch.zeros(1, 2), torch.ones(1, 2))
+
+    update, peaks = 0.25, [1.0] * 20 + [0.6] * 14  # a memory of 4 frames; the target's look changes at 21
+    settings = dict(peak_ratio=0.7, history="every", update=update)
+    clip = CorrelationTemplate(TemplateConfig(**settings))
+    model = CorrelationTemplate(TemplateConfig(**settings, history_span="model"))
+    judged_clip = [clip.judge(single_peak(peak)) for peak in peaks]
+    judged_model = [model.judge(single_peak(peak)) for peak in peaks]
+    # by hand: the mean of the frames so far while they are at most 4, then (1 - 0.25) x mean + 0.25 x peak
+    mean, expected = None, []
+    for count, peak in enumerate(peaks):
+        expected.append(mean is None or peak >= 0.7 * mean)
+        mean = peak if mean is None else (mean * count + peak) / (count + 1) if count < 4 else 0.75 * mean + 0.25 * peak
+    assert judged_model == expected
+    # the running mean after 1, 2 changed frames: 0.9, 0.825 (0.7 x 0.825 = 0.578 < 0.6): trusted from the third;
+    # the clip's mean is still (20 + 0.6 (k - 1)) / (19 + k) at the k-th, trusted only from the 13th (k >= 12.1)
+    assert judged_model[20:] == [False, False] + [True] * 12
+    assert judged_clip[20:] == [False] * 12 + [True] * 2
+    count, total, _ = model.history.tolist()
+    assert count == len(peaks) and total / count == pytest.approx(mean)
+
+
 @pytest.mark.parametrize("features", ["hog", "fhog", "fhog_cn"])
 def test_template_scale_search_picks_the_zoom_of_the_scene(features):
     frame, box = _scene()
