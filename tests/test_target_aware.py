@@ -26,12 +26,12 @@ def _overlaps(boxes: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
 
 # the target-aware config (every tracked frame in the confidence's means), its ablation with the confident
 # frames alone, its variant with DAT's distractor-aware model, the one re-detecting by the CRF on the target
-# map, the one with the means over the filter's memory and the one whose search tries the box followed: each
+# map, the one with LMCF's means over the whole clip and the one whose search tries the box followed: each
 # handles an occlusion and a crossing
 CONFIDENT_CONFIGS = ["configs/target_aware.yaml", "configs/ablations/target_aware_confident_history.yaml",
                      "configs/ablations/target_aware_distractors.yaml",
                      "configs/ablations/target_aware_crf_redetect.yaml",
-                     "configs/ablations/target_aware_model_history.yaml",
+                     "configs/ablations/target_aware_clip_history.yaml",
                      "configs/ablations/target_aware_search_followed.yaml"]
 
 

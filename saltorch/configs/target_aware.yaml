@@ -6,8 +6,8 @@
 #   level, saltorch.tracking.template) beside the cells' Colour Names (van de Weijer et al. 2009's table, as
 #   CSR-DCF and ECO-HC use them): its response at each particle's centre is a fourth term of the particle
 #   score, it searches the box's size, and its confidence (LMCF's
-#   peak and APCE test, against their means over every tracked frame) freezes the models on occluded frames,
-#   loses the target, and finds it again;
+#   peak and APCE test, against their means over the tracked frames its filter remembers) freezes the models on
+#   occluded frames, loses the target, and finds it again;
 # - eq. 14's colour reference is a running model instead of the last estimate (so drift does not become the
 #   reference), and the walk is wide enough for fast targets;
 # - the box's size is the scale search's alone, on every frame, as Staple and DSST find it (the particles walk in
@@ -33,13 +33,14 @@
 # et al. 2015) 16^3 bins, surround 1.9, update 0.05; Staple's (Bertinetto et al. 2016) model rate 0.05 for the
 # reference, its filter (section template's defaults, with its fHOG features) and its merge factor 0.3
 # (template : colour = 0.7 : 0.3 of the object gain 40, so template_gain = 40 x 0.7 / 0.3); DSST's scale step
-# 1.02 over 5 scales; SiamFC's scale penalty 0.9745; LMCF's (Wang et al. 2017) confidence ratios; a walk of
-# 0.25 box sizes and 300 particles.
+# 1.02 over 5 scales; SiamFC's scale penalty 0.9745; LMCF's (Wang et al. 2017) confidence ratios, against
+# means over the frames the filter remembers (its own rate's 100); a walk of 0.25 box sizes and 300 particles.
 # The Colour Names were added after three seeds and two shifted starts on the dev clips, the size by the scale
 # search alone and the gate after three seeds of each, the scale penalty after three seeds and two shifted
 # starts, the long side 640 after three seeds and two shifted starts, the interpolated size and no displacement
 # term together after three seeds and two shifted starts and the cross-validation by halves, the by-side
-# transform for its speed after three seeds and two shifted starts (docs/target_aware.md).
+# transform for its speed after three seeds and two shifted starts, the means over the filter's memory after
+# three seeds, two shifted starts and the cross-validation by halves (docs/target_aware.md).
 # configs/default.yaml stays the paper's method; configs/ablations/target_aware_*.yaml each leave one part out.
 # One torch thread: the thread count the results were tracked at (the boxes depend on it), and on a machine of
 # two cores the faster on 640x360 frames: the second core reads the frames ahead and takes half of the scale
@@ -65,6 +66,7 @@ template:
   scale_interpolation: parabola
   transform: by_side
   history: every   # with the confident frames alone a drifting target was never trusted again (Car4, Human3)
+  history_span: model   # the means over the filter's memory (1 / update frames), not over the whole clip
 attention:
   confidence: template
   reacquire_gate: 3.03
