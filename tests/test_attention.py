@@ -29,6 +29,7 @@ from saltorch.tracking.attention import (
     suppress_boxes,
     within_gate,
 )
+from saltorch.tracking.template import CorrelationTemplate
 from saltorch.tracking.tracker import SalientTracker
 
 
@@ -271,20 +272,27 @@ def test_strongest_places_allowed_are_the_best_windows_whose_centres_pass():
     assert strongest_places(saliency, size, count=2, allowed=lambda centers: centers[:, 0] < 0).shape == (0, 2)
 
 
-def _recorded_searches(monkeypatch, overrides: list[str]) -> list[tuple]:
+def _search_record(target, view, box, mine, windows, found) -> tuple:
+    """One search as the tests of the places read it: (frame, the filter's box, its map, the windows searched, the
+    lost box, the frames missing so far, the walk's x, y noise)."""
+    return (view.frame, box.clone(), mine.clone(), windows.clone(), target.lost_box.clone(), target.missing,
+            target.filter.base_noise[:2].clone())
+
+
+def _recorded_searches(monkeypatch, overrides: list[str], record=_search_record) -> list[tuple]:
     """target_aware with ``overrides`` on the synthetic occlusion, with each search of the lost target recorded
-    as it calls the template's locate: (frame, the filter's box, its map, the windows searched, the lost box,
-    the frames missing so far, the walk's x, y noise)."""
+    as it calls the template's locate: ``record(target, view, box, mine, windows, (found, response))``, by
+    default :func:`_search_record` (``target.missing`` is already this frame's count)."""
     tracker = SalientTracker(load_config("configs/target_aware.yaml", overrides))
     searches = []
     search_known = ObjectAttention.search_known
 
     def recording(self, view, events, box, value, confident, mine, scorer):
         locate = self.template.locate
-        def recorded(frame, windows):  # self.missing is already this frame's count
-            searches.append((view.frame, box.clone(), mine.clone(), windows.clone(), self.lost_box.clone(),
-                             self.missing, self.filter.base_noise[:2].clone()))
-            return locate(frame, windows)
+        def recorded(frame, windows):
+            found = locate(frame, windows)
+            searches.append(record(self, view, box, mine, windows, found))
+            return found
         monkeypatch.setattr(self.template, "locate", recorded)
         try:
             return search_known(self, view, events, box, value, confident, mine, scorer)
@@ -390,30 +398,14 @@ def test_gated_places_are_the_strongest_windows_inside_the_gate(monkeypatch):
 def test_a_search_with_the_followed_box_moves_the_target_only_to_a_place_answering_above_it(monkeypatch):
     # attention.search_followed: the box the filter follows is one of the windows searched, so the place found
     # is elsewhere only where the template answers there above the box followed
-    tracker = SalientTracker(load_config("configs/target_aware.yaml", ["tracker.init=groundtruth",
-                                                                         "attention.search_followed=true"]))
-    searches = []
-    search_known = ObjectAttention.search_known
+    def record(target, view, box, mine, windows, found):
+        _, followed = CorrelationTemplate.locate(target.template, view.frame, box.view(1, 4))  # its window alone
+        return box.clone(), windows.clone(), float(found[1].map.max()), float(followed.map.max())
 
-    def recording(self, view, events, box, value, confident, mine, scorer):
-        locate = self.template.locate
-        def recorded(frame, windows):
-            found, response = locate(frame, windows)
-            _, followed = locate(frame, box.view(1, 4))  # the box followed's window alone
-            searches.append((box.clone(), windows.clone(), found, float(response.map.max()),
-                             float(followed.map.max())))
-            return found, response
-        monkeypatch.setattr(self.template, "locate", recorded)
-        try:
-            return search_known(self, view, events, box, value, confident, mine, scorer)
-        finally:
-            monkeypatch.delattr(self.template, "locate")
-
-    monkeypatch.setattr(ObjectAttention, "search_known", recording)
-    tracker.run(SyntheticClip("full_occlusion", seed=0))
+    searches = _recorded_searches(monkeypatch, ["tracker.init=groundtruth", "attention.search_followed=true"], record)
     assert len(searches) >= 10
     elsewhere = 0
-    for box, windows, found, peak, followed_peak in searches:
+    for box, windows, peak, followed_peak in searches:
         centers = windows[:, :2] + windows[:, 2:] / 2
         assert torch.allclose(centers[-1], box[:2] + box[2:] / 2)  # after the places and where it was lost
         assert peak >= followed_peak
