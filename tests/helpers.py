@@ -42,6 +42,13 @@ def load_script(name: str):
     return module
 
 
+def one_error_line(capsys) -> str:
+    """What a script printed to stderr, checked to be one line in saltorch's form (``saltorch: error: ...``)."""
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("saltorch: error: "), lines
+    return lines[0]
+
+
 def write_boxes(path: Path, boxes) -> Path:
     """Write ``boxes`` (rows of ``x, y, w, h``) to ``path`` as an OTB box file (1-based pixels, one per line),
     its folders made."""

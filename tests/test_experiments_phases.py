@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from helpers import REPO, load_script, write_square_clips
+from helpers import REPO, load_script, one_error_line, write_square_clips
 
 
 def test_phase_counts_by_hand():
@@ -59,5 +59,4 @@ def test_the_same_counts_from_spawned_workers(clips):
 def test_bad_input_is_named_in_one_line_and_exit_2(clips, capsys, arguments, message):
     script = load_script("phases")
     assert script.main(["--clips", str(clips), *arguments]) == 2
-    error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and error[0].startswith("saltorch: error: ") and message in error[0], error
+    assert message in one_error_line(capsys)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import load_script, write_square_clips
+from helpers import load_script, one_error_line, write_square_clips
 
 
 def test_moved_frame_rolls_the_frame_and_moves_the_truth_by_whole_pixels():
@@ -70,5 +70,4 @@ def test_bad_option_values_get_argparses_line_and_exit_2(clips, capsys, argument
 def test_bad_input_is_named_in_one_line_and_exit_2(clips, capsys, arguments, message):
     script = load_script("still_frames")
     assert script.main(["--clips", str(clips), *arguments]) == 2
-    error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and error[0].startswith("saltorch: error: ") and message in error[0], error
+    assert message in one_error_line(capsys)
